@@ -1,0 +1,27 @@
+//! # voxray-core
+//! The reference algorithms of voxray: the volume grid and its placement in the world, transfer
+//! functions with VTK's semantics, a VTK-convention camera, sampling and the blend modes. It has no
+//! threads, no GPU and no Python; `voxray-cpu` schedules [`render::PixelRenderer`] over tiles, and
+//! the GPU port mirrors these functions.
+//!
+//! ## Conventions
+//! - Voxels are point samples at integer index coordinates; see [`volume`] for memory order and
+//!   `world_from_index`.
+//! - Matrices are row-major and act on column vectors; `a_from_b` maps space `b` into space `a`.
+//! - World distances (sample distance, opacity unit distance) are in world units, after
+//!   `world_from_volume`.
+//! - Colours are linear RGB in `[0, 1]`; images are premultiplied RGBA rows from the top.
+
+pub mod camera;
+pub mod error;
+pub mod math;
+pub mod property;
+pub mod render;
+pub mod transfer;
+pub mod volume;
+
+pub use camera::Camera;
+pub use error::{Error, Result};
+pub use property::{BlendMode, ClassifyOrder, ClipPlane, Interpolation, RenderSettings, Shading, VolumeProperty};
+pub use transfer::{Classifier, ColorFunction, LabelTable, MissingLabel, Node, Piecewise, PiecewiseFunction};
+pub use volume::{Grid, Volume, VoxelSlice};

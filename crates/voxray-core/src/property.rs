@@ -1,0 +1,178 @@
+//! How a volume looks (classification, shading, blend mode) and how the image is taken (camera,
+//! size, clipping, sample distance). Plain data with validation; the integrators live in `render`.
+
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::math::{self, Vec3};
+use crate::transfer::{Classifier, PiecewiseFunction};
+
+/// How the scalar field is reconstructed between voxels (vtkVolumeProperty::InterpolationType).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Interpolation {
+    Nearest,
+    Linear,
+}
+
+/// The order of interpolation and classification for composite blending.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClassifyOrder {
+    /// Interpolate the scalar, then look up colour and opacity (VTK's mappers).
+    InterpolateFirst,
+    /// Look up colour and opacity at the 8 neighbouring voxels, then interpolate the
+    /// opacity-weighted colours. Label fields need this: it never invents a label between two.
+    ClassifyFirst,
+}
+
+/// How the samples along a ray become one pixel (vtkVolumeMapper blend modes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BlendMode {
+    Composite,
+    MaximumIntensity,
+    MinimumIntensity,
+    AverageIntensity,
+    Additive,
+    Isosurface,
+}
+
+/// Phong shading coefficients; VTK's defaults.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shading {
+    pub enabled: bool,
+    pub ambient: f32,
+    pub diffuse: f32,
+    pub specular: f32,
+    pub specular_power: f32,
+}
+
+impl Default for Shading {
+    fn default() -> Self {
+        Shading { enabled: false, ambient: 0.1, diffuse: 0.7, specular: 0.2, specular_power: 10.0 }
+    }
+}
+
+/// Everything about how one volume is classified and composited (vtkVolumeProperty + blend mode).
+#[derive(Clone, Debug, PartialEq)]
+pub struct VolumeProperty {
+    pub classifier: Classifier,
+    /// Multiplies the (corrected) scalar opacity by a function of the gradient magnitude, in scalar
+    /// units per mean voxel spacing (VTK's GPU mapper). Applied with shading on or off.
+    pub gradient_opacity: Option<PiecewiseFunction>,
+    pub shading: Shading,
+    pub interpolation: Interpolation,
+    pub classify_order: ClassifyOrder,
+    pub blend: BlendMode,
+    /// Contour values for [`BlendMode::Isosurface`], in scalar units.
+    pub iso_values: Vec<f64>,
+    /// World distance over which the scalar opacity is the table's value
+    /// (vtkVolumeProperty::ScalarOpacityUnitDistance, default 1).
+    pub opacity_unit_distance: f64,
+}
+
+impl VolumeProperty {
+    pub fn new(classifier: Classifier) -> Self {
+        VolumeProperty {
+            classifier,
+            gradient_opacity: None,
+            shading: Shading::default(),
+            interpolation: Interpolation::Linear,
+            classify_order: ClassifyOrder::InterpolateFirst,
+            blend: BlendMode::Composite,
+            iso_values: Vec::new(),
+            opacity_unit_distance: 1.0,
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let u = self.opacity_unit_distance;
+        if !(u.is_finite() && u > 0.0) {
+            return Err(Error::setting("opacity_unit_distance", format!("{u} must be finite and > 0")));
+        }
+        let s = &self.shading;
+        for (name, v) in [("ambient", s.ambient), ("diffuse", s.diffuse), ("specular", s.specular), ("specular_power", s.specular_power)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::setting(name, format!("{v} must be finite and >= 0")));
+            }
+        }
+        if self.blend == BlendMode::Isosurface {
+            if self.iso_values.is_empty() {
+                return Err(Error::setting("iso_values", "isosurface blending needs at least one iso value"));
+            }
+            if let Some(v) = self.iso_values.iter().find(|v| !v.is_finite()) {
+                return Err(Error::setting("iso_values", format!("{v} is not finite")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A world-space clipping plane. Points with `normal · (p - origin) >= 0` are kept: the half-space
+/// the normal points into (VTK's convention).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClipPlane {
+    pub origin: Vec3,
+    pub normal: Vec3,
+}
+
+/// Largest image side, and largest pixel count, accepted (a 64-megapixel float image is 1 GiB).
+pub const MAX_IMAGE_SIDE: usize = 16384;
+pub const MAX_IMAGE_PIXELS: usize = 1 << 26;
+/// Largest number of samples along the volume's diagonal (guards against a sample distance that
+/// would take hours).
+pub const MAX_SAMPLES_PER_RAY: f64 = 1.0e6;
+
+/// How the image is taken.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSettings {
+    pub width: usize,
+    pub height: usize,
+    pub camera: Camera,
+    pub clip_planes: Vec<ClipPlane>,
+    /// Cropping box in continuous voxel index coordinates `[i0, i1, j0, j1, k0, k1]`; only the
+    /// part of the volume inside it is drawn.
+    pub crop: Option<[f64; 6]>,
+    /// World distance between samples along a ray. `None`: the smallest world voxel spacing
+    /// (VTK's GPU mapper with AutoAdjustSampleDistances).
+    pub sample_distance: Option<f64>,
+}
+
+impl RenderSettings {
+    pub fn new(width: usize, height: usize, camera: Camera) -> Self {
+        RenderSettings { width, height, camera, clip_planes: Vec::new(), crop: None, sample_distance: None }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let (w, h) = (self.width, self.height);
+        if w == 0 || h == 0 {
+            return Err(Error::setting("size", format!("{w}x{h}: width and height must be at least 1")));
+        }
+        if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE || w * h > MAX_IMAGE_PIXELS {
+            return Err(Error::setting(
+                "size",
+                format!("{w}x{h} is too large: at most {MAX_IMAGE_SIDE} per side and {MAX_IMAGE_PIXELS} pixels"),
+            ));
+        }
+        self.camera.validate()?;
+        for (n, p) in self.clip_planes.iter().enumerate() {
+            if p.origin.iter().chain(p.normal.iter()).any(|v| !v.is_finite()) {
+                return Err(Error::setting("clip_planes", format!("plane {n} has non-finite values {p:?}")));
+            }
+            if math::norm(p.normal) == 0.0 {
+                return Err(Error::setting("clip_planes", format!("plane {n} has a zero normal")));
+            }
+        }
+        if let Some(c) = self.crop {
+            for a in 0..3 {
+                let (lo, hi) = (c[2 * a], c[2 * a + 1]);
+                if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                    return Err(Error::setting("crop", format!("axis {a}: [{lo}, {hi}] must be finite with min <= max")));
+                }
+            }
+        }
+        if let Some(d) = self.sample_distance {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(Error::setting("sample_distance", format!("{d} must be finite and > 0")));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,440 @@
+//! The ray caster: one pure function per pixel, so any scheduler (the CPU crate's tiles, a serial
+//! loop in tests) gives the same bytes.
+//!
+//! # Sampling along a ray
+//! A ray is parameterised by world distance `t` from its origin. It is clipped to the volume's point
+//! bounds (then to the cropping box and the clipping planes) giving `[t_a, t_b]`. Samples lie on
+//! the grid `t_k = t_anchor + k·Δ`, anchored at the ray's entry into the *unclipped* volume box (or
+//! the camera, if it is inside), so clipping or cropping never shifts the samples that remain.
+//! Every sample inside `[t_a, t_b]` stands for the segment around it (half-way to its neighbours;
+//! the first and last segments reach `t_a` and `t_b`), and its opacity is corrected for that
+//! segment's length. The segments tile `[t_a, t_b]` exactly, so a homogeneous slab of thickness
+//! `L` gets `1 - (1 - α)^(L/u)` for any `Δ` and any alignment. VTK's GPU mapper instead skips
+//! the entry sample and takes `L/Δ` full steps; the two agree when `L` is a multiple of `Δ`.
+
+use crate::camera::RayGenerator;
+use crate::error::{Error, Result};
+use crate::math::{self, Mat4, Vec3};
+use crate::property::{BlendMode, ClassifyOrder, Interpolation, RenderSettings, VolumeProperty, MAX_SAMPLES_PER_RAY};
+use crate::transfer::{correct_opacity, PiecewiseFunction, ScalarLut};
+use crate::volume::{trilinear_gradient, trilinear_weights, Sampler, Volume, Voxel};
+use crate::with_voxels;
+
+/// Composite rays stop once the accumulated opacity passes this, leaving at most 1/1024 of any
+/// channel unaccounted for (a quarter of an 8-bit step).
+pub const EARLY_TERMINATION_ALPHA: f32 = 1.0 - 1.0 / 1024.0;
+
+/// Renders one pixel. Implemented by [`RayCaster`] for every voxel type.
+pub trait PixelRenderer: Sync {
+    /// `(width, height)` of the image.
+    fn size(&self) -> (usize, usize);
+    /// Premultiplied RGBA of pixel `(x, y)` (from the top-left), before any background.
+    fn render_pixel(&self, x: usize, y: usize) -> [f32; 4];
+}
+
+/// Validates the inputs, builds the lookup tables once, and hands a [`PixelRenderer`] to `schedule`,
+/// which decides how the pixels are visited (serially, on a thread pool, ...).
+pub fn with_pixel_renderer<R>(
+    volume: &Volume<'_>,
+    property: &VolumeProperty,
+    settings: &RenderSettings,
+    schedule: impl FnOnce(&dyn PixelRenderer) -> R,
+) -> Result<R> {
+    with_voxels!(volume.data, data => {
+        let caster = RayCaster::new(volume, data, property, settings)?;
+        Ok(schedule(&caster))
+    })
+}
+
+/// Renders every pixel in order on the calling thread: the reference scheduler.
+pub fn render_serial(volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings) -> Result<Vec<[f32; 4]>> {
+    with_pixel_renderer(volume, property, settings, |r| {
+        let (w, h) = r.size();
+        (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| r.render_pixel(x, y)).collect()
+    })
+}
+
+/// Everything one render needs, prepared once: tables, transforms, ray set-up.
+pub struct RayCaster<'a, T: Voxel> {
+    sampler: Sampler<'a, T>,
+    lut: ScalarLut,
+    gradient_opacity: Option<PiecewiseFunction>,
+    property: VolumeProperty,
+    rays: RayGenerator,
+    width: usize,
+    height: usize,
+    index_from_world: Mat4,
+    /// Transpose of the linear part of `index_from_world`: turns an index-space gradient into a
+    /// world-space one (`∇_world f = Mᵀ ∇_index f`).
+    world_grad_from_index_grad: [[f32; 3]; 3],
+    /// Mean world voxel spacing: VTK measures gradient magnitudes for gradient opacity per mean voxel.
+    mean_spacing: f32,
+    /// Point bounds in index space, `[lo, hi]` per axis.
+    box_lo: Vec3,
+    box_hi: Vec3,
+    crop: Option<[f64; 6]>,
+    clip_planes: Vec<(Vec3, Vec3)>,
+    step: f64,
+    inv_unit: f32,
+    /// Data range, for VTK's normalised scalar `s_n = (s - lo) / (hi - lo)`.
+    data_lo: f32,
+    inv_data_span: f32,
+    iso_values: Vec<f32>,
+}
+
+impl<'a, T: Voxel> RayCaster<'a, T> {
+    pub fn new(volume: &Volume<'_>, data: &'a [T], property: &VolumeProperty, settings: &RenderSettings) -> Result<Self> {
+        property.validate()?;
+        settings.validate()?;
+        let grid = &volume.grid;
+        let index_from_world = grid.index_from_world().ok_or_else(|| Error::Volume("the volume's transform is singular".into()))?;
+        let spacing = grid.world_spacing();
+        let step = settings.sample_distance.unwrap_or_else(|| spacing.iter().copied().fold(f64::INFINITY, f64::min));
+        let b = grid.world_bounds();
+        let diagonal = math::norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]]);
+        if diagonal / step > MAX_SAMPLES_PER_RAY {
+            return Err(Error::setting(
+                "sample_distance",
+                format!("{step} gives {:.0} samples across the volume (at most {MAX_SAMPLES_PER_RAY:.0})", diagonal / step),
+            ));
+        }
+        let step_over_unit = (step / property.opacity_unit_distance) as f32;
+        let lut = ScalarLut::new(&property.classifier, volume.range, step_over_unit)?;
+        let mut world_grad_from_index_grad = [[0f32; 3]; 3];
+        for (j, row) in world_grad_from_index_grad.iter_mut().enumerate() {
+            for (a, v) in row.iter_mut().enumerate() {
+                *v = index_from_world[a][j] as f32;
+            }
+        }
+        let dims = grid.dims;
+        let span = volume.range.1 - volume.range.0;
+        let mut iso_values: Vec<f32> = property.iso_values.iter().map(|&v| v as f32).collect();
+        iso_values.sort_by(f32::total_cmp);
+        Ok(RayCaster {
+            sampler: Sampler::new(data, dims),
+            lut,
+            gradient_opacity: property.gradient_opacity.clone(),
+            property: property.clone(),
+            rays: RayGenerator::new(&settings.camera, settings.width, settings.height)?,
+            width: settings.width,
+            height: settings.height,
+            index_from_world,
+            world_grad_from_index_grad,
+            mean_spacing: (spacing.iter().sum::<f64>() / 3.0) as f32,
+            box_lo: [0.0; 3],
+            box_hi: [(dims[0] - 1) as f64, (dims[1] - 1) as f64, (dims[2] - 1) as f64],
+            crop: settings.crop,
+            clip_planes: settings.clip_planes.iter().map(|p| (p.origin, p.normal)).collect(),
+            step,
+            inv_unit: (1.0 / property.opacity_unit_distance) as f32,
+            data_lo: volume.range.0 as f32,
+            inv_data_span: if span > 0.0 { (1.0 / span) as f32 } else { 1.0 },
+            iso_values,
+        })
+    }
+
+    /// The scalar at `p` (index space) with the property's interpolation.
+    #[inline(always)]
+    fn scalar(&self, p: [f32; 3]) -> f32 {
+        match self.property.interpolation {
+            Interpolation::Linear => self.sampler.trilinear(p),
+            Interpolation::Nearest => self.sampler.nearest(p),
+        }
+    }
+
+    /// World-space gradient of the scalar by central differences one voxel either side (one-sided
+    /// at the faces), sampled with the property's interpolation, as VTK's GPU mapper does.
+    fn scalar_gradient(&self, p: [f32; 3]) -> [f32; 3] {
+        let mut g_index = [0f32; 3];
+        for a in 0..3 {
+            let mut lo = p;
+            let mut hi = p;
+            lo[a] = (p[a] - 1.0).max(0.0);
+            hi[a] = (p[a] + 1.0).min(self.sampler.max_index[a]);
+            let h = hi[a] - lo[a];
+            if h > 0.0 {
+                g_index[a] = (self.scalar(hi) - self.scalar(lo)) / h;
+            }
+        }
+        self.world_gradient(g_index)
+    }
+
+    #[inline(always)]
+    fn world_gradient(&self, g: [f32; 3]) -> [f32; 3] {
+        let m = &self.world_grad_from_index_grad;
+        [
+            m[0][0] * g[0] + m[0][1] * g[1] + m[0][2] * g[2],
+            m[1][0] * g[0] + m[1][1] * g[1] + m[1][2] * g[2],
+            m[2][0] * g[0] + m[2][1] * g[1] + m[2][2] * g[2],
+        ]
+    }
+
+    /// Gradient-opacity factor for a world gradient of the scalar.
+    #[inline]
+    fn gradient_opacity_factor(&self, go: &PiecewiseFunction, g: [f32; 3]) -> f32 {
+        let magnitude = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt() * self.mean_spacing;
+        go.eval(magnitude as f64)[0] as f32
+    }
+
+    /// Phong shading with VTK's GPU default light: a headlight (light and view direction both
+    /// `to_eye`), two-sided, white. `gradient` is any vector along the surface normal (its sign
+    /// does not matter with two-sided lighting); zero leaves the ambient term only.
+    #[inline]
+    fn shade(&self, rgb: [f32; 3], gradient: [f32; 3], to_eye: [f32; 3]) -> [f32; 3] {
+        let s = &self.property.shading;
+        let len = (gradient[0] * gradient[0] + gradient[1] * gradient[1] + gradient[2] * gradient[2]).sqrt();
+        let (diffuse, specular) = if len > 0.0 {
+            let ndl = ((gradient[0] * to_eye[0] + gradient[1] * to_eye[1] + gradient[2] * to_eye[2]) / len).abs();
+            // The reflected headlight against the view direction: cos(2θ) = 2 cos²θ - 1.
+            let cos_2theta = 2.0 * ndl * ndl - 1.0;
+            let spec = if cos_2theta > 0.0 { cos_2theta.powf(s.specular_power) } else { 0.0 };
+            (ndl, spec)
+        } else {
+            (0.0, 0.0)
+        };
+        let k = s.ambient + s.diffuse * diffuse;
+        let add = s.specular * specular;
+        [(k * rgb[0] + add).clamp(0.0, 1.0), (k * rgb[1] + add).clamp(0.0, 1.0), (k * rgb[2] + add).clamp(0.0, 1.0)]
+    }
+
+    /// The ray's index-space origin and direction, anchor and clipped interval `[t_a, t_b]`.
+    fn clip_ray(&self, origin: Vec3, dir: Vec3) -> Option<([f64; 3], [f64; 3], f64, f64, f64)> {
+        let oi = math::transform_point(&self.index_from_world, origin);
+        let di = math::transform_vector(&self.index_from_world, dir);
+        let (t0, t1) = slab(oi, di, self.box_lo, self.box_hi)?;
+        let anchor = t0.max(0.0);
+        let (mut ta, mut tb) = (anchor, t1);
+        if let Some(c) = self.crop {
+            let (c0, c1) = slab(oi, di, [c[0], c[2], c[4]], [c[1], c[3], c[5]])?;
+            ta = ta.max(c0);
+            tb = tb.min(c1);
+        }
+        for (p, n) in &self.clip_planes {
+            // Keep n·(o + t d - p) >= 0.
+            let base = math::dot(*n, math::sub(origin, *p));
+            let rate = math::dot(*n, dir);
+            if rate > 0.0 {
+                ta = ta.max(-base / rate);
+            } else if rate < 0.0 {
+                tb = tb.min(-base / rate);
+            } else if base < 0.0 {
+                return None;
+            }
+        }
+        if tb - ta <= 1e-9 * self.step.max(1.0) {
+            return None;
+        }
+        Some((oi, di, anchor, ta, tb))
+    }
+
+    /// Visits the samples of the interval: `visit(position in index space, t, segment length,
+    /// is_full_step)`; stops early when `visit` returns false.
+    #[inline(always)]
+    fn march(&self, oi: [f64; 3], di: [f64; 3], anchor: f64, ta: f64, tb: f64, mut visit: impl FnMut([f32; 3], f64, f32, bool) -> bool) {
+        let step = self.step;
+        let point = |t: f64| -> [f32; 3] { [(oi[0] + t * di[0]) as f32, (oi[1] + t * di[1]) as f32, (oi[2] + t * di[2]) as f32] };
+        // A tolerance of 1e-4 steps keeps samples that lie on the interval's ends up to rounding.
+        let k0 = ((ta - anchor) / step - 1e-4).ceil() as i64;
+        let k1 = ((tb - anchor) / step + 1e-4).floor() as i64;
+        if k1 < k0 {
+            // The interval is shorter than a step and holds no grid point: one sample for all of it.
+            let t = 0.5 * (ta + tb);
+            visit(point(t), t, (tb - ta) as f32, false);
+            return;
+        }
+        for k in k0..=k1 {
+            let t = anchor + k as f64 * step;
+            let seg_start = if k == k0 { ta } else { t - 0.5 * step };
+            let seg_end = if k == k1 { tb } else { t + 0.5 * step };
+            let full = k != k0 && k != k1;
+            // Samples on an end may sit a rounding error outside the box; the sampler clamps.
+            if !visit(point(t.clamp(ta, tb)), t, (seg_end - seg_start).max(0.0) as f32, full) {
+                return;
+            }
+        }
+    }
+
+    fn composite(&self, oi: [f64; 3], di: [f64; 3], anchor: f64, ta: f64, tb: f64, to_eye: [f32; 3]) -> [f32; 4] {
+        let mut acc = [0f32; 4];
+        let shade = self.property.shading.enabled;
+        let classify_first =
+            self.property.classify_order == ClassifyOrder::ClassifyFirst && self.property.interpolation == Interpolation::Linear;
+        self.march(oi, di, anchor, ta, tb, |p, _t, seg, full| {
+            let (rgb, alpha, normal_index) = if classify_first {
+                let (values, frac) = self.sampler.cell(p);
+                let w = trilinear_weights(frac);
+                let mut alphas = [0f32; 8];
+                let mut a_sum = 0f32;
+                let mut c_sum = [0f32; 3];
+                for c in 0..8 {
+                    let e = self.lut.lookup(values[c]);
+                    alphas[c] = e.alpha;
+                    let wa = w[c] * e.alpha;
+                    a_sum += wa;
+                    c_sum[0] += wa * e.rgb[0];
+                    c_sum[1] += wa * e.rgb[1];
+                    c_sum[2] += wa * e.rgb[2];
+                }
+                if a_sum <= 0.0 {
+                    return true;
+                }
+                let inv = 1.0 / a_sum;
+                let a = correct_opacity(a_sum.min(1.0), seg * self.inv_unit);
+                let normal = if shade { Some(trilinear_gradient(&alphas, frac)) } else { None };
+                ([c_sum[0] * inv, c_sum[1] * inv, c_sum[2] * inv], a, normal)
+            } else {
+                let e = self.lut.lookup(self.scalar(p));
+                if e.alpha <= 0.0 {
+                    return true;
+                }
+                let a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
+                (e.rgb, a, None)
+            };
+            let mut alpha = alpha;
+            let mut scalar_grad = None;
+            if let Some(go) = &self.gradient_opacity {
+                let g = self.scalar_gradient(p);
+                alpha *= self.gradient_opacity_factor(go, g);
+                scalar_grad = Some(g);
+            }
+            if alpha <= 0.0 {
+                return true;
+            }
+            let color = if shade {
+                let g = match normal_index {
+                    Some(g_index) => self.world_gradient(g_index),
+                    None => scalar_grad.unwrap_or_else(|| self.scalar_gradient(p)),
+                };
+                self.shade(rgb, g, to_eye)
+            } else {
+                rgb
+            };
+            let t = (1.0 - acc[3]) * alpha;
+            acc[0] += t * color[0];
+            acc[1] += t * color[1];
+            acc[2] += t * color[2];
+            acc[3] += t;
+            acc[3] < EARLY_TERMINATION_ALPHA
+        });
+        acc
+    }
+
+    /// MIP (`maximum = true`) or MinIP: the extreme scalar along the ray, classified once with the
+    /// uncorrected opacity; the pixel is `(c·a, a)`.
+    fn extreme(&self, oi: [f64; 3], di: [f64; 3], anchor: f64, ta: f64, tb: f64, maximum: bool) -> [f32; 4] {
+        let mut best = if maximum { f32::NEG_INFINITY } else { f32::INFINITY };
+        self.march(oi, di, anchor, ta, tb, |p, _, _, _| {
+            let s = self.scalar(p);
+            best = if maximum { best.max(s) } else { best.min(s) };
+            true
+        });
+        let e = self.lut.lookup(best);
+        [e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha]
+    }
+
+    /// VTK's GPU average and additive modes: grey `v` with alpha 1 for every ray that meets the
+    /// (clipped) volume. Average: `v = mean(α(s)·s_n)`; additive: `v = Σ α(s)·(len/u)·s_n`.
+    fn accumulate(&self, oi: [f64; 3], di: [f64; 3], anchor: f64, ta: f64, tb: f64, additive: bool) -> [f32; 4] {
+        let mut sum = 0f32;
+        let mut count = 0u32;
+        self.march(oi, di, anchor, ta, tb, |p, _, seg, _| {
+            let s = self.scalar(p);
+            let e = self.lut.lookup(s);
+            let s_n = (s - self.data_lo) * self.inv_data_span;
+            sum += if additive { e.alpha * seg * self.inv_unit * s_n } else { e.alpha * s_n };
+            count += 1;
+            true
+        });
+        let v = if additive { sum } else { sum / count.max(1) as f32 }.clamp(0.0, 1.0);
+        [v, v, v, 1.0]
+    }
+
+    /// Isosurfaces: between consecutive samples, the first iso value crossed is located by linear
+    /// interpolation of the scalar; its colour and (uncorrected) opacity come from the tables at
+    /// the iso value and it is shaded with the gradient at the hit. Surfaces composite front to back.
+    fn isosurface(&self, oi: [f64; 3], di: [f64; 3], anchor: f64, ta: f64, tb: f64, to_eye: [f32; 3]) -> [f32; 4] {
+        let mut acc = [0f32; 4];
+        let mut prev: Option<(f32, f64)> = None;
+        let shade = self.property.shading.enabled;
+        self.march(oi, di, anchor, ta, tb, |p, t, _, _| {
+            let s = self.scalar(p);
+            if let Some((s_prev, t_prev)) = prev {
+                // The crossed iso value nearest to the previous sample along the ray.
+                let crossed = if s > s_prev {
+                    self.iso_values.iter().copied().find(|&v| s_prev < v && v <= s)
+                } else if s < s_prev {
+                    self.iso_values.iter().rev().copied().find(|&v| s <= v && v < s_prev)
+                } else {
+                    None
+                };
+                if let Some(v) = crossed {
+                    let frac = ((v - s_prev) / (s - s_prev)) as f64;
+                    let t_hit = t_prev + frac * (t - t_prev);
+                    let hit = [(oi[0] + t_hit * di[0]) as f32, (oi[1] + t_hit * di[1]) as f32, (oi[2] + t_hit * di[2]) as f32];
+                    let e = self.lut.lookup(v);
+                    if e.alpha > 0.0 {
+                        let color = if shade { self.shade(e.rgb, self.scalar_gradient(hit), to_eye) } else { e.rgb };
+                        let w = (1.0 - acc[3]) * e.alpha;
+                        acc[0] += w * color[0];
+                        acc[1] += w * color[1];
+                        acc[2] += w * color[2];
+                        acc[3] += w;
+                    }
+                }
+            }
+            prev = Some((s, t));
+            acc[3] < EARLY_TERMINATION_ALPHA
+        });
+        acc
+    }
+}
+
+impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
+    fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    fn render_pixel(&self, x: usize, y: usize) -> [f32; 4] {
+        let (origin, dir) = self.rays.ray(x, y);
+        let Some((oi, di, anchor, ta, tb)) = self.clip_ray(origin, dir) else {
+            return [0.0; 4];
+        };
+        let to_eye = [-dir[0] as f32, -dir[1] as f32, -dir[2] as f32];
+        match self.property.blend {
+            BlendMode::Composite => self.composite(oi, di, anchor, ta, tb, to_eye),
+            BlendMode::MaximumIntensity => self.extreme(oi, di, anchor, ta, tb, true),
+            BlendMode::MinimumIntensity => self.extreme(oi, di, anchor, ta, tb, false),
+            BlendMode::AverageIntensity => self.accumulate(oi, di, anchor, ta, tb, false),
+            BlendMode::Additive => self.accumulate(oi, di, anchor, ta, tb, true),
+            BlendMode::Isosurface => self.isosurface(oi, di, anchor, ta, tb, to_eye),
+        }
+    }
+}
+
+/// Ray/box intersection (slab method): the `t` interval where `o + t·d` lies in `[lo, hi]`.
+fn slab(o: [f64; 3], d: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> Option<(f64, f64)> {
+    let mut t0 = f64::NEG_INFINITY;
+    let mut t1 = f64::INFINITY;
+    for a in 0..3 {
+        if d[a].abs() < 1e-300 {
+            // Parallel to this pair of faces: inside or never. A small tolerance keeps rays that
+            // run exactly along a face (a flat, one-voxel-thick volume).
+            if o[a] < lo[a] - 1e-9 || o[a] > hi[a] + 1e-9 {
+                return None;
+            }
+            continue;
+        }
+        let inv = 1.0 / d[a];
+        let (mut ta, mut tb) = ((lo[a] - o[a]) * inv, (hi[a] - o[a]) * inv);
+        if ta > tb {
+            std::mem::swap(&mut ta, &mut tb);
+        }
+        t0 = t0.max(ta);
+        t1 = t1.min(tb);
+    }
+    if t1 < t0.max(0.0) {
+        None
+    } else {
+        Some((t0, t1))
+    }
+}

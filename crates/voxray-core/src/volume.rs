@@ -1,0 +1,456 @@
+//! The volume model: a 3D grid of scalars kept in its own type, and its placement in the world.
+//!
+//! # Conventions (stated once, used everywhere)
+//! - Voxel `(i, j, k)` is a *point sample* at index coordinates `(i, j, k)`, as in VTK and ITK. The
+//!   volume's extent in index space is `[0, n_i - 1] × [0, n_j - 1] × [0, n_k - 1]` (point bounds);
+//!   nothing is drawn in the half voxel outside it (VTK's GPU mapper does the same).
+//! - Memory order: `i` (x) fastest, then `j`, then `k`; a numpy array of shape `(n_k, n_j, n_i)` in C
+//!   order, which is what SimpleITK's `GetArrayFromImage` returns.
+//! - `world_from_index = world_from_volume · T(origin) · D · S(spacing)`, i.e.
+//!   `p_world = world_from_volume · (origin + D · (spacing ⊙ ijk))`. `D` is the 3x3 direction matrix
+//!   whose column `c` is the world direction of index axis `c` (ITK/SimpleITK/NIfTI-as-read-by-ITK).
+//!   `world_from_volume` is the user's optional 4x4 (VTK's vtkVolume user matrix), identity by default.
+
+use crate::error::{Error, Result};
+use crate::math::{self, Mat3, Mat4, Vec3};
+
+/// The voxel types voxray renders without a cast copy.
+pub trait Voxel: Copy + Send + Sync + 'static {
+    const NAME: &'static str;
+    fn to_f32(self) -> f32;
+    fn to_f64(self) -> f64;
+    /// Whether the value is finite (always true for integers).
+    fn is_finite(self) -> bool {
+        true
+    }
+}
+
+macro_rules! int_voxel {
+    ($t:ty, $name:literal) => {
+        impl Voxel for $t {
+            const NAME: &'static str = $name;
+            #[inline(always)]
+            fn to_f32(self) -> f32 {
+                self as f32
+            }
+            #[inline(always)]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+        }
+    };
+}
+int_voxel!(u8, "uint8");
+int_voxel!(i8, "int8");
+int_voxel!(u16, "uint16");
+int_voxel!(i16, "int16");
+int_voxel!(u32, "uint32");
+int_voxel!(i32, "int32");
+
+impl Voxel for f32 {
+    const NAME: &'static str = "float32";
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self
+    }
+    #[inline(always)]
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+    fn is_finite(self) -> bool {
+        f32::is_finite(self)
+    }
+}
+impl Voxel for f64 {
+    const NAME: &'static str = "float64";
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self as f32
+    }
+    #[inline(always)]
+    fn to_f64(self) -> f64 {
+        self
+    }
+    fn is_finite(self) -> bool {
+        f64::is_finite(self)
+    }
+}
+
+/// Borrowed voxel data in its native type. The renderer is generic over the element type; this enum
+/// is how callers (the CPU crate, the bindings) hand over data without copying it.
+#[derive(Clone, Copy, Debug)]
+pub enum VoxelSlice<'a> {
+    U8(&'a [u8]),
+    I8(&'a [i8]),
+    U16(&'a [u16]),
+    I16(&'a [i16]),
+    U32(&'a [u32]),
+    I32(&'a [i32]),
+    F32(&'a [f32]),
+    F64(&'a [f64]),
+}
+
+/// Calls `$body` with `$data` bound to the typed slice inside a [`VoxelSlice`].
+#[macro_export]
+macro_rules! with_voxels {
+    ($slice:expr, $data:ident => $body:expr) => {
+        match $slice {
+            $crate::volume::VoxelSlice::U8($data) => $body,
+            $crate::volume::VoxelSlice::I8($data) => $body,
+            $crate::volume::VoxelSlice::U16($data) => $body,
+            $crate::volume::VoxelSlice::I16($data) => $body,
+            $crate::volume::VoxelSlice::U32($data) => $body,
+            $crate::volume::VoxelSlice::I32($data) => $body,
+            $crate::volume::VoxelSlice::F32($data) => $body,
+            $crate::volume::VoxelSlice::F64($data) => $body,
+        }
+    };
+}
+
+impl VoxelSlice<'_> {
+    pub fn len(&self) -> usize {
+        with_voxels!(*self, d => d.len())
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn type_name(&self) -> &'static str {
+        fn name<T: Voxel>(_: &[T]) -> &'static str {
+            T::NAME
+        }
+        with_voxels!(*self, d => name(d))
+    }
+}
+
+/// Where a grid of voxels sits in the world. See the module docs for the conventions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grid {
+    /// Number of points along (i, j, k).
+    pub dims: [usize; 3],
+    /// Distance between neighbouring points along each index axis, in world units before
+    /// `world_from_volume`.
+    pub spacing: Vec3,
+    /// World position of voxel (0, 0, 0) before `world_from_volume`.
+    pub origin: Vec3,
+    /// Column `c` is the unit world direction of index axis `c`.
+    pub direction: Mat3,
+    /// The user's affine transform on top of the image geometry (identity by default).
+    pub world_from_volume: Mat4,
+}
+
+impl Grid {
+    pub fn new(dims: [usize; 3]) -> Self {
+        Grid {
+            dims,
+            spacing: [1.0; 3],
+            origin: [0.0; 3],
+            direction: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            world_from_volume: math::IDENTITY4,
+        }
+    }
+
+    pub fn voxel_count(&self) -> usize {
+        self.dims[0] * self.dims[1] * self.dims[2]
+    }
+
+    /// Checks that the grid is well formed and the transform invertible.
+    pub fn validate(&self) -> Result<()> {
+        for (axis, &n) in self.dims.iter().enumerate() {
+            if n == 0 {
+                return Err(Error::Volume(format!("axis {axis} has size 0 (dims {:?})", self.dims)));
+            }
+        }
+        if self.dims.iter().try_fold(1usize, |acc, &n| acc.checked_mul(n)).is_none() {
+            return Err(Error::Volume(format!("dims {:?} overflow the address space", self.dims)));
+        }
+        for (axis, &s) in self.spacing.iter().enumerate() {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(Error::Volume(format!("spacing[{axis}] = {s}; spacing must be finite and > 0")));
+            }
+        }
+        if self.origin.iter().any(|v| !v.is_finite()) {
+            return Err(Error::Volume(format!("origin {:?} is not finite", self.origin)));
+        }
+        if self.direction.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(Error::Volume("direction matrix has non-finite entries".into()));
+        }
+        if math::det3(&self.direction).abs() < 1e-6 {
+            return Err(Error::Volume(format!("direction matrix {:?} is singular", self.direction)));
+        }
+        if self.world_from_volume.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(Error::Volume("world_from_volume has non-finite entries".into()));
+        }
+        if !math::is_affine(&self.world_from_volume) {
+            return Err(Error::Volume(format!(
+                "world_from_volume must be affine (last row 0 0 0 1), got {:?}",
+                self.world_from_volume[3]
+            )));
+        }
+        if math::inverse_affine(&self.world_from_volume).is_none() {
+            return Err(Error::Volume("world_from_volume is singular".into()));
+        }
+        Ok(())
+    }
+
+    /// `volume_from_index = T(origin) · D · S(spacing)` (the image geometry alone).
+    pub fn volume_from_index(&self) -> Mat4 {
+        let mut m = math::IDENTITY4;
+        for r in 0..3 {
+            for c in 0..3 {
+                m[r][c] = self.direction[r][c] * self.spacing[c];
+            }
+            m[r][3] = self.origin[r];
+        }
+        m
+    }
+
+    /// The one mapping from continuous voxel index `(i, j, k)` to world coordinates.
+    pub fn world_from_index(&self) -> Mat4 {
+        math::mat4_mul(&self.world_from_volume, &self.volume_from_index())
+    }
+
+    /// `None` when the grid is degenerate (use [`Grid::validate`] first for a reason).
+    pub fn index_from_world(&self) -> Option<Mat4> {
+        math::inverse_affine(&self.world_from_index())
+    }
+
+    /// World length of one index step along each axis (spacing scaled by `world_from_volume`).
+    pub fn world_spacing(&self) -> Vec3 {
+        let m = self.world_from_index();
+        let mut out = [0.0; 3];
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = math::norm([m[0][c], m[1][c], m[2][c]]);
+        }
+        out
+    }
+
+    /// Axis-aligned world bounds `[xmin, xmax, ymin, ymax, zmin, zmax]` of the point bounds (the
+    /// 8 corners transformed), as `vtkImageData::GetBounds` gives them.
+    pub fn world_bounds(&self) -> [f64; 6] {
+        let m = self.world_from_index();
+        let mut b = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
+        for corner in 0..8 {
+            let ijk = [
+                if corner & 1 != 0 { (self.dims[0] - 1) as f64 } else { 0.0 },
+                if corner & 2 != 0 { (self.dims[1] - 1) as f64 } else { 0.0 },
+                if corner & 4 != 0 { (self.dims[2] - 1) as f64 } else { 0.0 },
+            ];
+            let p = math::transform_point(&m, ijk);
+            for a in 0..3 {
+                b[2 * a] = b[2 * a].min(p[a]);
+                b[2 * a + 1] = b[2 * a + 1].max(p[a]);
+            }
+        }
+        b
+    }
+}
+
+/// A volume: a grid and its voxels, borrowed in their native type, with the finite value range.
+#[derive(Clone, Debug)]
+pub struct Volume<'a> {
+    pub grid: Grid,
+    pub data: VoxelSlice<'a>,
+    /// `(min, max)` of the voxel values.
+    pub range: (f64, f64),
+}
+
+impl<'a> Volume<'a> {
+    /// Validates the grid and the data (length, finite values) and computes the value range.
+    pub fn new(grid: Grid, data: VoxelSlice<'a>) -> Result<Self> {
+        grid.validate()?;
+        if data.len() != grid.voxel_count() {
+            return Err(Error::Volume(format!(
+                "{} voxels given for dims {:?} ({} expected)",
+                data.len(),
+                grid.dims,
+                grid.voxel_count()
+            )));
+        }
+        let range = with_voxels!(data, d => value_range(d, grid.dims))?;
+        Ok(Volume { grid, data, range })
+    }
+
+    /// Builds a volume with a range computed earlier by [`value_range`] (no second pass).
+    pub fn with_range(grid: Grid, data: VoxelSlice<'a>, range: (f64, f64)) -> Result<Self> {
+        grid.validate()?;
+        if data.len() != grid.voxel_count() {
+            return Err(Error::Volume(format!("{} voxels given for dims {:?}", data.len(), grid.dims)));
+        }
+        Ok(Volume { grid, data, range })
+    }
+}
+
+/// Min and max over all voxels; an error naming the first non-finite voxel's index.
+pub fn value_range<T: Voxel>(data: &[T], dims: [usize; 3]) -> Result<(f64, f64)> {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for (n, &v) in data.iter().enumerate() {
+        if !v.is_finite() {
+            let (i, j, k) = (n % dims[0], (n / dims[0]) % dims[1], n / (dims[0] * dims[1]));
+            let bad = data.iter().filter(|v| !v.is_finite()).count();
+            return Err(Error::Volume(format!(
+                "{bad} voxel(s) are NaN or infinite, the first at index (i, j, k) = ({i}, {j}, {k}) with value {}; \
+                 replace them (e.g. numpy.nan_to_num) before rendering",
+                v.to_f64()
+            )));
+        }
+        let v = v.to_f64();
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    Ok((lo, hi))
+}
+
+/// Reads voxels of one typed volume with clamp-to-edge addressing.
+pub struct Sampler<'a, T: Voxel> {
+    data: &'a [T],
+    dims: [usize; 3],
+    stride_j: usize,
+    stride_k: usize,
+    /// `dims - 1` as f32: the largest valid continuous index per axis.
+    pub max_index: [f32; 3],
+}
+
+impl<'a, T: Voxel> Sampler<'a, T> {
+    pub fn new(data: &'a [T], dims: [usize; 3]) -> Self {
+        debug_assert_eq!(data.len(), dims[0] * dims[1] * dims[2]);
+        Sampler {
+            data,
+            dims,
+            stride_j: dims[0],
+            stride_k: dims[0] * dims[1],
+            max_index: [(dims[0] - 1) as f32, (dims[1] - 1) as f32, (dims[2] - 1) as f32],
+        }
+    }
+
+    #[inline(always)]
+    pub fn fetch(&self, i: usize, j: usize, k: usize) -> f32 {
+        debug_assert!(i < self.dims[0] && j < self.dims[1] && k < self.dims[2]);
+        self.data[i + j * self.stride_j + k * self.stride_k].to_f32()
+    }
+
+    /// The voxel nearest to `p` (round half up, as GL_NEAREST on texel centres does).
+    #[inline(always)]
+    pub fn nearest(&self, p: [f32; 3]) -> f32 {
+        let i = (p[0].clamp(0.0, self.max_index[0]) + 0.5) as usize;
+        let j = (p[1].clamp(0.0, self.max_index[1]) + 0.5) as usize;
+        let k = (p[2].clamp(0.0, self.max_index[2]) + 0.5) as usize;
+        self.fetch(i.min(self.dims[0] - 1), j.min(self.dims[1] - 1), k.min(self.dims[2] - 1))
+    }
+
+    /// The 8 voxels of the cell holding `p` and the fractional position inside it. Corner `c` is
+    /// at offset `(c & 1, (c >> 1) & 1, (c >> 2) & 1)`. At the far faces the cell is the last one
+    /// with fraction 1, so the corner values stay inside the grid.
+    #[inline(always)]
+    pub fn cell(&self, p: [f32; 3]) -> ([f32; 8], [f32; 3]) {
+        let mut base = [0usize; 3];
+        let mut frac = [0f32; 3];
+        let mut step = [0usize; 3];
+        for a in 0..3 {
+            let x = p[a].clamp(0.0, self.max_index[a]);
+            let b = (x as usize).min(self.dims[a].saturating_sub(2));
+            base[a] = b;
+            frac[a] = x - b as f32;
+            step[a] = usize::from(self.dims[a] > 1);
+        }
+        let o = base[0] + base[1] * self.stride_j + base[2] * self.stride_k;
+        let (di, dj, dk) = (step[0], step[1] * self.stride_j, step[2] * self.stride_k);
+        let d = self.data;
+        (
+            [
+                d[o].to_f32(),
+                d[o + di].to_f32(),
+                d[o + dj].to_f32(),
+                d[o + di + dj].to_f32(),
+                d[o + dk].to_f32(),
+                d[o + di + dk].to_f32(),
+                d[o + dj + dk].to_f32(),
+                d[o + di + dj + dk].to_f32(),
+            ],
+            frac,
+        )
+    }
+
+    /// Trilinear interpolation at continuous index `p`.
+    #[inline(always)]
+    pub fn trilinear(&self, p: [f32; 3]) -> f32 {
+        let (c, f) = self.cell(p);
+        trilinear_blend(&c, f)
+    }
+}
+
+/// Trilinear weights of the 8 cell corners (same corner order as [`Sampler::cell`]).
+#[inline(always)]
+pub fn trilinear_weights(f: [f32; 3]) -> [f32; 8] {
+    let (fx, fy, fz) = (f[0], f[1], f[2]);
+    let (gx, gy, gz) = (1.0 - fx, 1.0 - fy, 1.0 - fz);
+    [gx * gy * gz, fx * gy * gz, gx * fy * gz, fx * fy * gz, gx * gy * fz, fx * gy * fz, gx * fy * fz, fx * fy * fz]
+}
+
+#[inline(always)]
+pub fn trilinear_blend(c: &[f32; 8], f: [f32; 3]) -> f32 {
+    let x00 = c[0] + (c[1] - c[0]) * f[0];
+    let x10 = c[2] + (c[3] - c[2]) * f[0];
+    let x01 = c[4] + (c[5] - c[4]) * f[0];
+    let x11 = c[6] + (c[7] - c[6]) * f[0];
+    let y0 = x00 + (x10 - x00) * f[1];
+    let y1 = x01 + (x11 - x01) * f[1];
+    y0 + (y1 - y0) * f[2]
+}
+
+/// Analytic gradient (in index units) of the trilinear interpolant of `c` inside its cell.
+#[inline(always)]
+pub fn trilinear_gradient(c: &[f32; 8], f: [f32; 3]) -> [f32; 3] {
+    let (fx, fy, fz) = (f[0], f[1], f[2]);
+    let (gx, gy, gz) = (1.0 - fx, 1.0 - fy, 1.0 - fz);
+    let dx = gy * gz * (c[1] - c[0]) + fy * gz * (c[3] - c[2]) + gy * fz * (c[5] - c[4]) + fy * fz * (c[7] - c[6]);
+    let dy = gx * gz * (c[2] - c[0]) + fx * gz * (c[3] - c[1]) + gx * fz * (c[6] - c[4]) + fx * fz * (c[7] - c[5]);
+    let dz = gx * gy * (c[4] - c[0]) + fx * gy * (c[5] - c[1]) + gx * fy * (c[6] - c[2]) + fx * fy * (c[7] - c[3]);
+    [dx, dy, dz]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn world_from_index_applies_direction_spacing_origin_and_user_matrix() {
+        let mut g = Grid::new([4, 5, 6]);
+        g.spacing = [2.0, 3.0, 0.5];
+        g.origin = [10.0, 20.0, 30.0];
+        g.direction = [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]];
+        g.world_from_volume[0][3] = 100.0;
+        let p = math::transform_point(&g.world_from_index(), [1.0, 2.0, 4.0]);
+        assert_eq!(p, [100.0 + 10.0 - 2.0, 20.0 - 6.0, 30.0 + 2.0]);
+        assert_eq!(g.world_spacing(), [2.0, 3.0, 0.5]);
+    }
+
+    #[test]
+    fn trilinear_reproduces_linear_functions_and_gradient() {
+        let dims = [3, 4, 5];
+        let data: Vec<f32> =
+            (0..60).map(|n| (n % 3) as f32 * 2.0 + ((n / 3) % 4) as f32 * 3.0 - (n / 12) as f32).collect();
+        let s = Sampler::new(&data, dims);
+        let p = [1.25, 2.5, 3.75];
+        assert!((s.trilinear(p) - (2.5 + 7.5 - 3.75)).abs() < 1e-5);
+        let (c, f) = s.cell(p);
+        let g = trilinear_gradient(&c, f);
+        assert!((g[0] - 2.0).abs() < 1e-5 && (g[1] - 3.0).abs() < 1e-5 && (g[2] + 1.0).abs() < 1e-5);
+        // The far faces are inside the grid (no out-of-bounds read) and exact.
+        assert!((s.trilinear([2.0, 3.0, 4.0]) - (4.0 + 9.0 - 4.0)).abs() < 1e-5);
+    }
+
+    #[test]
+    fn nan_voxel_is_reported_with_its_index() {
+        let mut data = vec![0.0f32; 24];
+        data[2 + 3 * 2 + 12] = f32::NAN;
+        let err = value_range(&data, [2, 3, 4]).unwrap_err().to_string();
+        assert!(err.contains("(0, 1, 3)"), "{err}");
+        assert!(err.contains("1 voxel"), "{err}");
+    }
+
+    #[test]
+    fn zero_axis_is_rejected() {
+        assert!(Grid::new([4, 0, 2]).validate().unwrap_err().to_string().contains("axis 1 has size 0"));
+    }
+}

@@ -1,0 +1,385 @@
+//! PyO3 bindings: the private module `voxray._core`. Thin wrappers, numpy conversion and error
+//! mapping only; argument coercion, defaults and docs live in the Python package.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use numpy::{PyArray3, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError};
+use pyo3::prelude::*;
+use pyo3::types::PyType;
+
+use voxray_core::transfer::{LabelTable, MissingLabel, Node, Piecewise};
+use voxray_core::volume::value_range;
+use voxray_core::{
+    BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, RenderSettings, Shading, VolumeProperty, VoxelSlice,
+};
+
+/// Maps a core error to `voxray.errors.VoxrayError` (a ValueError): the one place errors cross.
+fn to_py_err(py: Python<'_>, err: voxray_core::Error) -> PyErr {
+    let message = err.to_string();
+    match py.import("voxray.errors").and_then(|m| m.getattr("VoxrayError")) {
+        Ok(cls) => match cls.cast_into::<PyType>() {
+            Ok(cls) => PyErr::from_type(cls, message),
+            Err(_) => pyo3::exceptions::PyValueError::new_err(message),
+        },
+        Err(_) => pyo3::exceptions::PyValueError::new_err(message),
+    }
+}
+
+/// Runs `f`, turning a Rust panic (a bug in voxray) into a RuntimeError instead of letting it
+/// reach Python as a PanicException.
+fn no_panic<R>(f: impl FnOnce() -> R) -> PyResult<R> {
+    catch_unwind(AssertUnwindSafe(f)).map_err(|payload| {
+        let what = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("unknown panic");
+        PyRuntimeError::new_err(format!("internal error in voxray (please report it): {what}"))
+    })
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Dtype {
+    U8,
+    I8,
+    U16,
+    I16,
+    U32,
+    I32,
+    F32,
+    F64,
+}
+
+impl Dtype {
+    fn of(array: &Bound<'_, PyUntypedArray>) -> PyResult<Self> {
+        let py = array.py();
+        let d = array.dtype();
+        let kinds = [
+            (numpy::dtype::<u8>(py), Dtype::U8),
+            (numpy::dtype::<i8>(py), Dtype::I8),
+            (numpy::dtype::<u16>(py), Dtype::U16),
+            (numpy::dtype::<i16>(py), Dtype::I16),
+            (numpy::dtype::<u32>(py), Dtype::U32),
+            (numpy::dtype::<i32>(py), Dtype::I32),
+            (numpy::dtype::<f32>(py), Dtype::F32),
+            (numpy::dtype::<f64>(py), Dtype::F64),
+        ];
+        for (candidate, kind) in kinds {
+            if d.is_equiv_to(&candidate) {
+                return Ok(kind);
+            }
+        }
+        Err(PyTypeError::new_err(format!(
+            "unsupported voxel type {d}; voxray renders uint8, int8, uint16, int16, uint32, int32, float32 and float64"
+        )))
+    }
+}
+
+/// Borrows the numpy array's voxels as a typed slice (no copy) and calls `f` with it.
+macro_rules! with_slice {
+    ($array:expr, $dtype:expr, $slice:ident => $body:expr) => {{
+        let array = $array;
+        match $dtype {
+            Dtype::U8 => { let ro = array.cast::<PyArray3<u8>>()?.readonly(); let $slice = VoxelSlice::U8(ro.as_slice()?); $body }
+            Dtype::I8 => { let ro = array.cast::<PyArray3<i8>>()?.readonly(); let $slice = VoxelSlice::I8(ro.as_slice()?); $body }
+            Dtype::U16 => { let ro = array.cast::<PyArray3<u16>>()?.readonly(); let $slice = VoxelSlice::U16(ro.as_slice()?); $body }
+            Dtype::I16 => { let ro = array.cast::<PyArray3<i16>>()?.readonly(); let $slice = VoxelSlice::I16(ro.as_slice()?); $body }
+            Dtype::U32 => { let ro = array.cast::<PyArray3<u32>>()?.readonly(); let $slice = VoxelSlice::U32(ro.as_slice()?); $body }
+            Dtype::I32 => { let ro = array.cast::<PyArray3<i32>>()?.readonly(); let $slice = VoxelSlice::I32(ro.as_slice()?); $body }
+            Dtype::F32 => { let ro = array.cast::<PyArray3<f32>>()?.readonly(); let $slice = VoxelSlice::F32(ro.as_slice()?); $body }
+            Dtype::F64 => { let ro = array.cast::<PyArray3<f64>>()?.readonly(); let $slice = VoxelSlice::F64(ro.as_slice()?); $body }
+        }
+    }};
+}
+
+/// A volume: a reference to a C-contiguous numpy array of shape (nz, ny, nx) plus its geometry.
+/// The voxels are never copied or cast.
+#[pyclass(frozen, module = "voxray._core")]
+struct Volume {
+    array: Py<PyUntypedArray>,
+    dtype: Dtype,
+    grid: Grid,
+    range: (f64, f64),
+}
+
+#[pymethods]
+impl Volume {
+    #[new]
+    #[pyo3(signature = (array, spacing, origin, direction, world_from_volume))]
+    fn new(
+        py: Python<'_>,
+        array: Bound<'_, PyUntypedArray>,
+        spacing: [f64; 3],
+        origin: [f64; 3],
+        direction: [[f64; 3]; 3],
+        world_from_volume: [[f64; 4]; 4],
+    ) -> PyResult<Self> {
+        if array.ndim() != 3 {
+            return Err(to_py_err(py, voxray_core::Error::Volume(format!("array has {} dimensions; a volume needs 3 (nz, ny, nx)", array.ndim()))));
+        }
+        if !array.is_c_contiguous() {
+            return Err(to_py_err(py, voxray_core::Error::Volume("array must be C-contiguous (use numpy.ascontiguousarray)".into())));
+        }
+        let dtype = Dtype::of(&array)?;
+        let shape = array.shape();
+        let grid = Grid { dims: [shape[2], shape[1], shape[0]], spacing, origin, direction, world_from_volume };
+        grid.validate().map_err(|e| to_py_err(py, e))?;
+        let dims = grid.dims;
+        let range = with_slice!(&array, dtype, slice => {
+            let result = py.detach(|| no_panic(|| voxray_core::with_voxels!(slice, d => value_range(d, dims))));
+            result?.map_err(|e| to_py_err(py, e))?
+        });
+        Ok(Volume { array: array.unbind(), dtype, grid, range })
+    }
+
+    /// (min, max) of the voxel values.
+    #[getter]
+    fn range(&self) -> (f64, f64) {
+        self.range
+    }
+
+    /// (nx, ny, nz).
+    #[getter]
+    fn dims(&self) -> [usize; 3] {
+        self.grid.dims
+    }
+
+    /// The one mapping from continuous voxel index (i, j, k) to world coordinates (4x4 row-major).
+    #[getter]
+    fn world_from_index(&self) -> [[f64; 4]; 4] {
+        self.grid.world_from_index()
+    }
+
+    /// [xmin, xmax, ymin, ymax, zmin, zmax] of the 8 transformed corners (point bounds).
+    #[getter]
+    fn world_bounds(&self) -> [f64; 6] {
+        self.grid.world_bounds()
+    }
+
+    /// World length of one index step along each axis.
+    #[getter]
+    fn world_spacing(&self) -> [f64; 3] {
+        self.grid.world_spacing()
+    }
+}
+
+/// A camera with VTK's conventions (see voxray-core's camera module).
+#[pyclass(subclass, module = "voxray._core", name = "Camera")]
+#[derive(Clone)]
+struct Camera {
+    inner: voxray_core::Camera,
+}
+
+fn camera_result(py: Python<'_>, r: voxray_core::Result<()>) -> PyResult<()> {
+    r.map_err(|e| to_py_err(py, e))
+}
+
+#[pymethods]
+impl Camera {
+    #[new]
+    #[pyo3(signature = (*, position=[0.0, 0.0, 1.0], focal_point=[0.0, 0.0, 0.0], view_up=[0.0, 1.0, 0.0], view_angle=30.0, parallel_projection=false, parallel_scale=1.0))]
+    fn new(position: [f64; 3], focal_point: [f64; 3], view_up: [f64; 3], view_angle: f64, parallel_projection: bool, parallel_scale: f64) -> Self {
+        Camera {
+            inner: voxray_core::Camera { position, focal_point, view_up, view_angle_deg: view_angle, parallel_projection, parallel_scale },
+        }
+    }
+
+    #[getter]
+    fn get_position(&self) -> [f64; 3] {
+        self.inner.position
+    }
+    #[setter]
+    fn set_position(&mut self, v: [f64; 3]) {
+        self.inner.position = v;
+    }
+    #[getter]
+    fn get_focal_point(&self) -> [f64; 3] {
+        self.inner.focal_point
+    }
+    #[setter]
+    fn set_focal_point(&mut self, v: [f64; 3]) {
+        self.inner.focal_point = v;
+    }
+    #[getter]
+    fn get_view_up(&self) -> [f64; 3] {
+        self.inner.view_up
+    }
+    #[setter]
+    fn set_view_up(&mut self, v: [f64; 3]) {
+        self.inner.view_up = v;
+    }
+    #[getter]
+    fn get_view_angle(&self) -> f64 {
+        self.inner.view_angle_deg
+    }
+    #[setter]
+    fn set_view_angle(&mut self, v: f64) {
+        self.inner.view_angle_deg = v;
+    }
+    #[getter]
+    fn get_parallel_projection(&self) -> bool {
+        self.inner.parallel_projection
+    }
+    #[setter]
+    fn set_parallel_projection(&mut self, v: bool) {
+        self.inner.parallel_projection = v;
+    }
+    #[getter]
+    fn get_parallel_scale(&self) -> f64 {
+        self.inner.parallel_scale
+    }
+    #[setter]
+    fn set_parallel_scale(&mut self, v: f64) {
+        self.inner.parallel_scale = v;
+    }
+    #[getter]
+    fn distance(&self) -> f64 {
+        self.inner.distance()
+    }
+
+    fn reset(&mut self, py: Python<'_>, bounds: [f64; 6], aspect: f64) -> PyResult<()> {
+        camera_result(py, self.inner.reset(bounds, aspect))
+    }
+    fn azimuth(&mut self, py: Python<'_>, angle: f64) -> PyResult<()> {
+        camera_result(py, self.inner.azimuth(angle))
+    }
+    fn elevation(&mut self, py: Python<'_>, angle: f64) -> PyResult<()> {
+        camera_result(py, self.inner.elevation(angle))
+    }
+    fn elevation_orthogonal(&mut self, py: Python<'_>, angle: f64) -> PyResult<()> {
+        camera_result(py, self.inner.elevation_orthogonal(angle))
+    }
+    fn roll(&mut self, py: Python<'_>, angle: f64) -> PyResult<()> {
+        camera_result(py, self.inner.roll(angle))
+    }
+    fn zoom(&mut self, py: Python<'_>, factor: f64) -> PyResult<()> {
+        camera_result(py, self.inner.zoom(factor))
+    }
+    fn dolly(&mut self, py: Python<'_>, factor: f64) -> PyResult<()> {
+        camera_result(py, self.inner.dolly(factor))
+    }
+    fn orthogonalize_view_up(&mut self, py: Python<'_>) -> PyResult<()> {
+        camera_result(py, self.inner.orthogonalize_view_up())
+    }
+    fn validate(&self, py: Python<'_>) -> PyResult<()> {
+        camera_result(py, self.inner.validate())
+    }
+}
+
+fn parse_enum<T: Copy>(py: Python<'_>, field: &str, value: &str, options: &[(&str, T)]) -> PyResult<T> {
+    options.iter().find(|(name, _)| *name == value).map(|(_, v)| *v).ok_or_else(|| {
+        let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
+        to_py_err(py, voxray_core::Error::setting(field, format!("unknown value {value:?}; choose one of {}", names.join(", "))))
+    })
+}
+
+/// Renders `volume`; returns premultiplied RGBA float32 of shape (height, width, 4), rows from the top.
+#[pyfunction]
+#[pyo3(signature = (
+    volume, *, width, height, camera, color=None, opacity=None, gradient_opacity=None, labels=None,
+    label_missing_opacity=None, blend="composite", iso_values=Vec::new(), interpolation="linear",
+    classify_first=false, shade=false, ambient=0.1, diffuse=0.7, specular=0.2, specular_power=10.0,
+    opacity_unit_distance=1.0, sample_distance=None, clip_planes=Vec::new(), crop=None, threads=None
+))]
+#[allow(clippy::too_many_arguments)]
+fn render<'py>(
+    py: Python<'py>,
+    volume: &Volume,
+    width: usize,
+    height: usize,
+    camera: PyRef<'py, Camera>,
+    color: Option<Vec<[f64; 6]>>,
+    opacity: Option<Vec<[f64; 4]>>,
+    gradient_opacity: Option<Vec<[f64; 4]>>,
+    labels: Option<Vec<(i64, [f32; 4])>>,
+    label_missing_opacity: Option<f32>,
+    blend: &str,
+    iso_values: Vec<f64>,
+    interpolation: &str,
+    classify_first: bool,
+    shade: bool,
+    ambient: f32,
+    diffuse: f32,
+    specular: f32,
+    specular_power: f32,
+    opacity_unit_distance: f64,
+    sample_distance: Option<f64>,
+    clip_planes: Vec<[f64; 6]>,
+    crop: Option<[f64; 6]>,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyArray3<f32>>> {
+    let err = |e| to_py_err(py, e);
+    let classifier = match (labels, color, opacity) {
+        (Some(entries), None, None) => {
+            let missing = match label_missing_opacity {
+                None => MissingLabel::Hidden,
+                Some(opacity) => MissingLabel::HashedColor { opacity },
+            };
+            Classifier::Labels(LabelTable::new(entries, missing).map_err(err)?)
+        }
+        (None, Some(color), Some(opacity)) => {
+            let color = color.iter().map(|n| Node { x: n[0], y: [n[1], n[2], n[3]], midpoint: n[4], sharpness: n[5] }).collect();
+            let opacity = opacity.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
+            Classifier::Continuous {
+                color: Piecewise::new("color", color, (0.0, 1.0)).map_err(err)?,
+                opacity: Piecewise::new("opacity", opacity, (0.0, 1.0)).map_err(err)?,
+            }
+        }
+        _ => return Err(PyTypeError::new_err("give either labels, or both color and opacity")),
+    };
+    let gradient_opacity = match gradient_opacity {
+        None => None,
+        Some(nodes) => {
+            let nodes = nodes.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
+            Some(Piecewise::new("gradient_opacity", nodes, (0.0, 1.0)).map_err(err)?)
+        }
+    };
+    let property = VolumeProperty {
+        classifier,
+        gradient_opacity,
+        shading: Shading { enabled: shade, ambient, diffuse, specular, specular_power },
+        interpolation: parse_enum(py, "interpolation", interpolation, &[("nearest", Interpolation::Nearest), ("linear", Interpolation::Linear)])?,
+        classify_order: if classify_first { ClassifyOrder::ClassifyFirst } else { ClassifyOrder::InterpolateFirst },
+        blend: parse_enum(
+            py,
+            "blend",
+            blend,
+            &[
+                ("composite", BlendMode::Composite),
+                ("mip", BlendMode::MaximumIntensity),
+                ("minip", BlendMode::MinimumIntensity),
+                ("average", BlendMode::AverageIntensity),
+                ("additive", BlendMode::Additive),
+                ("iso", BlendMode::Isosurface),
+            ],
+        )?,
+        iso_values,
+        opacity_unit_distance,
+    };
+    let settings = RenderSettings {
+        width,
+        height,
+        camera: camera.inner.clone(),
+        clip_planes: clip_planes.iter().map(|p| ClipPlane { origin: [p[0], p[1], p[2]], normal: [p[3], p[4], p[5]] }).collect(),
+        crop,
+        sample_distance,
+    };
+    let array = volume.array.bind(py);
+    let image = with_slice!(array, volume.dtype, slice => {
+        let core_volume = voxray_core::Volume::with_range(volume.grid.clone(), slice, volume.range).map_err(err)?;
+        py.detach(|| no_panic(|| voxray_cpu::render(&core_volume, &property, &settings, threads)))?.map_err(err)?
+    });
+    let flat: Vec<f32> = image.rgba.iter().flatten().copied().collect();
+    let out = numpy::PyArray1::from_vec(py, flat);
+    out.reshape([image.height, image.width, 4])
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Volume>()?;
+    m.add_class::<Camera>()?;
+    m.add_function(wrap_pyfunction!(render, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

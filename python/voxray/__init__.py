@@ -1,0 +1,36 @@
+"""voxray: volume rendering of 3D images with a Rust core.
+
+Headless (no GPU, no OpenGL), numpy in and out, VTK's transfer-function and camera semantics.
+
+Examples
+--------
+>>> import voxray
+>>> vol = voxray.read("frogtissue.mhd")                                    # doctest: +SKIP
+>>> labels = voxray.LabelTable.from_colorfile("colorfile.txt", opacity=0.25)  # doctest: +SKIP
+>>> img = voxray.render(vol, labels=labels, size=(512, 512), azimuth=30, elevation=20)  # doctest: +SKIP
+>>> img.save("frog.png")                                                   # doctest: +SKIP
+"""
+
+from ._core import __version__
+from .camera import Camera
+from .errors import ColorFileError, ImageReadError, VoxrayError
+from .image import Image
+from .render import BLEND_MODES, render
+from .transfer import ColorTF, LabelTable, OpacityTF
+from .volume import Volume, read
+
+__all__ = [
+    "BLEND_MODES",
+    "Camera",
+    "ColorFileError",
+    "ColorTF",
+    "Image",
+    "ImageReadError",
+    "LabelTable",
+    "OpacityTF",
+    "Volume",
+    "VoxrayError",
+    "__version__",
+    "read",
+    "render",
+]

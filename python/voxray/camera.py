@@ -1,0 +1,71 @@
+"""A camera with VTK's conventions (``vtkCamera``)."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from . import _core
+
+__all__ = ["Camera"]
+
+
+class Camera(_core.Camera):
+    """A camera with VTK's conventions: position, focal point, view up, vertical view angle.
+
+    Parameters
+    ----------
+    position, focal_point, view_up : (x, y, z)
+        World coordinates; the view direction is ``focal_point - position``.
+    view_angle : float
+        Full vertical field of view in degrees (perspective).
+    parallel_projection : bool
+        Orthographic projection; ``parallel_scale`` is then half the view height in world units.
+
+    Methods ``reset(bounds, aspect)``, ``azimuth``, ``elevation``, ``roll``, ``zoom``, ``dolly`` and
+    ``orthogonalize_view_up`` do what vtkCamera's and vtkRenderer.ResetCamera do.
+
+    Examples
+    --------
+    >>> cam = Camera()
+    >>> cam.azimuth(90)
+    >>> [round(v, 6) for v in cam.position]
+    [1.0, 0.0, 0.0]
+    """
+
+    @classmethod
+    def looking_at(cls, bounds: Sequence[float], *, aspect: float = 1.0, azimuth: float = 0.0, elevation: float = 0.0,
+                   roll: float = 0.0, zoom: float = 1.0, dolly: float = 1.0, parallel: bool = False) -> "Camera":
+        """VTK's default view of ``bounds``: ResetCamera, then azimuth, elevation (with the view
+        up kept orthogonal), roll, zoom and dolly.
+
+        Examples
+        --------
+        >>> cam = Camera.looking_at((0, 63, 0, 63, 0, 31))
+        >>> [round(v, 3) for v in cam.position]
+        [31.5, 31.5, 197.74]
+        """
+        cam = cls(parallel_projection=parallel)
+        cam.reset(list(bounds), aspect)
+        if azimuth:
+            cam.azimuth(azimuth)
+        if elevation:
+            cam.elevation_orthogonal(elevation)
+        if roll:
+            cam.roll(roll)
+        if zoom != 1.0:
+            cam.zoom(zoom)
+        if dolly != 1.0:
+            cam.dolly(dolly)
+        return cam
+
+    def copy(self) -> "Camera":
+        return Camera(position=self.position, focal_point=self.focal_point, view_up=self.view_up,
+                      view_angle=self.view_angle, parallel_projection=self.parallel_projection,
+                      parallel_scale=self.parallel_scale)
+
+    def __repr__(self) -> str:
+        p = ", ".join(f"{v:.4g}" for v in self.position)
+        f = ", ".join(f"{v:.4g}" for v in self.focal_point)
+        u = ", ".join(f"{v:.4g}" for v in self.view_up)
+        kind = f"parallel_scale={self.parallel_scale:.4g}" if self.parallel_projection else f"view_angle={self.view_angle:.4g}"
+        return f"Camera(position=({p}), focal_point=({f}), view_up=({u}), {kind})"

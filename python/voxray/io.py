@@ -1,0 +1,1189 @@
+"""Reading and writing volumes and label colour files.
+
+Images are read with SimpleITK (MetaImage ``.mha/.mhd``, NRRD ``.nrrd/.nhdr``,
+NIfTI ``.nii/.nii.gz``, legacy VTK structured points ``.vtk``, TIFF stacks,
+DICOM series given as a folder, ...).  The result is an :class:`ImageData`:
+a C-contiguous numpy array indexed ``[k, j, i]`` (x fastest, the order of
+``SimpleITK.GetArrayFromImage``) plus the index-to-world geometry::
+
+    world = origin + direction @ (spacing * [i, j, k])
+
+Conversions to and from VTK (``vtkImageData``) and pyvista (``pyvista.ImageData``)
+are provided; vtk and pyvista are optional and imported only when used.
+
+Examples
+--------
+>>> from voxray.io import read_image, read_colorfile
+>>> image = read_image("frogtissue.mhd")                     # doctest: +SKIP
+>>> image.array.shape, image.spacing                          # doctest: +SKIP
+((136, 470, 500), (1.0, 1.0, 1.5))
+>>> labels = read_colorfile("colorfile.txt")                  # doctest: +SKIP
+>>> labels[1]                                                 # doctest: +SKIP
+LabelEntry(index=1, name='blood', rgb=(250, 128, 114), alpha=None)
+"""
+
+from __future__ import annotations
+
+import csv
+import errno
+import math
+import os
+import re
+import shlex
+import tempfile
+import zlib
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from .errors import ColorFileError, ImageReadError, VoxrayError
+
+if TYPE_CHECKING:  # pragma: no cover
+    import pyvista
+    import SimpleITK as sitk
+    from vtkmodules.vtkCommonDataModel import vtkImageData
+
+__all__ = [
+    "ImageData",
+    "LabelEntry",
+    "SUPPORTED_DTYPES",
+    "read_image",
+    "write_image",
+    "read_colorfile",
+    "from_vtk_image",
+    "to_vtk_image",
+    "to_pyvista",
+]
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+#: Voxel types voxray accepts (numpy dtypes).
+SUPPORTED_DTYPES: Tuple[np.dtype, ...] = tuple(
+    np.dtype(t)
+    for t in ("uint8", "int8", "uint16", "int16", "uint32", "int32", "float32", "float64")
+)
+
+_INT32 = np.iinfo(np.int32)
+_UINT32 = np.iinfo(np.uint32)
+
+
+def _not_found(path: str) -> FileNotFoundError:
+    return FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), path)
+
+
+def _dtype_list() -> str:
+    return ", ".join(str(d) for d in SUPPORTED_DTYPES)
+
+
+# --------------------------------------------------------------------------
+# ImageData
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class ImageData:
+    """A 3-D scalar volume and its index-to-world geometry.
+
+    Parameters
+    ----------
+    array : numpy.ndarray
+        Voxel values, shape ``(nz, ny, nx)`` (x fastest, as returned by
+        ``SimpleITK.GetArrayFromImage``), one of :data:`SUPPORTED_DTYPES`.
+        A non-C-contiguous array is copied into C order; a C-contiguous one
+        is kept as is (no copy).
+    spacing : tuple of 3 float
+        Voxel size along x, y, z (index axes i, j, k); positive.
+    origin : tuple of 3 float
+        World position of voxel ``(0, 0, 0)``.
+    direction : numpy.ndarray
+        ``(3, 3)`` float64 matrix; column ``c`` is the world direction of
+        index axis ``c`` (SimpleITK's ``GetDirection()`` reshaped row-major).
+    path : str or None
+        The file or folder the volume was read from, if any.
+
+    Notes
+    -----
+    ``world = origin + direction @ (spacing * [i, j, k])`` for the voxel
+    ``array[k, j, i]``.  Note that nibabel arrays are ordered ``(x, y, z)``:
+    pass ``arr.T`` (no copy) to get voxray's ``(z, y, x)`` order.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> img = ImageData(np.zeros((4, 3, 2), np.uint8), spacing=(0.5, 0.5, 2.0))
+    >>> img.dims
+    (2, 3, 4)
+    >>> img.world_from_index([1, 2, 3]).tolist()
+    [0.5, 1.0, 6.0]
+    """
+
+    array: np.ndarray
+    spacing: Tuple[float, float, float] = (1.0, 1.0, 1.0)
+    origin: Tuple[float, float, float] = (0.0, 0.0, 0.0)
+    direction: np.ndarray = field(default_factory=lambda: np.eye(3))
+    path: Optional[str] = None
+
+    def __post_init__(self) -> None:
+        arr = np.asarray(self.array)
+        if arr.ndim != 3:
+            raise VoxrayError(
+                f"ImageData needs a 3-D array (nz, ny, nx), got shape {arr.shape}"
+            )
+        if 0 in arr.shape:
+            raise VoxrayError(f"ImageData array has a zero-sized axis: shape {arr.shape}")
+        if arr.dtype.newbyteorder("=") in SUPPORTED_DTYPES and not arr.dtype.isnative:
+            arr = arr.astype(arr.dtype.newbyteorder("="))  # byte-swapped input: copy
+        if arr.dtype not in SUPPORTED_DTYPES:
+            raise VoxrayError(
+                f"unsupported voxel type {arr.dtype}; voxray supports {_dtype_list()}"
+            )
+        if not arr.flags.c_contiguous:
+            arr = np.ascontiguousarray(arr)
+
+        spacing = _vec3("spacing", self.spacing)
+        if not all(s > 0 for s in spacing):
+            raise VoxrayError(f"spacing must be positive, got {spacing}")
+        origin = _vec3("origin", self.origin)
+
+        direction = np.array(self.direction, dtype=np.float64)  # small: always copy
+        if direction.shape == (9,):
+            direction = direction.reshape(3, 3)
+        if direction.shape != (3, 3) or not np.all(np.isfinite(direction)):
+            raise VoxrayError(f"direction must be a finite 3x3 matrix, got {self.direction!r}")
+        if abs(np.linalg.det(direction)) < 1e-12:
+            raise VoxrayError(f"direction matrix is singular: {direction.tolist()}")
+        direction.setflags(write=False)
+
+        path = None if self.path is None else os.fspath(self.path)
+        object.__setattr__(self, "array", arr)
+        object.__setattr__(self, "spacing", spacing)
+        object.__setattr__(self, "origin", origin)
+        object.__setattr__(self, "direction", direction)
+        object.__setattr__(self, "path", path)
+
+    def __repr__(self) -> str:
+        return (
+            f"ImageData(dims={self.dims}, dtype={self.array.dtype}, spacing={self.spacing}, "
+            f"origin={self.origin}, direction={self.direction.tolist()}, path={self.path!r})"
+        )
+
+    @property
+    def dims(self) -> Tuple[int, int, int]:
+        """Number of voxels along x, y, z: ``(nx, ny, nz)``."""
+        nz, ny, nx = self.array.shape
+        return (nx, ny, nz)
+
+    @property
+    def dtype(self) -> np.dtype:
+        """The voxel dtype."""
+        return self.array.dtype
+
+    @property
+    def affine(self) -> np.ndarray:
+        """4x4 world-from-index matrix ``[[direction * spacing, origin], [0, 0, 0, 1]]``.
+
+        Examples
+        --------
+        >>> ImageData(np.zeros((1, 1, 1), np.uint8), spacing=(2, 3, 4)).affine.diagonal().tolist()
+        [2.0, 3.0, 4.0, 1.0]
+        """
+        m = np.eye(4)
+        m[:3, :3] = self.direction * np.asarray(self.spacing)[None, :]
+        m[:3, 3] = self.origin
+        return m
+
+    def world_from_index(self, index: Any) -> np.ndarray:
+        """World coordinates of (continuous) voxel indices ``(i, j, k)``.
+
+        Parameters
+        ----------
+        index : array_like, shape (..., 3)
+            Indices in x, y, z order (``array[k, j, i]``).
+
+        Returns
+        -------
+        numpy.ndarray, shape (..., 3)
+
+        Examples
+        --------
+        >>> ImageData(np.zeros((2, 2, 2), np.uint8), origin=(1, 1, 1)).world_from_index([1, 0, 0])
+        array([2., 1., 1.])
+        """
+        ijk = np.asarray(index, dtype=np.float64)
+        m = self.direction * np.asarray(self.spacing)[None, :]
+        return ijk @ m.T + np.asarray(self.origin)
+
+    def index_from_world(self, point: Any) -> np.ndarray:
+        """Continuous voxel indices ``(i, j, k)`` of world points (inverse of :meth:`world_from_index`).
+
+        Examples
+        --------
+        >>> ImageData(np.zeros((2, 2, 2), np.uint8), spacing=(2, 2, 2)).index_from_world([2, 4, 0])
+        array([1., 2., 0.])
+        """
+        xyz = np.asarray(point, dtype=np.float64) - np.asarray(self.origin)
+        m = self.direction * np.asarray(self.spacing)[None, :]
+        return xyz @ np.linalg.inv(m).T
+
+
+def _vec3(name: str, value: Any) -> Tuple[float, float, float]:
+    try:
+        vals = tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise VoxrayError(f"{name} must be 3 numbers, got {value!r}") from None
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise VoxrayError(f"{name} must be 3 finite numbers, got {value!r}")
+    return vals  # type: ignore[return-value]
+
+
+# --------------------------------------------------------------------------
+# read_image
+# --------------------------------------------------------------------------
+
+_FORMAT_NAMES = {
+    ".nii": "NIfTI",
+    ".nii.gz": "NIfTI",
+    ".hdr": "NIfTI/Analyze",
+    ".img": "NIfTI/Analyze",
+    ".mha": "MetaImage",
+    ".mhd": "MetaImage",
+    ".nrrd": "NRRD",
+    ".nhdr": "NRRD",
+    ".vtk": "legacy VTK",
+    ".dcm": "DICOM",
+    ".tif": "TIFF",
+    ".tiff": "TIFF",
+    ".png": "PNG",
+    ".jpg": "JPEG",
+    ".jpeg": "JPEG",
+    ".gipl": "GIPL",
+    ".hdf5": "HDF5",
+    ".mnc": "MINC",
+}
+
+
+def _format_name(path: str) -> Optional[str]:
+    low = path.lower()
+    if low.endswith(".nii.gz"):
+        return "NIfTI"
+    if low.endswith(".img.gz") or low.endswith(".hdr.gz"):
+        return "NIfTI/Analyze"
+    return _FORMAT_NAMES.get(os.path.splitext(low)[1])
+
+
+def _itk_detail(exc: BaseException, max_lines: int = 8) -> Optional[str]:
+    """The useful part of an ITK exception text, indented, at most *max_lines* lines."""
+    lines = []
+    for line in str(exc).splitlines():
+        line = line.strip()
+        if not line or line.startswith("Exception thrown in SimpleITK"):
+            continue
+        line = re.sub(r"^\S+\.(?:cxx|cpp|h|hxx):\d+:\s*", "", line)
+        line = re.sub(r"^(?:itk::|sitk::)?(?:ITK )?ERROR:\s*", "", line)
+        line = re.sub(r"^\w+\(0x[0-9a-fA-F]+\):\s*", "", line)
+        if line:
+            lines.append(line)
+    if not lines:
+        return None
+    if len(lines) > max_lines:
+        lines = lines[:max_lines] + ["..."]
+    return "SimpleITK said: " + "\n  ".join(lines)
+
+
+def _pixel_info() -> Tuple[Dict[int, np.dtype], set]:
+    import SimpleITK as sitk
+
+    scalar = {
+        sitk.sitkUInt8: np.dtype(np.uint8),
+        sitk.sitkInt8: np.dtype(np.int8),
+        sitk.sitkUInt16: np.dtype(np.uint16),
+        sitk.sitkInt16: np.dtype(np.int16),
+        sitk.sitkUInt32: np.dtype(np.uint32),
+        sitk.sitkInt32: np.dtype(np.int32),
+        sitk.sitkFloat32: np.dtype(np.float32),
+        sitk.sitkFloat64: np.dtype(np.float64),
+        sitk.sitkUInt64: np.dtype(np.uint64),
+        sitk.sitkInt64: np.dtype(np.int64),
+    }
+    complex_ids = {sitk.sitkComplexFloat32, sitk.sitkComplexFloat64}
+    return scalar, complex_ids
+
+
+def _check_layout(
+    display: str, dim: int, size: Sequence[int], ncomp: int, pixel_id: int
+) -> None:
+    """Reject images voxray cannot render, before their voxels are read."""
+    import SimpleITK as sitk
+
+    type_name = sitk.GetPixelIDValueAsString(pixel_id)
+    size_txt = " x ".join(str(s) for s in size)
+    # Multi-component (RGB, vector, tensor) volumes: voxray renders one scalar
+    # per voxel for now.  Keep the door open: a future RGB(A) mode would return
+    # arrays of shape (nz, ny, nx, ncomp) here instead of raising.
+    scalar, complex_ids = _pixel_info()
+    if pixel_id in complex_ids:
+        raise ImageReadError(
+            display,
+            f"has complex-valued voxels ({type_name}); voxray renders real scalar volumes",
+        )
+    if ncomp > 1:
+        raise ImageReadError(
+            display,
+            f"has {ncomp} components per voxel ({type_name}); voxray renders scalar volumes",
+        )
+    if pixel_id not in scalar and not type_name.startswith("vector of"):
+        raise ImageReadError(display, f"has unsupported voxel type {type_name}")
+    if dim < 3:
+        raise ImageReadError(
+            display, f"is a {dim}-D image ({size_txt}); voxray needs a 3-D volume"
+        )
+    if dim > 3 and any(s != 1 for s in size[3:]):
+        raise ImageReadError(
+            display,
+            f"is a {dim}-D image ({size_txt}); voxray renders one 3-D volume "
+            "(extract one first, e.g. with SimpleITK: image[:, :, :, t])",
+        )
+    if 0 in tuple(size[:3]):
+        raise ImageReadError(display, f"has a zero-sized axis (size {size_txt})")
+
+
+def _voxel_bytes(size: Sequence[int], pixel_id: int, ncomp: int) -> Optional[int]:
+    scalar, _ = _pixel_info()
+    dt = scalar.get(pixel_id)
+    if dt is None:
+        return None
+    return int(np.prod([int(s) for s in size], dtype=np.int64)) * dt.itemsize * max(ncomp, 1)
+
+
+def _gzip_uncompressed_at_least(path: str, need: int, display: str) -> int:
+    """Length of the decompressed gzip stream, or *need* as soon as that many bytes exist."""
+    with open(path, "rb") as f:
+        f.seek(0, os.SEEK_END)
+        if f.tell() >= 18:
+            # Fast path: an intact single-member gzip file ends with the
+            # uncompressed size mod 2**32.
+            f.seek(-4, os.SEEK_END)
+            if int.from_bytes(f.read(4), "little") == need % (1 << 32):
+                return need
+        f.seek(0)
+        d = zlib.decompressobj(16 + zlib.MAX_WBITS)
+        total = 0
+        try:
+            while total < need:
+                chunk = d.unconsumed_tail or f.read(1 << 20)
+                if not chunk:
+                    break
+                total += len(d.decompress(chunk, 1 << 24))
+                if d.eof:
+                    rest = d.unused_data + f.read()
+                    if not rest.lstrip(b"\0"):
+                        break
+                    d = zlib.decompressobj(16 + zlib.MAX_WBITS)  # next gzip member
+                    total += len(d.decompress(rest.lstrip(b"\0"), 1 << 24))
+        except zlib.error as exc:
+            raise ImageReadError(display, f"corrupt gzip data ({exc})") from None
+    return min(total, need)
+
+
+def _check_complete(reader: "sitk.ImageFileReader", path: str, display: str) -> None:
+    """Catch truncated files that SimpleITK would read silently (NIfTI, legacy VTK).
+
+    MetaImage and NRRD readers already fail on short data; ITK's NIfTI and
+    VTK readers do not, and would return partly undefined voxels.
+    """
+    low = path.lower()
+    if low.endswith(".nii") or low.endswith(".nii.gz"):
+        keys = ["vox_offset", "bitpix", "dim[0]"]
+        if not all(reader.HasMetaDataKey(k) for k in keys):
+            return
+        try:
+            vox_offset = int(float(reader.GetMetaData("vox_offset")))
+            bitpix = int(reader.GetMetaData("bitpix"))
+            ndim = int(reader.GetMetaData("dim[0]"))
+            dims = [int(reader.GetMetaData(f"dim[{i}]")) for i in range(1, ndim + 1)]
+        except (ValueError, RuntimeError):
+            return
+        data = int(np.prod(dims, dtype=np.int64)) * bitpix // 8
+        need = vox_offset + data
+        if low.endswith(".gz"):
+            have = _gzip_uncompressed_at_least(path, need, display)
+            what = "decompressed data"
+        else:
+            have = os.path.getsize(path)
+            what = "file"
+        if have < need:
+            raise ImageReadError(
+                display,
+                f"file is truncated: the NIfTI header needs {need} bytes "
+                f"({vox_offset} header + {data} voxel data) but the {what} has only {have}",
+            )
+    elif low.endswith(".vtk"):
+        # Lower bound only (binary data cannot be shorter than the voxel data).
+        need = _voxel_bytes(reader.GetSize(), reader.GetPixelID(), reader.GetNumberOfComponents())
+        have = os.path.getsize(path)
+        if need is not None and have < need:
+            raise ImageReadError(
+                display,
+                f"file is truncated: {need} bytes of voxel data expected, the file has only {have}",
+            )
+
+
+def _read_file(path: str, display: str, allow_nrrd_fix: bool = True) -> "sitk.Image":
+    import SimpleITK as sitk
+
+    reader = sitk.ImageFileReader()
+    reader.SetFileName(path)
+    try:
+        reader.ReadImageInformation()
+    except RuntimeError as exc:
+        if allow_nrrd_fix and "nrrdSpacingStatusScalarWithSpace" in str(exc):
+            return _read_nrrd_spacings_with_space(path, display, exc)
+        fmt = _format_name(path)
+        if "Unable to determine ImageIO reader" in str(exc):
+            if fmt:
+                reason = (
+                    f"not a valid {fmt} file (no SimpleITK reader accepts it; "
+                    "corrupt, truncated or misnamed?)"
+                )
+            else:
+                reason = "unknown or unsupported image format (no SimpleITK reader accepts it)"
+            raise ImageReadError(display, reason) from None
+        what = f"{fmt} " if fmt else ""
+        raise ImageReadError(
+            display,
+            f"cannot read the {what}image header (corrupt file or unsupported variant)",
+            _itk_detail(exc),
+        ) from None
+
+    size = reader.GetSize()
+    ncomp = reader.GetNumberOfComponents()
+    _check_layout(display, reader.GetDimension(), size, ncomp, reader.GetPixelID())
+    _check_complete(reader, path, display)
+    try:
+        return reader.Execute()
+    except RuntimeError as exc:
+        nbytes = _voxel_bytes(size, reader.GetPixelID(), ncomp)
+        expected = f"; {nbytes} bytes of voxel data expected" if nbytes else ""
+        raise ImageReadError(
+            display,
+            "cannot read the voxel data (file truncated, data file missing, or corrupt"
+            f"{expected})",
+            _itk_detail(exc),
+        ) from None
+
+
+def _read_nrrd_spacings_with_space(path: str, display: str, exc: RuntimeError) -> "sitk.Image":
+    """Read a NRRD whose header has both ``spacings`` and ``space`` (e.g. VTK's headsq).
+
+    The NRRD format allows per-axis ``spacings`` only without a ``space`` field;
+    ITK rejects the combination (``nrrdSpacingStatusScalarWithSpace``).  VTK's
+    ``headsq/quarter.nhdr`` has ``space: 3D-left-handed`` (no anatomical meaning)
+    with ``spacings``.  We drop the ``space:`` line in a temporary copy of the
+    header (data file names made absolute; voxels are still read by ITK from
+    the original files), which gives the spacing and an identity direction,
+    as VTK's own reader does.  Nothing else in the header is interpreted.
+    """
+    base = os.path.dirname(os.path.abspath(path))
+
+    def absolute(name: str) -> str:
+        return name if os.path.isabs(name) else os.path.join(base, name)
+
+    try:
+        with open(path, "rb") as f:
+            raw_lines = f.read(1 << 22).split(b"\n")
+    except OSError:
+        raise ImageReadError(display, "cannot read the NRRD header", _itk_detail(exc)) from None
+
+    out: List[str] = []
+    header_lines = None  # number of lines before the data of an attached NRRD
+    has_data_file = False
+    in_list = False
+    for n, raw in enumerate(raw_lines):
+        line = raw.decode("latin-1").rstrip("\r")
+        if in_list:
+            if line.strip():
+                out.append(absolute(line.strip()))
+            continue
+        if line == "":
+            header_lines = n + 1
+            break
+        key, sep, value = line.partition(":")
+        key_l = key.strip().lower()
+        is_field = bool(sep) and not value.startswith("=") and not line.startswith("#")
+        if is_field and key_l == "space":
+            continue
+        if is_field and key_l in ("data file", "datafile"):
+            has_data_file = True
+            value = value.strip()
+            parts = value.split()
+            if parts and parts[0] == "LIST":
+                in_list = True
+            elif len(parts) >= 4 and "%" in parts[0]:
+                fmt = absolute(parts[0])
+                d, b = os.path.split(fmt)
+                value = " ".join([os.path.join(d.replace("%", "%%"), b)] + parts[1:])
+            else:
+                value = absolute(value)
+            line = f"{key}: {value}"
+        out.append(line)
+
+    if not has_data_file:
+        # Attached data: point a detached header at the same file, skipping the header lines.
+        if header_lines is None or any(
+            l.partition(":")[0].strip().lower() in ("line skip", "lineskip", "byte skip", "byteskip")
+            for l in out
+        ):
+            raise ImageReadError(
+                display, "cannot read the NRRD header (spacings given together with space)",
+                _itk_detail(exc),
+            )
+        out.append(f"data file: {os.path.abspath(path)}")
+        out.append(f"line skip: {header_lines}")
+
+    with tempfile.TemporaryDirectory(prefix="voxray-nrrd-") as tmp:
+        fixed = os.path.join(tmp, "header.nhdr")
+        with open(fixed, "w", encoding="latin-1") as f:
+            f.write("\n".join(out) + "\n")
+        return _read_file(fixed, display, allow_nrrd_fix=False)
+
+
+def _read_dicom_folder(folder: str) -> "sitk.Image":
+    import SimpleITK as sitk
+
+    warn = sitk.ProcessObject.GetGlobalWarningDisplay()
+    sitk.ProcessObject.SetGlobalWarningDisplay(False)  # "No Series were found" noise
+    try:
+        series_ids = sitk.ImageSeriesReader.GetGDCMSeriesIDs(folder)
+        files_per_series = [
+            sitk.ImageSeriesReader.GetGDCMSeriesFileNames(folder, sid) for sid in series_ids
+        ]
+    finally:
+        sitk.ProcessObject.SetGlobalWarningDisplay(warn)
+    if not series_ids:
+        raise ImageReadError(
+            folder,
+            "no DICOM series in folder (a folder is read as a DICOM series; "
+            "pass a file path for other formats)",
+        )
+    best = max(range(len(series_ids)), key=lambda i: len(files_per_series[i]))
+    files = files_per_series[best]
+    reader = sitk.ImageSeriesReader()
+    reader.SetFileNames(files)
+    try:
+        img = reader.Execute()
+    except RuntimeError as exc:
+        raise ImageReadError(
+            folder,
+            f"cannot read DICOM series {series_ids[best]} ({len(files)} files)",
+            _itk_detail(exc),
+        ) from None
+    _check_layout(
+        folder, img.GetDimension(), img.GetSize(), img.GetNumberOfComponentsPerPixel(),
+        img.GetPixelID(),
+    )
+    return img
+
+
+def _narrow_64bit(arr: np.ndarray) -> Optional[np.ndarray]:
+    """Exact copy of a 64-bit integer array as int32/uint32, or None if values do not fit."""
+    if arr.size == 0:
+        return arr.astype(np.int32 if arr.dtype == np.int64 else np.uint32)
+    lo, hi = int(arr.min()), int(arr.max())
+    if lo >= _INT32.min and hi <= _INT32.max and arr.dtype == np.int64:
+        return arr.astype(np.int32)
+    if lo >= 0 and hi <= _UINT32.max:
+        return arr.astype(np.uint32)
+    return None
+
+
+def _from_sitk(img: "sitk.Image", display: str) -> ImageData:
+    import SimpleITK as sitk
+
+    if img.GetDimension() > 3:  # 4-D with a single volume: drop the extra axes
+        size = list(img.GetSize()[:3]) + [0] * (img.GetDimension() - 3)
+        img = sitk.Extract(
+            img, size, [0] * img.GetDimension(),
+            sitk.ExtractImageFilter.DIRECTIONCOLLAPSETOSUBMATRIX,
+        )
+    scalar, _ = _pixel_info()
+    if img.GetPixelID() not in scalar and img.GetNumberOfComponentsPerPixel() == 1:
+        img = sitk.VectorIndexSelectionCast(img, 0)  # 1-component "vector" image
+    if img.GetPixelID() in (sitk.sitkInt64, sitk.sitkUInt64):
+        view = sitk.GetArrayViewFromImage(img)  # img stays alive in this frame
+        arr = _narrow_64bit(view)
+        if arr is None:
+            raise ImageReadError(
+                display,
+                f"has 64-bit integer voxels with values {view.min()}..{view.max()}, outside "
+                "the int32/uint32 range voxray supports",
+            )
+    else:
+        arr = sitk.GetArrayFromImage(img)  # the one copy out of the ITK buffer
+    return ImageData(
+        array=arr,
+        spacing=img.GetSpacing(),
+        origin=img.GetOrigin(),
+        direction=np.asarray(img.GetDirection(), dtype=np.float64).reshape(3, 3),
+        path=display,
+    )
+
+
+def read_image(path: PathLike) -> ImageData:
+    """Read a 3-D scalar volume with SimpleITK.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        An image file (``.mha``, ``.mhd``, ``.nrrd``, ``.nhdr``, ``.nii``,
+        ``.nii.gz``, legacy ``.vtk`` structured points, ``.tif`` stack, ...:
+        anything ``SimpleITK.ReadImage`` reads) or a folder, which is read as a
+        DICOM series.  If the folder holds several series, the one with the
+        most files is read.
+
+    Returns
+    -------
+    ImageData
+        The voxels keep their stored type (after the format's own scaling: a
+        NIfTI with ``scl_slope`` != 1 comes back as float32, as SimpleITK gives
+        it).  64-bit integer voxels are copied exactly to int32 (or uint32 when
+        all values are non-negative and exceed int32); values outside both
+        ranges raise :class:`ImageReadError`.  A 4-D image holding a single
+        volume is read as 3-D.
+
+    Raises
+    ------
+    FileNotFoundError
+        *path* does not exist.
+    ImageReadError
+        The file is unreadable, of unknown format, truncated, not 3-D, has
+        several components per voxel, or has an unsupported voxel type.  The
+        first line of the message names the file and the problem; ITK's
+        detail, if any, follows.
+
+    Notes
+    -----
+    The voxels are copied once out of SimpleITK's buffer
+    (``GetArrayFromImage``); the returned array owns its memory.  Peak memory
+    is about twice the volume size while reading.
+
+    VTK's ``headsq/quarter.nhdr`` style NRRD headers, which combine
+    ``spacings`` with a ``space`` field (rejected by ITK), are read by ignoring
+    the ``space`` field (identity direction, origin 0).
+
+    Truncated NIfTI (``.nii``, ``.nii.gz``) and legacy VTK files, which ITK
+    reads without complaint, are detected; for ``.nii.gz`` that can cost one
+    extra decompression pass when the gzip trailer does not confirm the size.
+
+    Examples
+    --------
+    >>> img = read_image("HeadMRVolume.mhd")                 # doctest: +SKIP
+    >>> img.dims, img.spacing, img.dtype                      # doctest: +SKIP
+    ((48, 62, 42), (4.0, 4.0, 4.0), dtype('uint8'))
+    >>> ct = read_image("dicom_folder/")                      # doctest: +SKIP
+    """
+    p = os.fspath(path)
+    if not os.path.exists(p):
+        raise _not_found(p)
+    if os.path.isdir(p):
+        img = _read_dicom_folder(p)
+    else:
+        img = _read_file(p, p)
+    return _from_sitk(img, p)
+
+
+def write_image(
+    path: PathLike,
+    array: Union[np.ndarray, ImageData],
+    *,
+    spacing: Optional[Sequence[float]] = None,
+    origin: Optional[Sequence[float]] = None,
+    direction: Optional[Any] = None,
+    compress: bool = False,
+) -> None:
+    """Write a 3-D volume with SimpleITK (format chosen by the file extension).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Output file, e.g. ``out.mha``, ``out.nrrd``, ``out.nii.gz``.
+    array : numpy.ndarray or ImageData
+        Voxels, shape ``(nz, ny, nx)``.  An :class:`ImageData` supplies its own
+        geometry, which the keyword arguments override.
+    spacing, origin : sequence of 3 float, optional
+        Default ``(1, 1, 1)`` and ``(0, 0, 0)``.
+    direction : array_like (3, 3) or 9 floats, optional
+        Column ``c`` = world direction of index axis ``c``; default identity.
+    compress : bool
+        Ask the writer for compression (MetaImage, NRRD; ``.nii.gz`` is always
+        compressed).
+
+    Raises
+    ------
+    FileNotFoundError
+        The output folder does not exist.
+    VoxrayError
+        Invalid array or geometry, or SimpleITK cannot write the file.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> write_image("/tmp/cube.mha", np.zeros((8, 8, 8), np.int16),
+    ...             spacing=(0.5, 0.5, 1.0))                  # doctest: +SKIP
+    """
+    import SimpleITK as sitk
+
+    p = os.fspath(path)
+    if isinstance(array, ImageData):
+        base = array
+        image = ImageData(
+            base.array,
+            spacing=base.spacing if spacing is None else spacing,
+            origin=base.origin if origin is None else origin,
+            direction=base.direction if direction is None else direction,
+        )
+    else:
+        image = ImageData(
+            np.asarray(array),
+            spacing=(1.0, 1.0, 1.0) if spacing is None else spacing,
+            origin=(0.0, 0.0, 0.0) if origin is None else origin,
+            direction=np.eye(3) if direction is None else direction,
+        )
+    parent = os.path.dirname(os.path.abspath(p))
+    if not os.path.isdir(parent):
+        raise _not_found(parent)
+    img = sitk.GetImageFromArray(image.array, isVector=False)
+    img.SetSpacing(image.spacing)
+    img.SetOrigin(image.origin)
+    img.SetDirection(tuple(image.direction.ravel()))
+    try:
+        sitk.WriteImage(img, p, useCompression=compress)
+    except RuntimeError as exc:
+        detail = _itk_detail(exc)
+        raise VoxrayError(f"{p}: cannot write image" + (f"\n{detail}" if detail else "")) from None
+
+
+# --------------------------------------------------------------------------
+# Label colour files
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LabelEntry:
+    """One row of a label colour file.
+
+    Attributes
+    ----------
+    index : int
+        Label id (voxel value), >= 0.
+    name : str
+        Label name (may be empty).
+    rgb : tuple of 3 int
+        Colour, each 0..255.
+    alpha : float or None
+        Opacity in [0, 1] (the file's 0..255 ``A`` column divided by 255), or
+        None when the file has no alpha column.
+
+    Examples
+    --------
+    >>> LabelEntry(1, "blood", (250, 128, 114), None).rgba
+    (0.9803921568627451, 0.5019607843137255, 0.4470588235294118, 1.0)
+    """
+
+    index: int
+    name: str
+    rgb: Tuple[int, int, int]
+    alpha: Optional[float] = None
+
+    @property
+    def rgba(self) -> Tuple[float, float, float, float]:
+        """Colour as floats in [0, 1]; alpha 1.0 when the file gave none."""
+        r, g, b = (c / 255.0 for c in self.rgb)
+        return (r, g, b, 1.0 if self.alpha is None else self.alpha)
+
+
+_INT_RE = re.compile(r"[+-]?\d+")
+
+_INDEX_KEYS = ("index", "idx", "id", "label_id", "labelid", "label_index", "value", "no", "no.", "label")
+_NAME_KEYS = ("name", "label_name", "labelname", "structure", "structure_name", "abbreviation", "label")
+_CHANNEL_KEYS = {"R": ("r", "red"), "G": ("g", "green"), "B": ("b", "blue")}
+_ALPHA_KEYS = ("a", "alpha", "opacity")
+
+
+def _as_int(text: str) -> Optional[int]:
+    return int(text) if _INT_RE.fullmatch(text) else None
+
+
+def _split_fields(line: str, delimiter: Optional[str]) -> List[str]:
+    if delimiter is None:
+        return shlex.split(line, posix=True)
+    row = next(csv.reader([line], delimiter=delimiter, skipinitialspace=True, strict=True))
+    return [f.strip() for f in row]
+
+
+def _detect_delimiter(line: str) -> Optional[str]:
+    for d in (",", ";", "\t"):
+        if d in line:
+            return d
+    return None  # whitespace
+
+
+def read_colorfile(path: PathLike) -> List[LabelEntry]:
+    """Read a label colour table (``index,name,R,G,B``, RGB 0..255).
+
+    Format
+    ------
+    * One label per line: ``index,name,R,G,B`` or ``index,name,R,G,B,A``;
+      ``index`` is an integer >= 0, R, G, B (and A) are integers 0..255.
+      ``A`` is opacity (255 = opaque, the 3D Slicer colour-table convention);
+      it is stored as ``alpha = A / 255``.  FreeSurfer's LUT, whose 4th colour
+      column is a transparency, is not detected: its ``A`` would be misread.
+    * Optional header: if the first entry line's first field is not an
+      integer, the line is a header naming the columns (case-insensitive).
+      Then the columns used are the index (``index``/``id``/``idx``/``value``
+      or ``label``), the name (``name``, or ``label`` when another column is the
+      index), ``R``/``red``, ``G``/``green``, ``B``/``blue`` and optionally
+      ``A``/``alpha``/``opacity`` (0..255); extra columns are ignored.
+    * Blank lines and lines starting with ``#`` are ignored; whitespace
+      around fields is stripped; names may be quoted (CSV rules).
+    * Delimiter: the first entry line decides: comma if it has one, else
+      semicolon, else tab, else whitespace (shell-like quoting).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The colour file.
+
+    Returns
+    -------
+    list of LabelEntry
+        In file order.
+
+    Raises
+    ------
+    FileNotFoundError
+        The file does not exist.
+    ColorFileError
+        Wrong number of fields, non-integer or negative index, RGB/A not an
+        integer in 0..255, duplicate index (both lines are named), a header
+        without the needed columns, or no entries at all.  ``.line`` is the
+        1-based line number (None for whole-file problems).
+
+    Examples
+    --------
+    >>> labels = read_colorfile("colorfile.txt")              # doctest: +SKIP
+    >>> labels[2].name, labels[2].rgb                         # doctest: +SKIP
+    ('brain', (245, 245, 220))
+    """
+    p = os.fspath(path)
+    if not os.path.exists(p):
+        raise _not_found(p)
+    if os.path.isdir(p):
+        raise ColorFileError(p, None, "is a folder, not a colour file")
+    try:
+        with open(p, encoding="utf-8-sig", newline="") as f:
+            text = f.read()
+    except UnicodeDecodeError as exc:
+        raise ColorFileError(p, None, f"not a UTF-8 text file (byte {exc.start}: {exc.reason})") from None
+
+    entries_lines = [
+        (n, line)
+        for n, line in enumerate(text.splitlines(), start=1)
+        if line.strip() and not line.lstrip().startswith("#")
+    ]
+    if not entries_lines:
+        raise ColorFileError(p, None, "no label entries (the file is empty or only has comments)")
+
+    delimiter = _detect_delimiter(entries_lines[0][1])
+
+    rows: List[Tuple[int, List[str]]] = []
+    for n, line in entries_lines:
+        try:
+            fields = _split_fields(line, delimiter)
+        except (csv.Error, ValueError) as exc:
+            raise ColorFileError(p, n, f"cannot split the line into fields ({exc})") from None
+        rows.append((n, fields))
+
+    # Column positions: header-defined, or the fixed index,name,R,G,B[,A] layout.
+    first_line, first = rows[0]
+    header: Optional[List[str]] = None
+    if first and _as_int(first[0]) is None:
+        header = [re.sub(r"[\s\-]+", "_", h.strip().lower()) for h in first]
+        rows = rows[1:]
+        cols = _header_columns(p, first_line, first, header)
+    else:
+        cols = None
+
+    entries: List[LabelEntry] = []
+    seen: Dict[int, int] = {}
+    for n, fields in rows:
+        if header is not None:
+            if len(fields) != len(header):
+                raise ColorFileError(
+                    p, n,
+                    f"expected {len(header)} fields as in the header on line {first_line}, "
+                    f"got {len(fields)}",
+                )
+            assert cols is not None
+            get = lambda key: None if cols[key] is None else fields[cols[key]]  # noqa: E731
+            idx_s, name, rs, gs, bs, as_ = (get(k) for k in ("index", "name", "R", "G", "B", "A"))
+        else:
+            if len(fields) not in (5, 6):
+                raise ColorFileError(
+                    p, n,
+                    "expected 5 fields (index,name,R,G,B) or 6 (index,name,R,G,B,A), "
+                    f"got {len(fields)}",
+                )
+            idx_s, name, rs, gs, bs = fields[:5]
+            as_ = fields[5] if len(fields) == 6 else None
+
+        index = _as_int(idx_s or "")
+        if index is None:
+            raise ColorFileError(p, n, f"index {idx_s!r} is not an integer")
+        if index < 0:
+            raise ColorFileError(p, n, f"index {index} is negative")
+        rgb = tuple(_channel(p, n, ch, s) for ch, s in (("R", rs), ("G", gs), ("B", bs)))
+        alpha = None if as_ is None else _channel(p, n, "A", as_) / 255.0
+        if index in seen:
+            raise ColorFileError(
+                p, n, f"duplicate index {index} (already defined on line {seen[index]})"
+            )
+        seen[index] = n
+        entries.append(LabelEntry(index, name or "", rgb, alpha))  # type: ignore[arg-type]
+
+    if not entries:
+        raise ColorFileError(p, None, f"no label entries (only the header on line {first_line})")
+    return entries
+
+
+def _channel(path: str, line: int, name: str, text: Optional[str]) -> int:
+    value = _as_int(text or "")
+    if value is None or not 0 <= value <= 255:
+        raise ColorFileError(path, line, f"{name} value {text!r} is not an integer in 0..255")
+    return value
+
+
+def _header_columns(
+    path: str, line: int, raw: List[str], header: List[str]
+) -> Dict[str, Optional[int]]:
+    def find(keys: Sequence[str], exclude: Optional[int] = None) -> Optional[int]:
+        for key in keys:
+            for i, h in enumerate(header):
+                if h == key and i != exclude:
+                    return i
+        return None
+
+    cols: Dict[str, Optional[int]] = {}
+    cols["index"] = find(_INDEX_KEYS)
+    cols["name"] = find(_NAME_KEYS, exclude=cols["index"])
+    for ch, keys in _CHANNEL_KEYS.items():
+        cols[ch] = find(keys)
+    cols["A"] = find(_ALPHA_KEYS)
+    missing = [k for k in ("index", "R", "G", "B") if cols[k] is None]
+    if missing:
+        raise ColorFileError(
+            path, line,
+            f"first field {raw[0]!r} is not an integer index, so the line was taken as a header, "
+            f"but it has no {'/'.join(missing)} column (header: {','.join(raw)})",
+        )
+    return cols
+
+
+# --------------------------------------------------------------------------
+# VTK / pyvista
+# --------------------------------------------------------------------------
+
+
+def _import_vtk(func: str):
+    try:
+        from vtkmodules.util import numpy_support
+        from vtkmodules.vtkCommonDataModel import vtkImageData
+    except ImportError as exc:
+        raise ImportError(f"{func} needs the 'vtk' package: pip install vtk") from exc
+    return vtkImageData, numpy_support
+
+
+def from_vtk_image(obj: "vtkImageData", scalars: Optional[str] = None) -> ImageData:
+    """Wrap a ``vtkImageData`` (or ``pyvista.ImageData``) as :class:`ImageData` without copying.
+
+    Parameters
+    ----------
+    obj : vtkImageData or pyvista.ImageData
+        The image; its point data holds the voxels.
+    scalars : str, optional
+        Name of the point array to use.  Default: the active scalars, or the
+        only point array if there is exactly one.
+
+    Returns
+    -------
+    ImageData
+        ``array`` is a view of the VTK array (no copy), reshaped to
+        ``(nz, ny, nx)``; changing the VTK data changes it.  The geometry
+        includes the extent's start (``origin`` is the world position of the
+        first point) and folds negative VTK spacings into ``direction``.
+        64-bit integer arrays (pyvista's default for integer data) are copied
+        exactly to int32/uint32 if their values fit.
+
+    Raises
+    ------
+    TypeError
+        *obj* is not a vtkImageData.
+    VoxrayError
+        No point scalars, several components, or an unsupported type.
+    ImportError
+        vtk is not installed.
+
+    Examples
+    --------
+    >>> import pyvista as pv, numpy as np                      # doctest: +SKIP
+    >>> grid = pv.ImageData(dimensions=(4, 3, 2), spacing=(1, 1, 2))   # doctest: +SKIP
+    >>> grid.point_data["density"] = np.arange(24, dtype=np.float32)  # doctest: +SKIP
+    >>> from_vtk_image(grid).array.shape                       # doctest: +SKIP
+    (2, 3, 4)
+    """
+    vtkImageData, numpy_support = _import_vtk("from_vtk_image")
+    if not isinstance(obj, vtkImageData):
+        raise TypeError(f"expected a vtkImageData or pyvista.ImageData, got {type(obj).__name__}")
+    what = f"{type(obj).__name__}"
+    pd = obj.GetPointData()
+    names = [pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays())]
+    if scalars is not None:
+        arr = pd.GetAbstractArray(scalars)
+        if arr is None:
+            raise VoxrayError(f"{what} has no point array named {scalars!r} (point arrays: {names})")
+    else:
+        arr = pd.GetScalars()
+        if arr is None and len(names) == 1:
+            arr = pd.GetAbstractArray(0)
+        if arr is None:
+            if names:
+                raise VoxrayError(
+                    f"{what} has several point arrays {names} and none is the active scalars; "
+                    "pass scalars=<name>"
+                )
+            cd = obj.GetCellData()
+            cell = [cd.GetArrayName(i) for i in range(cd.GetNumberOfArrays())]
+            hint = (
+                f" (it has cell data {cell}: convert with vtkCellDataToPointData or "
+                "pyvista's cell_data_to_point_data())"
+                if cell else ""
+            )
+            raise VoxrayError(f"{what} has no point scalars{hint}")
+    name = arr.GetName()
+    if not arr.IsA("vtkDataArray"):
+        raise VoxrayError(f"{what} point array {name!r} is a {arr.GetClassName()}, not numeric")
+    if arr.GetNumberOfComponents() != 1:
+        raise VoxrayError(
+            f"{what} point array {name!r} has {arr.GetNumberOfComponents()} components per "
+            "point; voxray renders scalar volumes"
+        )
+    dims = tuple(int(d) for d in obj.GetDimensions())
+    if 0 in dims:
+        raise VoxrayError(f"{what} is empty (dimensions {dims})")
+    npts = int(np.prod(dims))
+    if arr.GetNumberOfTuples() != npts:
+        raise VoxrayError(
+            f"{what} point array {name!r} has {arr.GetNumberOfTuples()} values, "
+            f"dimensions {dims} need {npts}"
+        )
+    try:
+        flat = numpy_support.vtk_to_numpy(arr)
+    except Exception as exc:  # e.g. vtkBitArray
+        raise VoxrayError(
+            f"{what} point array {name!r} has unsupported type {arr.GetDataTypeAsString()} ({exc})"
+        ) from None
+    if flat.dtype in (np.dtype(np.int64), np.dtype(np.uint64)):
+        narrowed = _narrow_64bit(flat)
+        if narrowed is None:
+            raise VoxrayError(
+                f"{what} point array {name!r} has 64-bit integers with values "
+                f"{flat.min()}..{flat.max()}, outside the int32/uint32 range voxray supports"
+            )
+        flat = narrowed
+    if flat.dtype not in SUPPORTED_DTYPES:
+        raise VoxrayError(
+            f"{what} point array {name!r} has unsupported type {flat.dtype}; "
+            f"voxray supports {_dtype_list()}"
+        )
+    nx, ny, nz = dims
+    volume = flat.reshape(nz, ny, nx)  # a view: vtk_to_numpy shares the VTK buffer
+
+    m = obj.GetDirectionMatrix()
+    direction = np.array([[m.GetElement(r, c) for c in range(3)] for r in range(3)], dtype=np.float64)
+    spacing = np.array(obj.GetSpacing(), dtype=np.float64)
+    if np.any(spacing == 0):
+        raise VoxrayError(f"{what} has a zero spacing {tuple(spacing)}")
+    extent = obj.GetExtent()
+    start = np.array(extent[0::2], dtype=np.float64)
+    origin = np.array(obj.GetOrigin(), dtype=np.float64) + direction @ (spacing * start)
+    negative = spacing < 0
+    direction[:, negative] *= -1.0
+    direction += 0.0  # no negative zeros
+    spacing = np.abs(spacing)
+    return ImageData(volume, tuple(spacing), tuple(origin), direction, path=None)
+
+
+def to_vtk_image(image: ImageData, name: str = "scalars") -> "vtkImageData":
+    """Make a ``vtkImageData`` that shares the voxel memory of *image*.
+
+    Parameters
+    ----------
+    image : ImageData
+    name : str
+        Name of the point-scalar array.
+
+    Returns
+    -------
+    vtkImageData
+        Dimensions, spacing, origin and direction matrix from *image*; the
+        point scalars are a no-copy view of ``image.array`` (keep in mind that
+        writes through either side are visible in the other).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> vimg = to_vtk_image(ImageData(np.zeros((2, 3, 4), np.int16)))   # doctest: +SKIP
+    >>> vimg.GetDimensions()                                             # doctest: +SKIP
+    (4, 3, 2)
+    """
+    vtkImageData, numpy_support = _import_vtk("to_vtk_image")
+    if not isinstance(image, ImageData):
+        raise TypeError(f"expected ImageData, got {type(image).__name__}")
+    out = vtkImageData()
+    nx, ny, nz = image.dims
+    out.SetDimensions(nx, ny, nz)
+    out.SetSpacing(*image.spacing)
+    out.SetOrigin(*image.origin)
+    out.SetDirectionMatrix(*(float(v) for v in image.direction.ravel()))
+    flat = image.array.reshape(-1)  # C-contiguous: a view
+    varr = numpy_support.numpy_to_vtk(flat, deep=False)  # keeps a reference to flat
+    varr.SetName(name)
+    out.GetPointData().SetScalars(varr)
+    return out
+
+
+def to_pyvista(image: ImageData, name: str = "scalars") -> "pyvista.ImageData":
+    """Make a ``pyvista.ImageData`` sharing the voxel memory of *image*.
+
+    Parameters
+    ----------
+    image : ImageData
+    name : str
+        Name of the point-scalar array (made the active scalars).
+
+    Returns
+    -------
+    pyvista.ImageData
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> grid = to_pyvista(ImageData(np.zeros((2, 3, 4), np.uint8)))      # doctest: +SKIP
+    >>> grid.dimensions                                                  # doctest: +SKIP
+    (4, 3, 2)
+    """
+    try:
+        import pyvista
+    except ImportError as exc:
+        raise ImportError("to_pyvista needs the 'pyvista' package: pip install pyvista") from exc
+    return pyvista.wrap(to_vtk_image(image, name=name))

@@ -1,0 +1,186 @@
+"""The :class:`Volume`: a 3D scalar grid in its own type, placed in the world."""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _core
+from .errors import VoxrayError
+
+__all__ = ["Volume", "read", "SUPPORTED_DTYPES"]
+
+SUPPORTED_DTYPES = tuple(np.dtype(t) for t in ("uint8", "int8", "uint16", "int16", "uint32", "int32", "float32", "float64"))
+
+
+def _matrix(name: str, value: Any, n: int) -> np.ndarray:
+    m = np.asarray(value, dtype=np.float64)
+    if m.shape != (n, n):
+        raise VoxrayError(f"{name} must be a {n}x{n} matrix, got shape {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise VoxrayError(f"{name} has NaN or infinite entries: {m.tolist()}")
+    return m
+
+
+def _vec3(name: str, value: Any) -> Tuple[float, float, float]:
+    v = np.asarray(value, dtype=np.float64).reshape(-1)
+    if v.shape != (3,):
+        raise VoxrayError(f"{name} must have 3 values (x, y, z), got {np.asarray(value).tolist()!r}")
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+class Volume:
+    """A 3D scalar volume: voxels in their own numpy type plus where they sit in the world.
+
+    ``world = world_from_volume @ (origin + direction @ (spacing * [i, j, k]))`` for voxel index
+    ``(i, j, k)``; voxels are point samples (VTK/ITK). The array is indexed ``array[k, j, i]``
+    (shape ``(nz, ny, nx)``, x fastest), as SimpleITK's ``GetArrayFromImage`` returns it.
+
+    Parameters
+    ----------
+    array : numpy.ndarray
+        3D array of uint8, int8, uint16, int16, uint32, int32, float32 or float64, shape
+        ``(nz, ny, nx)``. It is referenced, not copied (a non-contiguous array is made contiguous
+        once). Values must be finite.
+    spacing : (sx, sy, sz)
+        Distance between voxel centres along x, y, z.
+    origin : (ox, oy, oz)
+        World position of voxel (0, 0, 0).
+    direction : 3x3, optional
+        Column ``c`` is the world direction of index axis ``c`` (identity by default).
+    world_from_volume : 4x4, optional
+        An extra affine transform applied on top (like ``vtkVolume.SetUserMatrix``).
+
+    Examples
+    --------
+    >>> import numpy as np, voxray
+    >>> vol = voxray.Volume(np.zeros((4, 5, 6), np.uint8), spacing=(1, 1, 2))
+    >>> vol.dims, vol.bounds
+    ((6, 5, 4), (0.0, 5.0, 0.0, 4.0, 0.0, 6.0))
+    """
+
+    def __init__(
+        self,
+        array: np.ndarray,
+        *,
+        spacing: Sequence[float] = (1.0, 1.0, 1.0),
+        origin: Sequence[float] = (0.0, 0.0, 0.0),
+        direction: Optional[Any] = None,
+        world_from_volume: Optional[Any] = None,
+        name: Optional[str] = None,
+    ):
+        arr = np.asarray(array)
+        if arr.ndim != 3:
+            raise VoxrayError(f"a volume needs a 3D array (nz, ny, nx); got shape {arr.shape}")
+        if arr.dtype not in SUPPORTED_DTYPES:
+            hint = ""
+            if arr.dtype.kind in "iub":
+                hint = " (cast it, e.g. array.astype(np.int32), if its values fit)"
+            raise VoxrayError(
+                f"unsupported voxel type {arr.dtype}; voxray renders "
+                f"{', '.join(str(d) for d in SUPPORTED_DTYPES)}{hint}"
+            )
+        if 0 in arr.shape:
+            raise VoxrayError(f"the array has a zero-sized axis: shape {arr.shape}")
+        arr = np.ascontiguousarray(arr)
+        if not arr.dtype.isnative:
+            arr = arr.astype(arr.dtype.newbyteorder("="))
+        self._array = arr
+        self.spacing = _vec3("spacing", spacing)
+        self.origin = _vec3("origin", origin)
+        self.direction = np.eye(3) if direction is None else _matrix("direction", direction, 3)
+        self.world_from_volume = np.eye(4) if world_from_volume is None else _matrix("world_from_volume", world_from_volume, 4)
+        self.name = name
+        self._vol = _core.Volume(self._array, self.spacing, self.origin, self.direction.tolist(),
+                                 self.world_from_volume.tolist())
+
+    @property
+    def array(self) -> np.ndarray:
+        """The voxels, shape (nz, ny, nx) (read-only view)."""
+        view = self._array.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def dtype(self) -> np.dtype:
+        return self._array.dtype
+
+    @property
+    def dims(self) -> Tuple[int, int, int]:
+        """(nx, ny, nz)."""
+        return tuple(self._vol.dims)  # type: ignore[return-value]
+
+    @property
+    def range(self) -> Tuple[float, float]:
+        """(min, max) of the voxel values."""
+        return tuple(self._vol.range)  # type: ignore[return-value]
+
+    @property
+    def world_from_index(self) -> np.ndarray:
+        """4x4 matrix mapping continuous voxel index (i, j, k, 1) to world coordinates."""
+        return np.array(self._vol.world_from_index)
+
+    @property
+    def bounds(self) -> Tuple[float, ...]:
+        """World bounds (xmin, xmax, ymin, ymax, zmin, zmax) of the point grid (VTK's GetBounds)."""
+        return tuple(self._vol.world_bounds)
+
+    @property
+    def center(self) -> Tuple[float, float, float]:
+        b = self.bounds
+        return ((b[0] + b[1]) / 2, (b[2] + b[3]) / 2, (b[4] + b[5]) / 2)
+
+    def with_transform(self, world_from_volume: Any) -> "Volume":
+        """The same voxels (shared, not copied) with another ``world_from_volume``."""
+        return Volume(self._array, spacing=self.spacing, origin=self.origin, direction=self.direction,
+                      world_from_volume=world_from_volume, name=self.name)
+
+    @classmethod
+    def from_vtk(cls, image: Any, *, scalars: Optional[str] = None) -> "Volume":
+        """A volume from a ``vtkImageData`` or ``pyvista.ImageData`` (point scalars, no copy)."""
+        from .io import from_vtk_image
+
+        return cls._from_image_data(from_vtk_image(image, scalars))
+
+    def to_vtk(self) -> Any:
+        """This volume as a ``vtkImageData`` (needs the ``vtk`` package)."""
+        from .io import to_vtk_image
+
+        return to_vtk_image(self._image_data())
+
+    def to_pyvista(self) -> Any:
+        """This volume as a ``pyvista.ImageData`` (needs ``pyvista``)."""
+        from .io import to_pyvista
+
+        return to_pyvista(self._image_data())
+
+    def _image_data(self):
+        from .io import ImageData
+
+        return ImageData(array=self._array, spacing=self.spacing, origin=self.origin, direction=self.direction, path=self.name)
+
+    @classmethod
+    def _from_image_data(cls, image: Any) -> "Volume":
+        return cls(image.array, spacing=image.spacing, origin=image.origin, direction=image.direction, name=image.path)
+
+    def __repr__(self) -> str:
+        name = f" {self.name!r}" if self.name else ""
+        return (f"Volume{name}(dims={self.dims}, dtype={self.dtype}, spacing={self.spacing}, "
+                f"origin={self.origin}, range={self.range})")
+
+
+def read(path: Union[str, "os.PathLike[str]"]) -> Volume:
+    """Reads a volume with SimpleITK: .mha/.mhd/.nrrd/.nii(.gz)/.vtk/... or a DICOM series folder.
+
+    Spacing, origin and direction are kept, and so is the voxel type.
+
+    Examples
+    --------
+    >>> import voxray
+    >>> vol = voxray.read("frogtissue.mhd")  # doctest: +SKIP
+    """
+    from .io import read_image
+
+    return Volume._from_image_data(read_image(path))

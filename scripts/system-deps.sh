@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# System packages (Debian 12) that voxray's tests and benchmarks need.
+#
+# - EGL + Mesa (llvmpipe): the vtk wheel renders headless through EGL; it
+#   dlopens libEGL/libGL at run time, so pip cannot bring them in.
+#   Used by tests/vtk_reference.py (vtkEGLRenderWindow).
+# - libosmesa6: CPU fallback for VTK (vtkOSOpenGLRenderWindow) when EGL fails;
+#   tests/vtk_reference.py tries it second.
+# - mesa-vulkan-drivers: Vulkan ICDs (lavapipe on CPU) for later GPU work.
+#
+# Idempotent: does nothing when every package is already installed.
+set -euo pipefail
+
+PACKAGES=(
+  libegl1
+  libegl-mesa0
+  libgl1
+  libglx-mesa0
+  libgl1-mesa-dri
+  libglapi-mesa
+  libgbm1
+  libosmesa6
+  mesa-vulkan-drivers
+)
+
+missing=()
+for pkg in "${PACKAGES[@]}"; do
+  status="$(dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null || true)"
+  if [[ "$status" != "install ok installed" ]]; then
+    missing+=("$pkg")
+  fi
+done
+
+if [[ ${#missing[@]} -eq 0 ]]; then
+  echo "system-deps: all ${#PACKAGES[@]} packages already installed"
+  exit 0
+fi
+
+echo "system-deps: installing ${missing[*]}"
+SUDO=""
+if [[ "$(id -u)" -ne 0 ]]; then
+  SUDO="sudo"
+fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update
+$SUDO apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1 libglx-mesa0 libgl1-mesa-dri libglapi-mesa libgbm1 libosmesa6 mesa-vulkan-drivers
