@@ -81,6 +81,7 @@ def render(
     size: Tuple[int, int] = (512, 512),
     background: Optional[Sequence[float]] = (0.0, 0.0, 0.0),
     threads: Optional[int] = None,
+    empty_space_skipping: bool = True,
 ) -> Image:
     """Ray-casts a volume on the CPU (no GPU, no OpenGL) and returns the image.
 
@@ -127,6 +128,9 @@ def render(
         None gives a transparent background (the image keeps the volume's alpha).
     threads : int, optional
         Worker threads (default: one per core). The image does not depend on it.
+    empty_space_skipping : bool
+        Jump over blocks of voxels that cannot contribute (default). The image is the same
+        bytes either way; off is for testing and benchmarking.
 
     Returns
     -------
@@ -220,6 +224,7 @@ def render(
         clip_planes=_planes(clip_planes),
         crop=_crop(crop),
         threads=None if threads is None else int(threads),
+        empty_space_skipping=bool(empty_space_skipping),
         **kwargs,
     )
     img = Image(premultiplied, background=background)

@@ -17,6 +17,7 @@ pub mod error;
 pub mod math;
 pub mod property;
 pub mod render;
+pub mod skip;
 pub mod transfer;
 pub mod volume;
 

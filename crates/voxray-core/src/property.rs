@@ -133,11 +133,13 @@ pub struct RenderSettings {
     /// World distance between samples along a ray. `None`: the smallest world voxel spacing
     /// (VTK's GPU mapper with AutoAdjustSampleDistances).
     pub sample_distance: Option<f64>,
+    /// Jump over blocks that cannot contribute (on by default; the image is identical either way).
+    pub empty_space_skipping: bool,
 }
 
 impl RenderSettings {
     pub fn new(width: usize, height: usize, camera: Camera) -> Self {
-        RenderSettings { width, height, camera, clip_planes: Vec::new(), crop: None, sample_distance: None }
+        RenderSettings { width, height, camera, clip_planes: Vec::new(), crop: None, sample_distance: None, empty_space_skipping: true }
     }
 
     pub fn validate(&self) -> Result<()> {

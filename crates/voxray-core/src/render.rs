@@ -17,7 +17,11 @@ use crate::error::{Error, Result};
 use crate::math::{self, Mat4, Vec3};
 use crate::property::{BlendMode, ClassifyOrder, Interpolation, RenderSettings, VolumeProperty, MAX_SAMPLES_PER_RAY};
 use crate::transfer::{correct_opacity, PiecewiseFunction, ScalarLut};
-use crate::volume::{trilinear_gradient, trilinear_weights, Sampler, Volume, Voxel};
+use std::cell::Cell as StdCell;
+use std::sync::Arc;
+
+use crate::skip::{BlockWalk, MinMaxGrid};
+use crate::volume::{trilinear_blend, trilinear_gradient, trilinear_weights, Sampler, Volume, Voxel};
 use crate::with_voxels;
 
 /// Composite rays stop once the accumulated opacity passes this, leaving at most 1/1024 of any
@@ -80,6 +84,23 @@ pub struct RayCaster<'a, T: Voxel> {
     data_lo: f32,
     inv_data_span: f32,
     iso_values: Vec<f32>,
+    minmax: Arc<MinMaxGrid>,
+    /// Per block: may any sample in it have non-zero opacity? Only for the modes where a
+    /// transparent sample contributes nothing (composite, additive); `None` otherwise.
+    visible_blocks: Option<Vec<bool>>,
+    /// Turns empty-space skipping off (tests compare both paths).
+    skipping: bool,
+}
+
+/// Which blocks a march may jump over.
+#[derive(Clone, Copy)]
+enum Skip<'s> {
+    /// Visit every sample.
+    Never,
+    /// Jump over blocks whose whole range is transparent.
+    Transparent(&'s [bool]),
+    /// Jump over blocks that cannot raise (MIP) or lower (MinIP) the running extreme.
+    Extreme { maximum: bool, best: &'s StdCell<f32> },
 }
 
 impl<'a, T: Voxel> RayCaster<'a, T> {
@@ -110,6 +131,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let span = volume.range.1 - volume.range.0;
         let mut iso_values: Vec<f32> = property.iso_values.iter().map(|&v| v as f32).collect();
         iso_values.sort_by(f32::total_cmp);
+        let minmax = volume.minmax.clone().unwrap_or_else(|| Arc::new(MinMaxGrid::build(data, dims)));
+        let visible_blocks = matches!(property.blend, BlendMode::Composite | BlendMode::Additive)
+            .then(|| minmax.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect());
         Ok(RayCaster {
             sampler: Sampler::new(data, dims),
             lut,
@@ -130,6 +154,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             data_lo: volume.range.0 as f32,
             inv_data_span: if span > 0.0 { (1.0 / span) as f32 } else { 1.0 },
             iso_values,
+            minmax,
+            visible_blocks,
+            skipping: settings.empty_space_skipping,
         })
     }
 
@@ -143,19 +170,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     }
 
     /// World-space gradient of the scalar by central differences one voxel either side (one-sided
-    /// at the faces), sampled with the property's interpolation, as VTK's GPU mapper does.
+    /// at the faces), with the property's interpolation, as VTK's GPU mapper computes it.
     fn scalar_gradient(&self, p: [f32; 3]) -> [f32; 3] {
-        let mut g_index = [0f32; 3];
-        for a in 0..3 {
-            let mut lo = p;
-            let mut hi = p;
-            lo[a] = (p[a] - 1.0).max(0.0);
-            hi[a] = (p[a] + 1.0).min(self.sampler.max_index[a]);
-            let h = hi[a] - lo[a];
-            if h > 0.0 {
-                g_index[a] = (self.scalar(hi) - self.scalar(lo)) / h;
-            }
-        }
+        let g_index = match self.property.interpolation {
+            Interpolation::Linear => self.sampler.cell_gradient(&self.sampler.cell(p)),
+            Interpolation::Nearest => self.sampler.voxel_gradient(self.sampler.nearest_index(p)),
+        };
         self.world_gradient(g_index)
     }
 
@@ -198,7 +218,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     }
 
     /// The ray's index-space origin and direction, anchor and clipped interval `[t_a, t_b]`.
-    fn clip_ray(&self, origin: Vec3, dir: Vec3) -> Option<([f64; 3], [f64; 3], f64, f64, f64)> {
+    fn clip_ray(&self, origin: Vec3, dir: Vec3) -> Option<Span> {
         let oi = math::transform_point(&self.index_from_world, origin);
         let di = math::transform_vector(&self.index_from_world, dir);
         let (t0, t1) = slab(oi, di, self.box_lo, self.box_hi)?;
@@ -224,17 +244,20 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         if tb - ta <= 1e-9 * self.step.max(1.0) {
             return None;
         }
-        Some((oi, di, anchor, ta, tb))
+        Some(Span { oi, di, anchor, ta, tb })
     }
 
     /// Visits the samples of the interval: `visit(position in index space, t, segment length,
-    /// is_full_step)`; stops early when `visit` returns false.
+    /// is_full_step)`; stops early when `visit` returns false. Samples in blocks that `skip`
+    /// rules out are not visited; every other sample keeps the position and segment length it
+    /// has without skipping, so skipping never changes the image.
     #[inline(always)]
-    fn march(&self, oi: [f64; 3], di: [f64; 3], anchor: f64, ta: f64, tb: f64, mut visit: impl FnMut([f32; 3], f64, f32, bool) -> bool) {
+    fn march(&self, ray: &Span, skip: Skip<'_>, mut visit: impl FnMut([f32; 3], f64, f32, bool) -> bool) {
+        let Span { oi, di, anchor, ta, tb } = *ray;
         let step = self.step;
         let point = |t: f64| -> [f32; 3] { [(oi[0] + t * di[0]) as f32, (oi[1] + t * di[1]) as f32, (oi[2] + t * di[2]) as f32] };
         // A tolerance of 1e-4 steps keeps samples that lie on the interval's ends up to rounding.
-        let k0 = ((ta - anchor) / step - 1e-4).ceil() as i64;
+        let k0 = ceil_i64((ta - anchor) / step - 1e-4);
         let k1 = ((tb - anchor) / step + 1e-4).floor() as i64;
         if k1 < k0 {
             // The interval is shorter than a step and holds no grid point: one sample for all of it.
@@ -242,68 +265,138 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             visit(point(t), t, (tb - ta) as f32, false);
             return;
         }
-        for k in k0..=k1 {
-            let t = anchor + k as f64 * step;
-            let seg_start = if k == k0 { ta } else { t - 0.5 * step };
-            let seg_end = if k == k1 { tb } else { t + 0.5 * step };
-            let full = k != k0 && k != k1;
-            // Samples on an end may sit a rounding error outside the box; the sampler clamps.
-            if !visit(point(t.clamp(ta, tb)), t, (seg_end - seg_start).max(0.0) as f32, full) {
+        let skip = if self.skipping { skip } else { Skip::Never };
+        // Sample k sits at `base + k·dp`, a pure function of k, so skipping (which changes where
+        // runs start) never moves a sample by a rounding error.
+        let base = [oi[0] + anchor * di[0], oi[1] + anchor * di[1], oi[2] + anchor * di[2]];
+        let dp = [di[0] * step, di[1] * step, di[2] * step];
+        let mut run = |from: i64, to: i64| -> bool {
+            for k in from..=to {
+                let t = anchor + k as f64 * step;
+                let p = if k == k0 || k == k1 {
+                    // The ends may sit a rounding error outside the interval; clamp them onto it.
+                    point(t.clamp(ta, tb))
+                } else {
+                    let kf = k as f64;
+                    [(base[0] + kf * dp[0]) as f32, (base[1] + kf * dp[1]) as f32, (base[2] + kf * dp[2]) as f32]
+                };
+                let seg_start = if k == k0 { ta } else { t - 0.5 * step };
+                let seg_end = if k == k1 { tb } else { t + 0.5 * step };
+                if !visit(p, t, (seg_end - seg_start).max(0.0) as f32, k != k0 && k != k1) {
+                    return false;
+                }
+            }
+            true
+        };
+        if matches!(skip, Skip::Never) {
+            run(k0, k1);
+            return;
+        }
+        // Walk the blocks along the ray; each sample belongs to the block in which its t falls.
+        let inv_step = 1.0 / step;
+        let mut walk = BlockWalk::new(&self.minmax, oi, di, ta);
+        let mut k = k0;
+        while k <= k1 {
+            let (block, t_exit) = walk.next(&self.minmax).unwrap_or((usize::MAX, f64::INFINITY));
+            // The last sample before the exit (all that remain when the walk has ended).
+            let last = if t_exit >= tb || block == usize::MAX { k1 } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1) };
+            if last < k {
+                continue;
+            }
+            let skippable = block != usize::MAX
+                && match skip {
+                    Skip::Never => false,
+                    Skip::Transparent(visible) => !visible[block],
+                    Skip::Extreme { maximum: true, best } => self.minmax.ranges[block][1] <= best.get(),
+                    Skip::Extreme { maximum: false, best } => self.minmax.ranges[block][0] >= best.get(),
+                };
+            if !skippable && !run(k, last) {
                 return;
             }
+            k = last + 1;
         }
     }
 
-    fn composite(&self, oi: [f64; 3], di: [f64; 3], anchor: f64, ta: f64, tb: f64, to_eye: [f32; 3]) -> [f32; 4] {
+    fn composite(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
+        let linear = self.property.interpolation == Interpolation::Linear;
+        let classify_first = self.property.classify_order == ClassifyOrder::ClassifyFirst;
+        // Monomorphised per interpolation and classification order to keep the sample loop
+        // free of per-sample mode tests.
+        match (linear, classify_first) {
+            (true, true) => self.composite_with::<true, true>(ray, to_eye),
+            (true, false) => self.composite_with::<true, false>(ray, to_eye),
+            // Nearest sampling reads one voxel: both orders are the same.
+            (false, _) => self.composite_with::<false, false>(ray, to_eye),
+        }
+    }
+
+    fn composite_with<const LINEAR: bool, const CLASSIFY_FIRST: bool>(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
         let mut acc = [0f32; 4];
         let shade = self.property.shading.enabled;
-        let classify_first =
-            self.property.classify_order == ClassifyOrder::ClassifyFirst && self.property.interpolation == Interpolation::Linear;
-        self.march(oi, di, anchor, ta, tb, |p, _t, seg, full| {
-            let (rgb, alpha, normal_index) = if classify_first {
-                let (values, frac) = self.sampler.cell(p);
-                let w = trilinear_weights(frac);
-                let mut alphas = [0f32; 8];
-                let mut a_sum = 0f32;
-                let mut c_sum = [0f32; 3];
-                for c in 0..8 {
-                    let e = self.lut.lookup(values[c]);
-                    alphas[c] = e.alpha;
-                    let wa = w[c] * e.alpha;
-                    a_sum += wa;
-                    c_sum[0] += wa * e.rgb[0];
-                    c_sum[1] += wa * e.rgb[1];
-                    c_sum[2] += wa * e.rgb[2];
+        let (linear, classify_first) = (LINEAR, CLASSIFY_FIRST);
+        let needs_gradient = shade || self.gradient_opacity.is_some();
+        let skip = self.visible_blocks.as_deref().map_or(Skip::Never, Skip::Transparent);
+        self.march(ray, skip, |p, _t, seg, full| {
+            // Classification, plus what the gradient needs (the cell, or the nearest voxel).
+            let (rgb, mut alpha, cell, opacity_gradient) = if linear {
+                let cell = self.sampler.cell(p);
+                if classify_first {
+                    let w = trilinear_weights(cell.frac);
+                    let mut alphas = [0f32; 8];
+                    let mut a_sum = 0f32;
+                    let mut c_sum = [0f32; 3];
+                    for c in 0..8 {
+                        let e = self.lut.lookup(cell.values[c]);
+                        alphas[c] = e.alpha;
+                        let wa = w[c] * e.alpha;
+                        a_sum += wa;
+                        c_sum[0] += wa * e.rgb[0];
+                        c_sum[1] += wa * e.rgb[1];
+                        c_sum[2] += wa * e.rgb[2];
+                    }
+                    if a_sum <= 0.0 {
+                        return true;
+                    }
+                    let inv = 1.0 / a_sum;
+                    let a = correct_opacity(a_sum.min(1.0), seg * self.inv_unit);
+                    // Label fields shade on the surface of the classified opacity, not on the
+                    // meaningless gradient of label ids.
+                    let g = shade.then(|| trilinear_gradient(&alphas, cell.frac));
+                    ([c_sum[0] * inv, c_sum[1] * inv, c_sum[2] * inv], a, Some(cell), g)
+                } else {
+                    let v = trilinear_blend(&cell.values, cell.frac);
+                    let e = self.lut.lookup_step(v);
+                    if e[3] <= 0.0 {
+                        return true;
+                    }
+                    let a = if full { e[3] } else { correct_opacity(self.lut.lookup_alpha(v), seg * self.inv_unit) };
+                    ([e[0], e[1], e[2]], a, Some(cell), None)
                 }
-                if a_sum <= 0.0 {
-                    return true;
-                }
-                let inv = 1.0 / a_sum;
-                let a = correct_opacity(a_sum.min(1.0), seg * self.inv_unit);
-                let normal = if shade { Some(trilinear_gradient(&alphas, frac)) } else { None };
-                ([c_sum[0] * inv, c_sum[1] * inv, c_sum[2] * inv], a, normal)
             } else {
-                let e = self.lut.lookup(self.scalar(p));
+                let e = self.lut.lookup(self.sampler.nearest(p));
                 if e.alpha <= 0.0 {
                     return true;
                 }
                 let a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
-                (e.rgb, a, None)
+                (e.rgb, a, None, None)
             };
-            let mut alpha = alpha;
-            let mut scalar_grad = None;
-            if let Some(go) = &self.gradient_opacity {
-                let g = self.scalar_gradient(p);
+            let scalar_grad = needs_gradient.then(|| {
+                let g = match &cell {
+                    Some(c) => self.sampler.cell_gradient(c),
+                    None => self.sampler.voxel_gradient(self.sampler.nearest_index(p)),
+                };
+                self.world_gradient(g)
+            });
+            if let (Some(go), Some(g)) = (&self.gradient_opacity, scalar_grad) {
                 alpha *= self.gradient_opacity_factor(go, g);
-                scalar_grad = Some(g);
             }
             if alpha <= 0.0 {
                 return true;
             }
             let color = if shade {
-                let g = match normal_index {
+                let g = match opacity_gradient {
                     Some(g_index) => self.world_gradient(g_index),
-                    None => scalar_grad.unwrap_or_else(|| self.scalar_gradient(p)),
+                    None => scalar_grad.unwrap_or([0.0; 3]),
                 };
                 self.shade(rgb, g, to_eye)
             } else {
@@ -321,23 +414,25 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
 
     /// MIP (`maximum = true`) or MinIP: the extreme scalar along the ray, classified once with the
     /// uncorrected opacity; the pixel is `(c·a, a)`.
-    fn extreme(&self, oi: [f64; 3], di: [f64; 3], anchor: f64, ta: f64, tb: f64, maximum: bool) -> [f32; 4] {
-        let mut best = if maximum { f32::NEG_INFINITY } else { f32::INFINITY };
-        self.march(oi, di, anchor, ta, tb, |p, _, _, _| {
+    fn extreme(&self, ray: &Span, maximum: bool) -> [f32; 4] {
+        let best = StdCell::new(if maximum { f32::NEG_INFINITY } else { f32::INFINITY });
+        self.march(ray, Skip::Extreme { maximum, best: &best }, |p, _, _, _| {
             let s = self.scalar(p);
-            best = if maximum { best.max(s) } else { best.min(s) };
+            best.set(if maximum { best.get().max(s) } else { best.get().min(s) });
             true
         });
-        let e = self.lut.lookup(best);
+        let e = self.lut.lookup(best.get());
         [e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha]
     }
 
     /// VTK's GPU average and additive modes: grey `v` with alpha 1 for every ray that meets the
     /// (clipped) volume. Average: `v = mean(α(s)·s_n)`; additive: `v = Σ α(s)·(len/u)·s_n`.
-    fn accumulate(&self, oi: [f64; 3], di: [f64; 3], anchor: f64, ta: f64, tb: f64, additive: bool) -> [f32; 4] {
+    fn accumulate(&self, ray: &Span, additive: bool) -> [f32; 4] {
         let mut sum = 0f32;
         let mut count = 0u32;
-        self.march(oi, di, anchor, ta, tb, |p, _, seg, _| {
+        // Additive ignores transparent samples; the average counts every sample.
+        let skip = if additive { self.visible_blocks.as_deref().map_or(Skip::Never, Skip::Transparent) } else { Skip::Never };
+        self.march(ray, skip, |p, _, seg, _| {
             let s = self.scalar(p);
             let e = self.lut.lookup(s);
             let s_n = (s - self.data_lo) * self.inv_data_span;
@@ -352,11 +447,13 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// Isosurfaces: between consecutive samples, the first iso value crossed is located by linear
     /// interpolation of the scalar; its colour and (uncorrected) opacity come from the tables at
     /// the iso value and it is shaded with the gradient at the hit. Surfaces composite front to back.
-    fn isosurface(&self, oi: [f64; 3], di: [f64; 3], anchor: f64, ta: f64, tb: f64, to_eye: [f32; 3]) -> [f32; 4] {
+    fn isosurface(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
+        let Span { oi, di, .. } = *ray;
         let mut acc = [0f32; 4];
         let mut prev: Option<(f32, f64)> = None;
         let shade = self.property.shading.enabled;
-        self.march(oi, di, anchor, ta, tb, |p, t, _, _| {
+        // No skipping: a crossing may lie between the last sample before a block and the first after.
+        self.march(ray, Skip::Never, |p, t, _, _| {
             let s = self.scalar(p);
             if let Some((s_prev, t_prev)) = prev {
                 // The crossed iso value nearest to the previous sample along the ray.
@@ -396,19 +493,41 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
 
     fn render_pixel(&self, x: usize, y: usize) -> [f32; 4] {
         let (origin, dir) = self.rays.ray(x, y);
-        let Some((oi, di, anchor, ta, tb)) = self.clip_ray(origin, dir) else {
+        let Some(ray) = self.clip_ray(origin, dir) else {
             return [0.0; 4];
         };
         let to_eye = [-dir[0] as f32, -dir[1] as f32, -dir[2] as f32];
         match self.property.blend {
-            BlendMode::Composite => self.composite(oi, di, anchor, ta, tb, to_eye),
-            BlendMode::MaximumIntensity => self.extreme(oi, di, anchor, ta, tb, true),
-            BlendMode::MinimumIntensity => self.extreme(oi, di, anchor, ta, tb, false),
-            BlendMode::AverageIntensity => self.accumulate(oi, di, anchor, ta, tb, false),
-            BlendMode::Additive => self.accumulate(oi, di, anchor, ta, tb, true),
-            BlendMode::Isosurface => self.isosurface(oi, di, anchor, ta, tb, to_eye),
+            BlendMode::Composite => self.composite(&ray, to_eye),
+            BlendMode::MaximumIntensity => self.extreme(&ray, true),
+            BlendMode::MinimumIntensity => self.extreme(&ray, false),
+            BlendMode::AverageIntensity => self.accumulate(&ray, false),
+            BlendMode::Additive => self.accumulate(&ray, true),
+            BlendMode::Isosurface => self.isosurface(&ray, to_eye),
         }
     }
+}
+
+/// `ceil` without a libm call (the baseline x86-64 target has no rounding instruction).
+#[inline(always)]
+fn ceil_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) < x {
+        i + 1
+    } else {
+        i
+    }
+}
+
+/// A ray clipped to what is drawn: index-space origin `oi` and direction `di` (per world unit of
+/// `t`), the sample grid's `anchor`, and the interval `[ta, tb]`.
+#[derive(Clone, Copy, Debug)]
+struct Span {
+    oi: [f64; 3],
+    di: [f64; 3],
+    anchor: f64,
+    ta: f64,
+    tb: f64,
 }
 
 /// Ray/box intersection (slab method): the `t` interval where `o + t·d` lies in `[lo, hi]`.

@@ -265,12 +265,17 @@ pub enum Classifier {
 #[derive(Clone, Debug)]
 pub struct ScalarLut {
     entries: Vec<LutEntry>,
+    /// `(r, g, b, alpha_step)` of each entry, packed for the composite fast path.
+    step_rgba: Vec<[f32; 4]>,
     /// Value at entry 0.
     lo: f32,
     /// Entries per value unit.
     scale: f32,
     last: f32,
     labels: bool,
+    /// `visible_before[i]` = number of entries before `i` with non-zero opacity, for O(1) "is any
+    /// value in this range visible" queries (empty-space skipping).
+    visible_before: Vec<u32>,
 }
 
 /// Continuous tables have this many entries: 16x VTK's minimum of 1024, so that a table entry is
@@ -306,7 +311,7 @@ impl ScalarLut {
                         }
                     })
                     .collect();
-                Ok(ScalarLut { entries, lo: lo as f32, scale: ((n - 1) as f64 / span) as f32, last: (n - 1) as f32, labels: false })
+                Ok(ScalarLut::finish(entries, lo as f32, ((n - 1) as f64 / span) as f32, false))
             }
             Classifier::Labels(table) => {
                 let lo = data_range.0.round() as i64;
@@ -323,23 +328,72 @@ impl ScalarLut {
                         LutEntry { rgb: [r, g, b], alpha_step: correct_opacity(a, step_over_unit), alpha: a }
                     })
                     .collect();
-                Ok(ScalarLut { entries, lo: lo as f32, scale: 1.0, last: (hi - lo) as f32, labels: true })
+                Ok(ScalarLut::finish(entries, lo as f32, 1.0, true))
             }
         }
+    }
+
+    fn finish(entries: Vec<LutEntry>, lo: f32, scale: f32, labels: bool) -> Self {
+        let mut visible_before = Vec::with_capacity(entries.len() + 1);
+        let mut count = 0u32;
+        visible_before.push(0);
+        for e in &entries {
+            count += u32::from(e.alpha > 0.0);
+            visible_before.push(count);
+        }
+        let last = (entries.len() - 1) as f32;
+        let step_rgba = entries.iter().map(|e| [e.rgb[0], e.rgb[1], e.rgb[2], e.alpha_step]).collect();
+        ScalarLut { entries, step_rgba, lo, scale, last, labels, visible_before }
+    }
+
+    /// Whether any value in `[v_min, v_max]` has non-zero opacity: exact for this table, including
+    /// the neighbouring entry that linear interpolation between entries reads.
+    pub fn any_visible(&self, v_min: f32, v_max: f32) -> bool {
+        let x0 = ((v_min - self.lo) * self.scale).clamp(0.0, self.last);
+        let x1 = ((v_max - self.lo) * self.scale).clamp(0.0, self.last);
+        let (i0, i1) = if self.labels {
+            ((x0 + 0.5) as usize, (x1 + 0.5) as usize)
+        } else {
+            (x0 as usize, (x1.ceil() as usize).min(self.entries.len() - 1))
+        };
+        self.visible_before[i1 + 1] > self.visible_before[i0]
     }
 
     /// Colour and opacity at value `v`.
     #[inline(always)]
     pub fn lookup(&self, v: f32) -> LutEntry {
-        let x = ((v - self.lo) * self.scale).clamp(0.0, self.last);
-        if self.labels {
-            // Labels are never blended: the nearest integer id decides.
-            return self.entries[(x + 0.5) as usize];
-        }
-        let i = x as usize;
-        let t = x - i as f32;
-        let j = (i + 1).min(self.entries.len() - 1);
+        // Labels are never blended: the nearest integer id decides (locate gives t = 0).
+        let (i, j, t) = self.locate(v);
         LutEntry::lerp(&self.entries[i], &self.entries[j], t)
+    }
+
+    /// Where `v` falls: the entry below and the weight of the one above (0 for labels).
+    #[inline(always)]
+    fn locate(&self, v: f32) -> (usize, usize, f32) {
+        let x = ((v - self.lo) * self.scale).clamp(0.0, self.last);
+        // `as i32` is far cheaper than `as usize` for floats, and x is in [0, last].
+        if self.labels {
+            let i = (x + 0.5) as i32 as usize;
+            return (i, i, 0.0);
+        }
+        let i = x as i32 as usize;
+        (i, (i + 1).min(self.entries.len() - 1), x - i as f32)
+    }
+
+    /// `(r, g, b, alpha corrected for a full step)` at `v`: what a composite step needs.
+    #[inline(always)]
+    pub fn lookup_step(&self, v: f32) -> [f32; 4] {
+        let (i, j, t) = self.locate(v);
+        let (a, b) = (&self.step_rgba[i], &self.step_rgba[j]);
+        [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
+    }
+
+    /// The raw opacity (per unit distance) at `v`.
+    #[inline(always)]
+    pub fn lookup_alpha(&self, v: f32) -> f32 {
+        let (i, j, t) = self.locate(v);
+        let (a, b) = (self.entries[i].alpha, self.entries[j].alpha);
+        a + (b - a) * t
     }
 
     /// Largest raw opacity in the table.

@@ -12,7 +12,10 @@
 //!   `world_from_volume` is the user's optional 4x4 (VTK's vtkVolume user matrix), identity by default.
 
 use crate::error::{Error, Result};
+use std::sync::Arc;
+
 use crate::math::{self, Mat3, Mat4, Vec3};
+use crate::skip::MinMaxGrid;
 
 /// The voxel types voxray renders without a cast copy.
 pub trait Voxel: Copy + Send + Sync + 'static {
@@ -252,6 +255,9 @@ pub struct Volume<'a> {
     pub data: VoxelSlice<'a>,
     /// `(min, max)` of the voxel values.
     pub range: (f64, f64),
+    /// Per-block value ranges for empty-space skipping, if the caller keeps them with the volume
+    /// (the renderer builds them per frame otherwise).
+    pub minmax: Option<Arc<MinMaxGrid>>,
 }
 
 impl<'a> Volume<'a> {
@@ -267,7 +273,7 @@ impl<'a> Volume<'a> {
             )));
         }
         let range = with_voxels!(data, d => value_range(d, grid.dims))?;
-        Ok(Volume { grid, data, range })
+        Ok(Volume { grid, data, range, minmax: None })
     }
 
     /// Builds a volume with a range computed earlier by [`value_range`] (no second pass).
@@ -276,7 +282,7 @@ impl<'a> Volume<'a> {
         if data.len() != grid.voxel_count() {
             return Err(Error::Volume(format!("{} voxels given for dims {:?}", data.len(), grid.dims)));
         }
-        Ok(Volume { grid, data, range })
+        Ok(Volume { grid, data, range, minmax: None })
     }
 }
 
@@ -332,23 +338,22 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     /// The voxel nearest to `p` (round half up, as GL_NEAREST on texel centres does).
     #[inline(always)]
     pub fn nearest(&self, p: [f32; 3]) -> f32 {
-        let i = (p[0].clamp(0.0, self.max_index[0]) + 0.5) as usize;
-        let j = (p[1].clamp(0.0, self.max_index[1]) + 0.5) as usize;
-        let k = (p[2].clamp(0.0, self.max_index[2]) + 0.5) as usize;
-        self.fetch(i.min(self.dims[0] - 1), j.min(self.dims[1] - 1), k.min(self.dims[2] - 1))
+        let [i, j, k] = self.nearest_index(p);
+        self.fetch(i, j, k)
     }
 
     /// The 8 voxels of the cell holding `p` and the fractional position inside it. Corner `c` is
     /// at offset `(c & 1, (c >> 1) & 1, (c >> 2) & 1)`. At the far faces the cell is the last one
     /// with fraction 1, so the corner values stay inside the grid.
     #[inline(always)]
-    pub fn cell(&self, p: [f32; 3]) -> ([f32; 8], [f32; 3]) {
+    pub fn cell(&self, p: [f32; 3]) -> Cell {
         let mut base = [0usize; 3];
         let mut frac = [0f32; 3];
         let mut step = [0usize; 3];
         for a in 0..3 {
             let x = p[a].clamp(0.0, self.max_index[a]);
-            let b = (x as usize).min(self.dims[a].saturating_sub(2));
+            // `as i32` is far cheaper than `as usize` for floats, and x is in [0, dims - 1].
+            let b = (x as i32 as usize).min(self.dims[a].saturating_sub(2));
             base[a] = b;
             frac[a] = x - b as f32;
             step[a] = usize::from(self.dims[a] > 1);
@@ -356,8 +361,8 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         let o = base[0] + base[1] * self.stride_j + base[2] * self.stride_k;
         let (di, dj, dk) = (step[0], step[1] * self.stride_j, step[2] * self.stride_k);
         let d = self.data;
-        (
-            [
+        Cell {
+            values: [
                 d[o].to_f32(),
                 d[o + di].to_f32(),
                 d[o + dj].to_f32(),
@@ -368,15 +373,86 @@ impl<'a, T: Voxel> Sampler<'a, T> {
                 d[o + di + dj + dk].to_f32(),
             ],
             frac,
-        )
+            base,
+        }
     }
 
     /// Trilinear interpolation at continuous index `p`.
     #[inline(always)]
     pub fn trilinear(&self, p: [f32; 3]) -> f32 {
-        let (c, f) = self.cell(p);
-        trilinear_blend(&c, f)
+        let c = self.cell(p);
+        trilinear_blend(&c.values, c.frac)
     }
+
+    /// Central difference of the voxels along `axis` at voxel `ijk`, in scalar units per index
+    /// step: `(f[+1] - f[-1]) / 2`, and the one-sided difference at the faces.
+    ///
+    /// Deliberately unlike VTK's GPU mapper, whose edge-clamped texture lookups halve the
+    /// one-sided difference at a face: that tilts every normal on a volume's faces (and on a cut
+    /// made by cropping) towards the face, visibly darkening it. Here a linear field has its exact
+    /// gradient everywhere. docs/vtk-comparison.md shows the difference.
+    #[inline(always)]
+    fn voxel_difference(&self, ijk: [usize; 3], axis: usize, center: f32) -> f32 {
+        let n = self.dims[axis];
+        if n < 2 {
+            return 0.0;
+        }
+        let (lo, hi) = (ijk[axis].saturating_sub(1), (ijk[axis] + 1).min(n - 1));
+        let at = |x: usize| {
+            let mut q = ijk;
+            q[axis] = x;
+            self.fetch(q[0], q[1], q[2])
+        };
+        let f_lo = if lo == ijk[axis] { center } else { at(lo) };
+        let f_hi = if hi == ijk[axis] { center } else { at(hi) };
+        (f_hi - f_lo) / (hi - lo) as f32
+    }
+
+    /// Index-space gradient at the voxel `ijk` by central differences.
+    #[inline]
+    pub fn voxel_gradient(&self, ijk: [usize; 3]) -> [f32; 3] {
+        let center = self.fetch(ijk[0], ijk[1], ijk[2]);
+        [self.voxel_difference(ijk, 0, center), self.voxel_difference(ijk, 1, center), self.voxel_difference(ijk, 2, center)]
+    }
+
+    /// Index-space gradient inside `cell`: the trilinear blend of the corners' central
+    /// differences. Away from the faces this equals VTK's GPU gradient, the central difference of
+    /// trilinear samples one voxel either side (shifting by a whole voxel keeps the weights), but
+    /// reads 24 more voxels instead of 48.
+    #[inline]
+    pub fn cell_gradient(&self, cell: &Cell) -> [f32; 3] {
+        let w = trilinear_weights(cell.frac);
+        let mut g = [0f32; 3];
+        for (c, &wc) in w.iter().enumerate() {
+            let ijk = [
+                (cell.base[0] + (c & 1)).min(self.dims[0] - 1),
+                (cell.base[1] + ((c >> 1) & 1)).min(self.dims[1] - 1),
+                (cell.base[2] + ((c >> 2) & 1)).min(self.dims[2] - 1),
+            ];
+            for a in 0..3 {
+                g[a] += wc * self.voxel_difference(ijk, a, cell.values[c]);
+            }
+        }
+        g
+    }
+
+    /// The voxel nearest to `p` as an index.
+    #[inline(always)]
+    pub fn nearest_index(&self, p: [f32; 3]) -> [usize; 3] {
+        let mut ijk = [0usize; 3];
+        for a in 0..3 {
+            ijk[a] = ((p[a].clamp(0.0, self.max_index[a]) + 0.5) as i32 as usize).min(self.dims[a] - 1);
+        }
+        ijk
+    }
+}
+
+/// The cell around a sample: its 8 corner values, fractional position and base voxel.
+#[derive(Clone, Copy, Debug)]
+pub struct Cell {
+    pub values: [f32; 8],
+    pub frac: [f32; 3],
+    pub base: [usize; 3],
 }
 
 /// Trilinear weights of the 8 cell corners (same corner order as [`Sampler::cell`]).
@@ -433,8 +509,12 @@ mod tests {
         let s = Sampler::new(&data, dims);
         let p = [1.25, 2.5, 3.75];
         assert!((s.trilinear(p) - (2.5 + 7.5 - 3.75)).abs() < 1e-5);
-        let (c, f) = s.cell(p);
-        let g = trilinear_gradient(&c, f);
+        let c = s.cell(p);
+        let g = trilinear_gradient(&c.values, c.frac);
+        // Central differences of a linear function are exact, inside and at the faces.
+        let cg = s.cell_gradient(&s.cell([1.0, 1.5, 2.25]));
+        assert!((cg[0] - 2.0).abs() < 1e-5 && (cg[1] - 3.0).abs() < 1e-5 && (cg[2] + 1.0).abs() < 1e-5, "{cg:?}");
+        assert_eq!(s.cell_gradient(&s.cell([2.0, 3.0, 4.0])), [2.0, 3.0, -1.0]);
         assert!((g[0] - 2.0).abs() < 1e-5 && (g[1] - 3.0).abs() < 1e-5 && (g[2] + 1.0).abs() < 1e-5);
         // The far faces are inside the grid (no out-of-bounds read) and exact.
         assert!((s.trilinear([2.0, 3.0, 4.0]) - (4.0 + 9.0 - 4.0)).abs() < 1e-5);

@@ -2,6 +2,7 @@
 //! mapping only; argument coercion, defaults and docs live in the Python package.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::{Arc, OnceLock};
 
 use numpy::{PyArray3, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
@@ -9,6 +10,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyType;
 
 use voxray_core::transfer::{LabelTable, MissingLabel, Node, Piecewise};
+use voxray_core::skip::MinMaxGrid;
 use voxray_core::volume::value_range;
 use voxray_core::{
     BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, RenderSettings, Shading, VolumeProperty, VoxelSlice,
@@ -101,6 +103,8 @@ struct Volume {
     dtype: Dtype,
     grid: Grid,
     range: (f64, f64),
+    /// Built on the first render and kept: the voxels of a Volume never change.
+    minmax: OnceLock<Arc<MinMaxGrid>>,
 }
 
 #[pymethods]
@@ -130,7 +134,7 @@ impl Volume {
             let result = py.detach(|| no_panic(|| voxray_core::with_voxels!(slice, d => value_range(d, dims))));
             result?.map_err(|e| to_py_err(py, e))?
         });
-        Ok(Volume { array: array.unbind(), dtype, grid, range })
+        Ok(Volume { array: array.unbind(), dtype, grid, range, minmax: OnceLock::new() })
     }
 
     /// (min, max) of the voxel values.
@@ -280,7 +284,8 @@ fn parse_enum<T: Copy>(py: Python<'_>, field: &str, value: &str, options: &[(&st
     volume, *, width, height, camera, color=None, opacity=None, gradient_opacity=None, labels=None,
     label_missing_opacity=None, blend="composite", iso_values=Vec::new(), interpolation="linear",
     classify_first=false, shade=false, ambient=0.1, diffuse=0.7, specular=0.2, specular_power=10.0,
-    opacity_unit_distance=1.0, sample_distance=None, clip_planes=Vec::new(), crop=None, threads=None
+    opacity_unit_distance=1.0, sample_distance=None, clip_planes=Vec::new(), crop=None, threads=None,
+    empty_space_skipping=true
 ))]
 #[allow(clippy::too_many_arguments)]
 fn render<'py>(
@@ -308,6 +313,7 @@ fn render<'py>(
     clip_planes: Vec<[f64; 6]>,
     crop: Option<[f64; 6]>,
     threads: Option<usize>,
+    empty_space_skipping: bool,
 ) -> PyResult<Bound<'py, PyArray3<f32>>> {
     let err = |e| to_py_err(py, e);
     let classifier = match (labels, color, opacity) {
@@ -364,11 +370,20 @@ fn render<'py>(
         clip_planes: clip_planes.iter().map(|p| ClipPlane { origin: [p[0], p[1], p[2]], normal: [p[3], p[4], p[5]] }).collect(),
         crop,
         sample_distance,
+        empty_space_skipping,
     };
     let array = volume.array.bind(py);
     let image = with_slice!(array, volume.dtype, slice => {
-        let core_volume = voxray_core::Volume::with_range(volume.grid.clone(), slice, volume.range).map_err(err)?;
-        py.detach(|| no_panic(|| voxray_cpu::render(&core_volume, &property, &settings, threads)))?.map_err(err)?
+        let mut core_volume = voxray_core::Volume::with_range(volume.grid.clone(), slice, volume.range).map_err(err)?;
+        let dims = volume.grid.dims;
+        py.detach(|| {
+            no_panic(|| {
+                let grid = volume.minmax.get_or_init(|| Arc::new(voxray_core::with_voxels!(slice, d => MinMaxGrid::build(d, dims))));
+                core_volume.minmax = Some(grid.clone());
+                voxray_cpu::render(&core_volume, &property, &settings, threads)
+            })
+        })?
+        .map_err(err)?
     });
     let flat: Vec<f32> = image.rgba.iter().flatten().copied().collect();
     let out = numpy::PyArray1::from_vec(py, flat);

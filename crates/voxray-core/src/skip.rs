@@ -1,0 +1,162 @@
+//! Empty-space skipping: a coarse grid of per-block value ranges, built once per volume and
+//! re-classified cheaply (one table query per block) whenever the transfer function changes.
+//!
+//! Block `b` along an axis stands for the sample positions `[8b, 8b + 8)` in index space; its range
+//! covers the voxels `8b - 1 ..= 8b + 9`. A sample in the block interpolates (trilinear or nearest,
+//! interpolate- or classify-first) from voxels `8b ..= 8b + 8`; the extra voxel on each side
+//! keeps that true for a sample that rounding puts a hair outside the block. So a block whose
+//! whole range classifies to zero opacity can be skipped without changing a single bit.
+
+use crate::volume::Voxel;
+
+/// Voxels per block edge.
+pub const BLOCK: usize = 8;
+
+/// Min and max voxel value of every block.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MinMaxGrid {
+    /// Blocks along (i, j, k).
+    pub blocks: [usize; 3],
+    /// `[min, max]` per block, i fastest.
+    pub ranges: Vec<[f32; 2]>,
+}
+
+impl MinMaxGrid {
+    pub fn build<T: Voxel>(data: &[T], dims: [usize; 3]) -> Self {
+        let blocks = [(dims[0] - 1) / BLOCK + 1, (dims[1] - 1) / BLOCK + 1, (dims[2] - 1) / BLOCK + 1];
+        let mut ranges = vec![[f32::INFINITY, f32::NEG_INFINITY]; blocks[0] * blocks[1] * blocks[2]];
+        // First the range of each x-run of every voxel row, then fold rows into blocks: every
+        // voxel is read once.
+        let (nx, ny, nz) = (dims[0], dims[1], dims[2]);
+        let mut row_ranges = vec![[0f32; 2]; blocks[0]];
+        for k in 0..nz {
+            for j in 0..ny {
+                let row = &data[(k * ny + j) * nx..(k * ny + j + 1) * nx];
+                for (bi, r) in row_ranges.iter_mut().enumerate() {
+                    let lo = (bi * BLOCK).saturating_sub(1);
+                    let hi = (bi * BLOCK + BLOCK + 1).min(nx - 1);
+                    let (mut mn, mut mx) = (f32::INFINITY, f32::NEG_INFINITY);
+                    for v in &row[lo..=hi] {
+                        let v = v.to_f32();
+                        mn = mn.min(v);
+                        mx = mx.max(v);
+                    }
+                    *r = [mn, mx];
+                }
+                // Voxel row (j, k) belongs to every block row whose range [8b - 1, 8b + 9] holds j.
+                for bk in block_span(k, blocks[2]) {
+                    for bj in block_span(j, blocks[1]) {
+                        let base = (bk * blocks[1] + bj) * blocks[0];
+                        for (bi, r) in row_ranges.iter().enumerate() {
+                            let dst = &mut ranges[base + bi];
+                            dst[0] = dst[0].min(r[0]);
+                            dst[1] = dst[1].max(r[1]);
+                        }
+                    }
+                }
+            }
+        }
+        MinMaxGrid { blocks, ranges }
+    }
+
+    /// The block holding the index-space position `p` (clamped into the grid).
+    #[inline(always)]
+    pub fn block_of(&self, p: [f64; 3]) -> [usize; 3] {
+        let b = |a: usize| ((p[a].max(0.0) as usize) / BLOCK).min(self.blocks[a] - 1);
+        [b(0), b(1), b(2)]
+    }
+
+    #[inline(always)]
+    pub fn linear(&self, b: [usize; 3]) -> usize {
+        (b[2] * self.blocks[1] + b[1]) * self.blocks[0] + b[0]
+    }
+}
+
+/// The blocks whose range `[8b - 1, 8b + 9]` includes voxel `v`.
+fn block_span(v: usize, nblocks: usize) -> std::ops::RangeInclusive<usize> {
+    let first = v.saturating_sub(BLOCK + 1) / BLOCK + usize::from(v > BLOCK + 1 && (v - BLOCK - 1) % BLOCK != 0);
+    let last = ((v + 1) / BLOCK).min(nblocks - 1);
+    first.min(last)..=last
+}
+
+/// Walks the blocks a ray crosses, front to back (a 3D DDA, Amanatides & Woo): the ray
+/// `o + t·d` in index space from `t_start`; yields each block and the `t` at which the ray
+/// leaves it.
+pub struct BlockWalk {
+    block: [i64; 3],
+    limit: [i64; 3],
+    step: [i64; 3],
+    t_next: [f64; 3],
+    t_delta: [f64; 3],
+}
+
+impl BlockWalk {
+    pub fn new(grid: &MinMaxGrid, o: [f64; 3], d: [f64; 3], t_start: f64) -> Self {
+        let p = [o[0] + t_start * d[0], o[1] + t_start * d[1], o[2] + t_start * d[2]];
+        let b = grid.block_of(p);
+        let mut walk = BlockWalk {
+            block: [b[0] as i64, b[1] as i64, b[2] as i64],
+            limit: [grid.blocks[0] as i64, grid.blocks[1] as i64, grid.blocks[2] as i64],
+            step: [0; 3],
+            t_next: [f64::INFINITY; 3],
+            t_delta: [f64::INFINITY; 3],
+        };
+        for a in 0..3 {
+            if d[a] > 0.0 {
+                walk.step[a] = 1;
+                walk.t_next[a] = (((b[a] + 1) * BLOCK) as f64 - o[a]) / d[a];
+                walk.t_delta[a] = BLOCK as f64 / d[a];
+            } else if d[a] < 0.0 {
+                walk.step[a] = -1;
+                walk.t_next[a] = ((b[a] * BLOCK) as f64 - o[a]) / d[a];
+                walk.t_delta[a] = -(BLOCK as f64) / d[a];
+            }
+        }
+        walk
+    }
+
+    /// The current block (as a linear index into the grid) and the `t` where the ray leaves it;
+    /// then moves on. `None` once the ray has left the grid.
+    #[inline(always)]
+    pub fn next(&mut self, grid: &MinMaxGrid) -> Option<(usize, f64)> {
+        let b = self.block;
+        if (0..3).any(|a| b[a] < 0 || b[a] >= self.limit[a]) {
+            return None;
+        }
+        let a = if self.t_next[0] <= self.t_next[1] && self.t_next[0] <= self.t_next[2] {
+            0
+        } else if self.t_next[1] <= self.t_next[2] {
+            1
+        } else {
+            2
+        };
+        let t_exit = self.t_next[a];
+        self.t_next[a] += self.t_delta[a];
+        self.block[a] += self.step[a];
+        Some((grid.linear([b[0] as usize, b[1] as usize, b[2] as usize]), t_exit))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_cover_the_far_border_voxel() {
+        let dims = [17, 9, 3];
+        let data: Vec<f32> = (0..dims[0] * dims[1] * dims[2]).map(|n| (n % 17) as f32).collect();
+        let g = MinMaxGrid::build(&data, dims);
+        assert_eq!(g.blocks, [3, 2, 1]);
+        // Block 0 along x covers voxels 0..=9, block 1 covers 7..=16, block 2 covers 15..=16.
+        assert_eq!(g.ranges[0], [0.0, 9.0]);
+        assert_eq!(g.ranges[1], [7.0, 16.0]);
+        assert_eq!(g.ranges[2], [15.0, 16.0]);
+        for v in 0..40 {
+            let span = block_span(v, 5);
+            for b in 0..5 {
+                let inside = b * BLOCK <= v + 1 && v <= b * BLOCK + BLOCK + 1;
+                assert_eq!(span.contains(&b), inside, "voxel {v}, block {b}");
+            }
+        }
+    }
+}
