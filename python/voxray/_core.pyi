@@ -1,0 +1,87 @@
+"""Type stub of the private native module ``voxray._core`` (PyO3). Use the public ``voxray`` API."""
+
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+import numpy.typing as npt
+
+__version__: str
+
+class Volume:
+    """A C-contiguous numpy array of shape (nz, ny, nx) plus its geometry; never copied or cast."""
+
+    def __init__(
+        self,
+        array: npt.NDArray[np.generic],
+        spacing: Sequence[float],
+        origin: Sequence[float],
+        direction: Sequence[Sequence[float]],
+        world_from_volume: Sequence[Sequence[float]],
+    ) -> None: ...
+    @property
+    def range(self) -> Tuple[float, float]: ...
+    @property
+    def dims(self) -> List[int]: ...
+    @property
+    def world_from_index(self) -> List[List[float]]: ...
+    @property
+    def world_bounds(self) -> List[float]: ...
+    @property
+    def world_spacing(self) -> List[float]: ...
+
+class Camera:
+    position: List[float]
+    focal_point: List[float]
+    view_up: List[float]
+    view_angle: float
+    parallel_projection: bool
+    parallel_scale: float
+    def __init__(
+        self,
+        *,
+        position: Sequence[float] = ...,
+        focal_point: Sequence[float] = ...,
+        view_up: Sequence[float] = ...,
+        view_angle: float = ...,
+        parallel_projection: bool = ...,
+        parallel_scale: float = ...,
+    ) -> None: ...
+    @property
+    def distance(self) -> float: ...
+    def reset(self, bounds: Sequence[float], aspect: float) -> None: ...
+    def azimuth(self, angle: float) -> None: ...
+    def elevation(self, angle: float) -> None: ...
+    def elevation_orthogonal(self, angle: float) -> None: ...
+    def roll(self, angle: float) -> None: ...
+    def zoom(self, factor: float) -> None: ...
+    def dolly(self, factor: float) -> None: ...
+    def orthogonalize_view_up(self) -> None: ...
+    def validate(self) -> None: ...
+
+def render(
+    volume: Volume,
+    *,
+    width: int,
+    height: int,
+    camera: Camera,
+    color: Optional[Sequence[Sequence[float]]] = None,
+    opacity: Optional[Sequence[Sequence[float]]] = None,
+    gradient_opacity: Optional[Sequence[Sequence[float]]] = None,
+    labels: Optional[Sequence[Tuple[int, Sequence[float]]]] = None,
+    label_missing_opacity: Optional[float] = None,
+    blend: str = "composite",
+    iso_values: Sequence[float] = ...,
+    interpolation: str = "linear",
+    classify_first: bool = False,
+    shade: bool = False,
+    ambient: float = 0.1,
+    diffuse: float = 0.7,
+    specular: float = 0.2,
+    specular_power: float = 10.0,
+    opacity_unit_distance: float = 1.0,
+    sample_distance: Optional[float] = None,
+    clip_planes: Sequence[Sequence[float]] = ...,
+    crop: Optional[Sequence[float]] = None,
+    threads: Optional[int] = None,
+    empty_space_skipping: bool = True,
+) -> npt.NDArray[np.float32]: ...
