@@ -20,11 +20,19 @@ pub struct Image {
 }
 
 /// Renders `volume` with `threads` worker threads (`None`: rayon's global pool, one per core).
-pub fn render(volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings, threads: Option<usize>) -> Result<Image> {
+pub fn render(
+    volume: &Volume<'_>,
+    property: &VolumeProperty,
+    settings: &RenderSettings,
+    threads: Option<usize>,
+) -> Result<Image> {
     let run = || with_pixel_renderer(volume, property, settings, render_tiles);
     match threads {
         None => run(),
-        Some(0) => Err(Error::setting("threads", "0: at least one thread is needed")),
+        Some(0) => Err(Error::setting(
+            "threads",
+            "0: at least one thread is needed",
+        )),
         Some(n) => rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build()
@@ -36,11 +44,17 @@ pub fn render(volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderS
 fn render_tiles(renderer: &dyn PixelRenderer) -> Image {
     let (width, height) = renderer.size();
     let mut rgba = vec![[0f32; 4]; width * height];
-    rgba.par_chunks_mut(width * ROWS_PER_TASK).enumerate().for_each(|(task, rows)| {
-        for (n, pixel) in rows.iter_mut().enumerate() {
-            let y = task * ROWS_PER_TASK + n / width;
-            *pixel = renderer.render_pixel(n % width, y);
-        }
-    });
-    Image { width, height, rgba }
+    rgba.par_chunks_mut(width * ROWS_PER_TASK)
+        .enumerate()
+        .for_each(|(task, rows)| {
+            for (n, pixel) in rows.iter_mut().enumerate() {
+                let y = task * ROWS_PER_TASK + n / width;
+                *pixel = renderer.render_pixel(n % width, y);
+            }
+        });
+    Image {
+        width,
+        height,
+        rgba,
+    }
 }

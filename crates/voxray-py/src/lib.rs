@@ -9,17 +9,21 @@ use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 
-use voxray_core::transfer::{LabelTable, MissingLabel, Node, Piecewise};
 use voxray_core::skip::MinMaxGrid;
+use voxray_core::transfer::{LabelTable, MissingLabel, Node, Piecewise};
 use voxray_core::volume::value_range;
 use voxray_core::{
-    BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, RenderSettings, Shading, VolumeProperty, VoxelSlice,
+    BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, RenderSettings, Shading,
+    VolumeProperty, VoxelSlice,
 };
 
 /// Maps a core error to `voxray.errors.VoxrayError` (a ValueError): the one place errors cross.
 fn to_py_err(py: Python<'_>, err: voxray_core::Error) -> PyErr {
     let message = err.to_string();
-    match py.import("voxray.errors").and_then(|m| m.getattr("VoxrayError")) {
+    match py
+        .import("voxray.errors")
+        .and_then(|m| m.getattr("VoxrayError"))
+    {
         Ok(cls) => match cls.cast_into::<PyType>() {
             Ok(cls) => PyErr::from_type(cls, message),
             Err(_) => pyo3::exceptions::PyValueError::new_err(message),
@@ -37,7 +41,9 @@ fn no_panic<R>(f: impl FnOnce() -> R) -> PyResult<R> {
             .map(String::as_str)
             .or_else(|| payload.downcast_ref::<&str>().copied())
             .unwrap_or("unknown panic");
-        PyRuntimeError::new_err(format!("internal error in voxray (please report it): {what}"))
+        PyRuntimeError::new_err(format!(
+            "internal error in voxray (please report it): {what}"
+        ))
     })
 }
 
@@ -83,14 +89,46 @@ macro_rules! with_slice {
     ($array:expr, $dtype:expr, $slice:ident => $body:expr) => {{
         let array = $array;
         match $dtype {
-            Dtype::U8 => { let ro = array.cast::<PyArray3<u8>>()?.readonly(); let $slice = VoxelSlice::U8(ro.as_slice()?); $body }
-            Dtype::I8 => { let ro = array.cast::<PyArray3<i8>>()?.readonly(); let $slice = VoxelSlice::I8(ro.as_slice()?); $body }
-            Dtype::U16 => { let ro = array.cast::<PyArray3<u16>>()?.readonly(); let $slice = VoxelSlice::U16(ro.as_slice()?); $body }
-            Dtype::I16 => { let ro = array.cast::<PyArray3<i16>>()?.readonly(); let $slice = VoxelSlice::I16(ro.as_slice()?); $body }
-            Dtype::U32 => { let ro = array.cast::<PyArray3<u32>>()?.readonly(); let $slice = VoxelSlice::U32(ro.as_slice()?); $body }
-            Dtype::I32 => { let ro = array.cast::<PyArray3<i32>>()?.readonly(); let $slice = VoxelSlice::I32(ro.as_slice()?); $body }
-            Dtype::F32 => { let ro = array.cast::<PyArray3<f32>>()?.readonly(); let $slice = VoxelSlice::F32(ro.as_slice()?); $body }
-            Dtype::F64 => { let ro = array.cast::<PyArray3<f64>>()?.readonly(); let $slice = VoxelSlice::F64(ro.as_slice()?); $body }
+            Dtype::U8 => {
+                let ro = array.cast::<PyArray3<u8>>()?.readonly();
+                let $slice = VoxelSlice::U8(ro.as_slice()?);
+                $body
+            }
+            Dtype::I8 => {
+                let ro = array.cast::<PyArray3<i8>>()?.readonly();
+                let $slice = VoxelSlice::I8(ro.as_slice()?);
+                $body
+            }
+            Dtype::U16 => {
+                let ro = array.cast::<PyArray3<u16>>()?.readonly();
+                let $slice = VoxelSlice::U16(ro.as_slice()?);
+                $body
+            }
+            Dtype::I16 => {
+                let ro = array.cast::<PyArray3<i16>>()?.readonly();
+                let $slice = VoxelSlice::I16(ro.as_slice()?);
+                $body
+            }
+            Dtype::U32 => {
+                let ro = array.cast::<PyArray3<u32>>()?.readonly();
+                let $slice = VoxelSlice::U32(ro.as_slice()?);
+                $body
+            }
+            Dtype::I32 => {
+                let ro = array.cast::<PyArray3<i32>>()?.readonly();
+                let $slice = VoxelSlice::I32(ro.as_slice()?);
+                $body
+            }
+            Dtype::F32 => {
+                let ro = array.cast::<PyArray3<f32>>()?.readonly();
+                let $slice = VoxelSlice::F32(ro.as_slice()?);
+                $body
+            }
+            Dtype::F64 => {
+                let ro = array.cast::<PyArray3<f64>>()?.readonly();
+                let $slice = VoxelSlice::F64(ro.as_slice()?);
+                $body
+            }
         }
     }};
 }
@@ -120,21 +158,44 @@ impl Volume {
         world_from_volume: [[f64; 4]; 4],
     ) -> PyResult<Self> {
         if array.ndim() != 3 {
-            return Err(to_py_err(py, voxray_core::Error::Volume(format!("array has {} dimensions; a volume needs 3 (nz, ny, nx)", array.ndim()))));
+            return Err(to_py_err(
+                py,
+                voxray_core::Error::Volume(format!(
+                    "array has {} dimensions; a volume needs 3 (nz, ny, nx)",
+                    array.ndim()
+                )),
+            ));
         }
         if !array.is_c_contiguous() {
-            return Err(to_py_err(py, voxray_core::Error::Volume("array must be C-contiguous (use numpy.ascontiguousarray)".into())));
+            return Err(to_py_err(
+                py,
+                voxray_core::Error::Volume(
+                    "array must be C-contiguous (use numpy.ascontiguousarray)".into(),
+                ),
+            ));
         }
         let dtype = Dtype::of(&array)?;
         let shape = array.shape();
-        let grid = Grid { dims: [shape[2], shape[1], shape[0]], spacing, origin, direction, world_from_volume };
+        let grid = Grid {
+            dims: [shape[2], shape[1], shape[0]],
+            spacing,
+            origin,
+            direction,
+            world_from_volume,
+        };
         grid.validate().map_err(|e| to_py_err(py, e))?;
         let dims = grid.dims;
         let range = with_slice!(&array, dtype, slice => {
             let result = py.detach(|| no_panic(|| voxray_core::with_voxels!(slice, d => value_range(d, dims))));
             result?.map_err(|e| to_py_err(py, e))?
         });
-        Ok(Volume { array: array.unbind(), dtype, grid, range, minmax: OnceLock::new() })
+        Ok(Volume {
+            array: array.unbind(),
+            dtype,
+            grid,
+            range,
+            minmax: OnceLock::new(),
+        })
     }
 
     /// (min, max) of the voxel values.
@@ -183,9 +244,23 @@ fn camera_result(py: Python<'_>, r: voxray_core::Result<()>) -> PyResult<()> {
 impl Camera {
     #[new]
     #[pyo3(signature = (*, position=[0.0, 0.0, 1.0], focal_point=[0.0, 0.0, 0.0], view_up=[0.0, 1.0, 0.0], view_angle=30.0, parallel_projection=false, parallel_scale=1.0))]
-    fn new(position: [f64; 3], focal_point: [f64; 3], view_up: [f64; 3], view_angle: f64, parallel_projection: bool, parallel_scale: f64) -> Self {
+    fn new(
+        position: [f64; 3],
+        focal_point: [f64; 3],
+        view_up: [f64; 3],
+        view_angle: f64,
+        parallel_projection: bool,
+        parallel_scale: f64,
+    ) -> Self {
         Camera {
-            inner: voxray_core::Camera { position, focal_point, view_up, view_angle_deg: view_angle, parallel_projection, parallel_scale },
+            inner: voxray_core::Camera {
+                position,
+                focal_point,
+                view_up,
+                view_angle_deg: view_angle,
+                parallel_projection,
+                parallel_scale,
+            },
         }
     }
 
@@ -271,11 +346,29 @@ impl Camera {
     }
 }
 
-fn parse_enum<T: Copy>(py: Python<'_>, field: &str, value: &str, options: &[(&str, T)]) -> PyResult<T> {
-    options.iter().find(|(name, _)| *name == value).map(|(_, v)| *v).ok_or_else(|| {
-        let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
-        to_py_err(py, voxray_core::Error::setting(field, format!("unknown value {value:?}; choose one of {}", names.join(", "))))
-    })
+fn parse_enum<T: Copy>(
+    py: Python<'_>,
+    field: &str,
+    value: &str,
+    options: &[(&str, T)],
+) -> PyResult<T> {
+    options
+        .iter()
+        .find(|(name, _)| *name == value)
+        .map(|(_, v)| *v)
+        .ok_or_else(|| {
+            let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
+            to_py_err(
+                py,
+                voxray_core::Error::setting(
+                    field,
+                    format!(
+                        "unknown value {value:?}; choose one of {}",
+                        names.join(", ")
+                    ),
+                ),
+            )
+        })
 }
 
 /// Renders `volume`; returns premultiplied RGBA float32 of shape (height, width, 4), rows from the top.
@@ -325,28 +418,74 @@ fn render<'py>(
             Classifier::Labels(LabelTable::new(entries, missing).map_err(err)?)
         }
         (None, Some(color), Some(opacity)) => {
-            let color = color.iter().map(|n| Node { x: n[0], y: [n[1], n[2], n[3]], midpoint: n[4], sharpness: n[5] }).collect();
-            let opacity = opacity.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
+            let color = color
+                .iter()
+                .map(|n| Node {
+                    x: n[0],
+                    y: [n[1], n[2], n[3]],
+                    midpoint: n[4],
+                    sharpness: n[5],
+                })
+                .collect();
+            let opacity = opacity
+                .iter()
+                .map(|n| Node {
+                    x: n[0],
+                    y: [n[1]],
+                    midpoint: n[2],
+                    sharpness: n[3],
+                })
+                .collect();
             Classifier::Continuous {
                 color: Piecewise::new("color", color, (0.0, 1.0)).map_err(err)?,
                 opacity: Piecewise::new("opacity", opacity, (0.0, 1.0)).map_err(err)?,
             }
         }
-        _ => return Err(PyTypeError::new_err("give either labels, or both color and opacity")),
+        _ => {
+            return Err(PyTypeError::new_err(
+                "give either labels, or both color and opacity",
+            ))
+        }
     };
     let gradient_opacity = match gradient_opacity {
         None => None,
         Some(nodes) => {
-            let nodes = nodes.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
+            let nodes = nodes
+                .iter()
+                .map(|n| Node {
+                    x: n[0],
+                    y: [n[1]],
+                    midpoint: n[2],
+                    sharpness: n[3],
+                })
+                .collect();
             Some(Piecewise::new("gradient_opacity", nodes, (0.0, 1.0)).map_err(err)?)
         }
     };
     let property = VolumeProperty {
         classifier,
         gradient_opacity,
-        shading: Shading { enabled: shade, ambient, diffuse, specular, specular_power },
-        interpolation: parse_enum(py, "interpolation", interpolation, &[("nearest", Interpolation::Nearest), ("linear", Interpolation::Linear)])?,
-        classify_order: if classify_first { ClassifyOrder::ClassifyFirst } else { ClassifyOrder::InterpolateFirst },
+        shading: Shading {
+            enabled: shade,
+            ambient,
+            diffuse,
+            specular,
+            specular_power,
+        },
+        interpolation: parse_enum(
+            py,
+            "interpolation",
+            interpolation,
+            &[
+                ("nearest", Interpolation::Nearest),
+                ("linear", Interpolation::Linear),
+            ],
+        )?,
+        classify_order: if classify_first {
+            ClassifyOrder::ClassifyFirst
+        } else {
+            ClassifyOrder::InterpolateFirst
+        },
         blend: parse_enum(
             py,
             "blend",
@@ -367,7 +506,13 @@ fn render<'py>(
         width,
         height,
         camera: camera.inner.clone(),
-        clip_planes: clip_planes.iter().map(|p| ClipPlane { origin: [p[0], p[1], p[2]], normal: [p[3], p[4], p[5]] }).collect(),
+        clip_planes: clip_planes
+            .iter()
+            .map(|p| ClipPlane {
+                origin: [p[0], p[1], p[2]],
+                normal: [p[3], p[4], p[5]],
+            })
+            .collect(),
         crop,
         sample_distance,
         empty_space_skipping,
