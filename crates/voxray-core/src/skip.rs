@@ -7,7 +7,7 @@
 //! keeps that true for a sample that rounding puts a hair outside the block. So a block whose
 //! whole range classifies to zero opacity can be skipped without changing a single bit.
 
-use crate::volume::Voxel;
+use crate::volume::{min_max, Voxel};
 
 /// Voxels per block edge.
 pub const BLOCK: usize = 8;
@@ -40,13 +40,8 @@ impl MinMaxGrid {
                 for (bi, r) in row_ranges.iter_mut().enumerate() {
                     let lo = (bi * BLOCK).saturating_sub(1);
                     let hi = (bi * BLOCK + BLOCK + 1).min(nx - 1);
-                    let (mut mn, mut mx) = (f32::INFINITY, f32::NEG_INFINITY);
-                    for v in &row[lo..=hi] {
-                        let v = v.to_f32();
-                        mn = mn.min(v);
-                        mx = mx.max(v);
-                    }
-                    *r = [mn, mx];
+                    let (mn, mx) = min_max(&row[lo..=hi]);
+                    *r = [mn.to_f32(), mx.to_f32()];
                 }
                 // Voxel row (j, k) belongs to every block row whose range [8b - 1, 8b + 9] holds j.
                 for bk in block_span(k, blocks[2]) {

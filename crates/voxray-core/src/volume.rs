@@ -18,7 +18,7 @@ use crate::math::{self, Mat3, Mat4, Vec3};
 use crate::skip::MinMaxGrid;
 
 /// The voxel types voxray renders without a cast copy.
-pub trait Voxel: Copy + Send + Sync + 'static {
+pub trait Voxel: Copy + PartialOrd + Send + Sync + 'static {
     const NAME: &'static str;
     fn to_f32(self) -> f32;
     fn to_f64(self) -> f64;
@@ -349,27 +349,32 @@ impl<'a> Volume<'a> {
 
 /// Min and max over all voxels; an error naming the first non-finite voxel's index.
 pub fn value_range<T: Voxel>(data: &[T], dims: [usize; 3]) -> Result<(f64, f64)> {
-    let mut lo = f64::INFINITY;
-    let mut hi = f64::NEG_INFINITY;
-    for (n, &v) in data.iter().enumerate() {
-        if !v.is_finite() {
-            let (i, j, k) = (
-                n % dims[0],
-                (n / dims[0]) % dims[1],
-                n / (dims[0] * dims[1]),
-            );
-            let bad = data.iter().filter(|v| !v.is_finite()).count();
-            return Err(Error::Volume(format!(
-                "{bad} voxel(s) are NaN or infinite, the first at index (i, j, k) = ({i}, {j}, {k}) with value {}; \
-                 replace them (e.g. numpy.nan_to_num) before rendering",
-                v.to_f64()
-            )));
-        }
-        let v = v.to_f64();
-        lo = lo.min(v);
-        hi = hi.max(v);
+    if let Some(n) = data.iter().position(|v| !v.is_finite()) {
+        let (i, j, k) = (n % dims[0], (n / dims[0]) % dims[1], n / (dims[0] * dims[1]));
+        let bad = data.iter().filter(|v| !v.is_finite()).count();
+        return Err(Error::Volume(format!(
+            "{bad} voxel(s) are NaN or infinite, the first at index (i, j, k) = ({i}, {j}, {k}) with value {}; \
+             replace them (e.g. numpy.nan_to_num) before rendering",
+            data[n].to_f64()
+        )));
     }
-    Ok((lo, hi))
+    let (lo, hi) = min_max(data);
+    Ok((lo.to_f64(), hi.to_f64()))
+}
+
+/// Min and max of finite values in their own type (so the loop vectorises); `data` is not empty.
+#[inline]
+pub fn min_max<T: Voxel>(data: &[T]) -> (T, T) {
+    let (mut lo, mut hi) = (data[0], data[0]);
+    for &v in data {
+        if v < lo {
+            lo = v;
+        }
+        if v > hi {
+            hi = v;
+        }
+    }
+    (lo, hi)
 }
 
 /// Reads voxels of one typed volume with clamp-to-edge addressing.
@@ -495,16 +500,51 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     #[inline]
     pub fn cell_gradient(&self, cell: &Cell) -> [f32; 3] {
         let w = trilinear_weights(cell.frac);
+        let b = cell.base;
+        let interior = (0..3).all(|a| b[a] >= 1 && b[a] + 2 < self.dims[a]);
+        if interior {
+            return self.interior_cell_gradient(cell, &w);
+        }
         let mut g = [0f32; 3];
         for (c, &wc) in w.iter().enumerate() {
             let ijk = [
-                (cell.base[0] + (c & 1)).min(self.dims[0] - 1),
-                (cell.base[1] + ((c >> 1) & 1)).min(self.dims[1] - 1),
-                (cell.base[2] + ((c >> 2) & 1)).min(self.dims[2] - 1),
+                (b[0] + (c & 1)).min(self.dims[0] - 1),
+                (b[1] + ((c >> 1) & 1)).min(self.dims[1] - 1),
+                (b[2] + ((c >> 2) & 1)).min(self.dims[2] - 1),
             ];
             for a in 0..3 {
                 g[a] += wc * self.voxel_difference(ijk, a, cell.values[c]);
             }
+        }
+        g
+    }
+
+    /// [`Sampler::cell_gradient`] for a cell with a voxel of margin on every side: per axis the
+    /// corner differences need the 8 cell values plus 4 voxels before and 4 after the cell.
+    #[inline(always)]
+    fn interior_cell_gradient(&self, cell: &Cell, w: &[f32; 8]) -> [f32; 3] {
+        let b = cell.base;
+        let o = b[0] + b[1] * self.stride_j + b[2] * self.stride_k;
+        let strides = [1, self.stride_j, self.stride_k];
+        let d = self.data;
+        let v = &cell.values;
+        let mut g = [0f32; 3];
+        for a in 0..3 {
+            let bit = 1 << a;
+            let s = strides[a];
+            let mut acc = 0f32;
+            for c in 0..8 {
+                if c & bit != 0 {
+                    continue;
+                }
+                // Corner c is on the near side along axis a, corner c | bit on the far side.
+                let off = o + (c & 1) + ((c >> 1) & 1) * self.stride_j + ((c >> 2) & 1) * self.stride_k;
+                let before = d[off - s].to_f32();
+                let after = d[off + 2 * s].to_f32();
+                let (near, far) = (v[c], v[c | bit]);
+                acc += w[c] * (far - before) + w[c | bit] * (after - near);
+            }
+            g[a] = 0.5 * acc;
         }
         g
     }
@@ -611,6 +651,24 @@ mod tests {
             "{cg:?}"
         );
         assert_eq!(s.cell_gradient(&s.cell([2.0, 3.0, 4.0])), [2.0, 3.0, -1.0]);
+        // The interior fast path agrees with the general one on a non-linear field.
+        let dims = [6, 7, 8];
+        let wavy: Vec<f32> = (0..6 * 7 * 8).map(|n| ((n * 37 % 11) as f32).sin() * 3.0 + (n % 5) as f32).collect();
+        let s2 = Sampler::new(&wavy, dims);
+        let c = s2.cell([2.3, 3.7, 4.1]);
+        let fast = s2.cell_gradient(&c);
+        let w = trilinear_weights(c.frac);
+        let mut slow = [0f32; 3];
+        for (corner, &wc) in w.iter().enumerate() {
+            let ijk = [c.base[0] + (corner & 1), c.base[1] + ((corner >> 1) & 1), c.base[2] + ((corner >> 2) & 1)];
+            let g = s2.voxel_gradient(ijk);
+            for a in 0..3 {
+                slow[a] += wc * g[a];
+            }
+        }
+        for a in 0..3 {
+            assert!((fast[a] - slow[a]).abs() < 1e-5, "{fast:?} vs {slow:?}");
+        }
         assert!(
             (g[0] - 2.0).abs() < 1e-5 && (g[1] - 3.0).abs() < 1e-5 && (g[2] + 1.0).abs() < 1e-5
         );
