@@ -7,6 +7,8 @@ import pickle
 import shutil
 from pathlib import Path
 
+import zlib
+
 import numpy as np
 import pytest
 import SimpleITK as sitk
@@ -80,10 +82,15 @@ def test_frog_labels_mhd_zraw(shared_data):
     assert img.dims == (500, 470, 136)
     assert img.spacing == (1.0, 1.0, 1.5)
     assert img.dtype == np.uint8
+    # The header declares CompressedDataSize 260020 but the .zraw holds a 262087-byte zlib stream;
+    # ITK alone would leave the last slices undefined. The whole stream is the truth.
+    zraw = (shared_data / "vtk-frogtissue-labels" / "frogtissue.zraw").read_bytes()
+    truth = np.frombuffer(zlib.decompress(zraw), np.uint8).reshape(136, 470, 500)
+    np.testing.assert_array_equal(img.array, truth)
     values, counts = np.unique(img.array, return_counts=True)
     assert values.size == 26
     assert (values.min(), values.max()) == (0, 29)
-    assert counts[0] == 30_805_713
+    assert counts[0] == 30_803_043
     assert set(range(16)) <= set(values.tolist())
     assert {16, 17, 20, 21, 23, 24, 25, 26, 27, 29} <= set(values.tolist())
 

@@ -460,6 +460,14 @@ def _read_file(path: str, display: str, allow_nrrd_fix: bool = True) -> "sitk.Im
     ncomp = reader.GetNumberOfComponents()
     _check_layout(display, reader.GetDimension(), size, ncomp, reader.GetPixelID())
     _check_complete(reader, path, display)
+    if allow_nrrd_fix:
+        fixed = _metaimage_with_true_compressed_size(path)
+        if fixed is not None:
+            with tempfile.TemporaryDirectory(prefix="voxray-mhd-") as tmp:
+                header = os.path.join(tmp, "header.mhd")
+                with open(header, "w", encoding="latin-1") as f:
+                    f.write(fixed)
+                return _read_file(header, display, allow_nrrd_fix=False)
     try:
         return reader.Execute()
     except RuntimeError as exc:
@@ -471,6 +479,52 @@ def _read_file(path: str, display: str, allow_nrrd_fix: bool = True) -> "sitk.Im
             f"{expected})",
             _itk_detail(exc),
         ) from None
+
+
+def _metaimage_with_true_compressed_size(path: str) -> Optional[str]:
+    """A corrected header for a MetaImage whose ``CompressedDataSize`` understates its data file.
+
+    ITK's MetaIO inflates exactly ``CompressedDataSize`` bytes. Some files in the wild (VTK's
+    ``frogtissue.mhd``: 260020 declared, 262087 in the file) declare less than the zlib stream
+    they hold, and ITK then leaves the last slices undefined (different on every read) without
+    an error. For a detached ``.mhd`` whose data file is larger than declared, return the header
+    text with the true size and an absolute data-file path, for ITK to read instead; otherwise
+    None. Only those two fields are touched: the format is still parsed by ITK.
+    """
+    if not path.lower().endswith(".mhd"):
+        return None
+    try:
+        with open(path, "r", encoding="latin-1") as f:
+            lines = f.read(1 << 20).splitlines()
+    except OSError:
+        return None
+    fields = {}
+    for line in lines:
+        key, sep, value = line.partition("=")
+        if sep:
+            fields[key.strip().lower()] = value.strip()
+    if fields.get("compresseddata", "").lower() != "true" or "compresseddatasize" not in fields:
+        return None
+    data_file = fields.get("elementdatafile", "")
+    if not data_file or data_file.upper() in ("LOCAL", "LIST") or "%" in data_file:
+        return None
+    data_path = data_file if os.path.isabs(data_file) else os.path.join(os.path.dirname(os.path.abspath(path)), data_file)
+    try:
+        declared = int(fields["compresseddatasize"])
+        actual = os.path.getsize(data_path)
+    except (ValueError, OSError):
+        return None
+    if actual <= declared:
+        return None
+    out = []
+    for line in lines:
+        key = line.partition("=")[0].strip().lower()
+        if key == "compresseddatasize":
+            line = f"CompressedDataSize = {actual}"
+        elif key == "elementdatafile":
+            line = f"ElementDataFile = {data_path}"
+        out.append(line)
+    return "\n".join(out) + "\n"
 
 
 def _read_nrrd_spacings_with_space(path: str, display: str, exc: RuntimeError) -> "sitk.Image":

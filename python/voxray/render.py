@@ -160,18 +160,24 @@ def render(
     if labels is not None:
         if not isinstance(labels, LabelTable):
             raise VoxrayError(f"labels must be a voxray.LabelTable, got {type(labels).__name__}")
-        if color is not None or opacity is not None or cmap is not None:
-            raise VoxrayError("give either labels or color/opacity/cmap, not both")
+        if color is not None or opacity is not None or cmap is not None or range is not None:
+            raise VoxrayError("give either labels or color/opacity/cmap/range, not both")
         kwargs["labels"] = labels._entries()
         kwargs["label_missing_opacity"] = labels._missing_opacity()
         if classify_first is None:
             classify_first = True
     else:
-        lo, hi = range if range is not None else volume.range
-        if not (math.isfinite(lo) and math.isfinite(hi)):
-            raise VoxrayError(f"range ({lo}, {hi}) must be finite")
-        if hi <= lo:
-            hi = lo + 1.0  # a constant volume: any non-empty range classifies it the same
+        if range is not None:
+            try:
+                lo, hi = (float(v) for v in range)
+            except (TypeError, ValueError):
+                raise VoxrayError(f"range {range!r} must be two numbers (lo, hi)") from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise VoxrayError(f"range ({lo}, {hi}) must be finite with lo < hi")
+        else:
+            lo, hi = volume.range
+            if hi <= lo:
+                hi = lo + 1.0  # a constant volume: any non-empty range classifies it the same
         if color is None:
             color = ColorTF.from_cmap(cmap or "gray", (lo, hi))
         if opacity is None:
@@ -202,9 +208,9 @@ def render(
         bg = tuple(float(c) for c in background)
         if len(bg) != 3 or any(not 0.0 <= c <= 1.0 for c in bg):
             raise VoxrayError(f"background {background!r} must be (r, g, b) in [0, 1], or None for transparent")
+
     if threads is not None and int(threads) < 1:
         raise VoxrayError(f"threads={threads}: at least one thread is needed")
-
     premultiplied = _core.render(
         volume._vol,
         width=width,

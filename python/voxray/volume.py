@@ -74,7 +74,7 @@ class Volume:
         arr = np.asarray(array)
         if arr.ndim != 3:
             raise VoxrayError(f"a volume needs a 3D array (nz, ny, nx); got shape {arr.shape}")
-        if arr.dtype not in SUPPORTED_DTYPES:
+        if arr.dtype.newbyteorder("=") not in SUPPORTED_DTYPES:
             hint = ""
             if arr.dtype.kind in "iub":
                 hint = " (cast it, e.g. array.astype(np.int32), if its values fit)"

@@ -52,20 +52,11 @@ impl Camera {
                 self.position, self.focal_point, self.view_up
             )));
         }
-        if !(self.view_angle_deg.is_finite()
-            && self.view_angle_deg > 0.0
-            && self.view_angle_deg < 180.0)
-        {
-            return Err(Error::Camera(format!(
-                "view angle {} must lie in (0, 180) degrees",
-                self.view_angle_deg
-            )));
+        if !(self.view_angle_deg.is_finite() && self.view_angle_deg > 0.0 && self.view_angle_deg < 180.0) {
+            return Err(Error::Camera(format!("view angle {} must lie in (0, 180) degrees", self.view_angle_deg)));
         }
         if !(self.parallel_scale.is_finite() && self.parallel_scale > 0.0) {
-            return Err(Error::Camera(format!(
-                "parallel scale {} must be finite and > 0",
-                self.parallel_scale
-            )));
+            return Err(Error::Camera(format!("parallel scale {} must be finite and > 0", self.parallel_scale)));
         }
         self.frame().map(|_| ())
     }
@@ -78,29 +69,17 @@ impl Camera {
     /// Unit direction of projection (position → focal point).
     pub fn direction_of_projection(&self) -> Result<Vec3> {
         math::normalize(math::sub(self.focal_point, self.position)).ok_or_else(|| {
-            Error::Camera(format!(
-                "position {:?} is at the focal point; the camera has no view direction",
-                self.position
-            ))
+            Error::Camera(format!("position {:?} is at the focal point; the camera has no view direction", self.position))
         })
     }
 
     /// The orthonormal frame (rows of VTK's view matrix).
     pub fn frame(&self) -> Result<CameraFrame> {
         let forward = self.direction_of_projection()?;
-        let right = math::normalize(math::cross(forward, self.view_up)).ok_or_else(|| {
-            Error::Camera(format!(
-                "view up {:?} is parallel to the view direction {forward:?}",
-                self.view_up
-            ))
-        })?;
+        let right = math::normalize(math::cross(forward, self.view_up))
+            .ok_or_else(|| Error::Camera(format!("view up {:?} is parallel to the view direction {forward:?}", self.view_up)))?;
         let up = math::cross(right, forward);
-        Ok(CameraFrame {
-            position: self.position,
-            right,
-            up,
-            forward,
-        })
+        Ok(CameraFrame { position: self.position, right, up, forward })
     }
 
     /// vtkRenderer::ResetCamera(bounds): look at the centre of `bounds` along the current view
@@ -108,16 +87,8 @@ impl Camera {
     pub fn reset(&mut self, bounds: [f64; 6], aspect: f64) -> Result<()> {
         let vpn = math::scale(self.direction_of_projection()?, -1.0);
         self.view_angle_deg = 30.0;
-        let center = [
-            (bounds[0] + bounds[1]) / 2.0,
-            (bounds[2] + bounds[3]) / 2.0,
-            (bounds[4] + bounds[5]) / 2.0,
-        ];
-        let diag = [
-            bounds[1] - bounds[0],
-            bounds[3] - bounds[2],
-            bounds[5] - bounds[4],
-        ];
+        let center = [(bounds[0] + bounds[1]) / 2.0, (bounds[2] + bounds[3]) / 2.0, (bounds[4] + bounds[5]) / 2.0];
+        let diag = [bounds[1] - bounds[0], bounds[3] - bounds[2], bounds[5] - bounds[4]];
         let mut radius = 0.5 * math::norm(diag);
         if radius == 0.0 {
             radius = 1.0;
@@ -134,18 +105,13 @@ impl Camera {
         }
         self.focal_point = center;
         self.position = math::add(center, math::scale(vpn, distance));
-        self.parallel_scale = if aspect >= 1.0 {
-            radius
-        } else {
-            radius / aspect
-        };
+        self.parallel_scale = if aspect >= 1.0 { radius } else { radius / aspect };
         Ok(())
     }
 
     /// Rotates the position about the view up vector through the focal point (vtkCamera::Azimuth).
     pub fn azimuth(&mut self, angle_deg: f64) -> Result<()> {
-        let axis =
-            math::normalize(self.view_up).ok_or_else(|| Error::Camera("view up is zero".into()))?;
+        let axis = math::normalize(self.view_up).ok_or_else(|| Error::Camera("view up is zero".into()))?;
         let rel = math::sub(self.position, self.focal_point);
         self.position = math::add(self.focal_point, math::rotate(rel, axis, angle_deg));
         Ok(())
@@ -157,10 +123,7 @@ impl Camera {
     pub fn elevation(&mut self, angle_deg: f64) -> Result<()> {
         let f = self.frame()?;
         let rel = math::sub(self.position, self.focal_point);
-        self.position = math::add(
-            self.focal_point,
-            math::rotate(rel, math::scale(f.right, -1.0), angle_deg),
-        );
+        self.position = math::add(self.focal_point, math::rotate(rel, math::scale(f.right, -1.0), angle_deg));
         Ok(())
     }
 
@@ -187,9 +150,7 @@ impl Camera {
     /// Divides the view angle (perspective) or the parallel scale by `factor` (vtkCamera::Zoom).
     pub fn zoom(&mut self, factor: f64) -> Result<()> {
         if !(factor.is_finite() && factor > 0.0) {
-            return Err(Error::Camera(format!(
-                "zoom factor {factor} must be finite and > 0"
-            )));
+            return Err(Error::Camera(format!("zoom factor {factor} must be finite and > 0")));
         }
         if self.parallel_projection {
             self.parallel_scale /= factor;
@@ -203,9 +164,7 @@ impl Camera {
     /// (vtkCamera::Dolly).
     pub fn dolly(&mut self, factor: f64) -> Result<()> {
         if !(factor.is_finite() && factor > 0.0) {
-            return Err(Error::Camera(format!(
-                "dolly factor {factor} must be finite and > 0"
-            )));
+            return Err(Error::Camera(format!("dolly factor {factor} must be finite and > 0")));
         }
         let dop = self.direction_of_projection()?;
         let d = self.distance() / factor;
@@ -236,11 +195,8 @@ impl RayGenerator {
     pub fn new(camera: &Camera, width: usize, height: usize) -> Result<Self> {
         camera.validate()?;
         let aspect = width as f64 / height as f64;
-        let half_h = if camera.parallel_projection {
-            camera.parallel_scale
-        } else {
-            (camera.view_angle_deg.to_radians() / 2.0).tan()
-        };
+        let half_h =
+            if camera.parallel_projection { camera.parallel_scale } else { (camera.view_angle_deg.to_radians() / 2.0).tan() };
         Ok(RayGenerator {
             frame: camera.frame()?,
             parallel: camera.parallel_projection,
@@ -257,10 +213,7 @@ impl RayGenerator {
         let ndc_x = (x as f64 + 0.5) / self.width as f64 * 2.0 - 1.0;
         let ndc_y = 1.0 - (y as f64 + 0.5) / self.height as f64 * 2.0;
         let f = &self.frame;
-        let offset = math::add(
-            math::scale(f.right, ndc_x * self.half_w),
-            math::scale(f.up, ndc_y * self.half_h),
-        );
+        let offset = math::add(math::scale(f.right, ndc_x * self.half_w), math::scale(f.up, ndc_y * self.half_h));
         if self.parallel {
             (math::add(f.position, offset), f.forward)
         } else {
@@ -282,18 +235,12 @@ mod tests {
     fn reset_matches_vtk_experiment() {
         // VTK-SEMANTICS.md §8: bounds (0,63,0,63,0,31) gave position (31.5, 31.5, 197.740), scale 47.167.
         let mut c = Camera::default();
-        c.reset([0.0, 63.0, 0.0, 63.0, 0.0, 31.0], 1.0)
-            .expect("reset");
-        assert!(
-            close(c.position, [31.5, 31.5, 197.740], 1e-3),
-            "{:?}",
-            c.position
-        );
+        c.reset([0.0, 63.0, 0.0, 63.0, 0.0, 31.0], 1.0).expect("reset");
+        assert!(close(c.position, [31.5, 31.5, 197.740], 1e-3), "{:?}", c.position);
         assert!((c.parallel_scale - 47.167).abs() < 1e-3);
         // A tall 200x400 window and the cube [-1, 1]^3: distance 13.044, scale 3.464.
         let mut t = Camera::default();
-        t.reset([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0], 0.5)
-            .expect("reset");
+        t.reset([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0], 0.5).expect("reset");
         assert!((t.distance() - 13.044).abs() < 1e-3 && (t.parallel_scale - 3.464).abs() < 1e-3);
     }
 
@@ -313,16 +260,8 @@ mod tests {
 
     #[test]
     fn camera_at_focal_point_is_an_error() {
-        let c = Camera {
-            position: [1.0, 2.0, 3.0],
-            focal_point: [1.0, 2.0, 3.0],
-            ..Camera::default()
-        };
-        assert!(c
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("at the focal point"));
+        let c = Camera { position: [1.0, 2.0, 3.0], focal_point: [1.0, 2.0, 3.0], ..Camera::default() };
+        assert!(c.validate().unwrap_err().to_string().contains("at the focal point"));
     }
 
     #[test]

@@ -20,16 +20,10 @@ pub enum Error {
 
 impl Error {
     pub fn setting(field: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Setting {
-            field: field.into(),
-            message: message.into(),
-        }
+        Error::Setting { field: field.into(), message: message.into() }
     }
     pub fn tf(field: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::TransferFunction {
-            field: field.into(),
-            message: message.into(),
-        }
+        Error::TransferFunction { field: field.into(), message: message.into() }
     }
 }
 

@@ -23,10 +23,6 @@ pub mod volume;
 
 pub use camera::Camera;
 pub use error::{Error, Result};
-pub use property::{
-    BlendMode, ClassifyOrder, ClipPlane, Interpolation, RenderSettings, Shading, VolumeProperty,
-};
-pub use transfer::{
-    Classifier, ColorFunction, LabelTable, MissingLabel, Node, Piecewise, PiecewiseFunction,
-};
+pub use property::{BlendMode, ClassifyOrder, ClipPlane, Interpolation, RenderSettings, Shading, VolumeProperty};
+pub use transfer::{Classifier, ColorFunction, LabelTable, MissingLabel, Node, Piecewise, PiecewiseFunction};
 pub use volume::{Grid, Volume, VoxelSlice};

@@ -26,11 +26,7 @@ pub fn dot(a: Vec3, b: Vec3) -> f64 {
 }
 #[inline]
 pub fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 #[inline]
 pub fn norm(a: Vec3) -> f64 {
@@ -58,12 +54,7 @@ pub fn rotate(v: Vec3, axis: Vec3, angle_deg: f64) -> Vec3 {
     ]
 }
 
-pub const IDENTITY4: Mat4 = [
-    [1.0, 0.0, 0.0, 0.0],
-    [0.0, 1.0, 0.0, 0.0],
-    [0.0, 0.0, 1.0, 0.0],
-    [0.0, 0.0, 0.0, 1.0],
-];
+pub const IDENTITY4: Mat4 = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
 
 pub fn mat4_mul(a: &Mat4, b: &Mat4) -> Mat4 {
     let mut out = [[0.0; 4]; 4];
@@ -96,8 +87,7 @@ pub fn transform_vector(m: &Mat4, v: Vec3) -> Vec3 {
 }
 
 pub fn det3(m: &Mat3) -> f64 {
-    m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+    m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
         + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
 }
 
@@ -121,11 +111,7 @@ pub fn inverse3(m: &Mat3) -> Option<Mat3> {
 
 /// Inverse of an affine 4x4 (last row 0 0 0 1). `None` when the linear part is singular.
 pub fn inverse_affine(m: &Mat4) -> Option<Mat4> {
-    let lin = [
-        [m[0][0], m[0][1], m[0][2]],
-        [m[1][0], m[1][1], m[1][2]],
-        [m[2][0], m[2][1], m[2][2]],
-    ];
+    let lin = [[m[0][0], m[0][1], m[0][2]], [m[1][0], m[1][1], m[1][2]], [m[2][0], m[2][1], m[2][2]]];
     let inv = inverse3(&lin)?;
     let t = [m[0][3], m[1][3], m[2][3]];
     let mut out = IDENTITY4;
@@ -148,12 +134,7 @@ mod tests {
 
     #[test]
     fn inverse_affine_round_trips() {
-        let m: Mat4 = [
-            [0.0, -2.0, 0.0, 5.0],
-            [1.5, 0.0, 0.0, -1.0],
-            [0.0, 0.3, 3.0, 2.0],
-            [0.0, 0.0, 0.0, 1.0],
-        ];
+        let m: Mat4 = [[0.0, -2.0, 0.0, 5.0], [1.5, 0.0, 0.0, -1.0], [0.0, 0.3, 3.0, 2.0], [0.0, 0.0, 0.0, 1.0]];
         let inv = inverse_affine(&m).expect("invertible");
         let p = [0.3, -7.0, 11.0];
         let back = transform_point(&inv, transform_point(&m, p));

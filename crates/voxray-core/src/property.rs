@@ -46,13 +46,7 @@ pub struct Shading {
 
 impl Default for Shading {
     fn default() -> Self {
-        Shading {
-            enabled: false,
-            ambient: 0.1,
-            diffuse: 0.7,
-            specular: 0.2,
-            specular_power: 10.0,
-        }
+        Shading { enabled: false, ambient: 0.1, diffuse: 0.7, specular: 0.2, specular_power: 10.0 }
     }
 }
 
@@ -91,28 +85,19 @@ impl VolumeProperty {
     pub fn validate(&self) -> Result<()> {
         let u = self.opacity_unit_distance;
         if !(u.is_finite() && u > 0.0) {
-            return Err(Error::setting(
-                "opacity_unit_distance",
-                format!("{u} must be finite and > 0"),
-            ));
+            return Err(Error::setting("opacity_unit_distance", format!("{u} must be finite and > 0")));
         }
         let s = &self.shading;
-        for (name, v) in [
-            ("ambient", s.ambient),
-            ("diffuse", s.diffuse),
-            ("specular", s.specular),
-            ("specular_power", s.specular_power),
-        ] {
+        for (name, v) in
+            [("ambient", s.ambient), ("diffuse", s.diffuse), ("specular", s.specular), ("specular_power", s.specular_power)]
+        {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::setting(name, format!("{v} must be finite and >= 0")));
             }
         }
         if self.blend == BlendMode::Isosurface {
             if self.iso_values.is_empty() {
-                return Err(Error::setting(
-                    "iso_values",
-                    "isosurface blending needs at least one iso value",
-                ));
+                return Err(Error::setting("iso_values", "isosurface blending needs at least one iso value"));
             }
             if let Some(v) = self.iso_values.iter().find(|v| !v.is_finite()) {
                 return Err(Error::setting("iso_values", format!("{v} is not finite")));
@@ -170,10 +155,7 @@ impl RenderSettings {
     pub fn validate(&self) -> Result<()> {
         let (w, h) = (self.width, self.height);
         if w == 0 || h == 0 {
-            return Err(Error::setting(
-                "size",
-                format!("{w}x{h}: width and height must be at least 1"),
-            ));
+            return Err(Error::setting("size", format!("{w}x{h}: width and height must be at least 1")));
         }
         if w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE || w * h > MAX_IMAGE_PIXELS {
             return Err(Error::setting(
@@ -183,40 +165,24 @@ impl RenderSettings {
         }
         self.camera.validate()?;
         for (n, p) in self.clip_planes.iter().enumerate() {
-            if p.origin
-                .iter()
-                .chain(p.normal.iter())
-                .any(|v| !v.is_finite())
-            {
-                return Err(Error::setting(
-                    "clip_planes",
-                    format!("plane {n} has non-finite values {p:?}"),
-                ));
+            if p.origin.iter().chain(p.normal.iter()).any(|v| !v.is_finite()) {
+                return Err(Error::setting("clip_planes", format!("plane {n} has non-finite values {p:?}")));
             }
             if math::norm(p.normal) == 0.0 {
-                return Err(Error::setting(
-                    "clip_planes",
-                    format!("plane {n} has a zero normal"),
-                ));
+                return Err(Error::setting("clip_planes", format!("plane {n} has a zero normal")));
             }
         }
         if let Some(c) = self.crop {
             for a in 0..3 {
                 let (lo, hi) = (c[2 * a], c[2 * a + 1]);
                 if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                    return Err(Error::setting(
-                        "crop",
-                        format!("axis {a}: [{lo}, {hi}] must be finite with min <= max"),
-                    ));
+                    return Err(Error::setting("crop", format!("axis {a}: [{lo}, {hi}] must be finite with min <= max")));
                 }
             }
         }
         if let Some(d) = self.sample_distance {
             if !(d.is_finite() && d > 0.0) {
-                return Err(Error::setting(
-                    "sample_distance",
-                    format!("{d} must be finite and > 0"),
-                ));
+                return Err(Error::setting("sample_distance", format!("{d} must be finite and > 0")));
             }
         }
         Ok(())

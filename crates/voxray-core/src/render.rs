@@ -15,17 +15,13 @@
 use crate::camera::RayGenerator;
 use crate::error::{Error, Result};
 use crate::math::{self, Mat4, Vec3};
-use crate::property::{
-    BlendMode, ClassifyOrder, Interpolation, RenderSettings, VolumeProperty, MAX_SAMPLES_PER_RAY,
-};
+use crate::property::{BlendMode, ClassifyOrder, Interpolation, RenderSettings, VolumeProperty, MAX_SAMPLES_PER_RAY};
 use crate::transfer::{correct_opacity, PiecewiseFunction, ScalarLut};
 use std::cell::Cell as StdCell;
 use std::sync::Arc;
 
 use crate::skip::{BlockWalk, MinMaxGrid};
-use crate::volume::{
-    trilinear_blend, trilinear_gradient, trilinear_weights, Sampler, Volume, Voxel,
-};
+use crate::volume::{trilinear_blend, trilinear_gradient, trilinear_weights, Sampler, Volume, Voxel};
 use crate::with_voxels;
 
 /// Composite rays stop once the accumulated opacity passes this, leaving at most 1/1024 of any
@@ -55,17 +51,10 @@ pub fn with_pixel_renderer<R>(
 }
 
 /// Renders every pixel in order on the calling thread: the reference scheduler.
-pub fn render_serial(
-    volume: &Volume<'_>,
-    property: &VolumeProperty,
-    settings: &RenderSettings,
-) -> Result<Vec<[f32; 4]>> {
+pub fn render_serial(volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings) -> Result<Vec<[f32; 4]>> {
     with_pixel_renderer(volume, property, settings, |r| {
         let (w, h) = r.size();
-        (0..h)
-            .flat_map(|y| (0..w).map(move |x| (x, y)))
-            .map(|(x, y)| r.render_pixel(x, y))
-            .collect()
+        (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| r.render_pixel(x, y)).collect()
     })
 }
 
@@ -111,29 +100,18 @@ enum Skip<'s> {
     /// Jump over blocks whose whole range is transparent.
     Transparent(&'s [bool]),
     /// Jump over blocks that cannot raise (MIP) or lower (MinIP) the running extreme.
-    Extreme {
-        maximum: bool,
-        best: &'s StdCell<f32>,
-    },
+    Extreme { maximum: bool, best: &'s StdCell<f32> },
 }
 
 impl<'a, T: Voxel> RayCaster<'a, T> {
-    pub fn new(
-        volume: &Volume<'_>,
-        data: &'a [T],
-        property: &VolumeProperty,
-        settings: &RenderSettings,
-    ) -> Result<Self> {
+    pub fn new(volume: &Volume<'_>, data: &'a [T], property: &VolumeProperty, settings: &RenderSettings) -> Result<Self> {
         property.validate()?;
         settings.validate()?;
         let grid = &volume.grid;
-        let index_from_world = grid
-            .index_from_world()
-            .ok_or_else(|| Error::Volume("the volume's transform is singular".into()))?;
+        let index_from_world =
+            grid.index_from_world().ok_or_else(|| Error::Volume("the volume's transform is singular".into()))?;
         let spacing = grid.world_spacing();
-        let step = settings
-            .sample_distance
-            .unwrap_or_else(|| spacing.iter().copied().fold(f64::INFINITY, f64::min));
+        let step = settings.sample_distance.unwrap_or_else(|| spacing.iter().copied().fold(f64::INFINITY, f64::min));
         let b = grid.world_bounds();
         let diagonal = math::norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]]);
         if diagonal / step > MAX_SAMPLES_PER_RAY {
@@ -154,18 +132,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let span = volume.range.1 - volume.range.0;
         let mut iso_values: Vec<f32> = property.iso_values.iter().map(|&v| v as f32).collect();
         iso_values.sort_by(f32::total_cmp);
-        let minmax = volume
-            .minmax
-            .clone()
-            .unwrap_or_else(|| Arc::new(MinMaxGrid::build(data, dims)));
+        let minmax = volume.minmax.clone().unwrap_or_else(|| Arc::new(MinMaxGrid::build(data, dims)));
         let visible_blocks = matches!(property.blend, BlendMode::Composite | BlendMode::Additive)
-            .then(|| {
-                minmax
-                    .ranges
-                    .iter()
-                    .map(|r| lut.any_visible(r[0], r[1]))
-                    .collect()
-            });
+            .then(|| minmax.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect());
         Ok(RayCaster {
             sampler: Sampler::new(data, dims),
             lut,
@@ -178,17 +147,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             world_grad_from_index_grad,
             mean_spacing: (spacing.iter().sum::<f64>() / 3.0) as f32,
             box_lo: [0.0; 3],
-            box_hi: [
-                (dims[0] - 1) as f64,
-                (dims[1] - 1) as f64,
-                (dims[2] - 1) as f64,
-            ],
+            box_hi: [(dims[0] - 1) as f64, (dims[1] - 1) as f64, (dims[2] - 1) as f64],
             crop: settings.crop,
-            clip_planes: settings
-                .clip_planes
-                .iter()
-                .map(|p| (p.origin, p.normal))
-                .collect(),
+            clip_planes: settings.clip_planes.iter().map(|p| (p.origin, p.normal)).collect(),
             step,
             inv_unit: (1.0 / property.opacity_unit_distance) as f32,
             data_lo: volume.range.0 as f32,
@@ -242,32 +203,19 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     #[inline]
     fn shade(&self, rgb: [f32; 3], gradient: [f32; 3], to_eye: [f32; 3]) -> [f32; 3] {
         let s = &self.property.shading;
-        let len =
-            (gradient[0] * gradient[0] + gradient[1] * gradient[1] + gradient[2] * gradient[2])
-                .sqrt();
+        let len = (gradient[0] * gradient[0] + gradient[1] * gradient[1] + gradient[2] * gradient[2]).sqrt();
         let (diffuse, specular) = if len > 0.0 {
-            let ndl =
-                ((gradient[0] * to_eye[0] + gradient[1] * to_eye[1] + gradient[2] * to_eye[2])
-                    / len)
-                    .abs();
+            let ndl = ((gradient[0] * to_eye[0] + gradient[1] * to_eye[1] + gradient[2] * to_eye[2]) / len).abs();
             // The reflected headlight against the view direction: cos(2θ) = 2 cos²θ - 1.
             let cos_2theta = 2.0 * ndl * ndl - 1.0;
-            let spec = if cos_2theta > 0.0 {
-                cos_2theta.powf(s.specular_power)
-            } else {
-                0.0
-            };
+            let spec = if cos_2theta > 0.0 { cos_2theta.powf(s.specular_power) } else { 0.0 };
             (ndl, spec)
         } else {
             (0.0, 0.0)
         };
         let k = s.ambient + s.diffuse * diffuse;
         let add = s.specular * specular;
-        [
-            (k * rgb[0] + add).clamp(0.0, 1.0),
-            (k * rgb[1] + add).clamp(0.0, 1.0),
-            (k * rgb[2] + add).clamp(0.0, 1.0),
-        ]
+        [(k * rgb[0] + add).clamp(0.0, 1.0), (k * rgb[1] + add).clamp(0.0, 1.0), (k * rgb[2] + add).clamp(0.0, 1.0)]
     }
 
     /// The ray's index-space origin and direction, anchor and clipped interval `[t_a, t_b]`.
@@ -297,13 +245,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         if tb - ta <= 1e-9 * self.step.max(1.0) {
             return None;
         }
-        Some(Span {
-            oi,
-            di,
-            anchor,
-            ta,
-            tb,
-        })
+        Some(Span { oi, di, anchor, ta, tb })
     }
 
     /// Visits the samples of the interval: `visit(position in index space, t, segment length,
@@ -311,27 +253,10 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// rules out are not visited; every other sample keeps the position and segment length it
     /// has without skipping, so skipping never changes the image.
     #[inline(always)]
-    fn march(
-        &self,
-        ray: &Span,
-        skip: Skip<'_>,
-        mut visit: impl FnMut([f32; 3], f64, f32, bool) -> bool,
-    ) {
-        let Span {
-            oi,
-            di,
-            anchor,
-            ta,
-            tb,
-        } = *ray;
+    fn march(&self, ray: &Span, skip: Skip<'_>, mut visit: impl FnMut([f32; 3], f64, f32, bool) -> bool) {
+        let Span { oi, di, anchor, ta, tb } = *ray;
         let step = self.step;
-        let point = |t: f64| -> [f32; 3] {
-            [
-                (oi[0] + t * di[0]) as f32,
-                (oi[1] + t * di[1]) as f32,
-                (oi[2] + t * di[2]) as f32,
-            ]
-        };
+        let point = |t: f64| -> [f32; 3] { [(oi[0] + t * di[0]) as f32, (oi[1] + t * di[1]) as f32, (oi[2] + t * di[2]) as f32] };
         // A tolerance of 1e-4 steps keeps samples that lie on the interval's ends up to rounding.
         let k0 = ceil_i64((ta - anchor) / step - 1e-4);
         let k1 = ((tb - anchor) / step + 1e-4).floor() as i64;
@@ -344,11 +269,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let skip = if self.skipping { skip } else { Skip::Never };
         // Sample k sits at `base + k·dp`, a pure function of k, so skipping (which changes where
         // runs start) never moves a sample by a rounding error.
-        let base = [
-            oi[0] + anchor * di[0],
-            oi[1] + anchor * di[1],
-            oi[2] + anchor * di[2],
-        ];
+        let base = [oi[0] + anchor * di[0], oi[1] + anchor * di[1], oi[2] + anchor * di[2]];
         let dp = [di[0] * step, di[1] * step, di[2] * step];
         let mut run = |from: i64, to: i64| -> bool {
             for k in from..=to {
@@ -358,20 +279,11 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                     point(t.clamp(ta, tb))
                 } else {
                     let kf = k as f64;
-                    [
-                        (base[0] + kf * dp[0]) as f32,
-                        (base[1] + kf * dp[1]) as f32,
-                        (base[2] + kf * dp[2]) as f32,
-                    ]
+                    [(base[0] + kf * dp[0]) as f32, (base[1] + kf * dp[1]) as f32, (base[2] + kf * dp[2]) as f32]
                 };
                 let seg_start = if k == k0 { ta } else { t - 0.5 * step };
                 let seg_end = if k == k1 { tb } else { t + 0.5 * step };
-                if !visit(
-                    p,
-                    t,
-                    (seg_end - seg_start).max(0.0) as f32,
-                    k != k0 && k != k1,
-                ) {
+                if !visit(p, t, (seg_end - seg_start).max(0.0) as f32, k != k0 && k != k1) {
                     return false;
                 }
             }
@@ -386,15 +298,10 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let mut walk = BlockWalk::new(&self.minmax, oi, di, ta);
         let mut k = k0;
         while k <= k1 {
-            let (block, t_exit) = walk
-                .next(&self.minmax)
-                .unwrap_or((usize::MAX, f64::INFINITY));
+            let (block, t_exit) = walk.next(&self.minmax).unwrap_or((usize::MAX, f64::INFINITY));
             // The last sample before the exit (all that remain when the walk has ended).
-            let last = if t_exit >= tb || block == usize::MAX {
-                k1
-            } else {
-                (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1)
-            };
+            let last =
+                if t_exit >= tb || block == usize::MAX { k1 } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1) };
             if last < k {
                 continue;
             }
@@ -402,14 +309,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 && match skip {
                     Skip::Never => false,
                     Skip::Transparent(visible) => !visible[block],
-                    Skip::Extreme {
-                        maximum: true,
-                        best,
-                    } => self.minmax.ranges[block][1] <= best.get(),
-                    Skip::Extreme {
-                        maximum: false,
-                        best,
-                    } => self.minmax.ranges[block][0] >= best.get(),
+                    Skip::Extreme { maximum: true, best } => self.minmax.ranges[block][1] <= best.get(),
+                    Skip::Extreme { maximum: false, best } => self.minmax.ranges[block][0] >= best.get(),
                 };
             if !skippable && !run(k, last) {
                 return;
@@ -431,19 +332,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         }
     }
 
-    fn composite_with<const LINEAR: bool, const CLASSIFY_FIRST: bool>(
-        &self,
-        ray: &Span,
-        to_eye: [f32; 3],
-    ) -> [f32; 4] {
+    fn composite_with<const LINEAR: bool, const CLASSIFY_FIRST: bool>(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
         let mut acc = [0f32; 4];
         let shade = self.property.shading.enabled;
         let (linear, classify_first) = (LINEAR, CLASSIFY_FIRST);
         let needs_gradient = shade || self.gradient_opacity.is_some();
-        let skip = self
-            .visible_blocks
-            .as_deref()
-            .map_or(Skip::Never, Skip::Transparent);
+        let skip = self.visible_blocks.as_deref().map_or(Skip::Never, Skip::Transparent);
         self.march(ray, skip, |p, _t, seg, full| {
             // Classification, plus what the gradient needs (the cell, or the nearest voxel).
             let (rgb, mut alpha, cell, opacity_gradient) = if linear {
@@ -470,23 +364,14 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                     // Label fields shade on the surface of the classified opacity, not on the
                     // meaningless gradient of label ids.
                     let g = shade.then(|| trilinear_gradient(&alphas, cell.frac));
-                    (
-                        [c_sum[0] * inv, c_sum[1] * inv, c_sum[2] * inv],
-                        a,
-                        Some(cell),
-                        g,
-                    )
+                    ([c_sum[0] * inv, c_sum[1] * inv, c_sum[2] * inv], a, Some(cell), g)
                 } else {
                     let v = trilinear_blend(&cell.values, cell.frac);
                     let e = self.lut.lookup_step(v);
                     if e[3] <= 0.0 {
                         return true;
                     }
-                    let a = if full {
-                        e[3]
-                    } else {
-                        correct_opacity(self.lut.lookup_alpha(v), seg * self.inv_unit)
-                    };
+                    let a = if full { e[3] } else { correct_opacity(self.lut.lookup_alpha(v), seg * self.inv_unit) };
                     ([e[0], e[1], e[2]], a, Some(cell), None)
                 }
             } else {
@@ -494,11 +379,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 if e.alpha <= 0.0 {
                     return true;
                 }
-                let a = if full {
-                    e.alpha_step
-                } else {
-                    correct_opacity(e.alpha, seg * self.inv_unit)
-                };
+                let a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
                 (e.rgb, a, None, None)
             };
             let scalar_grad = needs_gradient.then(|| {
@@ -536,34 +417,14 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// MIP (`maximum = true`) or MinIP: the extreme scalar along the ray, classified once with the
     /// uncorrected opacity; the pixel is `(c·a, a)`.
     fn extreme(&self, ray: &Span, maximum: bool) -> [f32; 4] {
-        let best = StdCell::new(if maximum {
-            f32::NEG_INFINITY
-        } else {
-            f32::INFINITY
+        let best = StdCell::new(if maximum { f32::NEG_INFINITY } else { f32::INFINITY });
+        self.march(ray, Skip::Extreme { maximum, best: &best }, |p, _, _, _| {
+            let s = self.scalar(p);
+            best.set(if maximum { best.get().max(s) } else { best.get().min(s) });
+            true
         });
-        self.march(
-            ray,
-            Skip::Extreme {
-                maximum,
-                best: &best,
-            },
-            |p, _, _, _| {
-                let s = self.scalar(p);
-                best.set(if maximum {
-                    best.get().max(s)
-                } else {
-                    best.get().min(s)
-                });
-                true
-            },
-        );
         let e = self.lut.lookup(best.get());
-        [
-            e.rgb[0] * e.alpha,
-            e.rgb[1] * e.alpha,
-            e.rgb[2] * e.alpha,
-            e.alpha,
-        ]
+        [e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha]
     }
 
     /// VTK's GPU average and additive modes: grey `v` with alpha 1 for every ray that meets the
@@ -572,31 +433,16 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let mut sum = 0f32;
         let mut count = 0u32;
         // Additive ignores transparent samples; the average counts every sample.
-        let skip = if additive {
-            self.visible_blocks
-                .as_deref()
-                .map_or(Skip::Never, Skip::Transparent)
-        } else {
-            Skip::Never
-        };
+        let skip = if additive { self.visible_blocks.as_deref().map_or(Skip::Never, Skip::Transparent) } else { Skip::Never };
         self.march(ray, skip, |p, _, seg, _| {
             let s = self.scalar(p);
             let e = self.lut.lookup(s);
             let s_n = (s - self.data_lo) * self.inv_data_span;
-            sum += if additive {
-                e.alpha * seg * self.inv_unit * s_n
-            } else {
-                e.alpha * s_n
-            };
+            sum += if additive { e.alpha * seg * self.inv_unit * s_n } else { e.alpha * s_n };
             count += 1;
             true
         });
-        let v = if additive {
-            sum
-        } else {
-            sum / count.max(1) as f32
-        }
-        .clamp(0.0, 1.0);
+        let v = if additive { sum } else { sum / count.max(1) as f32 }.clamp(0.0, 1.0);
         [v, v, v, 1.0]
     }
 
@@ -614,34 +460,19 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             if let Some((s_prev, t_prev)) = prev {
                 // The crossed iso value nearest to the previous sample along the ray.
                 let crossed = if s > s_prev {
-                    self.iso_values
-                        .iter()
-                        .copied()
-                        .find(|&v| s_prev < v && v <= s)
+                    self.iso_values.iter().copied().find(|&v| s_prev < v && v <= s)
                 } else if s < s_prev {
-                    self.iso_values
-                        .iter()
-                        .rev()
-                        .copied()
-                        .find(|&v| s <= v && v < s_prev)
+                    self.iso_values.iter().rev().copied().find(|&v| s <= v && v < s_prev)
                 } else {
                     None
                 };
                 if let Some(v) = crossed {
                     let frac = ((v - s_prev) / (s - s_prev)) as f64;
                     let t_hit = t_prev + frac * (t - t_prev);
-                    let hit = [
-                        (oi[0] + t_hit * di[0]) as f32,
-                        (oi[1] + t_hit * di[1]) as f32,
-                        (oi[2] + t_hit * di[2]) as f32,
-                    ];
+                    let hit = [(oi[0] + t_hit * di[0]) as f32, (oi[1] + t_hit * di[1]) as f32, (oi[2] + t_hit * di[2]) as f32];
                     let e = self.lut.lookup(v);
                     if e.alpha > 0.0 {
-                        let color = if shade {
-                            self.shade(e.rgb, self.scalar_gradient(hit), to_eye)
-                        } else {
-                            e.rgb
-                        };
+                        let color = if shade { self.shade(e.rgb, self.scalar_gradient(hit), to_eye) } else { e.rgb };
                         let w = (1.0 - acc[3]) * e.alpha;
                         acc[0] += w * color[0];
                         acc[1] += w * color[1];

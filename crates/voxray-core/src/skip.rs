@@ -23,13 +23,8 @@ pub struct MinMaxGrid {
 
 impl MinMaxGrid {
     pub fn build<T: Voxel>(data: &[T], dims: [usize; 3]) -> Self {
-        let blocks = [
-            (dims[0] - 1) / BLOCK + 1,
-            (dims[1] - 1) / BLOCK + 1,
-            (dims[2] - 1) / BLOCK + 1,
-        ];
-        let mut ranges =
-            vec![[f32::INFINITY, f32::NEG_INFINITY]; blocks[0] * blocks[1] * blocks[2]];
+        let blocks = [(dims[0] - 1) / BLOCK + 1, (dims[1] - 1) / BLOCK + 1, (dims[2] - 1) / BLOCK + 1];
+        let mut ranges = vec![[f32::INFINITY, f32::NEG_INFINITY]; blocks[0] * blocks[1] * blocks[2]];
         // First the range of each x-run of every voxel row, then fold rows into blocks: every
         // voxel is read once.
         let (nx, ny, nz) = (dims[0], dims[1], dims[2]);
@@ -74,8 +69,7 @@ impl MinMaxGrid {
 
 /// The blocks whose range `[8b - 1, 8b + 9]` includes voxel `v`.
 fn block_span(v: usize, nblocks: usize) -> std::ops::RangeInclusive<usize> {
-    let first = v.saturating_sub(BLOCK + 1) / BLOCK
-        + usize::from(v > BLOCK + 1 && !(v - BLOCK - 1).is_multiple_of(BLOCK));
+    let first = v.saturating_sub(BLOCK + 1) / BLOCK + usize::from(v > BLOCK + 1 && !(v - BLOCK - 1).is_multiple_of(BLOCK));
     let last = ((v + 1) / BLOCK).min(nblocks - 1);
     first.min(last)..=last
 }
@@ -93,19 +87,11 @@ pub struct BlockWalk {
 
 impl BlockWalk {
     pub fn new(grid: &MinMaxGrid, o: [f64; 3], d: [f64; 3], t_start: f64) -> Self {
-        let p = [
-            o[0] + t_start * d[0],
-            o[1] + t_start * d[1],
-            o[2] + t_start * d[2],
-        ];
+        let p = [o[0] + t_start * d[0], o[1] + t_start * d[1], o[2] + t_start * d[2]];
         let b = grid.block_of(p);
         let mut walk = BlockWalk {
             block: [b[0] as i64, b[1] as i64, b[2] as i64],
-            limit: [
-                grid.blocks[0] as i64,
-                grid.blocks[1] as i64,
-                grid.blocks[2] as i64,
-            ],
+            limit: [grid.blocks[0] as i64, grid.blocks[1] as i64, grid.blocks[2] as i64],
             step: [0; 3],
             t_next: [f64::INFINITY; 3],
             t_delta: [f64::INFINITY; 3],
@@ -142,10 +128,7 @@ impl BlockWalk {
         let t_exit = self.t_next[a];
         self.t_next[a] += self.t_delta[a];
         self.block[a] += self.step[a];
-        Some((
-            grid.linear([b[0] as usize, b[1] as usize, b[2] as usize]),
-            t_exit,
-        ))
+        Some((grid.linear([b[0] as usize, b[1] as usize, b[2] as usize]), t_exit))
     }
 }
 
@@ -156,9 +139,7 @@ mod tests {
     #[test]
     fn ranges_cover_the_far_border_voxel() {
         let dims = [17, 9, 3];
-        let data: Vec<f32> = (0..dims[0] * dims[1] * dims[2])
-            .map(|n| (n % 17) as f32)
-            .collect();
+        let data: Vec<f32> = (0..dims[0] * dims[1] * dims[2]).map(|n| (n % 17) as f32).collect();
         let g = MinMaxGrid::build(&data, dims);
         assert_eq!(g.blocks, [3, 2, 1]);
         // Block 0 along x covers voxels 0..=9, block 1 covers 7..=16, block 2 covers 15..=16.

@@ -22,12 +22,7 @@ pub struct Node<const N: usize> {
 
 impl<const N: usize> Node<N> {
     pub fn linear(x: f64, y: [f64; N]) -> Self {
-        Node {
-            x,
-            y,
-            midpoint: 0.5,
-            sharpness: 0.0,
-        }
+        Node { x, y, midpoint: 0.5, sharpness: 0.0 }
     }
 }
 
@@ -49,10 +44,7 @@ impl<const N: usize> Piecewise<N> {
         }
         for (n, node) in nodes.iter().enumerate() {
             if !node.x.is_finite() {
-                return Err(Error::tf(
-                    field,
-                    format!("point {n} has x = {}; x must be finite", node.x),
-                ));
+                return Err(Error::tf(field, format!("point {n} has x = {}; x must be finite", node.x)));
             }
             for (c, &y) in node.y.iter().enumerate() {
                 if !(y.is_finite() && y >= y_range.0 && y <= y_range.1) {
@@ -66,38 +58,27 @@ impl<const N: usize> Piecewise<N> {
                 }
             }
             if !(node.midpoint.is_finite() && (0.0..=1.0).contains(&node.midpoint)) {
-                return Err(Error::tf(
-                    field,
-                    format!(
-                        "point {n} has midpoint {}; it must lie in [0, 1]",
-                        node.midpoint
-                    ),
-                ));
+                return Err(Error::tf(field, format!("point {n} has midpoint {}; it must lie in [0, 1]", node.midpoint)));
             }
             if !(node.sharpness.is_finite() && (0.0..=1.0).contains(&node.sharpness)) {
-                return Err(Error::tf(
-                    field,
-                    format!(
-                        "point {n} has sharpness {}; it must lie in [0, 1]",
-                        node.sharpness
-                    ),
-                ));
+                return Err(Error::tf(field, format!("point {n} has sharpness {}; it must lie in [0, 1]", node.sharpness)));
             }
             if n > 0 {
                 let prev = nodes[n - 1].x;
                 if node.x == prev {
                     return Err(Error::tf(
                         field,
-                        format!(
-                            "points {} and {n} share x = {prev}; x values must be distinct",
-                            n - 1
-                        ),
+                        format!("points {} and {n} share x = {prev}; x values must be distinct", n - 1),
                     ));
                 }
                 if node.x < prev {
                     return Err(Error::tf(
                         field,
-                        format!("point {n} has x = {} after point {} with x = {prev}; points must be in increasing x", node.x, n - 1),
+                        format!(
+                            "point {n} has x = {} after point {} with x = {prev}; points must be in increasing x",
+                            node.x,
+                            n - 1
+                        ),
                     ));
                 }
             }
@@ -140,11 +121,7 @@ impl<const N: usize> Piecewise<N> {
 /// sharpness (vtkPiecewiseFunction::GetTable, one segment).
 pub fn shape_segment(s: f64, y1: f64, y2: f64, midpoint: f64, sharpness: f64) -> f64 {
     let m = midpoint.clamp(1e-5, 1.0 - 1e-5);
-    let s = if s < m {
-        0.5 * s / m
-    } else {
-        0.5 + 0.5 * (s - m) / (1.0 - m)
-    };
+    let s = if s < m { 0.5 * s / m } else { 0.5 + 0.5 * (s - m) / (1.0 - m) };
     if sharpness > 0.99 {
         return if s < 0.5 { y1 } else { y2 };
     }
@@ -191,31 +168,19 @@ pub enum MissingLabel {
 impl LabelTable {
     pub fn new(mut entries: Vec<(i64, [f32; 4])>, missing: MissingLabel) -> Result<Self> {
         for (id, rgba) in &entries {
-            if rgba
-                .iter()
-                .any(|v| !(v.is_finite() && (0.0..=1.0).contains(v)))
-            {
-                return Err(Error::tf(
-                    "labels",
-                    format!("label {id} has RGBA {rgba:?}; components must lie in [0, 1]"),
-                ));
+            if rgba.iter().any(|v| !(v.is_finite() && (0.0..=1.0).contains(v))) {
+                return Err(Error::tf("labels", format!("label {id} has RGBA {rgba:?}; components must lie in [0, 1]")));
             }
         }
         entries.sort_by_key(|e| e.0);
         for pair in entries.windows(2) {
             if pair[0].0 == pair[1].0 {
-                return Err(Error::tf(
-                    "labels",
-                    format!("label {} is listed twice", pair[0].0),
-                ));
+                return Err(Error::tf("labels", format!("label {} is listed twice", pair[0].0)));
             }
         }
         if let MissingLabel::HashedColor { opacity } = missing {
             if !(opacity.is_finite() && (0.0..=1.0).contains(&opacity)) {
-                return Err(Error::tf(
-                    "labels",
-                    format!("fallback opacity {opacity} must lie in [0, 1]"),
-                ));
+                return Err(Error::tf("labels", format!("fallback opacity {opacity} must lie in [0, 1]")));
             }
         }
         Ok(LabelTable { entries, missing })
@@ -301,10 +266,7 @@ impl LutEntry {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Classifier {
     /// Continuous data: a colour function and a scalar-opacity function.
-    Continuous {
-        color: ColorFunction,
-        opacity: PiecewiseFunction,
-    },
+    Continuous { color: ColorFunction, opacity: PiecewiseFunction },
     /// Integer label ids (a float volume's values are rounded to the nearest integer).
     Labels(LabelTable),
 }
@@ -339,11 +301,7 @@ impl ScalarLut {
     /// range (they are constant outside it, so values beyond it clamp to the end entries and an
     /// outlier voxel cannot dilute the table); label tables are dense over the volume's
     /// `data_range`.
-    pub fn new(
-        classifier: &Classifier,
-        data_range: (f64, f64),
-        step_over_unit: f32,
-    ) -> Result<Self> {
+    pub fn new(classifier: &Classifier, data_range: (f64, f64), step_over_unit: f32) -> Result<Self> {
         match classifier {
             Classifier::Continuous { color, opacity } => {
                 let (c0, c1) = color.x_range();
@@ -364,12 +322,7 @@ impl ScalarLut {
                         }
                     })
                     .collect();
-                Ok(ScalarLut::finish(
-                    entries,
-                    lo as f32,
-                    ((n - 1) as f64 / span) as f32,
-                    false,
-                ))
+                Ok(ScalarLut::finish(entries, lo as f32, ((n - 1) as f64 / span) as f32, false))
             }
             Classifier::Labels(table) => {
                 let lo = data_range.0.round() as i64;
@@ -383,11 +336,7 @@ impl ScalarLut {
                 let entries = (lo..=hi)
                     .map(|id| {
                         let [r, g, b, a] = table.get(id);
-                        LutEntry {
-                            rgb: [r, g, b],
-                            alpha_step: correct_opacity(a, step_over_unit),
-                            alpha: a,
-                        }
+                        LutEntry { rgb: [r, g, b], alpha_step: correct_opacity(a, step_over_unit), alpha: a }
                     })
                     .collect();
                 Ok(ScalarLut::finish(entries, lo as f32, 1.0, true))
@@ -404,19 +353,8 @@ impl ScalarLut {
             visible_before.push(count);
         }
         let last = (entries.len() - 1) as f32;
-        let step_rgba = entries
-            .iter()
-            .map(|e| [e.rgb[0], e.rgb[1], e.rgb[2], e.alpha_step])
-            .collect();
-        ScalarLut {
-            entries,
-            step_rgba,
-            lo,
-            scale,
-            last,
-            labels,
-            visible_before,
-        }
+        let step_rgba = entries.iter().map(|e| [e.rgb[0], e.rgb[1], e.rgb[2], e.alpha_step]).collect();
+        ScalarLut { entries, step_rgba, lo, scale, last, labels, visible_before }
     }
 
     /// Whether any value in `[v_min, v_max]` has non-zero opacity: exact for this table, including
@@ -427,10 +365,7 @@ impl ScalarLut {
         let (i0, i1) = if self.labels {
             ((x0 + 0.5) as usize, (x1 + 0.5) as usize)
         } else {
-            (
-                x0 as usize,
-                (x1.ceil() as usize).min(self.entries.len() - 1),
-            )
+            (x0 as usize, (x1.ceil() as usize).min(self.entries.len() - 1))
         };
         self.visible_before[i1 + 1] > self.visible_before[i0]
     }
@@ -461,12 +396,7 @@ impl ScalarLut {
     pub fn lookup_step(&self, v: f32) -> [f32; 4] {
         let (i, j, t) = self.locate(v);
         let (a, b) = (&self.step_rgba[i], &self.step_rgba[j]);
-        [
-            a[0] + (b[0] - a[0]) * t,
-            a[1] + (b[1] - a[1]) * t,
-            a[2] + (b[2] - a[2]) * t,
-            a[3] + (b[3] - a[3]) * t,
-        ]
+        [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
     }
 
     /// The raw opacity (per unit distance) at `v`.
@@ -488,12 +418,7 @@ mod tests {
     use super::*;
 
     fn ramp() -> PiecewiseFunction {
-        Piecewise::new(
-            "opacity",
-            vec![Node::linear(0.0, [0.0]), Node::linear(10.0, [1.0])],
-            (0.0, 1.0),
-        )
-        .expect("valid")
+        Piecewise::new("opacity", vec![Node::linear(0.0, [0.0]), Node::linear(10.0, [1.0])], (0.0, 1.0)).expect("valid")
     }
 
     #[test]
@@ -508,15 +433,7 @@ mod tests {
     fn midpoint_and_sharpness_follow_vtk() {
         let f = Piecewise::new(
             "opacity",
-            vec![
-                Node {
-                    x: 0.0,
-                    y: [0.0],
-                    midpoint: 0.25,
-                    sharpness: 0.0,
-                },
-                Node::linear(1.0, [1.0]),
-            ],
+            vec![Node { x: 0.0, y: [0.0], midpoint: 0.25, sharpness: 0.0 }, Node::linear(1.0, [1.0])],
             (0.0, 1.0),
         )
         .expect("valid");
@@ -524,15 +441,7 @@ mod tests {
         assert!((f.eval(0.25)[0] - 0.5).abs() < 1e-12);
         let step = Piecewise::new(
             "opacity",
-            vec![
-                Node {
-                    x: 0.0,
-                    y: [0.0],
-                    midpoint: 0.5,
-                    sharpness: 1.0,
-                },
-                Node::linear(1.0, [1.0]),
-            ],
+            vec![Node { x: 0.0, y: [0.0], midpoint: 0.5, sharpness: 1.0 }, Node::linear(1.0, [1.0])],
             (0.0, 1.0),
         )
         .expect("valid");
@@ -542,17 +451,9 @@ mod tests {
 
     #[test]
     fn bad_points_name_the_problem() {
-        let dup = Piecewise::new(
-            "opacity",
-            vec![Node::linear(1.0, [0.0]), Node::linear(1.0, [1.0])],
-            (0.0, 1.0),
-        );
+        let dup = Piecewise::new("opacity", vec![Node::linear(1.0, [0.0]), Node::linear(1.0, [1.0])], (0.0, 1.0));
         assert!(dup.unwrap_err().to_string().contains("share x = 1"));
-        let order = Piecewise::new(
-            "color",
-            vec![Node::linear(2.0, [0.0; 3]), Node::linear(1.0, [1.0; 3])],
-            (0.0, 1.0),
-        );
+        let order = Piecewise::new("color", vec![Node::linear(2.0, [0.0; 3]), Node::linear(1.0, [1.0; 3])], (0.0, 1.0));
         assert!(order.unwrap_err().to_string().contains("increasing"));
         let nan = Piecewise::new("opacity", vec![Node::linear(f64::NAN, [0.0])], (0.0, 1.0));
         assert!(nan.unwrap_err().to_string().contains("finite"));
@@ -562,11 +463,8 @@ mod tests {
 
     #[test]
     fn label_lut_rounds_and_falls_back() {
-        let table = LabelTable::new(
-            vec![(0, [0.0; 4]), (2, [1.0, 0.0, 0.0, 0.25])],
-            MissingLabel::HashedColor { opacity: 0.5 },
-        )
-        .expect("valid");
+        let table = LabelTable::new(vec![(0, [0.0; 4]), (2, [1.0, 0.0, 0.0, 0.25])], MissingLabel::HashedColor { opacity: 0.5 })
+            .expect("valid");
         let lut = ScalarLut::new(&Classifier::Labels(table), (0.0, 3.0), 1.0).expect("lut");
         assert_eq!(lut.lookup(2.4).rgb, [1.0, 0.0, 0.0]);
         assert_eq!(lut.lookup(0.3).alpha, 0.0);

@@ -160,56 +160,28 @@ impl Grid {
     pub fn validate(&self) -> Result<()> {
         for (axis, &n) in self.dims.iter().enumerate() {
             if n == 0 {
-                return Err(Error::Volume(format!(
-                    "axis {axis} has size 0 (dims {:?})",
-                    self.dims
-                )));
+                return Err(Error::Volume(format!("axis {axis} has size 0 (dims {:?})", self.dims)));
             }
         }
-        if self
-            .dims
-            .iter()
-            .try_fold(1usize, |acc, &n| acc.checked_mul(n))
-            .is_none()
-        {
-            return Err(Error::Volume(format!(
-                "dims {:?} overflow the address space",
-                self.dims
-            )));
+        if self.dims.iter().try_fold(1usize, |acc, &n| acc.checked_mul(n)).is_none() {
+            return Err(Error::Volume(format!("dims {:?} overflow the address space", self.dims)));
         }
         for (axis, &s) in self.spacing.iter().enumerate() {
             if !(s.is_finite() && s > 0.0) {
-                return Err(Error::Volume(format!(
-                    "spacing[{axis}] = {s}; spacing must be finite and > 0"
-                )));
+                return Err(Error::Volume(format!("spacing[{axis}] = {s}; spacing must be finite and > 0")));
             }
         }
         if self.origin.iter().any(|v| !v.is_finite()) {
-            return Err(Error::Volume(format!(
-                "origin {:?} is not finite",
-                self.origin
-            )));
+            return Err(Error::Volume(format!("origin {:?} is not finite", self.origin)));
         }
         if self.direction.iter().flatten().any(|v| !v.is_finite()) {
-            return Err(Error::Volume(
-                "direction matrix has non-finite entries".into(),
-            ));
+            return Err(Error::Volume("direction matrix has non-finite entries".into()));
         }
         if math::det3(&self.direction).abs() < 1e-6 {
-            return Err(Error::Volume(format!(
-                "direction matrix {:?} is singular",
-                self.direction
-            )));
+            return Err(Error::Volume(format!("direction matrix {:?} is singular", self.direction)));
         }
-        if self
-            .world_from_volume
-            .iter()
-            .flatten()
-            .any(|v| !v.is_finite())
-        {
-            return Err(Error::Volume(
-                "world_from_volume has non-finite entries".into(),
-            ));
+        if self.world_from_volume.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(Error::Volume("world_from_volume has non-finite entries".into()));
         }
         if !math::is_affine(&self.world_from_volume) {
             return Err(Error::Volume(format!(
@@ -259,31 +231,12 @@ impl Grid {
     /// 8 corners transformed), as `vtkImageData::GetBounds` gives them.
     pub fn world_bounds(&self) -> [f64; 6] {
         let m = self.world_from_index();
-        let mut b = [
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        ];
+        let mut b = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
         for corner in 0..8 {
             let ijk = [
-                if corner & 1 != 0 {
-                    (self.dims[0] - 1) as f64
-                } else {
-                    0.0
-                },
-                if corner & 2 != 0 {
-                    (self.dims[1] - 1) as f64
-                } else {
-                    0.0
-                },
-                if corner & 4 != 0 {
-                    (self.dims[2] - 1) as f64
-                } else {
-                    0.0
-                },
+                if corner & 1 != 0 { (self.dims[0] - 1) as f64 } else { 0.0 },
+                if corner & 2 != 0 { (self.dims[1] - 1) as f64 } else { 0.0 },
+                if corner & 4 != 0 { (self.dims[2] - 1) as f64 } else { 0.0 },
             ];
             let p = math::transform_point(&m, ijk);
             for a in 0..3 {
@@ -320,30 +273,16 @@ impl<'a> Volume<'a> {
             )));
         }
         let range = with_voxels!(data, d => value_range(d, grid.dims))?;
-        Ok(Volume {
-            grid,
-            data,
-            range,
-            minmax: None,
-        })
+        Ok(Volume { grid, data, range, minmax: None })
     }
 
     /// Builds a volume with a range computed earlier by [`value_range`] (no second pass).
     pub fn with_range(grid: Grid, data: VoxelSlice<'a>, range: (f64, f64)) -> Result<Self> {
         grid.validate()?;
         if data.len() != grid.voxel_count() {
-            return Err(Error::Volume(format!(
-                "{} voxels given for dims {:?}",
-                data.len(),
-                grid.dims
-            )));
+            return Err(Error::Volume(format!("{} voxels given for dims {:?}", data.len(), grid.dims)));
         }
-        Ok(Volume {
-            grid,
-            data,
-            range,
-            minmax: None,
-        })
+        Ok(Volume { grid, data, range, minmax: None })
     }
 }
 
@@ -395,11 +334,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
             dims,
             stride_j: dims[0],
             stride_k: dims[0] * dims[1],
-            max_index: [
-                (dims[0] - 1) as f32,
-                (dims[1] - 1) as f32,
-                (dims[2] - 1) as f32,
-            ],
+            max_index: [(dims[0] - 1) as f32, (dims[1] - 1) as f32, (dims[2] - 1) as f32],
         }
     }
 
@@ -486,11 +421,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     #[inline]
     pub fn voxel_gradient(&self, ijk: [usize; 3]) -> [f32; 3] {
         let center = self.fetch(ijk[0], ijk[1], ijk[2]);
-        [
-            self.voxel_difference(ijk, 0, center),
-            self.voxel_difference(ijk, 1, center),
-            self.voxel_difference(ijk, 2, center),
-        ]
+        [self.voxel_difference(ijk, 0, center), self.voxel_difference(ijk, 1, center), self.voxel_difference(ijk, 2, center)]
     }
 
     /// Index-space gradient inside `cell`: the trilinear blend of the corners' central
@@ -554,8 +485,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     pub fn nearest_index(&self, p: [f32; 3]) -> [usize; 3] {
         let mut ijk = [0usize; 3];
         for a in 0..3 {
-            ijk[a] =
-                ((p[a].clamp(0.0, self.max_index[a]) + 0.5) as i32 as usize).min(self.dims[a] - 1);
+            ijk[a] = ((p[a].clamp(0.0, self.max_index[a]) + 0.5) as i32 as usize).min(self.dims[a] - 1);
         }
         ijk
     }
@@ -574,16 +504,7 @@ pub struct Cell {
 pub fn trilinear_weights(f: [f32; 3]) -> [f32; 8] {
     let (fx, fy, fz) = (f[0], f[1], f[2]);
     let (gx, gy, gz) = (1.0 - fx, 1.0 - fy, 1.0 - fz);
-    [
-        gx * gy * gz,
-        fx * gy * gz,
-        gx * fy * gz,
-        fx * fy * gz,
-        gx * gy * fz,
-        fx * gy * fz,
-        gx * fy * fz,
-        fx * fy * fz,
-    ]
+    [gx * gy * gz, fx * gy * gz, gx * fy * gz, fx * fy * gz, gx * gy * fz, fx * gy * fz, gx * fy * fz, fx * fy * fz]
 }
 
 #[inline(always)]
@@ -602,18 +523,9 @@ pub fn trilinear_blend(c: &[f32; 8], f: [f32; 3]) -> f32 {
 pub fn trilinear_gradient(c: &[f32; 8], f: [f32; 3]) -> [f32; 3] {
     let (fx, fy, fz) = (f[0], f[1], f[2]);
     let (gx, gy, gz) = (1.0 - fx, 1.0 - fy, 1.0 - fz);
-    let dx = gy * gz * (c[1] - c[0])
-        + fy * gz * (c[3] - c[2])
-        + gy * fz * (c[5] - c[4])
-        + fy * fz * (c[7] - c[6]);
-    let dy = gx * gz * (c[2] - c[0])
-        + fx * gz * (c[3] - c[1])
-        + gx * fz * (c[6] - c[4])
-        + fx * fz * (c[7] - c[5]);
-    let dz = gx * gy * (c[4] - c[0])
-        + fx * gy * (c[5] - c[1])
-        + gx * fy * (c[6] - c[2])
-        + fx * fy * (c[7] - c[3]);
+    let dx = gy * gz * (c[1] - c[0]) + fy * gz * (c[3] - c[2]) + gy * fz * (c[5] - c[4]) + fy * fz * (c[7] - c[6]);
+    let dy = gx * gz * (c[2] - c[0]) + fx * gz * (c[3] - c[1]) + gx * fz * (c[6] - c[4]) + fx * fz * (c[7] - c[5]);
+    let dz = gx * gy * (c[4] - c[0]) + fx * gy * (c[5] - c[1]) + gx * fy * (c[6] - c[2]) + fx * fy * (c[7] - c[3]);
     [dx, dy, dz]
 }
 
@@ -636,9 +548,7 @@ mod tests {
     #[test]
     fn trilinear_reproduces_linear_functions_and_gradient() {
         let dims = [3, 4, 5];
-        let data: Vec<f32> = (0..60)
-            .map(|n| (n % 3) as f32 * 2.0 + ((n / 3) % 4) as f32 * 3.0 - (n / 12) as f32)
-            .collect();
+        let data: Vec<f32> = (0..60).map(|n| (n % 3) as f32 * 2.0 + ((n / 3) % 4) as f32 * 3.0 - (n / 12) as f32).collect();
         let s = Sampler::new(&data, dims);
         let p = [1.25, 2.5, 3.75];
         assert!((s.trilinear(p) - (2.5 + 7.5 - 3.75)).abs() < 1e-5);
@@ -646,10 +556,7 @@ mod tests {
         let g = trilinear_gradient(&c.values, c.frac);
         // Central differences of a linear function are exact, inside and at the faces.
         let cg = s.cell_gradient(&s.cell([1.0, 1.5, 2.25]));
-        assert!(
-            (cg[0] - 2.0).abs() < 1e-5 && (cg[1] - 3.0).abs() < 1e-5 && (cg[2] + 1.0).abs() < 1e-5,
-            "{cg:?}"
-        );
+        assert!((cg[0] - 2.0).abs() < 1e-5 && (cg[1] - 3.0).abs() < 1e-5 && (cg[2] + 1.0).abs() < 1e-5, "{cg:?}");
         assert_eq!(s.cell_gradient(&s.cell([2.0, 3.0, 4.0])), [2.0, 3.0, -1.0]);
         // The interior fast path agrees with the general one on a non-linear field.
         let dims = [6, 7, 8];
@@ -669,9 +576,7 @@ mod tests {
         for a in 0..3 {
             assert!((fast[a] - slow[a]).abs() < 1e-5, "{fast:?} vs {slow:?}");
         }
-        assert!(
-            (g[0] - 2.0).abs() < 1e-5 && (g[1] - 3.0).abs() < 1e-5 && (g[2] + 1.0).abs() < 1e-5
-        );
+        assert!((g[0] - 2.0).abs() < 1e-5 && (g[1] - 3.0).abs() < 1e-5 && (g[2] + 1.0).abs() < 1e-5);
         // The far faces are inside the grid (no out-of-bounds read) and exact.
         assert!((s.trilinear([2.0, 3.0, 4.0]) - (4.0 + 9.0 - 4.0)).abs() < 1e-5);
     }
@@ -687,10 +592,6 @@ mod tests {
 
     #[test]
     fn zero_axis_is_rejected() {
-        assert!(Grid::new([4, 0, 2])
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("axis 1 has size 0"));
+        assert!(Grid::new([4, 0, 2]).validate().unwrap_err().to_string().contains("axis 1 has size 0"));
     }
 }

@@ -11,6 +11,10 @@ use voxray_core::{Error, RenderSettings, Result, Volume, VolumeProperty};
 /// to amortise scheduling.
 const ROWS_PER_TASK: usize = 4;
 
+/// More threads than this only cost start-up time (a render with an explicit count starts its
+/// own pool), and a typo like 1_000_000 would otherwise spawn until the OS gives up.
+pub const MAX_THREADS: usize = 256;
+
 /// A rendered image: premultiplied RGBA, `width * height` pixels, rows from the top.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Image {
@@ -29,10 +33,9 @@ pub fn render(
     let run = || with_pixel_renderer(volume, property, settings, render_tiles);
     match threads {
         None => run(),
-        Some(0) => Err(Error::setting(
-            "threads",
-            "0: at least one thread is needed",
-        )),
+        Some(n) if n == 0 || n > MAX_THREADS => {
+            Err(Error::setting("threads", format!("{n}: give between 1 and {MAX_THREADS} threads (default: one per core)")))
+        }
         Some(n) => rayon::ThreadPoolBuilder::new()
             .num_threads(n)
             .build()
@@ -44,17 +47,11 @@ pub fn render(
 fn render_tiles(renderer: &dyn PixelRenderer) -> Image {
     let (width, height) = renderer.size();
     let mut rgba = vec![[0f32; 4]; width * height];
-    rgba.par_chunks_mut(width * ROWS_PER_TASK)
-        .enumerate()
-        .for_each(|(task, rows)| {
-            for (n, pixel) in rows.iter_mut().enumerate() {
-                let y = task * ROWS_PER_TASK + n / width;
-                *pixel = renderer.render_pixel(n % width, y);
-            }
-        });
-    Image {
-        width,
-        height,
-        rgba,
-    }
+    rgba.par_chunks_mut(width * ROWS_PER_TASK).enumerate().for_each(|(task, rows)| {
+        for (n, pixel) in rows.iter_mut().enumerate() {
+            let y = task * ROWS_PER_TASK + n / width;
+            *pixel = renderer.render_pixel(n % width, y);
+        }
+    });
+    Image { width, height, rgba }
 }

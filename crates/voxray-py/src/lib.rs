@@ -13,17 +13,13 @@ use voxray_core::skip::MinMaxGrid;
 use voxray_core::transfer::{LabelTable, MissingLabel, Node, Piecewise};
 use voxray_core::volume::value_range;
 use voxray_core::{
-    BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, RenderSettings, Shading,
-    VolumeProperty, VoxelSlice,
+    BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, RenderSettings, Shading, VolumeProperty, VoxelSlice,
 };
 
 /// Maps a core error to `voxray.errors.VoxrayError` (a ValueError): the one place errors cross.
 fn to_py_err(py: Python<'_>, err: voxray_core::Error) -> PyErr {
     let message = err.to_string();
-    match py
-        .import("voxray.errors")
-        .and_then(|m| m.getattr("VoxrayError"))
-    {
+    match py.import("voxray.errors").and_then(|m| m.getattr("VoxrayError")) {
         Ok(cls) => match cls.cast_into::<PyType>() {
             Ok(cls) => PyErr::from_type(cls, message),
             Err(_) => pyo3::exceptions::PyValueError::new_err(message),
@@ -41,9 +37,7 @@ fn no_panic<R>(f: impl FnOnce() -> R) -> PyResult<R> {
             .map(String::as_str)
             .or_else(|| payload.downcast_ref::<&str>().copied())
             .unwrap_or("unknown panic");
-        PyRuntimeError::new_err(format!(
-            "internal error in voxray (please report it): {what}"
-        ))
+        PyRuntimeError::new_err(format!("internal error in voxray (please report it): {what}"))
     })
 }
 
@@ -160,42 +154,25 @@ impl Volume {
         if array.ndim() != 3 {
             return Err(to_py_err(
                 py,
-                voxray_core::Error::Volume(format!(
-                    "array has {} dimensions; a volume needs 3 (nz, ny, nx)",
-                    array.ndim()
-                )),
+                voxray_core::Error::Volume(format!("array has {} dimensions; a volume needs 3 (nz, ny, nx)", array.ndim())),
             ));
         }
         if !array.is_c_contiguous() {
             return Err(to_py_err(
                 py,
-                voxray_core::Error::Volume(
-                    "array must be C-contiguous (use numpy.ascontiguousarray)".into(),
-                ),
+                voxray_core::Error::Volume("array must be C-contiguous (use numpy.ascontiguousarray)".into()),
             ));
         }
         let dtype = Dtype::of(&array)?;
         let shape = array.shape();
-        let grid = Grid {
-            dims: [shape[2], shape[1], shape[0]],
-            spacing,
-            origin,
-            direction,
-            world_from_volume,
-        };
+        let grid = Grid { dims: [shape[2], shape[1], shape[0]], spacing, origin, direction, world_from_volume };
         grid.validate().map_err(|e| to_py_err(py, e))?;
         let dims = grid.dims;
         let range = with_slice!(&array, dtype, slice => {
             let result = py.detach(|| no_panic(|| voxray_core::with_voxels!(slice, d => value_range(d, dims))));
             result?.map_err(|e| to_py_err(py, e))?
         });
-        Ok(Volume {
-            array: array.unbind(),
-            dtype,
-            grid,
-            range,
-            minmax: OnceLock::new(),
-        })
+        Ok(Volume { array: array.unbind(), dtype, grid, range, minmax: OnceLock::new() })
     }
 
     /// (min, max) of the voxel values.
@@ -346,29 +323,11 @@ impl Camera {
     }
 }
 
-fn parse_enum<T: Copy>(
-    py: Python<'_>,
-    field: &str,
-    value: &str,
-    options: &[(&str, T)],
-) -> PyResult<T> {
-    options
-        .iter()
-        .find(|(name, _)| *name == value)
-        .map(|(_, v)| *v)
-        .ok_or_else(|| {
-            let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
-            to_py_err(
-                py,
-                voxray_core::Error::setting(
-                    field,
-                    format!(
-                        "unknown value {value:?}; choose one of {}",
-                        names.join(", ")
-                    ),
-                ),
-            )
-        })
+fn parse_enum<T: Copy>(py: Python<'_>, field: &str, value: &str, options: &[(&str, T)]) -> PyResult<T> {
+    options.iter().find(|(name, _)| *name == value).map(|(_, v)| *v).ok_or_else(|| {
+        let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
+        to_py_err(py, voxray_core::Error::setting(field, format!("unknown value {value:?}; choose one of {}", names.join(", "))))
+    })
 }
 
 /// Renders `volume`; returns premultiplied RGBA float32 of shape (height, width, 4), rows from the top.
@@ -418,74 +377,33 @@ fn render<'py>(
             Classifier::Labels(LabelTable::new(entries, missing).map_err(err)?)
         }
         (None, Some(color), Some(opacity)) => {
-            let color = color
-                .iter()
-                .map(|n| Node {
-                    x: n[0],
-                    y: [n[1], n[2], n[3]],
-                    midpoint: n[4],
-                    sharpness: n[5],
-                })
-                .collect();
-            let opacity = opacity
-                .iter()
-                .map(|n| Node {
-                    x: n[0],
-                    y: [n[1]],
-                    midpoint: n[2],
-                    sharpness: n[3],
-                })
-                .collect();
+            let color = color.iter().map(|n| Node { x: n[0], y: [n[1], n[2], n[3]], midpoint: n[4], sharpness: n[5] }).collect();
+            let opacity = opacity.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
             Classifier::Continuous {
                 color: Piecewise::new("color", color, (0.0, 1.0)).map_err(err)?,
                 opacity: Piecewise::new("opacity", opacity, (0.0, 1.0)).map_err(err)?,
             }
         }
-        _ => {
-            return Err(PyTypeError::new_err(
-                "give either labels, or both color and opacity",
-            ))
-        }
+        _ => return Err(PyTypeError::new_err("give either labels, or both color and opacity")),
     };
     let gradient_opacity = match gradient_opacity {
         None => None,
         Some(nodes) => {
-            let nodes = nodes
-                .iter()
-                .map(|n| Node {
-                    x: n[0],
-                    y: [n[1]],
-                    midpoint: n[2],
-                    sharpness: n[3],
-                })
-                .collect();
+            let nodes = nodes.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
             Some(Piecewise::new("gradient_opacity", nodes, (0.0, 1.0)).map_err(err)?)
         }
     };
     let property = VolumeProperty {
         classifier,
         gradient_opacity,
-        shading: Shading {
-            enabled: shade,
-            ambient,
-            diffuse,
-            specular,
-            specular_power,
-        },
+        shading: Shading { enabled: shade, ambient, diffuse, specular, specular_power },
         interpolation: parse_enum(
             py,
             "interpolation",
             interpolation,
-            &[
-                ("nearest", Interpolation::Nearest),
-                ("linear", Interpolation::Linear),
-            ],
+            &[("nearest", Interpolation::Nearest), ("linear", Interpolation::Linear)],
         )?,
-        classify_order: if classify_first {
-            ClassifyOrder::ClassifyFirst
-        } else {
-            ClassifyOrder::InterpolateFirst
-        },
+        classify_order: if classify_first { ClassifyOrder::ClassifyFirst } else { ClassifyOrder::InterpolateFirst },
         blend: parse_enum(
             py,
             "blend",
@@ -506,13 +424,7 @@ fn render<'py>(
         width,
         height,
         camera: camera.inner.clone(),
-        clip_planes: clip_planes
-            .iter()
-            .map(|p| ClipPlane {
-                origin: [p[0], p[1], p[2]],
-                normal: [p[3], p[4], p[5]],
-            })
-            .collect(),
+        clip_planes: clip_planes.iter().map(|p| ClipPlane { origin: [p[0], p[1], p[2]], normal: [p[3], p[4], p[5]] }).collect(),
         crop,
         sample_distance,
         empty_space_skipping,

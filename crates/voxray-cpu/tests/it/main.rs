@@ -1,20 +1,12 @@
 //! Integration tests of the CPU renderer (one test binary, as polars does, to keep link time down).
 
 use voxray_core::transfer::{Node, Piecewise};
-use voxray_core::{
-    BlendMode, Camera, Classifier, Grid, RenderSettings, Volume, VolumeProperty, VoxelSlice,
-};
+use voxray_core::{BlendMode, Camera, Classifier, Grid, RenderSettings, Volume, VolumeProperty, VoxelSlice};
 
 fn continuous(opacity: f64) -> Classifier {
     Classifier::Continuous {
-        color: Piecewise::new(
-            "color",
-            vec![Node::linear(0.0, [1.0, 1.0, 1.0])],
-            (0.0, 1.0),
-        )
-        .expect("valid"),
-        opacity: Piecewise::new("opacity", vec![Node::linear(0.0, [opacity])], (0.0, 1.0))
-            .expect("valid"),
+        color: Piecewise::new("color", vec![Node::linear(0.0, [1.0, 1.0, 1.0])], (0.0, 1.0)).expect("valid"),
+        opacity: Piecewise::new("opacity", vec![Node::linear(0.0, [opacity])], (0.0, 1.0)).expect("valid"),
     }
 }
 
@@ -43,10 +35,7 @@ fn homogeneous_slab_has_closed_form_alpha_for_any_step() {
         let image = voxray_cpu::render(&volume, &property, &settings, Some(2)).expect("render");
         let expected = 1.0 - 0.9f64.powf((n - 1) as f64);
         let alpha = image.rgba[8 * 4 + 4][3] as f64;
-        assert!(
-            (alpha - expected).abs() < 1e-3,
-            "step {step}: alpha {alpha}, expected {expected}"
-        );
+        assert!((alpha - expected).abs() < 1e-3, "step {step}: alpha {alpha}, expected {expected}");
     }
 }
 
@@ -57,9 +46,7 @@ fn same_bytes_for_any_thread_count_and_with_or_without_skipping() {
     let mut state = 12345u64;
     let data: Vec<u16> = (0..n * n * n)
         .map(|_| {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             let r = (state >> 33) as u16;
             if r.is_multiple_of(7) {
                 r % 1000
@@ -70,41 +57,25 @@ fn same_bytes_for_any_thread_count_and_with_or_without_skipping() {
         .collect();
     let volume = Volume::new(Grid::new([n, n, n]), VoxelSlice::U16(&data)).expect("volume");
     let mut camera = Camera::default();
-    camera
-        .reset(volume.grid.world_bounds(), 1.0)
-        .expect("reset");
+    camera.reset(volume.grid.world_bounds(), 1.0).expect("reset");
     camera.azimuth(30.0).expect("azimuth");
     camera.elevation_orthogonal(20.0).expect("elevation");
-    for blend in [
-        BlendMode::Composite,
-        BlendMode::MaximumIntensity,
-        BlendMode::Additive,
-    ] {
+    for blend in [BlendMode::Composite, BlendMode::MaximumIntensity, BlendMode::Additive] {
         let mut property = VolumeProperty::new(Classifier::Continuous {
             color: Piecewise::new(
                 "color",
-                vec![
-                    Node::linear(0.0, [0.0, 0.0, 1.0]),
-                    Node::linear(999.0, [1.0, 0.5, 0.0]),
-                ],
+                vec![Node::linear(0.0, [0.0, 0.0, 1.0]), Node::linear(999.0, [1.0, 0.5, 0.0])],
                 (0.0, 1.0),
             )
             .expect("valid"),
-            opacity: Piecewise::new(
-                "opacity",
-                vec![Node::linear(300.0, [0.0]), Node::linear(999.0, [0.6])],
-                (0.0, 1.0),
-            )
-            .expect("valid"),
+            opacity: Piecewise::new("opacity", vec![Node::linear(300.0, [0.0]), Node::linear(999.0, [0.6])], (0.0, 1.0))
+                .expect("valid"),
         });
         property.blend = blend;
         property.shading.enabled = blend == BlendMode::Composite;
         let settings = RenderSettings::new(48, 40, camera.clone());
         let reference = voxray_cpu::render(&volume, &property, &settings, Some(1)).expect("render");
-        assert!(
-            reference.rgba.iter().any(|p| p[3] > 0.0),
-            "{blend:?}: the test scene is empty"
-        );
+        assert!(reference.rgba.iter().any(|p| p[3] > 0.0), "{blend:?}: the test scene is empty");
         for threads in [Some(2), Some(3), None] {
             assert_eq!(
                 voxray_cpu::render(&volume, &property, &settings, threads).expect("render"),
@@ -126,11 +97,7 @@ fn same_bytes_for_any_thread_count_and_with_or_without_skipping() {
 fn zero_threads_is_an_error() {
     let data = vec![0u8; 8];
     let volume = Volume::new(Grid::new([2, 2, 2]), VoxelSlice::U8(&data)).expect("volume");
-    let err = voxray_cpu::render(
-        &volume,
-        &VolumeProperty::new(continuous(0.5)),
-        &RenderSettings::new(4, 4, top_camera(2)),
-        Some(0),
-    );
+    let err =
+        voxray_cpu::render(&volume, &VolumeProperty::new(continuous(0.5)), &RenderSettings::new(4, 4, top_camera(2)), Some(0));
     assert!(err.unwrap_err().to_string().contains("threads"));
 }

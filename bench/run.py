@@ -1,0 +1,543 @@
+"""voxray CPU engine vs VTK's vtkFixedPointVolumeRayCastMapper: same scenes, same run.
+
+Usage (from the repository root)::
+
+    .venv/bin/python bench/run.py                       # full: 10 frames, 512x512, all scenes
+    .venv/bin/python bench/run.py --quick               # smoke run: 3 frames, 256x256
+    .venv/bin/python bench/run.py --scenes ct-composite frog --frames 5 --size 384
+
+Each scene is rendered by both renderers with the same data, transfer functions, camera path,
+sample distance and image size. Camera path: VTK's ResetCamera on the volume bounds, Azimuth(30),
+Elevation(20), OrthogonalizeViewUp, then Azimuth(36) before every further frame. voxray gets the
+same camera (Camera.looking_at(bounds, azimuth=30, elevation=20), then .azimuth(36) per frame),
+checked against the camera VTK returns. Sample distance: 1 voxel (the smallest spacing, in world
+units), VTK's AutoAdjustSampleDistances off; linear interpolation.
+
+Every (scene, renderer) runs in its own subprocess, one after the other (never in parallel: timings),
+so that peak RSS (``resource.getrusage``) is per renderer. A third subprocess renders the converged
+reference: voxray at sample distance 0.1 voxel, at the camera of the last frame. The image error of
+each renderer is the mean absolute difference of its last frame against that reference, over RGB,
+in 1/255 units, over all pixels and over the "foreground" (pixels where either image is not black).
+
+See bench/README.md for the scenes and how to read the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import hashlib
+import json
+import os
+import platform
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path.insert(0, os.path.join(ROOT, "tests"))  # vtk_reference.py lives there
+
+DATA = os.path.join(ROOT, "..", "shared", "data")
+if not os.path.isdir(DATA):
+    DATA = "/work/shared/data"
+
+AZIMUTH0, ELEVATION0, ORBIT_STEP = 30.0, 20.0, 36.0
+REF_FACTOR = 0.1  # reference sample distance, in voxels
+
+
+# ============================================================================ data
+def _synthetic_blobs(n: int = 256, seed: int = 20240601) -> np.ndarray:
+    """Smooth Gaussian blobs in a spherical shell 0.6 < r < 0.9 (r in units of the half-size).
+
+    Deterministic (seeded numpy). 80 blobs with centres in the shell, sigma 0.04..0.12 half-sizes,
+    amplitude 0.4..1; each blob is evaluated separably inside its 3.5-sigma box. The sum is
+    multiplied by a shell window with 0.03-wide linear edges, normalised to max 1. float32, (n, n, n).
+    """
+    rng = np.random.default_rng(seed)
+    h = (n - 1) / 2.0
+    c = (np.arange(n, dtype=np.float32) - h) / h  # [-1, 1] along each axis
+    out = np.zeros((n, n, n), np.float32)
+    nblob = 80
+    dirs = rng.normal(size=(nblob, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    radii = rng.uniform(0.62, 0.88, nblob)
+    sigmas = rng.uniform(0.04, 0.12, nblob)
+    amps = rng.uniform(0.4, 1.0, nblob)
+    for d, r, s, a in zip(dirs, radii, sigmas, amps):
+        ctr = d * r  # (x, y, z)
+        sl, g = [], []
+        for ax in range(3):
+            lo = max(0, int(np.floor((ctr[ax] - 3.5 * s) * h + h)))
+            hi = min(n, int(np.ceil((ctr[ax] + 3.5 * s) * h + h)) + 1)
+            sl.append(slice(lo, hi))
+            g.append(np.exp(-0.5 * ((c[lo:hi] - ctr[ax]) / s) ** 2).astype(np.float32))
+        gx, gy, gz = g
+        out[sl[2], sl[1], sl[0]] += a * gz[:, None, None] * gy[None, :, None] * gx[None, None, :]
+    zz, yy, xx = np.meshgrid(c, c, c, indexing="ij", sparse=True)
+    r = np.sqrt(xx * xx + yy * yy + zz * zz)
+    w = np.clip((r - 0.6) / 0.03, 0, 1) * np.clip((0.9 - r) / 0.03, 0, 1)
+    out *= w.astype(np.float32)
+    out /= out.max()
+    return np.ascontiguousarray(out, dtype=np.float32)
+
+
+def _mni152():
+    """MNI152 T1 1 mm template from nilearn, as uint8 (nz, ny, nx) = (189, 233, 197)."""
+    from nilearn.datasets import load_mni152_template
+
+    img = load_mni152_template(resolution=1)
+    a = np.asanyarray(img.dataobj)
+    if tuple(a.shape) != (197, 233, 189):
+        raise RuntimeError(f"MNI152 template has shape {a.shape}, expected (197, 233, 189)")
+    aff = np.asarray(img.affine, float)
+    if not np.allclose(aff[:3, :3], np.diag(np.diag(aff[:3, :3]))) or np.any(np.diag(aff)[:3] <= 0):
+        raise RuntimeError(f"MNI152 affine is not diagonal-positive: {aff}")
+    if a.dtype != np.uint8:
+        a = a.astype(np.float64)
+        lo, hi = float(a.min()), float(a.max())
+        a = np.round((a - lo) / (hi - lo) * 255.0).astype(np.uint8)
+    arr = np.ascontiguousarray(np.transpose(a, (2, 1, 0)))  # nibabel (x, y, z) -> (z, y, x)
+    spacing = tuple(float(s) for s in np.diag(aff)[:3])
+    origin = tuple(float(o) for o in aff[:3, 3])
+    return arr, spacing, origin
+
+
+def _read(path):
+    import voxray
+
+    v = voxray.read(path)
+    # Direction deliberately dropped: the fixed-point mapper ignores it, so both renderers get
+    # the raw array with spacing and origin only.
+    return np.ascontiguousarray(v.array), tuple(v.spacing), tuple(v.origin)
+
+
+def load_data(key: str):
+    """(array (nz, ny, nx), spacing, origin) for a data key."""
+    if key == "synth":
+        return _synthetic_blobs(), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
+    if key == "mni":
+        return _mni152()
+    if key == "ct":
+        return _read(os.path.join(DATA, "ct-avm", "CT_AVM.nii.gz"))
+    if key == "frog":
+        return _read(os.path.join(DATA, "vtk-frogtissue-labels", "frogtissue.mhd"))
+    raise KeyError(key)
+
+
+def frog_labels():
+    """The frog LabelTable (colorfile.txt, opacity 0.25, stray ids hidden) and its VTK label dict."""
+    import voxray
+
+    table = voxray.LabelTable.from_colorfile(
+        os.path.join(DATA, "vtk-frogtissue-labels", "colorfile.txt"), opacity=0.25, missing="hide"
+    )
+    labels = {lab: table.rgba(lab) for lab in table.labels() if table.rgba(lab)[3] > 0}
+    return table, labels
+
+
+# ============================================================================ scenes
+# Transfer functions: (x, r, g, b) colour nodes and (x, a) opacity nodes, VTK semantics.
+SYNTH_TF = dict(
+    color_points=[(0.0, 0.35, 0.35, 0.35), (0.5, 0.8, 0.6, 0.4), (1.0, 1.0, 0.55, 0.1)],  # grey -> orange
+    opacity_points=[(0.15, 0.0), (1.0, 0.35)],
+)
+MNI_TF = dict(
+    color_points=[(0, 0, 0, 0), (110, 0.45, 0.4, 0.38), (170, 0.85, 0.7, 0.65), (230, 1.0, 0.97, 0.92), (255, 1, 1, 1)],
+    opacity_points=[(90, 0.0), (160, 0.04), (230, 0.25), (255, 0.3)],
+)
+CT_TF = dict(
+    color_points=[(0, 0, 0, 0), (90, 0.6, 0.3, 0.2), (300, 1.0, 0.85, 0.7), (563.2, 1, 1, 1)],
+    opacity_points=[(70, 0.0), (120, 0.02), (300, 0.1), (450, 0.6), (563.2, 0.8)],
+)
+
+SCENES = {}
+for _key, _tf, _title in (("synth", SYNTH_TF, "synthetic blobs 256^3 f32"),
+                          ("mni", MNI_TF, "MNI152 T1 197x233x189 u8"),
+                          ("ct", CT_TF, "CT_AVM 256x242x154 f32")):
+    SCENES[f"{_key}-composite"] = dict(data=_key, title=_title, blend="composite", shade=False, tf=_tf)
+    SCENES[f"{_key}-mip"] = dict(data=_key, title=_title, blend="mip", shade=False, tf=_tf)
+    SCENES[f"{_key}-shaded"] = dict(data=_key, title=_title, blend="composite", shade=True, tf=_tf)
+# Frog: VTK gets the label plateaus of vtk_reference._label_points (interpolate-first, linear);
+# "frog" gives voxray exactly those TF nodes (identical work), "frog-labeltable" gives voxray the
+# LabelTable (its label path, classify-first) against the same VTK render.
+SCENES["frog"] = dict(data="frog", title="frog labels 500x470x136 u8", blend="composite", shade=False, tf="labels")
+SCENES["frog-labeltable"] = dict(data="frog", title="frog labels, voxray LabelTable", blend="composite",
+                                 shade=False, tf="labeltable")
+DEFAULT_SCENES = list(SCENES)
+
+
+def scene_tf(scene):
+    """Returns (vtk kwargs, voxray kwargs) for the scene's classification."""
+    import voxray
+
+    tf = scene["tf"]
+    if isinstance(tf, dict):
+        vk = dict(color_points=tf["color_points"], opacity_points=tf["opacity_points"])
+        xk = dict(color=voxray.ColorTF(tf["color_points"]), opacity=voxray.OpacityTF(tf["opacity_points"]))
+        return vk, xk
+    from vtk_reference import _label_points
+
+    table, labels = frog_labels()
+    cpts, opts = _label_points(labels)
+    vk = dict(labels=labels)
+    if tf == "labels":
+        xk = dict(color=voxray.ColorTF(cpts), opacity=voxray.OpacityTF(opts))
+    else:
+        xk = dict(labels=table)
+    return vk, xk
+
+
+# ============================================================================ worker
+def _status_mib(field: str):
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
+    return None
+
+
+def _rss_mib() -> float:
+    """Peak RSS: VmHWM (reset after loading, see _reset_peak), else ru_maxrss (whole process)."""
+    hwm = _status_mib("VmHWM")
+    return hwm if hwm is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _reset_peak() -> float:
+    """Resets the peak-RSS mark to the current RSS (Linux clear_refs 5); returns the current RSS.
+
+    So the peak reported after rendering is the render's own peak on top of the loaded data,
+    not the transient peak of loading/generating it. Without clear_refs it stays the process peak.
+    """
+    import gc
+
+    gc.collect()
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        pass
+    now = _status_mib("VmRSS")
+    return now if now is not None else _rss_mib()
+
+
+def _cam_dict(cam):
+    return dict(position=list(cam.position), focal_point=list(cam.focal_point), view_up=list(cam.view_up),
+                view_angle=float(cam.view_angle))
+
+
+def worker(name: str, renderer: str, frames: int, size: int, out_npy: str) -> dict:
+    import voxray
+
+    scene = SCENES[name]
+    t0 = time.perf_counter()
+    arr, spacing, origin = load_data(scene["data"])
+    load_s = time.perf_counter() - t0
+    sd = float(min(spacing))
+    vk, xk = scene_tf(scene)
+    res = dict(scene=name, renderer=renderer, sample_distance=sd, load_s=load_s, dims=list(arr.shape[::-1]),
+               dtype=str(arr.dtype))
+    rss_before = _reset_peak()
+    if renderer == "vtk":
+        import vtk_reference
+        from vtk_reference import vtk_render
+
+        # vtk_render times each frame with time.perf_counter(); give it a clock that also records
+        # the process CPU time (all threads) at the same instants, for the CPU-time columns.
+        class _Clock:
+            marks = []
+
+            @staticmethod
+            def perf_counter():
+                w, c = time.perf_counter(), time.process_time()
+                _Clock.marks.append(c)
+                return w
+
+        vtk_reference.time = _Clock
+        out = vtk_render(arr, spacing=spacing, origin=origin, direction=None, blend=scene["blend"],
+                         interpolation="linear", shade=scene["shade"], sample_distance=sd,
+                         azimuth=AZIMUTH0, elevation=ELEVATION0, size=(size, size), mapper="fixed",
+                         frames=frames, orbit_step_deg=ORBIT_STEP, **vk)
+        seconds = list(out["seconds"])
+        m = _Clock.marks
+        cpu = [m[2 * k + 1] - m[2 * k] for k in range(frames)] if len(m) == 2 * frames else None
+        image = np.clip(np.round(out["image"] * 255.0), 0, 255).astype(np.uint8)
+        cam = {k: list(v) if isinstance(v, tuple) else v for k, v in out["camera"].items()
+               if k in ("position", "focal_point", "view_up", "view_angle")}
+        res.update(window=out["window"], gl_renderer=out["gl_renderer"])
+    else:
+        vol = voxray.Volume(arr, spacing=spacing, origin=origin)
+        cam = voxray.Camera.looking_at(vol.bounds, aspect=1.0, azimuth=AZIMUTH0, elevation=ELEVATION0)
+        common = dict(blend=scene["blend"], interpolation="linear", shade=scene["shade"], size=(size, size),
+                      background=(0.0, 0.0, 0.0), **xk)
+        if renderer == "voxray":
+            seconds, cpu = [], []
+            for k in range(frames):
+                if k:
+                    cam.azimuth(ORBIT_STEP)
+                t, c = time.perf_counter(), time.process_time()
+                img = voxray.render(vol, camera=cam, sample_distance=sd, **common)
+                seconds.append(time.perf_counter() - t)
+                cpu.append(time.process_time() - c)
+            # Alternative construction, for the report: looking_at with the summed azimuth.
+            alt = voxray.Camera.looking_at(vol.bounds, aspect=1.0, azimuth=AZIMUTH0 + ORBIT_STEP * (frames - 1),
+                                           elevation=ELEVATION0)
+            res["camera_looking_at_summed"] = _cam_dict(alt)
+        else:  # "ref": the converged reference at the last frame's camera
+            for k in range(1, frames):
+                cam.azimuth(ORBIT_STEP)
+            t = time.perf_counter()
+            img = voxray.render(vol, camera=cam, sample_distance=sd * REF_FACTOR, **common)
+            seconds, cpu = [time.perf_counter() - t], None
+        image = np.asarray(img)
+        cam = _cam_dict(cam)
+    res.update(seconds=seconds, cpu_seconds=cpu, camera=cam, rss_before_mib=rss_before, rss_peak_mib=_rss_mib(),
+               voxray_path=os.path.dirname(voxray.__file__), loadavg=os.getloadavg()[0])
+    np.save(out_npy, image)
+    return res
+
+
+# ============================================================================ driver
+def run_worker(name, renderer, frames, size, tmp, timeout):
+    npy = os.path.join(tmp, f"{name}.{renderer}.npy")
+    cmd = [sys.executable, os.path.abspath(__file__), "--worker", name, renderer, str(frames), str(size), npy]
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return dict(error=f"timed out after {timeout} s"), None
+    lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    if p.returncode != 0 or not lines:
+        tail = (p.stderr or p.stdout or "").strip().splitlines()[-3:]
+        return dict(error=f"exit {p.returncode}: " + " | ".join(tail)), None
+    return json.loads(lines[-1]), np.load(npy)
+
+
+def img_err(a, ref):
+    """Mean |a - ref| over RGB in 1/255 units: (all pixels, foreground pixels)."""
+    d = np.abs(a[..., :3].astype(np.int32) - ref[..., :3].astype(np.int32))
+    fg = (a[..., :3].max(axis=-1) > 0) | (ref[..., :3].max(axis=-1) > 0)
+    return float(d.mean()), float(d[fg].mean()) if fg.any() else 0.0
+
+
+def _ms(sec):
+    ms = [s * 1000.0 for s in sec]
+    return statistics.median(ms), min(ms), max(ms)
+
+
+def _fmt_ms(sec):
+    if not sec:
+        return "n/a"
+    med, lo, hi = _ms(sec)
+    return f"{med:.0f} ({lo:.0f}, {hi:.0f})"
+
+
+def _cam_diff(a, b):
+    return max(max(abs(x - y) for x, y in zip(a[k], b[k])) for k in ("position", "focal_point", "view_up"))
+
+
+def machine_info():
+    model = "unknown"
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return dict(nproc=os.cpu_count(), cpu=model, python=platform.python_version(), platform=platform.platform())
+
+
+def code_state() -> str:
+    """git HEAD, dirty files, and the built extension's mtime (the code changes while we run)."""
+    parts = []
+    try:
+        head = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+        dirty = subprocess.run(["git", "-C", ROOT, "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True)
+        parts.append(f"git {head.stdout.strip()}")
+        n = len([ln for ln in dirty.stdout.splitlines() if ln.strip()])
+        parts.append(f"{n} modified tracked files" if n else "clean")
+    except OSError:
+        parts.append("git unavailable")
+    try:
+        import voxray._core as core
+
+        parts.append("_core built " + datetime.datetime.fromtimestamp(os.path.getmtime(core.__file__))
+                     .astimezone().isoformat(timespec="seconds"))
+    except Exception:
+        pass
+    return ", ".join(parts)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="smoke run: 3 frames, 256x256 (unless given)")
+    ap.add_argument("--frames", type=int, default=None, help="frames per scene (default 10, --quick 3)")
+    ap.add_argument("--size", type=int, default=None, help="image width = height (default 512, --quick 256)")
+    ap.add_argument("--scenes", nargs="+", default=None, choices=DEFAULT_SCENES, metavar="SCENE",
+                    help="subset of: " + " ".join(DEFAULT_SCENES))
+    ap.add_argument("--no-vtk", action="store_true", help="voxray only")
+    ap.add_argument("--no-ref", action="store_true", help="skip the converged reference (no image errors)")
+    ap.add_argument("--save-images", metavar="DIR", default=None, help="keep the last frames as .npy/.png here")
+    ap.add_argument("--json", metavar="FILE", default=None, help="also write all raw results as JSON")
+    ap.add_argument("--timeout", type=float, default=1800.0, help="per-subprocess timeout in seconds")
+    ap.add_argument("--no-snapshot", action="store_true",
+                    help="import voxray from the tree in each subprocess instead of a copy frozen at the start")
+    ap.add_argument("--worker", nargs=5, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+
+    if args.worker:
+        name, renderer, frames, size, npy = args.worker
+        print(json.dumps(worker(name, renderer, int(frames), int(size), npy)))
+        return 0
+
+    frames = args.frames or (3 if args.quick else 10)
+    size = args.size or (256 if args.quick else 512)
+    names = args.scenes or DEFAULT_SCENES
+
+    import voxray
+
+    vtk_ok, vtk_why = (False, "--no-vtk given") if args.no_vtk else __import__("vtk_reference").vtk_available()
+    info = machine_info()
+    print(f"voxray {voxray.__version__} | {info['nproc']} CPUs, {info['cpu']} | Python {info['python']}")
+    print(f"code: {code_state()}")
+    print(f"date {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}")
+    print(f"command: {' '.join([sys.executable] + sys.argv)}")
+    print(f"settings: {frames} frames, {size}x{size}, orbit ResetCamera+Az{AZIMUTH0:g}+El{ELEVATION0:g} then "
+          f"+{ORBIT_STEP:g} deg azimuth/frame, sample distance 1 voxel (min spacing), linear interpolation; "
+          f"reference: voxray at {REF_FACTOR:g} voxel; threads: each renderer's default (all cores)")
+    if vtk_ok:
+        import vtk
+
+        print(f"VTK {vtk.vtkVersion.GetVTKVersion()}: vtkFixedPointVolumeRayCastMapper, "
+              f"AutoAdjustSampleDistances off ({vtk_why})")
+    else:
+        print(f"VTK NOT AVAILABLE ({vtk_why}): voxray numbers only")
+    print()
+
+    tmp = args.save_images or tempfile.mkdtemp(prefix="voxray-bench-")
+    os.makedirs(tmp, exist_ok=True)
+    snap_dir = None
+    if not args.no_snapshot:
+        # Freeze the build for the whole run: other people rebuild _core while we measure.
+        snap_dir = tempfile.mkdtemp(prefix="voxray-snap-")
+        shutil.copytree(os.path.dirname(voxray.__file__), os.path.join(snap_dir, "voxray"),
+                        ignore=shutil.ignore_patterns("__pycache__"))
+        os.environ["PYTHONPATH"] = snap_dir + os.pathsep + os.environ.get("PYTHONPATH", "")
+        so = [f for f in os.listdir(os.path.join(snap_dir, "voxray")) if f.startswith("_core") and f.endswith((".so", ".pyd"))]
+        digest = hashlib.sha256(open(os.path.join(snap_dir, "voxray", so[0]), "rb").read()).hexdigest()[:12] if so else "?"
+        print(f"voxray package frozen for this run: {snap_dir}/voxray ({so[0] if so else 'no _core'} sha256 {digest})")
+        print()
+    rows, raw = [], {}
+    renderers = ["voxray"] + (["vtk"] if vtk_ok else []) + ([] if args.no_ref else ["ref"])
+    for name in names:
+        sc = SCENES[name]
+        print(f"== {name}: {sc['title']}, blend {sc['blend']}{', shaded' if sc['shade'] else ''}", flush=True)
+        results, images = {}, {}
+        for r in renderers:
+            res, img = run_worker(name, r, frames, size, tmp, args.timeout)
+            results[r], images[r] = res, img
+            if snap_dir and "voxray_path" in res and not res["voxray_path"].startswith(snap_dir):
+                print(f"   WARNING: {r} imported voxray from {res['voxray_path']}, not the frozen copy", flush=True)
+            if "error" in res:
+                print(f"   {r}: ERROR {res['error']}", flush=True)
+            elif r == "ref":
+                print(f"   ref: {res['seconds'][0]:.1f} s (sample distance {res['sample_distance'] * REF_FACTOR:g})",
+                      flush=True)
+            else:
+                print(f"   {r}: {_fmt_ms(res['seconds'])} ms/frame wall, {_fmt_ms(res.get('cpu_seconds') or [])} "
+                      f"ms/frame CPU, load avg {res['loadavg']:.1f}, "
+                      f"peak RSS {res['rss_peak_mib']:.0f} MiB "
+                      f"(data loaded: {res['rss_before_mib']:.0f}), frames ms "
+                      + " ".join(f"{s * 1000:.0f}" for s in res["seconds"]), flush=True)
+        if images.get("voxray") is not None and images.get("vtk") is not None:
+            a, f = img_err(images["voxray"], images["vtk"])
+            print(f"   voxray vs VTK (last frame): mean |RGB diff| {a:.2f} all / {f:.2f} fg (1/255)")
+        raw[name] = results
+        xv, vt, rf = results.get("voxray", {}), results.get("vtk", {}), results.get("ref", {})
+        row = dict(scene=name, vox=xv.get("seconds"), vtk=vt.get("seconds"),
+                   vox_cpu=xv.get("cpu_seconds"), vtk_cpu=vt.get("cpu_seconds"))
+        if "camera" in xv and "camera" in vt:
+            d = _cam_diff(xv["camera"], vt["camera"])
+            d_alt = _cam_diff(xv["camera_looking_at_summed"], vt["camera"])
+            row["cam"] = d
+            print(f"   camera check (last frame) voxray vs VTK: max |diff| {d:.2e} "
+                  f"{'OK' if d < 1e-6 * max(1.0, max(map(abs, vt['camera']['position']))) else 'MISMATCH'}; "
+                  f"(looking_at(azimuth={AZIMUTH0 + ORBIT_STEP * (frames - 1):g}, elevation={ELEVATION0:g}) "
+                  f"would differ by {d_alt:.3g})")
+        if images.get("ref") is not None:
+            for r in ("voxray", "vtk"):
+                if images.get(r) is not None:
+                    row[f"err_{r}"] = img_err(images[r], images["ref"])
+            if images.get("vtk") is not None and images.get("voxray") is not None:
+                row["err_vox_vtk"] = img_err(images["voxray"], images["vtk"])
+        row["rss"] = xv.get("rss_peak_mib"), xv.get("rss_before_mib")
+        row["rss_vtk"] = vt.get("rss_peak_mib"), vt.get("rss_before_mib")
+        rows.append(row)
+        if args.save_images:
+            try:
+                from PIL import Image as PILImage
+
+                for r, im in images.items():
+                    if im is not None:
+                        PILImage.fromarray(im).save(os.path.join(tmp, f"{name}.{r}.png"))
+            except ImportError:
+                pass
+        print(flush=True)
+
+    # ---------------------------------------------------------------- summary table
+    def e(row, key):
+        v = row.get(key)
+        return "n/a" if v is None else f"{v[0]:.2f} / {v[1]:.2f}"
+
+    hdr = ("| scene | voxray ms/frame median (min, max) | VTK FP ms/frame median (min, max) | VTK/voxray "
+           "| voxray CPU ms/frame | VTK CPU ms/frame | VTK/voxray CPU "
+           "| err voxray vs ref (all / fg) | err VTK vs ref (all / fg) | voxray peak RSS MiB (data loaded) |")
+    print(hdr)
+    print("|---" * 10 + "|")
+
+    def ratio(a, b):
+        return f"{_ms(a)[0] / _ms(b)[0]:.2f}" if a and b else "n/a"
+
+    def med(sec):
+        return f"{_ms(sec)[0]:.0f}" if sec else "n/a"
+
+    for row in rows:
+        rss = row["rss"]
+        rss_s = "n/a" if rss[0] is None else f"{rss[0]:.0f} ({rss[1]:.0f})"
+        print(f"| {row['scene']} | {_fmt_ms(row.get('vox') or [])} | "
+              f"{_fmt_ms(row.get('vtk') or []) if vtk_ok else 'VTK n/a'} | {ratio(row.get('vtk'), row.get('vox'))} | "
+              f"{med(row.get('vox_cpu'))} | {med(row.get('vtk_cpu'))} | "
+              f"{ratio(row.get('vtk_cpu'), row.get('vox_cpu'))} | "
+              f"{e(row, 'err_voxray')} | {e(row, 'err_vtk')} | {rss_s} |")
+    print()
+    print("ratio > 1: voxray faster (wall: median ms/frame; CPU: median process CPU time per frame, all "
+          "threads, less sensitive to other load on the machine). err: mean |RGB diff| in 1/255 of the last frame against voxray at "
+          f"sample distance {REF_FACTOR:g} voxel; all pixels / foreground pixels (either image non-black).")
+    if not vtk_ok:
+        print(f"VTK was not available ({vtk_why}); only voxray was timed.")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(dict(machine=info, frames=frames, size=size, results=raw,
+                           rows=[{k: v for k, v in r.items()} for r in rows]), f, indent=1)
+    if not args.save_images:
+        for fn in os.listdir(tmp):
+            os.remove(os.path.join(tmp, fn))
+        os.rmdir(tmp)
+    if snap_dir:
+        shutil.rmtree(snap_dir, ignore_errors=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
