@@ -271,19 +271,22 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // runs start) never moves a sample by a rounding error.
         let base = [oi[0] + anchor * di[0], oi[1] + anchor * di[1], oi[2] + anchor * di[2]];
         let dp = [di[0] * step, di[1] * step, di[2] * step];
+        let step_f32 = step as f32;
         let mut run = |from: i64, to: i64| -> bool {
             for k in from..=to {
-                let t = anchor + k as f64 * step;
-                let p = if k == k0 || k == k1 {
-                    // The ends may sit a rounding error outside the interval; clamp them onto it.
-                    point(t.clamp(ta, tb))
+                let kf = k as f64;
+                let t = anchor + kf * step;
+                let ok = if k != k0 && k != k1 {
+                    // The common case: a full step, position straight from k.
+                    let p = [(base[0] + kf * dp[0]) as f32, (base[1] + kf * dp[1]) as f32, (base[2] + kf * dp[2]) as f32];
+                    visit(p, t, step_f32, true)
                 } else {
-                    let kf = k as f64;
-                    [(base[0] + kf * dp[0]) as f32, (base[1] + kf * dp[1]) as f32, (base[2] + kf * dp[2]) as f32]
+                    // The ends may sit a rounding error outside the interval; clamp them onto it.
+                    let seg_start = if k == k0 { ta } else { t - 0.5 * step };
+                    let seg_end = if k == k1 { tb } else { t + 0.5 * step };
+                    visit(point(t.clamp(ta, tb)), t, (seg_end - seg_start).max(0.0) as f32, false)
                 };
-                let seg_start = if k == k0 { ta } else { t - 0.5 * step };
-                let seg_end = if k == k1 { tb } else { t + 0.5 * step };
-                if !visit(p, t, (seg_end - seg_start).max(0.0) as f32, k != k0 && k != k1) {
+                if !ok {
                     return false;
                 }
             }
@@ -293,18 +296,15 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             run(k0, k1);
             return;
         }
-        // Walk the blocks along the ray; each sample belongs to the block in which its t falls.
+        // Walk the blocks along the ray; sample k belongs to the block whose [t_enter, t_exit)
+        // holds t_k. Skipped blocks cost one table read and one DDA step; only a block that is
+        // drawn works out which samples it holds.
         let inv_step = 1.0 / step;
         let mut walk = BlockWalk::new(&self.minmax, oi, di, ta);
         let mut k = k0;
+        let mut t_enter = ta;
         while k <= k1 {
             let (block, t_exit) = walk.next(&self.minmax).unwrap_or((usize::MAX, f64::INFINITY));
-            // The last sample before the exit (all that remain when the walk has ended).
-            let last =
-                if t_exit >= tb || block == usize::MAX { k1 } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1) };
-            if last < k {
-                continue;
-            }
             let skippable = block != usize::MAX
                 && match skip {
                     Skip::Never => false,
@@ -312,10 +312,25 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                     Skip::Extreme { maximum: true, best } => self.minmax.ranges[block][1] <= best.get(),
                     Skip::Extreme { maximum: false, best } => self.minmax.ranges[block][0] >= best.get(),
                 };
-            if !skippable && !run(k, last) {
+            let ends = t_exit >= tb || block == usize::MAX;
+            if skippable {
+                if ends {
+                    return;
+                }
+                t_enter = t_exit;
+                continue;
+            }
+            // The first sample at or after the entry, and the last before the exit.
+            let first = k.max(ceil_i64((t_enter - anchor) * inv_step));
+            let last = if ends { k1 } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1) };
+            if first <= last && !run(first, last) {
                 return;
             }
-            k = last + 1;
+            if ends {
+                return;
+            }
+            k = k.max(last + 1);
+            t_enter = t_exit;
         }
     }
 

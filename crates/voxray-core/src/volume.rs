@@ -324,6 +324,10 @@ pub struct Sampler<'a, T: Voxel> {
     stride_k: usize,
     /// `dims - 1` as f32: the largest valid continuous index per axis.
     pub max_index: [f32; 3],
+    /// The largest cell base per axis (`dims - 2`, or 0 for a one-voxel axis).
+    max_base: [i32; 3],
+    /// Offsets of the +i, +j, +k corner of a cell (0 along a one-voxel axis).
+    corner: [usize; 3],
 }
 
 impl<'a, T: Voxel> Sampler<'a, T> {
@@ -335,6 +339,8 @@ impl<'a, T: Voxel> Sampler<'a, T> {
             stride_j: dims[0],
             stride_k: dims[0] * dims[1],
             max_index: [(dims[0] - 1) as f32, (dims[1] - 1) as f32, (dims[2] - 1) as f32],
+            max_base: [0, 1, 2].map(|a| dims[a].saturating_sub(2).min(i32::MAX as usize) as i32),
+            corner: [usize::from(dims[0] > 1), usize::from(dims[1] > 1) * dims[0], usize::from(dims[2] > 1) * dims[0] * dims[1]],
         }
     }
 
@@ -358,17 +364,15 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     pub fn cell(&self, p: [f32; 3]) -> Cell {
         let mut base = [0usize; 3];
         let mut frac = [0f32; 3];
-        let mut step = [0usize; 3];
         for a in 0..3 {
             let x = p[a].clamp(0.0, self.max_index[a]);
             // `as i32` is far cheaper than `as usize` for floats, and x is in [0, dims - 1].
-            let b = (x as i32 as usize).min(self.dims[a].saturating_sub(2));
-            base[a] = b;
+            let b = (x as i32).min(self.max_base[a]);
+            base[a] = b as usize;
             frac[a] = x - b as f32;
-            step[a] = usize::from(self.dims[a] > 1);
         }
         let o = base[0] + base[1] * self.stride_j + base[2] * self.stride_k;
-        let (di, dj, dk) = (step[0], step[1] * self.stride_j, step[2] * self.stride_k);
+        let [di, dj, dk] = self.corner;
         let d = self.data;
         Cell {
             values: [
