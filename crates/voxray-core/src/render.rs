@@ -24,9 +24,9 @@ use crate::skip::{BlockWalk, MinMaxGrid};
 use crate::volume::{trilinear_blend, trilinear_gradient, trilinear_weights, Sampler, Volume, Voxel};
 use crate::with_voxels;
 
-/// Composite rays stop once the accumulated opacity passes this, leaving at most 1/1024 of any
-/// channel unaccounted for (a quarter of an 8-bit step).
-pub const EARLY_TERMINATION_ALPHA: f32 = 1.0 - 1.0 / 1024.0;
+/// Composite rays stop once the accumulated opacity passes this, leaving at most 1/512 of any
+/// channel unaccounted for (half an 8-bit step; VTK stops at 1 - 1/255).
+pub const EARLY_TERMINATION_ALPHA: f32 = 1.0 - 1.0 / 512.0;
 
 /// Renders one pixel. Implemented by [`RayCaster`] for every voxel type.
 pub trait PixelRenderer: Sync {
@@ -90,6 +90,8 @@ pub struct RayCaster<'a, T: Voxel> {
     visible_blocks: Option<Vec<bool>>,
     /// Turns empty-space skipping off (tests compare both paths).
     skipping: bool,
+    /// The specular power when it is a small integer.
+    specular_power_int: Option<i32>,
 }
 
 /// Which blocks a march may jump over.
@@ -158,6 +160,10 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             minmax,
             visible_blocks,
             skipping: settings.empty_space_skipping,
+            specular_power_int: {
+                let p = property.shading.specular_power;
+                (p.fract() == 0.0 && p <= 128.0).then_some(p as i32)
+            },
         })
     }
 
@@ -208,7 +214,14 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             let ndl = ((gradient[0] * to_eye[0] + gradient[1] * to_eye[1] + gradient[2] * to_eye[2]) / len).abs();
             // The reflected headlight against the view direction: cos(2θ) = 2 cos²θ - 1.
             let cos_2theta = 2.0 * ndl * ndl - 1.0;
-            let spec = if cos_2theta > 0.0 { cos_2theta.powf(s.specular_power) } else { 0.0 };
+            let spec = if cos_2theta <= 0.0 {
+                0.0
+            } else if let Some(n) = self.specular_power_int {
+                // Integer powers (VTK's default is 10) by multiplication: far cheaper than powf.
+                cos_2theta.powi(n)
+            } else {
+                cos_2theta.powf(s.specular_power)
+            };
             (ndl, spec)
         } else {
             (0.0, 0.0)
@@ -254,44 +267,50 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// has without skipping, so skipping never changes the image.
     #[inline(always)]
     fn march(&self, ray: &Span, skip: Skip<'_>, mut visit: impl FnMut([f32; 3], f64, f32, bool) -> bool) {
-        let Span { oi, di, anchor, ta, tb } = *ray;
-        let step = self.step;
-        let point = |t: f64| -> [f32; 3] { [(oi[0] + t * di[0]) as f32, (oi[1] + t * di[1]) as f32, (oi[2] + t * di[2]) as f32] };
-        // A tolerance of 1e-4 steps keeps samples that lie on the interval's ends up to rounding.
-        let k0 = ceil_i64((ta - anchor) / step - 1e-4);
-        let k1 = ((tb - anchor) / step + 1e-4).floor() as i64;
-        if k1 < k0 {
-            // The interval is shorter than a step and holds no grid point: one sample for all of it.
-            let t = 0.5 * (ta + tb);
-            visit(point(t), t, (tb - ta) as f32, false);
-            return;
-        }
-        let skip = if self.skipping { skip } else { Skip::Never };
-        // Sample k sits at `base + k·dp`, a pure function of k, so skipping (which changes where
-        // runs start) never moves a sample by a rounding error.
-        let base = [oi[0] + anchor * di[0], oi[1] + anchor * di[1], oi[2] + anchor * di[2]];
-        let dp = [di[0] * step, di[1] * step, di[2] * step];
-        let step_f32 = step as f32;
-        let mut run = |from: i64, to: i64| -> bool {
+        self.march_runs(ray, skip, |grid, from, to| {
             for k in from..=to {
-                let kf = k as f64;
-                let t = anchor + kf * step;
-                let ok = if k != k0 && k != k1 {
-                    // The common case: a full step, position straight from k.
-                    let p = [(base[0] + kf * dp[0]) as f32, (base[1] + kf * dp[1]) as f32, (base[2] + kf * dp[2]) as f32];
-                    visit(p, t, step_f32, true)
-                } else {
-                    // The ends may sit a rounding error outside the interval; clamp them onto it.
-                    let seg_start = if k == k0 { ta } else { t - 0.5 * step };
-                    let seg_end = if k == k1 { tb } else { t + 0.5 * step };
-                    visit(point(t.clamp(ta, tb)), t, (seg_end - seg_start).max(0.0) as f32, false)
-                };
-                if !ok {
+                let (p, t, seg, full) = grid.sample(k);
+                if !visit(p, t, seg, full) {
                     return false;
                 }
             }
             true
+        });
+    }
+
+    /// Like [`RayCaster::march`], but hands over whole runs of consecutive samples
+    /// (`run(grid, first k, last k)`), so that an integrator can keep its sample loop in one
+    /// function; [`SampleGrid::sample`] gives each sample's position and segment.
+    #[inline(always)]
+    fn march_runs(&self, ray: &Span, skip: Skip<'_>, mut run: impl FnMut(&SampleGrid, i64, i64) -> bool) {
+        let Span { oi, di, anchor, ta, tb } = *ray;
+        let step = self.step;
+        // A tolerance of 1e-4 steps keeps samples that lie on the interval's ends up to rounding.
+        let k0 = ceil_i64((ta - anchor) / step - 1e-4);
+        let k1 = ((tb - anchor) / step + 1e-4).floor() as i64;
+        // Sample k sits at `base + k·dp`, a pure function of k, so skipping (which changes where
+        // runs start) never moves a sample by a rounding error.
+        let grid = SampleGrid {
+            oi,
+            di,
+            anchor,
+            ta,
+            tb,
+            step,
+            step_f32: step as f32,
+            k0,
+            k1,
+            base: [oi[0] + anchor * di[0], oi[1] + anchor * di[1], oi[2] + anchor * di[2]],
+            dp: [di[0] * step, di[1] * step, di[2] * step],
         };
+        if k1 < k0 {
+            // The interval is shorter than a step and holds no grid point: one sample for all of
+            // it (SampleGrid::sample handles k0 > k1).
+            run(&grid, k0, k0);
+            return;
+        }
+        let skip = if self.skipping { skip } else { Skip::Never };
+        let mut run = |from: i64, to: i64| run(&grid, from, to);
         if matches!(skip, Skip::Never) {
             run(k0, k1);
             return;
@@ -349,84 +368,105 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
 
     fn composite_with<const LINEAR: bool, const CLASSIFY_FIRST: bool>(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
         let mut acc = [0f32; 4];
+        let skip = self.visible_blocks.as_deref().map_or(Skip::Never, Skip::Transparent);
+        // The sample loop stays in this function so the per-sample step below inlines into it.
+        self.march_runs(ray, skip, |grid, from, to| {
+            for k in from..=to {
+                let (p, _, seg, full) = grid.sample(k);
+                if !self.composite_step::<LINEAR, CLASSIFY_FIRST>(p, seg, full, to_eye, &mut acc) {
+                    return false;
+                }
+            }
+            true
+        });
+        acc
+    }
+
+    /// One composite sample at `p` standing for a segment `seg` long: classify, apply gradient
+    /// opacity, shade, and composite front to back into `acc`. False once the ray is opaque.
+    #[inline(always)]
+    fn composite_step<const LINEAR: bool, const CLASSIFY_FIRST: bool>(
+        &self,
+        p: [f32; 3],
+        seg: f32,
+        full: bool,
+        to_eye: [f32; 3],
+        acc: &mut [f32; 4],
+    ) -> bool {
         let shade = self.property.shading.enabled;
         let (linear, classify_first) = (LINEAR, CLASSIFY_FIRST);
         let needs_gradient = shade || self.gradient_opacity.is_some();
-        let skip = self.visible_blocks.as_deref().map_or(Skip::Never, Skip::Transparent);
-        self.march(ray, skip, |p, _t, seg, full| {
-            // Classification, plus what the gradient needs (the cell, or the nearest voxel).
-            let (rgb, mut alpha, cell, opacity_gradient) = if linear {
-                let cell = self.sampler.cell(p);
-                if classify_first {
-                    let w = trilinear_weights(cell.frac);
-                    let mut alphas = [0f32; 8];
-                    let mut a_sum = 0f32;
-                    let mut c_sum = [0f32; 3];
-                    for c in 0..8 {
-                        let e = self.lut.lookup(cell.values[c]);
-                        alphas[c] = e.alpha;
-                        let wa = w[c] * e.alpha;
-                        a_sum += wa;
-                        c_sum[0] += wa * e.rgb[0];
-                        c_sum[1] += wa * e.rgb[1];
-                        c_sum[2] += wa * e.rgb[2];
-                    }
-                    if a_sum <= 0.0 {
-                        return true;
-                    }
-                    let inv = 1.0 / a_sum;
-                    let a = correct_opacity(a_sum.min(1.0), seg * self.inv_unit);
-                    // Label fields shade on the surface of the classified opacity, not on the
-                    // meaningless gradient of label ids.
-                    let g = shade.then(|| trilinear_gradient(&alphas, cell.frac));
-                    ([c_sum[0] * inv, c_sum[1] * inv, c_sum[2] * inv], a, Some(cell), g)
-                } else {
-                    let v = trilinear_blend(&cell.values, cell.frac);
-                    let e = self.lut.lookup_step(v);
-                    if e[3] <= 0.0 {
-                        return true;
-                    }
-                    let a = if full { e[3] } else { correct_opacity(self.lut.lookup_alpha(v), seg * self.inv_unit) };
-                    ([e[0], e[1], e[2]], a, Some(cell), None)
+        // Classification, plus what the gradient needs (the cell, or the nearest voxel).
+        let (rgb, mut alpha, cell, opacity_gradient) = if linear {
+            let cell = self.sampler.cell(p);
+            if classify_first {
+                let w = trilinear_weights(cell.frac);
+                let mut alphas = [0f32; 8];
+                let mut a_sum = 0f32;
+                let mut c_sum = [0f32; 3];
+                for c in 0..8 {
+                    let e = self.lut.lookup(cell.values[c]);
+                    alphas[c] = e.alpha;
+                    let wa = w[c] * e.alpha;
+                    a_sum += wa;
+                    c_sum[0] += wa * e.rgb[0];
+                    c_sum[1] += wa * e.rgb[1];
+                    c_sum[2] += wa * e.rgb[2];
                 }
-            } else {
-                let e = self.lut.lookup(self.sampler.nearest(p));
-                if e.alpha <= 0.0 {
+                if a_sum <= 0.0 {
                     return true;
                 }
-                let a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
-                (e.rgb, a, None, None)
-            };
-            let scalar_grad = needs_gradient.then(|| {
-                let g = match &cell {
-                    Some(c) => self.sampler.cell_gradient(c),
-                    None => self.sampler.voxel_gradient(self.sampler.nearest_index(p)),
-                };
-                self.world_gradient(g)
-            });
-            if let (Some(go), Some(g)) = (&self.gradient_opacity, scalar_grad) {
-                alpha *= self.gradient_opacity_factor(go, g);
+                let inv = 1.0 / a_sum;
+                let a = correct_opacity(a_sum.min(1.0), seg * self.inv_unit);
+                // Label fields shade on the surface of the classified opacity, not on the
+                // meaningless gradient of label ids.
+                let g = shade.then(|| trilinear_gradient(&alphas, cell.frac));
+                ([c_sum[0] * inv, c_sum[1] * inv, c_sum[2] * inv], a, Some(cell), g)
+            } else {
+                let v = trilinear_blend(&cell.values, cell.frac);
+                let e = self.lut.lookup_step(v);
+                if e[3] <= 0.0 {
+                    return true;
+                }
+                let a = if full { e[3] } else { correct_opacity(self.lut.lookup_alpha(v), seg * self.inv_unit) };
+                ([e[0], e[1], e[2]], a, Some(cell), None)
             }
-            if alpha <= 0.0 {
+        } else {
+            let e = self.lut.lookup(self.sampler.nearest(p));
+            if e.alpha <= 0.0 {
                 return true;
             }
-            let color = if shade {
-                let g = match opacity_gradient {
-                    Some(g_index) => self.world_gradient(g_index),
-                    None => scalar_grad.unwrap_or([0.0; 3]),
-                };
-                self.shade(rgb, g, to_eye)
-            } else {
-                rgb
+            let a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
+            (e.rgb, a, None, None)
+        };
+        let scalar_grad = needs_gradient.then(|| {
+            let g = match &cell {
+                Some(c) => self.sampler.cell_gradient(c),
+                None => self.sampler.voxel_gradient(self.sampler.nearest_index(p)),
             };
-            let t = (1.0 - acc[3]) * alpha;
-            acc[0] += t * color[0];
-            acc[1] += t * color[1];
-            acc[2] += t * color[2];
-            acc[3] += t;
-            acc[3] < EARLY_TERMINATION_ALPHA
+            self.world_gradient(g)
         });
-        acc
+        if let (Some(go), Some(g)) = (&self.gradient_opacity, scalar_grad) {
+            alpha *= self.gradient_opacity_factor(go, g);
+        }
+        if alpha <= 0.0 {
+            return true;
+        }
+        let color = if shade {
+            let g = match opacity_gradient {
+                Some(g_index) => self.world_gradient(g_index),
+                None => scalar_grad.unwrap_or([0.0; 3]),
+            };
+            self.shade(rgb, g, to_eye)
+        } else {
+            rgb
+        };
+        let t = (1.0 - acc[3]) * alpha;
+        acc[0] += t * color[0];
+        acc[1] += t * color[1];
+        acc[2] += t * color[2];
+        acc[3] += t;
+        acc[3] < EARLY_TERMINATION_ALPHA
     }
 
     /// MIP (`maximum = true`) or MinIP: the extreme scalar along the ray, classified once with the
@@ -522,6 +562,46 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
             BlendMode::Additive => self.accumulate(&ray, true),
             BlendMode::Isosurface => self.isosurface(&ray, to_eye),
         }
+    }
+}
+
+/// The sample grid of one ray: where sample `k` is and how long a segment it stands for.
+struct SampleGrid {
+    oi: [f64; 3],
+    di: [f64; 3],
+    anchor: f64,
+    ta: f64,
+    tb: f64,
+    step: f64,
+    step_f32: f32,
+    k0: i64,
+    k1: i64,
+    base: [f64; 3],
+    dp: [f64; 3],
+}
+
+impl SampleGrid {
+    /// `(index-space position, t, segment length, is a full step)` of sample `k`.
+    #[inline(always)]
+    fn sample(&self, k: i64) -> ([f32; 3], f64, f32, bool) {
+        let kf = k as f64;
+        let t = self.anchor + kf * self.step;
+        if k != self.k0 && k != self.k1 {
+            // The common case: a full step, position straight from k.
+            let (b, d) = (&self.base, &self.dp);
+            return ([(b[0] + kf * d[0]) as f32, (b[1] + kf * d[1]) as f32, (b[2] + kf * d[2]) as f32], t, self.step_f32, true);
+        }
+        let (t, seg) = if self.k1 < self.k0 {
+            // No grid point in the interval: one sample in its middle for all of it.
+            (0.5 * (self.ta + self.tb), self.tb - self.ta)
+        } else {
+            let seg_start = if k == self.k0 { self.ta } else { t - 0.5 * self.step };
+            let seg_end = if k == self.k1 { self.tb } else { t + 0.5 * self.step };
+            // The ends may sit a rounding error outside the interval; clamp them onto it.
+            (t.clamp(self.ta, self.tb), (seg_end - seg_start).max(0.0))
+        };
+        let (o, d) = (&self.oi, &self.di);
+        ([(o[0] + t * d[0]) as f32, (o[1] + t * d[1]) as f32, (o[2] + t * d[2]) as f32], t, seg as f32, false)
     }
 }
 

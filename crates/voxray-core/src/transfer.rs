@@ -289,9 +289,10 @@ pub struct ScalarLut {
     visible_before: Vec<u32>,
 }
 
-/// Continuous tables have this many entries: 16x VTK's minimum of 1024, so that a table entry is
-/// far below 8-bit resolution for the smooth functions people use.
-pub const CONTINUOUS_LUT_SIZE: usize = 16384;
+/// Continuous tables have this many entries: 4x VTK's minimum of 1024, far below 8-bit
+/// resolution for the smooth functions people use, and small enough (64 KiB for the composite
+/// fast path) to stay in cache.
+pub const CONTINUOUS_LUT_SIZE: usize = 4096;
 /// Label tables are dense over the volume's id range up to this many ids.
 pub const MAX_DENSE_LABELS: i64 = 1 << 24;
 

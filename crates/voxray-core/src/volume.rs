@@ -328,6 +328,8 @@ pub struct Sampler<'a, T: Voxel> {
     max_base: [i32; 3],
     /// Offsets of the +i, +j, +k corner of a cell (0 along a one-voxel axis).
     corner: [usize; 3],
+    /// Offsets of the 8 corners of a cell, in the order of [`Sampler::cell`].
+    corner_offset: [usize; 8],
 }
 
 impl<'a, T: Voxel> Sampler<'a, T> {
@@ -341,6 +343,11 @@ impl<'a, T: Voxel> Sampler<'a, T> {
             max_index: [(dims[0] - 1) as f32, (dims[1] - 1) as f32, (dims[2] - 1) as f32],
             max_base: [0, 1, 2].map(|a| dims[a].saturating_sub(2).min(i32::MAX as usize) as i32),
             corner: [usize::from(dims[0] > 1), usize::from(dims[1] > 1) * dims[0], usize::from(dims[2] > 1) * dims[0] * dims[1]],
+            corner_offset: {
+                let [di, dj, dk] =
+                    [usize::from(dims[0] > 1), usize::from(dims[1] > 1) * dims[0], usize::from(dims[2] > 1) * dims[0] * dims[1]];
+                [0, di, dj, di + dj, dk, di + dk, dj + dk, di + dj + dk]
+            },
         }
     }
 
@@ -458,6 +465,9 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     /// corner differences need the 8 cell values plus 4 voxels before and 4 after the cell.
     #[inline(always)]
     fn interior_cell_gradient(&self, cell: &Cell, w: &[f32; 8]) -> [f32; 3] {
+        // Corner pairs (near, far) along each axis, in the corner order of `cell`.
+        const PAIRS: [[(usize, usize); 4]; 3] =
+            [[(0, 1), (2, 3), (4, 5), (6, 7)], [(0, 2), (1, 3), (4, 6), (5, 7)], [(0, 4), (1, 5), (2, 6), (3, 7)]];
         let b = cell.base;
         let o = b[0] + b[1] * self.stride_j + b[2] * self.stride_k;
         let strides = [1, self.stride_j, self.stride_k];
@@ -465,19 +475,13 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         let v = &cell.values;
         let mut g = [0f32; 3];
         for a in 0..3 {
-            let bit = 1 << a;
             let s = strides[a];
             let mut acc = 0f32;
-            for c in 0..8 {
-                if c & bit != 0 {
-                    continue;
-                }
-                // Corner c is on the near side along axis a, corner c | bit on the far side.
-                let off = o + (c & 1) + ((c >> 1) & 1) * self.stride_j + ((c >> 2) & 1) * self.stride_k;
+            for &(near, far) in &PAIRS[a] {
+                let off = o + self.corner_offset[near];
                 let before = d[off - s].to_f32();
                 let after = d[off + 2 * s].to_f32();
-                let (near, far) = (v[c], v[c | bit]);
-                acc += w[c] * (far - before) + w[c | bit] * (after - near);
+                acc += w[near] * (v[far] - before) + w[far] * (after - v[near]);
             }
             g[a] = 0.5 * acc;
         }

@@ -7,9 +7,10 @@ use rayon::prelude::*;
 use voxray_core::render::{with_pixel_renderer, PixelRenderer};
 use voxray_core::{Error, RenderSettings, Result, Volume, VolumeProperty};
 
-/// Rows per work item: small enough to balance two cores on a partly empty image, large enough
-/// to amortise scheduling.
-const ROWS_PER_TASK: usize = 4;
+/// Work items are square tiles: neighbouring rays read neighbouring voxels, so a compact tile
+/// keeps its voxels in cache far better than a long row does. Small enough to balance two cores on
+/// a partly empty image, large enough to amortise scheduling.
+const TILE: usize = 16;
 
 /// More threads than this only cost start-up time (a render with an explicit count starts its
 /// own pool), and a typo like 1_000_000 would otherwise spawn until the OS gives up.
@@ -46,12 +47,31 @@ pub fn render(
 
 fn render_tiles(renderer: &dyn PixelRenderer) -> Image {
     let (width, height) = renderer.size();
+    let (tiles_x, tiles_y) = (width.div_ceil(TILE), height.div_ceil(TILE));
+    // Each tile renders into its own buffer; the tiles are then copied into place. Every pixel is
+    // a pure function of (x, y), so the bytes do not depend on which thread rendered which tile.
+    let tiles: Vec<Vec<[f32; 4]>> = (0..tiles_x * tiles_y)
+        .into_par_iter()
+        .map(|tile| {
+            let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
+            let (x1, y1) = ((x0 + TILE).min(width), (y0 + TILE).min(height));
+            let mut out = Vec::with_capacity((x1 - x0) * (y1 - y0));
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    out.push(renderer.render_pixel(x, y));
+                }
+            }
+            out
+        })
+        .collect();
     let mut rgba = vec![[0f32; 4]; width * height];
-    rgba.par_chunks_mut(width * ROWS_PER_TASK).enumerate().for_each(|(task, rows)| {
-        for (n, pixel) in rows.iter_mut().enumerate() {
-            let y = task * ROWS_PER_TASK + n / width;
-            *pixel = renderer.render_pixel(n % width, y);
+    for (tile, pixels) in tiles.iter().enumerate() {
+        let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
+        let w = (x0 + TILE).min(width) - x0;
+        for (row, chunk) in pixels.chunks(w).enumerate() {
+            let start = (y0 + row) * width + x0;
+            rgba[start..start + w].copy_from_slice(chunk);
         }
-    });
+    }
     Image { width, height, rgba }
 }
