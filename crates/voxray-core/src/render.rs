@@ -399,7 +399,16 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Classification, plus what the gradient needs (the cell, or the nearest voxel).
         let (rgb, mut alpha, cell, opacity_gradient) = if linear {
             let cell = self.sampler.cell(p);
-            if classify_first {
+            if classify_first && cell.values.iter().all(|&v| v == cell.values[0]) {
+                // Inside a region (most samples of a label field) all 8 corners classify alike:
+                // one lookup, and the opacity gradient is zero.
+                let e = self.lut.lookup(cell.values[0]);
+                if e.alpha <= 0.0 {
+                    return true;
+                }
+                let a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
+                (e.rgb, a, Some(cell), shade.then_some([0.0; 3]))
+            } else if classify_first {
                 let w = trilinear_weights(cell.frac);
                 let mut alphas = [0f32; 8];
                 let mut a_sum = 0f32;

@@ -382,13 +382,13 @@ impl ScalarLut {
     /// Where `v` falls: the entry below and the weight of the one above (0 for labels).
     #[inline(always)]
     fn locate(&self, v: f32) -> (usize, usize, f32) {
-        let x = ((v - self.lo) * self.scale).clamp(0.0, self.last);
-        // `as i32` is far cheaper than `as usize` for floats, and x is in [0, last].
+        let x = crate::volume::clamp_index((v - self.lo) * self.scale, self.last);
+        // Tables have at most MAX_DENSE_LABELS (2^24) entries, within floor_index's domain.
         if self.labels {
-            let i = (x + 0.5) as i32 as usize;
+            let i = crate::volume::floor_index(x + 0.5) as usize;
             return (i, i, 0.0);
         }
-        let i = x as i32 as usize;
+        let i = crate::volume::floor_index(x) as usize;
         (i, (i + 1).min(self.entries.len() - 1), x - i as f32)
     }
 

@@ -125,6 +125,10 @@ impl VoxelSlice<'_> {
     }
 }
 
+/// Largest number of voxels along one axis (index coordinates stay exact in f32 arithmetic far
+/// beyond any real volume, and fit an i32).
+pub const MAX_AXIS_VOXELS: usize = 1 << 24;
+
 /// Where a grid of voxels sits in the world. See the module docs for the conventions.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grid {
@@ -162,6 +166,12 @@ impl Grid {
             if n == 0 {
                 return Err(Error::Volume(format!("axis {axis} has size 0 (dims {:?})", self.dims)));
             }
+        }
+        if let Some(axis) = self.dims.iter().position(|&n| n > MAX_AXIS_VOXELS) {
+            return Err(Error::Volume(format!(
+                "axis {axis} has {} voxels; at most {MAX_AXIS_VOXELS} per axis are supported",
+                self.dims[axis]
+            )));
         }
         if self.dims.iter().try_fold(1usize, |acc, &n| acc.checked_mul(n)).is_none() {
             return Err(Error::Volume(format!("dims {:?} overflow the address space", self.dims)));
@@ -326,8 +336,6 @@ pub struct Sampler<'a, T: Voxel> {
     pub max_index: [f32; 3],
     /// The largest cell base per axis (`dims - 2`, or 0 for a one-voxel axis).
     max_base: [i32; 3],
-    /// Offsets of the +i, +j, +k corner of a cell (0 along a one-voxel axis).
-    corner: [usize; 3],
     /// Offsets of the 8 corners of a cell, in the order of [`Sampler::cell`].
     corner_offset: [usize; 8],
 }
@@ -342,7 +350,6 @@ impl<'a, T: Voxel> Sampler<'a, T> {
             stride_k: dims[0] * dims[1],
             max_index: [(dims[0] - 1) as f32, (dims[1] - 1) as f32, (dims[2] - 1) as f32],
             max_base: [0, 1, 2].map(|a| dims[a].saturating_sub(2).min(i32::MAX as usize) as i32),
-            corner: [usize::from(dims[0] > 1), usize::from(dims[1] > 1) * dims[0], usize::from(dims[2] > 1) * dims[0] * dims[1]],
             corner_offset: {
                 let [di, dj, dk] =
                     [usize::from(dims[0] > 1), usize::from(dims[1] > 1) * dims[0], usize::from(dims[2] > 1) * dims[0] * dims[1]];
@@ -372,25 +379,37 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         let mut base = [0usize; 3];
         let mut frac = [0f32; 3];
         for a in 0..3 {
-            let x = p[a].clamp(0.0, self.max_index[a]);
-            // `as i32` is far cheaper than `as usize` for floats, and x is in [0, dims - 1].
-            let b = (x as i32).min(self.max_base[a]);
+            let x = clamp_index(p[a], self.max_index[a]);
+            let b = floor_index(x).min(self.max_base[a]);
             base[a] = b as usize;
             frac[a] = x - b as f32;
         }
         let o = base[0] + base[1] * self.stride_j + base[2] * self.stride_k;
-        let [di, dj, dk] = self.corner;
+        let off = &self.corner_offset;
         let d = self.data;
+        // One bounds check for the far corner; the other seven lie between it and `o`.
+        let last = o + off[7];
+        assert!(last < d.len());
+        let at = |i: usize| {
+            debug_assert!(i <= last);
+            // SAFETY: `i` is `o` plus a corner offset, and every corner offset is at most
+            // off[7] (the offsets are sums of subsets of the same non-negative strides), so
+            // i <= last < d.len(), checked just above.
+            #[allow(unsafe_code)]
+            unsafe {
+                d.get_unchecked(i).to_f32()
+            }
+        };
         Cell {
             values: [
-                d[o].to_f32(),
-                d[o + di].to_f32(),
-                d[o + dj].to_f32(),
-                d[o + di + dj].to_f32(),
-                d[o + dk].to_f32(),
-                d[o + di + dk].to_f32(),
-                d[o + dj + dk].to_f32(),
-                d[o + di + dj + dk].to_f32(),
+                at(o),
+                at(o + off[1]),
+                at(o + off[2]),
+                at(o + off[3]),
+                at(o + off[4]),
+                at(o + off[5]),
+                at(o + off[6]),
+                at(last),
             ],
             frac,
             base,
@@ -493,9 +512,30 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     pub fn nearest_index(&self, p: [f32; 3]) -> [usize; 3] {
         let mut ijk = [0usize; 3];
         for a in 0..3 {
-            ijk[a] = ((p[a].clamp(0.0, self.max_index[a]) + 0.5) as i32 as usize).min(self.dims[a] - 1);
+            ijk[a] = (floor_index(clamp_index(p[a], self.max_index[a]) + 0.5) as usize).min(self.dims[a] - 1);
         }
         ijk
+    }
+}
+
+/// `x` clamped to `[0, max]`, and 0 for NaN (`f32::max` ignores a NaN operand), so the result
+/// is always a valid index coordinate.
+#[inline(always)]
+pub fn clamp_index(x: f32, max: f32) -> f32 {
+    x.max(0.0).min(max)
+}
+
+/// `floor` of an index coordinate from [`clamp_index`] (finite, `0 <= x < 2^24`).
+#[inline(always)]
+pub fn floor_index(x: f32) -> i32 {
+    debug_assert!(x.is_finite() && (0.0..=MAX_AXIS_VOXELS as f32 + 1.0).contains(&x));
+    // SAFETY: callers pass values from `clamp_index`, which are finite and within [0, dims - 1]
+    // (+ 0.5 for rounding), and Grid::validate keeps dims <= MAX_AXIS_VOXELS = 2^24, so the
+    // value is representable as i32; to_int_unchecked is then truncation, which for
+    // non-negative values is floor. It saves the saturation checks of `as` in the sample loop.
+    #[allow(unsafe_code)]
+    unsafe {
+        x.to_int_unchecked::<i32>()
     }
 }
 
