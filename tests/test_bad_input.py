@@ -426,6 +426,8 @@ def test_concurrent_renders_give_identical_images(heavy):
 
 def test_render_releases_the_gil(heavy):
     vol, kw = heavy
+    # A render long enough (well over 0.05 s even on a fast machine) to watch this thread tick.
+    kw = dict(kw, size=(320, 256), sample_distance=0.1)
     span = {}
 
     def work():
