@@ -24,9 +24,9 @@ use crate::skip::{BlockWalk, MinMaxGrid};
 use crate::volume::{trilinear_blend, trilinear_gradient, trilinear_weights, Sampler, Volume, Voxel};
 use crate::with_voxels;
 
-/// Composite rays stop once the accumulated opacity passes this, leaving at most 1/512 of any
-/// channel unaccounted for (half an 8-bit step; VTK stops at 1 - 1/255).
-pub const EARLY_TERMINATION_ALPHA: f32 = 1.0 - 1.0 / 512.0;
+/// Composite rays stop once the accumulated opacity passes this, as VTK's GPU mapper does: what
+/// is left unaccounted for is at most one 8-bit step of any channel.
+pub const EARLY_TERMINATION_ALPHA: f32 = 1.0 - 1.0 / 255.0;
 
 /// Renders one pixel. Implemented by [`RayCaster`] for every voxel type.
 pub trait PixelRenderer: Sync {
@@ -379,6 +379,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             }
             true
         });
+        finish_opaque(&mut acc);
         acc
     }
 
@@ -482,8 +483,21 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// uncorrected opacity; the pixel is `(c·a, a)`.
     fn extreme(&self, ray: &Span, maximum: bool) -> [f32; 4] {
         let best = StdCell::new(if maximum { f32::NEG_INFINITY } else { f32::INFINITY });
+        let linear = self.property.interpolation == Interpolation::Linear;
         self.march(ray, Skip::Extreme { maximum, best: &best }, |p, _, _, _| {
-            let s = self.scalar(p);
+            let s = if linear {
+                // The interpolant lies between the cell's corner values: when none of them can
+                // beat the running extreme, the blend is not needed.
+                let cell = self.sampler.cell(p);
+                let v = &cell.values;
+                let beats = if maximum { v.iter().any(|&c| c > best.get()) } else { v.iter().any(|&c| c < best.get()) };
+                if !beats {
+                    return true;
+                }
+                trilinear_blend(&cell.values, cell.frac)
+            } else {
+                self.sampler.nearest(p)
+            };
             best.set(if maximum { best.get().max(s) } else { best.get().min(s) });
             true
         });
@@ -548,6 +562,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             prev = Some((s, t));
             acc[3] < EARLY_TERMINATION_ALPHA
         });
+        finish_opaque(&mut acc);
         acc
     }
 }
@@ -611,6 +626,20 @@ impl SampleGrid {
         };
         let (o, d) = (&self.oi, &self.di);
         ([(o[0] + t * d[0]) as f32, (o[1] + t * d[1]) as f32, (o[2] + t * d[2]) as f32], t, seg as f32, false)
+    }
+}
+
+/// A ray that stopped at [`EARLY_TERMINATION_ALPHA`] is made exactly opaque: the little that is
+/// left is filled with the ray's own mean colour (`acc / alpha`). Otherwise a solid surface would
+/// come out with alpha 254/255 and show the background through; the colour moves by under one
+/// 8-bit step.
+#[inline]
+fn finish_opaque(acc: &mut [f32; 4]) {
+    if acc[3] >= EARLY_TERMINATION_ALPHA && acc[3] < 1.0 {
+        let inv = 1.0 / acc[3];
+        for c in acc.iter_mut() {
+            *c = (*c * inv).min(1.0);
+        }
     }
 }
 
