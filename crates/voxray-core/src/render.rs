@@ -16,7 +16,7 @@ use crate::camera::RayGenerator;
 use crate::error::{Error, Result};
 use crate::math::{self, Mat4, Vec3};
 use crate::property::{BlendMode, ClassifyOrder, Interpolation, RenderSettings, VolumeProperty, MAX_SAMPLES_PER_RAY};
-use crate::transfer::{correct_opacity, PiecewiseFunction, ScalarLut};
+use crate::transfer::{correct_opacity, Classifier, PiecewiseFunction, ScalarLut};
 use std::cell::Cell as StdCell;
 use std::sync::Arc;
 
@@ -92,6 +92,10 @@ pub struct RayCaster<'a, T: Voxel> {
     skipping: bool,
     /// The specular power when it is a small integer.
     specular_power_int: Option<i32>,
+    /// MinIP may stop at or below `[0]`, MIP at or above `[1]`: beyond these values the
+    /// classification is constant (the transfer functions clamp outside their nodes) or no voxel
+    /// goes further (the volume's range), so the pixel is already final.
+    extreme_saturation: [f32; 2],
 }
 
 /// Which blocks a march may jump over.
@@ -160,6 +164,13 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             minmax,
             visible_blocks,
             skipping: settings.empty_space_skipping,
+            extreme_saturation: match &property.classifier {
+                Classifier::Continuous { color, opacity } => {
+                    let (lo, hi) = (color.x_range().0.min(opacity.x_range().0), color.x_range().1.max(opacity.x_range().1));
+                    [lo.max(volume.range.0) as f32, hi.min(volume.range.1) as f32]
+                }
+                Classifier::Labels(_) => [volume.range.0 as f32, volume.range.1 as f32],
+            },
             specular_power_int: {
                 let p = property.shading.specular_power;
                 (p.fract() == 0.0 && p <= 128.0).then_some(p as i32)
@@ -499,7 +510,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 self.sampler.nearest(p)
             };
             best.set(if maximum { best.get().max(s) } else { best.get().min(s) });
-            true
+            // Past the saturation value the classified pixel cannot change any more.
+            if maximum {
+                best.get() < self.extreme_saturation[1]
+            } else {
+                best.get() > self.extreme_saturation[0]
+            }
         });
         let e = self.lut.lookup(best.get());
         [e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha]
