@@ -302,11 +302,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Sample k sits at `base + k·dp`, a pure function of k, so skipping (which changes where
         // runs start) never moves a sample by a rounding error.
         let grid = SampleGrid {
-            oi,
-            di,
-            anchor,
-            ta,
-            tb,
+            ray: *ray,
             step,
             step_f32: step as f32,
             k0,
@@ -482,11 +478,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         } else {
             rgb
         };
-        let t = (1.0 - acc[3]) * alpha;
-        acc[0] += t * color[0];
-        acc[1] += t * color[1];
-        acc[2] += t * color[2];
-        acc[3] += t;
+        over(acc, color, alpha);
         acc[3] < EARLY_TERMINATION_ALPHA
     }
 
@@ -567,11 +559,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                     let e = self.lut.lookup(v);
                     if e.alpha > 0.0 {
                         let color = if shade { self.shade(e.rgb, self.scalar_gradient(hit), to_eye) } else { e.rgb };
-                        let w = (1.0 - acc[3]) * e.alpha;
-                        acc[0] += w * color[0];
-                        acc[1] += w * color[1];
-                        acc[2] += w * color[2];
-                        acc[3] += w;
+                        over(&mut acc, color, e.alpha);
                     }
                 }
             }
@@ -607,11 +595,7 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
 
 /// The sample grid of one ray: where sample `k` is and how long a segment it stands for.
 struct SampleGrid {
-    oi: [f64; 3],
-    di: [f64; 3],
-    anchor: f64,
-    ta: f64,
-    tb: f64,
+    ray: Span,
     step: f64,
     step_f32: f32,
     k0: i64,
@@ -624,8 +608,9 @@ impl SampleGrid {
     /// `(index-space position, t, segment length, is a full step)` of sample `k`.
     #[inline(always)]
     fn sample(&self, k: i64) -> ([f32; 3], f64, f32, bool) {
+        let Span { oi, di, anchor, ta, tb } = self.ray;
         let kf = k as f64;
-        let t = self.anchor + kf * self.step;
+        let t = anchor + kf * self.step;
         if k != self.k0 && k != self.k1 {
             // The common case: a full step, position straight from k.
             let (b, d) = (&self.base, &self.dp);
@@ -633,16 +618,25 @@ impl SampleGrid {
         }
         let (t, seg) = if self.k1 < self.k0 {
             // No grid point in the interval: one sample in its middle for all of it.
-            (0.5 * (self.ta + self.tb), self.tb - self.ta)
+            (0.5 * (ta + tb), tb - ta)
         } else {
-            let seg_start = if k == self.k0 { self.ta } else { t - 0.5 * self.step };
-            let seg_end = if k == self.k1 { self.tb } else { t + 0.5 * self.step };
+            let seg_start = if k == self.k0 { ta } else { t - 0.5 * self.step };
+            let seg_end = if k == self.k1 { tb } else { t + 0.5 * self.step };
             // The ends may sit a rounding error outside the interval; clamp them onto it.
-            (t.clamp(self.ta, self.tb), (seg_end - seg_start).max(0.0))
+            (t.clamp(ta, tb), (seg_end - seg_start).max(0.0))
         };
-        let (o, d) = (&self.oi, &self.di);
-        ([(o[0] + t * d[0]) as f32, (o[1] + t * d[1]) as f32, (o[2] + t * d[2]) as f32], t, seg as f32, false)
+        ([(oi[0] + t * di[0]) as f32, (oi[1] + t * di[1]) as f32, (oi[2] + t * di[2]) as f32], t, seg as f32, false)
     }
+}
+
+/// Front-to-back compositing of a sample (`color`, `alpha`) behind premultiplied `acc`.
+#[inline(always)]
+fn over(acc: &mut [f32; 4], color: [f32; 3], alpha: f32) {
+    let t = (1.0 - acc[3]) * alpha;
+    acc[0] += t * color[0];
+    acc[1] += t * color[1];
+    acc[2] += t * color[2];
+    acc[3] += t;
 }
 
 /// A ray that stopped at [`EARLY_TERMINATION_ALPHA`] is made exactly opaque: the little that is
