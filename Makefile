@@ -39,13 +39,13 @@ demo: install ## install, then render the bundled examples to PNGs under example
 
 test: install ## install, then run every Rust and Python test
 	cargo test --workspace --release
-	$(PY) -m pytest tests
+	$(PY) -m pytest tests --doctest-modules python/voxray
 
 test-rust: ## Rust tests only
 	cargo test --workspace --release
 
 test-python: install ## Python tests only
-	$(PY) -m pytest tests
+	$(PY) -m pytest tests --doctest-modules python/voxray
 
 bench: install ## CPU benchmark against VTK (prints ms/frame and ratios)
 	$(PIP) install --quiet nilearn
