@@ -46,17 +46,29 @@ class Camera(_core.Camera):
         """
         cam = cls(parallel_projection=parallel)
         cam.reset(list(bounds), aspect)
+        return cam.orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
+
+    def orbit(self, *, azimuth: float = 0.0, elevation: float = 0.0, roll: float = 0.0, zoom: float = 1.0,
+              dolly: float = 1.0) -> "Camera":
+        """Applies azimuth, elevation (keeping the view up orthogonal), roll, zoom and dolly, in that
+        order, as VTK users chain them; returns the camera.
+
+        Examples
+        --------
+        >>> [round(v, 6) for v in Camera().orbit(azimuth=90).position]
+        [1.0, 0.0, 0.0]
+        """
         if azimuth:
-            cam.azimuth(azimuth)
+            self.azimuth(azimuth)
         if elevation:
-            cam.elevation_orthogonal(elevation)
+            self.elevation_orthogonal(elevation)
         if roll:
-            cam.roll(roll)
+            self.roll(roll)
         if zoom != 1.0:
-            cam.zoom(zoom)
+            self.zoom(zoom)
         if dolly != 1.0:
-            cam.dolly(dolly)
-        return cam
+            self.dolly(dolly)
+        return self
 
     def copy(self) -> "Camera":
         return Camera(position=self.position, focal_point=self.focal_point, view_up=self.view_up,

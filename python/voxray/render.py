@@ -193,17 +193,7 @@ def render(
         camera = Camera.looking_at(volume.bounds, aspect=width / height, azimuth=azimuth, elevation=elevation,
                                    roll=roll, zoom=zoom, dolly=dolly, parallel=parallel)
     else:
-        camera = camera.copy()
-        if azimuth:
-            camera.azimuth(azimuth)
-        if elevation:
-            camera.elevation_orthogonal(elevation)
-        if roll:
-            camera.roll(roll)
-        if zoom != 1.0:
-            camera.zoom(zoom)
-        if dolly != 1.0:
-            camera.dolly(dolly)
+        camera = camera.copy().orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
     if background is not None:
         bg = tuple(float(c) for c in background)
         if len(bg) != 3 or any(not 0.0 <= c <= 1.0 for c in bg):

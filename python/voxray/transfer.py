@@ -29,8 +29,9 @@ RGB = Tuple[float, float, float]
 def _check_points(kind: str, points: Sequence[Sequence[float]], nvalues: int) -> Tuple[Tuple[float, ...], ...]:
     """Normalises points to ``(x, *values, midpoint, sharpness)`` and checks their shape.
 
-    Order, duplicates, NaN and value ranges are validated again in the Rust core, which names the
-    offending point; here only the structure is checked so the error speaks Python.
+    Order, duplicates, NaN and value ranges are checked here, at construction, so a bad function
+    fails where it is written rather than at the first render; the Rust core checks the same again
+    because it is also a boundary (the native module can be called directly).
     """
     out = []
     for n, p in enumerate(points):

@@ -407,11 +407,6 @@ impl ScalarLut {
         let (a, b) = (self.entries[i].alpha, self.entries[j].alpha);
         a + (b - a) * t
     }
-
-    /// Largest raw opacity in the table.
-    pub fn max_alpha(&self) -> f32 {
-        self.entries.iter().map(|e| e.alpha).fold(0.0, f32::max)
-    }
 }
 
 #[cfg(test)]

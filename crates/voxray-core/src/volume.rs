@@ -117,12 +117,6 @@ impl VoxelSlice<'_> {
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
-    pub fn type_name(&self) -> &'static str {
-        fn name<T: Voxel>(_: &[T]) -> &'static str {
-            T::NAME
-        }
-        with_voxels!(*self, d => name(d))
-    }
 }
 
 /// Largest number of voxels along one axis (index coordinates stay exact in f32 arithmetic far

@@ -76,6 +76,9 @@ fn same_bytes_for_any_thread_count_and_with_or_without_skipping() {
         let settings = RenderSettings::new(48, 40, camera.clone());
         let reference = voxray_cpu::render(&volume, &property, &settings, Some(1)).expect("render");
         assert!(reference.rgba.iter().any(|p| p[3] > 0.0), "{blend:?}: the test scene is empty");
+        // The core's serial reference scheduler gives the same pixels as the tiled, threaded one.
+        let serial = voxray_core::render::render_serial(&volume, &property, &settings).expect("render");
+        assert_eq!(serial, reference.rgba, "{blend:?}: serial vs tiled");
         for threads in [Some(2), Some(3), None] {
             assert_eq!(
                 voxray_cpu::render(&volume, &property, &settings, threads).expect("render"),
