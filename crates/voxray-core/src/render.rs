@@ -20,6 +20,7 @@ use crate::transfer::{correct_opacity, Classifier, PiecewiseFunction, ScalarLut}
 use std::cell::Cell as StdCell;
 use std::sync::Arc;
 
+use crate::scene::{LayerCaster, MaskGrid, MaskRay};
 use crate::skip::{BlockWalk, MinMaxGrid};
 use crate::volume::{trilinear_blend, trilinear_gradient, trilinear_weights, Sampler, Volume, Voxel};
 use crate::with_voxels;
@@ -60,6 +61,8 @@ pub fn render_serial(volume: &Volume<'_>, property: &VolumeProperty, settings: &
 
 /// Everything one render needs, prepared once: tables, transforms, ray set-up.
 pub struct RayCaster<'a, T: Voxel> {
+    data: &'a [T],
+    dims: [usize; 3],
     sampler: Sampler<'a, T>,
     lut: ScalarLut,
     gradient_opacity: Option<PiecewiseFunction>,
@@ -100,7 +103,7 @@ pub struct RayCaster<'a, T: Voxel> {
 
 /// Which blocks a march may jump over.
 #[derive(Clone, Copy)]
-enum Skip<'s> {
+pub(crate) enum Skip<'s> {
     /// Visit every sample.
     Never,
     /// Jump over blocks whose whole range is transparent.
@@ -142,6 +145,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let visible_blocks = matches!(property.blend, BlendMode::Composite | BlendMode::Additive)
             .then(|| minmax.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect());
         Ok(RayCaster {
+            data,
+            dims,
             sampler: Sampler::new(data, dims),
             lut,
             gradient_opacity: property.gradient_opacity.clone(),
@@ -244,11 +249,24 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
 
     /// The ray's index-space origin and direction, anchor and clipped interval `[t_a, t_b]`.
     fn clip_ray(&self, origin: Vec3, dir: Vec3) -> Option<Span> {
+        let entry = self.entry(origin, dir)?;
+        self.span_from(&entry, origin, dir, entry.t0.max(0.0))
+    }
+
+    /// Where the ray meets the volume's (unclipped) point bounds.
+    pub(crate) fn entry(&self, origin: Vec3, dir: Vec3) -> Option<Entry> {
         let oi = math::transform_point(&self.index_from_world, origin);
         let di = math::transform_vector(&self.index_from_world, dir);
         let (t0, t1) = slab(oi, di, self.box_lo, self.box_hi)?;
-        let anchor = t0.max(0.0);
-        let (mut ta, mut tb) = (anchor, t1);
+        Some(Entry { oi, di, t0, t1 })
+    }
+
+    /// The drawn interval of a ray that met the box: from the entry (or the camera) to the exit,
+    /// cut by the cropping box and the clipping planes. Samples lie on `anchor + k·step`; a scene
+    /// gives every volume the same anchor so that their samples coincide.
+    pub(crate) fn span_from(&self, entry: &Entry, origin: Vec3, dir: Vec3, anchor: f64) -> Option<Span> {
+        let Entry { oi, di, t0, t1 } = *entry;
+        let (mut ta, mut tb) = (t0.max(0.0), t1);
         if let Some(c) = self.crop {
             let (c0, c1) = slab(oi, di, [c[0], c[2], c[4]], [c[1], c[3], c[5]])?;
             ta = ta.max(c0);
@@ -294,6 +312,17 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// function; [`SampleGrid::sample`] gives each sample's position and segment.
     #[inline(always)]
     fn march_runs(&self, ray: &Span, skip: Skip<'_>, mut run: impl FnMut(&SampleGrid, i64, i64) -> bool) {
+        let grid = self.sample_grid(ray);
+        let mut cursor = self.cursor(&grid, skip);
+        while let Some((from, to)) = self.next_run(&grid, &mut cursor, skip) {
+            if !run(&grid, from, to) {
+                return;
+            }
+        }
+    }
+
+    /// The samples of an interval: `anchor + k·step` for `k0 <= k <= k1`.
+    pub(crate) fn sample_grid(&self, ray: &Span) -> SampleGrid {
         let Span { oi, di, anchor, ta, tb } = *ray;
         let step = self.step;
         // A tolerance of 1e-4 steps keeps samples that lie on the interval's ends up to rounding.
@@ -301,7 +330,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let k1 = ((tb - anchor) / step + 1e-4).floor() as i64;
         // Sample k sits at `base + k·dp`, a pure function of k, so skipping (which changes where
         // runs start) never moves a sample by a rounding error.
-        let grid = SampleGrid {
+        SampleGrid {
             ray: *ray,
             step,
             step_f32: step as f32,
@@ -309,27 +338,39 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             k1,
             base: [oi[0] + anchor * di[0], oi[1] + anchor * di[1], oi[2] + anchor * di[2]],
             dp: [di[0] * step, di[1] * step, di[2] * step],
-        };
-        if k1 < k0 {
+        }
+    }
+
+    /// Starts walking the runs of `grid` that `skip` leaves.
+    pub(crate) fn cursor(&self, grid: &SampleGrid, skip: Skip<'_>) -> RunCursor {
+        if grid.k1 < grid.k0 {
             // The interval is shorter than a step and holds no grid point: one sample for all of
             // it (SampleGrid::sample handles k0 > k1).
-            run(&grid, k0, k0);
-            return;
+            return RunCursor { k: grid.k0, t_enter: 0.0, state: RunState::Whole(grid.k0), walk: None };
         }
-        let skip = if self.skipping { skip } else { Skip::Never };
-        let mut run = |from: i64, to: i64| run(&grid, from, to);
-        if matches!(skip, Skip::Never) {
-            run(k0, k1);
-            return;
+        if !self.skipping || matches!(skip, Skip::Never) {
+            return RunCursor { k: grid.k0, t_enter: 0.0, state: RunState::Whole(grid.k1), walk: None };
         }
-        // Walk the blocks along the ray; sample k belongs to the block whose [t_enter, t_exit)
-        // holds t_k. Skipped blocks cost one table read and one DDA step; only a block that is
-        // drawn works out which samples it holds.
-        let inv_step = 1.0 / step;
-        let mut walk = BlockWalk::new(&self.minmax, oi, di, ta);
-        let mut k = k0;
-        let mut t_enter = ta;
-        while k <= k1 {
+        let Span { oi, di, ta, .. } = grid.ray;
+        RunCursor { k: grid.k0, t_enter: ta, state: RunState::Walk, walk: Some(BlockWalk::new(&self.minmax, oi, di, ta)) }
+    }
+
+    /// The next run `(first k, last k)` of samples not ruled out by `skip`, or `None` at the end.
+    /// Skipped blocks cost one table read and one DDA step; only a block that is drawn works out
+    /// which samples it holds (sample k belongs to the block whose `[t_enter, t_exit)` holds t_k).
+    pub(crate) fn next_run(&self, grid: &SampleGrid, c: &mut RunCursor, skip: Skip<'_>) -> Option<(i64, i64)> {
+        match c.state {
+            RunState::Done => return None,
+            RunState::Whole(last) => {
+                c.state = RunState::Done;
+                return Some((c.k, last));
+            }
+            RunState::Walk => {}
+        }
+        let walk = c.walk.as_mut()?;
+        let (anchor, tb, k1) = (grid.ray.anchor, grid.ray.tb, grid.k1);
+        let inv_step = 1.0 / grid.step;
+        while c.k <= k1 {
             let (block, t_exit) = walk.next(&self.minmax).unwrap_or((usize::MAX, f64::INFINITY));
             let skippable = block != usize::MAX
                 && match skip {
@@ -341,23 +382,29 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             let ends = t_exit >= tb || block == usize::MAX;
             if skippable {
                 if ends {
-                    return;
+                    break;
                 }
-                t_enter = t_exit;
+                c.t_enter = t_exit;
                 continue;
             }
             // The first sample at or after the entry, and the last before the exit.
-            let first = k.max(ceil_i64((t_enter - anchor) * inv_step));
+            let first = c.k.max(ceil_i64((c.t_enter - anchor) * inv_step));
             let last = if ends { k1 } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1) };
-            if first <= last && !run(first, last) {
-                return;
+            if ends {
+                c.state = RunState::Done;
+            } else {
+                c.k = c.k.max(last + 1);
+                c.t_enter = t_exit;
+            }
+            if first <= last {
+                return Some((first, last));
             }
             if ends {
-                return;
+                return None;
             }
-            k = k.max(last + 1);
-            t_enter = t_exit;
         }
+        c.state = RunState::Done;
+        None
     }
 
     fn composite(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
@@ -375,23 +422,74 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
 
     fn composite_with<const LINEAR: bool, const CLASSIFY_FIRST: bool>(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
         let mut acc = [0f32; 4];
-        let skip = self.visible_blocks.as_deref().map_or(Skip::Never, Skip::Transparent);
-        // The sample loop stays in this function so the per-sample step below inlines into it.
-        self.march_runs(ray, skip, |grid, from, to| {
-            for k in from..=to {
-                let (p, _, seg, full) = grid.sample(k);
-                if !self.composite_step::<LINEAR, CLASSIFY_FIRST>(p, seg, full, to_eye, &mut acc) {
-                    return false;
-                }
-            }
-            true
+        self.march_runs(ray, self.composite_skip(), |grid, from, to| {
+            self.composite_run::<LINEAR, CLASSIFY_FIRST>(grid, from, to, to_eye, &mut acc, None)
         });
         finish_opaque(&mut acc);
         acc
     }
 
-    /// One composite sample at `p` standing for a segment `seg` long: classify, apply gradient
-    /// opacity, shade, and composite front to back into `acc`. False once the ray is opaque.
+    /// What composite (and additive) rays may jump over.
+    pub(crate) fn composite_skip(&self) -> Skip<'_> {
+        self.visible_blocks.as_deref().map_or(Skip::Never, Skip::Transparent)
+    }
+
+    /// Composites samples `from..=to` of `grid` into `acc`, leaving out those `mask` hides.
+    /// False once the ray is opaque. The sample loop stays in this function so the per-sample
+    /// step inlines into it.
+    #[inline(always)]
+    fn composite_run<const LINEAR: bool, const CLASSIFY_FIRST: bool>(
+        &self,
+        grid: &SampleGrid,
+        from: i64,
+        to: i64,
+        to_eye: [f32; 3],
+        acc: &mut [f32; 4],
+        mask: Option<&MaskRay<'_>>,
+    ) -> bool {
+        for k in from..=to {
+            let (p, t, seg, full) = grid.sample(k);
+            if mask.is_some_and(|m| m.hidden(t)) {
+                continue;
+            }
+            if !self.composite_step::<LINEAR, CLASSIFY_FIRST>(p, seg, full, to_eye, acc) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// [`RayCaster::composite_run`] for the property's interpolation and classification order.
+    pub(crate) fn composite_run_any(
+        &self,
+        grid: &SampleGrid,
+        from: i64,
+        to: i64,
+        to_eye: [f32; 3],
+        acc: &mut [f32; 4],
+        mask: Option<&MaskRay<'_>>,
+    ) -> bool {
+        match (self.property.interpolation == Interpolation::Linear, self.property.classify_order == ClassifyOrder::ClassifyFirst)
+        {
+            (true, true) => self.composite_run::<true, true>(grid, from, to, to_eye, acc, mask),
+            (true, false) => self.composite_run::<true, false>(grid, from, to, to_eye, acc, mask),
+            (false, _) => self.composite_run::<false, false>(grid, from, to, to_eye, acc, mask),
+        }
+    }
+
+    /// The shaded colour and segment opacity of sample `k` of `grid`, `None` if transparent.
+    pub(crate) fn classify_sample(&self, grid: &SampleGrid, k: i64, to_eye: [f32; 3]) -> Option<([f32; 3], f32)> {
+        let (p, _, seg, full) = grid.sample(k);
+        match (self.property.interpolation == Interpolation::Linear, self.property.classify_order == ClassifyOrder::ClassifyFirst)
+        {
+            (true, true) => self.classify::<true, true>(p, seg, full, to_eye),
+            (true, false) => self.classify::<true, false>(p, seg, full, to_eye),
+            (false, _) => self.classify::<false, false>(p, seg, full, to_eye),
+        }
+    }
+
+    /// One composite sample at `p` standing for a segment `seg` long, composited front to back
+    /// into `acc`. False once the ray is opaque.
     #[inline(always)]
     fn composite_step<const LINEAR: bool, const CLASSIFY_FIRST: bool>(
         &self,
@@ -401,6 +499,25 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         to_eye: [f32; 3],
         acc: &mut [f32; 4],
     ) -> bool {
+        match self.classify::<LINEAR, CLASSIFY_FIRST>(p, seg, full, to_eye) {
+            Some((color, alpha)) => {
+                over(acc, color, alpha);
+                acc[3] < EARLY_TERMINATION_ALPHA
+            }
+            None => true,
+        }
+    }
+
+    /// Classifies the sample at `p` standing for a segment `seg` long: colour and opacity from
+    /// the tables (corrected for the segment), gradient opacity, shading. `None` if transparent.
+    #[inline(always)]
+    fn classify<const LINEAR: bool, const CLASSIFY_FIRST: bool>(
+        &self,
+        p: [f32; 3],
+        seg: f32,
+        full: bool,
+        to_eye: [f32; 3],
+    ) -> Option<([f32; 3], f32)> {
         let shade = self.property.shading.enabled;
         let (linear, classify_first) = (LINEAR, CLASSIFY_FIRST);
         let needs_gradient = shade || self.gradient_opacity.is_some();
@@ -412,7 +529,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 // one lookup, and the opacity gradient is zero.
                 let e = self.lut.lookup(cell.values[0]);
                 if e.alpha <= 0.0 {
-                    return true;
+                    return None;
                 }
                 let a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
                 (e.rgb, a, Some(cell), shade.then_some([0.0; 3]))
@@ -431,7 +548,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                     c_sum[2] += wa * e.rgb[2];
                 }
                 if a_sum <= 0.0 {
-                    return true;
+                    return None;
                 }
                 let inv = 1.0 / a_sum;
                 let a = correct_opacity(a_sum.min(1.0), seg * self.inv_unit);
@@ -443,7 +560,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 let v = trilinear_blend(&cell.values, cell.frac);
                 let e = self.lut.lookup_step(v);
                 if e[3] <= 0.0 {
-                    return true;
+                    return None;
                 }
                 let a = if full { e[3] } else { correct_opacity(self.lut.lookup_alpha(v), seg * self.inv_unit) };
                 ([e[0], e[1], e[2]], a, Some(cell), None)
@@ -451,7 +568,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         } else {
             let e = self.lut.lookup(self.sampler.nearest(p));
             if e.alpha <= 0.0 {
-                return true;
+                return None;
             }
             let a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
             (e.rgb, a, None, None)
@@ -467,7 +584,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             alpha *= self.gradient_opacity_factor(go, g);
         }
         if alpha <= 0.0 {
-            return true;
+            return None;
         }
         let color = if shade {
             let g = match opacity_gradient {
@@ -478,16 +595,18 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         } else {
             rgb
         };
-        over(acc, color, alpha);
-        acc[3] < EARLY_TERMINATION_ALPHA
+        Some((color, alpha))
     }
 
     /// MIP (`maximum = true`) or MinIP: the extreme scalar along the ray, classified once with the
     /// uncorrected opacity; the pixel is `(c·a, a)`.
-    fn extreme(&self, ray: &Span, maximum: bool) -> [f32; 4] {
+    pub(crate) fn extreme(&self, ray: &Span, maximum: bool, mask: Option<&MaskRay<'_>>) -> Option<[f32; 4]> {
         let best = StdCell::new(if maximum { f32::NEG_INFINITY } else { f32::INFINITY });
         let linear = self.property.interpolation == Interpolation::Linear;
-        self.march(ray, Skip::Extreme { maximum, best: &best }, |p, _, _, _| {
+        self.march(ray, Skip::Extreme { maximum, best: &best }, |p, t, _, _| {
+            if mask.is_some_and(|m| m.hidden(t)) {
+                return true;
+            }
             let s = if linear {
                 // The interpolant lies between the cell's corner values: when none of them can
                 // beat the running extreme, the blend is not needed.
@@ -509,18 +628,32 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 best.get() > self.extreme_saturation[0]
             }
         });
+        if !best.get().is_finite() {
+            // Every sample was masked out.
+            return None;
+        }
         let e = self.lut.lookup(best.get());
-        [e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha]
+        Some([e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha])
     }
 
     /// VTK's GPU average and additive modes: grey `v` with alpha 1 for every ray that meets the
     /// (clipped) volume. Average: `v = mean(α(s)·s_n)`; additive: `v = Σ α(s)·(len/u)·s_n`.
     fn accumulate(&self, ray: &Span, additive: bool) -> [f32; 4] {
+        let (sum, count) = self.accumulate_parts(ray, additive, None);
+        let v = if additive { sum } else { sum / count.max(1) as f32 }.clamp(0.0, 1.0);
+        [v, v, v, 1.0]
+    }
+
+    /// The sum behind [`RayCaster::accumulate`] and the number of samples it took.
+    pub(crate) fn accumulate_parts(&self, ray: &Span, additive: bool, mask: Option<&MaskRay<'_>>) -> (f32, u32) {
         let mut sum = 0f32;
         let mut count = 0u32;
         // Additive ignores transparent samples; the average counts every sample.
-        let skip = if additive { self.visible_blocks.as_deref().map_or(Skip::Never, Skip::Transparent) } else { Skip::Never };
-        self.march(ray, skip, |p, _, seg, _| {
+        let skip = if additive { self.composite_skip() } else { Skip::Never };
+        self.march(ray, skip, |p, t, seg, _| {
+            if mask.is_some_and(|m| m.hidden(t)) {
+                return true;
+            }
             let s = self.scalar(p);
             let e = self.lut.lookup(s);
             let s_n = (s - self.data_lo) * self.inv_data_span;
@@ -528,46 +661,69 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             count += 1;
             true
         });
-        let v = if additive { sum } else { sum / count.max(1) as f32 }.clamp(0.0, 1.0);
-        [v, v, v, 1.0]
+        (sum, count)
     }
 
     /// Isosurfaces: between consecutive samples, the first iso value crossed is located by linear
     /// interpolation of the scalar; its colour and (uncorrected) opacity come from the tables at
     /// the iso value and it is shaded with the gradient at the hit. Surfaces composite front to back.
     fn isosurface(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
-        let Span { oi, di, .. } = *ray;
         let mut acc = [0f32; 4];
-        let mut prev: Option<(f32, f64)> = None;
-        let shade = self.property.shading.enabled;
-        // No skipping: a crossing may lie between the last sample before a block and the first after.
-        self.march(ray, Skip::Never, |p, t, _, _| {
-            let s = self.scalar(p);
-            if let Some((s_prev, t_prev)) = prev {
-                // The crossed iso value nearest to the previous sample along the ray.
-                let crossed = if s > s_prev {
-                    self.iso_values.iter().copied().find(|&v| s_prev < v && v <= s)
-                } else if s < s_prev {
-                    self.iso_values.iter().rev().copied().find(|&v| s <= v && v < s_prev)
-                } else {
-                    None
-                };
-                if let Some(v) = crossed {
-                    let frac = ((v - s_prev) / (s - s_prev)) as f64;
-                    let t_hit = t_prev + frac * (t - t_prev);
-                    let hit = [(oi[0] + t_hit * di[0]) as f32, (oi[1] + t_hit * di[1]) as f32, (oi[2] + t_hit * di[2]) as f32];
-                    let e = self.lut.lookup(v);
-                    if e.alpha > 0.0 {
-                        let color = if shade { self.shade(e.rgb, self.scalar_gradient(hit), to_eye) } else { e.rgb };
-                        over(&mut acc, color, e.alpha);
-                    }
-                }
-            }
-            prev = Some((s, t));
+        self.iso_hits(ray, to_eye, None, |_, color, alpha| {
+            over(&mut acc, color, alpha);
             acc[3] < EARLY_TERMINATION_ALPHA
         });
         finish_opaque(&mut acc);
         acc
+    }
+
+    /// The isosurface hits along the ray in depth order, handed to `hit(t, colour, opacity)`
+    /// until it returns false. Hits that `mask` hides are left out.
+    pub(crate) fn iso_hits(
+        &self,
+        ray: &Span,
+        to_eye: [f32; 3],
+        mask: Option<&MaskRay<'_>>,
+        mut hit: impl FnMut(f64, [f32; 3], f32) -> bool,
+    ) {
+        let Span { oi, di, ta, tb, .. } = *ray;
+        let at = |t: f64| [(oi[0] + t * di[0]) as f32, (oi[1] + t * di[1]) as f32, (oi[2] + t * di[2]) as f32];
+        let shade = self.property.shading.enabled;
+        // The interval's ends count as samples too: a surface between the entry (or a cut, or the
+        // seam to a neighbouring volume) and the first grid sample is not lost.
+        let mut prev = (self.scalar(at(ta)), ta);
+        let mut go_on = true;
+        let mut visit = |s: f32, t: f64| -> bool {
+            let (s_prev, t_prev) = prev;
+            // The crossed iso value nearest to the previous sample along the ray.
+            let crossed = if s > s_prev {
+                self.iso_values.iter().copied().find(|&v| s_prev < v && v <= s)
+            } else if s < s_prev {
+                self.iso_values.iter().rev().copied().find(|&v| s <= v && v < s_prev)
+            } else {
+                None
+            };
+            if let Some(v) = crossed {
+                let frac = ((v - s_prev) / (s - s_prev)) as f64;
+                let t_hit = t_prev + frac * (t - t_prev);
+                let e = self.lut.lookup(v);
+                if e.alpha > 0.0 && !mask.is_some_and(|m| m.hidden(t_hit)) {
+                    let color = if shade { self.shade(e.rgb, self.scalar_gradient(at(t_hit)), to_eye) } else { e.rgb };
+                    go_on = hit(t_hit, color, e.alpha);
+                }
+            }
+            prev = (s, t);
+            go_on
+        };
+        // No skipping: a crossing may lie between the last sample before a block and the first after.
+        let mut open = true;
+        self.march(ray, Skip::Never, |p, t, _, _| {
+            open = visit(self.scalar(p), t);
+            open
+        });
+        if open {
+            visit(self.scalar(at(tb)), tb);
+        }
     }
 }
 
@@ -584,8 +740,8 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
         let to_eye = [-dir[0] as f32, -dir[1] as f32, -dir[2] as f32];
         match self.property.blend {
             BlendMode::Composite => self.composite(&ray, to_eye),
-            BlendMode::MaximumIntensity => self.extreme(&ray, true),
-            BlendMode::MinimumIntensity => self.extreme(&ray, false),
+            BlendMode::MaximumIntensity => self.extreme(&ray, true, None).unwrap_or([0.0; 4]),
+            BlendMode::MinimumIntensity => self.extreme(&ray, false, None).unwrap_or([0.0; 4]),
             BlendMode::AverageIntensity => self.accumulate(&ray, false),
             BlendMode::Additive => self.accumulate(&ray, true),
             BlendMode::Isosurface => self.isosurface(&ray, to_eye),
@@ -594,20 +750,20 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
 }
 
 /// The sample grid of one ray: where sample `k` is and how long a segment it stands for.
-struct SampleGrid {
-    ray: Span,
-    step: f64,
-    step_f32: f32,
-    k0: i64,
-    k1: i64,
-    base: [f64; 3],
-    dp: [f64; 3],
+pub(crate) struct SampleGrid {
+    pub(crate) ray: Span,
+    pub(crate) step: f64,
+    pub(crate) step_f32: f32,
+    pub(crate) k0: i64,
+    pub(crate) k1: i64,
+    pub(crate) base: [f64; 3],
+    pub(crate) dp: [f64; 3],
 }
 
 impl SampleGrid {
     /// `(index-space position, t, segment length, is a full step)` of sample `k`.
     #[inline(always)]
-    fn sample(&self, k: i64) -> ([f32; 3], f64, f32, bool) {
+    pub(crate) fn sample(&self, k: i64) -> ([f32; 3], f64, f32, bool) {
         let Span { oi, di, anchor, ta, tb } = self.ray;
         let kf = k as f64;
         let t = anchor + kf * self.step;
@@ -631,7 +787,7 @@ impl SampleGrid {
 
 /// Front-to-back compositing of a sample (`color`, `alpha`) behind premultiplied `acc`.
 #[inline(always)]
-fn over(acc: &mut [f32; 4], color: [f32; 3], alpha: f32) {
+pub(crate) fn over(acc: &mut [f32; 4], color: [f32; 3], alpha: f32) {
     let t = (1.0 - acc[3]) * alpha;
     acc[0] += t * color[0];
     acc[1] += t * color[1];
@@ -644,7 +800,7 @@ fn over(acc: &mut [f32; 4], color: [f32; 3], alpha: f32) {
 /// come out with alpha 254/255 and show the background through; the colour moves by under one
 /// 8-bit step.
 #[inline]
-fn finish_opaque(acc: &mut [f32; 4]) {
+pub(crate) fn finish_opaque(acc: &mut [f32; 4]) {
     if acc[3] >= EARLY_TERMINATION_ALPHA && acc[3] < 1.0 {
         let inv = 1.0 / acc[3];
         for c in acc.iter_mut() {
@@ -664,15 +820,42 @@ fn ceil_i64(x: f64) -> i64 {
     }
 }
 
+/// Where a ray meets a volume's point bounds: index-space origin `oi` and direction `di` (per
+/// world unit of `t`) and the interval `[t0, t1]` (`t0` may be behind the camera).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Entry {
+    pub(crate) oi: [f64; 3],
+    pub(crate) di: [f64; 3],
+    pub(crate) t0: f64,
+    pub(crate) t1: f64,
+}
+
+/// Where [`RayCaster::next_run`] stands.
+pub(crate) struct RunCursor {
+    k: i64,
+    t_enter: f64,
+    state: RunState,
+    walk: Option<BlockWalk>,
+}
+
+#[derive(Clone, Copy)]
+enum RunState {
+    /// One run from `k` to the given last sample, then done.
+    Whole(i64),
+    /// Walking the blocks.
+    Walk,
+    Done,
+}
+
 /// A ray clipped to what is drawn: index-space origin `oi` and direction `di` (per world unit of
 /// `t`), the sample grid's `anchor`, and the interval `[ta, tb]`.
 #[derive(Clone, Copy, Debug)]
-struct Span {
-    oi: [f64; 3],
-    di: [f64; 3],
-    anchor: f64,
-    ta: f64,
-    tb: f64,
+pub(crate) struct Span {
+    pub(crate) oi: [f64; 3],
+    pub(crate) di: [f64; 3],
+    pub(crate) anchor: f64,
+    pub(crate) ta: f64,
+    pub(crate) tb: f64,
 }
 
 /// Ray/box intersection (slab method): the `t` interval where `o + t·d` lies in `[lo, hi]`.
@@ -700,5 +883,61 @@ fn slab(o: [f64; 3], d: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> Option<(f64, f6
         None
     } else {
         Some((t0, t1))
+    }
+}
+
+impl<T: Voxel> LayerCaster for RayCaster<'_, T> {
+    fn blend(&self) -> BlendMode {
+        self.property.blend
+    }
+    fn entry(&self, origin: Vec3, dir: Vec3) -> Option<Entry> {
+        RayCaster::entry(self, origin, dir)
+    }
+    fn span_from(&self, entry: &Entry, origin: Vec3, dir: Vec3, anchor: f64) -> Option<Span> {
+        RayCaster::span_from(self, entry, origin, dir, anchor)
+    }
+    fn index_ray(&self, origin: Vec3, dir: Vec3) -> ([f64; 3], [f64; 3]) {
+        (math::transform_point(&self.index_from_world, origin), math::transform_vector(&self.index_from_world, dir))
+    }
+    fn sample_grid(&self, span: &Span) -> SampleGrid {
+        RayCaster::sample_grid(self, span)
+    }
+    fn composite_cursor(&self, grid: &SampleGrid) -> RunCursor {
+        self.cursor(grid, self.composite_skip())
+    }
+    fn next_composite_run(&self, grid: &SampleGrid, cursor: &mut RunCursor) -> Option<(i64, i64)> {
+        self.next_run(grid, cursor, self.composite_skip())
+    }
+    fn composite_run(
+        &self,
+        grid: &SampleGrid,
+        from: i64,
+        to: i64,
+        to_eye: [f32; 3],
+        acc: &mut [f32; 4],
+        mask: Option<&MaskRay<'_>>,
+    ) -> bool {
+        self.composite_run_any(grid, from, to, to_eye, acc, mask)
+    }
+    fn classify_sample(&self, grid: &SampleGrid, k: i64, to_eye: [f32; 3]) -> Option<([f32; 3], f32)> {
+        RayCaster::classify_sample(self, grid, k, to_eye)
+    }
+    fn extreme(&self, span: &Span, maximum: bool, mask: Option<&MaskRay<'_>>) -> Option<[f32; 4]> {
+        RayCaster::extreme(self, span, maximum, mask)
+    }
+    fn accumulate_parts(&self, span: &Span, additive: bool, mask: Option<&MaskRay<'_>>) -> (f32, u32) {
+        RayCaster::accumulate_parts(self, span, additive, mask)
+    }
+    fn iso_hits(
+        &self,
+        span: &Span,
+        to_eye: [f32; 3],
+        mask: Option<&MaskRay<'_>>,
+        hit: &mut dyn FnMut(f64, [f32; 3], f32) -> bool,
+    ) {
+        RayCaster::iso_hits(self, span, to_eye, mask, hit)
+    }
+    fn mask_grid(&self, labels: &[i64], show_inside: bool) -> MaskGrid {
+        MaskGrid::build(self.data, self.dims, labels, show_inside)
     }
 }

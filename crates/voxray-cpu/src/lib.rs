@@ -5,7 +5,8 @@
 
 use rayon::prelude::*;
 use voxray_core::render::{with_pixel_renderer, PixelRenderer};
-use voxray_core::{Error, RenderSettings, Result, Volume, VolumeProperty};
+use voxray_core::scene::with_scene_renderer;
+use voxray_core::{Error, Layer, RenderSettings, Result, SceneOptions, Volume, VolumeProperty};
 
 /// Work items are square tiles: neighbouring rays read neighbouring voxels, so a compact tile
 /// keeps its voxels in cache far better than a long row does. Small enough to balance two cores on
@@ -31,7 +32,21 @@ pub fn render(
     settings: &RenderSettings,
     threads: Option<usize>,
 ) -> Result<Image> {
-    let run = || with_pixel_renderer(volume, property, settings, render_tiles);
+    on_threads(threads, || with_pixel_renderer(volume, property, settings, render_tiles))
+}
+
+/// Renders a scene of several volumes (see `voxray_core::scene`) with `threads` worker threads.
+pub fn render_scene(
+    layers: &[Layer<'_>],
+    settings: &RenderSettings,
+    options: &SceneOptions,
+    threads: Option<usize>,
+) -> Result<Image> {
+    on_threads(threads, || with_scene_renderer(layers, settings, options, render_tiles))
+}
+
+/// Runs `run` on rayon's global pool (`None`) or on a pool of `n` threads.
+fn on_threads(threads: Option<usize>, run: impl FnOnce() -> Result<Image> + Send) -> Result<Image> {
     match threads {
         None => run(),
         Some(n) if n == 0 || n > MAX_THREADS => {

@@ -104,3 +104,5 @@ fn zero_threads_is_an_error() {
         voxray_cpu::render(&volume, &VolumeProperty::new(continuous(0.5)), &RenderSettings::new(4, 4, top_camera(2)), Some(0));
     assert!(err.unwrap_err().to_string().contains("threads"));
 }
+
+mod scene;
