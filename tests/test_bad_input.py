@@ -180,15 +180,21 @@ def test_tf_midpoint_and_sharpness_ranges(vol):
 
 def test_tf_checks_also_in_the_core(vol):
     """The Rust core validates points itself (no panic when the Python checks are bypassed)."""
-    cam = Camera.looking_at(vol.bounds)
     color = [[0, 0, 0, 0, 0.5, 0], [1, 1, 1, 1, 0.5, 0]]
     ok = [[0, 0, 0.5, 0], [1, 1, 0.5, 0]]
     for opacity, fragment in [([[1, 0, 0.5, 0], [0, 1, 0.5, 0]], "increasing"), ([[0, 0, 0.5, 0], [0, 1, 0.5, 0]], "distinct"),
                               ([[0, math.nan, 0.5, 0]], "NaN"), ([[0, 2, 0.5, 0]], "[0, 1]"), ([], "at least one")]:
-        raises(lambda: voxray._core.render(vol._vol, width=4, height=4, camera=cam, color=color, opacity=opacity),
-               "opacity", fragment)
-    raises(lambda: voxray._core.render(vol._vol, width=4, height=4, camera=cam, color=color, opacity=ok, blend="iso"),
-           "iso")
+        raises(lambda: voxray._core.Layer(vol._vol, color=color, opacity=opacity), "opacity", fragment)
+    raises(lambda: voxray._core.Layer(vol._vol, color=color, opacity=ok, blend="iso"), "iso")
+    # The scene-level checks are in the core too.
+    cam = Camera.looking_at(vol.bounds)
+    layer = voxray._core.Layer(vol._vol, color=color, opacity=ok)
+    raises(lambda: voxray._core.render_scene([], width=4, height=4, camera=cam), "at least one")
+    raises(lambda: voxray._core.render_scene([layer], width=4, height=4, camera=cam, overlap="under"), "overlap", "mix")
+    hidden = voxray._core.Layer(vol._vol, color=color, opacity=ok, visible=False)
+    raises(lambda: voxray._core.render_scene([hidden], width=4, height=4, camera=cam), "hidden")
+    masked = voxray._core.Layer(vol._vol, color=color, opacity=ok, mask=(3, [1], True))
+    raises(lambda: voxray._core.render_scene([masked], width=4, height=4, camera=cam), "layers[0].mask", "3")
 
 
 def test_label_table_bad_values():

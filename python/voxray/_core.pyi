@@ -58,30 +58,49 @@ class Camera:
     def orthogonalize_view_up(self) -> None: ...
     def validate(self) -> None: ...
 
-def render(
-    volume: Volume,
+class Layer:
+    """One volume of a scene with its property (validated on construction)."""
+
+    def __init__(
+        self,
+        volume: Volume,
+        *,
+        color: Optional[Sequence[Sequence[float]]] = None,
+        opacity: Optional[Sequence[Sequence[float]]] = None,
+        gradient_opacity: Optional[Sequence[Sequence[float]]] = None,
+        labels: Optional[Sequence[Tuple[int, Sequence[float]]]] = None,
+        label_missing_opacity: Optional[float] = None,
+        blend: str = "composite",
+        iso_values: Sequence[float] = ...,
+        interpolation: str = "linear",
+        classify_first: bool = False,
+        shade: bool = False,
+        ambient: float = 0.1,
+        diffuse: float = 0.7,
+        specular: float = 0.2,
+        specular_power: float = 10.0,
+        opacity_unit_distance: float = 1.0,
+        crop: Optional[Sequence[float]] = None,
+        clip_planes: Sequence[Sequence[float]] = ...,
+        mask: Optional[Tuple[int, Sequence[int], bool]] = None,
+        visible: bool = True,
+        transform: Optional[Sequence[Sequence[float]]] = None,
+    ) -> None: ...
+    @property
+    def world_bounds(self) -> List[float]: ...
+    @property
+    def world_spacing(self) -> List[float]: ...
+
+def render_scene(
+    layers: Sequence[Layer],
     *,
     width: int,
     height: int,
     camera: Camera,
-    color: Optional[Sequence[Sequence[float]]] = None,
-    opacity: Optional[Sequence[Sequence[float]]] = None,
-    gradient_opacity: Optional[Sequence[Sequence[float]]] = None,
-    labels: Optional[Sequence[Tuple[int, Sequence[float]]]] = None,
-    label_missing_opacity: Optional[float] = None,
-    blend: str = "composite",
-    iso_values: Sequence[float] = ...,
-    interpolation: str = "linear",
-    classify_first: bool = False,
-    shade: bool = False,
-    ambient: float = 0.1,
-    diffuse: float = 0.7,
-    specular: float = 0.2,
-    specular_power: float = 10.0,
-    opacity_unit_distance: float = 1.0,
+    overlap: str = "mix",
     sample_distance: Optional[float] = None,
     clip_planes: Sequence[Sequence[float]] = ...,
-    crop: Optional[Sequence[float]] = None,
+    world_crop: Optional[Sequence[float]] = None,
     threads: Optional[int] = None,
     empty_space_skipping: bool = True,
 ) -> npt.NDArray[np.float32]: ...

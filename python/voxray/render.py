@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, Iterable, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -11,12 +10,11 @@ from . import _core
 from .camera import Camera
 from .errors import VoxrayError
 from .image import Image
+from .layer import BLEND_MODES, Layer, _box, _planes
 from .transfer import ColorTF, LabelTable, OpacityTF
 from .volume import Volume
 
-__all__ = ["render", "BLEND_MODES"]
-
-BLEND_MODES = ("composite", "mip", "minip", "average", "additive", "iso")
+__all__ = ["render", "render_layers", "BLEND_MODES"]
 
 
 def _size(size: Any) -> Tuple[int, int]:
@@ -30,27 +28,16 @@ def _size(size: Any) -> Tuple[int, int]:
     return w, h
 
 
-def _planes(clip_planes: Iterable[Any]) -> list:
-    out = []
-    for n, plane in enumerate(clip_planes):
-        flat = np.asarray(plane, dtype=np.float64).reshape(-1)
-        if flat.shape != (6,):
-            raise VoxrayError(f"clip plane {n} = {plane!r} must be (origin, normal) or 6 numbers ox,oy,oz,nx,ny,nz")
-        out.append(flat.tolist())
-    return out
-
-
-def _crop(crop: Any) -> Optional[list]:
-    if crop is None:
-        return None
-    flat = np.asarray(crop, dtype=np.float64).reshape(-1)
-    if flat.shape != (6,):
-        raise VoxrayError(f"crop {crop!r} must be ((i0, i1), (j0, j1), (k0, k1)) in voxel index coordinates")
-    return flat.tolist()
+def scene_bounds(layers: Sequence[Layer]) -> Tuple[float, ...]:
+    """World bounds of the union of the visible layers."""
+    boxes = np.array([layer.bounds for layer in layers if layer.visible])
+    if boxes.size == 0:
+        raise VoxrayError(f"all {len(layers)} layers are hidden; nothing to draw")
+    return (boxes[:, 0].min(), boxes[:, 1].max(), boxes[:, 2].min(), boxes[:, 3].max(), boxes[:, 4].min(), boxes[:, 5].max())
 
 
 def render(
-    volume: Volume,
+    volume: Union[Volume, Layer, Sequence[Union[Volume, Layer]], Any],
     *,
     labels: Optional[LabelTable] = None,
     cmap: Optional[str] = None,
@@ -82,13 +69,18 @@ def render(
     background: Optional[Sequence[float]] = (0.0, 0.0, 0.0),
     threads: Optional[int] = None,
     empty_space_skipping: bool = True,
+    overlap: str = "mix",
+    world_crop: Any = None,
 ) -> Image:
-    """Ray-casts a volume on the CPU (no GPU, no OpenGL) and returns the image.
+    """Ray-casts one volume or a scene of several on the CPU (no GPU, no OpenGL); returns the image.
 
     Parameters
     ----------
-    volume : Volume
-        What to draw (see :func:`voxray.read`).
+    volume : Volume, Layer, list of Volume/Layer, or Scene
+        What to draw (see :func:`voxray.read`). Several volumes render as one scene, composited
+        sample by sample along each ray; a plain Volume in a list is drawn with the colouring
+        keywords below, a :class:`voxray.Layer` with its own. A :class:`voxray.Scene` brings its
+        own layers and view; keywords given here override its view.
     labels : LabelTable, optional
         Draw the volume as a label field with these colours (classify-first by default).
     cmap, range : str, (lo, hi)
@@ -131,6 +123,12 @@ def render(
     empty_space_skipping : bool
         Jump over blocks of voxels that cannot contribute (default). The image is the same
         bytes either way; off is for testing and benchmarking.
+    overlap : {"mix", "over"}
+        Where several composite layers overlap: ``"mix"`` treats them as co-located media
+        (extinctions add; the order of layers does not matter), ``"over"`` puts earlier layers in
+        front of later ones at equal depth.
+    world_crop : (x0, x1, y0, y1, z0, z1), optional
+        A world-space box that crops every layer.
 
     Returns
     -------
@@ -144,53 +142,75 @@ def render(
     >>> img = voxray.render(vol, cmap="gray", size=(64, 64), azimuth=30, elevation=20)
     >>> np.asarray(img).shape
     (64, 64, 4)
+
+    Two volumes in one scene, the second a shifted copy drawn in another colour map:
+
+    >>> shift = [[1, 0, 0, 16], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
+    >>> img = voxray.render([vol, voxray.Layer(vol, cmap="magma", transform=shift)], size=(32, 32))
     """
-    if not isinstance(volume, Volume):
-        raise VoxrayError(f"volume must be a voxray.Volume (see voxray.read), got {type(volume).__name__}")
-    if blend not in BLEND_MODES:
-        raise VoxrayError(f"blend={blend!r}; choose one of {', '.join(BLEND_MODES)}")
-    if interpolation not in ("linear", "nearest"):
-        raise VoxrayError(f"interpolation={interpolation!r}; choose 'linear' or 'nearest'")
-    width, height = _size(size)
-    iso_values = [] if iso is None else [float(v) for v in np.atleast_1d(np.asarray(iso, dtype=np.float64))]
-    if blend == "iso" and not iso_values:
-        raise VoxrayError("blend='iso' needs iso values, e.g. iso=500")
+    from .scene import Scene
 
-    kwargs: dict = {}
-    if labels is not None:
-        if not isinstance(labels, LabelTable):
-            raise VoxrayError(f"labels must be a voxray.LabelTable, got {type(labels).__name__}")
-        if color is not None or opacity is not None or cmap is not None or range is not None:
-            raise VoxrayError("give either labels or color/opacity/cmap/range, not both")
-        kwargs["labels"] = labels._entries()
-        kwargs["label_missing_opacity"] = labels._missing_opacity()
-        if classify_first is None:
-            classify_first = True
+    if isinstance(volume, Scene):
+        return volume.render(camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
+                             size=size, background=background, threads=threads,
+                             empty_space_skipping=empty_space_skipping)
+    layer_kwargs = dict(
+        labels=labels, cmap=cmap, range=range, color=color, opacity=opacity, gradient_opacity=gradient_opacity,
+        blend=blend, iso=iso, interpolation=interpolation, classify_first=classify_first, shade=shade,
+        ambient=ambient, diffuse=diffuse, specular=specular, specular_power=specular_power,
+        opacity_unit_distance=opacity_unit_distance, crop=crop,
+    )
+    if isinstance(volume, (Volume, Layer)):
+        items: list = [volume]
+    elif isinstance(volume, (list, tuple)):
+        items = list(volume)
+        if not items:
+            raise VoxrayError("render needs at least one volume; got an empty list")
     else:
-        if range is not None:
-            try:
-                lo, hi = (float(v) for v in range)
-            except (TypeError, ValueError):
-                raise VoxrayError(f"range {range!r} must be two numbers (lo, hi)") from None
-            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                raise VoxrayError(f"range ({lo}, {hi}) must be finite with lo < hi")
+        raise VoxrayError(
+            f"volume must be a voxray.Volume, a voxray.Layer, a list of them or a voxray.Scene, got {type(volume).__name__}"
+        )
+    layers = []
+    for n, item in enumerate(items):
+        if isinstance(item, Layer):
+            layers.append(item)
+        elif isinstance(item, Volume):
+            layers.append(Layer(item, **layer_kwargs))
         else:
-            lo, hi = volume.range
-            if hi <= lo:
-                hi = lo + 1.0  # a constant volume: any non-empty range classifies it the same
-        if color is None:
-            color = ColorTF.from_cmap(cmap or "gray", (lo, hi))
-        if opacity is None:
-            # Composite needs an opacity ramp to show structure; the other modes read the
-            # classified extreme/sum, where a constant 1 leaves the colour map in charge.
-            opacity = OpacityTF.ramp(lo, hi) if blend == "composite" else OpacityTF.constant(1.0)
-        kwargs["color"] = [list(p) for p in color.points]
-        kwargs["opacity"] = [list(p) for p in opacity.points]
-    if gradient_opacity is not None:
-        kwargs["gradient_opacity"] = [list(p) for p in gradient_opacity.points]
+            raise VoxrayError(f"item {n} of the list must be a voxray.Volume or voxray.Layer, got {type(item).__name__}")
+    return render_layers(
+        layers, camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
+        parallel=parallel, size=size, background=background, threads=threads,
+        empty_space_skipping=empty_space_skipping, overlap=overlap, world_crop=world_crop,
+        sample_distance=sample_distance, clip_planes=clip_planes,
+    )
 
+
+def render_layers(
+    layers: Sequence[Layer],
+    *,
+    camera: Optional[Camera] = None,
+    azimuth: float = 0.0,
+    elevation: float = 0.0,
+    roll: float = 0.0,
+    zoom: float = 1.0,
+    dolly: float = 1.0,
+    parallel: bool = False,
+    size: Tuple[int, int] = (512, 512),
+    background: Optional[Sequence[float]] = (0.0, 0.0, 0.0),
+    threads: Optional[int] = None,
+    empty_space_skipping: bool = True,
+    overlap: str = "mix",
+    world_crop: Any = None,
+    sample_distance: Optional[float] = None,
+    clip_planes: Iterable[Any] = (),
+) -> Image:
+    """Renders prepared layers: the one path behind :func:`render` and :meth:`Scene.render`."""
+    if overlap not in ("mix", "over"):
+        raise VoxrayError(f"overlap={overlap!r}; choose 'mix' or 'over'")
+    width, height = _size(size)
     if camera is None:
-        camera = Camera.looking_at(volume.bounds, aspect=width / height, azimuth=azimuth, elevation=elevation,
+        camera = Camera.looking_at(scene_bounds(layers), aspect=width / height, azimuth=azimuth, elevation=elevation,
                                    roll=roll, zoom=zoom, dolly=dolly, parallel=parallel)
     else:
         camera = camera.copy().orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
@@ -198,30 +218,20 @@ def render(
         bg = tuple(float(c) for c in background)
         if len(bg) != 3 or any(not 0.0 <= c <= 1.0 for c in bg):
             raise VoxrayError(f"background {background!r} must be (r, g, b) in [0, 1], or None for transparent")
-
     if threads is not None and int(threads) < 1:
         raise VoxrayError(f"threads={threads}: at least one thread is needed")
-    premultiplied = _core.render(
-        volume._vol,
+    core_layers = [layer._core_layer(layers, n) for n, layer in enumerate(layers)]
+    premultiplied = _core.render_scene(
+        core_layers,
         width=width,
         height=height,
         camera=camera,
-        blend=blend,
-        iso_values=iso_values,
-        interpolation=interpolation,
-        classify_first=bool(classify_first),
-        shade=bool(shade),
-        ambient=float(ambient),
-        diffuse=float(diffuse),
-        specular=float(specular),
-        specular_power=float(specular_power),
-        opacity_unit_distance=float(opacity_unit_distance),
+        overlap=overlap,
         sample_distance=None if sample_distance is None else float(sample_distance),
         clip_planes=_planes(clip_planes),
-        crop=_crop(crop),
+        world_crop=_box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates"),
         threads=None if threads is None else int(threads),
         empty_space_skipping=bool(empty_space_skipping),
-        **kwargs,
     )
     img = Image(premultiplied, background=background)
     img.camera = camera

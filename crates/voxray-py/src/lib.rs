@@ -13,7 +13,8 @@ use voxray_core::skip::MinMaxGrid;
 use voxray_core::transfer::{LabelTable, MissingLabel, Node, Piecewise};
 use voxray_core::volume::value_range;
 use voxray_core::{
-    BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, RenderSettings, Shading, VolumeProperty, VoxelSlice,
+    BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, Mask, Overlap, RenderSettings, SceneOptions, Shading,
+    VolumeProperty, VoxelSlice,
 };
 
 /// Maps a core error to `voxray.errors.VoxrayError` (a ValueError): the one place errors cross.
@@ -330,118 +331,244 @@ fn parse_enum<T: Copy>(py: Python<'_>, field: &str, value: &str, options: &[(&st
     })
 }
 
-/// Renders `volume`; returns premultiplied RGBA float32 of shape (height, width, 4), rows from the top.
+/// The voxels of one volume, borrowed from numpy for the length of a render.
+enum Borrowed<'py> {
+    U8(numpy::PyReadonlyArray3<'py, u8>),
+    I8(numpy::PyReadonlyArray3<'py, i8>),
+    U16(numpy::PyReadonlyArray3<'py, u16>),
+    I16(numpy::PyReadonlyArray3<'py, i16>),
+    U32(numpy::PyReadonlyArray3<'py, u32>),
+    I32(numpy::PyReadonlyArray3<'py, i32>),
+    F32(numpy::PyReadonlyArray3<'py, f32>),
+    F64(numpy::PyReadonlyArray3<'py, f64>),
+}
+
+impl<'py> Borrowed<'py> {
+    fn new(array: &Bound<'py, PyUntypedArray>, dtype: Dtype) -> PyResult<Self> {
+        Ok(match dtype {
+            Dtype::U8 => Borrowed::U8(array.cast::<PyArray3<u8>>()?.readonly()),
+            Dtype::I8 => Borrowed::I8(array.cast::<PyArray3<i8>>()?.readonly()),
+            Dtype::U16 => Borrowed::U16(array.cast::<PyArray3<u16>>()?.readonly()),
+            Dtype::I16 => Borrowed::I16(array.cast::<PyArray3<i16>>()?.readonly()),
+            Dtype::U32 => Borrowed::U32(array.cast::<PyArray3<u32>>()?.readonly()),
+            Dtype::I32 => Borrowed::I32(array.cast::<PyArray3<i32>>()?.readonly()),
+            Dtype::F32 => Borrowed::F32(array.cast::<PyArray3<f32>>()?.readonly()),
+            Dtype::F64 => Borrowed::F64(array.cast::<PyArray3<f64>>()?.readonly()),
+        })
+    }
+
+    fn slice(&self) -> PyResult<VoxelSlice<'_>> {
+        Ok(match self {
+            Borrowed::U8(a) => VoxelSlice::U8(a.as_slice()?),
+            Borrowed::I8(a) => VoxelSlice::I8(a.as_slice()?),
+            Borrowed::U16(a) => VoxelSlice::U16(a.as_slice()?),
+            Borrowed::I16(a) => VoxelSlice::I16(a.as_slice()?),
+            Borrowed::U32(a) => VoxelSlice::U32(a.as_slice()?),
+            Borrowed::I32(a) => VoxelSlice::I32(a.as_slice()?),
+            Borrowed::F32(a) => VoxelSlice::F32(a.as_slice()?),
+            Borrowed::F64(a) => VoxelSlice::F64(a.as_slice()?),
+        })
+    }
+}
+
+/// One volume of a scene with how it is drawn: its property (validated here), crop box, clipping
+/// planes, mask and visibility.
+#[pyclass(frozen, module = "voxray._core")]
+struct Layer {
+    volume: Py<Volume>,
+    /// The volume's grid with the layer's transform on top.
+    grid: Grid,
+    property: VolumeProperty,
+    crop: Option<[f64; 6]>,
+    clip_planes: Vec<ClipPlane>,
+    mask: Option<Mask>,
+    visible: bool,
+}
+
+fn planes(clip_planes: &[[f64; 6]]) -> Vec<ClipPlane> {
+    clip_planes.iter().map(|p| ClipPlane { origin: [p[0], p[1], p[2]], normal: [p[3], p[4], p[5]] }).collect()
+}
+
+#[pymethods]
+impl Layer {
+    #[new]
+    #[pyo3(signature = (
+        volume, *, color=None, opacity=None, gradient_opacity=None, labels=None,
+        label_missing_opacity=None, blend="composite", iso_values=Vec::new(), interpolation="linear",
+        classify_first=false, shade=false, ambient=0.1, diffuse=0.7, specular=0.2, specular_power=10.0,
+        opacity_unit_distance=1.0, crop=None, clip_planes=Vec::new(), mask=None, visible=true, transform=None
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        volume: Py<Volume>,
+        color: Option<Vec<[f64; 6]>>,
+        opacity: Option<Vec<[f64; 4]>>,
+        gradient_opacity: Option<Vec<[f64; 4]>>,
+        labels: Option<Vec<(i64, [f32; 4])>>,
+        label_missing_opacity: Option<f32>,
+        blend: &str,
+        iso_values: Vec<f64>,
+        interpolation: &str,
+        classify_first: bool,
+        shade: bool,
+        ambient: f32,
+        diffuse: f32,
+        specular: f32,
+        specular_power: f32,
+        opacity_unit_distance: f64,
+        crop: Option<[f64; 6]>,
+        clip_planes: Vec<[f64; 6]>,
+        mask: Option<(usize, Vec<i64>, bool)>,
+        visible: bool,
+        transform: Option<[[f64; 4]; 4]>,
+    ) -> PyResult<Self> {
+        let err = |e| to_py_err(py, e);
+        let classifier = match (labels, color, opacity) {
+            (Some(entries), None, None) => {
+                let missing = match label_missing_opacity {
+                    None => MissingLabel::Hidden,
+                    Some(opacity) => MissingLabel::HashedColor { opacity },
+                };
+                Classifier::Labels(LabelTable::new(entries, missing).map_err(err)?)
+            }
+            (None, Some(color), Some(opacity)) => {
+                let color =
+                    color.iter().map(|n| Node { x: n[0], y: [n[1], n[2], n[3]], midpoint: n[4], sharpness: n[5] }).collect();
+                let opacity = opacity.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
+                Classifier::Continuous {
+                    color: Piecewise::new("color", color, (0.0, 1.0)).map_err(err)?,
+                    opacity: Piecewise::new("opacity", opacity, (0.0, 1.0)).map_err(err)?,
+                }
+            }
+            _ => return Err(PyTypeError::new_err("give either labels, or both color and opacity")),
+        };
+        let gradient_opacity = match gradient_opacity {
+            None => None,
+            Some(nodes) => {
+                let nodes = nodes.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
+                Some(Piecewise::new("gradient_opacity", nodes, (0.0, 1.0)).map_err(err)?)
+            }
+        };
+        let property = VolumeProperty {
+            classifier,
+            gradient_opacity,
+            shading: Shading { enabled: shade, ambient, diffuse, specular, specular_power },
+            interpolation: parse_enum(
+                py,
+                "interpolation",
+                interpolation,
+                &[("nearest", Interpolation::Nearest), ("linear", Interpolation::Linear)],
+            )?,
+            classify_order: if classify_first { ClassifyOrder::ClassifyFirst } else { ClassifyOrder::InterpolateFirst },
+            blend: parse_enum(
+                py,
+                "blend",
+                blend,
+                &[
+                    ("composite", BlendMode::Composite),
+                    ("mip", BlendMode::MaximumIntensity),
+                    ("minip", BlendMode::MinimumIntensity),
+                    ("average", BlendMode::AverageIntensity),
+                    ("additive", BlendMode::Additive),
+                    ("iso", BlendMode::Isosurface),
+                ],
+            )?,
+            iso_values,
+            opacity_unit_distance,
+        };
+        property.validate().map_err(err)?;
+        let mask = mask.map(|(layer, labels, show_inside)| Mask { layer, labels, show_inside });
+        // The layer's transform goes on top of the volume's own; the voxels stay shared.
+        let mut grid = volume.get().grid.clone();
+        if let Some(t) = transform {
+            grid.world_from_volume = voxray_core::math::mat4_mul(&t, &grid.world_from_volume);
+            grid.validate().map_err(|e| match e {
+                voxray_core::Error::Volume(m) => to_py_err(py, voxray_core::Error::setting("transform", m)),
+                other => to_py_err(py, other),
+            })?;
+        }
+        Ok(Layer { volume, grid, property, crop, clip_planes: planes(&clip_planes), mask, visible })
+    }
+
+    /// World bounds of the layer (its transform applied).
+    #[getter]
+    fn world_bounds(&self) -> [f64; 6] {
+        self.grid.world_bounds()
+    }
+
+    /// The smallest world voxel spacing (the default sample distance).
+    #[getter]
+    fn world_spacing(&self) -> [f64; 3] {
+        self.grid.world_spacing()
+    }
+}
+
+/// Renders a scene of layers; returns premultiplied RGBA float32 of shape (height, width, 4),
+/// rows from the top. One layer is the single-volume renderer.
 #[pyfunction]
 #[pyo3(signature = (
-    volume, *, width, height, camera, color=None, opacity=None, gradient_opacity=None, labels=None,
-    label_missing_opacity=None, blend="composite", iso_values=Vec::new(), interpolation="linear",
-    classify_first=false, shade=false, ambient=0.1, diffuse=0.7, specular=0.2, specular_power=10.0,
-    opacity_unit_distance=1.0, sample_distance=None, clip_planes=Vec::new(), crop=None, threads=None,
-    empty_space_skipping=true
+    layers, *, width, height, camera, overlap="mix", sample_distance=None, clip_planes=Vec::new(),
+    world_crop=None, threads=None, empty_space_skipping=true
 ))]
 #[allow(clippy::too_many_arguments)]
-fn render<'py>(
+fn render_scene<'py>(
     py: Python<'py>,
-    volume: &Volume,
+    layers: Vec<PyRef<'py, Layer>>,
     width: usize,
     height: usize,
     camera: PyRef<'py, Camera>,
-    color: Option<Vec<[f64; 6]>>,
-    opacity: Option<Vec<[f64; 4]>>,
-    gradient_opacity: Option<Vec<[f64; 4]>>,
-    labels: Option<Vec<(i64, [f32; 4])>>,
-    label_missing_opacity: Option<f32>,
-    blend: &str,
-    iso_values: Vec<f64>,
-    interpolation: &str,
-    classify_first: bool,
-    shade: bool,
-    ambient: f32,
-    diffuse: f32,
-    specular: f32,
-    specular_power: f32,
-    opacity_unit_distance: f64,
+    overlap: &str,
     sample_distance: Option<f64>,
     clip_planes: Vec<[f64; 6]>,
-    crop: Option<[f64; 6]>,
+    world_crop: Option<[f64; 6]>,
     threads: Option<usize>,
     empty_space_skipping: bool,
 ) -> PyResult<Bound<'py, PyArray3<f32>>> {
     let err = |e| to_py_err(py, e);
-    let classifier = match (labels, color, opacity) {
-        (Some(entries), None, None) => {
-            let missing = match label_missing_opacity {
-                None => MissingLabel::Hidden,
-                Some(opacity) => MissingLabel::HashedColor { opacity },
-            };
-            Classifier::Labels(LabelTable::new(entries, missing).map_err(err)?)
-        }
-        (None, Some(color), Some(opacity)) => {
-            let color = color.iter().map(|n| Node { x: n[0], y: [n[1], n[2], n[3]], midpoint: n[4], sharpness: n[5] }).collect();
-            let opacity = opacity.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
-            Classifier::Continuous {
-                color: Piecewise::new("color", color, (0.0, 1.0)).map_err(err)?,
-                opacity: Piecewise::new("opacity", opacity, (0.0, 1.0)).map_err(err)?,
-            }
-        }
-        _ => return Err(PyTypeError::new_err("give either labels, or both color and opacity")),
-    };
-    let gradient_opacity = match gradient_opacity {
-        None => None,
-        Some(nodes) => {
-            let nodes = nodes.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
-            Some(Piecewise::new("gradient_opacity", nodes, (0.0, 1.0)).map_err(err)?)
-        }
-    };
-    let property = VolumeProperty {
-        classifier,
-        gradient_opacity,
-        shading: Shading { enabled: shade, ambient, diffuse, specular, specular_power },
-        interpolation: parse_enum(
-            py,
-            "interpolation",
-            interpolation,
-            &[("nearest", Interpolation::Nearest), ("linear", Interpolation::Linear)],
-        )?,
-        classify_order: if classify_first { ClassifyOrder::ClassifyFirst } else { ClassifyOrder::InterpolateFirst },
-        blend: parse_enum(
-            py,
-            "blend",
-            blend,
-            &[
-                ("composite", BlendMode::Composite),
-                ("mip", BlendMode::MaximumIntensity),
-                ("minip", BlendMode::MinimumIntensity),
-                ("average", BlendMode::AverageIntensity),
-                ("additive", BlendMode::Additive),
-                ("iso", BlendMode::Isosurface),
-            ],
-        )?,
-        iso_values,
-        opacity_unit_distance,
-    };
     let settings = RenderSettings {
         width,
         height,
         camera: camera.inner.clone(),
-        clip_planes: clip_planes.iter().map(|p| ClipPlane { origin: [p[0], p[1], p[2]], normal: [p[3], p[4], p[5]] }).collect(),
-        crop,
+        clip_planes: planes(&clip_planes),
+        crop: None,
         sample_distance,
         empty_space_skipping,
     };
-    let array = volume.array.bind(py);
-    let image = with_slice!(array, volume.dtype, slice => {
-        let mut core_volume = voxray_core::Volume::with_range(volume.grid.clone(), slice, volume.range).map_err(err)?;
-        let dims = volume.grid.dims;
-        py.detach(|| {
+    let options = SceneOptions {
+        overlap: parse_enum(py, "overlap", overlap, &[("mix", Overlap::Mix), ("over", Overlap::Over)])?,
+        world_crop,
+    };
+    let volumes: Vec<&Volume> = layers.iter().map(|l| l.volume.get()).collect();
+    let borrowed: Vec<Borrowed<'py>> =
+        volumes.iter().map(|v| Borrowed::new(v.array.bind(py), v.dtype)).collect::<PyResult<_>>()?;
+    let mut core_layers = Vec::with_capacity(layers.len());
+    for ((layer, volume), voxels) in layers.iter().zip(&volumes).zip(&borrowed) {
+        let core_volume = voxray_core::Volume::with_range(layer.grid.clone(), voxels.slice()?, volume.range).map_err(err)?;
+        core_layers.push(voxray_core::Layer {
+            volume: core_volume,
+            property: layer.property.clone(),
+            crop: layer.crop,
+            clip_planes: layer.clip_planes.clone(),
+            mask: layer.mask.clone(),
+            visible: layer.visible,
+        });
+    }
+    let image = py
+        .detach(|| {
             no_panic(|| {
-                let grid = volume.minmax.get_or_init(|| Arc::new(voxray_core::with_voxels!(slice, d => MinMaxGrid::build(d, dims))));
-                core_volume.minmax = Some(grid.clone());
-                voxray_cpu::render(&core_volume, &property, &settings, threads)
+                for (layer, volume) in core_layers.iter_mut().zip(&volumes) {
+                    // Built on a volume's first render and kept; layers that share a volume share it.
+                    let dims = volume.grid.dims;
+                    let data = &layer.volume.data;
+                    let grid =
+                        volume.minmax.get_or_init(|| Arc::new(voxray_core::with_voxels!(data, d => MinMaxGrid::build(d, dims))));
+                    layer.volume.minmax = Some(grid.clone());
+                }
+                voxray_cpu::render_scene(&core_layers, &settings, &options, threads)
             })
         })?
-        .map_err(err)?
-    });
+        .map_err(err)?;
     let flat: Vec<f32> = image.rgba.iter().flatten().copied().collect();
     let out = numpy::PyArray1::from_vec(py, flat);
     out.reshape([image.height, image.width, 4])
@@ -451,7 +578,8 @@ fn render<'py>(
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Volume>()?;
     m.add_class::<Camera>()?;
-    m.add_function(wrap_pyfunction!(render, m)?)?;
+    m.add_class::<Layer>()?;
+    m.add_function(wrap_pyfunction!(render_scene, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

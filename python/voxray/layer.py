@@ -1,0 +1,298 @@
+"""A :class:`Layer` is one volume of a scene with how it is drawn; a :class:`Mask` hides a layer
+by the labels of another.
+
+Several layers render together with :func:`voxray.render` (a list) or a :class:`voxray.Scene`:
+each keeps its own grid, transfer functions, blend mode and transform, and they are composited
+sample by sample along each ray (see ``docs/multi-volume.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from . import _core
+from .errors import VoxrayError
+from .transfer import ColorTF, LabelTable, OpacityTF
+from .volume import Volume
+
+__all__ = ["Layer", "Mask", "BLEND_MODES"]
+
+BLEND_MODES = ("composite", "mip", "minip", "average", "additive", "iso")
+
+
+def _planes(clip_planes: Iterable[Any], what: str = "clip plane") -> list:
+    out = []
+    for n, plane in enumerate(clip_planes):
+        try:
+            flat = np.asarray(plane, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            flat = np.zeros(0)
+        if flat.shape != (6,):
+            raise VoxrayError(f"{what} {n} = {plane!r} must be (origin, normal) or 6 numbers ox,oy,oz,nx,ny,nz")
+        if not np.all(np.isfinite(flat)):
+            raise VoxrayError(f"{what} {n} = {plane!r} has non-finite values (NaN or infinity)")
+        out.append(flat.tolist())
+    return out
+
+
+def _box(box: Any, what: str, hint: str) -> Optional[list]:
+    if box is None:
+        return None
+    try:
+        flat = np.asarray(box, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        flat = np.zeros(0)
+    if flat.shape != (6,):
+        raise VoxrayError(f"{what} {box!r} must be {hint}")
+    if not np.all(np.isfinite(flat)):
+        raise VoxrayError(f"{what} {box!r} has non-finite values (NaN or infinity)")
+    return flat.tolist()
+
+
+def _transform(transform: Any) -> Optional[list]:
+    if transform is None:
+        return None
+    try:
+        m = np.asarray(transform, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise VoxrayError(f"transform {transform!r} must be a 4x4 matrix of numbers") from None
+    if m.shape != (4, 4):
+        raise VoxrayError(f"transform must be a 4x4 matrix (row-major), got shape {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise VoxrayError(f"transform has non-finite entries: {m.tolist()}")
+    if not np.allclose(m[3], (0, 0, 0, 1)):
+        raise VoxrayError(f"transform must be affine: its last row is {m[3].tolist()}, not [0, 0, 0, 1]")
+    if abs(np.linalg.det(m[:3, :3])) < 1e-12:
+        raise VoxrayError(f"transform is singular (its 3x3 part has determinant {np.linalg.det(m[:3, :3]):.3g})")
+    return m.tolist()
+
+
+class Mask:
+    """Hides a layer where another layer's label is (or is not) in a set.
+
+    Parameters
+    ----------
+    source : Layer or int
+        The label layer (an entry of the same scene, visible or not), or its index in the list.
+    show : iterable of int, optional
+        Show the masked layer only where the label is one of these.
+    hide : iterable of int, optional
+        Hide the masked layer where the label is one of these. Give exactly one of ``show``/``hide``.
+
+    The label at a point is the nearest voxel's; outside the label layer no label is in the set.
+
+    Examples
+    --------
+    >>> import numpy as np, voxray
+    >>> seg = voxray.Layer(voxray.Volume(np.ones((4, 4, 4), np.uint8)), visible=False)
+    >>> ct = voxray.Layer(voxray.Volume(np.random.default_rng(0).random((4, 4, 4))), mask=voxray.Mask(seg, hide=[1]))
+    >>> ct.mask.hide_ids
+    (1,)
+    """
+
+    def __init__(self, source: Union["Layer", int], *, show: Optional[Iterable[int]] = None,
+                 hide: Optional[Iterable[int]] = None):
+        if (show is None) == (hide is None):
+            raise VoxrayError("Mask needs exactly one of show=[ids] or hide=[ids]")
+        if not isinstance(source, (Layer, int)) or isinstance(source, bool):
+            raise VoxrayError(f"Mask source must be a voxray.Layer of the scene or its index, got {type(source).__name__}")
+        ids = list(show if show is not None else hide)  # type: ignore[arg-type]
+        if not ids:
+            raise VoxrayError("Mask needs at least one label id")
+        clean = []
+        for v in ids:
+            if isinstance(v, (bool, np.bool_)) or not float(v).is_integer():
+                raise VoxrayError(f"Mask label {v!r} must be an integer id")
+            clean.append(int(v))
+        self.source = source
+        self.show_inside = show is not None
+        self.ids: Tuple[int, ...] = tuple(clean)
+
+    @property
+    def show_ids(self) -> Optional[Tuple[int, ...]]:
+        return self.ids if self.show_inside else None
+
+    @property
+    def hide_ids(self) -> Optional[Tuple[int, ...]]:
+        return None if self.show_inside else self.ids
+
+    def _resolve(self, layers: Sequence["Layer"], own: int) -> Tuple[int, list, bool]:
+        if isinstance(self.source, Layer):
+            matches = [n for n, layer in enumerate(layers) if layer is self.source]
+            if not matches:
+                raise VoxrayError(f"layer {own}: its mask's source layer is not part of the scene; add it (visible=False to only mask)")
+            index = matches[0]
+        else:
+            index = self.source
+            if not 0 <= index < len(layers):
+                raise VoxrayError(f"layer {own}: mask refers to layer {index} but the scene has {len(layers)} layers")
+        if index == own:
+            raise VoxrayError(f"layer {own}: a layer cannot mask itself")
+        return index, list(self.ids), self.show_inside
+
+    def __repr__(self) -> str:
+        kind = "show" if self.show_inside else "hide"
+        return f"Mask({kind}={list(self.ids)})"
+
+
+class Layer:
+    """One volume of a scene and how it is drawn.
+
+    Parameters
+    ----------
+    volume : Volume
+        The voxels (shared, never copied: several layers may use one volume).
+    labels : LabelTable, optional
+        Draw as a label field with these colours (classify-first by default).
+    cmap, range : str, (lo, hi)
+        Quick colouring of continuous data: a matplotlib colormap over ``range`` (default: the
+        data range), with an opacity ramp from 0 to 1 over the same range for composite blending
+        (constant 1 for the other modes) unless ``opacity`` is given.
+    color, opacity, gradient_opacity : ColorTF, OpacityTF, OpacityTF
+        Explicit transfer functions (VTK semantics); they override ``cmap``.
+    blend : {"composite", "mip", "minip", "average", "additive", "iso"}
+    iso : float or sequence of float
+        Iso values for ``blend="iso"``.
+    interpolation : {"linear", "nearest"}
+    classify_first : bool, optional
+        Classify voxels before interpolating (default for labels).
+    shade, ambient, diffuse, specular, specular_power :
+        Phong shading with a headlight (VTK's defaults 0.1, 0.7, 0.2, 10).
+    opacity_unit_distance : float
+        World distance over which opacity is the transfer function's value (VTK default 1).
+    crop : ((i0, i1), (j0, j1), (k0, k1)), optional
+        Only the part inside this box of the volume's voxel index coordinates is drawn.
+    clip_planes : iterable of (origin, normal)
+        World planes for this layer only; the half-space the normal points into is kept.
+    transform : 4x4, optional
+        A ``world_from_volume`` applied on top of the volume's own (row-major, affine).
+    mask : Mask, optional
+        Hide this layer by the labels of another layer.
+    visible : bool
+        A hidden layer is not drawn but can still be a mask.
+    name : str, optional
+
+    Examples
+    --------
+    >>> import numpy as np, voxray
+    >>> vol = voxray.Volume(np.random.default_rng(0).random((16, 16, 16), dtype=np.float32))
+    >>> moved = voxray.Layer(vol, cmap="magma", transform=[[1, 0, 0, 20], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    >>> [round(b) for b in moved.bounds]
+    [20, 35, 0, 15, 0, 15]
+    """
+
+    def __init__(
+        self,
+        volume: Volume,
+        *,
+        labels: Optional[LabelTable] = None,
+        cmap: Optional[str] = None,
+        range: Optional[Sequence[float]] = None,
+        color: Optional[ColorTF] = None,
+        opacity: Optional[OpacityTF] = None,
+        gradient_opacity: Optional[OpacityTF] = None,
+        blend: str = "composite",
+        iso: Union[float, Sequence[float], None] = None,
+        interpolation: str = "linear",
+        classify_first: Optional[bool] = None,
+        shade: bool = False,
+        ambient: float = 0.1,
+        diffuse: float = 0.7,
+        specular: float = 0.2,
+        specular_power: float = 10.0,
+        opacity_unit_distance: float = 1.0,
+        crop: Any = None,
+        clip_planes: Iterable[Any] = (),
+        transform: Any = None,
+        mask: Optional[Mask] = None,
+        visible: bool = True,
+        name: Optional[str] = None,
+    ):
+        if not isinstance(volume, Volume):
+            raise VoxrayError(f"volume must be a voxray.Volume (see voxray.read), got {type(volume).__name__}")
+        if blend not in BLEND_MODES:
+            raise VoxrayError(f"blend={blend!r}; choose one of {', '.join(BLEND_MODES)}")
+        if interpolation not in ("linear", "nearest"):
+            raise VoxrayError(f"interpolation={interpolation!r}; choose 'linear' or 'nearest'")
+        if mask is not None and not isinstance(mask, Mask):
+            raise VoxrayError(f"mask must be a voxray.Mask, got {type(mask).__name__}")
+        iso_values = [] if iso is None else [float(v) for v in np.atleast_1d(np.asarray(iso, dtype=np.float64))]
+        if blend == "iso" and not iso_values:
+            raise VoxrayError("blend='iso' needs iso values, e.g. iso=500")
+
+        kwargs: dict = {}
+        if labels is not None:
+            if not isinstance(labels, LabelTable):
+                raise VoxrayError(f"labels must be a voxray.LabelTable, got {type(labels).__name__}")
+            if color is not None or opacity is not None or cmap is not None or range is not None:
+                raise VoxrayError("give either labels or color/opacity/cmap/range, not both")
+            kwargs["labels"] = labels._entries()
+            kwargs["label_missing_opacity"] = labels._missing_opacity()
+            if classify_first is None:
+                classify_first = True
+        else:
+            if range is not None:
+                try:
+                    lo, hi = (float(v) for v in range)
+                except (TypeError, ValueError):
+                    raise VoxrayError(f"range {range!r} must be two numbers (lo, hi)") from None
+                if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                    raise VoxrayError(f"range ({lo}, {hi}) must be finite with lo < hi")
+            else:
+                lo, hi = volume.range
+                if hi <= lo:
+                    hi = lo + 1.0  # a constant volume: any non-empty range classifies it the same
+            if color is None:
+                color = ColorTF.from_cmap(cmap or "gray", (lo, hi))
+            if opacity is None:
+                # Composite needs an opacity ramp to show structure; the other modes read the
+                # classified extreme/sum, where a constant 1 leaves the colour map in charge.
+                opacity = OpacityTF.ramp(lo, hi) if blend == "composite" else OpacityTF.constant(1.0)
+            kwargs["color"] = [list(p) for p in color.points]
+            kwargs["opacity"] = [list(p) for p in opacity.points]
+        if gradient_opacity is not None:
+            kwargs["gradient_opacity"] = [list(p) for p in gradient_opacity.points]
+        kwargs.update(
+            blend=blend,
+            iso_values=iso_values,
+            interpolation=interpolation,
+            classify_first=bool(classify_first),
+            shade=bool(shade),
+            ambient=float(ambient),
+            diffuse=float(diffuse),
+            specular=float(specular),
+            specular_power=float(specular_power),
+            opacity_unit_distance=float(opacity_unit_distance),
+            crop=_box(crop, "crop", "((i0, i1), (j0, j1), (k0, k1)) in voxel index coordinates"),
+            clip_planes=_planes(clip_planes),
+            transform=_transform(transform),
+            visible=bool(visible),
+        )
+        self.volume = volume
+        self.labels = labels
+        self.blend = blend
+        self.mask = mask
+        self.visible = bool(visible)
+        self.name = name if name is not None else volume.name
+        self._kwargs = kwargs
+        # Built now so that bad inputs fail here, naming the field; rebuilt with the mask's index
+        # once the layer's place in a scene is known.
+        self._layer = _core.Layer(volume._vol, **kwargs)
+
+    @property
+    def bounds(self) -> Tuple[float, ...]:
+        """World bounds (xmin, xmax, ymin, ymax, zmin, zmax), the layer's transform applied."""
+        return tuple(self._layer.world_bounds)
+
+    def _core_layer(self, layers: Sequence["Layer"], own: int) -> Any:
+        if self.mask is None:
+            return self._layer
+        return _core.Layer(self.volume._vol, mask=self.mask._resolve(layers, own), **self._kwargs)
+
+    def __repr__(self) -> str:
+        what = f"labels={len(self.labels)}" if self.labels is not None else f"blend={self.blend!r}"
+        name = f"{self.name!r}, " if self.name else ""
+        return f"Layer({name}{self.volume.dims[0]}x{self.volume.dims[1]}x{self.volume.dims[2]} {self.volume.dtype}, {what})"
