@@ -26,7 +26,7 @@ system-deps: ## system packages (EGL/Mesa for the VTK reference renders, Mesa Vu
 $(VENV)/.deps: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista
+	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg
 	touch $@
 
 install: system-deps $(VENV)/.deps ## build the Rust extension (release) into the venv
@@ -35,6 +35,7 @@ install: system-deps $(VENV)/.deps ## build the Rust extension (release) into th
 demo: install ## install, then render the bundled examples to PNGs under examples/out/
 	$(PY) examples/frog_labels.py
 	$(PY) examples/ct_head.py
+	$(PY) examples/multi_volume.py
 	@echo "wrote: $$(ls examples/out/*.png | tr '\n' ' ')"
 
 test: install ## install, then run every Rust and Python test

@@ -14,10 +14,15 @@ Examples
 from ._core import __version__
 from .camera import Camera
 from .errors import ColorFileError, ImageReadError, VoxrayError
+from .export import MeshReport, export_mesh, export_points
 from .image import Image
+from .layer import Layer, Mask
 from .render import BLEND_MODES, render
+from .scene import Scene, SceneError, load_scene
 from .transfer import ColorTF, LabelTable, OpacityTF
+from .presets import PRESETS, Preset, preset
 from .volume import Volume, read
+from .turntable import turntable
 
 __all__ = [
     "BLEND_MODES",
@@ -26,11 +31,23 @@ __all__ = [
     "ColorTF",
     "Image",
     "ImageReadError",
+    "MeshReport",
     "LabelTable",
+    "Layer",
+    "Mask",
     "OpacityTF",
+    "PRESETS",
+    "Preset",
+    "Scene",
+    "SceneError",
     "Volume",
     "VoxrayError",
     "__version__",
+    "preset",
+    "export_mesh",
+    "export_points",
+    "load_scene",
     "read",
     "render",
+    "turntable",
 ]

@@ -52,35 +52,49 @@ def _background(text: str) -> Optional[Tuple[float, ...]]:
 
 @app.command()
 def render(
-    input: Path = typer.Argument(..., help="Volume file (.mha/.mhd/.nrrd/.nii/.nii.gz/.vtk) or DICOM folder."),
+    input: Optional[Path] = typer.Argument(None, help="Volume file (.mha/.mhd/.nrrd/.nii/.nii.gz/.vtk) or DICOM folder."),
     output: Path = typer.Option(..., "-o", "--output", help="Output PNG."),
-    size: str = typer.Option("512x512", "--size", help="Image size WxH."),
+    scene: Optional[Path] = typer.Option(None, "--scene", help="Render a scene file (JSON/TOML: several volumes, see docs/scene-file.md) instead of INPUT; --size and the camera options apply on top of its view."),
+    size: Optional[str] = typer.Option(None, "--size", help="Image size WxH (default 512x512, or the scene's)."),
     azimuth: float = typer.Option(0.0, "--azimuth", help="Degrees about the view up (after VTK's reset camera)."),
     elevation: float = typer.Option(0.0, "--elevation", help="Degrees about the camera's right axis."),
     roll: float = typer.Option(0.0, "--roll", help="Degrees about the view direction."),
     zoom: float = typer.Option(1.0, "--zoom", help="Zoom factor (>1 magnifies)."),
     parallel: bool = typer.Option(False, "--parallel", help="Parallel (orthographic) projection."),
-    labels: Optional[Path] = typer.Option(None, "--labels", help="Label colour file: index,name,R,G,B lines."),
+    labels: Optional[Path] = typer.Option(None, "--labels", help="Label colour table: index,name,R,G,B colour file, Slicer .ctbl, ITK-SNAP label description or FreeSurfer LUT.txt."),
     label_opacity: float = typer.Option(1.0, "--label-opacity", help="Opacity of every label (per unit distance)."),
+    preset: Optional[str] = typer.Option(None, "--preset", help="Named transfer function for intensity data (list: voxray presets); --range rescales it onto LO HI."),
     cmap: str = typer.Option("gray", "--cmap", help="Matplotlib colormap name for continuous data."),
     value_range: Optional[Tuple[float, float]] = typer.Option(None, "--range", help="Value range LO HI for the colormap and opacity ramp."),
     opacity: Optional[float] = typer.Option(None, "--opacity", help="Maximum of the opacity ramp (composite), default 1."),
-    blend: str = typer.Option("composite", "--blend", help="composite|mip|minip|average|additive|iso"),
+    blend: Optional[str] = typer.Option(None, "--blend", help="composite|mip|minip|average|additive|iso (default composite, or the preset's)"),
     iso: List[float] = typer.Option([], "--iso", help="Iso value (repeatable) for --blend iso."),
     interp: str = typer.Option("linear", "--interp", help="nearest|linear"),
     classify_first: Optional[bool] = typer.Option(None, "--classify-first/--interpolate-first",
                                                   help="Classify voxels before interpolating (default for --labels)."),
-    shade: bool = typer.Option(False, "--shade/--no-shade", help="Phong shading with a headlight."),
+    shade: Optional[bool] = typer.Option(None, "--shade/--no-shade", help="Phong shading with a headlight (default off, or the preset's)."),
     clip_plane: List[str] = typer.Option([], "--clip-plane", help="OX,OY,OZ,NX,NY,NZ in world space; keeps the side the normal points to. Repeatable."),
     sample_distance: Optional[float] = typer.Option(None, "--sample-distance", help="World distance between samples (default: smallest spacing)."),
     opacity_unit_distance: float = typer.Option(1.0, "--opacity-unit-distance", help="World distance over which opacity applies as given."),
     background: str = typer.Option("0,0,0", "--background", help="R,G,B in [0,1] (or 0-255), or 'none' for transparent."),
     threads: Optional[int] = typer.Option(None, "--threads", help="Worker threads (default: all cores)."),
 ) -> None:
-    """Render INPUT to a PNG."""
+    """Render INPUT (or a --scene file of several volumes) to a PNG."""
+    if scene is not None:
+        if input is not None:
+            raise _fail("give a volume file or --scene FILE, not both")
+        _render_scene(scene, output, size=size, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom,
+                      threads=threads)
+        return
+    if input is None:
+        raise _fail("give a volume file to render (or --scene FILE)")
+    if labels is not None and preset is not None:
+        raise _fail("give --labels (a label field) or --preset (intensity data), not both")
+    if preset is not None and opacity is not None:
+        raise _fail("--opacity sets the opacity ramp of --cmap; it does not combine with --preset")
     import voxray
 
-    w, h = _size(size)
+    w, h = _size(size or "512x512")
     planes = []
     for text in clip_plane:
         v = _floats(text, 6, "--clip-plane")
@@ -90,7 +104,15 @@ def render(
         vol = voxray.read(input)
         kwargs: dict = {}
         if labels is not None:
-            kwargs["labels"] = voxray.LabelTable.from_colorfile(labels, opacity=label_opacity)
+            kwargs["labels"] = _label_table(labels, label_opacity)
+        elif preset is not None:
+            named = voxray.preset(preset)
+            scale_to = value_range if value_range is not None else (vol.range if named.units == "normalized" else None)
+            given = named.render_kwargs(range=scale_to)
+            preset_blend, preset_shade = given.pop("blend"), given.pop("shade")
+            kwargs.update(given)
+            blend = preset_blend if blend is None else blend
+            shade = preset_shade if shade is None else shade
         else:
             lo, hi = value_range if value_range is not None else vol.range
             kwargs["cmap"] = cmap
@@ -99,7 +121,8 @@ def render(
                 kwargs["opacity"] = voxray.OpacityTF.ramp(lo, hi, hi_opacity=opacity)
         img = voxray.render(
             vol, size=(w, h), azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, parallel=parallel,
-            blend=blend, iso=iso or None, interpolation=interp, classify_first=classify_first, shade=shade,
+            blend=blend or "composite", iso=iso or None, interpolation=interp, classify_first=classify_first,
+            shade=bool(shade),
             clip_planes=planes, sample_distance=sample_distance, opacity_unit_distance=opacity_unit_distance,
             background=bg, threads=threads, **kwargs,
         )
@@ -108,6 +131,26 @@ def render(
     except (VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
     typer.echo(f"wrote {output} ({w}x{h})")
+
+
+def _render_scene(path: Path, output: Path, *, size: Optional[str], azimuth: float, elevation: float, roll: float,
+                  zoom: float, threads: Optional[int]) -> None:
+    import voxray
+
+    try:
+        scene = voxray.Scene.load(path)
+        view = dict(scene.view)
+        img = scene.render(
+            size=_size(size) if size is not None else None,
+            azimuth=view["azimuth"] + azimuth, elevation=view["elevation"] + elevation, roll=view["roll"] + roll,
+            zoom=view["zoom"] * zoom, threads=threads,
+        )
+        output.parent.mkdir(parents=True, exist_ok=True)
+        img.save(output)
+    except (VoxrayError, FileNotFoundError) as exc:
+        raise _fail(exc) from None
+    h, w = img.premultiplied.shape[:2]
+    typer.echo(f"wrote {output} ({w}x{h}, {len(scene.layers)} volumes)")
 
 
 @app.command()
@@ -123,7 +166,7 @@ def info(
         vol = voxray.read(input)
         names = {}
         if labels is not None:
-            names = voxray.LabelTable.from_colorfile(labels).names
+            names = _label_table(labels, 1.0).names
     except (VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
     a = vol.array
@@ -147,6 +190,197 @@ def info(
                 typer.echo(f"  {int(v):>6}  {c:>10}  {name}".rstrip())
         else:
             typer.echo(f"labels:    {len(values)} distinct integer values (more than --max-labels {max_labels}; not listed)")
+
+
+# --- voxray export points|mesh, voxray turntable (python/voxray/export.py, turntable.py) -------
+
+export_app = typer.Typer(no_args_is_help=True,
+                         help="Point clouds and surface meshes from a volume, in world coordinates.")
+app.add_typer(export_app, name="export")
+
+
+def _label_list(values: List[str]) -> List[object]:
+    """``--label 3 --label 5,liver`` -> [3, 5, 'liver'] (ids as ints, anything else a name)."""
+    out: List[object] = []
+    for text in values:
+        for part in (p.strip() for p in text.split(",")):
+            if not part:
+                continue
+            try:
+                out.append(int(part))
+            except ValueError:
+                out.append(part)
+    return out
+
+
+def _subsample_arg(text: Optional[str]) -> Optional[object]:
+    if text is None:
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        raise _fail(f"--subsample {text!r} must be a fraction in (0, 1] (e.g. 0.1) or a step N (every N-th voxel)") from None
+
+
+class _NewFolders:
+    """Creates the output's missing parent folders, and removes them again if the command fails."""
+
+    def __init__(self, path: Path):
+        self.created: List[Path] = []
+        parent = path.absolute().parent
+        while not parent.exists():
+            self.created.append(parent)
+            parent = parent.parent
+
+    def __enter__(self) -> "_NewFolders":
+        for folder in reversed(self.created):
+            folder.mkdir()
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            for folder in self.created:
+                try:
+                    folder.rmdir()
+                except OSError:
+                    break
+
+
+@export_app.command("points")
+def export_points_cmd(
+    input: Path = typer.Argument(..., help="Volume file (.mha/.mhd/.nrrd/.nii/.nii.gz/.vtk) or DICOM folder."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output .xyz, .csv, .pts, .ply, .las or .pcd."),
+    value_range: Optional[Tuple[float, float]] = typer.Option(None, "--range", help="Select voxels with LO <= value <= HI."),
+    label: List[str] = typer.Option([], "--label", "--labels", help="Select these label ids or names (repeatable, or comma-separated)."),
+    colors: Optional[Path] = typer.Option(None, "--colors", help="Label colour file (index,name,R,G,B) for names and point colours."),
+    cmap: Optional[str] = typer.Option(None, "--cmap", help="Colour value exports with this matplotlib colormap over --range."),
+    subsample: Optional[str] = typer.Option(None, "--subsample", help="A fraction in (0, 1] (random, --seed) or an integer N (every N-th voxel)."),
+    jitter: str = typer.Option("center", "--jitter", help="center: points on the voxel centres; random: anywhere in the voxel."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the random subsampling and jitter."),
+) -> None:
+    """Write the voxels selected by --range or --label as a point cloud in world coordinates.
+
+    With neither, every non-zero voxel is written. The attribute is the voxel value (or the label
+    with --label/--colors) and the colour the label's (docs/export.md lists the columns per format).
+    """
+    import voxray
+
+    if value_range is not None and label:
+        raise _fail("give either --range or --label, not both")
+    step = _subsample_arg(subsample)
+    try:
+        vol = voxray.read(input)
+        table = voxray.LabelTable.from_colorfile(colors) if colors is not None else None
+        with _NewFolders(output):
+            n = voxray.export_points(vol, output, range=value_range, labels=_label_list(label) or None,
+                                     label_table=table, cmap=cmap, subsample=step, jitter=jitter, seed=seed)
+    except (VoxrayError, FileNotFoundError) as exc:
+        raise _fail(exc) from None
+    typer.echo(f"wrote {output} ({n} points)")
+
+
+@export_app.command("mesh")
+def export_mesh_cmd(
+    input: Path = typer.Argument(..., help="Volume file or DICOM folder."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output .stl, .ply or .obj; {label} or {name} in it writes one file per label."),
+    iso: List[float] = typer.Option([], "--iso", help="Iso value: the surface around the voxels above it (repeatable)."),
+    label: List[str] = typer.Option([], "--label", "--labels", help="Label ids or names, or 'all' (repeatable, or comma-separated)."),
+    colors: Optional[Path] = typer.Option(None, "--colors", help="Label colour file for names and vertex colours."),
+    smooth: int = typer.Option(0, "--smooth", help="Taubin smoothing iterations (10-30 suit label fields)."),
+    decimate: Optional[float] = typer.Option(None, "--decimate", help="Fraction of the faces to remove, in [0, 1)."),
+) -> None:
+    """Extract iso-value (--iso) or per-label (--label) surfaces with marching cubes, in world coordinates."""
+    import voxray
+
+    if bool(iso) == bool(label):
+        raise _fail("give --iso VALUE or --label ID (or --label all), one of the two")
+    labels_arg: Optional[object] = None
+    if label:
+        items = _label_list(label)
+        labels_arg = "all" if items == ["all"] else items
+    try:
+        vol = voxray.read(input)
+        table = voxray.LabelTable.from_colorfile(colors) if colors is not None else None
+        with _NewFolders(output):
+            report = voxray.export_mesh(vol, output, iso=iso or None, labels=labels_arg, label_table=table,
+                                        smooth=smooth, decimate=decimate)
+    except (VoxrayError, FileNotFoundError) as exc:
+        raise _fail(exc) from None
+    for part in report.parts:
+        what = f"label {part.label}" + (f" ({part.name})" if part.name else "") if part.label is not None else f"iso {part.iso:g}"
+        closed = "watertight" if part.watertight else "NOT watertight"
+        typer.echo(f"  {what}: {part.vertices} vertices, {part.faces} faces, {closed}, volume {part.volume:.6g}")
+    if report.missing:
+        typer.echo(f"  not in the volume (no surface): label {', '.join(map(str, report.missing))}")
+    typer.echo(f"wrote {', '.join(map(str, report.paths))} ({report.vertices} vertices, {report.faces} faces)")
+
+
+@app.command()
+def turntable(
+    input: Path = typer.Argument(..., help="Volume file or DICOM folder."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output .gif or .mp4."),
+    # SCENE (for the lead): a `--scene FILE` option goes here; read the scene and pass it to
+    # voxray.turntable(...) in place of `vol` below (INPUT then becomes optional).
+    frames: int = typer.Option(36, "--frames", help="Number of frames over one turn."),
+    size: str = typer.Option("256x256", "--size", help="Frame size WxH (even numbers for MP4)."),
+    elevation: float = typer.Option(20.0, "--elevation", help="Camera tilt, degrees."),
+    fps: float = typer.Option(12.0, "--fps", help="Frames per second."),
+    labels: Optional[Path] = typer.Option(None, "--labels", help="Label colour file: index,name,R,G,B lines."),
+    label_opacity: float = typer.Option(1.0, "--label-opacity", help="Opacity of every label (per unit distance)."),
+    cmap: str = typer.Option("gray", "--cmap", help="Matplotlib colormap name for continuous data."),
+    value_range: Optional[Tuple[float, float]] = typer.Option(None, "--range", help="Value range LO HI for the colormap and opacity ramp."),
+    blend: str = typer.Option("composite", "--blend", help="composite|mip|minip|average|additive|iso"),
+    iso: List[float] = typer.Option([], "--iso", help="Iso value (repeatable) for --blend iso."),
+    shade: bool = typer.Option(False, "--shade/--no-shade", help="Phong shading with a headlight."),
+    background: str = typer.Option("0,0,0", "--background", help="R,G,B in [0,1] (or 0-255)."),
+    progress: Optional[bool] = typer.Option(None, "--progress/--no-progress", help="Progress bar (default: on a terminal)."),
+) -> None:
+    """Render INPUT spinning once around its vertical axis to an animated GIF or MP4."""
+    import voxray
+
+    w, h = _size(size)
+    bg = _background(background)
+    try:
+        vol = voxray.read(input)
+        kwargs: dict = {}
+        if labels is not None:
+            kwargs["labels"] = voxray.LabelTable.from_colorfile(labels, opacity=label_opacity)
+        else:
+            kwargs["cmap"] = cmap
+            kwargs["range"] = value_range if value_range is not None else vol.range
+        with _NewFolders(output):
+            voxray.turntable(vol, output, frames=frames, size=(w, h), elevation=elevation, fps=fps,
+                             progress=progress, blend=blend, iso=iso or None, shade=shade, background=bg, **kwargs)
+    except (VoxrayError, FileNotFoundError) as exc:
+        raise _fail(exc) from None
+    typer.echo(f"wrote {output} ({frames} frames, {w}x{h})")
+
+
+def _label_table(path: Path, opacity: float) -> "object":
+    """A LabelTable from any colour-table format; colour files keep ``from_colorfile``'s meaning of A."""
+    import voxray
+    from .colortables import detect_format
+
+    if detect_format(path) == "colorfile":
+        return voxray.LabelTable.from_colorfile(path, opacity=opacity)
+    return voxray.LabelTable.from_file(path, opacity=opacity)
+
+
+@app.command("presets")
+def presets_cmd() -> None:
+    """List the named transfer functions of --preset, with their description and source."""
+    from .presets import PRESETS
+
+    for p in PRESETS.values():
+        lo, hi = p.value_range
+        typer.echo(p.name)
+        typer.echo(f"    {p.description}")
+        typer.echo(f"    blend {p.blend}, shading {'on' if p.shade else 'off'}, points over [{lo:g}, {hi:g}] ({p.units})")
+        typer.echo(f"    source: {p.source}")
 
 
 def main() -> None:

@@ -483,6 +483,8 @@ class _SceneReader:
             try:
                 p = preset(self.text(f"{at}.preset", spec["preset"]))
                 rng = self.numbers(f"{at}.range", spec["range"], 2) if "range" in spec else None
+                if rng is None and getattr(p, "units", None) == "normalized":
+                    rng = list(volume.range)  # presets in relative units span the data range
                 kw.update(p.render_kwargs(range=rng))
             except VoxrayError as exc:
                 raise self.fail(f"{at}.preset", str(exc)) from None
@@ -576,7 +578,7 @@ class _SceneReader:
         except VoxrayError as exc:
             raise self.fail(f"{at}.labels", str(exc)) from None
         present = set(np.unique(a).astype(np.int64).tolist())
-        listed = set(table.labels)
+        listed = set(table.labels())
         if not (present & listed) - ({background} if background is not None else set()):
             sample = sorted(present)[:8]
             raise self.fail(

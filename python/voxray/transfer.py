@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import os
-from typing import Dict, Iterable, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, Iterable, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -75,6 +75,44 @@ def _check_range(range: Sequence[float]) -> Tuple[float, float]:
     return lo, hi
 
 
+def _evaluate(points: Sequence[Sequence[float]], x: Union[float, np.ndarray], nvalues: int) -> np.ndarray:
+    """VTK's evaluation of ``(x, *values, midpoint, sharpness)`` points at ``x``, shape ``x.shape + (nvalues,)``.
+
+    The same as the core's ``Piecewise::eval`` and VTK's ``GetValue``/``GetColor`` (RGB space, clamping
+    on): constant outside the points; in a segment, the left point's midpoint moves the half-way value and
+    its sharpness bends the segment from linear (0) through VTK's compressed Hermite curve to a step (1).
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    xs, ys = pts[:, 0], pts[:, 1:1 + nvalues]
+    mid, sharp = pts[:, 1 + nvalues], pts[:, 2 + nvalues]
+    xq = np.asarray(x, dtype=np.float64)
+    flat = xq.reshape(-1)
+    out = np.empty((flat.size, nvalues))
+    out[flat <= xs[0]] = ys[0]
+    out[flat >= xs[-1]] = ys[-1]
+    inner = (flat > xs[0]) & (flat < xs[-1])
+    if inner.any():
+        hi = np.searchsorted(xs, flat[inner], side="right")  # first point with X > x, as VTK searches
+        lo = hi - 1
+        s = (flat[inner] - xs[lo]) / (xs[hi] - xs[lo])
+        m = np.clip(mid[lo], 1e-5, 1.0 - 1e-5)
+        s = np.where(s < m, 0.5 * s / m, 0.5 + 0.5 * (s - m) / (1.0 - m))
+        sh = sharp[lo]
+        y1, y2 = ys[lo], ys[hi]
+        linear = (1.0 - s)[:, None] * y1 + s[:, None] * y2
+        step = np.where((s < 0.5)[:, None], y1, y2)
+        p = 1.0 + 10.0 * sh
+        with np.errstate(invalid="ignore"):
+            t = np.where(s < 0.5, 0.5 * (2.0 * s) ** p, np.where(s > 0.5, 1.0 - 0.5 * (2.0 * (1.0 - s)) ** p, s))
+        tt, ttt = t * t, t * t * t
+        h1, h2, h3, h4 = 2 * ttt - 3 * tt + 1, -2 * ttt + 3 * tt, ttt - 2 * tt + t, ttt - tt
+        slope = (y2 - y1) * (1.0 - sh)[:, None]
+        hermite = h1[:, None] * y1 + h2[:, None] * y2 + (h3 + h4)[:, None] * slope
+        hermite = np.clip(hermite, np.minimum(y1, y2), np.maximum(y1, y2))
+        out[inner] = np.where((sh > 0.99)[:, None], step, np.where((sh < 0.01)[:, None], linear, hermite))
+    return out.reshape(xq.shape + (nvalues,))
+
+
 class ColorTF:
     """A colour transfer function: RGB points over the voxel value (``vtkColorTransferFunction``).
 
@@ -128,9 +166,76 @@ class ColorTF:
         return cls.from_cmap(cmap, (level - window / 2, level + window / 2))
 
     def __call__(self, x: Union[float, np.ndarray]) -> np.ndarray:
-        """Evaluates the function with linear segments (midpoint 0.5, sharpness 0 assumed)."""
-        xs = np.array([p[0] for p in self.points])
-        return np.stack([np.interp(x, xs, [p[c] for p in self.points]) for c in (1, 2, 3)], axis=-1)
+        """Evaluates the function as VTK does (midpoint and sharpness included): shape ``x.shape + (3,)``.
+
+        Examples
+        --------
+        >>> ColorTF([(0, 0, 0, 0), (10, 1, 1, 1)])(2.5).tolist()
+        [0.25, 0.25, 0.25]
+        """
+        return _evaluate(self.points, x, 3)
+
+    @classmethod
+    def from_paraview_json(cls, source: Union[str, "os.PathLike[str]", Mapping, Sequence], *, name: Optional[str] = None,
+                           range: Optional[Sequence[float]] = None, n: int = 256) -> "ColorTF":
+        """Reads the ``RGBPoints`` of a ParaView colour-map preset (JSON file, dict or list of presets).
+
+        See :func:`voxray.presets.color_from_paraview` for ``name`` (which preset of a list),
+        ``range`` (rescale onto a data range, as ParaView does) and ``n`` (samples for non-RGB
+        colour spaces).
+
+        Examples
+        --------
+        >>> ColorTF.from_paraview_json({"Name": "x", "ColorSpace": "RGB", "RGBPoints": [0, 0, 0, 0, 1, 1, 1, 1]},
+        ...                            range=(0, 255)).points[1][:4]
+        (255.0, 1.0, 1.0, 1.0)
+        """
+        from .presets import color_from_paraview
+
+        return color_from_paraview(source, name=name, range=range, n=n)
+
+    def to_paraview_json(self, path: Union[str, "os.PathLike[str]"], *, name: str,
+                         opacity: Optional["OpacityTF"] = None) -> None:
+        """Writes the function (and optionally an opacity) as a ParaView colour-map JSON file.
+
+        See :func:`voxray.presets.write_paraview_json`.
+
+        Examples
+        --------
+        >>> ColorTF([(0, 0, 0, 0), (1, 1, 1, 1)]).to_paraview_json("gray.json", name="gray")  # doctest: +SKIP
+        """
+        from .presets import write_paraview_json
+
+        write_paraview_json(path, self, name=name, opacity=opacity)
+
+    @classmethod
+    def from_vtk(cls, function: Any, *, n: int = 256) -> "ColorTF":
+        """Converts a ``vtkColorTransferFunction`` (nodes with midpoint and sharpness).
+
+        See :func:`voxray.presets.color_from_vtk`.
+
+        Examples
+        --------
+        >>> from vtkmodules.vtkRenderingCore import vtkColorTransferFunction  # doctest: +SKIP
+        >>> f = vtkColorTransferFunction(); _ = f.AddRGBPoint(0, 0, 0, 0); _ = f.AddRGBPoint(1, 1, 1, 1)  # doctest: +SKIP
+        >>> ColorTF.from_vtk(f).points[1]  # doctest: +SKIP
+        (1.0, 1.0, 1.0, 1.0, 0.5, 0.0)
+        """
+        from .presets import color_from_vtk
+
+        return color_from_vtk(function, n=n)
+
+    def to_vtk(self) -> Any:
+        """A ``vtkColorTransferFunction`` with the same nodes (RGB space, clamping on).
+
+        Examples
+        --------
+        >>> ColorTF([(0, 0, 0, 0), (1, 1, 1, 1)]).to_vtk().GetColor(0.5)  # doctest: +SKIP
+        (0.5, 0.5, 0.5)
+        """
+        from .presets import color_to_vtk
+
+        return color_to_vtk(self)
 
     def __repr__(self) -> str:
         return f"ColorTF({len(self.points)} points over [{self.points[0][0]}, {self.points[-1][0]}])"
@@ -182,8 +287,60 @@ class OpacityTF:
         return cls.ramp(level - window / 2, level + window / 2, hi_opacity=opacity)
 
     def __call__(self, x: Union[float, np.ndarray]) -> np.ndarray:
-        """Evaluates the function with linear segments (midpoint 0.5, sharpness 0 assumed)."""
-        return np.interp(x, [p[0] for p in self.points], [p[1] for p in self.points])
+        """Evaluates the function as VTK does (midpoint and sharpness included): the shape of ``x``.
+
+        Examples
+        --------
+        >>> float(OpacityTF([(0, 0.0, 0.25, 0.0), (10, 1.0)])(2.5))
+        0.5
+        """
+        return _evaluate(self.points, x, 1)[..., 0]
+
+    @classmethod
+    def from_paraview_json(cls, source: Union[str, "os.PathLike[str]", Mapping, Sequence], *, name: Optional[str] = None,
+                           range: Optional[Sequence[float]] = None) -> "OpacityTF":
+        """Reads the opacity ``Points`` (x, y, midpoint, sharpness) of a ParaView colour-map preset.
+
+        See :func:`voxray.presets.opacity_from_paraview`.
+
+        Examples
+        --------
+        >>> OpacityTF.from_paraview_json({"Name": "x", "RGBPoints": [0, 0, 0, 0], "Points": [0, 0, 0.5, 0, 1, 1, 0.5, 0]}
+        ...                              ).points[1]
+        (1.0, 1.0, 0.5, 0.0)
+        """
+        from .presets import opacity_from_paraview
+
+        return opacity_from_paraview(source, name=name, range=range)
+
+    @classmethod
+    def from_vtk(cls, function: Any, *, n: int = 256) -> "OpacityTF":
+        """Converts a ``vtkPiecewiseFunction`` (nodes with midpoint and sharpness).
+
+        See :func:`voxray.presets.opacity_from_vtk`.
+
+        Examples
+        --------
+        >>> from vtkmodules.vtkCommonDataModel import vtkPiecewiseFunction  # doctest: +SKIP
+        >>> f = vtkPiecewiseFunction(); _ = f.AddPoint(0, 0); _ = f.AddPoint(255, 0.3, 0.25, 0.5)  # doctest: +SKIP
+        >>> OpacityTF.from_vtk(f).points[1]  # doctest: +SKIP
+        (255.0, 0.3, 0.25, 0.5)
+        """
+        from .presets import opacity_from_vtk
+
+        return opacity_from_vtk(function, n=n)
+
+    def to_vtk(self) -> Any:
+        """A ``vtkPiecewiseFunction`` with the same nodes (clamping on).
+
+        Examples
+        --------
+        >>> OpacityTF([(0, 0.0), (1, 1.0)]).to_vtk().GetValue(0.25)  # doctest: +SKIP
+        0.25
+        """
+        from .presets import opacity_to_vtk
+
+        return opacity_to_vtk(self)
 
     def __repr__(self) -> str:
         return f"OpacityTF({len(self.points)} points over [{self.points[0][0]}, {self.points[-1][0]}])"
@@ -245,6 +402,7 @@ class LabelTable:
         self.names: Dict[int, str] = dict(names or {})
         self.default_opacity = opacity
         self.missing = missing
+        self._background = None if background is None else int(background)
         if background is not None:
             self._colors.setdefault(int(background), (0.0, 0.0, 0.0))
             self._opacity[int(background)] = 0.0
@@ -271,6 +429,143 @@ class LabelTable:
             if e.alpha is not None and e.index != background:
                 table.set_opacity(e.index, float(e.alpha))
         return table
+
+    @classmethod
+    def from_file(cls, path: Union[str, "os.PathLike[str]"], *, format: Optional[str] = None, opacity: float = 1.0,
+                  background: Optional[int] = 0, missing: str = "color") -> "LabelTable":
+        """Reads a label colour table: the ``index,name,R,G,B`` colour file, 3D Slicer ``.ctbl``,
+        an ITK-SNAP label description or a FreeSurfer ``LUT.txt`` (see :mod:`voxray.colortables`).
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+        format : {"colorfile", "slicer", "itksnap", "freesurfer"}, optional
+            Default: detected from the extension, then the content.
+        opacity : float
+            Multiplies each label's opacity from the file (1 where the file has none). Unlike
+            :meth:`from_colorfile`, where a colour file's ``A`` column replaces ``opacity``.
+        background, missing
+            As for :class:`LabelTable`.
+
+        Examples
+        --------
+        >>> t = LabelTable.from_file("FreeSurferColorLUT.txt", opacity=0.5)  # doctest: +SKIP
+        >>> t.names[17], t.rgba(17)  # doctest: +SKIP
+        ('Left-Hippocampus', (0.8627..., 0.8470..., 0.0784..., 0.5))
+        """
+        from .colortables import read_colortable, table_from_entries
+
+        return table_from_entries(read_colortable(path, format=format), opacity=opacity, background=background,
+                                  missing=missing)
+
+    def to_file(self, path: Union[str, "os.PathLike[str]"], *, format: Optional[str] = None) -> None:
+        """Writes the table in one of the formats of :meth:`from_file`, atomically.
+
+        ``format`` defaults to the extension's (``.ctbl``, ``.csv``, ``*LUT.txt``); colours become
+        0-255 integers, a hidden label is written with opacity 0 (ITK-SNAP: ``VIS 0``). See
+        :func:`voxray.colortables.write_colortable`.
+
+        Examples
+        --------
+        >>> LabelTable({1: (1, 0, 0)}, names={1: "bone"}).to_file("labels.ctbl")  # doctest: +SKIP
+        """
+        from .colortables import entries_from_table, write_colortable
+
+        write_colortable(path, entries_from_table(self), format=format, background=self._background)
+
+    def copy(self) -> "LabelTable":
+        """An independent copy of the table."""
+        import copy
+
+        return copy.deepcopy(self)
+
+    def only(self, ids: Union[int, Iterable[int], None] = None,
+             names: Union[str, Iterable[str], None] = None) -> "LabelTable":
+        """A copy in which only the given labels are visible.
+
+        Parameters
+        ----------
+        ids : int or iterable of int, optional
+            Label ids to keep. An id the table lacks is added with its :meth:`fallback_color`
+            (the colour it would be drawn with anyway) at the table's opacity.
+        names : str or iterable of str, optional
+            Glob patterns (``fnmatch``: ``*``, ``?``, ``[...]``), matched case-insensitively
+            against the label names. A pattern that matches no name is an error listing the
+            closest names.
+
+        Returns
+        -------
+        LabelTable
+            Every other label is hidden, and so are ids missing from the table.
+
+        Examples
+        --------
+        >>> t = LabelTable({1: (1, 0, 0), 2: (0, 1, 0), 3: (0, 0, 1)}, names={1: "l_lung", 2: "r_lung", 3: "heart"})
+        >>> [label for label in t.only(names="*LUNG").labels() if t.only(names="*LUNG").rgba(label)[3] > 0]
+        [1, 2]
+        >>> t.only(names="hart")
+        Traceback (most recent call last):
+        ...
+        voxray.errors.VoxrayError: no label name matches 'hart' (case-insensitive glob); closest names: heart
+        """
+        import difflib
+        import fnmatch
+
+        if ids is None and names is None:
+            raise VoxrayError("only(): give ids=, names= or both")
+        keep = set()
+        out = self.copy()
+        for label in ([ids] if isinstance(ids, (int, np.integer)) else list(ids or [])):
+            label = int(label)
+            if label not in out._colors:
+                out._colors[label] = self.fallback_color(label)
+                out._opacity[label] = self.default_opacity
+            keep.add(label)
+        patterns = [names] if isinstance(names, str) else list(names or [])
+        for pattern in patterns:
+            pat = str(pattern).lower()
+            matched = [k for k, v in self.names.items() if fnmatch.fnmatchcase(v.lower(), pat)]
+            if not matched:
+                all_names = sorted(set(v for v in self.names.values() if v))
+                plain = pat.replace("*", "").replace("?", "")
+                by_lower = {v.lower(): v for v in all_names}
+                close = [by_lower[c] for c in difflib.get_close_matches(plain, list(by_lower), n=5, cutoff=0.5)]
+                close += [v for v in all_names if plain and plain in v.lower() and v not in close][:5]
+                hint = f"closest names: {', '.join(close)}" if close else \
+                    f"names: {', '.join(all_names[:20])}{', ...' if len(all_names) > 20 else ''}"
+                raise VoxrayError(f"no label name matches {pattern!r} (case-insensitive glob); {hint}")
+            keep.update(matched)
+        for label in out._visible:
+            out._visible[label] = label in keep
+        for label in keep:
+            out._visible[label] = True
+        out.missing = "hide"
+        return out
+
+    @staticmethod
+    def fallback_color(label: int) -> RGB:
+        """The deterministic colour an id missing from a table is drawn with (``missing="color"``).
+
+        The hue walks the golden angle with the id (consecutive ids differ strongly), saturation
+        0.65, value 0.95: the same function as the core's ``LabelTable::fallback_color``, so this is
+        the colour that appears in the image.
+
+        Examples
+        --------
+        >>> [round(c, 4) for c in LabelTable.fallback_color(16)]
+        [0.95, 0.3325, 0.7454]
+        """
+        golden = 0.618_033_988_749_895
+        h = math.fmod(int(label) * golden, 1.0)
+        if h < 0:
+            h += 1.0
+        h *= 6.0
+        s, v = 0.65, 0.95
+        c = v * s
+        x = c * (1.0 - abs((h % 2.0) - 1.0))
+        r, g, b = [(c, x, 0.0), (x, c, 0.0), (0.0, c, x), (0.0, x, c), (x, 0.0, c), (c, 0.0, x)][min(int(h), 5)]
+        m = v - c
+        return tuple(float(np.float32(val + m)) for val in (r, g, b))  # type: ignore[return-value]
 
     def labels(self) -> Tuple[int, ...]:
         return tuple(sorted(self._colors))
