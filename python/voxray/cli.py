@@ -69,7 +69,7 @@ def render(
     opacity: Optional[float] = typer.Option(None, "--opacity", help="Maximum of the opacity ramp (composite), default 1."),
     blend: Optional[str] = typer.Option(None, "--blend", help="composite|mip|minip|average|additive|iso (default composite, or the preset's)"),
     iso: List[float] = typer.Option([], "--iso", help="Iso value (repeatable) for --blend iso."),
-    interp: str = typer.Option("linear", "--interp", help="nearest|linear"),
+    interp: str = typer.Option("linear", "--interp", help="nearest|linear|smooth (smooth: label-aware, for --labels)"),
     classify_first: Optional[bool] = typer.Option(None, "--classify-first/--interpolate-first",
                                                   help="Classify voxels before interpolating (default for --labels)."),
     shade: Optional[bool] = typer.Option(None, "--shade/--no-shade", help="Phong shading with a headlight (default off, or the preset's)."),

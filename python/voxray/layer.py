@@ -21,6 +21,7 @@ from .volume import Volume
 __all__ = ["Layer", "Mask", "BLEND_MODES"]
 
 BLEND_MODES = ("composite", "mip", "minip", "average", "additive", "iso")
+INTERPOLATIONS = ("linear", "nearest", "smooth")
 
 
 def _planes(clip_planes: Iterable[Any], what: str = "clip plane") -> list:
@@ -156,7 +157,10 @@ class Layer:
     blend : {"composite", "mip", "minip", "average", "additive", "iso"}
     iso : float or sequence of float
         Iso values for ``blend="iso"``.
-    interpolation : {"linear", "nearest"}
+    interpolation : {"linear", "nearest", "smooth"}
+        ``"smooth"`` is for label fields: smooth, correctly coloured region boundaries (the
+        dominant label of the 8 neighbouring voxels by trilinear weight; see
+        ``docs/labels.md``), instead of nearest's staircases or classify-first's blurred colours.
     classify_first : bool, optional
         Classify voxels before interpolating (default for labels).
     shade, ambient, diffuse, specular, specular_power :
@@ -215,8 +219,10 @@ class Layer:
             raise VoxrayError(f"volume must be a voxray.Volume (see voxray.read), got {type(volume).__name__}")
         if blend not in BLEND_MODES:
             raise VoxrayError(f"blend={blend!r}; choose one of {', '.join(BLEND_MODES)}")
-        if interpolation not in ("linear", "nearest"):
-            raise VoxrayError(f"interpolation={interpolation!r}; choose 'linear' or 'nearest'")
+        if interpolation not in INTERPOLATIONS:
+            raise VoxrayError(f"interpolation={interpolation!r}; choose {', '.join(map(repr, INTERPOLATIONS))}")
+        if interpolation == "smooth" and labels is None:
+            raise VoxrayError("interpolation='smooth' is the label-aware mode: it needs labels=LabelTable(...)")
         if mask is not None and not isinstance(mask, Mask):
             raise VoxrayError(f"mask must be a voxray.Mask, got {type(mask).__name__}")
         iso_values = [] if iso is None else [float(v) for v in np.atleast_1d(np.asarray(iso, dtype=np.float64))]
@@ -231,6 +237,7 @@ class Layer:
                 raise VoxrayError("give either labels or color/opacity/cmap/range, not both")
             kwargs["labels"] = labels._entries()
             kwargs["label_missing_opacity"] = labels._missing_opacity()
+            kwargs["label_gradient_opacity"] = labels._gradient_entries()
             if classify_first is None:
                 classify_first = True
         else:

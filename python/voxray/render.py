@@ -95,7 +95,8 @@ def render(
         additive give VTK's grey images; ``iso`` draws the surfaces at ``iso`` values.
     iso : float or sequence of float
         Iso values for ``blend="iso"``.
-    interpolation : {"linear", "nearest"}
+    interpolation : {"linear", "nearest", "smooth"}
+        ``"smooth"``: the label-aware mode for label fields (see :class:`voxray.Layer`).
     classify_first : bool, optional
         Classify the 8 neighbouring voxels, then interpolate colours (default for labels), instead
         of interpolating the scalar first (default for continuous data).

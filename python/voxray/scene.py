@@ -53,7 +53,7 @@ VOLUME_KEYS = {
     "gradient_opacity": "list of [magnitude, a] points",
     "blend": "composite, mip, minip, average, additive or iso",
     "iso": "iso value(s) for blend iso",
-    "interpolation": "linear or nearest",
+    "interpolation": "linear, nearest or smooth (label fields)",
     "classify_first": "true/false (default true for labels)",
     "shade": "true/false",
     "ambient": "number", "diffuse": "number", "specular": "number", "specular_power": "number",
@@ -249,9 +249,23 @@ class Scene:
         return json.loads(json.dumps(self._spec))
 
     def save(self, path: PathLike) -> None:
-        """Writes :meth:`to_dict` as JSON (paths stay relative to the original scene's folder)."""
+        """Writes :meth:`to_dict` as JSON. Relative paths are rewritten relative to the new file's
+        folder when it is not the original scene's, so the saved file finds the same volumes."""
         data = self.to_dict()
         path = Path(path)
+        if path.suffix.lower() == ".toml":
+            raise SceneError(f"{path}: scenes are saved as JSON; use a .json file name")
+        folder = path.absolute().parent
+        if self._base is not None and self._base.absolute().resolve() != folder.resolve():
+            for volume in data.get("volumes", []):
+                for key in ("path", "labels"):
+                    value = volume.get(key) if isinstance(volume, dict) else None
+                    if isinstance(value, str) and value and not Path(value).is_absolute():
+                        target = self._base.absolute() / value
+                        try:
+                            volume[key] = Path(os.path.relpath(target, folder)).as_posix()
+                        except ValueError:  # another drive (Windows): no relative path exists
+                            volume[key] = str(target)
         tmp = path.with_name(path.name + ".tmp")
         tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
         os.replace(tmp, path)
@@ -391,7 +405,7 @@ class _SceneReader:
         kwargs.update(self.camera(spec.get("camera", {})))
         scene = Scene(layers, **kwargs)
         scene._spec = json.loads(json.dumps(spec))
-        scene._base = self.base
+        scene._base = self.base.absolute()  # absolute: save() may run from another working directory
         return scene
 
     def planes(self, where: str, value: Any) -> List[List[float]]:
@@ -520,8 +534,8 @@ class _SceneReader:
             iso = spec["iso"]
             kw["iso"] = self.numbers(f"{at}.iso", iso) if isinstance(iso, list) else self.number(f"{at}.iso", iso)
         if "interpolation" in spec:
-            if spec["interpolation"] not in ("linear", "nearest"):
-                raise self.fail(f"{at}.interpolation", f"{spec['interpolation']!r}; choose 'linear' or 'nearest'")
+            if spec["interpolation"] not in ("linear", "nearest", "smooth"):
+                raise self.fail(f"{at}.interpolation", f"{spec['interpolation']!r}; choose 'linear', 'nearest' or 'smooth' (labels)")
             kw["interpolation"] = spec["interpolation"]
         for key in ("classify_first", "shade", "visible"):
             if key in spec:
@@ -572,9 +586,14 @@ class _SceneReader:
         if a.dtype.kind == "f" and not np.all(np.mod(a, 1) == 0):
             raise self.fail(f"{at}.labels", f"{spec['path']} holds non-integer values ({a.dtype}); a label table needs integer labels")
         try:
-            from_file = getattr(LabelTable, "from_file", None)
-            table = (from_file(path, opacity=opacity, background=background) if from_file is not None
-                     else LabelTable.from_colorfile(path, opacity=opacity, background=background))
+            # A colour file keeps from_colorfile's meaning of its A column (it replaces the
+            # opacity), as `voxray render --labels` reads it; the other formats go through from_file.
+            from .colortables import detect_format
+
+            if detect_format(path) == "colorfile":
+                table = LabelTable.from_colorfile(path, opacity=opacity, background=background)
+            else:
+                table = LabelTable.from_file(path, opacity=opacity, background=background)
         except VoxrayError as exc:
             raise self.fail(f"{at}.labels", str(exc)) from None
         present = set(np.unique(a).astype(np.int64).tolist())

@@ -604,6 +604,39 @@ class LabelTable:
             self._colors[label] = c  # type: ignore[assignment]
         return self
 
+    def set_gradient_opacity(self, which: Union[int, str, Iterable[Union[int, str]]],
+                             function: Optional["OpacityTF"]) -> "LabelTable":
+        """Gives one or more labels their own gradient-opacity function (None removes it); returns
+        the table.
+
+        Applies with ``interpolation="smooth"``, where each label has a boundary: ``x`` is the
+        magnitude of the label's indicator gradient per mean voxel spacing, 0 inside the region
+        and about 1 across its boundary. Labels without one use the render's ``gradient_opacity``.
+
+        Examples
+        --------
+        >>> t = LabelTable({1: (1, 0, 0), 2: (0, 0, 1)})
+        >>> _ = t.set_gradient_opacity(2, OpacityTF([(0, 0.0), (0.5, 1.0)]))  # only label 2's shell
+        >>> sorted(t.gradient_opacities())
+        [2]
+        """
+        if function is not None and not isinstance(function, OpacityTF):
+            raise VoxrayError(f"gradient opacity must be a voxray.OpacityTF or None, got {type(function).__name__}")
+        gradient = self.__dict__.setdefault("_gradient_opacity", {})
+        for label in self._resolve(which):
+            if function is None:
+                gradient.pop(label, None)
+            else:
+                gradient[label] = function
+        return self
+
+    def gradient_opacities(self) -> Dict[int, "OpacityTF"]:
+        """The per-label gradient-opacity functions, by id."""
+        return dict(self.__dict__.get("_gradient_opacity", {}))
+
+    def _gradient_entries(self) -> list:
+        return [(label, [list(p) for p in f.points]) for label, f in sorted(self.gradient_opacities().items())]
+
     def hide(self, which: Union[int, str, Iterable[Union[int, str]]]) -> "LabelTable":
         """Makes labels invisible; returns the table."""
         for label in self._resolve(which):

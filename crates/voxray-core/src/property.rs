@@ -11,6 +11,12 @@ use crate::transfer::{Classifier, PiecewiseFunction};
 pub enum Interpolation {
     Nearest,
     Linear,
+    /// For label fields: smooth, correctly coloured region boundaries. At each sample the
+    /// trilinear weights of the 8 neighbouring voxels are summed per label; the visible labels'
+    /// summed weight decides inside/outside (its iso-1/2 surface is smooth, not a staircase) and
+    /// the dominant visible label gives colour and opacity, so no colour appears that belongs to
+    /// neither neighbour. Needs a label table.
+    SmoothLabels,
 }
 
 /// The order of interpolation and classification for composite blending.
@@ -94,6 +100,9 @@ impl VolumeProperty {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::setting(name, format!("{v} must be finite and >= 0")));
             }
+        }
+        if self.interpolation == Interpolation::SmoothLabels && !matches!(self.classifier, Classifier::Labels(_)) {
+            return Err(Error::setting("interpolation", "smooth label interpolation needs a label table (labels=...)"));
         }
         if self.blend == BlendMode::Isosurface {
             if self.iso_values.is_empty() {

@@ -16,14 +16,50 @@ use crate::camera::RayGenerator;
 use crate::error::{Error, Result};
 use crate::math::{self, Mat4, Vec3};
 use crate::property::{BlendMode, ClassifyOrder, Interpolation, RenderSettings, VolumeProperty, MAX_SAMPLES_PER_RAY};
-use crate::transfer::{correct_opacity, Classifier, PiecewiseFunction, ScalarLut};
+use crate::transfer::{correct_opacity, Classifier, LutEntry, PiecewiseFunction, ScalarLut};
 use std::cell::Cell as StdCell;
 use std::sync::Arc;
 
 use crate::scene::{LayerCaster, MaskGrid, MaskRay};
 use crate::skip::{BlockWalk, MinMaxGrid};
-use crate::volume::{trilinear_blend, trilinear_gradient, trilinear_weights, Sampler, Volume, Voxel};
+use crate::volume::{self, trilinear_blend, trilinear_gradient, trilinear_weights, Cell, Sampler, Volume, Voxel};
 use crate::with_voxels;
+
+/// Sampling modes of the composite loop, a const parameter so that each gets its own loop.
+const NEAREST: u8 = 0;
+const INTERPOLATE_FIRST: u8 = 1;
+const CLASSIFY_FIRST: u8 = 2;
+const SMOOTH_LABELS: u8 = 3;
+
+/// The distinct labels of a cell's 8 corners with their summed trilinear weights:
+/// `(ids, weights, count)`, in order of first appearance.
+#[inline(always)]
+fn label_weights(cell: &Cell) -> ([f32; 8], [f32; 8], usize) {
+    let w = trilinear_weights(cell.frac);
+    let mut ids = [0f32; 8];
+    let mut sums = [0f32; 8];
+    let mut n = 0;
+    for c in 0..8 {
+        let v = cell.values[c];
+        match ids[..n].iter().position(|&id| id == v) {
+            Some(i) => sums[i] += w[c],
+            None => {
+                ids[n] = v;
+                sums[n] = w[c];
+                n += 1;
+            }
+        }
+    }
+    (ids, sums, n)
+}
+
+/// The distinct labels around a sample with their summed B-spline weights and weight gradients.
+struct LabelSupport {
+    ids: [f32; 64],
+    weights: [f32; 64],
+    gradients: [[f32; 3]; 64],
+    count: usize,
+}
 
 /// Composite rays stop once the accumulated opacity passes this, as VTK's GPU mapper does: what
 /// is left unaccounted for is at most one 8-bit step of any channel.
@@ -66,6 +102,9 @@ pub struct RayCaster<'a, T: Voxel> {
     sampler: Sampler<'a, T>,
     lut: ScalarLut,
     gradient_opacity: Option<PiecewiseFunction>,
+    /// Per entry of a label LUT: the index of the label's own gradient-opacity function.
+    label_gradient_opacity: Vec<Option<usize>>,
+    label_gradient_functions: Vec<PiecewiseFunction>,
     property: VolumeProperty,
     rays: RayGenerator,
     width: usize,
@@ -144,7 +183,24 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let minmax = volume.minmax.clone().unwrap_or_else(|| Arc::new(MinMaxGrid::build(data, dims)));
         let visible_blocks = matches!(property.blend, BlendMode::Composite | BlendMode::Additive)
             .then(|| minmax.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect());
+        let (label_gradient_opacity, label_gradient_functions) = match &property.classifier {
+            Classifier::Labels(table) if !table.gradient_opacity.is_empty() => {
+                let lo = lut.domain().0 as i64;
+                let mut index = vec![None; lut.entries().len()];
+                let mut functions = Vec::new();
+                for (id, f) in &table.gradient_opacity {
+                    if let Some(slot) = usize::try_from(id - lo).ok().and_then(|i| index.get_mut(i)) {
+                        *slot = Some(functions.len());
+                        functions.push(f.clone());
+                    }
+                }
+                (index, functions)
+            }
+            _ => (Vec::new(), Vec::new()),
+        };
         Ok(RayCaster {
+            label_gradient_opacity,
+            label_gradient_functions,
             data,
             dims,
             sampler: Sampler::new(data, dims),
@@ -189,14 +245,153 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         match self.property.interpolation {
             Interpolation::Linear => self.sampler.trilinear(p),
             Interpolation::Nearest => self.sampler.nearest(p),
+            Interpolation::SmoothLabels => self.dominant_label(&self.sampler.cell(p)),
         }
+    }
+
+    /// The label with the largest summed trilinear weight over the cell's corners (ties: the
+    /// first corner's), whether visible or not: the smooth-label mode's "which region is this".
+    fn dominant_label(&self, cell: &Cell) -> f32 {
+        let (ids, sums, n) = label_weights(cell);
+        let mut best = 0;
+        for i in 1..n {
+            if sums[i] > sums[best] {
+                best = i;
+            }
+        }
+        ids[best]
+    }
+
+    /// The smooth label mode (see [`Interpolation::SmoothLabels`]). Each label's 0/1 indicator is
+    /// reconstructed with the cubic B-spline (the 4x4x4 voxels around the sample): a C2-smooth
+    /// field, so its iso-1/2 surface is smooth where the trilinear one keeps the voxels' facets.
+    /// The sample lies in visible matter where the visible labels' summed indicator passes 1/2,
+    /// with a soft edge of ±1/4 (about half a voxel) that anti-aliases the surface along the ray.
+    /// Colour and opacity are the dominant visible label's own, never a blend of two labels'
+    /// colours; the shading normal is the gradient of that label's indicator, and gradient
+    /// opacity (the table's per-label function, else the property's) reads that gradient's
+    /// magnitude per mean voxel spacing.
+    #[inline(always)]
+    fn classify_smooth_labels(&self, p: [f32; 3], seg: f32, full: bool, to_eye: [f32; 3]) -> Option<([f32; 3], f32)> {
+        let shade = self.property.shading.enabled;
+        let cell = self.sampler.cell(p);
+        let v = &cell.values;
+        // Inside a region: the 8 corners agree and so does the whole block, whose range covers
+        // the B-spline's support (voxels 8b - 1 ..= 8b + 9 for samples in [8b, 8b + 8)).
+        if v.iter().all(|&x| x == v[0]) {
+            let block = self.minmax.ranges[self.minmax.linear(self.minmax.block_of([p[0] as f64, p[1] as f64, p[2] as f64]))];
+            if block[0] == block[1] {
+                let e = self.lut.lookup(v[0]);
+                if e.alpha <= 0.0 {
+                    return None;
+                }
+                let mut a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
+                if let Some(go) = self.label_gradient_opacity(v[0]) {
+                    a *= go.eval(0.0)[0] as f32;
+                }
+                let color = if shade { self.shade(e.rgb, [0.0; 3], to_eye) } else { e.rgb };
+                return (a > 0.0).then_some((color, a));
+            }
+        }
+        let support = self.bspline_support(p);
+        let mut visible_weight = 0f32;
+        let mut best: Option<(usize, LutEntry)> = None;
+        for i in 0..support.count {
+            let e = self.lut.lookup(support.ids[i]);
+            if e.alpha > 0.0 {
+                visible_weight += support.weights[i];
+                let better = match &best {
+                    None => true,
+                    Some((b, _)) => support.weights[i] > support.weights[*b],
+                };
+                if better {
+                    best = Some((i, e));
+                }
+            }
+        }
+        let (b, e) = best?;
+        let coverage = ((visible_weight - 0.5) * 2.0 + 0.5).clamp(0.0, 1.0);
+        if coverage <= 0.0 {
+            return None;
+        }
+        let mut alpha = coverage * if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
+        let go = self.label_gradient_opacity(support.ids[b]);
+        let gradient = (shade || go.is_some()).then(|| self.world_gradient(support.gradients[b]));
+        if let (Some(go), Some(g)) = (go, gradient) {
+            alpha *= self.gradient_opacity_factor(go, g);
+        }
+        if alpha <= 0.0 {
+            return None;
+        }
+        let color = if shade { self.shade(e.rgb, gradient.unwrap_or([0.0; 3]), to_eye) } else { e.rgb };
+        Some((color, alpha))
+    }
+
+    /// The labels of the 4x4x4 voxels around `p` (clamped to the edge) with their summed cubic
+    /// B-spline weights and the index-space gradients of those sums.
+    fn bspline_support(&self, p: [f32; 3]) -> LabelSupport {
+        let mut base = [0i64; 3];
+        let mut w = [[0f32; 4]; 3];
+        let mut dw = [[0f32; 4]; 3];
+        for a in 0..3 {
+            let x = volume::clamp_index(p[a], self.sampler.max_index[a]);
+            let f0 = volume::floor_index(x);
+            let f = x - f0 as f32;
+            base[a] = f0 as i64 - 1;
+            let g = 1.0 - f;
+            w[a] = [
+                g * g * g / 6.0,
+                (3.0 * f * f * f - 6.0 * f * f + 4.0) / 6.0,
+                (-3.0 * f * f * f + 3.0 * f * f + 3.0 * f + 1.0) / 6.0,
+                f * f * f / 6.0,
+            ];
+            dw[a] = [-g * g / 2.0, (3.0 * f * f - 4.0 * f) / 2.0, (-3.0 * f * f + 2.0 * f + 1.0) / 2.0, f * f / 2.0];
+        }
+        let clamp = |v: i64, a: usize| v.clamp(0, self.dims[a] as i64 - 1) as usize;
+        let mut out = LabelSupport { ids: [0.0; 64], weights: [0.0; 64], gradients: [[0.0; 3]; 64], count: 0 };
+        for dk in 0..4 {
+            let k = clamp(base[2] + dk as i64, 2);
+            for dj in 0..4 {
+                let j = clamp(base[1] + dj as i64, 1);
+                let (wjk, djk_y, djk_z) = (w[1][dj] * w[2][dk], dw[1][dj] * w[2][dk], w[1][dj] * dw[2][dk]);
+                for di in 0..4 {
+                    let i = clamp(base[0] + di as i64, 0);
+                    let label = self.sampler.fetch(i, j, k);
+                    let slot = match out.ids[..out.count].iter().position(|&id| id == label) {
+                        Some(n) => n,
+                        None => {
+                            out.ids[out.count] = label;
+                            out.count += 1;
+                            out.count - 1
+                        }
+                    };
+                    out.weights[slot] += w[0][di] * wjk;
+                    let g = &mut out.gradients[slot];
+                    g[0] += dw[0][di] * wjk;
+                    g[1] += w[0][di] * djk_y;
+                    g[2] += w[0][di] * djk_z;
+                }
+            }
+        }
+        out
+    }
+
+    /// The gradient-opacity function of a label in the smooth label mode: the table's own for
+    /// this id, else the property's.
+    #[inline]
+    fn label_gradient_opacity(&self, id: f32) -> Option<&PiecewiseFunction> {
+        let index = (id - self.lut.domain().0) as i64;
+        self.label_gradient_opacity
+            .get(usize::try_from(index).ok()?)
+            .and_then(|n| n.map(|n| &self.label_gradient_functions[n]))
+            .or(self.gradient_opacity.as_ref())
     }
 
     /// World-space gradient of the scalar by central differences one voxel either side (one-sided
     /// at the faces), with the property's interpolation, as VTK's GPU mapper computes it.
     fn scalar_gradient(&self, p: [f32; 3]) -> [f32; 3] {
         let g_index = match self.property.interpolation {
-            Interpolation::Linear => self.sampler.cell_gradient(&self.sampler.cell(p)),
+            Interpolation::Linear | Interpolation::SmoothLabels => self.sampler.cell_gradient(&self.sampler.cell(p)),
             Interpolation::Nearest => self.sampler.voxel_gradient(self.sampler.nearest_index(p)),
         };
         self.world_gradient(g_index)
@@ -407,23 +602,31 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         None
     }
 
-    fn composite(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
-        let linear = self.property.interpolation == Interpolation::Linear;
-        let classify_first = self.property.classify_order == ClassifyOrder::ClassifyFirst;
-        // Monomorphised per interpolation and classification order to keep the sample loop
-        // free of per-sample mode tests.
-        match (linear, classify_first) {
-            (true, true) => self.composite_with::<true, true>(ray, to_eye),
-            (true, false) => self.composite_with::<true, false>(ray, to_eye),
+    /// The sampling mode of the composite loop (see [`NEAREST`] and friends).
+    fn mode(&self) -> u8 {
+        match (self.property.interpolation, self.property.classify_order) {
             // Nearest sampling reads one voxel: both orders are the same.
-            (false, _) => self.composite_with::<false, false>(ray, to_eye),
+            (Interpolation::Nearest, _) => NEAREST,
+            (Interpolation::Linear, ClassifyOrder::InterpolateFirst) => INTERPOLATE_FIRST,
+            (Interpolation::Linear, ClassifyOrder::ClassifyFirst) => CLASSIFY_FIRST,
+            (Interpolation::SmoothLabels, _) => SMOOTH_LABELS,
         }
     }
 
-    fn composite_with<const LINEAR: bool, const CLASSIFY_FIRST: bool>(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
+    fn composite(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
+        // Monomorphised per sampling mode to keep the sample loop free of per-sample mode tests.
+        match self.mode() {
+            NEAREST => self.composite_with::<NEAREST>(ray, to_eye),
+            INTERPOLATE_FIRST => self.composite_with::<INTERPOLATE_FIRST>(ray, to_eye),
+            CLASSIFY_FIRST => self.composite_with::<CLASSIFY_FIRST>(ray, to_eye),
+            _ => self.composite_with::<SMOOTH_LABELS>(ray, to_eye),
+        }
+    }
+
+    fn composite_with<const MODE: u8>(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
         let mut acc = [0f32; 4];
         self.march_runs(ray, self.composite_skip(), |grid, from, to| {
-            self.composite_run::<LINEAR, CLASSIFY_FIRST>(grid, from, to, to_eye, &mut acc, None)
+            self.composite_run::<MODE>(grid, from, to, to_eye, &mut acc, None)
         });
         finish_opaque(&mut acc);
         acc
@@ -438,7 +641,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// False once the ray is opaque. The sample loop stays in this function so the per-sample
     /// step inlines into it.
     #[inline(always)]
-    fn composite_run<const LINEAR: bool, const CLASSIFY_FIRST: bool>(
+    fn composite_run<const MODE: u8>(
         &self,
         grid: &SampleGrid,
         from: i64,
@@ -452,7 +655,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             if mask.is_some_and(|m| m.hidden(t)) {
                 continue;
             }
-            if !self.composite_step::<LINEAR, CLASSIFY_FIRST>(p, seg, full, to_eye, acc) {
+            if !self.composite_step::<MODE>(p, seg, full, to_eye, acc) {
                 return false;
             }
         }
@@ -469,37 +672,30 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         acc: &mut [f32; 4],
         mask: Option<&MaskRay<'_>>,
     ) -> bool {
-        match (self.property.interpolation == Interpolation::Linear, self.property.classify_order == ClassifyOrder::ClassifyFirst)
-        {
-            (true, true) => self.composite_run::<true, true>(grid, from, to, to_eye, acc, mask),
-            (true, false) => self.composite_run::<true, false>(grid, from, to, to_eye, acc, mask),
-            (false, _) => self.composite_run::<false, false>(grid, from, to, to_eye, acc, mask),
+        match self.mode() {
+            NEAREST => self.composite_run::<NEAREST>(grid, from, to, to_eye, acc, mask),
+            INTERPOLATE_FIRST => self.composite_run::<INTERPOLATE_FIRST>(grid, from, to, to_eye, acc, mask),
+            CLASSIFY_FIRST => self.composite_run::<CLASSIFY_FIRST>(grid, from, to, to_eye, acc, mask),
+            _ => self.composite_run::<SMOOTH_LABELS>(grid, from, to, to_eye, acc, mask),
         }
     }
 
     /// The shaded colour and segment opacity of sample `k` of `grid`, `None` if transparent.
     pub(crate) fn classify_sample(&self, grid: &SampleGrid, k: i64, to_eye: [f32; 3]) -> Option<([f32; 3], f32)> {
         let (p, _, seg, full) = grid.sample(k);
-        match (self.property.interpolation == Interpolation::Linear, self.property.classify_order == ClassifyOrder::ClassifyFirst)
-        {
-            (true, true) => self.classify::<true, true>(p, seg, full, to_eye),
-            (true, false) => self.classify::<true, false>(p, seg, full, to_eye),
-            (false, _) => self.classify::<false, false>(p, seg, full, to_eye),
+        match self.mode() {
+            NEAREST => self.classify::<NEAREST>(p, seg, full, to_eye),
+            INTERPOLATE_FIRST => self.classify::<INTERPOLATE_FIRST>(p, seg, full, to_eye),
+            CLASSIFY_FIRST => self.classify::<CLASSIFY_FIRST>(p, seg, full, to_eye),
+            _ => self.classify::<SMOOTH_LABELS>(p, seg, full, to_eye),
         }
     }
 
     /// One composite sample at `p` standing for a segment `seg` long, composited front to back
     /// into `acc`. False once the ray is opaque.
     #[inline(always)]
-    fn composite_step<const LINEAR: bool, const CLASSIFY_FIRST: bool>(
-        &self,
-        p: [f32; 3],
-        seg: f32,
-        full: bool,
-        to_eye: [f32; 3],
-        acc: &mut [f32; 4],
-    ) -> bool {
-        match self.classify::<LINEAR, CLASSIFY_FIRST>(p, seg, full, to_eye) {
+    fn composite_step<const MODE: u8>(&self, p: [f32; 3], seg: f32, full: bool, to_eye: [f32; 3], acc: &mut [f32; 4]) -> bool {
+        match self.classify::<MODE>(p, seg, full, to_eye) {
             Some((color, alpha)) => {
                 over(acc, color, alpha);
                 acc[3] < EARLY_TERMINATION_ALPHA
@@ -511,15 +707,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// Classifies the sample at `p` standing for a segment `seg` long: colour and opacity from
     /// the tables (corrected for the segment), gradient opacity, shading. `None` if transparent.
     #[inline(always)]
-    fn classify<const LINEAR: bool, const CLASSIFY_FIRST: bool>(
-        &self,
-        p: [f32; 3],
-        seg: f32,
-        full: bool,
-        to_eye: [f32; 3],
-    ) -> Option<([f32; 3], f32)> {
+    fn classify<const MODE: u8>(&self, p: [f32; 3], seg: f32, full: bool, to_eye: [f32; 3]) -> Option<([f32; 3], f32)> {
+        if MODE == SMOOTH_LABELS {
+            return self.classify_smooth_labels(p, seg, full, to_eye);
+        }
         let shade = self.property.shading.enabled;
-        let (linear, classify_first) = (LINEAR, CLASSIFY_FIRST);
+        let (linear, classify_first) = (MODE != NEAREST, MODE == CLASSIFY_FIRST);
         let needs_gradient = shade || self.gradient_opacity.is_some();
         // Classification, plus what the gradient needs (the cell, or the nearest voxel).
         let (rgb, mut alpha, cell, opacity_gradient) = if linear {
@@ -618,7 +811,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 }
                 trilinear_blend(&cell.values, cell.frac)
             } else {
-                self.sampler.nearest(p)
+                self.scalar(p)
             };
             best.set(if maximum { best.get().max(s) } else { best.get().min(s) });
             // Past the saturation value the classified pixel cannot change any more.

@@ -154,6 +154,10 @@ pub struct LabelTable {
     entries: Vec<(i64, [f32; 4])>,
     /// What an id missing from the table gets.
     pub missing: MissingLabel,
+    /// Per-label gradient-opacity functions (smooth label mode), by id; labels not listed use
+    /// the property's. `x` is the magnitude of the label's indicator gradient per mean voxel
+    /// spacing: 0 inside a region, about 1 across its boundary.
+    pub gradient_opacity: Vec<(i64, PiecewiseFunction)>,
 }
 
 /// The defined result for a label id that the table does not list.
@@ -183,7 +187,7 @@ impl LabelTable {
                 return Err(Error::tf("labels", format!("fallback opacity {opacity} must lie in [0, 1]")));
             }
         }
-        Ok(LabelTable { entries, missing })
+        Ok(LabelTable { entries, missing, gradient_opacity: Vec::new() })
     }
 
     pub fn entries(&self) -> &[(i64, [f32; 4])] {
@@ -356,6 +360,19 @@ impl ScalarLut {
         let last = (entries.len() - 1) as f32;
         let step_rgba = entries.iter().map(|e| [e.rgb[0], e.rgb[1], e.rgb[2], e.alpha_step]).collect();
         ScalarLut { entries, step_rgba, lo, scale, last, labels, visible_before }
+    }
+
+    /// The entries, in order (for ports such as the GPU crate, which upload the table as it is
+    /// and repeat [`ScalarLut::lookup`]'s index maths).
+    pub fn entries(&self) -> &[LutEntry] {
+        &self.entries
+    }
+
+    /// `(value at entry 0, entries per value unit, label table?)`: the index maths of
+    /// [`ScalarLut::lookup`] is `x = clamp((v - lo) * scale, 0, len - 1)`, then the nearest
+    /// entry for a label table and linear interpolation between entries otherwise.
+    pub fn domain(&self) -> (f32, f32, bool) {
+        (self.lo, self.scale, self.labels)
     }
 
     /// Whether any value in `[v_min, v_max]` has non-zero opacity: exact for this table, including

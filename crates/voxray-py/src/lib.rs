@@ -394,7 +394,7 @@ impl Layer {
     #[new]
     #[pyo3(signature = (
         volume, *, color=None, opacity=None, gradient_opacity=None, labels=None,
-        label_missing_opacity=None, blend="composite", iso_values=Vec::new(), interpolation="linear",
+        label_missing_opacity=None, label_gradient_opacity=Vec::new(), blend="composite", iso_values=Vec::new(), interpolation="linear",
         classify_first=false, shade=false, ambient=0.1, diffuse=0.7, specular=0.2, specular_power=10.0,
         opacity_unit_distance=1.0, crop=None, clip_planes=Vec::new(), mask=None, visible=true, transform=None
     ))]
@@ -407,6 +407,7 @@ impl Layer {
         gradient_opacity: Option<Vec<[f64; 4]>>,
         labels: Option<Vec<(i64, [f32; 4])>>,
         label_missing_opacity: Option<f32>,
+        label_gradient_opacity: Vec<(i64, Vec<[f64; 4]>)>,
         blend: &str,
         iso_values: Vec<f64>,
         interpolation: &str,
@@ -430,7 +431,13 @@ impl Layer {
                     None => MissingLabel::Hidden,
                     Some(opacity) => MissingLabel::HashedColor { opacity },
                 };
-                Classifier::Labels(LabelTable::new(entries, missing).map_err(err)?)
+                let mut table = LabelTable::new(entries, missing).map_err(err)?;
+                for (id, nodes) in label_gradient_opacity {
+                    let nodes = nodes.iter().map(|n| Node { x: n[0], y: [n[1]], midpoint: n[2], sharpness: n[3] }).collect();
+                    let f = Piecewise::new(&format!("label {id} gradient_opacity"), nodes, (0.0, 1.0)).map_err(err)?;
+                    table.gradient_opacity.push((id, f));
+                }
+                Classifier::Labels(table)
             }
             (None, Some(color), Some(opacity)) => {
                 let color =
@@ -458,7 +465,11 @@ impl Layer {
                 py,
                 "interpolation",
                 interpolation,
-                &[("nearest", Interpolation::Nearest), ("linear", Interpolation::Linear)],
+                &[
+                    ("nearest", Interpolation::Nearest),
+                    ("linear", Interpolation::Linear),
+                    ("smooth", Interpolation::SmoothLabels),
+                ],
             )?,
             classify_order: if classify_first { ClassifyOrder::ClassifyFirst } else { ClassifyOrder::InterpolateFirst },
             blend: parse_enum(
