@@ -148,3 +148,34 @@ def test_cli_turntable(tmp_path):
     res = CliRunner().invoke(app, ["turntable", str(ct), "-o", str(tmp_path / "ct.mp4x"), "--frames", "3"])
     assert res.exit_code == 2 and "use one of .gif, .mp4" in res.output
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ct.mp4", "frog.gif"]
+
+
+def test_cli_turntable_from_a_scene_file(tmp_path):
+    """`voxray turntable --scene`: frames of the scene's layers, starting at the scene's view."""
+    import json
+
+    import imageio.v3 as iio
+    from typer.testing import CliRunner
+
+    from voxray.cli import app
+
+    root = Path(__file__).resolve().parents[1] / "examples" / "data"
+    scene = {"volumes": [{"path": str(root / "frogtissue.mhd"), "labels": str(root / "colorfile.txt")},
+                         {"path": str(root / "frogtissue.mhd"), "labels": str(root / "colorfile.txt"),
+                          "transform": [[1, 0, 0, 600], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]}],
+             "camera": {"azimuth": 30, "elevation": 10}}
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(scene))
+    out = tmp_path / "spin.gif"
+    res = CliRunner().invoke(app, ["turntable", "--scene", str(path), "-o", str(out), "--frames", "4", "--size", "48x32",
+                                   "--no-progress"])
+    assert res.exit_code == 0, res.output
+    frames = iio.imread(out, index=None)
+    assert frames.shape[:3] == (4, 32, 48)
+    # Frame 0 is the scene's own view.
+    first = np.asarray(voxray.Scene.load(path).render(size=(48, 32)))[..., :3]
+    assert np.abs(frames[0][..., :3].astype(int) - first.astype(int)).mean() < 3.0
+    res = CliRunner().invoke(app, ["turntable", str(root / "frogtissue.mhd"), "--scene", str(path), "-o",
+                                   str(tmp_path / "x.gif")])
+    assert res.exit_code != 0 and "one of them" in res.output
+    assert not (tmp_path / "x.gif").exists()

@@ -321,13 +321,12 @@ def export_mesh_cmd(
 
 @app.command()
 def turntable(
-    input: Path = typer.Argument(..., help="Volume file or DICOM folder."),
+    input: Optional[Path] = typer.Argument(None, help="Volume file or DICOM folder."),
     output: Path = typer.Option(..., "-o", "--output", help="Output .gif or .mp4."),
-    # SCENE (for the lead): a `--scene FILE` option goes here; read the scene and pass it to
-    # voxray.turntable(...) in place of `vol` below (INPUT then becomes optional).
+    scene: Optional[Path] = typer.Option(None, "--scene", help="Spin a scene file (several volumes) instead of INPUT; its view is the start."),
     frames: int = typer.Option(36, "--frames", help="Number of frames over one turn."),
     size: str = typer.Option("256x256", "--size", help="Frame size WxH (even numbers for MP4)."),
-    elevation: float = typer.Option(20.0, "--elevation", help="Camera tilt, degrees."),
+    elevation: Optional[float] = typer.Option(None, "--elevation", help="Camera tilt, degrees (default 20, or the scene's)."),
     fps: float = typer.Option(12.0, "--fps", help="Frames per second."),
     labels: Optional[Path] = typer.Option(None, "--labels", help="Label colour file: index,name,R,G,B lines."),
     label_opacity: float = typer.Option(1.0, "--label-opacity", help="Opacity of every label (per unit distance)."),
@@ -344,6 +343,20 @@ def turntable(
 
     w, h = _size(size)
     bg = _background(background)
+    if (scene is None) == (input is None):
+        raise _fail("give a volume file or --scene FILE (one of them)")
+    if scene is not None:
+        try:
+            loaded = voxray.Scene.load(scene)
+            with _NewFolders(output):
+                voxray.turntable(loaded, output, frames=frames, size=(w, h), fps=fps, progress=progress,
+                                 azimuth=loaded.view["azimuth"],
+                                 elevation=loaded.view["elevation"] if elevation is None else elevation)
+        except (VoxrayError, FileNotFoundError) as exc:
+            raise _fail(exc) from None
+        typer.echo(f"wrote {output} ({frames} frames, {w}x{h}, {len(loaded.layers)} volumes)")
+        return
+    elevation = 20.0 if elevation is None else elevation
     try:
         vol = voxray.read(input)
         kwargs: dict = {}
