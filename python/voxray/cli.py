@@ -349,9 +349,10 @@ def turntable(
         try:
             loaded = voxray.Scene.load(scene)
             with _NewFolders(output):
+                # Rendering a Scene orbits on top of its own view: start there, tilted to --elevation.
+                tilt = 0.0 if elevation is None else elevation - loaded.view["elevation"]
                 voxray.turntable(loaded, output, frames=frames, size=(w, h), fps=fps, progress=progress,
-                                 azimuth=loaded.view["azimuth"],
-                                 elevation=loaded.view["elevation"] if elevation is None else elevation)
+                                 azimuth=0.0, elevation=tilt)
         except (VoxrayError, FileNotFoundError) as exc:
             raise _fail(exc) from None
         typer.echo(f"wrote {output} ({frames} frames, {w}x{h}, {len(loaded.layers)} volumes)")

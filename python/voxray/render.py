@@ -16,6 +16,9 @@ from .volume import Volume
 
 __all__ = ["render", "render_layers", "BLEND_MODES"]
 
+#: The default background. Compared by identity: a Scene keeps its own background unless one is given.
+BLACK = (0.0, 0.0, 0.0)
+
 
 def _size(size: Any) -> Tuple[int, int]:
     try:
@@ -65,8 +68,8 @@ def render(
     zoom: float = 1.0,
     dolly: float = 1.0,
     parallel: bool = False,
-    size: Tuple[int, int] = (512, 512),
-    background: Optional[Sequence[float]] = (0.0, 0.0, 0.0),
+    size: Optional[Tuple[int, int]] = None,
+    background: Optional[Sequence[float]] = BLACK,
     threads: Optional[int] = None,
     empty_space_skipping: bool = True,
     overlap: str = "mix",
@@ -117,6 +120,7 @@ def render(
     parallel : bool
         Parallel projection for the default camera.
     size : (width, height)
+        Default 512x512 (a Scene's own size).
     background : (r, g, b) in [0, 1], or None
         None gives a transparent background (the image keeps the volume's alpha).
     threads : int, optional
@@ -152,9 +156,15 @@ def render(
     from .scene import Scene
 
     if isinstance(volume, Scene):
-        return volume.render(camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
-                             size=size, background=background, threads=threads,
-                             empty_space_skipping=empty_space_skipping)
+        # The scene's own view, with the orbit keywords applied on top and size/background only
+        # when given.
+        view = volume.view
+        return volume.render(
+            camera=camera, azimuth=view["azimuth"] + azimuth, elevation=view["elevation"] + elevation,
+            roll=view["roll"] + roll, zoom=view["zoom"] * zoom, dolly=view["dolly"] * dolly, size=size,
+            background="scene" if background is BLACK else background, threads=threads,
+            empty_space_skipping=empty_space_skipping,
+        )
     layer_kwargs = dict(
         labels=labels, cmap=cmap, range=range, color=color, opacity=opacity, gradient_opacity=gradient_opacity,
         blend=blend, iso=iso, interpolation=interpolation, classify_first=classify_first, shade=shade,
@@ -181,7 +191,7 @@ def render(
             raise VoxrayError(f"item {n} of the list must be a voxray.Volume or voxray.Layer, got {type(item).__name__}")
     return render_layers(
         layers, camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
-        parallel=parallel, size=size, background=background, threads=threads,
+        parallel=parallel, size=(512, 512) if size is None else size, background=background, threads=threads,
         empty_space_skipping=empty_space_skipping, overlap=overlap, world_crop=world_crop,
         sample_distance=sample_distance, clip_planes=clip_planes,
     )
