@@ -231,7 +231,7 @@ def test_absurd_size_fails_fast(vol, size):
     assert time.perf_counter() - t0 < 1.0
 
 
-@pytest.mark.parametrize("size", ["16x12", 16, (16,), (16, 12, 3), None])
+@pytest.mark.parametrize("size", ["16x12", 16, (16,), (16, 12, 3), (16, None)])
 def test_size_not_a_pair(vol, size):
     raises(lambda: render(vol, size=size), "size")
 
