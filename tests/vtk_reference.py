@@ -643,6 +643,227 @@ def vtk_render(
         v["vtkOutputWindow"].SetInstance(prev_out)
 
 
+# --------------------------------------------------------------------------- several volumes
+#: Keys of one input of ``vtk_render_multi`` (the per-volume arguments of ``vtk_render``).
+_MULTI_INPUT_KEYS = frozenset({
+    "array", "spacing", "origin", "direction", "world_from_volume", "color_points", "opacity_points",
+    "gradient_opacity_points", "interpolation", "shade", "ambient", "diffuse", "specular",
+    "specular_power", "opacity_unit_distance",
+})
+
+
+def _multi_input_volume(v, spec: Dict[str, Any], keep: list):
+    """One ``vtkMultiVolume`` input: its vtkImageData and a vtkVolume with property and user matrix.
+
+    The property is built exactly as ``vtk_render`` builds it (TF nodes as given, VTK's GPU
+    defaults for missing TFs, no gradient opacity unless asked for). ``keep`` receives the
+    numpy buffer and VTK arrays, which must outlive the render.
+    """
+    unknown = set(spec) - _MULTI_INPUT_KEYS
+    if unknown:
+        raise ValueError(f"unknown input keys {sorted(unknown)}; use {sorted(_MULTI_INPUT_KEYS)}")
+    if "array" not in spec:
+        raise ValueError("every input needs an 'array'")
+    interpolation = spec.get("interpolation", "linear")
+    if interpolation not in ("linear", "nearest"):
+        raise ValueError(f"interpolation must be 'linear' or 'nearest', got {interpolation!r}")
+    img, flat, vtk_arr = _as_vtk_image(v, spec["array"], spec.get("spacing", (1.0, 1.0, 1.0)),
+                                       spec.get("origin", (0.0, 0.0, 0.0)), spec.get("direction"))
+    keep.extend((img, flat, vtk_arr))
+    finite = flat[np.isfinite(flat)] if flat.dtype.kind == "f" else flat
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    color_points = spec.get("color_points") or [(lo, 0.0, 0.0, 0.0), (hi, 1.0, 1.0, 1.0)]
+    opacity_points = spec.get("opacity_points") or [(lo, 0.0), (hi, 0.5)]
+    ctf = v["vtkColorTransferFunction"]()
+    for x, r, g, b in color_points:
+        ctf.AddRGBPoint(float(x), float(r), float(g), float(b))
+    otf = v["vtkPiecewiseFunction"]()
+    for x, a in opacity_points:
+        otf.AddPoint(float(x), float(a))
+    prop = v["vtkVolumeProperty"]()
+    prop.SetColor(ctf)
+    prop.SetScalarOpacity(otf)
+    if spec.get("gradient_opacity_points") is not None:
+        gtf = v["vtkPiecewiseFunction"]()
+        for gm, a in spec["gradient_opacity_points"]:
+            gtf.AddPoint(float(gm), float(a))
+        prop.SetGradientOpacity(gtf)
+    if interpolation == "linear":
+        prop.SetInterpolationTypeToLinear()
+    else:
+        prop.SetInterpolationTypeToNearest()
+    prop.SetShade(1 if spec.get("shade", False) else 0)
+    prop.SetAmbient(float(spec.get("ambient", 0.1)))
+    prop.SetDiffuse(float(spec.get("diffuse", 0.7)))
+    prop.SetSpecular(float(spec.get("specular", 0.2)))
+    prop.SetSpecularPower(float(spec.get("specular_power", 10.0)))
+    prop.SetScalarOpacityUnitDistance(float(spec.get("opacity_unit_distance", 1.0)))
+    vol = v["vtkVolume"]()
+    vol.SetProperty(prop)
+    user = spec.get("world_from_volume")
+    if user is not None:
+        user = np.asarray(user, dtype=float)
+        if user.shape != (4, 4):
+            raise ValueError("world_from_volume must be 4x4")
+        mat = v["vtkMatrix4x4"]()
+        mat.DeepCopy(user.ravel().tolist())  # row-major, like numpy
+        vol.SetUserMatrix(mat)
+    keep.extend((ctf, otf, prop))
+    return img, vol
+
+
+def _multi_sample_distance(inputs: Sequence[Dict[str, Any]], sample_distance: Optional[float]) -> float:
+    """The step VTK takes through a vtkMultiVolume (for reporting): the explicit one, or with
+    AutoAdjustSampleDistances the smallest world spacing of the input on port 0 *only*
+    (vtkOpenGLGPUVolumeRayCastMapper::vtkInternal::UpdateSamplingDistance reads
+    ``GetTransformedInput(0)`` and ``AssembledInputs[0].Volume->GetMatrix()``)."""
+    if sample_distance is not None:
+        return float(sample_distance)
+    first = inputs[0]
+    return _effective_sample_distance("gpu", None, first.get("spacing", (1.0, 1.0, 1.0)),
+                                      first.get("world_from_volume"))
+
+
+def vtk_render_multi(
+    inputs: Sequence[Dict[str, Any]],
+    *,
+    sample_distance: Optional[float] = None,
+    camera: Optional[Dict[str, Any]] = None,
+    azimuth: float = 0.0,
+    elevation: float = 0.0,
+    roll: float = 0.0,
+    zoom: float = 1.0,
+    dolly: float = 1.0,
+    size: Tuple[int, int] = (128, 128),
+    background: Sequence[float] = (0.0, 0.0, 0.0),
+    _window_class: Optional[str] = None,
+) -> Dict[str, Any]:
+    """Render several volumes in one ``vtkMultiVolume`` on one ``vtkGPUVolumeRayCastMapper``.
+
+    This is VTK's multi-volume path (VTK-SEMANTICS.md §12): input ``n`` of the list goes on
+    mapper input port ``n`` and its own ``vtkVolume`` (property and user matrix) is registered
+    with ``vtkMultiVolume.SetVolume(volume, n)``; only the vtkMultiVolume is added to the
+    renderer. VTK samples every input at each step of one ray through the union box and
+    composites them in port order. Only composite blending exists on this path; lighting and the
+    sample distance come from port 0. Window, readback, jittering (off), camera handling and
+    the returned picture are exactly those of :func:`vtk_render`.
+
+    Parameters
+    ----------
+    inputs : list of dict
+        One dict per volume, in port order, with the per-volume keywords of :func:`vtk_render`:
+        ``array`` (required), ``spacing``, ``origin``, ``direction``, ``world_from_volume``
+        (the vtkVolume user matrix), ``color_points``, ``opacity_points``,
+        ``gradient_opacity_points``, ``interpolation``, ``shade``, ``ambient``, ``diffuse``,
+        ``specular``, ``specular_power``, ``opacity_unit_distance``.
+    sample_distance : float, optional
+        None keeps VTK's AutoAdjustSampleDistances, which steps by the smallest world spacing
+        of **port 0's** input whatever the others are; a float is used for the whole scene.
+    camera, azimuth, elevation, roll, zoom, dolly, size, background
+        As in :func:`vtk_render`; ``ResetCamera`` uses ``vtkMultiVolume.GetBounds()``.
+
+    Returns
+    -------
+    dict
+        ``image`` (float32 (H, W, 4), row 0 at the top), ``camera``, ``seconds``,
+        ``sample_distance`` (the step VTK uses, see ``sample_distance``), ``bounds`` (what
+        ``vtkMultiVolume.GetBounds()`` reported), ``fragment_shader`` (the GLSL VTK generated for
+        this scene, or None if it could not be read back), ``window``, ``gl_renderer``, ``vtk_log``.
+    """
+    from vtkmodules.vtkRenderingVolume import vtkMultiVolume
+
+    v = _vtk()
+    inputs = list(inputs)
+    if len(inputs) < 1:
+        raise ValueError("vtk_render_multi needs at least one input")
+    width, height = (int(s) for s in size)
+    window_class = _window_class
+    if window_class is None:
+        probe = _probe()
+        if not probe.get("ok"):
+            raise RuntimeError(probe.get("reason"))
+        window_class = probe["window"]
+
+    log = v["vtkStringOutputWindow"]()
+    prev_out = v["vtkOutputWindow"].GetInstance()
+    v["vtkOutputWindow"].SetInstance(log)
+    rw = None
+    keep: list = []  # numpy buffers and VTK objects that must outlive the render
+    try:
+        mapper = v["gpu"]()
+        mapper.SetUseJittering(0)  # deterministic samples at t = k * step (§3)
+        mapper.SetBlendModeToComposite()  # the only mode vtkMultiVolume implements
+        if sample_distance is not None:
+            mapper.SetAutoAdjustSampleDistances(0)
+            mapper.SetSampleDistance(float(sample_distance))
+        multi = vtkMultiVolume()
+        multi.SetMapper(mapper)
+        for port, spec in enumerate(inputs):
+            img, vol = _multi_input_volume(v, spec, keep)
+            mapper.SetInputDataObject(port, img)
+            multi.SetVolume(vol, port)
+            keep.append(vol)
+
+        rw = _make_window(window_class)
+        ren = v["vtkRenderer"]()
+        ren.SetBackground(*map(float, background))
+        ren.SetBackgroundAlpha(0.0)
+        rw.AddRenderer(ren)
+        rw.SetSize(width, height)
+        ren.AddVolume(multi)
+        cam = ren.GetActiveCamera()
+        if camera is not None:
+            _set_camera(cam, camera)
+        else:
+            ren.ResetCamera()
+            cam.Azimuth(float(azimuth))
+            cam.Elevation(float(elevation))
+            cam.Roll(float(roll))
+            cam.Zoom(float(zoom))
+            cam.Dolly(float(dolly))
+            cam.OrthogonalizeViewUp()
+        ren.ResetCameraClippingRange()
+        t0 = time.perf_counter()
+        rw.Render()
+        rw.WaitForCompletion()
+        seconds = [time.perf_counter() - t0]
+
+        buf = v["vtkFloatArray"]()
+        rw.GetRGBAPixelData(0, 0, width - 1, height - 1, 0, buf)
+        pix = v["ns"].vtk_to_numpy(buf).reshape(height, width, 4)
+        image = np.clip(pix[::-1], 0.0, 1.0).astype(np.float32, copy=True)  # row 0 = top
+
+        shader = None
+        try:
+            program = rw.GetShaderCache().GetLastShaderBound()
+            source = program.GetFragmentShader().GetSource() if program is not None else ""
+            shader = source if "castRay" in source else None
+        except Exception:  # only informative; older VTK may not expose it
+            shader = None
+
+        text = log.GetOutput() or ""
+        if "ERROR:" in text:
+            raise RuntimeError("VTK reported an error while rendering:\n" + text.strip())
+        return dict(
+            image=image,
+            camera=_camera_dict(cam),
+            seconds=seconds,
+            sample_distance=_multi_sample_distance(inputs, sample_distance),
+            bounds=tuple(float(b) for b in multi.GetBounds()),
+            fragment_shader=shader,
+            window=window_class,
+            gl_renderer=_gl_renderer(rw),
+            vtk_log=[s for s in text.split("\n\n") if s.strip()],
+        )
+    finally:
+        if rw is not None:
+            rw.Finalize()
+        v["vtkOutputWindow"].SetInstance(prev_out)
+
+
+__all__.append("vtk_render_multi")
+
+
 # --------------------------------------------------------------------------- CLI probe
 def _main(argv: Sequence[str]) -> int:
     if len(argv) >= 2 and argv[0] == "--probe-class":
