@@ -74,6 +74,7 @@ def render(
     empty_space_skipping: bool = True,
     overlap: str = "mix",
     world_crop: Any = None,
+    preview: int = 1,
 ) -> Image:
     """Ray-casts one volume or a scene of several on the CPU (no GPU, no OpenGL); returns the image.
 
@@ -134,6 +135,10 @@ def render(
         front of later ones at equal depth.
     world_crop : (x0, x1, y0, y1, z0, z1), optional
         A world-space box that crops every layer.
+    preview : int
+        Progressive rendering: a factor ``n > 1`` renders ``n`` times fewer pixels per axis with
+        ``n`` times longer steps and upsamples the result (about ``n**3`` times faster), for frames
+        while the camera moves; 1 (the default) is full quality.
 
     Returns
     -------
@@ -163,7 +168,7 @@ def render(
             camera=camera, azimuth=view["azimuth"] + azimuth, elevation=view["elevation"] + elevation,
             roll=view["roll"] + roll, zoom=view["zoom"] * zoom, dolly=view["dolly"] * dolly, size=size,
             background="scene" if background is BLACK else background, threads=threads,
-            empty_space_skipping=empty_space_skipping,
+            empty_space_skipping=empty_space_skipping, preview=preview,
         )
     layer_kwargs = dict(
         labels=labels, cmap=cmap, range=range, color=color, opacity=opacity, gradient_opacity=gradient_opacity,
@@ -193,7 +198,7 @@ def render(
         layers, camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
         parallel=parallel, size=(512, 512) if size is None else size, background=background, threads=threads,
         empty_space_skipping=empty_space_skipping, overlap=overlap, world_crop=world_crop,
-        sample_distance=sample_distance, clip_planes=clip_planes,
+        sample_distance=sample_distance, clip_planes=clip_planes, preview=preview,
     )
 
 
@@ -215,8 +220,11 @@ def render_layers(
     world_crop: Any = None,
     sample_distance: Optional[float] = None,
     clip_planes: Iterable[Any] = (),
+    preview: int = 1,
 ) -> Image:
     """Renders prepared layers: the one path behind :func:`render` and :meth:`Scene.render`."""
+    if isinstance(preview, bool) or not isinstance(preview, (int, np.integer)) or not 1 <= preview <= 16:
+        raise VoxrayError(f"preview={preview!r} must be a whole factor from 1 (full quality) to 16")
     if overlap not in ("mix", "over"):
         raise VoxrayError(f"overlap={overlap!r}; choose 'mix' or 'over'")
     width, height = _size(size)
@@ -232,18 +240,37 @@ def render_layers(
     if threads is not None and int(threads) < 1:
         raise VoxrayError(f"threads={threads}: at least one thread is needed")
     core_layers = [layer._core_layer(layers, n) for n, layer in enumerate(layers)]
+    step = None if sample_distance is None else float(sample_distance)
+    if preview > 1:
+        # A preview frame: `preview` times fewer pixels per axis and `preview` times longer steps
+        # (opacity is corrected for the step, so the look is kept), upsampled afterwards.
+        if step is None:
+            step = min(min(layer._layer.world_spacing) for layer in layers if layer.visible)
+        step *= preview
+    render_w, render_h = (width, height) if preview == 1 else (max(1, -(-width // preview)), max(1, -(-height // preview)))
     premultiplied = _core.render_scene(
         core_layers,
-        width=width,
-        height=height,
+        width=render_w,
+        height=render_h,
         camera=camera,
         overlap=overlap,
-        sample_distance=None if sample_distance is None else float(sample_distance),
+        sample_distance=step,
         clip_planes=_planes(clip_planes),
         world_crop=_box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates"),
         threads=None if threads is None else int(threads),
         empty_space_skipping=bool(empty_space_skipping),
     )
+    if preview > 1:
+        premultiplied = _upsample(premultiplied, width, height)
     img = Image(premultiplied, background=background)
     img.camera = camera
     return img
+
+
+def _upsample(rgba: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Bilinear upsampling of premultiplied RGBA (Pillow's float mode, per channel)."""
+    from PIL import Image as PILImage
+
+    channels = [np.asarray(PILImage.fromarray(np.ascontiguousarray(rgba[..., c]), mode="F").resize(
+        (width, height), PILImage.BILINEAR)) for c in range(4)]
+    return np.clip(np.stack(channels, axis=-1), 0.0, 1.0).astype(np.float32)
