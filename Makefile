@@ -15,7 +15,7 @@ ifneq ($(filter-out baseline,$(VOXRAY_CPU)),)
 export RUSTFLAGS := -C target-cpu=$(VOXRAY_CPU)
 endif
 
-.PHONY: help install system-deps demo test test-rust test-python bench lint fmt clean
+.PHONY: help install system-deps frontend demo test test-rust test-python bench lint fmt clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  make %-12s %s\n", $$1, $$2}'
@@ -26,10 +26,24 @@ system-deps: ## system packages (EGL/Mesa for the VTK reference renders, Mesa Vu
 $(VENV)/.deps: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg
+	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg anywidget playwright
 	touch $@
 
-install: system-deps $(VENV)/.deps ## build the Rust extension (release) into the venv
+# The viewer's front end (TypeScript, frontend/) is built into python/voxray/viewer/static/, which is
+# committed and ships in the wheel: without Node.js the committed build is used (docs/viewer.md).
+VIEWER_BUILD := python/voxray/viewer/static/build-info.json
+FRONTEND_SRC := $(wildcard frontend/src/*) frontend/package.json frontend/package-lock.json frontend/tsconfig.json frontend/build.mjs
+
+frontend/node_modules/.installed: frontend/package.json frontend/package-lock.json
+	@if command -v npm >/dev/null 2>&1; then cd frontend && npm ci --no-audit --no-fund --silent && touch node_modules/.installed; fi
+
+$(VIEWER_BUILD): $(FRONTEND_SRC) frontend/node_modules/.installed
+	@if command -v npm >/dev/null 2>&1; then cd frontend && npm run --silent build; \
+	else echo "frontend: Node.js/npm not found; using the committed viewer build in python/voxray/viewer/static"; fi
+
+frontend: $(VIEWER_BUILD) ## build the viewer's TypeScript (npm ci + esbuild) into python/voxray/viewer/static
+
+install: system-deps $(VENV)/.deps frontend ## build the Rust extension (release) into the venv
 	$(VENV)/bin/maturin develop --release --quiet --manifest-path crates/voxray-py/Cargo.toml
 
 demo: install ## install, then render the bundled examples to PNGs under examples/out/

@@ -7,6 +7,8 @@
 # - libosmesa6: CPU fallback for VTK (vtkOSOpenGLRenderWindow) when EGL fails;
 #   tests/vtk_reference.py tries it second.
 # - mesa-vulkan-drivers: Vulkan ICDs (lavapipe on CPU) for later GPU work.
+# - chromium: headless browser for the viewer's end-to-end tests (tests/test_viewer.py drives
+#   /usr/bin/chromium with Playwright; Playwright's own browser downloads are not used).
 #
 # Idempotent: does nothing when every package is already installed.
 set -euo pipefail
@@ -21,6 +23,7 @@ PACKAGES=(
   libgbm1
   libosmesa6
   mesa-vulkan-drivers
+  chromium
 )
 
 missing=()
@@ -42,5 +45,5 @@ if [[ "$(id -u)" -ne 0 ]]; then
   SUDO="sudo"
 fi
 export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get update
-$SUDO apt-get install -y --no-install-recommends libegl1 libegl-mesa0 libgl1 libglx-mesa0 libgl1-mesa-dri libglapi-mesa libgbm1 libosmesa6 mesa-vulkan-drivers
+$SUDO apt-get update -qq
+$SUDO apt-get install -y -qq --no-install-recommends libegl1 libegl-mesa0 libgl1 libglx-mesa0 libgl1-mesa-dri libglapi-mesa libgbm1 libosmesa6 mesa-vulkan-drivers chromium

@@ -24,6 +24,17 @@ from .presets import PRESETS, Preset, preset
 from .volume import Volume, read
 from .turntable import turntable
 
+
+def __getattr__(name: str):
+    # voxray.Viewer (the notebook viewer) needs anywidget: imported on first use, so that
+    # `import voxray` does not (pip install 'voxray[viewer]').
+    if name == "Viewer":
+        from .viewer.widget import Viewer
+
+        return Viewer
+    raise AttributeError(f"module 'voxray' has no attribute {name!r}")
+
+
 __all__ = [
     "BLEND_MODES",
     "Camera",

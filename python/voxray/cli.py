@@ -1,4 +1,4 @@
-"""The ``voxray`` command line: ``voxray render`` and ``voxray info``."""
+"""The ``voxray`` command line: ``voxray render``, ``voxray info``, ``voxray view`` and the rest."""
 
 from __future__ import annotations
 
@@ -382,6 +382,41 @@ def _label_table(path: Path, opacity: float) -> "object":
     if detect_format(path) == "colorfile":
         return voxray.LabelTable.from_colorfile(path, opacity=opacity)
     return voxray.LabelTable.from_file(path, opacity=opacity)
+
+
+@app.command()
+def view(
+    files: Optional[List[Path]] = typer.Argument(None, help="Volume files (or DICOM folders) to show together."),
+    scene: Optional[Path] = typer.Option(None, "--scene", help="Open a scene file (JSON/TOML) instead of FILEs."),
+    labels: List[str] = typer.Option([], "--labels", help="Label colour table of the n-th FILE (repeat in FILE order; 'none' skips a file)."),
+    label_opacity: float = typer.Option(1.0, "--label-opacity", help="Opacity of every label (per unit distance)."),
+    size: Optional[str] = typer.Option(None, "--size", help="Render size WxH (default 512x512, or the scene's)."),
+    port: int = typer.Option(0, "--port", help="Port (default: a free one)."),
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on; any other than loopback requires the random access token printed in the URL."),
+    no_browser: bool = typer.Option(False, "--no-browser", help="Print the URL only; do not open a browser."),
+) -> None:
+    """Open the interactive viewer in the browser (docs/viewer.md): orbit, edit transfer functions and
+    labels, move volumes, save PNGs and scene files."""
+    from .viewer import ViewerError, ViewerSession, serve
+
+    if (scene is None) == (not files):
+        raise _fail("give volume files or --scene FILE (one of them)")
+    wh = _size(size) if size is not None else None
+    try:
+        if scene is not None:
+            if labels:
+                raise _fail("--labels goes with FILEs; a scene file names its own label tables")
+            session = ViewerSession.from_scene_file(scene, size=wh)
+        else:
+            tables = [None if t.strip().lower() in ("", "none", "-") else Path(t) for t in labels]
+            session = ViewerSession.from_files(list(files or []), labels=tables, label_opacity=label_opacity,
+                                               size=wh or (512, 512))
+    except (ViewerError, VoxrayError, FileNotFoundError) as exc:
+        raise _fail(exc) from None
+    try:
+        serve(session, host=host, port=port, open_browser=not no_browser)
+    except OSError as exc:  # the port is taken, the address is not this machine's, ...
+        raise _fail(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
 
 
 @app.command("presets")

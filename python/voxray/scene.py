@@ -45,6 +45,7 @@ VOLUME_KEYS = {
     "labels": "label colour table file (index,name,R,G,B; .ctbl; ITK-SNAP; FreeSurfer LUT)",
     "label_opacity": "opacity of every label (default 1)",
     "label_background": "label id drawn transparent (default 0; null for none)",
+    "label_overrides": 'per-label edits: {"<id>": {"color": [r, g, b], "opacity": a, "visible": false}}',
     "preset": "a named transfer function (voxray presets)",
     "cmap": "matplotlib colormap name",
     "range": "[lo, hi] of the colormap and opacity ramp",
@@ -486,8 +487,10 @@ class _SceneReader:
                 if key in spec:
                     raise self.fail(f"{at}.{key}", "a label volume is coloured by its 'labels' table; remove one of them")
             kw["labels"] = self.label_table(at, spec, volume)
-        elif "label_opacity" in spec or "label_background" in spec:
-            key = "label_opacity" if "label_opacity" in spec else "label_background"
+            if "label_overrides" in spec:
+                kw["labels"] = self.label_overrides(f"{at}.label_overrides", spec["label_overrides"], kw["labels"])
+        elif "label_opacity" in spec or "label_background" in spec or "label_overrides" in spec:
+            key = next(k for k in ("label_opacity", "label_background", "label_overrides") if k in spec)
             raise self.fail(f"{at}.{key}", "only applies with a 'labels' table")
         if "preset" in spec:
             for key in ("cmap", "color", "opacity", "gradient_opacity"):
@@ -606,6 +609,44 @@ class _SceneReader:
                 f"none of the {len(listed)} ids in {path.name} occur in {spec['path']} (its values: "
                 f"{', '.join(map(str, sample))}{', ...' if len(present) > 8 else ''}): is it the right table?",
             )
+        return table
+
+    def label_overrides(self, at: str, spec: Any, table: LabelTable) -> LabelTable:
+        """A copy of ``table`` with per-label colour, opacity and visibility edits (the viewer's label
+        table); an id missing from the table is added with its fallback colour first."""
+        if not isinstance(spec, Mapping):
+            raise self.fail(at, 'must be an object {"<label id>": {"color": [r, g, b], "opacity": a, "visible": bool}}')
+        table = table.copy()
+        for key, edit in spec.items():
+            where = f"{at}.{key}"
+            try:
+                label = int(str(key).strip())
+            except ValueError:
+                raise self.fail(where, f"{key!r} is not an integer label id") from None
+            if not isinstance(edit, Mapping):
+                raise self.fail(where, 'must be an object with "color", "opacity" and/or "visible"')
+            for k in edit:
+                if k not in ("color", "opacity", "visible"):
+                    raise SceneError(f"{self.source}: " + _unknown(f"{where}.", k, ("color", "opacity", "visible")))
+            if label not in table._colors:
+                table._colors[label] = LabelTable.fallback_color(label)
+                table._opacity[label] = table.default_opacity
+                table._visible[label] = True
+            if "color" in edit:
+                rgb = self.numbers(f"{where}.color", edit["color"], 3)
+                if any(not 0 <= c <= 1 for c in rgb):
+                    raise self.fail(f"{where}.color", f"{edit['color']!r}: each channel must lie in [0, 1]")
+                table.set_color(label, rgb)
+            if "opacity" in edit:
+                a = self.number(f"{where}.opacity", edit["opacity"])
+                if not 0 <= a <= 1:
+                    raise self.fail(f"{where}.opacity", f"{a} must lie in [0, 1]")
+                table.set_opacity(label, a)
+            if "visible" in edit:
+                if self.boolean(f"{where}.visible", edit["visible"]):
+                    table.show(label)
+                else:
+                    table.hide(label)
         return table
 
     def mask(self, n: int, spec: Mapping[str, Any], layers: List[Layer], names: Dict[str, int]) -> Mask:
