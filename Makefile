@@ -52,12 +52,16 @@ demo: install ## install, then render the bundled examples to PNGs under example
 	$(PY) examples/multi_volume.py
 	@echo "wrote: $$(ls examples/out/*.png | tr '\n' ' ')"
 
+# The GPU crate's tests run one at a time: several Vulkan instances at once on Mesa's software
+# driver (lavapipe, what CI has) slow each other down by 40x (20 s serial, 800 s parallel).
 test: install ## install, then run every Rust and Python test
-	cargo test --workspace --release
+	cargo test --workspace --release --exclude voxray-gpu
+	cargo test -p voxray-gpu --release -- --test-threads=1
 	$(PY) -m pytest tests --doctest-modules python/voxray
 
 test-rust: ## Rust tests only
-	cargo test --workspace --release
+	cargo test --workspace --release --exclude voxray-gpu
+	cargo test -p voxray-gpu --release -- --test-threads=1
 
 test-python: install ## Python tests only
 	$(PY) -m pytest tests --doctest-modules python/voxray

@@ -1,6 +1,6 @@
 """Type stub of the private native module ``voxray._core`` (PyO3). Use the public ``voxray`` API."""
 
-from typing import List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 import numpy.typing as npt
@@ -103,4 +103,7 @@ def render_scene(
     world_crop: Optional[Sequence[float]] = None,
     threads: Optional[int] = None,
     empty_space_skipping: bool = True,
-) -> npt.NDArray[np.float32]: ...
+    backend: str = "cpu",
+) -> Tuple[npt.NDArray[np.float32], str]: ...
+
+def gpu_adapters() -> Tuple[List[Dict[str, str]], Optional[int]]: ...

@@ -78,13 +78,14 @@ def render(
     opacity_unit_distance: float = typer.Option(1.0, "--opacity-unit-distance", help="World distance over which opacity applies as given."),
     background: str = typer.Option("0,0,0", "--background", help="R,G,B in [0,1] (or 0-255), or 'none' for transparent."),
     threads: Optional[int] = typer.Option(None, "--threads", help="Worker threads (default: all cores)."),
+    backend: str = typer.Option("auto", "--backend", help="auto (a hardware GPU, else the CPU) | cpu | gpu | gpu-software"),
 ) -> None:
     """Render INPUT (or a --scene file of several volumes) to a PNG."""
     if scene is not None:
         if input is not None:
             raise _fail("give a volume file or --scene FILE, not both")
         _render_scene(scene, output, size=size, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom,
-                      threads=threads)
+                      threads=threads, backend=backend)
         return
     if input is None:
         raise _fail("give a volume file to render (or --scene FILE)")
@@ -124,7 +125,7 @@ def render(
             blend=blend or "composite", iso=iso or None, interpolation=interp, classify_first=classify_first,
             shade=bool(shade),
             clip_planes=planes, sample_distance=sample_distance, opacity_unit_distance=opacity_unit_distance,
-            background=bg, threads=threads, **kwargs,
+            background=bg, threads=threads, backend=backend, **kwargs,
         )
         output.parent.mkdir(parents=True, exist_ok=True)
         img.save(output)
@@ -134,7 +135,7 @@ def render(
 
 
 def _render_scene(path: Path, output: Path, *, size: Optional[str], azimuth: float, elevation: float, roll: float,
-                  zoom: float, threads: Optional[int]) -> None:
+                  zoom: float, threads: Optional[int], backend: str = "auto") -> None:
     import voxray
 
     try:
@@ -143,7 +144,7 @@ def _render_scene(path: Path, output: Path, *, size: Optional[str], azimuth: flo
         img = scene.render(
             size=_size(size) if size is not None else None,
             azimuth=view["azimuth"] + azimuth, elevation=view["elevation"] + elevation, roll=view["roll"] + roll,
-            zoom=view["zoom"] * zoom, threads=threads,
+            zoom=view["zoom"] * zoom, threads=threads, backend=None if backend == "auto" else backend,
         )
         output.parent.mkdir(parents=True, exist_ok=True)
         img.save(output)
@@ -155,12 +156,29 @@ def _render_scene(path: Path, output: Path, *, size: Optional[str], azimuth: flo
 
 @app.command()
 def info(
-    input: Path = typer.Argument(..., help="Volume file or DICOM folder."),
+    input: Optional[Path] = typer.Argument(None, help="Volume file or DICOM folder."),
     labels: Optional[Path] = typer.Option(None, "--labels", help="Colour file to name the labels."),
     max_labels: int = typer.Option(256, "--max-labels", help="List per-value counts when there are at most this many distinct integer values."),
+    gpu: bool = typer.Option(False, "--gpu", help="List the GPU adapters and which one --backend auto uses."),
 ) -> None:
-    """Print dims, spacing, origin, direction, type, value range and label counts of INPUT."""
+    """Print dims, spacing, origin, direction, type, value range and label counts of INPUT (--gpu: the GPUs)."""
     import voxray
+    from .render import gpu_adapters
+
+    if gpu:
+        adapters, auto = gpu_adapters()
+        if not adapters:
+            typer.echo("gpu adapters: none (every backend renders on the CPU; --backend gpu fails)")
+        for n, a in enumerate(adapters):
+            kind = "software" if a["software"] else "hardware"
+            typer.echo(f"gpu {n}: {a['name']} ({a['backend']}, {a['device_type']}, {kind}; driver {a['driver']}; "
+                       f"3D textures up to {a['max_texture_dimension_3d']}^3)")
+        chosen = "the CPU engine (no hardware GPU)" if auto is None else f"gpu {auto}: {adapters[auto]['name']}"
+        typer.echo(f"--backend auto uses: {chosen}")
+        if input is None:
+            return
+    if input is None:
+        raise _fail("give a volume file (or --gpu)")
 
     try:
         vol = voxray.read(input)

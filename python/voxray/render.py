@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
+import os
+import shutil
+import tempfile
 from typing import Any, Iterable, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -15,6 +19,8 @@ from .transfer import ColorTF, LabelTable, OpacityTF
 from .volume import Volume
 
 __all__ = ["render", "render_layers", "BLEND_MODES"]
+
+BACKENDS = ("auto", "cpu", "gpu", "gpu-software")
 
 #: The default background. Compared by identity: a Scene keeps its own background unless one is given.
 BLACK = (0.0, 0.0, 0.0)
@@ -75,6 +81,7 @@ def render(
     overlap: str = "mix",
     world_crop: Any = None,
     preview: int = 1,
+    backend: str = "auto",
 ) -> Image:
     """Ray-casts one volume or a scene of several on the CPU (no GPU, no OpenGL); returns the image.
 
@@ -135,6 +142,12 @@ def render(
         front of later ones at equal depth.
     world_crop : (x0, x1, y0, y1, z0, z1), optional
         A world-space box that crops every layer.
+    backend : {"auto", "cpu", "gpu", "gpu-software"}
+        Which engine renders. ``"auto"`` (default) takes a hardware GPU when there is one, else the
+        CPU engine (never a software GPU, which the CPU engine beats); ``"gpu"`` a hardware GPU,
+        else a software one (Mesa's lavapipe), else an error; ``"gpu-software"`` only a software
+        adapter (tests). The GPU gives the same image within 1/255 on average. ``img.backend``
+        says which one drew it.
     preview : int
         Progressive rendering: a factor ``n > 1`` renders ``n`` times fewer pixels per axis with
         ``n`` times longer steps and upsamples the result (about ``n**3`` times faster), for frames
@@ -169,6 +182,7 @@ def render(
             roll=view["roll"] + roll, zoom=view["zoom"] * zoom, dolly=view["dolly"] * dolly, size=size,
             background="scene" if background is BLACK else background, threads=threads,
             empty_space_skipping=empty_space_skipping, preview=preview,
+            backend=None if backend == "auto" else backend,  # the scene's own, unless asked otherwise
         )
     layer_kwargs = dict(
         labels=labels, cmap=cmap, range=range, color=color, opacity=opacity, gradient_opacity=gradient_opacity,
@@ -198,7 +212,7 @@ def render(
         layers, camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
         parallel=parallel, size=(512, 512) if size is None else size, background=background, threads=threads,
         empty_space_skipping=empty_space_skipping, overlap=overlap, world_crop=world_crop,
-        sample_distance=sample_distance, clip_planes=clip_planes, preview=preview,
+        sample_distance=sample_distance, clip_planes=clip_planes, preview=preview, backend=backend,
     )
 
 
@@ -221,8 +235,11 @@ def render_layers(
     sample_distance: Optional[float] = None,
     clip_planes: Iterable[Any] = (),
     preview: int = 1,
+    backend: str = "auto",
 ) -> Image:
     """Renders prepared layers: the one path behind :func:`render` and :meth:`Scene.render`."""
+    if backend not in BACKENDS:
+        raise VoxrayError(f"backend={backend!r}; choose one of {', '.join(BACKENDS)}")
     if isinstance(preview, bool) or not isinstance(preview, (int, np.integer)) or not 1 <= preview <= 16:
         raise VoxrayError(f"preview={preview!r} must be a whole factor from 1 (full quality) to 16")
     if overlap not in ("mix", "over"):
@@ -248,7 +265,9 @@ def render_layers(
             step = min(min(layer._layer.world_spacing) for layer in layers if layer.visible)
         step *= preview
     render_w, render_h = (width, height) if preview == 1 else (max(1, -(-width // preview)), max(1, -(-height // preview)))
-    premultiplied = _core.render_scene(
+    if backend != "cpu":
+        _quiet_headless_vulkan()
+    premultiplied, used = _core.render_scene(
         core_layers,
         width=render_w,
         height=render_h,
@@ -259,12 +278,44 @@ def render_layers(
         world_crop=_box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates"),
         threads=None if threads is None else int(threads),
         empty_space_skipping=bool(empty_space_skipping),
+        backend=backend,
     )
     if preview > 1:
         premultiplied = _upsample(premultiplied, width, height)
     img = Image(premultiplied, background=background)
     img.camera = camera
+    img.backend = used
     return img
+
+
+def _quiet_headless_vulkan() -> None:
+    """Mesa's Vulkan drivers print "XDG_RUNTIME_DIR is invalid or not set" to stderr when a GPU
+    instance is created without a valid runtime directory (headless servers, containers, CI).
+    Give the process a private one (mode 0700, as the XDG spec asks) only in that case; a valid
+    setting is left alone."""
+    current = os.environ.get("XDG_RUNTIME_DIR")
+    if current and os.path.isdir(current):
+        return
+    path = tempfile.mkdtemp(prefix="voxray-xdg-")
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    os.environ["XDG_RUNTIME_DIR"] = path
+
+
+def gpu_adapters() -> Tuple[list, Optional[int]]:
+    """The system's GPU adapters (name, backend, device type, driver, software?, largest 3D
+    texture) and the index of the one ``backend="auto"`` would use (None: the CPU engine).
+
+    Examples
+    --------
+    >>> adapters, auto = gpu_adapters()
+    >>> auto is None or not adapters[auto]["software"]
+    True
+    """
+    _quiet_headless_vulkan()
+    rows, auto = _core.gpu_adapters()
+    out = [dict(row, software=row["software"] == "true", max_texture_dimension_3d=int(row["max_texture_dimension_3d"]))
+           for row in rows]
+    return out, auto
 
 
 def _upsample(rgba: np.ndarray, width: int, height: int) -> np.ndarray:

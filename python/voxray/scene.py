@@ -38,6 +38,7 @@ TOP_KEYS = {
     "clip_planes": "list of [ox, oy, oz, nx, ny, nz] world planes for every volume",
     "crop": "world box [x0, x1, y0, y1, z0, z1] for every volume",
     "description": "free text",
+    "backend": '"auto" (default: a hardware GPU, else the CPU), "cpu", "gpu" or "gpu-software"',
 }
 VOLUME_KEYS = {
     "path": "image file or DICOM folder, relative to the scene file",
@@ -126,6 +127,7 @@ class Scene:
         sample_distance: Optional[float] = None,
         clip_planes: Sequence[Any] = (),
         world_crop: Any = None,
+        backend: str = "auto",
     ):
         if isinstance(layers, (Layer, Volume)):
             layers = [layers]
@@ -144,6 +146,11 @@ class Scene:
         self.sample_distance = sample_distance
         self.clip_planes = _planes(clip_planes)
         self.world_crop = _box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates")
+        from .render import BACKENDS
+
+        if backend not in BACKENDS:
+            raise SceneError(f"backend={backend!r}; choose one of {', '.join(BACKENDS)}")
+        self.backend = backend
         # The dict this scene was read from, kept for saving it back (see Scene.to_dict).
         self._spec: Optional[Dict[str, Any]] = None
         self._base: Optional[Path] = None
@@ -151,7 +158,7 @@ class Scene:
     def render(self, *, camera: Optional[Camera] = None, azimuth: Optional[float] = None, elevation: Optional[float] = None,
                roll: Optional[float] = None, zoom: Optional[float] = None, dolly: Optional[float] = None,
                size: Optional[Tuple[int, int]] = None, background: Any = "scene", threads: Optional[int] = None,
-               empty_space_skipping: bool = True, preview: int = 1) -> Image:
+               empty_space_skipping: bool = True, preview: int = 1, backend: Optional[str] = None) -> Image:
         """Renders the scene; keywords override the scene's view for this image only.
 
         Examples
@@ -177,7 +184,7 @@ class Scene:
             background=self.background if isinstance(background, str) and background == "scene" else background,
             threads=threads, empty_space_skipping=empty_space_skipping, overlap=self.overlap,
             world_crop=self.world_crop, sample_distance=self.sample_distance, clip_planes=self.clip_planes,
-            preview=preview, **view,
+            preview=preview, backend=backend or self.backend, **view,
         )
 
     @property
@@ -402,6 +409,10 @@ class _SceneReader:
             if any(box[2 * a] > box[2 * a + 1] for a in range(3)):
                 raise self.fail("crop", f"{spec['crop']!r} must be [x0, x1, y0, y1, z0, z1] with each min <= max")
             kwargs["world_crop"] = box
+        if "backend" in spec:
+            if spec["backend"] not in ("auto", "cpu", "gpu", "gpu-software"):
+                raise self.fail("backend", f"{spec['backend']!r}; choose 'auto', 'cpu', 'gpu' or 'gpu-software'")
+            kwargs["backend"] = spec["backend"]
         if "description" in spec and not isinstance(spec["description"], str):
             raise self.fail("description", "must be a string")
         kwargs.update(self.camera(spec.get("camera", {})))

@@ -316,7 +316,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         }
         let mut alpha = coverage * if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
         let go = self.label_gradient_opacity(support.ids[b]);
-        let gradient = (shade || go.is_some()).then(|| self.world_gradient(support.gradients[b]));
+        // One label in the whole support: its indicator is 1 everywhere and its gradient exactly
+        // zero (the summed derivative weights only cancel to rounding noise, which shading would
+        // normalise into an arbitrary normal).
+        let gradient =
+            (shade || go.is_some())
+                .then(|| if support.count == 1 { [0.0; 3] } else { self.world_gradient(support.gradients[b]) });
         if let (Some(go), Some(g)) = (go, gradient) {
             alpha *= self.gradient_opacity_factor(go, g);
         }

@@ -2,7 +2,7 @@
 //! mapping only; argument coercion, defaults and docs live in the Python package.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use numpy::{PyArray3, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
@@ -16,6 +16,7 @@ use voxray_core::{
     BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, Mask, Overlap, RenderSettings, SceneOptions, Shading,
     VolumeProperty, VoxelSlice,
 };
+use voxray_gpu::{AdapterChoice, GpuContext, GpuRenderer};
 
 /// Maps a core error to `voxray.errors.VoxrayError` (a ValueError): the one place errors cross.
 fn to_py_err(py: Python<'_>, err: voxray_core::Error) -> PyErr {
@@ -520,7 +521,7 @@ impl Layer {
 #[pyfunction]
 #[pyo3(signature = (
     layers, *, width, height, camera, overlap="mix", sample_distance=None, clip_planes=Vec::new(),
-    world_crop=None, threads=None, empty_space_skipping=true
+    world_crop=None, threads=None, empty_space_skipping=true, backend="cpu"
 ))]
 #[allow(clippy::too_many_arguments)]
 fn render_scene<'py>(
@@ -535,8 +536,15 @@ fn render_scene<'py>(
     world_crop: Option<[f64; 6]>,
     threads: Option<usize>,
     empty_space_skipping: bool,
-) -> PyResult<Bound<'py, PyArray3<f32>>> {
+    backend: &str,
+) -> PyResult<(Bound<'py, PyArray3<f32>>, String)> {
     let err = |e| to_py_err(py, e);
+    let backend = parse_enum(
+        py,
+        "backend",
+        backend,
+        &[("cpu", Backend::Cpu), ("gpu", Backend::Gpu), ("auto", Backend::Auto), ("gpu-software", Backend::GpuSoftware)],
+    )?;
     let settings = RenderSettings {
         width,
         height,
@@ -565,9 +573,9 @@ fn render_scene<'py>(
             visible: layer.visible,
         });
     }
-    let image = py
+    let (rgba, width, height, used) = py
         .detach(|| {
-            no_panic(|| {
+            no_panic(|| -> voxray_core::Result<(Vec<[f32; 4]>, usize, usize, String)> {
                 for (layer, volume) in core_layers.iter_mut().zip(&volumes) {
                     // Built on a volume's first render and kept; layers that share a volume share it.
                     let dims = volume.grid.dims;
@@ -576,13 +584,107 @@ fn render_scene<'py>(
                         volume.minmax.get_or_init(|| Arc::new(voxray_core::with_voxels!(data, d => MinMaxGrid::build(d, dims))));
                     layer.volume.minmax = Some(grid.clone());
                 }
-                voxray_cpu::render_scene(&core_layers, &settings, &options, threads)
+                if let Some(choice) = backend.adapter_choice() {
+                    match with_gpu(choice, |gpu| gpu.render_scene(&core_layers, &settings, &options)) {
+                        Ok(result) => {
+                            let image = result?;
+                            return Ok((image.rgba, image.width, image.height, format!("gpu: {}", gpu_name(choice))));
+                        }
+                        // No adapter: "auto" falls back to the CPU engine, "gpu" is an error.
+                        Err(_) if backend == Backend::Auto => {}
+                        Err(why) => return Err(voxray_core::Error::setting("backend", why)),
+                    }
+                }
+                let image = voxray_cpu::render_scene(&core_layers, &settings, &options, threads)?;
+                Ok((image.rgba, image.width, image.height, "cpu".to_string()))
             })
         })?
         .map_err(err)?;
-    let flat: Vec<f32> = image.rgba.iter().flatten().copied().collect();
+    let flat: Vec<f32> = rgba.iter().flatten().copied().collect();
     let out = numpy::PyArray1::from_vec(py, flat);
-    out.reshape([image.height, image.width, 4])
+    Ok((out.reshape([height, width, 4])?, used))
+}
+
+/// Which engine renders (Python's `backend=`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Backend {
+    Cpu,
+    /// A GPU: hardware first, else a software adapter (Mesa's lavapipe), else an error.
+    Gpu,
+    /// Only a software adapter (for tests on machines without a GPU).
+    GpuSoftware,
+    /// A hardware GPU when there is one, else the CPU engine (never a software adapter: the CPU
+    /// engine beats it).
+    Auto,
+}
+
+impl Backend {
+    fn adapter_choice(self) -> Option<AdapterChoice> {
+        match self {
+            Backend::Cpu => None,
+            Backend::Gpu => Some(AdapterChoice::Any),
+            Backend::GpuSoftware => Some(AdapterChoice::Software),
+            Backend::Auto => Some(AdapterChoice::Auto),
+        }
+    }
+}
+
+/// One GPU renderer per adapter choice, created on first use and kept for the process: the
+/// device, pipelines and uploaded volumes are reused from frame to frame. A failed creation (no
+/// adapter) is remembered too, so "auto" asks the system only once.
+type GpuSlot = std::result::Result<GpuRenderer, String>;
+static GPUS: Mutex<Vec<(AdapterChoice, GpuSlot)>> = Mutex::new(Vec::new());
+
+fn with_gpu<R>(choice: AdapterChoice, f: impl FnOnce(&mut GpuRenderer) -> R) -> std::result::Result<R, String> {
+    // A panic while rendering poisons the lock; the next frame re-validates everything it
+    // uploads, so the renderer is still usable.
+    let mut gpus = GPUS.lock().unwrap_or_else(|p| p.into_inner());
+    if !gpus.iter().any(|(c, _)| *c == choice) {
+        let slot = GpuContext::shared(choice).map(GpuRenderer::new).map_err(|e| e.to_string());
+        gpus.push((choice, slot));
+    }
+    match gpus.iter_mut().find(|(c, _)| *c == choice).map(|(_, s)| s) {
+        Some(Ok(renderer)) => Ok(f(renderer)),
+        Some(Err(why)) => Err(why.clone()),
+        None => Err("no GPU renderer".into()),
+    }
+}
+
+fn gpu_name(choice: AdapterChoice) -> String {
+    let gpus = GPUS.lock().unwrap_or_else(|p| p.into_inner());
+    gpus.iter()
+        .find(|(c, _)| *c == choice)
+        .and_then(|(_, s)| s.as_ref().ok())
+        .map(|r| r.context().adapter().name.clone())
+        .unwrap_or_default()
+}
+
+/// One adapter as Python sees it: field name to text.
+type AdapterRow = std::collections::HashMap<String, String>;
+
+/// The system's GPU adapters, and the index of the one `backend="auto"` would use.
+#[pyfunction]
+fn gpu_adapters(py: Python<'_>) -> PyResult<(Vec<AdapterRow>, Option<usize>)> {
+    py.detach(|| {
+        no_panic(|| {
+            let all = voxray_gpu::adapters();
+            let auto = AdapterChoice::Auto.pick(&all);
+            let rows = all
+                .iter()
+                .map(|a| {
+                    let mut row = std::collections::HashMap::new();
+                    row.insert("name".to_string(), a.name.clone());
+                    row.insert("backend".to_string(), a.backend.clone());
+                    row.insert("device_type".to_string(), a.device_type.clone());
+                    row.insert("driver".to_string(), a.driver.clone());
+                    row.insert("software".to_string(), a.is_software.to_string());
+                    row.insert("max_texture_dimension_3d".to_string(), a.max_texture_dimension_3d.to_string());
+                    row
+                })
+                .collect();
+            (rows, auto)
+        })
+    })
 }
 
 #[pymodule]
@@ -591,6 +693,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Camera>()?;
     m.add_class::<Layer>()?;
     m.add_function(wrap_pyfunction!(render_scene, m)?)?;
+    m.add_function(wrap_pyfunction!(gpu_adapters, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

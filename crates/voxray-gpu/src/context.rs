@@ -1,0 +1,354 @@
+//! The GPU context: instance, adapter, device and queue, created once and shared; the adapter
+//! choice (hardware first, software only when asked); the compiled pipelines.
+
+use crate::gpu_data::SLOTS_PER_KIND;
+use crate::shaders::{self, TexelKind};
+use std::borrow::Cow;
+use std::collections::HashMap;
+use std::num::NonZeroU64;
+use std::sync::{Arc, Mutex};
+use voxray_core::{Error, Result};
+
+/// Which adapter a context runs on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum AdapterChoice {
+    /// A hardware GPU (discrete, then integrated, then virtual, then other), or an error, so the
+    /// caller can fall back to the CPU engine. A software rasteriser (Mesa's lavapipe/llvmpipe,
+    /// SwiftShader, WARP) is never picked: the CPU engine beats it.
+    Auto,
+    /// Like `Auto`: a hardware GPU or an error.
+    Hardware,
+    /// Only a software adapter (what the parity tests force on machines without a GPU).
+    Software,
+    /// The best hardware GPU, else a software adapter.
+    Any,
+}
+
+/// One adapter as `voxray info --gpu` reports it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct AdapterSummary {
+    pub name: String,
+    /// "Vulkan", "Metal", "Dx12", ...
+    pub backend: String,
+    /// "DiscreteGpu", "IntegratedGpu", "VirtualGpu", "Cpu", "Other".
+    pub device_type: String,
+    /// Driver name and version.
+    pub driver: String,
+    pub is_software: bool,
+    /// The largest 3D texture side: bigger volumes are refused (see `GpuRenderer`).
+    pub max_texture_dimension_3d: u32,
+    /// The largest storage buffer binding: bounds the image and the lookup tables.
+    pub max_storage_buffer_binding_size: u64,
+}
+
+fn summarize(adapter: &wgpu::Adapter) -> AdapterSummary {
+    let info = adapter.get_info();
+    let limits = adapter.limits();
+    AdapterSummary {
+        is_software: is_software(&info),
+        name: info.name,
+        backend: format!("{:?}", info.backend),
+        device_type: format!("{:?}", info.device_type),
+        driver: format!("{} {}", info.driver, info.driver_info).trim().to_string(),
+        max_texture_dimension_3d: limits.max_texture_dimension_3d,
+        max_storage_buffer_binding_size: limits.max_storage_buffer_binding_size,
+    }
+}
+
+/// A CPU implementation of the API, whatever type the driver reports.
+fn is_software(info: &wgpu::AdapterInfo) -> bool {
+    const SOFTWARE: [&str; 6] = ["llvmpipe", "lavapipe", "softpipe", "swiftshader", "microsoft basic render", "warp"];
+    let name = info.name.to_lowercase();
+    info.device_type == wgpu::DeviceType::Cpu || SOFTWARE.iter().any(|s| name.contains(s))
+}
+
+/// Preference among hardware adapters: lower is better.
+fn hardware_rank(device_type: &str) -> u8 {
+    match device_type {
+        "DiscreteGpu" => 0,
+        "IntegratedGpu" => 1,
+        "VirtualGpu" => 2,
+        _ => 3,
+    }
+}
+
+impl AdapterChoice {
+    /// The index of the adapter this choice takes from `adapters`, if any (first best wins).
+    pub fn pick(self, adapters: &[AdapterSummary]) -> Option<usize> {
+        let best_hardware = || {
+            (0..adapters.len())
+                .filter(|&i| !adapters[i].is_software)
+                .min_by_key(|&i| (hardware_rank(&adapters[i].device_type), i))
+        };
+        let first_software = || (0..adapters.len()).find(|&i| adapters[i].is_software);
+        match self {
+            AdapterChoice::Auto | AdapterChoice::Hardware => best_hardware(),
+            AdapterChoice::Software => first_software(),
+            AdapterChoice::Any => best_hardware().or_else(first_software),
+        }
+    }
+}
+
+fn new_instance() -> wgpu::Instance {
+    // WGPU_BACKEND and friends are honoured (e.g. WGPU_BACKEND=vulkan).
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+}
+
+fn enumerate(instance: &wgpu::Instance) -> Vec<wgpu::Adapter> {
+    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
+}
+
+/// Every adapter the system offers, for `voxray info --gpu`; with [`AdapterChoice::pick`] it
+/// tells which one a choice would use.
+pub fn adapters() -> Vec<AdapterSummary> {
+    enumerate(&new_instance()).iter().map(summarize).collect()
+}
+
+pub(crate) fn gpu_error(message: impl Into<String>) -> Error {
+    Error::setting("gpu", message)
+}
+
+/// Which ray caster: a single volume of one texel kind, or a scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub(crate) enum PipelineKind {
+    Volume(TexelKind),
+    Scene,
+}
+
+/// The binding of scene texture slot `slot` (`voxels_scene.wgsl`: 10 onwards).
+pub(crate) fn scene_texture_binding(slot: usize) -> u32 {
+    10 + slot as u32
+}
+
+/// A compiled ray caster.
+pub(crate) struct Pipeline {
+    pub layout: wgpu::BindGroupLayout,
+    pub pipeline: wgpu::ComputePipeline,
+}
+
+/// Instance, adapter, device and queue: created once, shared by every renderer on it.
+pub struct GpuContext {
+    // Kept alive for the adapter's sake.
+    _instance: wgpu::Instance,
+    _adapter: wgpu::Adapter,
+    pub(crate) device: wgpu::Device,
+    pub(crate) queue: wgpu::Queue,
+    summary: AdapterSummary,
+    pub(crate) limits: wgpu::Limits,
+    /// Which native integer formats the adapter can bind as 3D textures.
+    pub(crate) integer_formats: HashMap<wgpu::TextureFormat, bool>,
+    pipelines: Mutex<HashMap<PipelineKind, Arc<Pipeline>>>,
+    /// Errors nobody captured (wgpu's default handler would panic): reported by the next render.
+    uncaptured: Arc<Mutex<Vec<String>>>,
+    lost: Arc<Mutex<Option<String>>>,
+}
+
+impl std::fmt::Debug for GpuContext {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuContext").field("adapter", &self.summary).finish_non_exhaustive()
+    }
+}
+
+/// Bytes of the uniform array of layer records.
+pub(crate) const LAYERS_BYTES: u64 = (crate::gpu_data::MAX_LAYERS * std::mem::size_of::<crate::gpu_data::Layer>()) as u64;
+
+/// The integer formats voxray stores voxels in natively (`upload.rs`).
+pub(crate) const NATIVE_INTEGER_FORMATS: [wgpu::TextureFormat; 4] =
+    [wgpu::TextureFormat::R8Uint, wgpu::TextureFormat::R8Sint, wgpu::TextureFormat::R16Uint, wgpu::TextureFormat::R16Sint];
+
+impl GpuContext {
+    /// Opens the adapter `choice` picks and a device with that adapter's full limits.
+    pub fn new(choice: AdapterChoice) -> Result<Self> {
+        let instance = new_instance();
+        let adapters = enumerate(&instance);
+        let summaries: Vec<AdapterSummary> = adapters.iter().map(summarize).collect();
+        let Some(index) = choice.pick(&summaries) else {
+            let found = if summaries.is_empty() {
+                "no adapters at all".to_string()
+            } else {
+                summaries.iter().map(|s| format!("{} ({}, {})", s.name, s.backend, s.device_type)).collect::<Vec<_>>().join(", ")
+            };
+            let wanted = match choice {
+                AdapterChoice::Auto | AdapterChoice::Hardware => "a hardware GPU",
+                AdapterChoice::Software => "a software adapter",
+                AdapterChoice::Any => "any adapter",
+            };
+            return Err(gpu_error(format!("{choice:?} needs {wanted}; found {found}")));
+        };
+        let adapter = adapters.into_iter().nth(index).ok_or_else(|| gpu_error("adapter list changed"))?;
+        let summary = summaries[index].clone();
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("voxray"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            ..Default::default()
+        }))
+        .map_err(|e| gpu_error(format!("cannot open a device on {}: {e}", summary.name)))?;
+        let uncaptured = Arc::new(Mutex::new(Vec::new()));
+        let sink = uncaptured.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            if let Ok(mut v) = sink.lock() {
+                v.push(e.to_string());
+            }
+        }));
+        let lost = Arc::new(Mutex::new(None));
+        let lost_sink = lost.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            if let Ok(mut l) = lost_sink.lock() {
+                *l = Some(format!("{reason:?}: {message}"));
+            }
+        });
+        let integer_formats = NATIVE_INTEGER_FORMATS
+            .iter()
+            .map(|&f| {
+                let usages = adapter.get_texture_format_features(f).allowed_usages;
+                (f, usages.contains(wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST))
+            })
+            .collect();
+        Ok(GpuContext {
+            _instance: instance,
+            _adapter: adapter,
+            device,
+            queue,
+            summary,
+            limits,
+            integer_formats,
+            pipelines: Mutex::new(HashMap::new()),
+            uncaptured,
+            lost,
+        })
+    }
+
+    /// One context per process and choice, created on first use (creating a device takes from
+    /// milliseconds to a second, and each holds driver memory).
+    pub fn shared(choice: AdapterChoice) -> Result<Arc<GpuContext>> {
+        static SHARED: Mutex<Vec<(AdapterChoice, Arc<GpuContext>)>> = Mutex::new(Vec::new());
+        let mut shared = SHARED.lock().map_err(|_| gpu_error("the shared GPU context lock is poisoned"))?;
+        if let Some((_, ctx)) = shared.iter().find(|(c, _)| *c == choice) {
+            return Ok(ctx.clone());
+        }
+        let ctx = Arc::new(GpuContext::new(choice)?);
+        shared.push((choice, ctx.clone()));
+        Ok(ctx)
+    }
+
+    /// The adapter this context runs on.
+    pub fn adapter(&self) -> &AdapterSummary {
+        &self.summary
+    }
+
+    /// The device's limits (the adapter's best).
+    pub fn limits(&self) -> &wgpu::Limits {
+        &self.limits
+    }
+
+    /// An error if the device was lost or reported an error nobody captured since the last call.
+    pub(crate) fn check_health(&self) -> Result<()> {
+        if let Some(reason) = self.lost.lock().ok().and_then(|l| l.clone()) {
+            return Err(gpu_error(format!("the GPU device on {} was lost ({reason})", self.summary.name)));
+        }
+        let errors: Vec<String> = self.uncaptured.lock().map(|mut v| std::mem::take(&mut *v)).unwrap_or_default();
+        if !errors.is_empty() {
+            return Err(gpu_error(format!("GPU error on {}: {}", self.summary.name, errors.join("; "))));
+        }
+        Ok(())
+    }
+
+    /// The pipeline for `kind`, compiled on first use and kept.
+    pub(crate) fn pipeline(&self, kind: PipelineKind) -> Result<Arc<Pipeline>> {
+        let mut pipelines = self.pipelines.lock().map_err(|_| gpu_error("the pipeline cache lock is poisoned"))?;
+        if let Some(p) = pipelines.get(&kind) {
+            return Ok(p.clone());
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let pipeline = Arc::new(self.create_pipeline(kind));
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(gpu_error(format!("the ray caster ({kind:?}) does not compile on {}: {e}", self.summary.name)));
+        }
+        pipelines.insert(kind, pipeline.clone());
+        Ok(pipeline)
+    }
+
+    fn create_pipeline(&self, kind: PipelineKind) -> Pipeline {
+        let device = &self.device;
+        let (label, source, entry_point) = match kind {
+            PipelineKind::Volume(k) => (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT),
+            PipelineKind::Scene => ("scene", shaders::compose_scene(), shaders::SCENE_ENTRY_POINT),
+        };
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(label),
+            source: wgpu::ShaderSource::Wgsl(Cow::Owned(source)),
+        });
+        let texture = |binding: u32, kind: TexelKind| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Texture {
+                sample_type: match kind {
+                    TexelKind::Float => wgpu::TextureSampleType::Float { filterable: false },
+                    TexelKind::Uint => wgpu::TextureSampleType::Uint,
+                    TexelKind::Sint => wgpu::TextureSampleType::Sint,
+                },
+                view_dimension: wgpu::TextureViewDimension::D3,
+                multisampled: false,
+            },
+            count: None,
+        };
+        let uniform = |binding: u32, size: u64| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: NonZeroU64::new(size),
+            },
+            count: None,
+        };
+        let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        // Keep in sync with the bindings listed at the top of raycast.wgsl and voxels_scene.wgsl.
+        let mut entries = vec![
+            uniform(1, std::mem::size_of::<crate::gpu_data::Frame>() as u64),
+            uniform(2, LAYERS_BYTES),
+            storage(3, true),
+            storage(4, true),
+            storage(5, true),
+            storage(6, false),
+            storage(7, true),
+        ];
+        match kind {
+            PipelineKind::Volume(k) => entries.push(texture(0, k)),
+            PipelineKind::Scene => {
+                for k in TexelKind::ALL {
+                    for n in 0..SLOTS_PER_KIND {
+                        entries.push(texture(scene_texture_binding(k.slot_base() * SLOTS_PER_KIND + n), k));
+                    }
+                }
+            }
+        }
+        let layout = device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("voxray ray caster"), entries: &entries });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("voxray ray caster"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("voxray ray caster"),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some(entry_point),
+            compilation_options: wgpu::PipelineCompilationOptions::default(),
+            cache: None,
+        });
+        Pipeline { layout, pipeline }
+    }
+}

@@ -1,0 +1,52 @@
+//! # voxray-gpu
+//! voxray's GPU ray caster: wgpu (headless, compute only) with WGSL shaders that port
+//! voxray-core's functions one to one. The maths has one definition, the core's; each WGSL
+//! function names the Rust function it mirrors, and the parity tests (`tests/it/parity.rs`)
+//! compare the two images on Mesa's software Vulkan driver.
+//!
+//! - [`GpuContext`]: instance, adapter, device and queue, created once ([`GpuContext::shared`])
+//!   and reused; [`AdapterChoice`] picks hardware first and software only when asked;
+//!   [`adapters`] lists what the system has (for `voxray info --gpu`).
+//! - [`GpuRenderer`]: keeps volumes (in their native precision, see `upload.rs`) and lookup tables
+//!   on the GPU between frames, so the next frame uploads only what changed; renders one volume
+//!   ([`GpuRenderer::render`], or pipelined one frame behind) or a scene of several
+//!   ([`GpuRenderer::render_scene`], the same image as `voxray_cpu::render_scene`).
+//!
+//! ```no_run
+//! # fn main() -> voxray_core::Result<()> {
+//! use voxray_gpu::{AdapterChoice, GpuContext, GpuRenderer};
+//! # let (volume, property, settings): (voxray_core::Volume, voxray_core::VolumeProperty, voxray_core::RenderSettings) = todo!();
+//! let mut renderer = GpuRenderer::new(GpuContext::shared(AdapterChoice::Auto)?);
+//! let image = renderer.render(&volume, &property, &settings)?; // premultiplied RGBA, as voxray_cpu::Image
+//! # Ok(()) }
+//! ```
+//!
+//! Not yet on the GPU: empty-space skipping (the image is the same without it, by design),
+//! bricking of volumes beyond the 3D texture limit (refused with an error that names the limit).
+
+mod context;
+pub mod gpu_data;
+mod prepare;
+mod renderer;
+pub mod shaders;
+mod upload;
+
+pub use context::{adapters, AdapterChoice, AdapterSummary, GpuContext};
+pub use renderer::{GpuRenderer, UploadStats, DEFAULT_CACHE_BUDGET_BYTES};
+
+/// A rendered image: premultiplied RGBA, `width * height` pixels, rows from the top (the layout
+/// of `voxray_cpu::Image`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    pub width: usize,
+    pub height: usize,
+    pub rgba: Vec<[f32; 4]>,
+}
+
+// The bindings keep one renderer per Python object and may move it between threads.
+const _: () = {
+    const fn send_sync<T: Send + Sync>() {}
+    const fn send<T: Send>() {}
+    send_sync::<GpuContext>();
+    send::<GpuRenderer>();
+};

@@ -1,0 +1,624 @@
+//! The renderer: persistent buffers, the volume and table caches, dispatch and readback.
+//!
+//! Per frame the renderer uploads only what changed: the frame record, the layer record and the
+//! small `aux` array (a few hundred bytes) always; the lookup table when the classifier, the
+//! volume's range or the step changed; a volume only the first time it is seen. Readback goes
+//! through two output slots, so [`GpuRenderer::render_pipelined`] returns frame N-1 while frame
+//! N renders, and never waits on more than the frame before.
+
+mod scene;
+
+use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind};
+use crate::gpu_data::{self, Frame, Layer};
+use crate::prepare::{prepare, LutKey};
+use crate::upload::{self, GpuVolume, VolumeKey};
+use crate::Image;
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use voxray_core::skip::MinMaxGrid;
+use voxray_core::transfer::ScalarLut;
+use voxray_core::{with_voxels, Classifier, Error, RenderSettings, Result, Volume, VolumeProperty};
+
+/// What the renderer has sent to the GPU so far (tests check that a camera change re-uploads no
+/// volume and no table).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct UploadStats {
+    pub frames: u64,
+    /// Volumes uploaded, and their bytes on the GPU.
+    pub volume_uploads: u64,
+    pub volume_bytes: u64,
+    /// Lookup tables uploaded, and their bytes.
+    pub table_uploads: u64,
+    pub table_bytes: u64,
+    /// Bytes of the per-frame records (frame, layers, aux), every frame.
+    pub frame_bytes: u64,
+}
+
+/// The lookup tables of a frame on the GPU, one per layer, end to end in one pair of buffers.
+struct GpuLut {
+    keys: Vec<LutKey>,
+    rgba: wgpu::Buffer,
+    alpha: wgpu::Buffer,
+    /// Per table: where it starts and its index maths (`ScalarLut::domain`).
+    placed: Vec<PlacedLut>,
+}
+
+#[derive(Clone, Copy)]
+struct PlacedLut {
+    offset: u32,
+    entries: usize,
+    lo: f32,
+    scale: f32,
+    labels: bool,
+}
+
+impl PlacedLut {
+    /// Points `layer` at this table.
+    fn apply(&self, layer: &mut Layer) {
+        layer.lut_lo = self.lo;
+        layer.lut_scale = self.scale;
+        layer.lut_last = (self.entries - 1) as f32;
+        layer.lut_labels = u32::from(self.labels);
+        layer.lut_offset = self.offset;
+    }
+}
+
+/// What the smooth label data was built from: per layer, its volume and table (`None`: not in
+/// the smooth label mode).
+type SmoothKey = Vec<Option<(VolumeKey, LutKey)>>;
+
+/// Where a layer's smooth label data sits in `label_data`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SmoothPlacement {
+    blocks: [u32; 3],
+    blocks_offset: u32,
+    label_go_offset: u32,
+}
+
+/// A volume's empty-space-skipping blocks and, per block, whether it holds one value only.
+struct BlockFlags {
+    blocks: [u32; 3],
+    flags: Vec<[u32; 4]>,
+}
+
+/// A mask's hidden bits, by the mask layer's voxels and the masked layer's rule.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+struct MaskKey {
+    volume: VolumeKey,
+    labels: Vec<i64>,
+    show_inside: bool,
+}
+
+/// A storage buffer that grows (by powers of two) when a frame needs more.
+struct GrowBuffer {
+    label: &'static str,
+    buffer: wgpu::Buffer,
+    usage: wgpu::BufferUsages,
+}
+
+impl GrowBuffer {
+    fn new(device: &wgpu::Device, label: &'static str, usage: wgpu::BufferUsages, size: u64) -> Self {
+        let buffer = device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage, mapped_at_creation: false });
+        GrowBuffer { label, buffer, usage }
+    }
+
+    fn write(&mut self, ctx: &GpuContext, bytes: &[u8]) {
+        let needed = (bytes.len() as u64).max(16);
+        if needed > self.buffer.size() {
+            self.buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(self.label),
+                size: needed.next_power_of_two(),
+                usage: self.usage,
+                mapped_at_creation: false,
+            });
+        }
+        if !bytes.is_empty() {
+            ctx.queue.write_buffer(&self.buffer, 0, bytes);
+        }
+    }
+}
+
+type MapResult = Arc<Mutex<Option<std::result::Result<(), wgpu::BufferAsyncError>>>>;
+
+/// One frame in flight: the shader's output, the staging copy the host maps, and its state.
+struct OutputSlot {
+    width: usize,
+    height: usize,
+    output: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    /// Set while a frame rendered into this slot waits to be read.
+    pending: Option<(wgpu::SubmissionIndex, MapResult)>,
+}
+
+/// Renders volumes on one [`GpuContext`], keeping them and their tables on the GPU between frames.
+pub struct GpuRenderer {
+    ctx: Arc<GpuContext>,
+    volumes: HashMap<VolumeKey, GpuVolume>,
+    /// Hidden bits of scene masks.
+    masks: HashMap<MaskKey, GpuVolume>,
+    /// 1x1x1 textures of each sample type for a scene's unused texture slots.
+    dummies: [wgpu::TextureView; 3],
+    lut: Option<GpuLut>,
+    frame_buffer: wgpu::Buffer,
+    layers: wgpu::Buffer,
+    aux: GrowBuffer,
+    /// Smooth label data (`label_data` of raycast.wgsl), what it was built from, and where each
+    /// layer's part starts.
+    smooth: GrowBuffer,
+    smooth_key: Option<(SmoothKey, Vec<SmoothPlacement>)>,
+    /// Per volume: its blocks and a "holds one value" flag per block (`MinMaxGrid`).
+    block_flags: HashMap<VolumeKey, Arc<BlockFlags>>,
+    slots: [Option<OutputSlot>; 2],
+    next_slot: usize,
+    frame: u64,
+    stats: UploadStats,
+    cache_budget_bytes: u64,
+}
+
+impl std::fmt::Debug for GpuRenderer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuRenderer").field("ctx", &self.ctx).field("stats", &self.stats).finish_non_exhaustive()
+    }
+}
+
+/// Volumes beyond this many bytes in total are evicted, least recently used first (those of the
+/// current frame never).
+pub const DEFAULT_CACHE_BUDGET_BYTES: u64 = 2 << 30;
+
+impl GpuRenderer {
+    pub fn new(ctx: Arc<GpuContext>) -> Self {
+        let device = &ctx.device;
+        let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+        let frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("voxray frame"),
+            size: std::mem::size_of::<Frame>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let layers = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("voxray layers"),
+            size: crate::context::LAYERS_BYTES,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let aux = GrowBuffer::new(device, "voxray aux", storage, 256);
+        let smooth = GrowBuffer::new(device, "voxray smooth labels", storage, 16);
+        let dummy = |format: wgpu::TextureFormat| {
+            device
+                .create_texture(&wgpu::TextureDescriptor {
+                    label: Some("voxray empty slot"),
+                    size: wgpu::Extent3d { width: 1, height: 1, depth_or_array_layers: 1 },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D3,
+                    format,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                    view_formats: &[],
+                })
+                .create_view(&wgpu::TextureViewDescriptor::default())
+        };
+        // In TexelKind::slot_base order.
+        let dummies =
+            [dummy(wgpu::TextureFormat::R32Float), dummy(wgpu::TextureFormat::R8Uint), dummy(wgpu::TextureFormat::R8Sint)];
+        GpuRenderer {
+            ctx,
+            volumes: HashMap::new(),
+            masks: HashMap::new(),
+            dummies,
+            lut: None,
+            frame_buffer,
+            layers,
+            aux,
+            smooth,
+            smooth_key: None,
+            block_flags: HashMap::new(),
+            slots: [None, None],
+            next_slot: 0,
+            frame: 0,
+            stats: UploadStats::default(),
+            cache_budget_bytes: DEFAULT_CACHE_BUDGET_BYTES,
+        }
+    }
+
+    pub fn context(&self) -> &Arc<GpuContext> {
+        &self.ctx
+    }
+
+    pub fn stats(&self) -> UploadStats {
+        self.stats
+    }
+
+    /// The volumes on the GPU: `(dims, texture format, bytes)`, in no particular order.
+    pub fn cached_volumes(&self) -> Vec<([usize; 3], wgpu::TextureFormat, u64)> {
+        self.volumes.iter().map(|(k, v)| (k.dims(), v.format, v.bytes)).collect()
+    }
+
+    /// Drops every cached volume (for voxels edited in place, which the cache cannot see).
+    pub fn forget_volumes(&mut self) {
+        self.volumes.clear();
+        self.masks.clear();
+        self.block_flags.clear();
+        self.smooth_key = None;
+    }
+
+    /// How many bytes of volumes the cache may keep.
+    pub fn set_cache_budget(&mut self, bytes: u64) {
+        self.cache_budget_bytes = bytes;
+    }
+
+    /// Uploads `volume` now unless it is cached, and waits until the GPU has it (so the first
+    /// frame's time is the render alone, and an upload can be timed).
+    pub fn preload(&mut self, volume: &Volume<'_>) -> Result<()> {
+        self.frame += 1;
+        self.volume(volume)?;
+        let index = self.ctx.queue.submit([]);
+        self.ctx
+            .device
+            .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
+            .map_err(|e| gpu_error(format!("waiting for the upload failed on {}: {e}", self.ctx.adapter().name)))?;
+        self.ctx.check_health()
+    }
+
+    /// Renders one image and waits for it: premultiplied RGBA, rows from the top, the same layout
+    /// as `voxray_cpu::Image`.
+    pub fn render(&mut self, volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings) -> Result<Image> {
+        let slot = self.submit(volume, property, settings)?;
+        self.receive(slot)
+    }
+
+    /// Submits a frame and returns the one submitted before it (`None` on the first call): the
+    /// host reads frame N-1 while the GPU renders frame N. [`GpuRenderer::finish`] returns the
+    /// last one.
+    pub fn render_pipelined(
+        &mut self,
+        volume: &Volume<'_>,
+        property: &VolumeProperty,
+        settings: &RenderSettings,
+    ) -> Result<Option<Image>> {
+        let slot = self.submit(volume, property, settings)?;
+        let previous = 1 - slot;
+        if self.slots[previous].as_ref().is_some_and(|s| s.pending.is_some()) {
+            return self.receive(previous).map(Some);
+        }
+        Ok(None)
+    }
+
+    /// The frame still in flight after [`GpuRenderer::render_pipelined`], if any.
+    pub fn finish(&mut self) -> Result<Option<Image>> {
+        for slot in [self.next_slot, 1 - self.next_slot] {
+            if self.slots[slot].as_ref().is_some_and(|s| s.pending.is_some()) {
+                return self.receive(slot).map(Some);
+            }
+        }
+        Ok(None)
+    }
+
+    /// The cached volume for `volume`, uploading it first if needed.
+    fn volume(&mut self, volume: &Volume<'_>) -> Result<VolumeKey> {
+        let key = VolumeKey::of(volume);
+        if let Some(v) = self.volumes.get_mut(&key) {
+            v.last_used = self.frame;
+            return Ok(key);
+        }
+        let uploaded = upload::upload(&self.ctx, volume, self.frame)?;
+        self.stats.volume_uploads += 1;
+        self.stats.volume_bytes += uploaded.bytes;
+        self.volumes.insert(key, uploaded);
+        self.evict();
+        Ok(key)
+    }
+
+    fn evict(&mut self) {
+        loop {
+            let total: u64 = self.volumes.values().map(|v| v.bytes).sum();
+            if total <= self.cache_budget_bytes {
+                return;
+            }
+            let oldest = self.volumes.iter().filter(|(_, v)| v.last_used < self.frame).min_by_key(|(_, v)| v.last_used);
+            match oldest {
+                Some((&k, _)) => {
+                    self.volumes.remove(&k);
+                    self.block_flags.remove(&k);
+                }
+                None => return,
+            }
+        }
+    }
+
+    /// The tables for `keys` (one per layer): the cached ones, or `ScalarLut::new`'s, uploaded
+    /// end to end. `layer_of` names the layer of each key in errors (scenes).
+    fn luts(&mut self, keys: &[LutKey], layer_of: impl Fn(usize) -> Option<usize>) -> Result<()> {
+        if self.lut.as_ref().is_some_and(|l| l.keys == keys) {
+            return Ok(());
+        }
+        let limit = self.ctx.limits.max_storage_buffer_binding_size.min(self.ctx.limits.max_buffer_size);
+        let mut rgba: Vec<[f32; 4]> = Vec::new();
+        let mut alpha: Vec<f32> = Vec::new();
+        let mut placed = Vec::with_capacity(keys.len());
+        for (n, key) in keys.iter().enumerate() {
+            let in_layer = |e: Error| match layer_of(n) {
+                Some(l) => scene::in_layer(l, e),
+                None => e,
+            };
+            let lut = ScalarLut::new(&key.classifier, key.data_range, key.step_over_unit).map_err(in_layer)?;
+            let entries = lut.entries();
+            let rgba_bytes = (rgba.len() + entries.len()) as u64 * 16;
+            if rgba_bytes > limit {
+                return Err(in_layer(Error::tf(
+                    "classifier",
+                    format!(
+                        "its table has {} entries ({rgba_bytes} bytes with the tables before it), more than the GPU's \
+                         max_storage_buffer_binding_size = {limit} on {}",
+                        entries.len(),
+                        self.ctx.adapter().name
+                    ),
+                )));
+            }
+            let (lo, scale, labels) = lut.domain();
+            placed.push(PlacedLut { offset: rgba.len() as u32, entries: entries.len(), lo, scale, labels });
+            rgba.extend(entries.iter().map(|e| [e.rgb[0], e.rgb[1], e.rgb[2], e.alpha_step]));
+            alpha.extend(entries.iter().map(|e| e.alpha));
+        }
+        let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+        let make = |label: &'static str, bytes: &[u8]| {
+            let buffer = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: (bytes.len() as u64).max(16).next_multiple_of(4),
+                usage,
+                mapped_at_creation: false,
+            });
+            self.ctx.queue.write_buffer(&buffer, 0, bytes);
+            buffer
+        };
+        let rgba_buffer = make("voxray lut rgba", bytemuck::cast_slice(&rgba));
+        let alpha_buffer = make("voxray lut alpha", bytemuck::cast_slice(&alpha));
+        self.stats.table_uploads += keys.len() as u64;
+        self.stats.table_bytes += rgba.len() as u64 * 16 + alpha.len() as u64 * 4;
+        self.lut = Some(GpuLut { keys: keys.to_vec(), rgba: rgba_buffer, alpha: alpha_buffer, placed });
+        Ok(())
+    }
+
+    /// The smooth label mode's data for `records` (one per layer, with its volume and table
+    /// key): per label table entry its own gradient-opacity function (as `RayCaster::new`
+    /// indexes them), and per block of the volume whether it holds one value (the shortcut of
+    /// `RayCaster::classify_smooth_labels`). Uploaded only when the inputs change.
+    fn smooth_labels(&mut self, records: &mut [Layer], inputs: &[(&Volume<'_>, VolumeKey, &LutKey)]) {
+        let smooth = |r: &Layer| r.interpolation == gpu_data::INTERPOLATION_SMOOTH_LABELS;
+        let key: SmoothKey = records.iter().zip(inputs).map(|(r, (_, v, l))| smooth(r).then(|| (*v, (*l).clone()))).collect();
+        if key.iter().all(Option::is_none) {
+            return;
+        }
+        if let Some((cached, placements)) = &self.smooth_key {
+            if *cached == key {
+                for (r, p) in records.iter_mut().zip(placements) {
+                    p.apply(r);
+                }
+                return;
+            }
+        }
+        let mut data: Vec<[u32; 4]> = Vec::new();
+        let mut placements = Vec::with_capacity(records.len());
+        for (r, (volume, vkey, lkey)) in records.iter_mut().zip(inputs) {
+            let mut p = SmoothPlacement { blocks: [1; 3], blocks_offset: 0, label_go_offset: gpu_data::NO_LABEL_GO };
+            if smooth(r) {
+                let flags = self.block_flags.entry(*vkey).or_insert_with(|| Arc::new(block_flags(volume))).clone();
+                p.blocks = flags.blocks;
+                p.blocks_offset = data.len() as u32;
+                data.extend_from_slice(&flags.flags);
+                if let Some(go) = label_gradient_opacity(&lkey.classifier, r.lut_lo, r.lut_last as usize + 1) {
+                    p.label_go_offset = data.len() as u32;
+                    data.extend(go);
+                }
+            }
+            p.apply(r);
+            placements.push(p);
+        }
+        self.smooth.write(&self.ctx, bytemuck::cast_slice(&data));
+        self.stats.table_bytes += data.len() as u64 * 16;
+        self.smooth_key = Some((key, placements));
+    }
+
+    /// A free output slot sized for the image.
+    fn slot(&mut self, width: usize, height: usize) -> Result<usize> {
+        let index = if self.slots[self.next_slot].as_ref().is_some_and(|s| s.pending.is_some()) {
+            1 - self.next_slot
+        } else {
+            self.next_slot
+        };
+        if self.slots[index].as_ref().is_some_and(|s| s.pending.is_some()) {
+            // Both in flight (cannot happen through the public API): drain the older one.
+            return Err(gpu_error("both output slots are in flight"));
+        }
+        let bytes = (width * height * 16) as u64;
+        let limit = self.ctx.limits.max_storage_buffer_binding_size.min(self.ctx.limits.max_buffer_size);
+        if bytes > limit {
+            return Err(Error::setting(
+                "size",
+                format!(
+                    "{width}x{height} needs a {bytes}-byte image buffer, more than the GPU's max_storage_buffer_binding_size = {limit} on {}",
+                    self.ctx.adapter().name
+                ),
+            ));
+        }
+        let fits = self.slots[index].as_ref().is_some_and(|s| s.width == width && s.height == height);
+        if !fits {
+            let device = &self.ctx.device;
+            let output = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("voxray image"),
+                size: bytes,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            let staging = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("voxray image readback"),
+                size: bytes,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            self.slots[index] = Some(OutputSlot { width, height, output, staging, pending: None });
+        }
+        self.next_slot = 1 - index;
+        Ok(index)
+    }
+
+    /// Prepares and submits one frame into an output slot; returns the slot.
+    fn submit(&mut self, volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings) -> Result<usize> {
+        self.ctx.check_health()?;
+        let mut prepared = prepare(volume, property, settings)?;
+        self.frame += 1;
+        let key = self.volume(volume)?;
+        self.luts(std::slice::from_ref(&prepared.lut_key), |_| None)?;
+        let (kind, view) = match self.volumes.get(&key) {
+            Some(v) => (v.kind, v.view.clone()),
+            None => return Err(gpu_error("the volume left the cache")),
+        };
+        let Some(lut) = &self.lut else { return Err(gpu_error("no lookup table")) };
+        lut.placed[0].apply(&mut prepared.layer);
+        self.smooth_labels(std::slice::from_mut(&mut prepared.layer), &[(volume, key, &prepared.lut_key)]);
+        let pipeline = self.ctx.pipeline(PipelineKind::Volume(kind))?;
+        self.dispatch(&pipeline, &[(0, view)], &prepared.frame, &[prepared.layer], &prepared.aux, settings.width, settings.height)
+    }
+
+    /// Uploads the frame's records, binds everything and submits the ray caster into a free
+    /// output slot, whose readback is then requested; returns the slot.
+    fn dispatch(
+        &mut self,
+        pipeline: &Pipeline,
+        textures: &[(u32, wgpu::TextureView)],
+        frame: &Frame,
+        layers: &[Layer],
+        aux: &[[f32; 4]],
+        width: usize,
+        height: usize,
+    ) -> Result<usize> {
+        let slot = self.slot(width, height)?;
+        let Some(lut) = &self.lut else { return Err(gpu_error("no lookup table")) };
+        let (lut_rgba, lut_alpha) = (lut.rgba.clone(), lut.alpha.clone());
+        let ctx = self.ctx.clone();
+        let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let frame_bytes = bytemuck::bytes_of(frame);
+        ctx.queue.write_buffer(&self.frame_buffer, 0, frame_bytes);
+        let layer_bytes: &[u8] = bytemuck::cast_slice(layers);
+        ctx.queue.write_buffer(&self.layers, 0, layer_bytes);
+        self.aux.write(&ctx, bytemuck::cast_slice(aux));
+        self.stats.frame_bytes += (frame_bytes.len() + layer_bytes.len() + aux.len() * 16) as u64;
+        self.stats.frames += 1;
+        let Some(out) = self.slots[slot].as_mut() else { return Err(gpu_error("output slot missing")) };
+        let mut entries: Vec<wgpu::BindGroupEntry<'_>> = textures
+            .iter()
+            .map(|(binding, view)| wgpu::BindGroupEntry { binding: *binding, resource: wgpu::BindingResource::TextureView(view) })
+            .collect();
+        entries.extend([
+            wgpu::BindGroupEntry { binding: 1, resource: self.frame_buffer.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 2, resource: self.layers.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 3, resource: lut_rgba.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 4, resource: lut_alpha.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 5, resource: self.aux.buffer.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 6, resource: out.output.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 7, resource: self.smooth.buffer.as_entire_binding() },
+        ]);
+        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("voxray ray caster"),
+            layout: &pipeline.layout,
+            entries: &entries,
+        });
+        let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("voxray frame") });
+        {
+            let mut pass = encoder
+                .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("voxray ray caster"), timestamp_writes: None });
+            pass.set_pipeline(&pipeline.pipeline);
+            pass.set_bind_group(0, &bind_group, &[]);
+            pass.dispatch_workgroups((width as u32).div_ceil(8), (height as u32).div_ceil(8), 1);
+        }
+        encoder.copy_buffer_to_buffer(&out.output, 0, &out.staging, 0, out.output.size());
+        let index = ctx.queue.submit([encoder.finish()]);
+        let result: MapResult = Arc::new(Mutex::new(None));
+        let sink = result.clone();
+        out.staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+            if let Ok(mut s) = sink.lock() {
+                *s = Some(r);
+            }
+        });
+        out.pending = Some((index, result));
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            // The slot's buffers may be mid-mapping: start afresh next frame.
+            self.slots[slot] = None;
+            return Err(gpu_error(format!("the frame was rejected on {}: {e}", ctx.adapter().name)));
+        }
+        Ok(slot)
+    }
+
+    /// Waits for the frame in `slot` and reads it back.
+    fn receive(&mut self, slot: usize) -> Result<Image> {
+        let ctx = self.ctx.clone();
+        let Some(out) = self.slots[slot].as_mut() else { return Err(gpu_error("output slot missing")) };
+        let Some((index, result)) = out.pending.take() else { return Err(gpu_error("no frame in flight")) };
+        ctx.device
+            .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
+            .map_err(|e| gpu_error(format!("waiting for the frame failed on {}: {e}", ctx.adapter().name)))?;
+        // The map callback runs on whichever thread polls the device: another renderer on the
+        // same context may have taken it out of the queue and not yet run it when our wait
+        // returns, so wait for the callback itself (briefly: the frame is done).
+        let started = std::time::Instant::now();
+        let mapped = loop {
+            if let Some(r) = result.lock().map_err(|_| gpu_error("readback lock poisoned"))?.take() {
+                break r;
+            }
+            if started.elapsed() > std::time::Duration::from_secs(10) {
+                return Err(gpu_error("the image was not mapped 10 s after the frame completed"));
+            }
+            ctx.device.poll(wgpu::PollType::Poll).map_err(|e| gpu_error(format!("polling the device failed: {e}")))?;
+            std::thread::yield_now();
+        };
+        mapped.map_err(|e| gpu_error(format!("reading the image back failed: {e}")))?;
+        let rgba = {
+            let view =
+                out.staging.slice(..).get_mapped_range().map_err(|e| gpu_error(format!("mapping the image failed: {e}")))?;
+            bytemuck::pod_collect_to_vec::<u8, [f32; 4]>(&view)
+        };
+        out.staging.unmap();
+        ctx.check_health()?;
+        Ok(Image { width: out.width, height: out.height, rgba })
+    }
+}
+
+impl SmoothPlacement {
+    fn apply(&self, r: &mut Layer) {
+        r.blocks = self.blocks;
+        r.blocks_offset = self.blocks_offset;
+        r.label_go_offset = self.label_go_offset;
+    }
+}
+
+/// Mirrors the `minmax` of `RayCaster::new` (the volume's own, else `MinMaxGrid::build`), as one
+/// flag per block: does its range hold one value?
+fn block_flags(volume: &Volume<'_>) -> BlockFlags {
+    let grid =
+        volume.minmax.clone().unwrap_or_else(|| Arc::new(with_voxels!(volume.data, d => MinMaxGrid::build(d, volume.grid.dims))));
+    BlockFlags {
+        blocks: [grid.blocks[0] as u32, grid.blocks[1] as u32, grid.blocks[2] as u32],
+        flags: grid.ranges.iter().map(|r| [u32::from(r[0] == r[1]), 0, 0, 0]).collect(),
+    }
+}
+
+/// Per-label gradient-opacity functions of a label table, indexed as `RayCaster::new` indexes
+/// them (by table entry `id - lo`; the last function listed for an id wins): per entry
+/// `(offset, count)` of its nodes relative to the start of this block (count 0: none, use the
+/// property's), then the nodes `(x, y, midpoint, sharpness)` as f32 bits. `None` when the table
+/// has none.
+fn label_gradient_opacity(classifier: &Classifier, lut_lo: f32, entries: usize) -> Option<Vec<[u32; 4]>> {
+    let Classifier::Labels(table) = classifier else { return None };
+    if table.gradient_opacity.is_empty() {
+        return None;
+    }
+    let lo = lut_lo as i64;
+    let mut out = vec![[0u32; 4]; entries];
+    for (id, f) in &table.gradient_opacity {
+        let Some(index) = id.checked_sub(lo).and_then(|d| usize::try_from(d).ok()).filter(|&i| i < entries) else { continue };
+        out[index] = [out.len() as u32, f.nodes().len() as u32, 0, 0];
+        out.extend(f.nodes().iter().map(|n| {
+            [(n.x as f32).to_bits(), (n.y[0] as f32).to_bits(), (n.midpoint as f32).to_bits(), (n.sharpness as f32).to_bits()]
+        }));
+    }
+    Some(out)
+}

@@ -1,0 +1,248 @@
+//! Scenes of several volumes: the host side of `scene.wgsl`, mirroring
+//! `scene::with_scene_renderer` and `SceneCaster::new` (validation, the shared sample distance,
+//! one record, texture and table per layer, masks).
+
+use super::{GpuRenderer, MaskKey};
+use crate::context::{gpu_error, scene_texture_binding, PipelineKind};
+use crate::gpu_data::{self, Layer, MAX_LAYERS, NO_MASK, SLOTS_PER_KIND};
+use crate::prepare::{prepare, LutKey};
+use crate::shaders::TexelKind;
+use crate::upload::{self, VolumeKey};
+use crate::Image;
+use std::collections::HashMap;
+use voxray_core::scene::{validate_scene, Layer as SceneLayer, Overlap, SceneOptions};
+use voxray_core::volume::Voxel;
+use voxray_core::{with_voxels, BlendMode, ClipPlane, Error, Grid, RenderSettings, Result, Volume, VoxelSlice};
+
+/// Mirrors `scene::in_layer`: prefixes an error with the layer it comes from.
+pub(super) fn in_layer(n: usize, e: Error) -> Error {
+    match e {
+        Error::Volume(m) => Error::Volume(format!("layer {n}: {m}")),
+        Error::TransferFunction { field, message } => Error::tf(format!("layers[{n}].{field}"), message),
+        Error::Setting { field, message } => Error::setting(format!("layers[{n}].{field}"), message),
+        Error::Camera(m) => Error::Camera(m),
+    }
+}
+
+/// Mirrors `scene::crop_planes`: the world crop box as six clipping planes.
+fn crop_planes(c: [f64; 6]) -> [ClipPlane; 6] {
+    let plane = |origin, normal| ClipPlane { origin, normal };
+    [
+        plane([c[0], 0.0, 0.0], [1.0, 0.0, 0.0]),
+        plane([c[1], 0.0, 0.0], [-1.0, 0.0, 0.0]),
+        plane([0.0, c[2], 0.0], [0.0, 1.0, 0.0]),
+        plane([0.0, c[3], 0.0], [0.0, -1.0, 0.0]),
+        plane([0.0, 0.0, c[4]], [0.0, 0.0, 1.0]),
+        plane([0.0, 0.0, c[5]], [0.0, 0.0, -1.0]),
+    ]
+}
+
+/// Mirrors `scene::layer_settings`: the scene's planes and crop box plus the layer's own, its
+/// index crop, and the scene's sample distance.
+fn layer_settings(
+    layer: &SceneLayer<'_>,
+    settings: &RenderSettings,
+    options: &SceneOptions,
+    step: Option<f64>,
+) -> RenderSettings {
+    let mut s = settings.clone();
+    s.clip_planes.extend(layer.clip_planes.iter().copied());
+    if let Some(c) = options.world_crop {
+        s.clip_planes.extend(crop_planes(c));
+    }
+    s.crop = layer.crop;
+    s.sample_distance = step;
+    s
+}
+
+/// Mirrors `MaskGrid::build`: 1 where the mask hides a voxel (its label in the set, or not in it
+/// for `show_inside`).
+fn hidden_bits<T: Voxel>(data: &[T], labels: &[i64], show_inside: bool) -> Vec<u8> {
+    let mut set = labels.to_vec();
+    set.sort_unstable();
+    data.iter()
+        .map(|v| {
+            let v = v.to_f64();
+            let inside = v.fract() == 0.0 && set.binary_search(&(v as i64)).is_ok();
+            u8::from(inside != show_inside)
+        })
+        .collect()
+}
+
+/// Hands out the texture slots of a scene (`voxels_scene.wgsl`), at most `SLOTS_PER_KIND` per
+/// sample type.
+struct Slots {
+    used: [usize; 3],
+    textures: Vec<(u32, wgpu::TextureView)>,
+}
+
+impl Slots {
+    fn take(&mut self, kind: TexelKind, view: wgpu::TextureView, what: &str) -> Result<u32> {
+        let k = kind.slot_base();
+        if self.used[k] == SLOTS_PER_KIND {
+            return Err(Error::setting(
+                "layers",
+                format!(
+                    "{what} needs a {kind:?} texture, but a scene on the GPU binds at most {SLOTS_PER_KIND} of each sample type \
+                     (volumes and masks together); render it on the CPU"
+                ),
+            ));
+        }
+        let slot = k * SLOTS_PER_KIND + self.used[k];
+        self.used[k] += 1;
+        self.textures.push((scene_texture_binding(slot), view));
+        Ok(slot as u32)
+    }
+}
+
+impl GpuRenderer {
+    /// Renders a scene of several volumes (see `voxray_core::scene`) and waits for it: the same
+    /// image as `voxray_cpu::render_scene`. One visible, unmasked layer is the single-volume
+    /// renderer, as on the CPU.
+    pub fn render_scene(
+        &mut self,
+        layers: &[SceneLayer<'_>],
+        settings: &RenderSettings,
+        options: &SceneOptions,
+    ) -> Result<Image> {
+        let slot = self.submit_scene(layers, settings, options)?;
+        self.receive(slot)
+    }
+
+    fn submit_scene(&mut self, layers: &[SceneLayer<'_>], settings: &RenderSettings, options: &SceneOptions) -> Result<usize> {
+        validate_scene(layers, settings, options)?;
+        settings.validate()?;
+        let visible: Vec<usize> = (0..layers.len()).filter(|&n| layers[n].visible).collect();
+        if let ([only], false) = (visible.as_slice(), layers.iter().any(|l| l.mask.is_some())) {
+            let layer = &layers[*only];
+            let s = layer_settings(layer, settings, options, settings.sample_distance);
+            return self.submit(&layer.volume, &layer.property, &s).map_err(|e| in_layer(*only, e));
+        }
+        if layers.len() > MAX_LAYERS {
+            return Err(Error::setting(
+                "layers",
+                format!("{} layers: a scene on the GPU holds at most {MAX_LAYERS} (hidden mask layers included)", layers.len()),
+            ));
+        }
+        self.ctx.check_health()?;
+        // The shared step: the scene's, or the finest spacing of any drawn layer.
+        let step = settings
+            .sample_distance
+            .unwrap_or_else(|| visible.iter().flat_map(|&n| layers[n].volume.grid.world_spacing()).fold(f64::INFINITY, f64::min));
+        let mut prepared = Vec::with_capacity(layers.len());
+        for (n, layer) in layers.iter().enumerate() {
+            let s = layer_settings(layer, settings, options, Some(step));
+            prepared.push(prepare(&layer.volume, &layer.property, &s).map_err(|e| in_layer(n, e))?);
+        }
+        self.frame += 1;
+
+        // One texture per distinct volume, then the masks' hidden bits.
+        let mut slots = Slots { used: [0; 3], textures: Vec::new() };
+        let mut volume_slot: HashMap<VolumeKey, u32> = HashMap::new();
+        for (n, layer) in layers.iter().enumerate() {
+            let key = self.volume(&layer.volume).map_err(|e| in_layer(n, e))?;
+            let slot = match volume_slot.get(&key) {
+                Some(&s) => s,
+                None => {
+                    let v = self.volumes.get(&key).ok_or_else(|| gpu_error("the volume left the cache"))?;
+                    let s = slots.take(v.kind, v.view.clone(), &format!("layer {n}"))?;
+                    volume_slot.insert(key, s);
+                    s
+                }
+            };
+            prepared[n].layer.texture_slot = slot;
+        }
+        let mut mask_slot: HashMap<MaskKey, u32> = HashMap::new();
+        for (n, layer) in layers.iter().enumerate() {
+            let Some(mask) = &layer.mask else { continue };
+            let source = &layers[mask.layer].volume;
+            let mut labels = mask.labels.clone();
+            labels.sort_unstable();
+            let key = MaskKey { volume: VolumeKey::of(source), labels, show_inside: mask.show_inside };
+            let slot = match mask_slot.get(&key) {
+                Some(&s) => s,
+                None => {
+                    self.mask_texture(&key, source, mask).map_err(|e| in_layer(n, e))?;
+                    let m = self.masks.get(&key).ok_or_else(|| gpu_error("the mask left the cache"))?;
+                    let s = slots.take(m.kind, m.view.clone(), &format!("the mask of layer {n}"))?;
+                    mask_slot.insert(key, s);
+                    s
+                }
+            };
+            let record = &mut prepared[n].layer;
+            record.mask_layer = mask.layer as u32;
+            record.mask_slot = slot;
+            record.mask_show_inside = u32::from(mask.show_inside);
+        }
+        // Unused slots still need a texture of their sample type.
+        for kind in TexelKind::ALL {
+            let k = kind.slot_base();
+            for n in slots.used[k]..SLOTS_PER_KIND {
+                slots.textures.push((scene_texture_binding(k * SLOTS_PER_KIND + n), self.dummies[k].clone()));
+            }
+        }
+
+        // The tables end to end, and the aux arrays end to end.
+        let keys: Vec<LutKey> = prepared.iter().map(|p| p.lut_key.clone()).collect();
+        self.luts(&keys, Some)?;
+        let placed = self.lut.as_ref().map(|l| l.placed.clone()).ok_or_else(|| gpu_error("no lookup table"))?;
+        let mut records: Vec<Layer> = Vec::with_capacity(layers.len());
+        let mut aux: Vec<[f32; 4]> = Vec::new();
+        for (p, table) in prepared.iter().zip(&placed) {
+            let mut record = p.layer;
+            table.apply(&mut record);
+            let base = aux.len() as u32;
+            record.go_offset += base;
+            record.iso_offset += base;
+            record.clip_offset += base;
+            aux.extend_from_slice(&p.aux);
+            records.push(record);
+        }
+
+        let inputs: Vec<(&Volume<'_>, VolumeKey, &LutKey)> =
+            layers.iter().zip(&prepared).map(|(l, p)| (&l.volume, VolumeKey::of(&l.volume), &p.lut_key)).collect();
+        self.smooth_labels(&mut records, &inputs);
+        let first = visible[0];
+        let mut frame = prepared[first].frame;
+        frame.layer_count = layers.len() as u32;
+        frame.scene_mode = match layers[first].property.blend {
+            BlendMode::Composite | BlendMode::Isosurface => gpu_data::SCENE_DEPTH,
+            BlendMode::MaximumIntensity => gpu_data::SCENE_MAXIMUM,
+            BlendMode::MinimumIntensity => gpu_data::SCENE_MINIMUM,
+            BlendMode::AverageIntensity => gpu_data::SCENE_AVERAGE,
+            BlendMode::Additive => gpu_data::SCENE_ADDITIVE,
+        };
+        frame.overlap = match options.overlap {
+            Overlap::Mix => gpu_data::OVERLAP_MIX,
+            Overlap::Over => gpu_data::OVERLAP_OVER,
+        };
+        frame.visible_count = visible.len() as u32;
+        for (i, &n) in visible.iter().enumerate() {
+            frame.visible[i / 4][i % 4] = n as u32;
+        }
+        frame.scene_step = step as f32;
+        debug_assert!(records.iter().all(|r| r.mask_layer == NO_MASK || (r.mask_layer as usize) < layers.len()));
+        let pipeline = self.ctx.pipeline(PipelineKind::Scene)?;
+        self.dispatch(&pipeline, &slots.textures, &frame, &records, &aux, settings.width, settings.height)
+    }
+
+    /// The hidden bits of a mask on the GPU (an R8Uint texture), built and uploaded once per
+    /// mask layer voxels and rule.
+    fn mask_texture(&mut self, key: &MaskKey, source: &Volume<'_>, mask: &voxray_core::scene::Mask) -> Result<()> {
+        if let Some(m) = self.masks.get_mut(key) {
+            m.last_used = self.frame;
+            return Ok(());
+        }
+        let bits = with_voxels!(source.data, d => hidden_bits(d, &mask.labels, mask.show_inside));
+        let grid = Grid::new(source.grid.dims);
+        let volume = Volume::with_range(grid, VoxelSlice::U8(&bits), (0.0, 1.0))?;
+        let texture = upload::upload(&self.ctx, &volume, self.frame)?;
+        self.stats.volume_uploads += 1;
+        self.stats.volume_bytes += texture.bytes;
+        // Masks are few and small; keep the ones of the last frames only.
+        let frame = self.frame;
+        self.masks.retain(|_, m| m.last_used + 1 >= frame);
+        self.masks.insert(key.clone(), texture);
+        Ok(())
+    }
+}

@@ -1,0 +1,193 @@
+//! Volumes on the GPU: the texture format per voxel type, the upload in bounded slabs, the limits,
+//! and the key a cached volume is found by.
+//!
+//! Formats (all read with `textureLoad`; the ray caster interpolates by hand, as the CPU does, so
+//! no format needs to be filterable and hardware filtering's 8-bit weights never enter):
+//!
+//! | voxels | texture | on upload |
+//! |---|---|---|
+//! | uint8, int8 | R8Uint, R8Sint | as they are |
+//! | uint16, int16 | R16Uint, R16Sint | as they are |
+//! | float32 | R32Float | as they are |
+//! | uint32, int32, float64 | R32Float | `Voxel::to_f32`, the conversion the CPU makes on every fetch: the same values, the same memory as a 32-bit integer texture |
+//!
+//! Integer formats give the exact voxel values without the rescaling (and rounding) that
+//! unorm/snorm formats would need. Where the adapter cannot bind one of them as a 3D texture the
+//! volume falls back to R32Float (converted, 2-4x the memory).
+
+use crate::context::{gpu_error, GpuContext};
+use crate::shaders::TexelKind;
+use voxray_core::volume::{Voxel, VoxelSlice};
+use voxray_core::{with_voxels, Error, Result, Volume};
+
+/// Largest slab of voxel bytes handed to `write_texture` at once, so uploading a large volume
+/// never needs a staging copy of all of it.
+const SLAB_BYTES: usize = 64 << 20;
+
+/// Identifies a volume's voxels: where they live, how many, their type and shape, their range,
+/// and a fingerprint of 4096 of them (so a buffer freed and reused at the same address with
+/// other data is not mistaken for the cached one). The placement (spacing, origin, direction,
+/// world_from_volume) is not part of it: moving a volume re-uploads nothing. Voxels edited in
+/// place are not detected: call `GpuRenderer::forget_volumes`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub(crate) struct VolumeKey {
+    ptr: usize,
+    len: usize,
+    voxel_type: &'static str,
+    dims: [usize; 3],
+    range: (u64, u64),
+    fingerprint: u64,
+}
+
+impl VolumeKey {
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    pub fn of(volume: &Volume<'_>) -> Self {
+        let (ptr, voxel_type, fingerprint) = with_voxels!(volume.data, d => (d.as_ptr() as usize, voxel_name(d), fingerprint(d)));
+        VolumeKey {
+            ptr,
+            len: volume.data.len(),
+            voxel_type,
+            dims: volume.grid.dims,
+            range: (volume.range.0.to_bits(), volume.range.1.to_bits()),
+            fingerprint,
+        }
+    }
+}
+
+fn voxel_name<T: Voxel>(_: &[T]) -> &'static str {
+    T::NAME
+}
+
+/// FNV-1a over the f64 bits of up to 4096 evenly spaced voxels.
+fn fingerprint<T: Voxel>(data: &[T]) -> u64 {
+    let stride = (data.len() / 4096).max(1);
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for v in data.iter().step_by(stride) {
+        for byte in v.to_f64().to_bits().to_le_bytes() {
+            h = (h ^ u64::from(byte)).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// A volume resident on the GPU.
+pub(crate) struct GpuVolume {
+    pub view: wgpu::TextureView,
+    // Kept alive with its view.
+    _texture: wgpu::Texture,
+    pub kind: TexelKind,
+    pub format: wgpu::TextureFormat,
+    pub bytes: u64,
+    /// The frame that last used it (least recently used volumes are evicted first).
+    pub last_used: u64,
+}
+
+/// The format a voxel type is stored in on this adapter, and its sample type.
+pub(crate) fn texture_format(ctx: &GpuContext, data: &VoxelSlice<'_>) -> (wgpu::TextureFormat, TexelKind) {
+    use wgpu::TextureFormat as F;
+    let native = match data {
+        VoxelSlice::U8(_) => Some((F::R8Uint, TexelKind::Uint)),
+        VoxelSlice::I8(_) => Some((F::R8Sint, TexelKind::Sint)),
+        VoxelSlice::U16(_) => Some((F::R16Uint, TexelKind::Uint)),
+        VoxelSlice::I16(_) => Some((F::R16Sint, TexelKind::Sint)),
+        VoxelSlice::U32(_) | VoxelSlice::I32(_) | VoxelSlice::F32(_) | VoxelSlice::F64(_) => None,
+    };
+    match native {
+        Some((format, kind)) if ctx.integer_formats.get(&format).copied().unwrap_or(false) => (format, kind),
+        _ => (F::R32Float, TexelKind::Float),
+    }
+}
+
+/// The bytes of voxels `range` in the texture's format.
+fn texel_bytes(data: &VoxelSlice<'_>, format: wgpu::TextureFormat, range: std::ops::Range<usize>) -> Vec<u8> {
+    if format == wgpu::TextureFormat::R32Float {
+        if let VoxelSlice::F32(d) = data {
+            return bytemuck::cast_slice(&d[range]).to_vec();
+        }
+        return with_voxels!(*data, d => d[range].iter().flat_map(|v| v.to_f32().to_le_bytes()).collect());
+    }
+    // The native integer formats, in the host's byte order (little-endian on every GPU host).
+    match data {
+        VoxelSlice::U8(d) => d[range].to_vec(),
+        VoxelSlice::I8(d) => bytemuck::cast_slice(&d[range]).to_vec(),
+        VoxelSlice::U16(d) => bytemuck::cast_slice(&d[range]).to_vec(),
+        VoxelSlice::I16(d) => bytemuck::cast_slice(&d[range]).to_vec(),
+        // texture_format never gives these an integer format.
+        _ => with_voxels!(*data, d => d[range].iter().flat_map(|v| v.to_f32().to_le_bytes()).collect()),
+    }
+}
+
+/// Checks the volume against the adapter's limits: the error names the limit and the size.
+/// Volumes beyond the 3D texture limit are refused rather than split into bricks (bricking is
+/// future work; `Layer::texel_origin` is where a brick's offset goes).
+pub(crate) fn check_limits(ctx: &GpuContext, volume: &Volume<'_>, format: wgpu::TextureFormat) -> Result<u64> {
+    let dims = volume.grid.dims;
+    let max = ctx.limits.max_texture_dimension_3d as usize;
+    if let Some(axis) = (0..3).find(|&a| dims[a] > max) {
+        return Err(Error::Volume(format!(
+            "dims {dims:?}: axis {axis} has {} voxels, more than the GPU's max_texture_dimension_3d = {max} on {} \
+             (volumes are not split into bricks yet); render it on the CPU or downsample it",
+            dims[axis],
+            ctx.adapter().name
+        )));
+    }
+    let bytes_per_texel = format.block_copy_size(None).unwrap_or(4) as u64;
+    Ok(volume.grid.voxel_count() as u64 * bytes_per_texel)
+}
+
+/// Creates the texture and uploads the voxels in slabs of whole z-slices.
+pub(crate) fn upload(ctx: &GpuContext, volume: &Volume<'_>, frame: u64) -> Result<GpuVolume> {
+    let (format, kind) = texture_format(ctx, &volume.data);
+    let bytes = check_limits(ctx, volume, format)?;
+    let [nx, ny, nz] = volume.grid.dims;
+    let bpt = (bytes / volume.grid.voxel_count() as u64) as usize;
+    let device = &ctx.device;
+    let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+    let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let texture = device.create_texture(&wgpu::TextureDescriptor {
+        label: Some("voxray volume"),
+        size: wgpu::Extent3d { width: nx as u32, height: ny as u32, depth_or_array_layers: nz as u32 },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D3,
+        format,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
+    });
+    let slice_voxels = nx * ny;
+    let slab = (SLAB_BYTES / (slice_voxels * bpt).max(1)).clamp(1, nz);
+    let mut z = 0;
+    while z < nz {
+        let depth = slab.min(nz - z);
+        let data = texel_bytes(&volume.data, format, z * slice_voxels..(z + depth) * slice_voxels);
+        ctx.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d { x: 0, y: 0, z: z as u32 },
+                aspect: wgpu::TextureAspect::All,
+            },
+            &data,
+            wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some((nx * bpt) as u32), rows_per_image: Some(ny as u32) },
+            wgpu::Extent3d { width: nx as u32, height: ny as u32, depth_or_array_layers: depth as u32 },
+        );
+        z += depth;
+    }
+    let invalid = pollster::block_on(validation.pop());
+    let out_of_memory = pollster::block_on(oom.pop());
+    if let Some(e) = out_of_memory {
+        return Err(Error::Volume(format!(
+            "dims {:?} need {bytes} bytes of GPU memory as {format:?}, more than {} can allocate ({e})",
+            volume.grid.dims,
+            ctx.adapter().name
+        )));
+    }
+    if let Some(e) = invalid {
+        return Err(gpu_error(format!("uploading a {:?} volume as {format:?} failed: {e}", volume.grid.dims)));
+    }
+    let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+    Ok(GpuVolume { view, _texture: texture, kind, format, bytes, last_used: frame })
+}

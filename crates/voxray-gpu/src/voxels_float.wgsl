@@ -1,0 +1,16 @@
+// Voxel access for volumes stored as R32Float (float32 data as it is; float64, uint32 and int32
+// converted on upload with `Voxel::to_f32`, the conversion the CPU applies on every fetch, so the
+// values are bit-identical). Prepended to raycast.wgsl (see shaders.rs).
+
+@group(0) @binding(0) var volume_texels: texture_3d<f32>;
+
+// Mirrors `Sampler::fetch`: the voxel at integer index `ijk` as f32. Callers keep `ijk` inside
+// the grid (clamp-to-edge addressing is done by the index maths, as on the CPU).
+fn fetch(ijk: vec3<i32>) -> f32 {
+    return textureLoad(volume_texels, ijk, 0).x;
+}
+
+// Single volumes have no masks (`voxels_scene.wgsl` reads the hidden bits of masked layers).
+fn mask_bit(slot: u32, ijk: vec3<i32>) -> bool {
+    return false;
+}

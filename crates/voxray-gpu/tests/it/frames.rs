@@ -1,0 +1,232 @@
+//! Frame-to-frame behaviour: what is uploaded again, pipelined readback, limits and errors.
+
+use crate::common::*;
+use voxray_core::{Classifier, Grid, RenderSettings, Volume, VoxelSlice};
+use voxray_gpu::{AdapterChoice, AdapterSummary, GpuRenderer};
+
+macro_rules! gpu_or_skip {
+    () => {
+        match renderer() {
+            Some(r) => r,
+            None => return,
+        }
+    };
+}
+
+fn volume_data() -> (Vec<u16>, [usize; 3]) {
+    let dims = [32, 30, 28];
+    (u16_field(dims), dims)
+}
+
+#[test]
+fn a_camera_change_uploads_no_volume_and_no_table() {
+    let mut r = gpu_or_skip!();
+    let (data, dims) = volume_data();
+    let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
+    let mut property = property(1000.0);
+    property.shading.enabled = true;
+    let first = settings(&volume, 40);
+    r.render(&volume, &property, &first).expect("render");
+    let after_first = r.stats();
+    assert_eq!((after_first.volume_uploads, after_first.table_uploads), (1, 1));
+    assert_eq!(after_first.volume_bytes, (dims[0] * dims[1] * dims[2] * 2) as u64, "uint16 is stored as R16Uint");
+
+    // Only the camera moves: the volume and the table stay; the image is the CPU's for the new view.
+    let mut second = first.clone();
+    second.camera.azimuth(40.0).expect("azimuth");
+    let image = r.render(&volume, &property, &second).expect("render");
+    let s = r.stats();
+    assert_eq!((s.volume_uploads, s.table_uploads, s.frames), (1, 1, 2), "{s:?}");
+    let cpu = voxray_cpu::render(&volume, &property, &second, None).expect("cpu");
+    assert!(diff(&cpu.rgba, &image.rgba).mean < MEAN_BOUND);
+
+    // Moving the volume (placement only) re-uploads nothing either.
+    let mut moved = volume.clone();
+    moved.grid.origin = [3.0, -2.0, 1.0];
+    r.render(&moved, &property, &second).expect("render");
+    assert_eq!((r.stats().volume_uploads, r.stats().table_uploads), (1, 1));
+
+    // A new transfer function uploads the table, not the volume.
+    property.classifier = classifier(1000.0, 0.5);
+    r.render(&volume, &property, &second).expect("render");
+    assert_eq!((r.stats().volume_uploads, r.stats().table_uploads), (1, 2));
+
+    // Other voxels (same shape, other buffer) are a new volume.
+    let other: Vec<u16> = data.iter().map(|v| v / 2).collect();
+    let other_volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&other)).expect("volume");
+    r.render(&other_volume, &property, &second).expect("render");
+    assert_eq!(r.stats().volume_uploads, 2);
+    // ...and the first one is still cached.
+    r.render(&volume, &property, &second).expect("render");
+    assert_eq!(r.stats().volume_uploads, 2);
+    assert_eq!(r.cached_volumes().len(), 2);
+    r.forget_volumes();
+    r.render(&volume, &property, &second).expect("render");
+    assert_eq!(r.stats().volume_uploads, 3);
+}
+
+#[test]
+fn the_cache_budget_evicts_the_least_recently_used_volume() {
+    let mut r = gpu_or_skip!();
+    let (data, dims) = volume_data();
+    let bytes = (data.len() * 2) as u64;
+    r.set_cache_budget(bytes * 2);
+    let copies: Vec<Vec<u16>> = (0..3).map(|n| data.iter().map(|v| v + n).collect()).collect();
+    let property = property(1000.0);
+    for c in &copies {
+        let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(c)).expect("volume");
+        r.render(&volume, &property, &settings(&volume, 16)).expect("render");
+    }
+    assert_eq!(r.cached_volumes().len(), 2);
+    // The oldest went: rendering it again uploads it; the newest is still there.
+    let newest = Volume::new(Grid::new(dims), VoxelSlice::U16(&copies[2])).expect("volume");
+    r.render(&newest, &property, &settings(&newest, 16)).expect("render");
+    assert_eq!(r.stats().volume_uploads, 3);
+    let oldest = Volume::new(Grid::new(dims), VoxelSlice::U16(&copies[0])).expect("volume");
+    r.render(&oldest, &property, &settings(&oldest, 16)).expect("render");
+    assert_eq!(r.stats().volume_uploads, 4);
+}
+
+#[test]
+fn pipelined_frames_arrive_one_frame_late_and_equal_the_synchronous_ones() {
+    let mut r = gpu_or_skip!();
+    let (data, dims) = volume_data();
+    let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
+    let property = property(1000.0);
+    let views: Vec<RenderSettings> = (0..4)
+        .map(|n| {
+            let mut s = settings(&volume, 32);
+            s.camera.azimuth(25.0 * n as f64).expect("azimuth");
+            s
+        })
+        .collect();
+    let expected: Vec<_> = views.iter().map(|s| r.render(&volume, &property, s).expect("render")).collect();
+    let mut got = Vec::new();
+    for s in &views {
+        if let Some(image) = r.render_pipelined(&volume, &property, s).expect("render") {
+            got.push(image);
+        }
+    }
+    assert_eq!(got.len(), views.len() - 1, "each call returns the frame before it");
+    got.extend(r.finish().expect("finish"));
+    assert_eq!(r.finish().expect("finish"), None);
+    assert_eq!(got, expected);
+}
+
+#[test]
+fn a_volume_beyond_the_3d_texture_limit_is_refused_with_the_limit_and_the_size() {
+    let mut r = gpu_or_skip!();
+    let max = r.context().limits().max_texture_dimension_3d as usize;
+    let dims = [max + 1, 2, 2];
+    let data = vec![1u8; dims[0] * dims[1] * dims[2]];
+    let volume = Volume::new(Grid::new(dims), VoxelSlice::U8(&data)).expect("volume");
+    let mut settings = settings(&volume, 8);
+    settings.sample_distance = Some(max as f64 / 1000.0);
+    let err = r.render(&volume, &property(1.0), &settings).expect_err("too large").to_string();
+    assert!(
+        err.contains("max_texture_dimension_3d") && err.contains(&format!("{}", max + 1)) && err.contains(&max.to_string()),
+        "{err}"
+    );
+    assert_eq!(r.stats().volume_uploads, 0);
+}
+
+#[test]
+fn an_image_beyond_the_storage_binding_limit_is_refused() {
+    let mut r = gpu_or_skip!();
+    let limit = r.context().limits().max_storage_buffer_binding_size;
+    let side = ((limit / 16) as f64).sqrt() as usize + 1;
+    if side > voxray_core::property::MAX_IMAGE_SIDE || side * side > voxray_core::property::MAX_IMAGE_PIXELS {
+        eprintln!("SKIPPED: the adapter's storage limit ({limit} bytes) is above any image voxray accepts");
+        return;
+    }
+    let (data, dims) = volume_data();
+    let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
+    let err = r.render(&volume, &property(1000.0), &settings(&volume, side)).expect_err("too large").to_string();
+    assert!(err.contains("max_storage_buffer_binding_size") && err.contains(&format!("{side}x{side}")), "{err}");
+}
+
+#[test]
+fn invalid_inputs_are_the_cores_errors() {
+    let mut r = gpu_or_skip!();
+    let (data, dims) = volume_data();
+    let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
+    let mut property = property(1000.0);
+    let mut settings = settings(&volume, 16);
+    settings.sample_distance = Some(1e-9);
+    let err = r.render(&volume, &property, &settings).expect_err("too many samples").to_string();
+    let cpu_err = voxray_cpu::render(&volume, &property, &settings, None).expect_err("too many samples").to_string();
+    assert_eq!(err, cpu_err);
+    settings.sample_distance = None;
+    property.blend = voxray_core::BlendMode::Isosurface;
+    let err = r.render(&volume, &property, &settings).expect_err("no iso values").to_string();
+    assert!(err.contains("iso_values"), "{err}");
+    // A label table over a huge id range is the core's error too.
+    let wide: Vec<i32> = data.iter().map(|&v| v as i32 * 100_000).collect();
+    let wide = Volume::new(Grid::new(dims), VoxelSlice::I32(&wide)).expect("volume");
+    let labels = voxray_core::LabelTable::new(vec![], voxray_core::MissingLabel::Hidden).expect("table");
+    let label_property = voxray_core::VolumeProperty::new(Classifier::Labels(labels));
+    let err = r.render(&wide, &label_property, &settings).expect_err("too many ids").to_string();
+    assert!(err.contains("labels"), "{err}");
+    // The renderer still works afterwards.
+    property.blend = voxray_core::BlendMode::Composite;
+    r.render(&volume, &property, &settings).expect("render");
+}
+
+#[test]
+fn two_renderers_share_one_context() {
+    let Some(ctx) = context() else { return };
+    let mut a = GpuRenderer::new(ctx.clone());
+    let mut b = GpuRenderer::new(ctx);
+    let (data, dims) = volume_data();
+    let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
+    let property = property(1000.0);
+    let s = settings(&volume, 24);
+    assert_eq!(a.render(&volume, &property, &s).expect("a"), b.render(&volume, &property, &s).expect("b"));
+}
+
+fn summary(name: &str, device_type: &str, is_software: bool) -> AdapterSummary {
+    AdapterSummary {
+        name: name.into(),
+        backend: "Vulkan".into(),
+        device_type: device_type.into(),
+        driver: String::new(),
+        is_software,
+        max_texture_dimension_3d: 2048,
+        max_storage_buffer_binding_size: 1 << 27,
+    }
+}
+
+#[test]
+fn auto_never_picks_a_software_adapter() {
+    // No GPU needed: the choice is a function of the adapter list.
+    let software = summary("llvmpipe (LLVM 15.0.6, 256 bits)", "Cpu", true);
+    let integrated = summary("Intel(R) UHD Graphics", "IntegratedGpu", false);
+    let discrete = summary("NVIDIA H100", "DiscreteGpu", false);
+    assert_eq!(AdapterChoice::Auto.pick(std::slice::from_ref(&software)), None);
+    assert_eq!(AdapterChoice::Hardware.pick(std::slice::from_ref(&software)), None);
+    assert_eq!(AdapterChoice::Software.pick(std::slice::from_ref(&software)), Some(0));
+    assert_eq!(AdapterChoice::Any.pick(std::slice::from_ref(&software)), Some(0));
+    let all = [software.clone(), integrated.clone(), discrete];
+    assert_eq!(AdapterChoice::Auto.pick(&all), Some(2), "discrete before integrated");
+    assert_eq!(AdapterChoice::Any.pick(&all), Some(2));
+    assert_eq!(AdapterChoice::Software.pick(&all), Some(0));
+    assert_eq!(AdapterChoice::Auto.pick(&[software, integrated]), Some(1));
+    assert_eq!(AdapterChoice::Auto.pick(&[]), None);
+}
+
+#[test]
+fn adapters_are_listed_and_classified() {
+    let list = voxray_gpu::adapters();
+    for a in &list {
+        eprintln!(
+            "adapter: {a:?}; Auto would {}",
+            if AdapterChoice::Auto.pick(std::slice::from_ref(a)).is_some() { "use it" } else { "not use it" }
+        );
+        if a.name.contains("llvmpipe") || a.name.contains("lavapipe") {
+            assert!(a.is_software, "{a:?}");
+        }
+    }
+    if let Some(ctx) = context() {
+        assert!(list.iter().any(|a| a.name == ctx.adapter().name));
+    }
+}
