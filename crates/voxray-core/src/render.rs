@@ -24,7 +24,6 @@ use crate::scene::{LayerCaster, MaskGrid, MaskRay};
 use crate::skip::{BlockWalk, MinMaxGrid};
 use crate::volume::{self, trilinear_blend, trilinear_gradient, trilinear_weights, Cell, Sampler, Volume, Voxel};
 use crate::with_voxels;
-use smallvec::SmallVec;
 
 /// Sampling modes of the composite loop, a const parameter so that each gets its own loop.
 const NEAREST: u8 = 0;
@@ -146,9 +145,10 @@ pub struct RayCaster<'a, T: Voxel> {
 pub(crate) enum Skip<'s> {
     /// Visit every sample.
     Never,
-    /// Jump over blocks whose whole range is transparent. (MIP and MinIP visit blocks by their
-    /// range instead: [`RayCaster::extreme_by_blocks`].)
+    /// Jump over blocks whose whole range is transparent.
     Transparent(&'s [bool]),
+    /// Jump over blocks that cannot raise (MIP) or lower (MinIP) the running extreme.
+    Extreme { maximum: bool, best: &'s StdCell<f32> },
 }
 
 impl<'a, T: Voxel> RayCaster<'a, T> {
@@ -576,6 +576,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 && match skip {
                     Skip::Never => false,
                     Skip::Transparent(visible) => !visible[block],
+                    Skip::Extreme { maximum: true, best } => self.minmax.ranges[block][1] <= best.get(),
+                    Skip::Extreme { maximum: false, best } => self.minmax.ranges[block][0] >= best.get(),
                 };
             let ends = t_exit >= tb || block == usize::MAX;
             if skippable {
@@ -799,8 +801,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     pub(crate) fn extreme(&self, ray: &Span, maximum: bool, mask: Option<&MaskRay<'_>>) -> Option<[f32; 4]> {
         let best = StdCell::new(if maximum { f32::NEG_INFINITY } else { f32::INFINITY });
         let linear = self.property.interpolation == Interpolation::Linear;
-        // One sample: raises (lowers) the running extreme; false once the pixel is final.
-        let visit = |p: [f32; 3], t: f64| -> bool {
+        self.march(ray, Skip::Extreme { maximum, best: &best }, |p, t, _, _| {
             if mask.is_some_and(|m| m.hidden(t)) {
                 return true;
             }
@@ -824,76 +825,13 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             } else {
                 best.get() > self.extreme_saturation[0]
             }
-        };
-        let grid = self.sample_grid(ray);
-        if self.skipping && grid.k0 <= grid.k1 {
-            self.extreme_by_blocks(&grid, maximum, &best, visit);
-        } else {
-            self.march(ray, Skip::Never, |p, t, _, _| visit(p, t));
-        }
+        });
         if !best.get().is_finite() {
             // Every sample was masked out.
             return None;
         }
         let e = self.lut.lookup(best.get());
         Some([e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha])
-    }
-
-    /// MIP/MinIP over the ray's blocks in order of their range, brightest (darkest) first, until
-    /// no block left can beat the running extreme. The extreme of a set does not depend on the
-    /// order it is visited in, and every sample belongs to exactly one block (as in
-    /// [`RayCaster::next_run`]), so the pixel is the same as front to back; but the true extreme
-    /// is usually found in the first block and most of the others are never sampled.
-    fn extreme_by_blocks(
-        &self,
-        grid: &SampleGrid,
-        maximum: bool,
-        best: &StdCell<f32>,
-        mut visit: impl FnMut([f32; 3], f64) -> bool,
-    ) {
-        let Span { oi, di, anchor, ta, tb } = grid.ray;
-        let inv_step = 1.0 / grid.step;
-        // (bound of the block's values, first k, last k)
-        let mut runs: SmallVec<[(f32, i64, i64); 128]> = SmallVec::new();
-        let mut walk = BlockWalk::new(&self.minmax, oi, di, ta);
-        let (mut k, mut t_enter) = (grid.k0, ta);
-        while k <= grid.k1 {
-            let (block, t_exit) = walk.next(&self.minmax).unwrap_or((usize::MAX, f64::INFINITY));
-            let ends = t_exit >= tb || block == usize::MAX;
-            let first = k.max(ceil_i64((t_enter - anchor) * inv_step));
-            let last = if ends { grid.k1 } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(grid.k1) };
-            if first <= last {
-                let bound = match (block == usize::MAX, maximum) {
-                    // Beyond the grid by rounding: always visited.
-                    (true, true) => f32::INFINITY,
-                    (true, false) => f32::NEG_INFINITY,
-                    (false, true) => self.minmax.ranges[block][1],
-                    (false, false) => self.minmax.ranges[block][0],
-                };
-                runs.push((bound, first, last));
-            }
-            if ends {
-                break;
-            }
-            k = k.max(last + 1);
-            t_enter = t_exit;
-        }
-        if maximum {
-            runs.sort_unstable_by(|a, b| b.0.total_cmp(&a.0));
-        } else {
-            runs.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        }
-        for &(bound, first, last) in &runs {
-            if (maximum && bound <= best.get()) || (!maximum && bound >= best.get()) {
-                return;
-            }
-            for k in first..=last {
-                let (p, t, _, _) = grid.sample(k);
-                if !visit(p, t) {
-                    return;
-                }
-            }
-        }
     }
 
     /// VTK's GPU average and additive modes: grey `v` with alpha 1 for every ray that meets the
