@@ -80,55 +80,6 @@ impl Dtype {
     }
 }
 
-/// Borrows the numpy array's voxels as a typed slice (no copy) and calls `f` with it.
-macro_rules! with_slice {
-    ($array:expr, $dtype:expr, $slice:ident => $body:expr) => {{
-        let array = $array;
-        match $dtype {
-            Dtype::U8 => {
-                let ro = array.cast::<PyArray3<u8>>()?.readonly();
-                let $slice = VoxelSlice::U8(ro.as_slice()?);
-                $body
-            }
-            Dtype::I8 => {
-                let ro = array.cast::<PyArray3<i8>>()?.readonly();
-                let $slice = VoxelSlice::I8(ro.as_slice()?);
-                $body
-            }
-            Dtype::U16 => {
-                let ro = array.cast::<PyArray3<u16>>()?.readonly();
-                let $slice = VoxelSlice::U16(ro.as_slice()?);
-                $body
-            }
-            Dtype::I16 => {
-                let ro = array.cast::<PyArray3<i16>>()?.readonly();
-                let $slice = VoxelSlice::I16(ro.as_slice()?);
-                $body
-            }
-            Dtype::U32 => {
-                let ro = array.cast::<PyArray3<u32>>()?.readonly();
-                let $slice = VoxelSlice::U32(ro.as_slice()?);
-                $body
-            }
-            Dtype::I32 => {
-                let ro = array.cast::<PyArray3<i32>>()?.readonly();
-                let $slice = VoxelSlice::I32(ro.as_slice()?);
-                $body
-            }
-            Dtype::F32 => {
-                let ro = array.cast::<PyArray3<f32>>()?.readonly();
-                let $slice = VoxelSlice::F32(ro.as_slice()?);
-                $body
-            }
-            Dtype::F64 => {
-                let ro = array.cast::<PyArray3<f64>>()?.readonly();
-                let $slice = VoxelSlice::F64(ro.as_slice()?);
-                $body
-            }
-        }
-    }};
-}
-
 /// A volume: a reference to a C-contiguous numpy array of shape (nz, ny, nx) plus its geometry.
 /// The voxels are never copied or cast.
 #[pyclass(frozen, module = "voxray._core")]
@@ -170,10 +121,12 @@ impl Volume {
         let grid = Grid { dims: [shape[2], shape[1], shape[0]], spacing, origin, direction, world_from_volume };
         grid.validate().map_err(|e| to_py_err(py, e))?;
         let dims = grid.dims;
-        let range = with_slice!(&array, dtype, slice => {
+        let range = {
+            let voxels = Borrowed::new(&array, dtype)?;
+            let slice = voxels.slice()?;
             let result = py.detach(|| no_panic(|| voxray_core::with_voxels!(slice, d => value_range(d, dims))));
             result?.map_err(|e| to_py_err(py, e))?
-        });
+        };
         Ok(Volume { array: array.unbind(), dtype, grid, range, minmax: OnceLock::new() })
     }
 
