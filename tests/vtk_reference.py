@@ -341,6 +341,37 @@ def _gl_renderer(rw) -> str:
 
 
 # --------------------------------------------------------------------------- main entry
+def _stage(v, rw, prop, background, width, height, camera, azimuth, elevation, roll, zoom, dolly):
+    """A renderer in ``rw`` showing ``prop`` (a vtkVolume or vtkMultiVolume) over a transparent
+    background, with ``camera`` as given or VTK's reset camera then the orbit; (renderer, camera)."""
+    ren = v["vtkRenderer"]()
+    ren.SetBackground(*map(float, background))
+    ren.SetBackgroundAlpha(0.0)
+    rw.AddRenderer(ren)
+    rw.SetSize(width, height)
+    ren.AddVolume(prop)
+    cam = ren.GetActiveCamera()
+    if camera is not None:
+        _set_camera(cam, camera)
+    else:
+        ren.ResetCamera()
+        cam.Azimuth(float(azimuth))
+        cam.Elevation(float(elevation))
+        cam.Roll(float(roll))
+        cam.Zoom(float(zoom))
+        cam.Dolly(float(dolly))
+        cam.OrthogonalizeViewUp()  # Elevation leaves view-up alone (§8)
+    return ren, cam
+
+
+def _read_rgba(v, rw, width, height) -> np.ndarray:
+    """The back buffer as float RGBA (8-bit precision), row 0 at the top."""
+    buf = v["vtkFloatArray"]()
+    rw.GetRGBAPixelData(0, 0, width - 1, height - 1, 0, buf)
+    pix = v["ns"].vtk_to_numpy(buf).reshape(height, width, 4)
+    return np.clip(pix[::-1], 0.0, 1.0).astype(np.float32, copy=True)
+
+
 def vtk_render(
     array: np.ndarray,
     *,
@@ -587,23 +618,7 @@ def vtk_render(
 
         # ---- window, renderer, camera
         rw = _make_window(window_class)
-        ren = v["vtkRenderer"]()
-        ren.SetBackground(*map(float, background))
-        ren.SetBackgroundAlpha(0.0)
-        rw.AddRenderer(ren)
-        rw.SetSize(width, height)
-        ren.AddVolume(vol)
-        cam = ren.GetActiveCamera()
-        if camera is not None:
-            _set_camera(cam, camera)
-        else:
-            ren.ResetCamera()
-            cam.Azimuth(float(azimuth))
-            cam.Elevation(float(elevation))
-            cam.Roll(float(roll))
-            cam.Zoom(float(zoom))
-            cam.Dolly(float(dolly))
-            cam.OrthogonalizeViewUp()  # Elevation leaves view-up alone (§8)
+        ren, cam = _stage(v, rw, vol, background, width, height, camera, azimuth, elevation, roll, zoom, dolly)
 
         # ---- frames: same pipeline, only the camera moves
         seconds = []
@@ -618,10 +633,7 @@ def vtk_render(
             seconds.append(time.perf_counter() - t0)
 
         # ---- readback of the back buffer, bottom-up float RGBA (8-bit precision)
-        buf = v["vtkFloatArray"]()
-        rw.GetRGBAPixelData(0, 0, width - 1, height - 1, 0, buf)
-        pix = v["ns"].vtk_to_numpy(buf).reshape(height, width, 4)
-        image = np.clip(pix[::-1], 0.0, 1.0).astype(np.float32, copy=True)  # row 0 = top
+        image = _read_rgba(v, rw, width, height)
 
         text = log.GetOutput() or ""
         if "ERROR:" in text:
@@ -805,33 +817,14 @@ def vtk_render_multi(
             keep.append(vol)
 
         rw = _make_window(window_class)
-        ren = v["vtkRenderer"]()
-        ren.SetBackground(*map(float, background))
-        ren.SetBackgroundAlpha(0.0)
-        rw.AddRenderer(ren)
-        rw.SetSize(width, height)
-        ren.AddVolume(multi)
-        cam = ren.GetActiveCamera()
-        if camera is not None:
-            _set_camera(cam, camera)
-        else:
-            ren.ResetCamera()
-            cam.Azimuth(float(azimuth))
-            cam.Elevation(float(elevation))
-            cam.Roll(float(roll))
-            cam.Zoom(float(zoom))
-            cam.Dolly(float(dolly))
-            cam.OrthogonalizeViewUp()
+        ren, cam = _stage(v, rw, multi, background, width, height, camera, azimuth, elevation, roll, zoom, dolly)
         ren.ResetCameraClippingRange()
         t0 = time.perf_counter()
         rw.Render()
         rw.WaitForCompletion()
         seconds = [time.perf_counter() - t0]
 
-        buf = v["vtkFloatArray"]()
-        rw.GetRGBAPixelData(0, 0, width - 1, height - 1, 0, buf)
-        pix = v["ns"].vtk_to_numpy(buf).reshape(height, width, 4)
-        image = np.clip(pix[::-1], 0.0, 1.0).astype(np.float32, copy=True)  # row 0 = top
+        image = _read_rgba(v, rw, width, height)
 
         shader = None
         try:

@@ -140,12 +140,9 @@ def _render_scene(path: Path, output: Path, *, size: Optional[str], azimuth: flo
 
     try:
         scene = voxray.Scene.load(path)
-        view = dict(scene.view)
-        img = scene.render(
-            size=_size(size) if size is not None else None,
-            azimuth=view["azimuth"] + azimuth, elevation=view["elevation"] + elevation, roll=view["roll"] + roll,
-            zoom=view["zoom"] * zoom, threads=threads, backend=None if backend == "auto" else backend,
-        )
+        # render() orbits on top of the scene's own view and keeps its size and backend unless given.
+        img = voxray.render(scene, size=_size(size) if size is not None else None, azimuth=azimuth, elevation=elevation,
+                            roll=roll, zoom=zoom, threads=threads, backend=backend)
         output.parent.mkdir(parents=True, exist_ok=True)
         img.save(output)
     except (VoxrayError, FileNotFoundError) as exc:

@@ -410,8 +410,10 @@ class _SceneReader:
                 raise self.fail("crop", f"{spec['crop']!r} must be [x0, x1, y0, y1, z0, z1] with each min <= max")
             kwargs["world_crop"] = box
         if "backend" in spec:
-            if spec["backend"] not in ("auto", "cpu", "gpu", "gpu-software"):
-                raise self.fail("backend", f"{spec['backend']!r}; choose 'auto', 'cpu', 'gpu' or 'gpu-software'")
+            from .render import BACKENDS
+
+            if spec["backend"] not in BACKENDS:
+                raise self.fail("backend", f"{spec['backend']!r}; choose one of {', '.join(BACKENDS)}")
             kwargs["backend"] = spec["backend"]
         if "description" in spec and not isinstance(spec["description"], str):
             raise self.fail("description", "must be a string")

@@ -89,10 +89,13 @@ pub fn with_pixel_renderer<R>(
 
 /// Renders every pixel in order on the calling thread: the reference scheduler.
 pub fn render_serial(volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings) -> Result<Vec<[f32; 4]>> {
-    with_pixel_renderer(volume, property, settings, |r| {
-        let (w, h) = r.size();
-        (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| r.render_pixel(x, y)).collect()
-    })
+    with_pixel_renderer(volume, property, settings, serial_pixels)
+}
+
+/// Every pixel of `r` in order, rows from the top, on the calling thread.
+pub fn serial_pixels(r: &dyn PixelRenderer) -> Vec<[f32; 4]> {
+    let (w, h) = r.size();
+    (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| r.render_pixel(x, y)).collect()
 }
 
 /// Everything one render needs, prepared once: tables, transforms, ray set-up.

@@ -39,7 +39,9 @@ use crate::camera::RayGenerator;
 use crate::error::{Error, Result};
 use crate::math::Vec3;
 use crate::property::{BlendMode, ClipPlane, RenderSettings, VolumeProperty};
-use crate::render::{finish_opaque, over, Entry, PixelRenderer, RayCaster, RunCursor, SampleGrid, Span, EARLY_TERMINATION_ALPHA};
+use crate::render::{
+    finish_opaque, over, serial_pixels, Entry, PixelRenderer, RayCaster, RunCursor, SampleGrid, Span, EARLY_TERMINATION_ALPHA,
+};
 use crate::volume::{Volume, Voxel};
 use crate::with_voxels;
 
@@ -300,10 +302,32 @@ pub fn with_scene_renderer<R>(
     options: &SceneOptions,
     schedule: impl FnOnce(&dyn PixelRenderer) -> R,
 ) -> Result<R> {
+    scene_renderer(layers, settings, options, false, schedule)
+}
+
+/// Like [`with_scene_renderer`] but always through the multi-layer integrator, even for one
+/// layer: tests use it to show that the integrator reduces to the single-volume renderer.
+pub fn with_general_scene_renderer<R>(
+    layers: &[Layer<'_>],
+    settings: &RenderSettings,
+    options: &SceneOptions,
+    schedule: impl FnOnce(&dyn PixelRenderer) -> R,
+) -> Result<R> {
+    scene_renderer(layers, settings, options, true, schedule)
+}
+
+fn scene_renderer<R>(
+    layers: &[Layer<'_>],
+    settings: &RenderSettings,
+    options: &SceneOptions,
+    always_general: bool,
+    schedule: impl FnOnce(&dyn PixelRenderer) -> R,
+) -> Result<R> {
     validate_scene(layers, settings, options)?;
     settings.validate()?;
     let visible: Vec<usize> = (0..layers.len()).filter(|&n| layers[n].visible).collect();
-    if let ([only], false) = (visible.as_slice(), layers.iter().any(|l| l.mask.is_some())) {
+    let masked = layers.iter().any(|l| l.mask.is_some());
+    if let ([only], false, false) = (visible.as_slice(), masked, always_general) {
         let layer = &layers[*only];
         let s = layer_settings(layer, settings, options, settings.sample_distance);
         return with_voxels!(layer.volume.data, data => {
@@ -315,29 +339,9 @@ pub fn with_scene_renderer<R>(
     Ok(schedule(&caster))
 }
 
-/// Like [`with_scene_renderer`] but always through the multi-layer integrator, even for one
-/// layer: tests use it to show that the integrator reduces to the single-volume renderer.
-pub fn with_general_scene_renderer<R>(
-    layers: &[Layer<'_>],
-    settings: &RenderSettings,
-    options: &SceneOptions,
-    schedule: impl FnOnce(&dyn PixelRenderer) -> R,
-) -> Result<R> {
-    validate_scene(layers, settings, options)?;
-    settings.validate()?;
-    let visible: Vec<usize> = (0..layers.len()).filter(|&n| layers[n].visible).collect();
-    let caster = SceneCaster::new(layers, settings, options, &visible)?;
-    Ok(schedule(&caster))
-}
-
 /// Renders every pixel of a scene in order on the calling thread: the reference scheduler.
 pub fn render_scene_serial(layers: &[Layer<'_>], settings: &RenderSettings, options: &SceneOptions) -> Result<Vec<[f32; 4]>> {
     with_scene_renderer(layers, settings, options, serial_pixels)
-}
-
-pub(crate) fn serial_pixels(r: &dyn PixelRenderer) -> Vec<[f32; 4]> {
-    let (w, h) = r.size();
-    (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| r.render_pixel(x, y)).collect()
 }
 
 /// The multi-layer integrator.

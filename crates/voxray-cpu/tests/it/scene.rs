@@ -1,5 +1,6 @@
 //! Multi-volume scenes against analytic truth and against the single-volume renderer.
 
+use voxray_core::render::serial_pixels;
 use voxray_core::scene::{mix, with_general_scene_renderer, Mask, Overlap, SceneOptions};
 use voxray_core::transfer::{Node, Piecewise};
 use voxray_core::{
@@ -114,11 +115,7 @@ fn one_layer_through_the_scene_integrator_is_the_single_volume_renderer() {
         let single = voxray_core::render::render_serial(&volume, &property, &settings).expect("render");
         assert!(single.iter().any(|p| p[3] > 0.0), "{name}: empty test image");
         let layers = [Layer::new(volume.clone(), property.clone())];
-        let general = with_general_scene_renderer(&layers, &settings, &SceneOptions::default(), |r| {
-            let (w, h) = r.size();
-            (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| r.render_pixel(x, y)).collect::<Vec<_>>()
-        })
-        .expect("render");
+        let general = with_general_scene_renderer(&layers, &settings, &SceneOptions::default(), serial_pixels).expect("render");
         assert_eq!(general, single, "{name}");
     }
 }
