@@ -6,14 +6,9 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 DATA ?= $(abspath ../shared/data)
 export VOXRAY_DATA := $(DATA)
-# Source builds target the machine they run on when it has AVX2/FMA/BMI2 (x86-64-v3, every x86 CPU
-# since 2013): about 25-35% faster ray casting (bench/RESULTS.md). Rust never contracts a*b+c into
-# an FMA on its own, so the images are the same bytes as a baseline build. VOXRAY_CPU=baseline
-# turns it off.
-VOXRAY_CPU ?= $(shell grep -qw avx2 /proc/cpuinfo 2>/dev/null && grep -qw fma /proc/cpuinfo && grep -qw bmi2 /proc/cpuinfo && echo x86-64-v3)
-ifneq ($(filter-out baseline,$(VOXRAY_CPU)),)
-export RUSTFLAGS := -C target-cpu=$(VOXRAY_CPU)
-endif
+# One build runs everywhere: the ray caster picks its AVX2 kernels at run time where the CPU has
+# them (x86-64-v3) and its portable loops elsewhere, with the same image either way
+# (crates/voxray-core/src/simd.rs). No target-cpu flag is needed for speed.
 
 .PHONY: help install system-deps frontend demo test test-rust test-python bench lint fmt clean
 

@@ -311,7 +311,10 @@ def run_worker(name, renderer, frames, size, tmp, timeout):
     npy = os.path.join(tmp, f"{name}.{renderer}.npy")
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", name, renderer, str(frames), str(size), npy]
     try:
-        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        # One BLAS thread: numpy's OpenBLAS threads otherwise keep spinning after the data is
+        # generated and steal a core from whichever renderer runs next (both get the same).
+        env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
     except subprocess.TimeoutExpired:
         return dict(error=f"timed out after {timeout} s"), None
     lines = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]

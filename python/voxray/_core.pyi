@@ -103,6 +103,7 @@ def render_scene(
     world_crop: Optional[Sequence[float]] = None,
     threads: Optional[int] = None,
     empty_space_skipping: bool = True,
+    simd: bool = True,
     backend: str = "cpu",
 ) -> Tuple[npt.NDArray[np.float32], str]: ...
 

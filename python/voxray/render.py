@@ -78,6 +78,7 @@ def render(
     background: Optional[Sequence[float]] = BLACK,
     threads: Optional[int] = None,
     empty_space_skipping: bool = True,
+    simd: bool = True,
     overlap: str = "mix",
     world_crop: Any = None,
     preview: int = 1,
@@ -136,6 +137,10 @@ def render(
     empty_space_skipping : bool
         Jump over blocks of voxels that cannot contribute (default). The image is the same
         bytes either way; off is for testing and benchmarking.
+    simd : bool
+        The CPU engine's vectorised sample loops (batches of 8 samples, AVX2 where the CPU has
+        it, chosen at run time). The image is the same bytes either way; off is for testing and
+        benchmarking.
     overlap : {"mix", "over"}
         Where several composite layers overlap: ``"mix"`` treats them as co-located media
         (extinctions add; the order of layers does not matter), ``"over"`` puts earlier layers in
@@ -181,7 +186,7 @@ def render(
             camera=camera, azimuth=view["azimuth"] + azimuth, elevation=view["elevation"] + elevation,
             roll=view["roll"] + roll, zoom=view["zoom"] * zoom, dolly=view["dolly"] * dolly, size=size,
             background="scene" if background is BLACK else background, threads=threads,
-            empty_space_skipping=empty_space_skipping, preview=preview,
+            empty_space_skipping=empty_space_skipping, simd=simd, preview=preview,
             backend=None if backend == "auto" else backend,  # the scene's own, unless asked otherwise
         )
     layer_kwargs = dict(
@@ -211,7 +216,7 @@ def render(
     return render_layers(
         layers, camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
         parallel=parallel, size=(512, 512) if size is None else size, background=background, threads=threads,
-        empty_space_skipping=empty_space_skipping, overlap=overlap, world_crop=world_crop,
+        empty_space_skipping=empty_space_skipping, simd=simd, overlap=overlap, world_crop=world_crop,
         sample_distance=sample_distance, clip_planes=clip_planes, preview=preview, backend=backend,
     )
 
@@ -230,6 +235,7 @@ def render_layers(
     background: Optional[Sequence[float]] = (0.0, 0.0, 0.0),
     threads: Optional[int] = None,
     empty_space_skipping: bool = True,
+    simd: bool = True,
     overlap: str = "mix",
     world_crop: Any = None,
     sample_distance: Optional[float] = None,
@@ -278,6 +284,7 @@ def render_layers(
         world_crop=_box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates"),
         threads=None if threads is None else int(threads),
         empty_space_skipping=bool(empty_space_skipping),
+        simd=bool(simd),
         backend=backend,
     )
     if preview > 1:

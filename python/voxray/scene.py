@@ -158,7 +158,7 @@ class Scene:
     def render(self, *, camera: Optional[Camera] = None, azimuth: Optional[float] = None, elevation: Optional[float] = None,
                roll: Optional[float] = None, zoom: Optional[float] = None, dolly: Optional[float] = None,
                size: Optional[Tuple[int, int]] = None, background: Any = "scene", threads: Optional[int] = None,
-               empty_space_skipping: bool = True, preview: int = 1, backend: Optional[str] = None) -> Image:
+               empty_space_skipping: bool = True, simd: bool = True, preview: int = 1, backend: Optional[str] = None) -> Image:
         """Renders the scene; keywords override the scene's view for this image only.
 
         Examples
@@ -182,7 +182,7 @@ class Scene:
         return render_layers(
             self.layers, camera=cam, parallel=parallel, size=size or self.size,
             background=self.background if isinstance(background, str) and background == "scene" else background,
-            threads=threads, empty_space_skipping=empty_space_skipping, overlap=self.overlap,
+            threads=threads, empty_space_skipping=empty_space_skipping, simd=simd, overlap=self.overlap,
             world_crop=self.world_crop, sample_distance=self.sample_distance, clip_planes=self.clip_planes,
             preview=preview, backend=backend or self.backend, **view,
         )

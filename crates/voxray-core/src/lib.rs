@@ -18,6 +18,7 @@ pub mod math;
 pub mod property;
 pub mod render;
 pub mod scene;
+pub mod simd;
 pub mod skip;
 pub mod transfer;
 pub mod volume;

@@ -146,6 +146,10 @@ pub struct RenderSettings {
     pub sample_distance: Option<f64>,
     /// Jump over blocks that cannot contribute (on by default; the image is identical either way).
     pub empty_space_skipping: bool,
+    /// The vectorised sample loops (batches of 8 samples, and AVX2 code chosen at run time where
+    /// the CPU has it). On by default; off gives the plain per-sample loops, with the same bits
+    /// (tests compare both).
+    pub simd: bool,
 }
 
 impl RenderSettings {
@@ -158,6 +162,7 @@ impl RenderSettings {
             crop: None,
             sample_distance: None,
             empty_space_skipping: true,
+            simd: true,
         }
     }
 

@@ -22,7 +22,10 @@ use std::sync::Arc;
 
 use crate::scene::{LayerCaster, MaskGrid, MaskRay};
 use crate::skip::{BlockWalk, MinMaxGrid};
-use crate::volume::{self, trilinear_blend, trilinear_gradient, trilinear_weights, Cell, Sampler, Volume, Voxel};
+use crate::volume::{
+    self, corner_extreme_batch, trilinear_blend, trilinear_blend_batch, trilinear_gradient, trilinear_weights, Cell, Sampler,
+    Volume, Voxel, BATCH,
+};
 use crate::with_voxels;
 
 /// Sampling modes of the composite loop, a const parameter so that each gets its own loop.
@@ -71,6 +74,17 @@ pub trait PixelRenderer: Sync {
     fn size(&self) -> (usize, usize);
     /// Premultiplied RGBA of pixel `(x, y)` (from the top-left), before any background.
     fn render_pixel(&self, x: usize, y: usize) -> [f32; 4];
+    /// The pixels of the block `x0..x1` by `y0..y1`, rows from the top, into `out` (cleared
+    /// first): the same values as [`PixelRenderer::render_pixel`] gives one by one. A renderer
+    /// may interleave the block's rays to share cached voxels between neighbours.
+    fn render_block(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut Vec<[f32; 4]>) {
+        out.clear();
+        for y in y0..y1 {
+            for x in x0..x1 {
+                out.push(self.render_pixel(x, y));
+            }
+        }
+    }
 }
 
 /// Validates the inputs, builds the lookup tables once, and hands a [`PixelRenderer`] to `schedule`,
@@ -133,8 +147,15 @@ pub struct RayCaster<'a, T: Voxel> {
     /// Per block: may any sample in it have non-zero opacity? Only for the modes where a
     /// transparent sample contributes nothing (composite, additive); `None` otherwise.
     visible_blocks: Option<Vec<bool>>,
+    /// With `visible_blocks`: the index-space box of the blocks that may be drawn (empty, lo > hi,
+    /// when none may).
+    visible_bounds: Option<[[f64; 3]; 2]>,
     /// Turns empty-space skipping off (tests compare both paths).
     skipping: bool,
+    /// The batched (vectorised) sample loops; off: the per-sample loops (tests compare both).
+    simd: bool,
+    /// Run the AVX2 build of the pixel loop (detected at run time; only with `simd`).
+    avx2: bool,
     /// The specular power when it is a small integer.
     specular_power_int: Option<i32>,
     /// MinIP may stop at or below `[0]`, MIP at or above `[1]`: beyond these values the
@@ -201,12 +222,18 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             }
             _ => (Vec::new(), Vec::new()),
         };
+        let visible_bounds = visible_blocks.as_deref().map(|visible| minmax.bounds_of(visible));
         Ok(RayCaster {
+            visible_bounds,
             label_gradient_opacity,
             label_gradient_functions,
             data,
             dims,
-            sampler: Sampler::new(data, dims),
+            sampler: {
+                let mut sampler = Sampler::new(data, dims);
+                sampler.use_gathers(settings.simd);
+                sampler
+            },
             lut,
             gradient_opacity: property.gradient_opacity.clone(),
             property: property.clone(),
@@ -228,6 +255,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             minmax,
             visible_blocks,
             skipping: settings.empty_space_skipping,
+            simd: settings.simd,
+            avx2: settings.simd && crate::simd::has_avx2(),
             extreme_saturation: match &property.classifier {
                 Classifier::Continuous { color, opacity } => {
                     let (lo, hi) = (color.x_range().0.min(opacity.x_range().0), color.x_range().1.max(opacity.x_range().1));
@@ -549,13 +578,30 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         if grid.k1 < grid.k0 {
             // The interval is shorter than a step and holds no grid point: one sample for all of
             // it (SampleGrid::sample handles k0 > k1).
-            return RunCursor { k: grid.k0, t_enter: 0.0, state: RunState::Whole(grid.k0), walk: None };
+            return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Whole(grid.k0), walk: None };
         }
         if !self.skipping || matches!(skip, Skip::Never) {
-            return RunCursor { k: grid.k0, t_enter: 0.0, state: RunState::Whole(grid.k1), walk: None };
+            return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Whole(grid.k1), walk: None };
         }
-        let Span { oi, di, ta, .. } = grid.ray;
-        RunCursor { k: grid.k0, t_enter: ta, state: RunState::Walk, walk: Some(BlockWalk::new(&self.minmax, oi, di, ta)) }
+        let Span { oi, di, ta, tb, .. } = grid.ray;
+        let (mut start, mut stop) = (ta, tb);
+        if let (Skip::Transparent(_), Some([lo, hi])) = (skip, self.visible_bounds) {
+            // Outside the box of the drawn blocks every block is transparent: walk only inside it.
+            let Some((v0, v1)) = slab(oi, di, lo, hi).filter(|_| lo[0] <= hi[0]) else {
+                return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Done, walk: None };
+            };
+            (start, stop) = (start.max(v0), stop.min(v1));
+            if start > stop {
+                return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Done, walk: None };
+            }
+        }
+        RunCursor {
+            k: grid.k0,
+            t_enter: start,
+            t_stop: stop,
+            state: RunState::Walk,
+            walk: Some(BlockWalk::new(&self.minmax, oi, di, start)),
+        }
     }
 
     /// The next run `(first k, last k)` of samples not ruled out by `skip`, or `None` at the end.
@@ -571,38 +617,69 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             RunState::Walk => {}
         }
         let walk = c.walk.as_mut()?;
-        let (anchor, tb, k1) = (grid.ray.anchor, grid.ray.tb, grid.k1);
+        let (anchor, tb, k1) = (grid.ray.anchor, c.t_stop, grid.k1);
         let inv_step = 1.0 / grid.step;
-        while c.k <= k1 {
-            let (block, t_exit) = walk.next(&self.minmax).unwrap_or((usize::MAX, f64::INFINITY));
-            let skippable = block != usize::MAX
+        // The last sample of a run that reaches the walk's end: k1 at the interval's end; where
+        // the walk stops early (the box of drawn blocks), one sample past the stop for rounding
+        // (a sample too many is transparent there, and so harmless).
+        let k_stop = if tb >= grid.ray.tb { k1 } else { ceil_i64((tb - anchor) * inv_step).min(k1) };
+        let skippable = |block: usize| {
+            block != usize::MAX
                 && match skip {
                     Skip::Never => false,
                     Skip::Transparent(visible) => !visible[block],
                     Skip::Extreme { maximum: true, best } => self.minmax.ranges[block][1] <= best.get(),
                     Skip::Extreme { maximum: false, best } => self.minmax.ranges[block][0] >= best.get(),
-                };
+                }
+        };
+        // With a fixed set of transparent blocks, consecutive drawn blocks make one run (long
+        // runs keep the batched sample loops full). MIP's set changes as the ray goes, so each
+        // of its blocks is decided when the ray reaches it.
+        let merge = matches!(skip, Skip::Transparent(_));
+        while c.k <= k1 {
+            let (block, t_exit) = walk.next().unwrap_or((usize::MAX, f64::INFINITY));
             let ends = t_exit >= tb || block == usize::MAX;
-            if skippable {
+            if skippable(block) {
                 if ends {
                     break;
                 }
                 c.t_enter = t_exit;
                 continue;
             }
+            // The run ends where the ray leaves its last drawn block (`run_exit`); `resume` is
+            // where the next one may start (after the skippable block that ended this one).
+            let (mut run_exit, mut run_ends, mut resume, mut done) = (t_exit, ends, t_exit, ends);
+            if merge && !ends {
+                loop {
+                    let (next, t_next) = walk.next().unwrap_or((usize::MAX, f64::INFINITY));
+                    let next_ends = t_next >= tb || next == usize::MAX;
+                    if skippable(next) {
+                        resume = t_next;
+                        done = next_ends;
+                        break;
+                    }
+                    run_exit = t_next;
+                    resume = t_next;
+                    if next_ends {
+                        run_ends = true;
+                        done = true;
+                        break;
+                    }
+                }
+            }
             // The first sample at or after the entry, and the last before the exit.
             let first = c.k.max(ceil_i64((c.t_enter - anchor) * inv_step));
-            let last = if ends { k1 } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1) };
-            if ends {
+            let last = if run_ends { k_stop } else { (ceil_i64((run_exit - anchor) * inv_step) - 1).min(k1) };
+            if done {
                 c.state = RunState::Done;
             } else {
                 c.k = c.k.max(last + 1);
-                c.t_enter = t_exit;
+                c.t_enter = resume;
             }
             if first <= last {
                 return Some((first, last));
             }
-            if ends {
+            if done {
                 return None;
             }
         }
@@ -621,6 +698,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         }
     }
 
+    #[inline(always)]
     fn composite(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
         // Monomorphised per sampling mode to keep the sample loop free of per-sample mode tests.
         match self.mode() {
@@ -631,6 +709,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         }
     }
 
+    #[inline(always)]
     fn composite_with<const MODE: u8>(&self, ray: &Span, to_eye: [f32; 3]) -> [f32; 4] {
         let mut acc = [0f32; 4];
         self.march_runs(ray, self.composite_skip(), |grid, from, to| {
@@ -658,6 +737,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         acc: &mut [f32; 4],
         mask: Option<&MaskRay<'_>>,
     ) -> bool {
+        if (MODE == INTERPOLATE_FIRST || MODE == CLASSIFY_FIRST) && self.simd && mask.is_none() {
+            return self.composite_run_batched::<MODE>(grid, from, to, to_eye, acc);
+        }
         for k in from..=to {
             let (p, t, seg, full) = grid.sample(k);
             if mask.is_some_and(|m| m.hidden(t)) {
@@ -668,6 +750,144 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             }
         }
         true
+    }
+
+    /// [`RayCaster::composite_run`] for the linear modes, [`BATCH`] samples at a time (see
+    /// [`RayCaster::composite_some`]).
+    #[inline(always)]
+    fn composite_run_batched<const MODE: u8>(
+        &self,
+        grid: &SampleGrid,
+        from: i64,
+        to: i64,
+        to_eye: [f32; 3],
+        acc: &mut [f32; 4],
+    ) -> bool {
+        let mut k = from;
+        while k <= to {
+            if !self.composite_some::<MODE>(grid, &mut k, to, to_eye, acc) {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Composites the next few samples `k..` of a run ending at `to` and moves `k` past them;
+    /// false once the ray is opaque. In the linear modes up to [`BATCH`] samples at a time: the
+    /// positions, cells, blends and table lookups of a batch are computed lane-parallel, then the
+    /// samples are finished (gradient, shading; classify-first cells that straddle labels) and
+    /// composited one by one in order, so the result is the same bits as the per-sample loop. A
+    /// batch may compute a few samples past early termination; they are not used. The interval's
+    /// end samples have their own positions and segments and take the per-sample step.
+    #[inline(always)]
+    fn composite_some<const MODE: u8>(
+        &self,
+        grid: &SampleGrid,
+        k: &mut i64,
+        to: i64,
+        to_eye: [f32; 3],
+        acc: &mut [f32; 4],
+    ) -> bool {
+        let first = *k;
+        if first == grid.k0 || first == grid.k1 {
+            *k += 1;
+            let (p, _, seg, full) = grid.sample(first);
+            return self.composite_step::<MODE>(p, seg, full, to_eye, acc);
+        }
+        let last_full = if to == grid.k1 { to - 1 } else { to };
+        let n = ((last_full - first + 1) as usize).min(BATCH);
+        *k += n as i64;
+        let needs_gradient = self.property.shading.enabled || self.gradient_opacity.is_some();
+        let cells = self.sampler.cells(&grid.positions(first, self.avx2));
+        // Interpolate-first: the blended scalar's entry. Classify-first: the first corner's,
+        // which is the sample's when all 8 corners agree (the others are done one by one).
+        let scalars = if MODE == CLASSIFY_FIRST { cells.values[0] } else { trilinear_blend_batch(&cells, self.avx2) };
+        let rgba = self.lut.lookup_step_batch(&scalars, self.avx2);
+        // Interpolate-first gradients, for the whole batch at once where any sample is visible.
+        let gradients = (MODE == INTERPOLATE_FIRST && needs_gradient && rgba[3][..n].iter().any(|&a| a > 0.0))
+            .then(|| self.sampler.cell_gradients(&cells));
+        for l in 0..n {
+            let sample = if MODE == CLASSIFY_FIRST && (needs_gradient || !cells.uniform(l)) {
+                self.classify_cell::<MODE>(&cells.lane(l), grid.step_f32, true, to_eye)
+            } else if rgba[3][l] > 0.0 {
+                let rgb = [rgba[0][l], rgba[1][l], rgba[2][l]];
+                if let Some(g) = &gradients {
+                    let g = self.world_gradient([g[0][l], g[1][l], g[2][l]]);
+                    self.finish_sample(rgb, rgba[3][l], None, Some(g), to_eye)
+                } else {
+                    Some((rgb, rgba[3][l]))
+                }
+            } else {
+                None
+            };
+            if let Some((color, alpha)) = sample {
+                over(acc, color, alpha);
+                if acc[3] >= EARLY_TERMINATION_ALPHA {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// Composite rays of a block, interleaved: each ray of a group of neighbours takes one batch
+    /// in turn, so that the group walks through the volume together and the voxels one ray
+    /// brings into the cache are read by its neighbours before they are evicted. Every ray does
+    /// exactly the work it does alone, in the same order, so each pixel is the same bits as
+    /// [`PixelRenderer::render_pixel`]'s.
+    #[inline(always)]
+    fn composite_block<const MODE: u8>(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
+        struct Ray {
+            grid: SampleGrid,
+            cursor: RunCursor,
+            k: i64,
+            to: i64,
+            acc: [f32; 4],
+            to_eye: [f32; 3],
+            slot: usize,
+        }
+        let width = x1 - x0;
+        let skip = self.composite_skip();
+        let mut rays: Vec<Ray> = Vec::with_capacity(GROUP * GROUP);
+        for gy in (y0..y1).step_by(GROUP) {
+            for gx in (x0..x1).step_by(GROUP) {
+                rays.clear();
+                for y in gy..(gy + GROUP).min(y1) {
+                    for x in gx..(gx + GROUP).min(x1) {
+                        let slot = (y - y0) * width + (x - x0);
+                        out[slot] = [0.0; 4];
+                        let (origin, dir) = self.rays.ray(x, y);
+                        let Some(span) = self.clip_ray(origin, dir) else { continue };
+                        let grid = self.sample_grid(&span);
+                        let mut cursor = self.cursor(&grid, skip);
+                        let Some((k, to)) = self.next_run(&grid, &mut cursor, skip) else { continue };
+                        let to_eye = [-dir[0] as f32, -dir[1] as f32, -dir[2] as f32];
+                        rays.push(Ray { grid, cursor, k, to, acc: [0.0; 4], to_eye, slot });
+                    }
+                }
+                while !rays.is_empty() {
+                    let mut i = 0;
+                    while i < rays.len() {
+                        let r = &mut rays[i];
+                        let mut alive = self.composite_some::<MODE>(&r.grid, &mut r.k, r.to, r.to_eye, &mut r.acc);
+                        if alive && r.k > r.to {
+                            match self.next_run(&r.grid, &mut r.cursor, skip) {
+                                Some((k, to)) => (r.k, r.to) = (k, to),
+                                None => alive = false,
+                            }
+                        }
+                        if alive {
+                            i += 1;
+                        } else {
+                            let mut acc = r.acc;
+                            finish_opaque(&mut acc);
+                            out[r.slot] = acc;
+                            rays.swap_remove(i);
+                        }
+                    }
+                }
+            }
+        }
     }
 
     /// [`RayCaster::composite_run`] for the property's interpolation and classification order.
@@ -719,75 +939,97 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         if MODE == SMOOTH_LABELS {
             return self.classify_smooth_labels(p, seg, full, to_eye);
         }
+        if MODE != NEAREST {
+            return self.classify_cell::<MODE>(&self.sampler.cell(p), seg, full, to_eye);
+        }
+        let e = self.lut.lookup(self.sampler.nearest(p));
+        if e.alpha <= 0.0 {
+            return None;
+        }
+        let mut alpha = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
         let shade = self.property.shading.enabled;
-        let (linear, classify_first) = (MODE != NEAREST, MODE == CLASSIFY_FIRST);
+        let gradient = (shade || self.gradient_opacity.is_some())
+            .then(|| self.world_gradient(self.sampler.voxel_gradient(self.sampler.nearest_index(p))));
+        if let (Some(go), Some(g)) = (&self.gradient_opacity, gradient) {
+            alpha *= self.gradient_opacity_factor(go, g);
+        }
+        if alpha <= 0.0 {
+            return None;
+        }
+        Some((if shade { self.shade(e.rgb, gradient.unwrap_or([0.0; 3]), to_eye) } else { e.rgb }, alpha))
+    }
+
+    /// [`RayCaster::classify`] for the linear modes (interpolate- or classify-first), given the
+    /// sample's cell.
+    #[inline(always)]
+    fn classify_cell<const MODE: u8>(&self, cell: &Cell, seg: f32, full: bool, to_eye: [f32; 3]) -> Option<([f32; 3], f32)> {
+        let shade = self.property.shading.enabled;
+        let classify_first = MODE == CLASSIFY_FIRST;
         let needs_gradient = shade || self.gradient_opacity.is_some();
-        // Classification, plus what the gradient needs (the cell, or the nearest voxel).
-        let (rgb, mut alpha, cell, opacity_gradient) = if linear {
-            let cell = self.sampler.cell(p);
-            if classify_first && cell.values.iter().all(|&v| v == cell.values[0]) {
-                // Inside a region (most samples of a label field) all 8 corners classify alike:
-                // one lookup, and the opacity gradient is zero.
-                let e = self.lut.lookup(cell.values[0]);
-                if e.alpha <= 0.0 {
-                    return None;
-                }
-                let a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
-                (e.rgb, a, Some(cell), shade.then_some([0.0; 3]))
-            } else if classify_first {
-                let w = trilinear_weights(cell.frac);
-                let mut alphas = [0f32; 8];
-                let mut a_sum = 0f32;
-                let mut c_sum = [0f32; 3];
-                for c in 0..8 {
-                    let e = self.lut.lookup(cell.values[c]);
-                    alphas[c] = e.alpha;
-                    let wa = w[c] * e.alpha;
-                    a_sum += wa;
-                    c_sum[0] += wa * e.rgb[0];
-                    c_sum[1] += wa * e.rgb[1];
-                    c_sum[2] += wa * e.rgb[2];
-                }
-                if a_sum <= 0.0 {
-                    return None;
-                }
-                let inv = 1.0 / a_sum;
-                let a = correct_opacity(a_sum.min(1.0), seg * self.inv_unit);
-                // Label fields shade on the surface of the classified opacity, not on the
-                // meaningless gradient of label ids.
-                let g = shade.then(|| trilinear_gradient(&alphas, cell.frac));
-                ([c_sum[0] * inv, c_sum[1] * inv, c_sum[2] * inv], a, Some(cell), g)
-            } else {
-                let v = trilinear_blend(&cell.values, cell.frac);
-                let e = self.lut.lookup_step(v);
-                if e[3] <= 0.0 {
-                    return None;
-                }
-                let a = if full { e[3] } else { correct_opacity(self.lut.lookup_alpha(v), seg * self.inv_unit) };
-                ([e[0], e[1], e[2]], a, Some(cell), None)
-            }
-        } else {
-            let e = self.lut.lookup(self.sampler.nearest(p));
+        let (rgb, alpha, opacity_gradient) = if classify_first && cell.values.iter().all(|&v| v == cell.values[0]) {
+            // Inside a region (most samples of a label field) all 8 corners classify alike:
+            // one lookup, and the opacity gradient is zero.
+            let e = self.lut.lookup(cell.values[0]);
             if e.alpha <= 0.0 {
                 return None;
             }
             let a = if full { e.alpha_step } else { correct_opacity(e.alpha, seg * self.inv_unit) };
-            (e.rgb, a, None, None)
+            (e.rgb, a, shade.then_some([0.0; 3]))
+        } else if classify_first {
+            let w = trilinear_weights(cell.frac);
+            let mut alphas = [0f32; 8];
+            let mut a_sum = 0f32;
+            let mut c_sum = [0f32; 3];
+            for c in 0..8 {
+                let e = self.lut.lookup(cell.values[c]);
+                alphas[c] = e.alpha;
+                let wa = w[c] * e.alpha;
+                a_sum += wa;
+                c_sum[0] += wa * e.rgb[0];
+                c_sum[1] += wa * e.rgb[1];
+                c_sum[2] += wa * e.rgb[2];
+            }
+            if a_sum <= 0.0 {
+                return None;
+            }
+            let inv = 1.0 / a_sum;
+            let a = correct_opacity(a_sum.min(1.0), seg * self.inv_unit);
+            // Label fields shade on the surface of the classified opacity, not on the
+            // meaningless gradient of label ids.
+            let g = shade.then(|| trilinear_gradient(&alphas, cell.frac));
+            ([c_sum[0] * inv, c_sum[1] * inv, c_sum[2] * inv], a, g)
+        } else {
+            let v = trilinear_blend(&cell.values, cell.frac);
+            let e = self.lut.lookup_step(v);
+            if e[3] <= 0.0 {
+                return None;
+            }
+            let a = if full { e[3] } else { correct_opacity(self.lut.lookup_alpha(v), seg * self.inv_unit) };
+            ([e[0], e[1], e[2]], a, None)
         };
-        let scalar_grad = needs_gradient.then(|| {
-            let g = match &cell {
-                Some(c) => self.sampler.cell_gradient(c),
-                None => self.sampler.voxel_gradient(self.sampler.nearest_index(p)),
-            };
-            self.world_gradient(g)
-        });
+        let scalar_grad = needs_gradient.then(|| self.world_gradient(self.sampler.cell_gradient(cell)));
+        self.finish_sample(rgb, alpha, opacity_gradient, scalar_grad, to_eye)
+    }
+
+    /// The end of a linear-mode sample's classification: gradient opacity (from the scalar's
+    /// gradient), then shading (with the opacity's gradient where classify-first has one, else
+    /// the scalar's). `None` if the sample ends up transparent.
+    #[inline(always)]
+    fn finish_sample(
+        &self,
+        rgb: [f32; 3],
+        mut alpha: f32,
+        opacity_gradient: Option<[f32; 3]>,
+        scalar_grad: Option<[f32; 3]>,
+        to_eye: [f32; 3],
+    ) -> Option<([f32; 3], f32)> {
         if let (Some(go), Some(g)) = (&self.gradient_opacity, scalar_grad) {
             alpha *= self.gradient_opacity_factor(go, g);
         }
         if alpha <= 0.0 {
             return None;
         }
-        let color = if shade {
+        let color = if self.property.shading.enabled {
             let g = match opacity_gradient {
                 Some(g_index) => self.world_gradient(g_index),
                 None => scalar_grad.unwrap_or([0.0; 3]),
@@ -802,9 +1044,83 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// MIP (`maximum = true`) or MinIP: the extreme scalar along the ray, classified once with the
     /// uncorrected opacity; the pixel is `(c·a, a)`.
     pub(crate) fn extreme(&self, ray: &Span, maximum: bool, mask: Option<&MaskRay<'_>>) -> Option<[f32; 4]> {
-        let best = StdCell::new(if maximum { f32::NEG_INFINITY } else { f32::INFINITY });
+        self.extreme_pixel(self.extreme_value(ray, maximum, mask, if maximum { f32::NEG_INFINITY } else { f32::INFINITY }))
+    }
+
+    /// The pixel of an extreme value (`None` for ±∞: every sample was masked out).
+    #[inline]
+    fn extreme_pixel(&self, value: f32) -> Option<[f32; 4]> {
+        if !value.is_finite() {
+            return None;
+        }
+        let e = self.lut.lookup(value);
+        Some([e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha])
+    }
+
+    /// The extreme of `init` and the ray's samples. Samples (and blocks) that cannot beat the
+    /// running extreme are passed over, so a high `init` for MIP (low for MinIP) saves work; the
+    /// result is the ray's true extreme whenever that beats `init`.
+    #[inline(always)]
+    fn extreme_value(&self, ray: &Span, maximum: bool, mask: Option<&MaskRay<'_>>, init: f32) -> f32 {
+        let best = StdCell::new(init);
         let linear = self.property.interpolation == Interpolation::Linear;
-        self.march(ray, Skip::Extreme { maximum, best: &best }, |p, t, _, _| {
+        if linear && self.simd && mask.is_none() {
+            self.extreme_batched(ray, maximum, &best);
+        } else {
+            self.extreme_serial(ray, maximum, linear, mask, &best);
+        }
+        best.get()
+    }
+
+    /// MIP or MinIP rays of a block, each started from a guess: a little below the smaller MIP
+    /// value of its left and upper neighbours (above the larger, for MinIP). Neighbouring rays
+    /// see similar extremes, so most blocks and samples are passed over at once instead of
+    /// raising the running extreme step by step. A ray whose extreme does not beat its guess is
+    /// cast again from scratch, so every pixel is exactly what [`RayCaster::extreme`] gives.
+    #[inline(always)]
+    fn extreme_block(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]], maximum: bool) {
+        let width = x1 - x0;
+        let none = if maximum { f32::NEG_INFINITY } else { f32::INFINITY };
+        // 1/64 of the data range: below the neighbour's value by more than typical noise.
+        let margin = 1.0 / (64.0 * self.inv_data_span);
+        let mut above: Vec<Option<f32>> = vec![None; width];
+        for y in y0..y1 {
+            let mut left: Option<f32> = None;
+            for (i, x) in (x0..x1).enumerate() {
+                let guess = match (left, above[i]) {
+                    (Some(a), Some(b)) => Some(if maximum { a.min(b) } else { a.max(b) }),
+                    (a, b) => a.or(b),
+                };
+                let (origin, dir) = self.rays.ray(x, y);
+                // No closures here: a closure would be compiled on its own, without the AVX2
+                // features of the caller this function is inlined into.
+                let value = match self.clip_ray(origin, dir) {
+                    None => None,
+                    Some(span) => {
+                        let mut v = none;
+                        if let Some(g) = guess {
+                            let g = if maximum { g - margin } else { g + margin };
+                            v = self.extreme_value(&span, maximum, None, g);
+                            if !((maximum && v > g) || (!maximum && v < g)) {
+                                v = none;
+                            }
+                        }
+                        if v == none {
+                            v = self.extreme_value(&span, maximum, None, none);
+                        }
+                        Some(v)
+                    }
+                };
+                out[(y - y0) * width + i] = value.and_then(|v| self.extreme_pixel(v)).unwrap_or([0.0; 4]);
+                (left, above[i]) = (value, value);
+            }
+        }
+    }
+
+    /// The sample loop of [`RayCaster::extreme`], one sample at a time.
+    #[inline(always)]
+    fn extreme_serial(&self, ray: &Span, maximum: bool, linear: bool, mask: Option<&MaskRay<'_>>, best: &StdCell<f32>) {
+        self.march(ray, Skip::Extreme { maximum, best }, |p, t, _, _| {
             if mask.is_some_and(|m| m.hidden(t)) {
                 return true;
             }
@@ -829,12 +1145,66 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 best.get() > self.extreme_saturation[0]
             }
         });
-        if !best.get().is_finite() {
-            // Every sample was masked out.
-            return None;
+    }
+
+    /// [`RayCaster::extreme_serial`] for linear sampling, [`BATCH`] samples at a time: the cells,
+    /// their corner extremes and blends are computed lane-parallel, then folded into `best` in
+    /// order with the per-sample loop's rules (a sample counts only if a corner beats the running
+    /// extreme; the ray stops at saturation), so `best` ends with the same bits.
+    #[inline(always)]
+    fn extreme_batched(&self, ray: &Span, maximum: bool, best: &StdCell<f32>) {
+        let saturation = self.extreme_saturation[usize::from(maximum)];
+        // Folds one sample in; false once the pixel is final.
+        let fold = |corner_extreme: f32, s: f32| {
+            let b = best.get();
+            if maximum {
+                if corner_extreme > b {
+                    best.set(b.max(s));
+                }
+                best.get() < saturation
+            } else {
+                if corner_extreme < b {
+                    best.set(b.min(s));
+                }
+                best.get() > saturation
+            }
+        };
+        let single = |grid: &SampleGrid, k: i64| {
+            let cell = self.sampler.cell(grid.sample(k).0);
+            let v = cell.values.iter().copied();
+            let e = if maximum { v.fold(f32::NEG_INFINITY, f32::max) } else { v.fold(f32::INFINITY, f32::min) };
+            fold(e, trilinear_blend(&cell.values, cell.frac))
+        };
+        // The run loop is written out (not march_runs with a closure) so that all of it inlines
+        // into the AVX2 build of the block loop.
+        let skip = Skip::Extreme { maximum, best };
+        let grid = self.sample_grid(ray);
+        let mut cursor = self.cursor(&grid, skip);
+        while let Some((from, to)) = self.next_run(&grid, &mut cursor, skip) {
+            let mut k = from;
+            if k == grid.k0 {
+                if !single(&grid, k) {
+                    return;
+                }
+                k += 1;
+            }
+            let last_full = if to == grid.k1 { to - 1 } else { to };
+            while k <= last_full {
+                let n = ((last_full - k + 1) as usize).min(BATCH);
+                let cells = self.sampler.cells(&grid.positions(k, self.avx2));
+                let extremes = corner_extreme_batch(&cells, maximum, self.avx2);
+                let s = trilinear_blend_batch(&cells, self.avx2);
+                for l in 0..n {
+                    if !fold(extremes[l], s[l]) {
+                        return;
+                    }
+                }
+                k += n as i64;
+            }
+            if to == grid.k1 && k <= to && !single(&grid, to) {
+                return;
+            }
         }
-        let e = self.lut.lookup(best.get());
-        Some([e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha])
     }
 
     /// VTK's GPU average and additive modes: grey `v` with alpha 1 for every ray that meets the
@@ -934,6 +1304,89 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
     }
 
     fn render_pixel(&self, x: usize, y: usize) -> [f32; 4] {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only when the CPU reports AVX2, FMA, BMI1/2 and LZCNT.
+            #[allow(unsafe_code)]
+            return unsafe { self.render_pixel_avx2(x, y) };
+        }
+        self.render_pixel_any(x, y)
+    }
+
+    fn render_block(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut Vec<[f32; 4]>) {
+        let interleave =
+            self.simd && self.property.blend == BlendMode::Composite && matches!(self.mode(), INTERPOLATE_FIRST | CLASSIFY_FIRST);
+        let extreme = matches!(self.property.blend, BlendMode::MaximumIntensity | BlendMode::MinimumIntensity);
+        if self.simd && extreme {
+            out.clear();
+            out.resize((x1 - x0) * (y1 - y0), [0.0; 4]);
+            let maximum = self.property.blend == BlendMode::MaximumIntensity;
+            #[cfg(target_arch = "x86_64")]
+            if self.avx2 {
+                // SAFETY: `avx2` is set only when the CPU reports AVX2, FMA, BMI1/2 and LZCNT.
+                #[allow(unsafe_code)]
+                return unsafe { self.extreme_block_avx2(x0, y0, x1, y1, out, maximum) };
+            }
+            return self.extreme_block(x0, y0, x1, y1, out, maximum);
+        }
+        if !interleave {
+            out.clear();
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    out.push(self.render_pixel(x, y));
+                }
+            }
+            return;
+        }
+        out.clear();
+        out.resize((x1 - x0) * (y1 - y0), [0.0; 4]);
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only when the CPU reports AVX2, FMA, BMI1/2 and LZCNT.
+            #[allow(unsafe_code)]
+            return unsafe { self.composite_block_avx2(x0, y0, x1, y1, out) };
+        }
+        self.composite_block_any(x0, y0, x1, y1, out);
+    }
+}
+
+/// Rays are interleaved in groups of `GROUP x GROUP` neighbouring pixels (see
+/// [`RayCaster::composite_block`]).
+const GROUP: usize = 4;
+
+impl<T: Voxel> RayCaster<'_, T> {
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt")]
+    fn composite_block_avx2(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
+        self.composite_block_any(x0, y0, x1, y1, out);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt")]
+    fn extreme_block_avx2(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]], maximum: bool) {
+        self.extreme_block(x0, y0, x1, y1, out, maximum);
+    }
+
+    #[inline(always)]
+    fn composite_block_any(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
+        match self.mode() {
+            INTERPOLATE_FIRST => self.composite_block::<INTERPOLATE_FIRST>(x0, y0, x1, y1, out),
+            _ => self.composite_block::<CLASSIFY_FIRST>(x0, y0, x1, y1, out),
+        }
+    }
+
+    /// The pixel loop compiled for x86-64-v3 (AVX2, FMA, BMI): the same source as
+    /// [`RayCaster::render_pixel_any`], inlined here so that its batched loops use 256-bit
+    /// registers. Rust never contracts `a * b + c` into an FMA by itself, so the image is the same
+    /// bits as the baseline build's.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt")]
+    fn render_pixel_avx2(&self, x: usize, y: usize) -> [f32; 4] {
+        self.render_pixel_any(x, y)
+    }
+
+    #[inline(always)]
+    fn render_pixel_any(&self, x: usize, y: usize) -> [f32; 4] {
         let (origin, dir) = self.rays.ray(x, y);
         let Some(ray) = self.clip_ray(origin, dir) else {
             return [0.0; 4];
@@ -962,6 +1415,26 @@ pub(crate) struct SampleGrid {
 }
 
 impl SampleGrid {
+    /// The index-space positions of the full-step samples `k .. k + BATCH` (`[axis][lane]`),
+    /// the same bits as [`SampleGrid::sample`] gives them one by one.
+    #[inline(always)]
+    pub(crate) fn positions(&self, k: i64, avx2: bool) -> [[f32; BATCH]; 3] {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            debug_assert!(crate::simd::has_avx2());
+            // SAFETY: callers pass `avx2` only where the CPU has it.
+            #[allow(unsafe_code)]
+            return unsafe { crate::simd::positions(&self.base, &self.dp, k) };
+        }
+        let mut p = [[0f32; BATCH]; 3];
+        for a in 0..3 {
+            for l in 0..BATCH {
+                p[a][l] = (self.base[a] + (k + l as i64) as f64 * self.dp[a]) as f32;
+            }
+        }
+        p
+    }
+
     /// `(index-space position, t, segment length, is a full step)` of sample `k`.
     #[inline(always)]
     pub(crate) fn sample(&self, k: i64) -> ([f32; 3], f64, f32, bool) {
@@ -1035,6 +1508,9 @@ pub(crate) struct Entry {
 pub(crate) struct RunCursor {
     k: i64,
     t_enter: f64,
+    /// Where the walk ends: the interval's end, or earlier where the ray leaves the box of the
+    /// blocks that can be drawn.
+    t_stop: f64,
     state: RunState,
     walk: Option<BlockWalk>,
 }

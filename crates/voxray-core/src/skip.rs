@@ -61,6 +61,31 @@ impl MinMaxGrid {
         [b(0), b(1), b(2)]
     }
 
+    /// The index-space box `[lo, hi]` of the blocks marked in `selected` (one flag per block):
+    /// every position outside it lies in an unmarked block. Empty (lo > hi) if none is marked.
+    pub fn bounds_of(&self, selected: &[bool]) -> [[f64; 3]; 2] {
+        let mut lo = [usize::MAX; 3];
+        let mut hi = [0usize; 3];
+        let mut n = 0;
+        for bk in 0..self.blocks[2] {
+            for bj in 0..self.blocks[1] {
+                for bi in 0..self.blocks[0] {
+                    if selected[n] {
+                        for (a, b) in [bi, bj, bk].into_iter().enumerate() {
+                            lo[a] = lo[a].min(b);
+                            hi[a] = hi[a].max(b);
+                        }
+                    }
+                    n += 1;
+                }
+            }
+        }
+        if lo[0] == usize::MAX {
+            return [[1.0; 3], [0.0; 3]];
+        }
+        [lo.map(|b| (b * BLOCK) as f64), hi.map(|b| ((b + 1) * BLOCK) as f64)]
+    }
+
     #[inline(always)]
     pub fn linear(&self, b: [usize; 3]) -> usize {
         (b[2] * self.blocks[1] + b[1]) * self.blocks[0] + b[0]
@@ -78,44 +103,56 @@ fn block_span(v: usize, nblocks: usize) -> std::ops::RangeInclusive<usize> {
 /// `o + t·d` in index space from `t_start`; yields each block and the `t` at which the ray
 /// leaves it.
 pub struct BlockWalk {
-    block: [i64; 3],
-    limit: [i64; 3],
-    step: [i64; 3],
+    /// Linear index of the current block.
+    linear: usize,
+    /// Blocks left to step through along each axis before the ray leaves the grid.
+    left: [usize; 3],
+    /// Change of the linear index per step along each axis.
+    step: [isize; 3],
     t_next: [f64; 3],
     t_delta: [f64; 3],
+    done: bool,
 }
 
 impl BlockWalk {
     pub fn new(grid: &MinMaxGrid, o: [f64; 3], d: [f64; 3], t_start: f64) -> Self {
         let p = [o[0] + t_start * d[0], o[1] + t_start * d[1], o[2] + t_start * d[2]];
         let b = grid.block_of(p);
+        let strides = [1, grid.blocks[0] as isize, (grid.blocks[0] * grid.blocks[1]) as isize];
         let mut walk = BlockWalk {
-            block: [b[0] as i64, b[1] as i64, b[2] as i64],
-            limit: [grid.blocks[0] as i64, grid.blocks[1] as i64, grid.blocks[2] as i64],
+            linear: grid.linear(b),
+            left: [usize::MAX; 3],
             step: [0; 3],
             t_next: [f64::INFINITY; 3],
             t_delta: [f64::INFINITY; 3],
+            done: false,
         };
         for a in 0..3 {
             if d[a] > 0.0 {
-                walk.step[a] = 1;
+                walk.step[a] = strides[a];
+                walk.left[a] = grid.blocks[a] - 1 - b[a];
                 walk.t_next[a] = (((b[a] + 1) * BLOCK) as f64 - o[a]) / d[a];
                 walk.t_delta[a] = BLOCK as f64 / d[a];
             } else if d[a] < 0.0 {
-                walk.step[a] = -1;
+                walk.step[a] = -strides[a];
+                walk.left[a] = b[a];
                 walk.t_next[a] = ((b[a] * BLOCK) as f64 - o[a]) / d[a];
                 walk.t_delta[a] = -(BLOCK as f64) / d[a];
             }
         }
         walk
     }
+}
 
-    /// The current block (as a linear index into the grid) and the `t` where the ray leaves it;
-    /// then moves on. `None` once the ray has left the grid.
+impl Iterator for BlockWalk {
+    /// A block (as a linear index into the grid) and the `t` where the ray leaves it.
+    type Item = (usize, f64);
+
+    /// The current block and the `t` where the ray leaves it; then moves on. `None` once the ray
+    /// has left the grid.
     #[inline(always)]
-    pub fn next(&mut self, grid: &MinMaxGrid) -> Option<(usize, f64)> {
-        let b = self.block;
-        if (0..3).any(|a| b[a] < 0 || b[a] >= self.limit[a]) {
+    fn next(&mut self) -> Option<(usize, f64)> {
+        if self.done {
             return None;
         }
         let a = if self.t_next[0] <= self.t_next[1] && self.t_next[0] <= self.t_next[2] {
@@ -125,10 +162,15 @@ impl BlockWalk {
         } else {
             2
         };
-        let t_exit = self.t_next[a];
+        let (block, t_exit) = (self.linear, self.t_next[a]);
         self.t_next[a] += self.t_delta[a];
-        self.block[a] += self.step[a];
-        Some((grid.linear([b[0] as usize, b[1] as usize, b[2] as usize]), t_exit))
+        if self.left[a] == 0 {
+            self.done = true;
+        } else {
+            self.left[a] -= 1;
+            self.linear = self.linear.wrapping_add_signed(self.step[a]);
+        }
+        Some((block, t_exit))
     }
 }
 

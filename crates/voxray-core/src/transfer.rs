@@ -8,6 +8,7 @@
 //!   the opacity correction for the step already applied, as VTK's mappers do.
 
 use crate::error::{Error, Result};
+use crate::volume::BATCH;
 
 /// One transfer-function node: the value at `x`, and the shape of the segment to the next node.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -415,6 +416,37 @@ impl ScalarLut {
         let (i, j, t) = self.locate(v);
         let (a, b) = (&self.step_rgba[i], &self.step_rgba[j]);
         [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
+    }
+
+    /// [`ScalarLut::lookup_step`] of every lane, with the same arithmetic (so the same bits):
+    /// `[channel][lane]`. `avx2`: with AVX2 gathers (only where [`crate::simd::has_avx2`]).
+    #[inline(always)]
+    pub fn lookup_step_batch(&self, v: &[f32; BATCH], avx2: bool) -> [[f32; BATCH]; 4] {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            debug_assert!(crate::simd::has_avx2());
+            let t = crate::simd::LutGeometry {
+                table: self.step_rgba.as_ptr(),
+                entries: self.step_rgba.len(),
+                lo: self.lo,
+                scale: self.scale,
+                last: self.last,
+                labels: self.labels,
+            };
+            // SAFETY: callers pass `avx2` only where the CPU has it; the table is this one's,
+            // with at most MAX_DENSE_LABELS (2^24) entries and `last = len - 1`.
+            #[allow(unsafe_code)]
+            return unsafe { crate::simd::lookup_step(&t, v) };
+        }
+        let mut out = [[0f32; BATCH]; 4];
+        for l in 0..BATCH {
+            let (i, j, t) = self.locate(v[l]);
+            let (a, b) = (&self.step_rgba[i], &self.step_rgba[j]);
+            for c in 0..4 {
+                out[c][l] = a[c] + (b[c] - a[c]) * t;
+            }
+        }
+        out
     }
 
     /// The raw opacity (per unit distance) at `v`.

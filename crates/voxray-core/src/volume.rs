@@ -15,11 +15,15 @@ use crate::error::{Error, Result};
 use std::sync::Arc;
 
 use crate::math::{self, Mat3, Mat4, Vec3};
+use crate::simd;
 use crate::skip::MinMaxGrid;
 
 /// The voxel types voxray renders without a cast copy.
 pub trait Voxel: Copy + PartialOrd + Send + Sync + 'static {
     const NAME: &'static str;
+    /// Which type this is, for the code that reads raw memory (the AVX2 gathers). Must name the
+    /// implementing type itself; the trait is implemented here for the listed types only.
+    const KIND: VoxelKind;
     fn to_f32(self) -> f32;
     fn to_f64(self) -> f64;
     /// Whether the value is finite (always true for integers).
@@ -28,10 +32,24 @@ pub trait Voxel: Copy + PartialOrd + Send + Sync + 'static {
     }
 }
 
+/// The voxel types, as a value (see [`Voxel::KIND`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VoxelKind {
+    U8,
+    I8,
+    U16,
+    I16,
+    U32,
+    I32,
+    F32,
+    F64,
+}
+
 macro_rules! int_voxel {
-    ($t:ty, $name:literal) => {
+    ($t:ty, $name:literal, $kind:ident) => {
         impl Voxel for $t {
             const NAME: &'static str = $name;
+            const KIND: VoxelKind = VoxelKind::$kind;
             #[inline(always)]
             fn to_f32(self) -> f32 {
                 self as f32
@@ -43,15 +61,16 @@ macro_rules! int_voxel {
         }
     };
 }
-int_voxel!(u8, "uint8");
-int_voxel!(i8, "int8");
-int_voxel!(u16, "uint16");
-int_voxel!(i16, "int16");
-int_voxel!(u32, "uint32");
-int_voxel!(i32, "int32");
+int_voxel!(u8, "uint8", U8);
+int_voxel!(i8, "int8", I8);
+int_voxel!(u16, "uint16", U16);
+int_voxel!(i16, "int16", I16);
+int_voxel!(u32, "uint32", U32);
+int_voxel!(i32, "int32", I32);
 
 impl Voxel for f32 {
     const NAME: &'static str = "float32";
+    const KIND: VoxelKind = VoxelKind::F32;
     #[inline(always)]
     fn to_f32(self) -> f32 {
         self
@@ -66,6 +85,7 @@ impl Voxel for f32 {
 }
 impl Voxel for f64 {
     const NAME: &'static str = "float64";
+    const KIND: VoxelKind = VoxelKind::F64;
     #[inline(always)]
     fn to_f32(self) -> f32 {
         self as f32
@@ -332,6 +352,8 @@ pub struct Sampler<'a, T: Voxel> {
     max_base: [i32; 3],
     /// Offsets of the 8 corners of a cell, in the order of [`Sampler::cell`].
     corner_offset: [usize; 8],
+    /// [`Sampler::cells`] reads with AVX2 gathers (see [`Sampler::use_gathers`]).
+    gather: bool,
 }
 
 impl<'a, T: Voxel> Sampler<'a, T> {
@@ -349,7 +371,17 @@ impl<'a, T: Voxel> Sampler<'a, T> {
                     [usize::from(dims[0] > 1), usize::from(dims[1] > 1) * dims[0], usize::from(dims[2] > 1) * dims[0] * dims[1]];
                 [0, di, dj, di + dj, dk, di + dk, dj + dk, di + dj + dk]
             },
+            gather: false,
         }
+    }
+
+    /// Lets [`Sampler::cells`] read with AVX2 gathers where the CPU, the voxel type and the size
+    /// allow it (`on = false`: the plain loop). The values are the same either way.
+    pub fn use_gathers(&mut self, on: bool) {
+        // The narrow types' gathers read whole 4-byte words that end at (or, at the start, begin
+        // at) the element: the buffer must hold at least one word.
+        let bytes = std::mem::size_of_val(self.data);
+        self.gather = on && simd::has_avx2() && simd::gathers(T::KIND) && self.data.len() <= i32::MAX as usize && bytes >= 4;
     }
 
     #[inline(always)]
@@ -501,6 +533,90 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         g
     }
 
+    /// The cells of [`BATCH`] samples at once (`p[axis][lane]`), with [`Sampler::cell`]'s
+    /// arithmetic lane by lane, so the values and fractions are the same bits. The quantities are
+    /// laid out lane-minor (structure of arrays): the position, floor and fraction maths of all
+    /// lanes vectorises, and the 64 voxel reads are independent of each other.
+    #[inline(always)]
+    pub fn cells(&self, p: &[[f32; BATCH]; 3]) -> CellBatch {
+        #[cfg(target_arch = "x86_64")]
+        if self.gather {
+            let g = self.geometry();
+            // SAFETY: `gather` is set only with AVX2, a type with a gather (T::KIND names T) and
+            // at most i32::MAX voxels (use_gathers), so strides and offsets fit i32; `g` is this
+            // sampler's own geometry over its live data, and cells() checks the corner indices.
+            #[allow(unsafe_code)]
+            return unsafe { simd::cells(&g, p) };
+        }
+        let strides = [1, self.stride_j, self.stride_k];
+        let mut frac = [[0f32; BATCH]; 3];
+        let mut base = [[0i32; BATCH]; 3];
+        let mut origin = [0usize; BATCH];
+        for a in 0..3 {
+            for l in 0..BATCH {
+                let x = clamp_index(p[a][l], self.max_index[a]);
+                let b = floor_index(x).min(self.max_base[a]);
+                frac[a][l] = x - b as f32;
+                base[a][l] = b;
+                origin[l] += b as usize * strides[a];
+            }
+        }
+        let d = self.data;
+        let off = &self.corner_offset;
+        let mut values = [[0f32; BATCH]; 8];
+        for l in 0..BATCH {
+            let o = origin[l];
+            // One bounds check per lane for its far corner; the other seven lie between it and `o`.
+            assert!(o + off[7] < d.len());
+            for c in 0..8 {
+                // SAFETY: every corner offset is at most off[7] (sums of subsets of the same
+                // non-negative strides), so o + off[c] <= o + off[7] < d.len(), checked above.
+                #[allow(unsafe_code)]
+                let v = unsafe { d.get_unchecked(o + off[c]) };
+                values[c][l] = v.to_f32();
+            }
+        }
+        CellBatch { values, frac, base }
+    }
+
+    /// What the AVX2 kernels need to read this sampler's cells.
+    fn geometry(&self) -> simd::CellGeometry {
+        simd::CellGeometry {
+            data: self.data.as_ptr().cast(),
+            len: self.data.len(),
+            kind: T::KIND,
+            max_index: self.max_index,
+            max_base: self.max_base,
+            strides: [1, self.stride_j as i32, self.stride_k as i32],
+            corner_offset: self.corner_offset.map(|o| o as i32),
+        }
+    }
+
+    /// [`Sampler::cell_gradient`] of every lane of `cells` (`[axis][lane]`), the same bits; with
+    /// AVX2 gathers when every lane's cell is a voxel away from the faces.
+    #[inline(always)]
+    pub fn cell_gradients(&self, cells: &CellBatch) -> [[f32; BATCH]; 3] {
+        #[cfg(target_arch = "x86_64")]
+        if self.gather {
+            let interior =
+                (0..BATCH).all(|l| (0..3).all(|a| cells.base[a][l] >= 1 && (cells.base[a][l] as usize) + 2 < self.dims[a]));
+            if interior {
+                // SAFETY: as in cells(): AVX2, a gathering type, this sampler's geometry; and
+                // every lane's cell is interior (checked just above).
+                #[allow(unsafe_code)]
+                return unsafe { simd::interior_gradients(&self.geometry(), &cells.values, &cells.frac, &cells.base) };
+            }
+        }
+        let mut out = [[0f32; BATCH]; 3];
+        for l in 0..BATCH {
+            let g = self.cell_gradient(&cells.lane(l));
+            for a in 0..3 {
+                out[a][l] = g[a];
+            }
+        }
+        out
+    }
+
     /// The voxel nearest to `p` as an index.
     #[inline(always)]
     pub fn nearest_index(&self, p: [f32; 3]) -> [usize; 3] {
@@ -531,6 +647,80 @@ pub fn floor_index(x: f32) -> i32 {
     unsafe {
         x.to_int_unchecked::<i32>()
     }
+}
+
+/// Samples per batch in the vectorised sample loops: 8 `f32` lanes, one AVX2 register.
+pub const BATCH: usize = 8;
+
+/// The cells of [`BATCH`] samples: `values[corner][lane]` and `frac[axis][lane]`.
+#[derive(Clone, Copy, Debug)]
+pub struct CellBatch {
+    pub values: [[f32; BATCH]; 8],
+    pub frac: [[f32; BATCH]; 3],
+    pub base: [[i32; BATCH]; 3],
+}
+
+impl CellBatch {
+    /// The cell of lane `l`, as [`Sampler::cell`] gives it.
+    #[inline(always)]
+    pub fn lane(&self, l: usize) -> Cell {
+        Cell {
+            values: std::array::from_fn(|c| self.values[c][l]),
+            frac: [self.frac[0][l], self.frac[1][l], self.frac[2][l]],
+            base: [self.base[0][l] as usize, self.base[1][l] as usize, self.base[2][l] as usize],
+        }
+    }
+
+    /// Whether all 8 corners of lane `l`'s cell hold the same value.
+    #[inline(always)]
+    pub fn uniform(&self, l: usize) -> bool {
+        (1..8).all(|c| self.values[c][l] == self.values[0][l])
+    }
+}
+
+/// [`trilinear_blend`] of every lane, in the same operation order (so the same bits); `avx2`:
+/// with AVX2 instructions (only where [`simd::has_avx2`]).
+#[inline(always)]
+pub fn trilinear_blend_batch(cells: &CellBatch, avx2: bool) -> [f32; BATCH] {
+    let (c, f) = (&cells.values, &cells.frac);
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        debug_assert!(simd::has_avx2());
+        // SAFETY: callers pass `avx2` only where the CPU has it.
+        #[allow(unsafe_code)]
+        return unsafe { simd::blend(c, f) };
+    }
+    let mut out = [0f32; BATCH];
+    for l in 0..BATCH {
+        let x00 = c[0][l] + (c[1][l] - c[0][l]) * f[0][l];
+        let x10 = c[2][l] + (c[3][l] - c[2][l]) * f[0][l];
+        let x01 = c[4][l] + (c[5][l] - c[4][l]) * f[0][l];
+        let x11 = c[6][l] + (c[7][l] - c[6][l]) * f[0][l];
+        let y0 = x00 + (x10 - x00) * f[1][l];
+        let y1 = x01 + (x11 - x01) * f[1][l];
+        out[l] = y0 + (y1 - y0) * f[2][l];
+    }
+    out
+}
+
+/// The largest (`maximum`) or smallest corner value of every lane's cell; `avx2` as for
+/// [`trilinear_blend_batch`].
+#[inline(always)]
+pub fn corner_extreme_batch(cells: &CellBatch, maximum: bool, avx2: bool) -> [f32; BATCH] {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        debug_assert!(simd::has_avx2());
+        // SAFETY: callers pass `avx2` only where the CPU has it.
+        #[allow(unsafe_code)]
+        return unsafe { simd::corner_extreme(&cells.values, maximum) };
+    }
+    let mut out = cells.values[0];
+    for c in 1..8 {
+        for l in 0..BATCH {
+            out[l] = if maximum { out[l].max(cells.values[c][l]) } else { out[l].min(cells.values[c][l]) };
+        }
+    }
+    out
 }
 
 /// The cell around a sample: its 8 corner values, fractional position and base voxel.

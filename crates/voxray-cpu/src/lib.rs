@@ -71,11 +71,7 @@ fn render_tiles(renderer: &dyn PixelRenderer) -> Image {
             let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
             let (x1, y1) = ((x0 + TILE).min(width), (y0 + TILE).min(height));
             let mut out = Vec::with_capacity((x1 - x0) * (y1 - y0));
-            for y in y0..y1 {
-                for x in x0..x1 {
-                    out.push(renderer.render_pixel(x, y));
-                }
-            }
+            renderer.render_block(x0, y0, x1, y1, &mut out);
             out
         })
         .collect();

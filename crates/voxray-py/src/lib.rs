@@ -474,7 +474,7 @@ impl Layer {
 #[pyfunction]
 #[pyo3(signature = (
     layers, *, width, height, camera, overlap="mix", sample_distance=None, clip_planes=Vec::new(),
-    world_crop=None, threads=None, empty_space_skipping=true, backend="cpu"
+    world_crop=None, threads=None, empty_space_skipping=true, simd=true, backend="cpu"
 ))]
 #[allow(clippy::too_many_arguments)]
 fn render_scene<'py>(
@@ -489,6 +489,7 @@ fn render_scene<'py>(
     world_crop: Option<[f64; 6]>,
     threads: Option<usize>,
     empty_space_skipping: bool,
+    simd: bool,
     backend: &str,
 ) -> PyResult<(Bound<'py, PyArray3<f32>>, String)> {
     let err = |e| to_py_err(py, e);
@@ -506,6 +507,7 @@ fn render_scene<'py>(
         crop: None,
         sample_distance,
         empty_space_skipping,
+        simd,
     };
     let options = SceneOptions {
         overlap: parse_enum(py, "overlap", overlap, &[("mix", Overlap::Mix), ("over", Overlap::Over)])?,

@@ -106,3 +106,4 @@ fn zero_threads_is_an_error() {
 }
 
 mod scene;
+mod simd;

@@ -1,0 +1,300 @@
+//! AVX2 gathers for the batched sample loops, chosen at run time.
+//!
+//! The batched loops ([`crate::volume::Sampler::cells`], [`crate::transfer::ScalarLut`]'s batch
+//! lookups) read 8 lanes of scattered values: the 8 corners of 8 cells, the table entries of 8
+//! samples. Written as a plain loop over lanes, LLVM loads each value on its own and inserts it
+//! into a vector register one lane at a time (it does not emit gathers for this pattern), which
+//! costs more than the arithmetic the batch saves. These functions do the reads with AVX2 gathers
+//! instead. They return the same values as the plain loop (each lane is one voxel converted to
+//! `f32` exactly as [`crate::volume::Voxel::to_f32`] converts it), so the image does not depend on
+//! which is used; tests compare the paths.
+//!
+//! `std::arch` intrinsics are written by hand here because no portable-SIMD crate on stable Rust
+//! exposes gathers with run-time feature selection; everything else stays portable code that the
+//! compiler vectorises.
+
+use crate::volume::{CellBatch, VoxelKind, BATCH};
+
+/// Whether this CPU has what the AVX2 paths use (AVX2, FMA, BMI1/2, LZCNT: x86-64-v3).
+pub fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+            && std::arch::is_x86_feature_detected!("fma")
+            && std::arch::is_x86_feature_detected!("bmi1")
+            && std::arch::is_x86_feature_detected!("bmi2")
+            && std::arch::is_x86_feature_detected!("lzcnt")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Whether [`cells`] has a gather for this voxel type (the others use the plain loop).
+pub fn gathers(kind: VoxelKind) -> bool {
+    matches!(kind, VoxelKind::U8 | VoxelKind::I8 | VoxelKind::U16 | VoxelKind::I16 | VoxelKind::I32 | VoxelKind::F32)
+}
+
+/// What [`cells`] needs of a [`crate::volume::Sampler`]: the voxels and the index maths.
+#[derive(Clone, Copy, Debug)]
+pub struct CellGeometry {
+    pub data: *const u8,
+    pub len: usize,
+    pub kind: VoxelKind,
+    pub max_index: [f32; 3],
+    pub max_base: [i32; 3],
+    pub strides: [i32; 3],
+    pub corner_offset: [i32; 8],
+}
+
+/// [`crate::render`]'s sample positions `base + (k + l) * dp` in `f64`, rounded to `f32`, for the 8
+/// lanes: the same operations as the scalar code (a multiply and an add, no FMA), so the same bits.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn positions(base: &[f64; 3], dp: &[f64; 3], k: i64) -> [[f32; BATCH]; 3] {
+    use std::arch::x86_64::*;
+    // k + l is an integer below 2^53 (at most MAX_SAMPLES_PER_RAY samples), exact in f64 either way.
+    let k0 = _mm256_add_pd(_mm256_set1_pd(k as f64), _mm256_setr_pd(0.0, 1.0, 2.0, 3.0));
+    let k1 = _mm256_add_pd(k0, _mm256_set1_pd(4.0));
+    let mut out = [[0f32; BATCH]; 3];
+    for a in 0..3 {
+        let (b, d) = (_mm256_set1_pd(base[a]), _mm256_set1_pd(dp[a]));
+        let lo = _mm256_cvtpd_ps(_mm256_add_pd(b, _mm256_mul_pd(k0, d)));
+        let hi = _mm256_cvtpd_ps(_mm256_add_pd(b, _mm256_mul_pd(k1, d)));
+        _mm256_storeu_ps(out[a].as_mut_ptr(), _mm256_set_m128(hi, lo));
+    }
+    out
+}
+
+/// The cells of 8 samples, as [`crate::volume::Sampler::cells`] computes them lane by lane.
+///
+/// # Safety
+/// The CPU has AVX2; `g` describes a live voxel buffer of `g.len` elements of type `g.kind` (one
+/// [`gathers`] accepts) of at least 4 bytes with `g.len <= i32::MAX`, and `g.max_base`, `g.strides` and
+/// `g.corner_offset` are the sampler's, so that every corner index is below `g.len` (this is
+/// checked: an index out of bounds panics).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn cells(g: &CellGeometry, p: &[[f32; BATCH]; 3]) -> CellBatch {
+    use std::arch::x86_64::*;
+    let mut frac = [[0f32; BATCH]; 3];
+    let mut base = [[0i32; BATCH]; 3];
+    let mut origin = _mm256_setzero_si256();
+    for a in 0..3 {
+        // clamp_index: max(x, 0) then min(., max); maxps returns its second operand (0) for NaN,
+        // as f32::max ignores a NaN.
+        let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), _mm256_set1_ps(g.max_index[a]));
+        let b = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(g.max_base[a]));
+        _mm256_storeu_ps(frac[a].as_mut_ptr(), _mm256_sub_ps(x, _mm256_cvtepi32_ps(b)));
+        _mm256_storeu_si256(base[a].as_mut_ptr().cast(), b);
+        origin = _mm256_add_epi32(origin, _mm256_mullo_epi32(b, _mm256_set1_epi32(g.strides[a])));
+    }
+    // Every corner lies between the cell's origin and its far corner; check the far corners.
+    let far = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[7]));
+    let outside = _mm256_or_si256(
+        _mm256_cmpgt_epi32(far, _mm256_set1_epi32(g.len as i32 - 1)),
+        _mm256_cmpgt_epi32(_mm256_setzero_si256(), origin),
+    );
+    assert!(_mm256_testz_si256(outside, outside) == 1, "cell index out of bounds");
+    let mut values = [[0f32; BATCH]; 8];
+    for c in 0..8 {
+        let idx = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[c]));
+        _mm256_storeu_ps(values[c].as_mut_ptr(), gather(g.data, g.kind, idx));
+    }
+    CellBatch { values, frac, base }
+}
+
+/// `data[idx[l]]` as `f32` for the 8 lanes.
+///
+/// # Safety
+/// The CPU has AVX2; `kind` is the element type at `data`, one that [`gathers`] accepts; every
+/// `idx[l]` is a valid element index; the buffer holds at least 4 bytes.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn gather(data: *const u8, kind: VoxelKind, idx: std::arch::x86_64::__m256i) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::*;
+    // The narrow types read the 4 bytes that END at their element (that start at it, for the
+    // first elements of the buffer), which lie inside the buffer as long as it holds at least 4
+    // bytes (Sampler::use_gathers requires that), and shift the element out.
+    match kind {
+        VoxelKind::F32 => _mm256_i32gather_ps::<4>(data.cast(), idx),
+        VoxelKind::I32 => _mm256_cvtepi32_ps(_mm256_i32gather_epi32::<4>(data.cast(), idx)),
+        VoxelKind::U16 | VoxelKind::I16 => {
+            // Element `idx` is half-word p = idx - start (0 or 1) of the word at `start`.
+            let start = _mm256_sub_epi32(_mm256_max_epi32(idx, _mm256_set1_epi32(1)), _mm256_set1_epi32(1));
+            let word = _mm256_i32gather_epi32::<2>(data.cast(), start);
+            let p = _mm256_sub_epi32(idx, start);
+            // Move the element to the top half-word, then shift it down with or without sign.
+            let top = _mm256_sllv_epi32(word, _mm256_slli_epi32::<4>(_mm256_sub_epi32(_mm256_set1_epi32(1), p)));
+            let v = if kind == VoxelKind::U16 { _mm256_srli_epi32::<16>(top) } else { _mm256_srai_epi32::<16>(top) };
+            _mm256_cvtepi32_ps(v)
+        }
+        VoxelKind::U8 | VoxelKind::I8 => {
+            let start = _mm256_sub_epi32(_mm256_max_epi32(idx, _mm256_set1_epi32(3)), _mm256_set1_epi32(3));
+            let word = _mm256_i32gather_epi32::<1>(data.cast(), start);
+            let p = _mm256_sub_epi32(idx, start);
+            let top = _mm256_sllv_epi32(word, _mm256_slli_epi32::<3>(_mm256_sub_epi32(_mm256_set1_epi32(3), p)));
+            let v = if kind == VoxelKind::U8 { _mm256_srli_epi32::<24>(top) } else { _mm256_srai_epi32::<24>(top) };
+            _mm256_cvtepi32_ps(v)
+        }
+        VoxelKind::U32 | VoxelKind::F64 => unreachable!("no gather for {kind:?}"),
+    }
+}
+
+/// [`crate::volume::trilinear_blend`] of 8 cells (same operations, same bits).
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn blend(c: &[[f32; BATCH]; 8], f: &[[f32; BATCH]; 3]) -> [f32; BATCH] {
+    use std::arch::x86_64::*;
+    let v: [__m256; 8] = std::array::from_fn(|i| _mm256_loadu_ps(c[i].as_ptr()));
+    let (fx, fy, fz) = (_mm256_loadu_ps(f[0].as_ptr()), _mm256_loadu_ps(f[1].as_ptr()), _mm256_loadu_ps(f[2].as_ptr()));
+    let lerp = |a: __m256, b: __m256, t: __m256| _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), t));
+    let x00 = lerp(v[0], v[1], fx);
+    let x10 = lerp(v[2], v[3], fx);
+    let x01 = lerp(v[4], v[5], fx);
+    let x11 = lerp(v[6], v[7], fx);
+    let y0 = lerp(x00, x10, fy);
+    let y1 = lerp(x01, x11, fy);
+    let mut out = [0f32; BATCH];
+    _mm256_storeu_ps(out.as_mut_ptr(), lerp(y0, y1, fz));
+    out
+}
+
+/// The largest (`maximum`) or smallest corner value of 8 cells.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn corner_extreme(c: &[[f32; BATCH]; 8], maximum: bool) -> [f32; BATCH] {
+    use std::arch::x86_64::*;
+    let mut e = _mm256_loadu_ps(c[0].as_ptr());
+    for corner in &c[1..] {
+        let v = _mm256_loadu_ps(corner.as_ptr());
+        e = if maximum { _mm256_max_ps(e, v) } else { _mm256_min_ps(e, v) };
+    }
+    let mut out = [0f32; BATCH];
+    _mm256_storeu_ps(out.as_mut_ptr(), e);
+    out
+}
+
+/// What [`lookup_step`] needs of a [`crate::transfer::ScalarLut`].
+#[derive(Clone, Copy, Debug)]
+pub struct LutGeometry {
+    pub table: *const [f32; 4],
+    pub entries: usize,
+    pub lo: f32,
+    pub scale: f32,
+    pub last: f32,
+    pub labels: bool,
+}
+
+/// [`crate::transfer::ScalarLut::lookup_step`] of 8 values: `[channel][lane]`, same bits.
+///
+/// # Safety
+/// The CPU has AVX2; `t` describes a live table of `t.entries` entries (at most 2^24), and
+/// `t.last = entries - 1`.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn lookup_step(t: &LutGeometry, v: &[f32; BATCH]) -> [[f32; BATCH]; 4] {
+    use std::arch::x86_64::*;
+    let x = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(v.as_ptr()), _mm256_set1_ps(t.lo)), _mm256_set1_ps(t.scale));
+    let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(t.last));
+    let (below, above, w) = if t.labels {
+        let i = _mm256_cvttps_epi32(_mm256_add_ps(x, _mm256_set1_ps(0.5)));
+        (i, i, _mm256_setzero_ps())
+    } else {
+        let i = _mm256_cvttps_epi32(x);
+        let j = _mm256_min_epi32(_mm256_add_epi32(i, _mm256_set1_epi32(1)), _mm256_set1_epi32(t.entries as i32 - 1));
+        (i, j, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
+    };
+    let (below, above) = (_mm256_slli_epi32::<2>(below), _mm256_slli_epi32::<2>(above));
+    let mut out = [[0f32; BATCH]; 4];
+    for ch in 0..4 {
+        let c = _mm256_set1_epi32(ch as i32);
+        let a = _mm256_i32gather_ps::<4>(t.table.cast(), _mm256_add_epi32(below, c));
+        let b = _mm256_i32gather_ps::<4>(t.table.cast(), _mm256_add_epi32(above, c));
+        _mm256_storeu_ps(out[ch].as_mut_ptr(), _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), w)));
+    }
+    out
+}
+
+/// [`crate::volume::Sampler::cell_gradient`] of 8 cells that all lie a voxel away from every face
+/// (the caller checks), in the same operation order as the scalar `interior_cell_gradient`, so
+/// the same bits: `[axis][lane]`.
+///
+/// # Safety
+/// As for [`cells`], and every lane's cell has `1 <= base[a]` and `base[a] + 2 < dims[a]` (so
+/// the voxels before and after the cell along each axis exist).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn interior_gradients(
+    g: &CellGeometry,
+    values: &[[f32; BATCH]; 8],
+    frac: &[[f32; BATCH]; 3],
+    base: &[[i32; BATCH]; 3],
+) -> [[f32; BATCH]; 3] {
+    use std::arch::x86_64::*;
+    // Corner pairs (near, far) along each axis, as in the scalar code.
+    const PAIRS: [[(usize, usize); 4]; 3] =
+        [[(0, 1), (2, 3), (4, 5), (6, 7)], [(0, 2), (1, 3), (4, 6), (5, 7)], [(0, 4), (1, 5), (2, 6), (3, 7)]];
+    let one = _mm256_set1_ps(1.0);
+    let f: [__m256; 3] = std::array::from_fn(|a| _mm256_loadu_ps(frac[a].as_ptr()));
+    let gf: [__m256; 3] = std::array::from_fn(|a| _mm256_sub_ps(one, f[a]));
+    let mul = |a: __m256, b: __m256| _mm256_mul_ps(a, b);
+    // trilinear_weights: [gx*gy*gz, fx*gy*gz, gx*fy*gz, fx*fy*gz, gx*gy*fz, fx*gy*fz, gx*fy*fz, fx*fy*fz]
+    let w = [
+        mul(mul(gf[0], gf[1]), gf[2]),
+        mul(mul(f[0], gf[1]), gf[2]),
+        mul(mul(gf[0], f[1]), gf[2]),
+        mul(mul(f[0], f[1]), gf[2]),
+        mul(mul(gf[0], gf[1]), f[2]),
+        mul(mul(f[0], gf[1]), f[2]),
+        mul(mul(gf[0], f[1]), f[2]),
+        mul(mul(f[0], f[1]), f[2]),
+    ];
+    let v: [__m256; 8] = std::array::from_fn(|c| _mm256_loadu_ps(values[c].as_ptr()));
+    let mut origin = _mm256_setzero_si256();
+    for a in 0..3 {
+        origin = _mm256_add_epi32(
+            origin,
+            _mm256_mullo_epi32(_mm256_loadu_si256(base[a].as_ptr().cast()), _mm256_set1_epi32(g.strides[a])),
+        );
+    }
+    let mut out = [[0f32; BATCH]; 3];
+    for a in 0..3 {
+        let stride = _mm256_set1_epi32(g.strides[a]);
+        let mut acc = _mm256_setzero_ps();
+        for &(near, far) in &PAIRS[a] {
+            let at = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[near]));
+            let before = gather(g.data, g.kind, _mm256_sub_epi32(at, stride));
+            let after = gather(g.data, g.kind, _mm256_add_epi32(at, _mm256_add_epi32(stride, stride)));
+            // acc += w[near] * (v[far] - before) + w[far] * (after - v[near])
+            let term = _mm256_add_ps(mul(w[near], _mm256_sub_ps(v[far], before)), mul(w[far], _mm256_sub_ps(after, v[near])));
+            acc = _mm256_add_ps(acc, term);
+        }
+        _mm256_storeu_ps(out[a].as_mut_ptr(), mul(_mm256_set1_ps(0.5), acc));
+    }
+    out
+}
