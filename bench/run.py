@@ -277,8 +277,10 @@ def worker(name: str, renderer: str, frames: int, size: int, out_npy: str) -> di
     else:
         vol = voxray.Volume(arr, spacing=spacing, origin=origin)
         cam = voxray.Camera.looking_at(vol.bounds, aspect=1.0, azimuth=AZIMUTH0, elevation=ELEVATION0)
+        # backend="cpu": this is the CPU engine's benchmark. ("auto" would also probe for a GPU on
+        # the first frame, which loads the Vulkan drivers: ~50 MiB of RSS and a slower first frame.)
         common = dict(blend=scene["blend"], interpolation="linear", shade=scene["shade"], size=(size, size),
-                      background=(0.0, 0.0, 0.0), **xk)
+                      background=(0.0, 0.0, 0.0), backend="cpu", **xk)
         if renderer == "voxray":
             seconds, cpu = [], []
             for k in range(frames):
