@@ -59,6 +59,10 @@ CT_OPACITY = OpacityTF([(70, 0.0), (120, 0.02), (300, 0.1), (450, 0.6), (563.2, 
     dict(blend="mip", interpolation="nearest"),
     dict(clip_planes=[(0, 30, 0, 0.3, -1, 0.2)], shade=True),
     dict(sample_distance=0.37),
+    dict(crop=((10.5, 80), (5, 90.25), (3, 50)), shade=True),
+    dict(crop=((10.5, 80), (5, 90.25), (3, 50)), blend="mip"),
+    dict(sample_distance=1.9, shade=True),
+    dict(parallel=True, zoom=1.7),
     dict(sample_distance=2.5, blend="mip"),
 ])
 def test_ct_is_the_same_bytes_with_every_speed_path_on_or_off(ct, kw):
