@@ -11,7 +11,7 @@ use pyo3::types::PyType;
 
 use voxray_core::skip::MinMaxGrid;
 use voxray_core::transfer::{LabelTable, MissingLabel, Node, Piecewise};
-use voxray_core::volume::value_range;
+use voxray_core::volume::{value_range, VoxelKind};
 use voxray_core::{
     BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, Mask, Overlap, RenderSettings, SceneOptions, Shading,
     VolumeProperty, VoxelSlice,
@@ -43,41 +43,28 @@ fn no_panic<R>(f: impl FnOnce() -> R) -> PyResult<R> {
     })
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Dtype {
-    U8,
-    I8,
-    U16,
-    I16,
-    U32,
-    I32,
-    F32,
-    F64,
-}
-
-impl Dtype {
-    fn of(array: &Bound<'_, PyUntypedArray>) -> PyResult<Self> {
-        let py = array.py();
-        let d = array.dtype();
-        let kinds = [
-            (numpy::dtype::<u8>(py), Dtype::U8),
-            (numpy::dtype::<i8>(py), Dtype::I8),
-            (numpy::dtype::<u16>(py), Dtype::U16),
-            (numpy::dtype::<i16>(py), Dtype::I16),
-            (numpy::dtype::<u32>(py), Dtype::U32),
-            (numpy::dtype::<i32>(py), Dtype::I32),
-            (numpy::dtype::<f32>(py), Dtype::F32),
-            (numpy::dtype::<f64>(py), Dtype::F64),
-        ];
-        for (candidate, kind) in kinds {
-            if d.is_equiv_to(&candidate) {
-                return Ok(kind);
-            }
+/// The voxel type of a numpy array (the core's list of the types it renders without a cast).
+fn voxel_kind(array: &Bound<'_, PyUntypedArray>) -> PyResult<VoxelKind> {
+    let py = array.py();
+    let d = array.dtype();
+    let kinds = [
+        (numpy::dtype::<u8>(py), VoxelKind::U8),
+        (numpy::dtype::<i8>(py), VoxelKind::I8),
+        (numpy::dtype::<u16>(py), VoxelKind::U16),
+        (numpy::dtype::<i16>(py), VoxelKind::I16),
+        (numpy::dtype::<u32>(py), VoxelKind::U32),
+        (numpy::dtype::<i32>(py), VoxelKind::I32),
+        (numpy::dtype::<f32>(py), VoxelKind::F32),
+        (numpy::dtype::<f64>(py), VoxelKind::F64),
+    ];
+    for (candidate, kind) in kinds {
+        if d.is_equiv_to(&candidate) {
+            return Ok(kind);
         }
-        Err(PyTypeError::new_err(format!(
-            "unsupported voxel type {d}; voxray renders uint8, int8, uint16, int16, uint32, int32, float32 and float64"
-        )))
     }
+    Err(PyTypeError::new_err(format!(
+        "unsupported voxel type {d}; voxray renders uint8, int8, uint16, int16, uint32, int32, float32 and float64"
+    )))
 }
 
 /// A volume: a reference to a C-contiguous numpy array of shape (nz, ny, nx) plus its geometry.
@@ -85,7 +72,7 @@ impl Dtype {
 #[pyclass(frozen, module = "voxray._core")]
 struct Volume {
     array: Py<PyUntypedArray>,
-    dtype: Dtype,
+    dtype: VoxelKind,
     grid: Grid,
     range: (f64, f64),
     /// Built on the first render and kept: the voxels of a Volume never change.
@@ -116,7 +103,7 @@ impl Volume {
                 voxray_core::Error::Volume("array must be C-contiguous (use numpy.ascontiguousarray)".into()),
             ));
         }
-        let dtype = Dtype::of(&array)?;
+        let dtype = voxel_kind(&array)?;
         let shape = array.shape();
         let grid = Grid { dims: [shape[2], shape[1], shape[0]], spacing, origin, direction, world_from_volume };
         grid.validate().map_err(|e| to_py_err(py, e))?;
@@ -298,16 +285,16 @@ enum Borrowed<'py> {
 }
 
 impl<'py> Borrowed<'py> {
-    fn new(array: &Bound<'py, PyUntypedArray>, dtype: Dtype) -> PyResult<Self> {
+    fn new(array: &Bound<'py, PyUntypedArray>, dtype: VoxelKind) -> PyResult<Self> {
         Ok(match dtype {
-            Dtype::U8 => Borrowed::U8(array.cast::<PyArray3<u8>>()?.readonly()),
-            Dtype::I8 => Borrowed::I8(array.cast::<PyArray3<i8>>()?.readonly()),
-            Dtype::U16 => Borrowed::U16(array.cast::<PyArray3<u16>>()?.readonly()),
-            Dtype::I16 => Borrowed::I16(array.cast::<PyArray3<i16>>()?.readonly()),
-            Dtype::U32 => Borrowed::U32(array.cast::<PyArray3<u32>>()?.readonly()),
-            Dtype::I32 => Borrowed::I32(array.cast::<PyArray3<i32>>()?.readonly()),
-            Dtype::F32 => Borrowed::F32(array.cast::<PyArray3<f32>>()?.readonly()),
-            Dtype::F64 => Borrowed::F64(array.cast::<PyArray3<f64>>()?.readonly()),
+            VoxelKind::U8 => Borrowed::U8(array.cast::<PyArray3<u8>>()?.readonly()),
+            VoxelKind::I8 => Borrowed::I8(array.cast::<PyArray3<i8>>()?.readonly()),
+            VoxelKind::U16 => Borrowed::U16(array.cast::<PyArray3<u16>>()?.readonly()),
+            VoxelKind::I16 => Borrowed::I16(array.cast::<PyArray3<i16>>()?.readonly()),
+            VoxelKind::U32 => Borrowed::U32(array.cast::<PyArray3<u32>>()?.readonly()),
+            VoxelKind::I32 => Borrowed::I32(array.cast::<PyArray3<i32>>()?.readonly()),
+            VoxelKind::F32 => Borrowed::F32(array.cast::<PyArray3<f32>>()?.readonly()),
+            VoxelKind::F64 => Borrowed::F64(array.cast::<PyArray3<f64>>()?.readonly()),
         })
     }
 
