@@ -101,6 +101,22 @@ pub fn with_pixel_renderer<R>(
     })
 }
 
+/// The world distance between samples: the settings' sample distance, else the smallest world
+/// voxel spacing; an error if it would take more than [`MAX_SAMPLES_PER_RAY`] samples across the
+/// volume. (The GPU crate takes its step from here too.)
+pub fn sample_step(grid: &volume::Grid, settings: &RenderSettings) -> Result<f64> {
+    let step = settings.sample_distance.unwrap_or_else(|| grid.world_spacing().iter().copied().fold(f64::INFINITY, f64::min));
+    let b = grid.world_bounds();
+    let diagonal = math::norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]]);
+    if diagonal / step > MAX_SAMPLES_PER_RAY {
+        return Err(Error::setting(
+            "sample_distance",
+            format!("{step} gives {:.0} samples across the volume (at most {MAX_SAMPLES_PER_RAY:.0})", diagonal / step),
+        ));
+    }
+    Ok(step)
+}
+
 /// Renders every pixel in order on the calling thread: the reference scheduler.
 pub fn render_serial(volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings) -> Result<Vec<[f32; 4]>> {
     with_pixel_renderer(volume, property, settings, serial_pixels)
@@ -183,15 +199,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let index_from_world =
             grid.index_from_world().ok_or_else(|| Error::Volume("the volume's transform is singular".into()))?;
         let spacing = grid.world_spacing();
-        let step = settings.sample_distance.unwrap_or_else(|| spacing.iter().copied().fold(f64::INFINITY, f64::min));
-        let b = grid.world_bounds();
-        let diagonal = math::norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]]);
-        if diagonal / step > MAX_SAMPLES_PER_RAY {
-            return Err(Error::setting(
-                "sample_distance",
-                format!("{step} gives {:.0} samples across the volume (at most {MAX_SAMPLES_PER_RAY:.0})", diagonal / step),
-            ));
-        }
+        let step = sample_step(grid, settings)?;
         let step_over_unit = (step / property.opacity_unit_distance) as f32;
         let lut = ScalarLut::new(&property.classifier, volume.range, step_over_unit)?;
         let mut world_grad_from_index_grad = [[0f32; 3]; 3];
@@ -788,15 +796,13 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         to_eye: [f32; 3],
         acc: &mut [f32; 4],
     ) -> bool {
-        let first = *k;
-        if first == grid.k0 || first == grid.k1 {
-            *k += 1;
-            let (p, _, seg, full) = grid.sample(first);
-            return self.composite_step::<MODE>(p, seg, full, to_eye, acc);
-        }
-        let last_full = if to == grid.k1 { to - 1 } else { to };
-        let n = ((last_full - first + 1) as usize).min(BATCH);
-        *k += n as i64;
+        let (first, n) = match grid.next_piece(k, to) {
+            Piece::End(end) => {
+                let (p, _, seg, full) = grid.sample(end);
+                return self.composite_step::<MODE>(p, seg, full, to_eye, acc);
+            }
+            Piece::Batch { first, n } => (first, n),
+        };
         let needs_gradient = self.property.shading.enabled || self.gradient_opacity.is_some();
         let cells = self.sampler.cells(&grid.positions(first, self.avx2));
         // Interpolate-first: the blended scalar's entry. Classify-first: the first corner's,
@@ -1182,27 +1188,24 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let mut cursor = self.cursor(&grid, skip);
         while let Some((from, to)) = self.next_run(&grid, &mut cursor, skip) {
             let mut k = from;
-            if k == grid.k0 {
-                if !single(&grid, k) {
-                    return;
-                }
-                k += 1;
-            }
-            let last_full = if to == grid.k1 { to - 1 } else { to };
-            while k <= last_full {
-                let n = ((last_full - k + 1) as usize).min(BATCH);
-                let cells = self.sampler.cells(&grid.positions(k, self.avx2));
-                let extremes = corner_extreme_batch(&cells, maximum, self.avx2);
-                let s = trilinear_blend_batch(&cells, self.avx2);
-                for l in 0..n {
-                    if !fold(extremes[l], s[l]) {
-                        return;
+            while k <= to {
+                match grid.next_piece(&mut k, to) {
+                    Piece::End(end) => {
+                        if !single(&grid, end) {
+                            return;
+                        }
+                    }
+                    Piece::Batch { first, n } => {
+                        let cells = self.sampler.cells(&grid.positions(first, self.avx2));
+                        let extremes = corner_extreme_batch(&cells, maximum, self.avx2);
+                        let s = trilinear_blend_batch(&cells, self.avx2);
+                        for l in 0..n {
+                            if !fold(extremes[l], s[l]) {
+                                return;
+                            }
+                        }
                     }
                 }
-                k += n as i64;
-            }
-            if to == grid.k1 && k <= to && !single(&grid, to) {
-                return;
             }
         }
     }
@@ -1314,39 +1317,15 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
     }
 
     fn render_block(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut Vec<[f32; 4]>) {
-        let interleave =
-            self.simd && self.property.blend == BlendMode::Composite && matches!(self.mode(), INTERPOLATE_FIRST | CLASSIFY_FIRST);
-        let extreme = matches!(self.property.blend, BlendMode::MaximumIntensity | BlendMode::MinimumIntensity);
-        if self.simd && extreme {
-            out.clear();
-            out.resize((x1 - x0) * (y1 - y0), [0.0; 4]);
-            let maximum = self.property.blend == BlendMode::MaximumIntensity;
-            #[cfg(target_arch = "x86_64")]
-            if self.avx2 {
-                // SAFETY: `avx2` is set only when the CPU reports AVX2, FMA, BMI1/2 and LZCNT.
-                #[allow(unsafe_code)]
-                return unsafe { self.extreme_block_avx2(x0, y0, x1, y1, out, maximum) };
-            }
-            return self.extreme_block(x0, y0, x1, y1, out, maximum);
-        }
-        if !interleave {
-            out.clear();
-            for y in y0..y1 {
-                for x in x0..x1 {
-                    out.push(self.render_pixel(x, y));
-                }
-            }
-            return;
-        }
         out.clear();
         out.resize((x1 - x0) * (y1 - y0), [0.0; 4]);
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is set only when the CPU reports AVX2, FMA, BMI1/2 and LZCNT.
             #[allow(unsafe_code)]
-            return unsafe { self.composite_block_avx2(x0, y0, x1, y1, out) };
+            return unsafe { self.render_block_avx2(x0, y0, x1, y1, out) };
         }
-        self.composite_block_any(x0, y0, x1, y1, out);
+        self.render_block_any(x0, y0, x1, y1, out);
     }
 }
 
@@ -1355,23 +1334,31 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
 const GROUP: usize = 4;
 
 impl<T: Voxel> RayCaster<'_, T> {
+    /// [`RayCaster::render_block_any`] compiled for x86-64-v3, like [`RayCaster::render_pixel_avx2`].
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt")]
-    fn composite_block_avx2(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
-        self.composite_block_any(x0, y0, x1, y1, out);
+    fn render_block_avx2(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
+        self.render_block_any(x0, y0, x1, y1, out);
     }
 
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt")]
-    fn extreme_block_avx2(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]], maximum: bool) {
-        self.extreme_block(x0, y0, x1, y1, out, maximum);
-    }
-
+    /// The pixels of a block into `out` (rows from the top): with `simd`, MIP and MinIP rays
+    /// start from their neighbours' values and linear composite rays are interleaved; every
+    /// other case renders pixel by pixel.
     #[inline(always)]
-    fn composite_block_any(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
-        match self.mode() {
-            INTERPOLATE_FIRST => self.composite_block::<INTERPOLATE_FIRST>(x0, y0, x1, y1, out),
-            _ => self.composite_block::<CLASSIFY_FIRST>(x0, y0, x1, y1, out),
+    fn render_block_any(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
+        match (self.simd, self.property.blend, self.mode()) {
+            (true, BlendMode::MaximumIntensity, _) => self.extreme_block(x0, y0, x1, y1, out, true),
+            (true, BlendMode::MinimumIntensity, _) => self.extreme_block(x0, y0, x1, y1, out, false),
+            (true, BlendMode::Composite, INTERPOLATE_FIRST) => self.composite_block::<INTERPOLATE_FIRST>(x0, y0, x1, y1, out),
+            (true, BlendMode::Composite, CLASSIFY_FIRST) => self.composite_block::<CLASSIFY_FIRST>(x0, y0, x1, y1, out),
+            _ => {
+                let width = x1 - x0;
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        out[(y - y0) * width + (x - x0)] = self.render_pixel_any(x, y);
+                    }
+                }
+            }
         }
     }
 
@@ -1414,7 +1401,31 @@ pub(crate) struct SampleGrid {
     pub(crate) dp: [f64; 3],
 }
 
+/// The next piece of a run for the batched loops (see [`SampleGrid::next_piece`]).
+pub(crate) enum Piece {
+    /// An end sample of the interval: it has its own position and segment, so it takes the
+    /// per-sample step.
+    End(i64),
+    /// `n` (at most [`BATCH`]) full-step samples from `first`.
+    Batch { first: i64, n: usize },
+}
+
 impl SampleGrid {
+    /// The next piece of the run `*k..=to` (`*k <= to`), and moves `*k` past it: the interval's
+    /// end samples one at a time, the full steps between them in batches.
+    #[inline(always)]
+    pub(crate) fn next_piece(&self, k: &mut i64, to: i64) -> Piece {
+        let first = *k;
+        if first == self.k0 || first == self.k1 {
+            *k += 1;
+            return Piece::End(first);
+        }
+        let last_full = if to == self.k1 { to - 1 } else { to };
+        let n = ((last_full - first + 1) as usize).min(BATCH);
+        *k += n as i64;
+        Piece::Batch { first, n }
+    }
+
     /// The index-space positions of the full-step samples `k .. k + BATCH` (`[axis][lane]`),
     /// the same bits as [`SampleGrid::sample`] gives them one by one.
     #[inline(always)]

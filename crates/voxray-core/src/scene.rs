@@ -269,7 +269,7 @@ pub fn validate_scene(layers: &[Layer<'_>], settings: &RenderSettings, options: 
 }
 
 /// The world crop box as six clipping planes.
-fn crop_planes(c: [f64; 6]) -> [ClipPlane; 6] {
+pub fn crop_planes(c: [f64; 6]) -> [ClipPlane; 6] {
     let plane = |origin: Vec3, normal: Vec3| ClipPlane { origin, normal };
     [
         plane([c[0], 0.0, 0.0], [1.0, 0.0, 0.0]),
@@ -282,8 +282,8 @@ fn crop_planes(c: [f64; 6]) -> [ClipPlane; 6] {
 }
 
 /// The settings one layer is cast with: the scene's planes and crop box plus its own, its own
-/// index crop, and the scene's sample distance.
-fn layer_settings(layer: &Layer<'_>, settings: &RenderSettings, options: &SceneOptions, step: Option<f64>) -> RenderSettings {
+/// index crop, and the scene's sample distance. (The GPU crate casts its layers with these too.)
+pub fn layer_settings(layer: &Layer<'_>, settings: &RenderSettings, options: &SceneOptions, step: Option<f64>) -> RenderSettings {
     let mut s = settings.clone();
     s.clip_planes.extend(layer.clip_planes.iter().copied());
     if let Some(c) = options.world_crop {

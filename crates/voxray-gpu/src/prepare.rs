@@ -5,7 +5,6 @@
 
 use crate::gpu_data::{self, Frame, Layer};
 use voxray_core::math::{self, Vec3};
-use voxray_core::property::MAX_SAMPLES_PER_RAY;
 use voxray_core::render::EARLY_TERMINATION_ALPHA;
 use voxray_core::{BlendMode, Classifier, ClassifyOrder, Error, Interpolation, RenderSettings, Result, Volume, VolumeProperty};
 
@@ -39,15 +38,7 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
     let grid = &volume.grid;
     let index_from_world = grid.index_from_world().ok_or_else(|| Error::Volume("the volume's transform is singular".into()))?;
     let spacing = grid.world_spacing();
-    let step = settings.sample_distance.unwrap_or_else(|| spacing.iter().copied().fold(f64::INFINITY, f64::min));
-    let b = grid.world_bounds();
-    let diagonal = math::norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]]);
-    if diagonal / step > MAX_SAMPLES_PER_RAY {
-        return Err(Error::setting(
-            "sample_distance",
-            format!("{step} gives {:.0} samples across the volume (at most {MAX_SAMPLES_PER_RAY:.0})", diagonal / step),
-        ));
-    }
+    let step = voxray_core::render::sample_step(grid, settings)?;
     let step_over_unit = (step / property.opacity_unit_distance) as f32;
     let span = volume.range.1 - volume.range.0;
     let dims = grid.dims;

@@ -10,9 +10,9 @@ use crate::shaders::TexelKind;
 use crate::upload::{self, VolumeKey};
 use crate::Image;
 use std::collections::HashMap;
-use voxray_core::scene::{validate_scene, Layer as SceneLayer, Overlap, SceneOptions};
+use voxray_core::scene::{layer_settings, validate_scene, Layer as SceneLayer, Overlap, SceneOptions};
 use voxray_core::volume::Voxel;
-use voxray_core::{with_voxels, BlendMode, ClipPlane, Error, Grid, RenderSettings, Result, Volume, VoxelSlice};
+use voxray_core::{with_voxels, BlendMode, Error, Grid, RenderSettings, Result, Volume, VoxelSlice};
 
 /// Mirrors `scene::in_layer`: prefixes an error with the layer it comes from.
 pub(super) fn in_layer(n: usize, e: Error) -> Error {
@@ -22,37 +22,6 @@ pub(super) fn in_layer(n: usize, e: Error) -> Error {
         Error::Setting { field, message } => Error::setting(format!("layers[{n}].{field}"), message),
         Error::Camera(m) => Error::Camera(m),
     }
-}
-
-/// Mirrors `scene::crop_planes`: the world crop box as six clipping planes.
-fn crop_planes(c: [f64; 6]) -> [ClipPlane; 6] {
-    let plane = |origin, normal| ClipPlane { origin, normal };
-    [
-        plane([c[0], 0.0, 0.0], [1.0, 0.0, 0.0]),
-        plane([c[1], 0.0, 0.0], [-1.0, 0.0, 0.0]),
-        plane([0.0, c[2], 0.0], [0.0, 1.0, 0.0]),
-        plane([0.0, c[3], 0.0], [0.0, -1.0, 0.0]),
-        plane([0.0, 0.0, c[4]], [0.0, 0.0, 1.0]),
-        plane([0.0, 0.0, c[5]], [0.0, 0.0, -1.0]),
-    ]
-}
-
-/// Mirrors `scene::layer_settings`: the scene's planes and crop box plus the layer's own, its
-/// index crop, and the scene's sample distance.
-fn layer_settings(
-    layer: &SceneLayer<'_>,
-    settings: &RenderSettings,
-    options: &SceneOptions,
-    step: Option<f64>,
-) -> RenderSettings {
-    let mut s = settings.clone();
-    s.clip_planes.extend(layer.clip_planes.iter().copied());
-    if let Some(c) = options.world_crop {
-        s.clip_planes.extend(crop_planes(c));
-    }
-    s.crop = layer.crop;
-    s.sample_distance = step;
-    s
 }
 
 /// Mirrors `MaskGrid::build`: 1 where the mask hides a voxel (its label in the set, or not in it
