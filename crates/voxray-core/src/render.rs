@@ -497,18 +497,19 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     pub(crate) fn entry(&self, origin: Vec3, dir: Vec3) -> Option<Entry> {
         let oi = math::transform_point(&self.index_from_world, origin);
         let di = math::transform_vector(&self.index_from_world, dir);
-        let (t0, t1) = slab(oi, di, self.box_lo, self.box_hi)?;
-        Some(Entry { oi, di, t0, t1 })
+        let inv_di = di.map(inverse);
+        let (t0, t1) = slab(oi, di, inv_di, self.box_lo, self.box_hi)?;
+        Some(Entry { oi, di, inv_di, t0, t1 })
     }
 
     /// The drawn interval of a ray that met the box: from the entry (or the camera) to the exit,
     /// cut by the cropping box and the clipping planes. Samples lie on `anchor + k·step`; a scene
     /// gives every volume the same anchor so that their samples coincide.
     pub(crate) fn span_from(&self, entry: &Entry, origin: Vec3, dir: Vec3, anchor: f64) -> Option<Span> {
-        let Entry { oi, di, t0, t1 } = *entry;
+        let Entry { oi, di, inv_di, t0, t1 } = *entry;
         let (mut ta, mut tb) = (t0.max(0.0), t1);
         if let Some(c) = self.crop {
-            let (c0, c1) = slab(oi, di, [c[0], c[2], c[4]], [c[1], c[3], c[5]])?;
+            let (c0, c1) = slab(oi, di, inv_di, [c[0], c[2], c[4]], [c[1], c[3], c[5]])?;
             ta = ta.max(c0);
             tb = tb.min(c1);
         }
@@ -527,7 +528,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         if tb - ta <= 1e-9 * self.step.max(1.0) {
             return None;
         }
-        Some(Span { oi, di, anchor, ta, tb })
+        Some(Span { oi, di, inv_di, anchor, ta, tb })
     }
 
     /// Visits the samples of the interval: `visit(position in index space, t, segment length,
@@ -563,7 +564,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
 
     /// The samples of an interval: `anchor + k·step` for `k0 <= k <= k1`.
     pub(crate) fn sample_grid(&self, ray: &Span) -> SampleGrid {
-        let Span { oi, di, anchor, ta, tb } = *ray;
+        let Span { oi, di, anchor, ta, tb, .. } = *ray;
         let step = self.step;
         // A tolerance of 1e-4 steps keeps samples that lie on the interval's ends up to rounding.
         let k0 = ceil_i64((ta - anchor) / step - 1e-4);
@@ -591,11 +592,11 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         if !self.skipping || matches!(skip, Skip::Never) {
             return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Whole(grid.k1), walk: None };
         }
-        let Span { oi, di, ta, tb, .. } = grid.ray;
+        let Span { oi, di, inv_di, ta, tb, .. } = grid.ray;
         let (mut start, mut stop) = (ta, tb);
         if let (Skip::Transparent(_), Some([lo, hi])) = (skip, self.visible_bounds) {
             // Outside the box of the drawn blocks every block is transparent: walk only inside it.
-            let Some((v0, v1)) = slab(oi, di, lo, hi).filter(|_| lo[0] <= hi[0]) else {
+            let Some((v0, v1)) = slab(oi, di, inv_di, lo, hi).filter(|_| lo[0] <= hi[0]) else {
                 return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Done, walk: None };
             };
             (start, stop) = (start.max(v0), stop.min(v1));
@@ -608,7 +609,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             t_enter: start,
             t_stop: stop,
             state: RunState::Walk,
-            walk: Some(BlockWalk::new(&self.minmax, oi, di, start)),
+            walk: Some(BlockWalk::new(&self.minmax, oi, di, inv_di, start)),
         }
     }
 
@@ -624,74 +625,57 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             }
             RunState::Walk => {}
         }
-        let walk = c.walk.as_mut()?;
         let (anchor, tb, k1) = (grid.ray.anchor, c.t_stop, grid.k1);
         let inv_step = 1.0 / grid.step;
         // The last sample of a run that reaches the walk's end: k1 at the interval's end; where
         // the walk stops early (the box of drawn blocks), one sample past the stop for rounding
         // (a sample too many is transparent there, and so harmless).
         let k_stop = if tb >= grid.ray.tb { k1 } else { ceil_i64((tb - anchor) * inv_step).min(k1) };
+        let RunCursor { k, t_enter, state, walk, .. } = c;
+        let walk = walk.as_mut()?;
+        if let Skip::Transparent(visible) = skip {
+            return next_visible_run(walk, visible, RunAt { k, t_enter, state }, anchor, inv_step, tb, k1, k_stop);
+        }
+        let c = RunAt { k, t_enter, state };
         let skippable = |block: usize| {
             block != usize::MAX
                 && match skip {
-                    Skip::Never => false,
-                    Skip::Transparent(visible) => !visible[block],
+                    Skip::Never | Skip::Transparent(_) => false,
                     Skip::Extreme { maximum: true, best } => self.minmax.ranges[block][1] <= best.get(),
                     Skip::Extreme { maximum: false, best } => self.minmax.ranges[block][0] >= best.get(),
                 }
         };
-        // With a fixed set of transparent blocks, consecutive drawn blocks make one run (long
-        // runs keep the batched sample loops full). MIP's set changes as the ray goes, so each
-        // of its blocks is decided when the ray reaches it.
-        let merge = matches!(skip, Skip::Transparent(_));
-        while c.k <= k1 {
-            let (block, t_exit) = walk.next().unwrap_or((usize::MAX, f64::INFINITY));
+        // MIP's set of skippable blocks changes as the ray goes, so each of its blocks is decided
+        // when the ray reaches it and makes a run of its own (`next_visible_run` merges drawn
+        // blocks into long runs).
+        while *c.k <= k1 {
+            let (block, t_exit) = walk.next_block();
             let ends = t_exit >= tb || block == usize::MAX;
             if skippable(block) {
                 if ends {
                     break;
                 }
-                c.t_enter = t_exit;
+                *c.t_enter = t_exit;
                 continue;
             }
-            // The run ends where the ray leaves its last drawn block (`run_exit`); `resume` is
-            // where the next one may start (after the skippable block that ended this one).
-            let (mut run_exit, mut run_ends, mut resume, mut done) = (t_exit, ends, t_exit, ends);
-            if merge && !ends {
-                loop {
-                    let (next, t_next) = walk.next().unwrap_or((usize::MAX, f64::INFINITY));
-                    let next_ends = t_next >= tb || next == usize::MAX;
-                    if skippable(next) {
-                        resume = t_next;
-                        done = next_ends;
-                        break;
-                    }
-                    run_exit = t_next;
-                    resume = t_next;
-                    if next_ends {
-                        run_ends = true;
-                        done = true;
-                        break;
-                    }
-                }
-            }
-            // The first sample at or after the entry, and the last before the exit.
-            let first = c.k.max(ceil_i64((c.t_enter - anchor) * inv_step));
-            let last = if run_ends { k_stop } else { (ceil_i64((run_exit - anchor) * inv_step) - 1).min(k1) };
-            if done {
-                c.state = RunState::Done;
+            // A run of this one block: the first sample at or after the entry, the last before
+            // the exit; the next run may start at the exit.
+            let first = (*c.k).max(ceil_i64((*c.t_enter - anchor) * inv_step));
+            let last = if ends { k_stop } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1) };
+            if ends {
+                *c.state = RunState::Done;
             } else {
-                c.k = c.k.max(last + 1);
-                c.t_enter = resume;
+                *c.k = (*c.k).max(last + 1);
+                *c.t_enter = t_exit;
             }
             if first <= last {
                 return Some((first, last));
             }
-            if done {
+            if ends {
                 return None;
             }
         }
-        c.state = RunState::Done;
+        *c.state = RunState::Done;
         None
     }
 
@@ -1449,7 +1433,7 @@ impl SampleGrid {
     /// `(index-space position, t, segment length, is a full step)` of sample `k`.
     #[inline(always)]
     pub(crate) fn sample(&self, k: i64) -> ([f32; 3], f64, f32, bool) {
-        let Span { oi, di, anchor, ta, tb } = self.ray;
+        let Span { oi, di, anchor, ta, tb, .. } = self.ray;
         let kf = k as f64;
         let t = anchor + kf * self.step;
         if k != self.k0 && k != self.k1 {
@@ -1494,6 +1478,76 @@ pub(crate) fn finish_opaque(acc: &mut [f32; 4]) {
     }
 }
 
+/// The parts of a [`RunCursor`] that a run search moves (borrowed apart from its walk).
+struct RunAt<'c> {
+    k: &'c mut i64,
+    t_enter: &'c mut f64,
+    state: &'c mut RunState,
+}
+
+/// [`RayCaster::next_run`] for [`Skip::Transparent`]: passes over the hidden blocks, then makes
+/// one run of the drawn blocks that follow (long runs keep the batched sample loops full). Kept
+/// apart from the general loop so that a step over a hidden block is a DDA step, a table read
+/// and two compares.
+#[inline(always)]
+fn next_visible_run(
+    walk: &mut BlockWalk,
+    visible: &[bool],
+    c: RunAt<'_>,
+    anchor: f64,
+    inv_step: f64,
+    tb: f64,
+    k1: i64,
+    k_stop: i64,
+) -> Option<(i64, i64)> {
+    // The walk's end (`usize::MAX`) counts as drawn: it ends the run at `k_stop`.
+    let drawn = |block: usize| visible.get(block).copied().unwrap_or(true);
+    while *c.k <= k1 {
+        let (mut block, mut t_exit) = walk.next_block();
+        while !drawn(block) {
+            if t_exit >= tb {
+                *c.state = RunState::Done;
+                return None;
+            }
+            *c.t_enter = t_exit;
+            (block, t_exit) = walk.next_block();
+        }
+        // The run ends where the ray leaves its last drawn block (`run_exit`); `resume` is where
+        // the next one may start (after the hidden block that ended this one).
+        let mut run_exit = t_exit;
+        let mut run_ends = t_exit >= tb || block == usize::MAX;
+        let (mut resume, mut done) = (t_exit, run_ends);
+        while !run_ends {
+            let (next, t_next) = walk.next_block();
+            let next_ends = t_next >= tb || next == usize::MAX;
+            resume = t_next;
+            if !drawn(next) {
+                done = next_ends;
+                break;
+            }
+            run_exit = t_next;
+            (run_ends, done) = (next_ends, next_ends);
+        }
+        // The first sample at or after the entry, and the last before the exit.
+        let first = (*c.k).max(ceil_i64((*c.t_enter - anchor) * inv_step));
+        let last = if run_ends { k_stop } else { (ceil_i64((run_exit - anchor) * inv_step) - 1).min(k1) };
+        if done {
+            *c.state = RunState::Done;
+        } else {
+            *c.k = (*c.k).max(last + 1);
+            *c.t_enter = resume;
+        }
+        if first <= last {
+            return Some((first, last));
+        }
+        if done {
+            return None;
+        }
+    }
+    *c.state = RunState::Done;
+    None
+}
+
 /// `ceil` without a libm call (the baseline x86-64 target has no rounding instruction).
 #[inline(always)]
 fn ceil_i64(x: f64) -> i64 {
@@ -1511,6 +1565,8 @@ fn ceil_i64(x: f64) -> i64 {
 pub(crate) struct Entry {
     pub(crate) oi: [f64; 3],
     pub(crate) di: [f64; 3],
+    /// `1 / di` per axis (see [`inverse`]).
+    pub(crate) inv_di: [f64; 3],
     pub(crate) t0: f64,
     pub(crate) t1: f64,
 }
@@ -1541,13 +1597,22 @@ enum RunState {
 pub(crate) struct Span {
     pub(crate) oi: [f64; 3],
     pub(crate) di: [f64; 3],
+    /// `1 / di` per axis (see [`inverse`]).
+    pub(crate) inv_di: [f64; 3],
     pub(crate) anchor: f64,
     pub(crate) ta: f64,
     pub(crate) tb: f64,
 }
 
-/// Ray/box intersection (slab method): the `t` interval where `o + t·d` lies in `[lo, hi]`.
-fn slab(o: [f64; 3], d: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> Option<(f64, f64)> {
+/// `1 / d`, computed once per ray for the slab tests and the block walk (divisions are slow).
+#[inline(always)]
+pub(crate) fn inverse(d: f64) -> f64 {
+    1.0 / d
+}
+
+/// Ray/box intersection (slab method): the `t` interval where `o + t·d` lies in `[lo, hi]`
+/// (`inv_d = 1 / d` per axis).
+fn slab(o: [f64; 3], d: [f64; 3], inv_d: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> Option<(f64, f64)> {
     let mut t0 = f64::NEG_INFINITY;
     let mut t1 = f64::INFINITY;
     for a in 0..3 {
@@ -1559,7 +1624,7 @@ fn slab(o: [f64; 3], d: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> Option<(f64, f6
             }
             continue;
         }
-        let inv = 1.0 / d[a];
+        let inv = inv_d[a];
         let (mut ta, mut tb) = ((lo[a] - o[a]) * inv, (hi[a] - o[a]) * inv);
         if ta > tb {
             std::mem::swap(&mut ta, &mut tb);

@@ -101,9 +101,9 @@ fn block_span(v: usize, nblocks: usize) -> std::ops::RangeInclusive<usize> {
 
 /// Walks the blocks a ray crosses, front to back (a 3D DDA, Amanatides & Woo): the ray
 /// `o + t·d` in index space from `t_start`; yields each block and the `t` at which the ray
-/// leaves it.
+/// leaves it, then `(usize::MAX, ∞)` once the ray has left the grid.
 pub struct BlockWalk {
-    /// Linear index of the current block.
+    /// Linear index of the current block (`usize::MAX` once the ray has left the grid).
     linear: usize,
     /// Blocks left to step through along each axis before the ray leaves the grid.
     left: [usize; 3],
@@ -111,11 +111,11 @@ pub struct BlockWalk {
     step: [isize; 3],
     t_next: [f64; 3],
     t_delta: [f64; 3],
-    done: bool,
 }
 
 impl BlockWalk {
-    pub fn new(grid: &MinMaxGrid, o: [f64; 3], d: [f64; 3], t_start: f64) -> Self {
+    /// `inv_d` is `1 / d` per axis (any value where `d` is 0).
+    pub fn new(grid: &MinMaxGrid, o: [f64; 3], d: [f64; 3], inv_d: [f64; 3], t_start: f64) -> Self {
         let p = [o[0] + t_start * d[0], o[1] + t_start * d[1], o[2] + t_start * d[2]];
         let b = grid.block_of(p);
         let strides = [1, grid.blocks[0] as isize, (grid.blocks[0] * grid.blocks[1]) as isize];
@@ -125,22 +125,43 @@ impl BlockWalk {
             step: [0; 3],
             t_next: [f64::INFINITY; 3],
             t_delta: [f64::INFINITY; 3],
-            done: false,
         };
         for a in 0..3 {
             if d[a] > 0.0 {
                 walk.step[a] = strides[a];
                 walk.left[a] = grid.blocks[a] - 1 - b[a];
-                walk.t_next[a] = (((b[a] + 1) * BLOCK) as f64 - o[a]) / d[a];
-                walk.t_delta[a] = BLOCK as f64 / d[a];
+                walk.t_next[a] = (((b[a] + 1) * BLOCK) as f64 - o[a]) * inv_d[a];
+                walk.t_delta[a] = BLOCK as f64 * inv_d[a];
             } else if d[a] < 0.0 {
                 walk.step[a] = -strides[a];
                 walk.left[a] = b[a];
-                walk.t_next[a] = ((b[a] * BLOCK) as f64 - o[a]) / d[a];
-                walk.t_delta[a] = -(BLOCK as f64) / d[a];
+                walk.t_next[a] = ((b[a] * BLOCK) as f64 - o[a]) * inv_d[a];
+                walk.t_delta[a] = -(BLOCK as f64) * inv_d[a];
             }
         }
         walk
+    }
+
+    /// The current block (as a linear index into the grid) and the `t` where the ray leaves it;
+    /// then moves on. `(usize::MAX, ∞)` once the ray has left the grid.
+    #[inline(always)]
+    pub fn next_block(&mut self) -> (usize, f64) {
+        // The axis of the nearest face (ties to the lower axis), without branches.
+        let t = &self.t_next;
+        let a01 = usize::from(t[1] < t[0]);
+        let a = if t[2] < t[a01] { 2 } else { a01 };
+        let (block, t_exit) = (self.linear, self.t_next[a]);
+        self.t_next[a] += self.t_delta[a];
+        if self.left[a] == 0 {
+            // Out of the grid: from now on every step gives (MAX, ∞) again.
+            self.linear = usize::MAX;
+            self.t_next = [f64::INFINITY; 3];
+            self.left = [0; 3];
+        } else {
+            self.left[a] -= 1;
+            self.linear = self.linear.wrapping_add_signed(self.step[a]);
+        }
+        (block, t_exit)
     }
 }
 
@@ -148,35 +169,69 @@ impl Iterator for BlockWalk {
     /// A block (as a linear index into the grid) and the `t` where the ray leaves it.
     type Item = (usize, f64);
 
-    /// The current block and the `t` where the ray leaves it; then moves on. `None` once the ray
-    /// has left the grid.
+    /// [`BlockWalk::next_block`], `None` once the ray has left the grid.
     #[inline(always)]
     fn next(&mut self) -> Option<(usize, f64)> {
-        if self.done {
-            return None;
-        }
-        let a = if self.t_next[0] <= self.t_next[1] && self.t_next[0] <= self.t_next[2] {
-            0
-        } else if self.t_next[1] <= self.t_next[2] {
-            1
-        } else {
-            2
-        };
-        let (block, t_exit) = (self.linear, self.t_next[a]);
-        self.t_next[a] += self.t_delta[a];
-        if self.left[a] == 0 {
-            self.done = true;
-        } else {
-            self.left[a] -= 1;
-            self.linear = self.linear.wrapping_add_signed(self.step[a]);
-        }
-        Some((block, t_exit))
+        let (block, t_exit) = self.next_block();
+        (block != usize::MAX).then_some((block, t_exit))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The walk visits, in order, the blocks a finely sampled ray passes through, reports the
+    /// `t` where it leaves each, and after leaving the grid keeps answering `(usize::MAX, ∞)`.
+    #[test]
+    fn block_walk_follows_the_ray() {
+        let dims = [77, 50, 41];
+        let data = vec![0f32; dims[0] * dims[1] * dims[2]];
+        let grid = MinMaxGrid::build(&data, dims);
+        let mut seed = 7u32;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            f64::from(seed >> 8) / f64::from(1u32 << 24)
+        };
+        for n in 0..500 {
+            let o = [rnd() * 80.0, rnd() * 56.0, rnd() * 48.0];
+            let mut d = [rnd() - 0.5, rnd() - 0.5, rnd() - 0.5];
+            if n % 5 == 0 {
+                d[n % 3] = 0.0;
+            }
+            let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-9);
+            let d = d.map(|v| v / len);
+            let inv = d.map(|v| 1.0 / v);
+            let mut walk = BlockWalk::new(&grid, o, d, inv, 0.0);
+            let mut t_enter = 0.0;
+            let mut steps = 0;
+            loop {
+                let (block, t_exit) = walk.next_block();
+                if block == usize::MAX {
+                    assert!(t_exit.is_infinite());
+                    break;
+                }
+                steps += 1;
+                assert!(steps < 100, "ray {o:?} {d:?}: the walk must end");
+                assert!(t_exit >= t_enter - 1e-9, "faces come in order");
+                // Points strictly inside [t_enter, t_exit] lie in `block`, away from faces.
+                for s in 1..8 {
+                    let t = t_enter + (t_exit.min(t_enter + 200.0) - t_enter) * f64::from(s) / 8.0;
+                    let p = [0, 1, 2].map(|a| o[a] + t * d[a]);
+                    let near_face = p.iter().any(|v| (v / BLOCK as f64 - (v / BLOCK as f64).round()).abs() < 1e-6);
+                    if !near_face {
+                        assert_eq!(grid.linear(grid.block_of(p)), block, "ray {o:?} {d:?} at t {t}");
+                    }
+                }
+                t_enter = t_exit;
+            }
+            // Past the grid: the end answer again, without stepping anywhere.
+            for _ in 0..3 {
+                assert_eq!(walk.next_block(), (usize::MAX, f64::INFINITY));
+            }
+            assert!(walk.next().is_none());
+        }
+    }
 
     #[test]
     fn ranges_cover_the_far_border_voxel() {
