@@ -221,6 +221,32 @@ impl RayGenerator {
             (f.position, math::scale(d, 1.0 / math::norm(d)))
         }
     }
+
+    /// Where the world point `p` appears: `(x, y, depth, distance)`, with `x`, `y` in pixel units
+    /// such that pixel `(i, j)`'s ray ([`RayGenerator::ray`]) passes through the points at
+    /// `(i, j)`, `depth` the distance in front of the camera along the view direction and
+    /// `distance` the `t` at which a ray through `p` meets it. So `depth <= t = distance`: both
+    /// equal the depth for parallel rays; perspective rays (unit directions from the camera) meet
+    /// `p` at its distance from the camera. `None` (perspective only) for a point not in front of
+    /// the camera.
+    pub fn project(&self, p: Vec3) -> Option<(f64, f64, f64, f64)> {
+        let f = &self.frame;
+        let q = math::sub(p, f.position);
+        let depth = math::dot(q, f.forward);
+        let (mut ndc_x, mut ndc_y) = (math::dot(q, f.right) / self.half_w, math::dot(q, f.up) / self.half_h);
+        let mut distance = depth;
+        if !self.parallel {
+            distance = math::norm(q);
+            if depth <= 1e-12 {
+                return None;
+            }
+            ndc_x /= depth;
+            ndc_y /= depth;
+        }
+        let x = (ndc_x + 1.0) * 0.5 * self.width as f64 - 0.5;
+        let y = (1.0 - ndc_y) * 0.5 * self.height as f64 - 0.5;
+        Some((x, y, depth, distance))
+    }
 }
 
 #[cfg(test)]
@@ -229,6 +255,32 @@ mod tests {
 
     fn close(a: Vec3, b: Vec3, tol: f64) -> bool {
         (0..3).all(|i| (a[i] - b[i]).abs() < tol)
+    }
+
+    /// A point on pixel (i, j)'s ray projects back to (i, j), at the depth along the view direction.
+    #[test]
+    fn project_inverts_ray() {
+        for parallel in [false, true] {
+            let mut c = Camera::default();
+            c.reset([0.0, 63.0, 0.0, 40.0, 0.0, 31.0], 1.5).expect("reset");
+            c.parallel_projection = parallel;
+            let rays = RayGenerator::new(&c, 120, 80).expect("rays");
+            let f = c.frame().expect("frame");
+            for (i, j) in [(0, 0), (119, 79), (37, 61), (60, 40)] {
+                let (o, d) = rays.ray(i, j);
+                for t in [5.0, 150.0, 400.0] {
+                    let p = math::add(o, math::scale(d, t));
+                    let (x, y, depth, distance) = rays.project(p).expect("in front");
+                    assert!((x - i as f64).abs() < 1e-9 && (y - j as f64).abs() < 1e-9, "{parallel} {i} {j}: {x} {y}");
+                    assert!((depth - math::dot(math::sub(p, f.position), f.forward)).abs() < 1e-9);
+                    assert!(depth <= t + 1e-9, "t is at least the depth");
+                    assert!((distance - t).abs() < 1e-9, "the ray meets p at its distance: {distance} vs {t}");
+                }
+            }
+            if !parallel {
+                assert!(rays.project(math::sub(f.position, f.forward)).is_none(), "behind the camera");
+            }
+        }
     }
 
     #[test]

@@ -21,7 +21,7 @@ use std::cell::Cell as StdCell;
 use std::sync::Arc;
 
 use crate::scene::{LayerCaster, MaskGrid, MaskRay};
-use crate::skip::{BlockWalk, MinMaxGrid};
+use crate::skip::{BlockWalk, MinMaxGrid, StartDepth};
 use crate::volume::{
     self, corner_extreme_batch, trilinear_blend, trilinear_blend_batch, trilinear_gradient, trilinear_weights, Cell, Sampler,
     Volume, Voxel, BATCH,
@@ -166,6 +166,9 @@ pub struct RayCaster<'a, T: Voxel> {
     /// With `visible_blocks`: the index-space box of the blocks that may be drawn (empty, lo > hi,
     /// when none may).
     visible_bounds: Option<[[f64; 3]; 2]>,
+    /// With `visible_blocks` (and skipping, no cropping or clipping): where each group of
+    /// [`GROUP`]x[`GROUP`] composite rays may first reach a drawn block.
+    start_depth: Option<StartDepth>,
     /// Turns empty-space skipping off (tests compare both paths).
     skipping: bool,
     /// The batched (vectorised) sample loops; off: the per-sample loops (tests compare both).
@@ -231,8 +234,17 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             _ => (Vec::new(), Vec::new()),
         };
         let visible_bounds = visible_blocks.as_deref().map(|visible| minmax.bounds_of(visible));
+        let rays = RayGenerator::new(&settings.camera, settings.width, settings.height)?;
+        let start_depth = visible_blocks
+            .as_deref()
+            .filter(|_| settings.empty_space_skipping && settings.crop.is_none() && settings.clip_planes.is_empty())
+            .and_then(|visible| {
+                let size = (settings.width, settings.height);
+                StartDepth::new(&rays, size, &grid.world_from_index(), &minmax, visible, GROUP)
+            });
         Ok(RayCaster {
             visible_bounds,
+            start_depth,
             label_gradient_opacity,
             label_gradient_functions,
             data,
@@ -245,7 +257,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             lut,
             gradient_opacity: property.gradient_opacity.clone(),
             property: property.clone(),
-            rays: RayGenerator::new(&settings.camera, settings.width, settings.height)?,
+            rays,
             width: settings.width,
             height: settings.height,
             index_from_world,
@@ -584,6 +596,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
 
     /// Starts walking the runs of `grid` that `skip` leaves.
     pub(crate) fn cursor(&self, grid: &SampleGrid, skip: Skip<'_>) -> RunCursor {
+        self.cursor_within(grid, skip, [f64::NEG_INFINITY, f64::INFINITY])
+    }
+
+    /// [`RayCaster::cursor`] for a ray known to be in no drawn block outside `[t_first, t_last]`
+    /// (a [`StartDepth`] interval; only with `Skip::Transparent`).
+    pub(crate) fn cursor_within(&self, grid: &SampleGrid, skip: Skip<'_>, [t_first, t_last]: [f64; 2]) -> RunCursor {
         if grid.k1 < grid.k0 {
             // The interval is shorter than a step and holds no grid point: one sample for all of
             // it (SampleGrid::sample handles k0 > k1).
@@ -599,7 +617,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             let Some((v0, v1)) = slab(oi, di, inv_di, lo, hi).filter(|_| lo[0] <= hi[0]) else {
                 return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Done, walk: None };
             };
-            (start, stop) = (start.max(v0), stop.min(v1));
+            (start, stop) = (start.max(v0).max(t_first), stop.min(v1).min(t_last));
             if start > stop {
                 return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Done, walk: None };
             }
@@ -846,10 +864,15 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                     for x in gx..(gx + GROUP).min(x1) {
                         let slot = (y - y0) * width + (x - x0);
                         out[slot] = [0.0; 4];
+                        // Where this ray may be in a drawn block; t_first = ∞: nowhere.
+                        let t_range = self.start_depth.as_ref().map_or([f64::NEG_INFINITY, f64::INFINITY], |d| d.at(x, y));
+                        if t_range[0] == f64::INFINITY {
+                            continue;
+                        }
                         let (origin, dir) = self.rays.ray(x, y);
                         let Some(span) = self.clip_ray(origin, dir) else { continue };
                         let grid = self.sample_grid(&span);
-                        let mut cursor = self.cursor(&grid, skip);
+                        let mut cursor = self.cursor_within(&grid, skip, t_range);
                         let Some((k, to)) = self.next_run(&grid, &mut cursor, skip) else { continue };
                         let to_eye = [-dir[0] as f32, -dir[1] as f32, -dir[2] as f32];
                         rays.push(Ray { grid, cursor, k, to, acc: [0.0; 4], to_eye, slot });

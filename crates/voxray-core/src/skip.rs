@@ -7,6 +7,8 @@
 //! keeps that true for a sample that rounding puts a hair outside the block. So a block whose
 //! whole range classifies to zero opacity can be skipped without changing a single bit.
 
+use crate::camera::RayGenerator;
+use crate::math::{self, Mat4};
 use crate::volume::{min_max, Voxel};
 
 /// Voxels per block edge.
@@ -177,6 +179,113 @@ impl Iterator for BlockWalk {
     }
 }
 
+/// Per group of `group x group` pixels: the `t` interval outside which none of its rays can be in
+/// a drawn block (empty, `[∞, -∞]`, where none can reach one), so that composite rays walk only
+/// that part, and rays of a group that sees no drawn block are not cast at all. VTK's GPU mapper
+/// does the same with its space-leaping image.
+///
+/// Built per render from the drawn blocks' boxes (each widened by a voxel): every pixel whose ray
+/// meets a box lies inside the rectangle of the box's projected corners, and the ray is in the box
+/// between its nearest corner's depth and its farthest corner's distance. Only the drawn blocks
+/// with a hidden face neighbour (or none, at the grid's edge) are projected: a ray that starts
+/// outside the grid enters and leaves any drawn region through one of those. Hence the two
+/// conditions of [`StartDepth::new`].
+#[derive(Clone, Debug)]
+pub struct StartDepth {
+    group: usize,
+    groups_x: usize,
+    t_range: Vec<[f64; 2]>,
+}
+
+impl StartDepth {
+    /// `None` where rays may start inside the grid: the camera (or, for a parallel projection, its
+    /// plane) within a voxel of the grid's box. Callers must not use it with a cropping box or
+    /// clipping planes either, which start rays inside.
+    pub fn new(
+        rays: &RayGenerator,
+        (width, height): (usize, usize),
+        world_from_index: &Mat4,
+        grid: &MinMaxGrid,
+        visible: &[bool],
+        group: usize,
+    ) -> Option<Self> {
+        let nb = grid.blocks;
+        let project = |lo: [f64; 3], hi: [f64; 3]| -> Option<[f64; 6]> {
+            // [x_min, x_max, y_min, y_max, depth_min, distance_max] over the 8 corners.
+            let inf = f64::INFINITY;
+            let mut r = [inf, -inf, inf, -inf, inf, -inf];
+            for c in 0..8 {
+                let p = [0, 1, 2].map(|a| if c >> a & 1 == 0 { lo[a] } else { hi[a] });
+                let (x, y, depth, distance) = rays.project(math::transform_point(world_from_index, p))?;
+                r = [r[0].min(x), r[1].max(x), r[2].min(y), r[3].max(y), r[4].min(depth), r[5].max(distance)];
+            }
+            Some(r)
+        };
+        let grid_hi = nb.map(|n| (n * BLOCK) as f64 + 1.0);
+        // (NaN depths, from a degenerate transform, also give no bound.)
+        let nearest = project([-1.0; 3], grid_hi)?[4];
+        if nearest.is_nan() || nearest <= 0.0 {
+            return None;
+        }
+        let groups_x = width.div_ceil(group);
+        let groups_y = height.div_ceil(group);
+        let mut t_range = vec![[f64::INFINITY, f64::NEG_INFINITY]; groups_x * groups_y];
+        let hidden = |b: [usize; 3], a: usize, up: bool| {
+            let mut n = b;
+            if up {
+                if b[a] + 1 == nb[a] {
+                    return true;
+                }
+                n[a] += 1;
+            } else {
+                if b[a] == 0 {
+                    return true;
+                }
+                n[a] -= 1;
+            }
+            !visible[grid.linear(n)]
+        };
+        let g = group as f64;
+        for bk in 0..nb[2] {
+            for bj in 0..nb[1] {
+                for bi in 0..nb[0] {
+                    let b = [bi, bj, bk];
+                    if !visible[grid.linear(b)] || !(0..3).any(|a| hidden(b, a, false) || hidden(b, a, true)) {
+                        continue;
+                    }
+                    let lo = b.map(|v| (v * BLOCK) as f64 - 1.0);
+                    let hi = b.map(|v| ((v + 1) * BLOCK) as f64 + 1.0);
+                    let [x0, x1, y0, y1, depth, distance] = project(lo, hi)?;
+                    // The groups holding a pixel centre within a pixel of the rectangle.
+                    let (gx1, gy1) = (((x1 + 1.0) / g).floor(), ((y1 + 1.0) / g).floor());
+                    if gx1 < 0.0 || gy1 < 0.0 {
+                        continue;
+                    }
+                    let gx0 = ((x0 - 1.0) / g).floor().max(0.0) as usize;
+                    let gy0 = ((y0 - 1.0) / g).floor().max(0.0) as usize;
+                    let (gx1, gy1) = ((gx1 as usize).min(groups_x - 1), (gy1 as usize).min(groups_y - 1));
+                    // A little wider than the nearest depth and farthest distance, for rounding.
+                    let t0 = depth - 1e-9 * depth.abs() - 1e-9;
+                    let t1 = distance + 1e-9 * distance.abs() + 1e-9;
+                    for gy in gy0..=gy1 {
+                        for v in &mut t_range[gy * groups_x + gx0.min(gx1 + 1)..gy * groups_x + gx1 + 1] {
+                            *v = [v[0].min(t0), v[1].max(t1)];
+                        }
+                    }
+                }
+            }
+        }
+        Some(StartDepth { group, groups_x, t_range })
+    }
+
+    /// The interval `[t_first, t_last]` of the group holding pixel `(x, y)` (`t_first = ∞` where
+    /// its rays cannot reach a drawn block).
+    #[inline(always)]
+    pub fn at(&self, x: usize, y: usize) -> [f64; 2] {
+        self.t_range[(y / self.group) * self.groups_x + x / self.group]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -231,6 +340,94 @@ mod tests {
             }
             assert!(walk.next().is_none());
         }
+    }
+
+    /// Every point of every pixel's ray that lies in a drawn block (closed box, index space) is
+    /// inside the pixel's [`StartDepth`] interval, for perspective and parallel cameras, near and
+    /// far, and a rotated, sheared, anisotropic `world_from_index`; and the bound does cull: some
+    /// groups see no drawn block, and some start after the grid's entry.
+    #[test]
+    fn start_depth_bounds_every_drawn_block() {
+        use crate::camera::Camera;
+        let blocks = [6usize, 5, 4];
+        let dims = [blocks[0] * BLOCK - 3, blocks[1] * BLOCK, blocks[2] * BLOCK - 7];
+        let grid = MinMaxGrid { blocks, ranges: vec![[0.0, 0.0]; blocks.iter().product()] };
+        // Two drawn clumps and a few single blocks.
+        let visible: Vec<bool> = (0..grid.ranges.len())
+            .map(|i| {
+                let (x, y, z) = (i % 6, (i / 6) % 5, i / 30);
+                (x >= 3 && y <= 1 && z >= 1) || (x <= 1 && y >= 3 && z <= 2) || i % 17 == 5
+            })
+            .collect();
+        let (c, sn) = (0.8f64, 0.6f64);
+        let world_from_index: Mat4 =
+            [[0.9 * c, -1.1 * sn, 0.2, 4.0], [0.9 * sn, 1.1 * c, 0.0, -7.0], [0.1, 0.0, 1.3, 2.0], [0.0, 0.0, 0.0, 1.0]];
+        let index_from_world = math::inverse_affine(&world_from_index).expect("invertible");
+        let corners: Vec<[f64; 3]> = (0..8)
+            .map(|c| [0, 1, 2].map(|a| if c >> a & 1 == 0 { 0.0 } else { (dims[a] - 1) as f64 }))
+            .map(|p| math::transform_point(&world_from_index, p))
+            .collect();
+        let bounds = [0, 1, 2].map(|a| {
+            let v = corners.iter().map(|p| p[a]);
+            (v.clone().fold(f64::INFINITY, f64::min), v.fold(f64::NEG_INFINITY, f64::max))
+        });
+        let bounds = [bounds[0].0, bounds[0].1, bounds[1].0, bounds[1].1, bounds[2].0, bounds[2].1];
+        let (width, height) = (45, 38);
+        let (mut culled, mut later, mut checked) = (0, 0, 0);
+        for (parallel, azimuth, dolly) in [(false, 30.0, 1.0), (false, 200.0, 2.2), (true, 75.0, 1.0), (true, 310.0, 1.0)] {
+            let mut camera = Camera::default();
+            camera.reset(bounds, width as f64 / height as f64).expect("reset");
+            camera.azimuth(azimuth).expect("azimuth");
+            camera.elevation_orthogonal(25.0).expect("elevation");
+            camera.dolly(dolly).expect("dolly");
+            camera.parallel_projection = parallel;
+            let rays = RayGenerator::new(&camera, width, height).expect("rays");
+            let depth = StartDepth::new(&rays, (width, height), &world_from_index, &grid, &visible, 4).expect("in front");
+            for y in 0..height {
+                for x in 0..width {
+                    let [t0, t1] = depth.at(x, y);
+                    let (o, d) = rays.ray(x, y);
+                    let (oi, di) = (math::transform_point(&index_from_world, o), math::transform_vector(&index_from_world, d));
+                    let mut entered = f64::INFINITY;
+                    for n in 0..40_000 {
+                        let t = n as f64 * 0.01;
+                        let p = [0, 1, 2].map(|a| oi[a] + t * di[a]);
+                        if (0..3).any(|a| p[a] < 0.0 || p[a] > (blocks[a] * BLOCK) as f64) {
+                            continue;
+                        }
+                        entered = entered.min(t);
+                        // Every block whose closed box holds p.
+                        let lo = p.map(|v| ((v / BLOCK as f64).ceil() as usize).saturating_sub(1));
+                        let hi = p.map(|v| (v / BLOCK as f64).floor() as usize);
+                        for bz in lo[2]..=hi[2].min(blocks[2] - 1) {
+                            for by in lo[1]..=hi[1].min(blocks[1] - 1) {
+                                for bx in lo[0]..=hi[0].min(blocks[0] - 1) {
+                                    if visible[grid.linear([bx, by, bz])] {
+                                        checked += 1;
+                                        assert!(
+                                            t0 <= t && t <= t1,
+                                            "parallel {parallel} az {azimuth}: pixel ({x}, {y}) is in block ({bx}, {by}, {bz}) at t {t}, outside [{t0}, {t1}]"
+                                        );
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    if t0 == f64::INFINITY {
+                        culled += 1;
+                    } else if t0 > entered + 1.0 {
+                        later += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked > 10_000 && culled > 100 && later > 100, "checked {checked}, culled {culled}, later {later}");
+        // A camera inside the grid: no bound.
+        let mut inside = Camera::default();
+        inside.reset(bounds, 1.0).expect("reset");
+        inside.position = math::transform_point(&world_from_index, [20.0, 20.0, 10.0]);
+        let rays = RayGenerator::new(&inside, 8, 8).expect("rays");
+        assert!(StartDepth::new(&rays, (8, 8), &world_from_index, &grid, &visible, 4).is_none());
     }
 
     #[test]

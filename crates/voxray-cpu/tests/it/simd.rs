@@ -964,3 +964,94 @@ fn overlapping_scene_layers_are_bit_identical_with_simd_on_and_off() {
     }
     diffs.finish();
 }
+
+/// Composite rays start and stop their walk where the drawn blocks' projection says they may be
+/// in one (`voxray_core::skip::StartDepth`), and rays that see none are not cast. That is exact:
+/// skipping off (which casts every ray over the whole volume) gives the same bits, through
+/// cameras near and far, wide and narrow, perspective and parallel, looking at a rotated,
+/// sheared, anisotropic volume that the image border cuts, and from inside the volume (where
+/// the bound is not used). A block of the image whose corner is not on the 4-pixel ray groups
+/// is the same bits as its pixels one by one. (Checked to fail when the bound leaves out the
+/// drawn blocks whose hidden neighbour is above them.)
+#[test]
+fn start_depth_leaves_every_pixel_unchanged() {
+    // The sparse field, plus a large solid ball (drawn blocks with drawn neighbours all round,
+    // which the bound must see past to the ball's surface).
+    let dims = [61, 54, 47];
+    let mut unit = unit_field(dims, 11);
+    for k in 0..dims[2] {
+        for j in 0..dims[1] {
+            for i in 0..dims[0] {
+                let r2 = (i as f64 - 33.0).powi(2) + (j as f64 - 25.0).powi(2) + (k as f64 - 24.0).powi(2);
+                if r2 < 18.0f64.powi(2) {
+                    let v = &mut unit[linear_index(dims, i, j, k)];
+                    *v = v.max(0.45 + 0.1 * (i % 3) as f64);
+                }
+            }
+        }
+    }
+    let mut grid = Grid::new(dims);
+    grid.spacing = [0.9, 1.2, 1.05];
+    grid.origin = [5.0, -4.0, 2.0];
+    let (c, s) = (0.8f64, 0.6f64);
+    grid.direction = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+    grid.world_from_volume = [[1.0, 0.15, 0.0, 3.0], [0.0, 1.0, 0.1, 0.0], [0.0, 0.0, 1.0, -2.0], [0.0, 0.0, 0.0, 1.0]];
+    let size = (53, 41);
+    let aspect = size.0 as f64 / size.1 as f64;
+    let bounds = grid.world_bounds();
+    let span = value_span(VoxelKind::F32);
+    let voxels = Voxels::new(VoxelKind::F32, &stretch(VoxelKind::F32, &unit, span));
+    let volume = Volume::new(grid.clone(), voxels.slice()).expect("volume");
+    let camera = |azimuth: f64, elevation: f64, dolly: f64, angle: f64, parallel: bool, pan: f64| {
+        let mut c = Camera { view_angle_deg: angle, parallel_projection: parallel, ..Camera::default() };
+        c.reset(bounds, aspect).expect("reset");
+        c.azimuth(azimuth).expect("azimuth");
+        c.elevation_orthogonal(elevation).expect("elevation");
+        c.dolly(dolly).expect("dolly");
+        // Slide the camera sideways so the image border cuts the volume.
+        let right = c.frame().expect("frame").right;
+        for a in 0..3 {
+            c.position[a] += pan * right[a];
+            c.focal_point[a] += pan * right[a];
+        }
+        c
+    };
+    let cameras = [
+        ("oblique", camera(35.0, 25.0, 1.0, 30.0, false, 0.0)),
+        ("near and wide", camera(160.0, -40.0, 2.6, 80.0, false, 0.0)),
+        ("cut by the border", camera(250.0, 10.0, 1.6, 30.0, false, 18.0)),
+        ("inside", camera(70.0, 15.0, 12.0, 60.0, false, 0.0)),
+        ("parallel", camera(300.0, 60.0, 1.0, 30.0, true, 0.0)),
+        ("parallel, cut", camera(20.0, -75.0, 1.0, 30.0, true, -15.0)),
+    ];
+    let mut properties = Vec::new();
+    for shade in [false, true] {
+        for order in [ClassifyOrder::InterpolateFirst, ClassifyOrder::ClassifyFirst] {
+            let mut p = ramp_property(span, &THRESHOLD);
+            p.shading.enabled = shade;
+            p.classify_order = order;
+            properties.push((format!("shade {shade} {order:?}"), p));
+        }
+    }
+    let mut diffs = Diffs::default();
+    for (camera_name, camera) in &cameras {
+        let base = settings(camera, size, Some(0.8));
+        for (name, property) in &properties {
+            let case = format!("{camera_name} {name}");
+            let reference = render_every_way(&mut diffs, &case, &volume, property, &base);
+            diffs.expect_drawn(&case, &reference);
+            // A block off the ray-group grid, against its pixels one by one.
+            let (x0, y0, x1, y1) = (3, 5, 50, 38);
+            let (block, pixels) = voxray_core::render::with_pixel_renderer(&volume, property, &base, |r| {
+                let mut out = Vec::new();
+                r.render_block(x0, y0, x1, y1, &mut out);
+                let pixels: Pixels =
+                    (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).map(|(x, y)| r.render_pixel(x, y)).collect();
+                (out, pixels)
+            })
+            .expect("render");
+            diffs.compare(&format!("{case} | render_block({x0}, {y0}, {x1}, {y1})"), x1 - x0, &pixels, &block);
+        }
+    }
+    diffs.finish();
+}
