@@ -160,8 +160,9 @@ pub struct RayCaster<'a, T: Voxel> {
     inv_data_span: f32,
     iso_values: Vec<f32>,
     minmax: Arc<MinMaxGrid>,
-    /// Per block: may any sample in it have non-zero opacity? Only for the modes where a
-    /// transparent sample contributes nothing (composite, additive); `None` otherwise.
+    /// Per block of the fine grid (`minmax.finest()`): may any sample in it have non-zero opacity?
+    /// Only for the modes where a transparent sample contributes nothing (composite, additive);
+    /// `None` otherwise.
     visible_blocks: Option<Vec<bool>>,
     /// With `visible_blocks`: the index-space box of the blocks that may be drawn (empty, lo > hi,
     /// when none may).
@@ -216,8 +217,28 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let mut iso_values: Vec<f32> = property.iso_values.iter().map(|&v| v as f32).collect();
         iso_values.sort_by(f32::total_cmp);
         let minmax = volume.minmax.clone().unwrap_or_else(|| Arc::new(MinMaxGrid::build(data, dims)));
-        let visible_blocks = matches!(property.blend, BlendMode::Composite | BlendMode::Additive)
+        // Visibility per coarse block, then per fine block of the visible coarse ones (a fine
+        // block lies in its coarse block, so the others are hidden without a query).
+        let visible_coarse: Option<Vec<bool>> = matches!(property.blend, BlendMode::Composite | BlendMode::Additive)
             .then(|| minmax.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect());
+        let visible_blocks = visible_coarse.as_deref().map(|coarse| {
+            let fine = minmax.finest();
+            if std::ptr::eq(fine, &*minmax) {
+                return coarse.to_vec();
+            }
+            let (fb, cb, ratio) = (fine.blocks, minmax.blocks, minmax.block / fine.block);
+            let mut visible = Vec::with_capacity(fine.ranges.len());
+            for fk in 0..fb[2] {
+                for fj in 0..fb[1] {
+                    let row = ((fk / ratio) * cb[1] + fj / ratio) * cb[0];
+                    for fi in 0..fb[0] {
+                        let r = fine.ranges[visible.len()];
+                        visible.push(coarse[row + fi / ratio] && lut.any_visible(r[0], r[1]));
+                    }
+                }
+            }
+            visible
+        });
         let (label_gradient_opacity, label_gradient_functions) = match &property.classifier {
             Classifier::Labels(table) if !table.gradient_opacity.is_empty() => {
                 let lo = lut.domain().0 as i64;
@@ -233,9 +254,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             }
             _ => (Vec::new(), Vec::new()),
         };
-        let visible_bounds = visible_blocks.as_deref().map(|visible| minmax.bounds_of(visible));
+        let visible_bounds = visible_blocks.as_deref().map(|visible| minmax.finest().bounds_of(visible));
         let rays = RayGenerator::new(&settings.camera, settings.width, settings.height)?;
-        let start_depth = visible_blocks
+        let start_depth = visible_coarse
             .as_deref()
             .filter(|_| settings.empty_space_skipping && settings.crop.is_none() && settings.clip_planes.is_empty())
             .and_then(|visible| {
@@ -627,7 +648,14 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             t_enter: start,
             t_stop: stop,
             state: RunState::Walk,
-            walk: Some(BlockWalk::new(&self.minmax, oi, di, inv_di, start)),
+            walk: Some(BlockWalk::new(
+                // Composite rays walk the fine grid, MIP the coarse one (see MinMaxGrid::fine).
+                if matches!(skip, Skip::Transparent(_)) { self.minmax.finest() } else { &self.minmax },
+                oi,
+                di,
+                inv_di,
+                start,
+            )),
         }
     }
 

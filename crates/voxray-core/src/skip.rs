@@ -14,18 +14,51 @@ use crate::volume::{min_max, Voxel};
 /// Voxels per block edge.
 pub const BLOCK: usize = 8;
 
+/// Voxels per block edge of the finer grid that composite rays walk (see [`MinMaxGrid::fine`]).
+pub const FINE_BLOCK: usize = 4;
+
 /// Min and max voxel value of every block.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MinMaxGrid {
+    /// Voxels per block edge ([`BLOCK`], or [`FINE_BLOCK`] for a `fine` grid).
+    pub block: usize,
     /// Blocks along (i, j, k).
     pub blocks: [usize; 3],
     /// `[min, max]` per block, i fastest.
     pub ranges: Vec<[f32; 2]>,
+    /// The same ranges over [`FINE_BLOCK`]³ blocks (built with the grid; `None` for the fine grid
+    /// itself). Composite rays skip on these: a finer grid leaves out more transparent samples
+    /// in the drawn regions, while MIP, whose blocks are decided as the ray reaches them, walks
+    /// the coarse grid (fewer steps).
+    pub fine: Option<Box<MinMaxGrid>>,
 }
 
 impl MinMaxGrid {
+    /// The [`BLOCK`]³ grid of `data`, with its [`FINE_BLOCK`]³ grid: one pass over the voxels
+    /// builds the fine ranges, and each coarse range is the union of its fine blocks' (a coarse
+    /// block's voxels `8b - 1 ..= 8b + 9` are fine blocks `2b` and `2b + 1`'s `8b - 1 ..= 8b + 5`
+    /// and `8b + 3 ..= 8b + 9`).
     pub fn build<T: Voxel>(data: &[T], dims: [usize; 3]) -> Self {
-        let blocks = [(dims[0] - 1) / BLOCK + 1, (dims[1] - 1) / BLOCK + 1, (dims[2] - 1) / BLOCK + 1];
+        let fine = Self::build_level(data, dims, FINE_BLOCK);
+        let ratio = BLOCK / FINE_BLOCK;
+        let blocks = dims.map(|n| (n - 1) / BLOCK + 1);
+        let mut ranges = vec![[f32::INFINITY, f32::NEG_INFINITY]; blocks[0] * blocks[1] * blocks[2]];
+        let fb = fine.blocks;
+        for fk in 0..fb[2] {
+            for fj in 0..fb[1] {
+                for fi in 0..fb[0] {
+                    let r = fine.ranges[(fk * fb[1] + fj) * fb[0] + fi];
+                    let dst = &mut ranges[((fk / ratio) * blocks[1] + fj / ratio) * blocks[0] + fi / ratio];
+                    *dst = [dst[0].min(r[0]), dst[1].max(r[1])];
+                }
+            }
+        }
+        MinMaxGrid { block: BLOCK, blocks, ranges, fine: Some(Box::new(fine)) }
+    }
+
+    /// The grid of `block`³-voxel blocks, straight from the voxels.
+    pub fn build_level<T: Voxel>(data: &[T], dims: [usize; 3], block: usize) -> Self {
+        let blocks = dims.map(|n| (n - 1) / block + 1);
         let mut ranges = vec![[f32::INFINITY, f32::NEG_INFINITY]; blocks[0] * blocks[1] * blocks[2]];
         // First the range of each x-run of every voxel row, then fold rows into blocks: every
         // voxel is read once.
@@ -35,14 +68,14 @@ impl MinMaxGrid {
             for j in 0..ny {
                 let row = &data[(k * ny + j) * nx..(k * ny + j + 1) * nx];
                 for (bi, r) in row_ranges.iter_mut().enumerate() {
-                    let lo = (bi * BLOCK).saturating_sub(1);
-                    let hi = (bi * BLOCK + BLOCK + 1).min(nx - 1);
+                    let lo = (bi * block).saturating_sub(1);
+                    let hi = (bi * block + block + 1).min(nx - 1);
                     let (mn, mx) = min_max(&row[lo..=hi]);
                     *r = [mn.to_f32(), mx.to_f32()];
                 }
                 // Voxel row (j, k) belongs to every block row whose range [8b - 1, 8b + 9] holds j.
-                for bk in block_span(k, blocks[2]) {
-                    for bj in block_span(j, blocks[1]) {
+                for bk in block_span(k, blocks[2], block) {
+                    for bj in block_span(j, blocks[1], block) {
                         let base = (bk * blocks[1] + bj) * blocks[0];
                         for (bi, r) in row_ranges.iter().enumerate() {
                             let dst = &mut ranges[base + bi];
@@ -53,13 +86,18 @@ impl MinMaxGrid {
                 }
             }
         }
-        MinMaxGrid { blocks, ranges }
+        MinMaxGrid { block, blocks, ranges, fine: None }
+    }
+
+    /// The grid composite rays walk: the fine one where there is one.
+    pub fn finest(&self) -> &MinMaxGrid {
+        self.fine.as_deref().unwrap_or(self)
     }
 
     /// The block holding the index-space position `p` (clamped into the grid).
     #[inline(always)]
     pub fn block_of(&self, p: [f64; 3]) -> [usize; 3] {
-        let b = |a: usize| ((p[a].max(0.0) as usize) / BLOCK).min(self.blocks[a] - 1);
+        let b = |a: usize| ((p[a].max(0.0) as usize) / self.block).min(self.blocks[a] - 1);
         [b(0), b(1), b(2)]
     }
 
@@ -85,7 +123,7 @@ impl MinMaxGrid {
         if lo[0] == usize::MAX {
             return [[1.0; 3], [0.0; 3]];
         }
-        [lo.map(|b| (b * BLOCK) as f64), hi.map(|b| ((b + 1) * BLOCK) as f64)]
+        [lo.map(|b| (b * self.block) as f64), hi.map(|b| ((b + 1) * self.block) as f64)]
     }
 
     #[inline(always)]
@@ -95,9 +133,9 @@ impl MinMaxGrid {
 }
 
 /// The blocks whose range `[8b - 1, 8b + 9]` includes voxel `v`.
-fn block_span(v: usize, nblocks: usize) -> std::ops::RangeInclusive<usize> {
-    let first = v.saturating_sub(BLOCK + 1) / BLOCK + usize::from(v > BLOCK + 1 && !(v - BLOCK - 1).is_multiple_of(BLOCK));
-    let last = ((v + 1) / BLOCK).min(nblocks - 1);
+fn block_span(v: usize, nblocks: usize, block: usize) -> std::ops::RangeInclusive<usize> {
+    let first = v.saturating_sub(block + 1) / block + usize::from(v > block + 1 && !(v - block - 1).is_multiple_of(block));
+    let last = ((v + 1) / block).min(nblocks - 1);
     first.min(last)..=last
 }
 
@@ -132,13 +170,13 @@ impl BlockWalk {
             if d[a] > 0.0 {
                 walk.step[a] = strides[a];
                 walk.left[a] = grid.blocks[a] - 1 - b[a];
-                walk.t_next[a] = (((b[a] + 1) * BLOCK) as f64 - o[a]) * inv_d[a];
-                walk.t_delta[a] = BLOCK as f64 * inv_d[a];
+                walk.t_next[a] = (((b[a] + 1) * grid.block) as f64 - o[a]) * inv_d[a];
+                walk.t_delta[a] = grid.block as f64 * inv_d[a];
             } else if d[a] < 0.0 {
                 walk.step[a] = -strides[a];
                 walk.left[a] = b[a];
-                walk.t_next[a] = ((b[a] * BLOCK) as f64 - o[a]) * inv_d[a];
-                walk.t_delta[a] = -(BLOCK as f64) * inv_d[a];
+                walk.t_next[a] = ((b[a] * grid.block) as f64 - o[a]) * inv_d[a];
+                walk.t_delta[a] = -(grid.block as f64) * inv_d[a];
             }
         }
         walk
@@ -221,7 +259,7 @@ impl StartDepth {
             }
             Some(r)
         };
-        let grid_hi = nb.map(|n| (n * BLOCK) as f64 + 1.0);
+        let grid_hi = nb.map(|n| (n * grid.block) as f64 + 1.0);
         // (NaN depths, from a degenerate transform, also give no bound.)
         let nearest = project([-1.0; 3], grid_hi)?[4];
         if nearest.is_nan() || nearest <= 0.0 {
@@ -253,8 +291,8 @@ impl StartDepth {
                     if !visible[grid.linear(b)] || !(0..3).any(|a| hidden(b, a, false) || hidden(b, a, true)) {
                         continue;
                     }
-                    let lo = b.map(|v| (v * BLOCK) as f64 - 1.0);
-                    let hi = b.map(|v| ((v + 1) * BLOCK) as f64 + 1.0);
+                    let lo = b.map(|v| (v * grid.block) as f64 - 1.0);
+                    let hi = b.map(|v| ((v + 1) * grid.block) as f64 + 1.0);
                     let [x0, x1, y0, y1, depth, distance] = project(lo, hi)?;
                     // The groups holding a pixel centre within a pixel of the rectangle.
                     let (gx1, gy1) = (((x1 + 1.0) / g).floor(), ((y1 + 1.0) / g).floor());
@@ -351,7 +389,7 @@ mod tests {
         use crate::camera::Camera;
         let blocks = [6usize, 5, 4];
         let dims = [blocks[0] * BLOCK - 3, blocks[1] * BLOCK, blocks[2] * BLOCK - 7];
-        let grid = MinMaxGrid { blocks, ranges: vec![[0.0, 0.0]; blocks.iter().product()] };
+        let grid = MinMaxGrid { block: BLOCK, blocks, ranges: vec![[0.0, 0.0]; blocks.iter().product()], fine: None };
         // Two drawn clumps and a few single blocks.
         let visible: Vec<bool> = (0..grid.ranges.len())
             .map(|i| {
@@ -440,11 +478,45 @@ mod tests {
         assert_eq!(g.ranges[0], [0.0, 9.0]);
         assert_eq!(g.ranges[1], [7.0, 16.0]);
         assert_eq!(g.ranges[2], [15.0, 16.0]);
-        for v in 0..40 {
-            let span = block_span(v, 5);
-            for b in 0..5 {
-                let inside = b * BLOCK <= v + 1 && v <= b * BLOCK + BLOCK + 1;
-                assert_eq!(span.contains(&b), inside, "voxel {v}, block {b}");
+        for block in [BLOCK, FINE_BLOCK] {
+            for v in 0..40 {
+                let span = block_span(v, 11, block);
+                for b in 0..11 {
+                    let inside = b * block <= v + 1 && v <= b * block + block + 1;
+                    assert_eq!(span.contains(&b), inside, "voxel {v}, block {b} of {block}");
+                }
+            }
+        }
+    }
+
+    /// Both levels hold, per block, exactly the range of the voxels `block·b - 1 ..= block·b +
+    /// block + 1` (clamped to the volume), by brute force, on dims that are and are not multiples
+    /// of the block sizes.
+    #[test]
+    fn both_levels_match_brute_force() {
+        for dims in [[17, 9, 3], [16, 24, 8], [33, 5, 21], [1, 7, 2]] {
+            let n = dims[0] * dims[1] * dims[2];
+            let data: Vec<f32> = (0..n).map(|i| ((i * 7919) % 101) as f32 - 50.0).collect();
+            let coarse = MinMaxGrid::build(&data, dims);
+            let fine = coarse.fine.as_deref().expect("fine grid");
+            assert!(fine.fine.is_none() && std::ptr::eq(coarse.finest(), fine));
+            for grid in [&coarse, fine] {
+                let b = grid.block;
+                assert_eq!(grid.blocks, dims.map(|d| (d - 1) / b + 1));
+                for (idx, range) in grid.ranges.iter().enumerate() {
+                    let bb =
+                        [idx % grid.blocks[0], (idx / grid.blocks[0]) % grid.blocks[1], idx / (grid.blocks[0] * grid.blocks[1])];
+                    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                    for k in (bb[2] * b).saturating_sub(1)..=(bb[2] * b + b + 1).min(dims[2] - 1) {
+                        for j in (bb[1] * b).saturating_sub(1)..=(bb[1] * b + b + 1).min(dims[1] - 1) {
+                            for i in (bb[0] * b).saturating_sub(1)..=(bb[0] * b + b + 1).min(dims[0] - 1) {
+                                let v = data[(k * dims[1] + j) * dims[0] + i];
+                                (lo, hi) = (lo.min(v), hi.max(v));
+                            }
+                        }
+                    }
+                    assert_eq!(*range, [lo, hi], "dims {dims:?}, block {b}, {bb:?}");
+                }
             }
         }
     }
