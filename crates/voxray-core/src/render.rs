@@ -683,46 +683,16 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             return next_visible_run(walk, visible, RunAt { k, t_enter, state }, anchor, inv_step, tb, k1, k_stop);
         }
         let c = RunAt { k, t_enter, state };
-        let skippable = |block: usize| {
-            block != usize::MAX
-                && match skip {
-                    Skip::Never | Skip::Transparent(_) => false,
-                    Skip::Extreme { maximum: true, best } => self.minmax.ranges[block][1] <= best.get(),
-                    Skip::Extreme { maximum: false, best } => self.minmax.ranges[block][0] >= best.get(),
-                }
-        };
-        // MIP's set of skippable blocks changes as the ray goes, so each of its blocks is decided
-        // when the ray reaches it and makes a run of its own (`next_visible_run` merges drawn
-        // blocks into long runs).
-        while *c.k <= k1 {
-            let (block, t_exit) = walk.next_block();
-            let ends = t_exit >= tb || block == usize::MAX;
-            if skippable(block) {
-                if ends {
-                    break;
-                }
-                *c.t_enter = t_exit;
-                continue;
+        match skip {
+            Skip::Extreme { maximum: true, best } => {
+                next_extreme_run::<true>(walk, &self.minmax.ranges, best.get(), c, anchor, inv_step, tb, k1, k_stop)
             }
-            // A run of this one block: the first sample at or after the entry, the last before
-            // the exit; the next run may start at the exit.
-            let first = (*c.k).max(ceil_i64((*c.t_enter - anchor) * inv_step));
-            let last = if ends { k_stop } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1) };
-            if ends {
-                *c.state = RunState::Done;
-            } else {
-                *c.k = (*c.k).max(last + 1);
-                *c.t_enter = t_exit;
+            Skip::Extreme { maximum: false, best } => {
+                next_extreme_run::<false>(walk, &self.minmax.ranges, best.get(), c, anchor, inv_step, tb, k1, k_stop)
             }
-            if first <= last {
-                return Some((first, last));
-            }
-            if ends {
-                return None;
-            }
+            // `cursor` makes no walk for `Skip::Never`, and `Transparent` returned above.
+            Skip::Never | Skip::Transparent(_) => None,
         }
-        *c.state = RunState::Done;
-        None
     }
 
     /// The sampling mode of the composite loop (see [`NEAREST`] and friends).
@@ -1525,6 +1495,59 @@ pub(crate) fn finish_opaque(acc: &mut [f32; 4]) {
         let inv = 1.0 / acc[3];
         for c in acc.iter_mut() {
             *c = (*c * inv).min(1.0);
+        }
+    }
+}
+
+/// [`RayCaster::next_run`] for MIP (`MAXIMUM`) and MinIP: passes over the blocks whose range
+/// cannot beat `best` (the running extreme, fixed while the walk looks for the next run), then
+/// makes a run of the one block that can. Each block is decided when the ray reaches it, since
+/// the extreme rises (or falls) as the ray goes.
+#[inline(always)]
+fn next_extreme_run<const MAXIMUM: bool>(
+    walk: &mut BlockWalk,
+    ranges: &[[f32; 2]],
+    best: f32,
+    c: RunAt<'_>,
+    anchor: f64,
+    inv_step: f64,
+    tb: f64,
+    k1: i64,
+    k_stop: i64,
+) -> Option<(i64, i64)> {
+    // The walk's end (`usize::MAX`) cannot be passed over: it ends the run at `k_stop`.
+    let prunable = |block: usize| ranges.get(block).is_some_and(|r| if MAXIMUM { r[1] <= best } else { r[0] >= best });
+    if *c.k > k1 {
+        *c.state = RunState::Done;
+        return None;
+    }
+    loop {
+        let (block, t_exit) = walk.next_block();
+        if prunable(block) {
+            if t_exit >= tb {
+                *c.state = RunState::Done;
+                return None;
+            }
+            *c.t_enter = t_exit;
+            continue;
+        }
+        // A run of this one block: the first sample at or after the entry, the last before the
+        // exit; the next run may start at the exit.
+        let ends = t_exit >= tb || block == usize::MAX;
+        let first = (*c.k).max(ceil_i64((*c.t_enter - anchor) * inv_step));
+        let last = if ends { k_stop } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1) };
+        if ends {
+            *c.state = RunState::Done;
+        } else {
+            *c.k = (*c.k).max(last + 1);
+            *c.t_enter = t_exit;
+        }
+        if first <= last {
+            return Some((first, last));
+        }
+        if ends || *c.k > k1 {
+            *c.state = RunState::Done;
+            return None;
         }
     }
 }
