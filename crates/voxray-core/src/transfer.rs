@@ -384,7 +384,10 @@ impl ScalarLut {
         let (i0, i1) = if self.labels {
             ((x0 + 0.5) as usize, (x1 + 0.5) as usize)
         } else {
-            (x0 as usize, (x1.ceil() as usize).min(self.entries.len() - 1))
+            // ceil(x1) for x1 >= 0 without a libm call (the baseline x86-64 target has no
+            // rounding instruction, and this runs once per block per render).
+            let up = x1 as usize;
+            (x0 as usize, (up + usize::from((up as f32) < x1)).min(self.entries.len() - 1))
         };
         self.visible_before[i1 + 1] > self.visible_before[i0]
     }
