@@ -598,8 +598,13 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     pub fn cell_gradients(&self, cells: &CellBatch) -> [[f32; BATCH]; 3] {
         #[cfg(target_arch = "x86_64")]
         if self.gather {
-            let interior =
-                (0..BATCH).all(|l| (0..3).all(|a| cells.base[a][l] >= 1 && (cells.base[a][l] as usize) + 2 < self.dims[a]));
+            // Every lane's cell base is in [1, dims - 3] on every axis: the lanes' smallest and
+            // largest base per axis (a loop the compiler vectorises) decide it.
+            let interior = (0..3).all(|a| {
+                let b = &cells.base[a];
+                let (lo, hi) = b.iter().fold((b[0], b[0]), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+                lo >= 1 && (hi as usize) + 2 < self.dims[a]
+            });
             if interior {
                 // SAFETY: as in cells(): AVX2, a gathering type, this sampler's geometry; and
                 // every lane's cell is interior (checked just above).
