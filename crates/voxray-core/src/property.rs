@@ -40,6 +40,18 @@ pub enum BlendMode {
     Isosurface,
 }
 
+impl BlendMode {
+    /// Every blend mode.
+    pub const ALL: [BlendMode; 6] = [
+        BlendMode::Composite,
+        BlendMode::MaximumIntensity,
+        BlendMode::MinimumIntensity,
+        BlendMode::AverageIntensity,
+        BlendMode::Additive,
+        BlendMode::Isosurface,
+    ];
+}
+
 /// Phong shading coefficients; VTK's defaults.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Shading {

@@ -221,24 +221,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // block lies in its coarse block, so the others are hidden without a query).
         let visible_coarse: Option<Vec<bool>> = matches!(property.blend, BlendMode::Composite | BlendMode::Additive)
             .then(|| minmax.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect());
-        let visible_blocks = visible_coarse.as_deref().map(|coarse| {
-            let fine = minmax.finest();
-            if std::ptr::eq(fine, &*minmax) {
-                return coarse.to_vec();
-            }
-            let (fb, cb, ratio) = (fine.blocks, minmax.blocks, minmax.block / fine.block);
-            let mut visible = Vec::with_capacity(fine.ranges.len());
-            for fk in 0..fb[2] {
-                for fj in 0..fb[1] {
-                    let row = ((fk / ratio) * cb[1] + fj / ratio) * cb[0];
-                    for fi in 0..fb[0] {
-                        let r = fine.ranges[visible.len()];
-                        visible.push(coarse[row + fi / ratio] && lut.any_visible(r[0], r[1]));
-                    }
-                }
-            }
-            visible
-        });
+        let visible_blocks = visible_coarse.as_deref().map(|coarse| minmax.fine_visible(coarse, |r| lut.any_visible(r[0], r[1])));
         let (label_gradient_opacity, label_gradient_functions) = match &property.classifier {
             Classifier::Labels(table) if !table.gradient_opacity.is_empty() => {
                 let lo = lut.domain().0 as i64;
@@ -679,19 +662,13 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let k_stop = if tb >= grid.ray.tb { k1 } else { ceil_i64((tb - anchor) * inv_step).min(k1) };
         let RunCursor { k, t_enter, state, walk, .. } = c;
         let walk = walk.as_mut()?;
-        if let Skip::Transparent(visible) = skip {
-            return next_visible_run(walk, visible, RunAt { k, t_enter, state }, anchor, inv_step, tb, k1, k_stop);
-        }
-        let c = RunAt { k, t_enter, state };
+        let search = RunSearch { k, t_enter, state, anchor, inv_step, tb, k1, k_stop };
         match skip {
-            Skip::Extreme { maximum: true, best } => {
-                next_extreme_run::<true>(walk, &self.minmax.ranges, best.get(), c, anchor, inv_step, tb, k1, k_stop)
-            }
-            Skip::Extreme { maximum: false, best } => {
-                next_extreme_run::<false>(walk, &self.minmax.ranges, best.get(), c, anchor, inv_step, tb, k1, k_stop)
-            }
-            // `cursor` makes no walk for `Skip::Never`, and `Transparent` returned above.
-            Skip::Never | Skip::Transparent(_) => None,
+            Skip::Transparent(visible) => next_visible_run(walk, visible, search),
+            Skip::Extreme { maximum: true, best } => next_extreme_run::<true>(walk, &self.minmax.ranges, best.get(), search),
+            Skip::Extreme { maximum: false, best } => next_extreme_run::<false>(walk, &self.minmax.ranges, best.get(), search),
+            // `cursor` makes no walk for `Skip::Never`.
+            Skip::Never => None,
         }
     }
 
@@ -1508,92 +1485,97 @@ fn next_extreme_run<const MAXIMUM: bool>(
     walk: &mut BlockWalk,
     ranges: &[[f32; 2]],
     best: f32,
-    c: RunAt<'_>,
-    anchor: f64,
-    inv_step: f64,
-    tb: f64,
-    k1: i64,
-    k_stop: i64,
+    mut s: RunSearch<'_>,
 ) -> Option<(i64, i64)> {
     // The walk's end (`usize::MAX`) cannot be passed over: it ends the run at `k_stop`.
     let prunable = |block: usize| ranges.get(block).is_some_and(|r| if MAXIMUM { r[1] <= best } else { r[0] >= best });
-    if *c.k > k1 {
-        *c.state = RunState::Done;
-        return None;
+    if *s.k > s.k1 {
+        return s.stop();
     }
     loop {
         let (block, t_exit) = walk.next_block();
         if prunable(block) {
-            if t_exit >= tb {
-                *c.state = RunState::Done;
-                return None;
+            if t_exit >= s.tb {
+                return s.stop();
             }
-            *c.t_enter = t_exit;
+            *s.t_enter = t_exit;
             continue;
         }
-        // A run of this one block: the first sample at or after the entry, the last before the
-        // exit; the next run may start at the exit.
-        let ends = t_exit >= tb || block == usize::MAX;
-        let first = (*c.k).max(ceil_i64((*c.t_enter - anchor) * inv_step));
-        let last = if ends { k_stop } else { (ceil_i64((t_exit - anchor) * inv_step) - 1).min(k1) };
-        if ends {
-            *c.state = RunState::Done;
-        } else {
-            *c.k = (*c.k).max(last + 1);
-            *c.t_enter = t_exit;
+        // A run of this one block; the next run may start at its exit.
+        let ends = t_exit >= s.tb || block == usize::MAX;
+        if let Some(run) = s.take(t_exit, ends, t_exit, ends) {
+            return Some(run);
         }
-        if first <= last {
-            return Some((first, last));
-        }
-        if ends || *c.k > k1 {
-            *c.state = RunState::Done;
-            return None;
+        if ends || *s.k > s.k1 {
+            return s.stop();
         }
     }
 }
 
-/// The parts of a [`RunCursor`] that a run search moves (borrowed apart from its walk).
-struct RunAt<'c> {
+/// One search of [`RayCaster::next_run`]: the parts of a [`RunCursor`] it moves (borrowed apart
+/// from its walk) and the ray's sample grid.
+struct RunSearch<'c> {
     k: &'c mut i64,
     t_enter: &'c mut f64,
     state: &'c mut RunState,
+    anchor: f64,
+    inv_step: f64,
+    /// Where the walk ends.
+    tb: f64,
+    k1: i64,
+    /// The last sample of a run that reaches the walk's end.
+    k_stop: i64,
+}
+
+impl RunSearch<'_> {
+    /// Ends the walk: no more runs.
+    fn stop(&mut self) -> Option<(i64, i64)> {
+        *self.state = RunState::Done;
+        None
+    }
+
+    /// The samples of the run from the entry to `run_exit` (to `k_stop` where it reaches the
+    /// walk's end, `run_ends`): the first at or after the entry, the last before the exit. Then
+    /// moves the cursor on to `resume`, or ends the walk (`done`). `None` if the run holds no
+    /// sample.
+    #[inline(always)]
+    fn take(&mut self, run_exit: f64, run_ends: bool, resume: f64, done: bool) -> Option<(i64, i64)> {
+        let first = (*self.k).max(ceil_i64((*self.t_enter - self.anchor) * self.inv_step));
+        let last = if run_ends { self.k_stop } else { (ceil_i64((run_exit - self.anchor) * self.inv_step) - 1).min(self.k1) };
+        if done {
+            *self.state = RunState::Done;
+        } else {
+            *self.k = (*self.k).max(last + 1);
+            *self.t_enter = resume;
+        }
+        (first <= last).then_some((first, last))
+    }
 }
 
 /// [`RayCaster::next_run`] for [`Skip::Transparent`]: passes over the hidden blocks, then makes
-/// one run of the drawn blocks that follow (long runs keep the batched sample loops full). Kept
-/// apart from the general loop so that a step over a hidden block is a DDA step, a table read
-/// and two compares.
+/// one run of the drawn blocks that follow (long runs keep the batched sample loops full). A step
+/// over a hidden block is a DDA step, a table read and two compares.
 #[inline(always)]
-fn next_visible_run(
-    walk: &mut BlockWalk,
-    visible: &[bool],
-    c: RunAt<'_>,
-    anchor: f64,
-    inv_step: f64,
-    tb: f64,
-    k1: i64,
-    k_stop: i64,
-) -> Option<(i64, i64)> {
+fn next_visible_run(walk: &mut BlockWalk, visible: &[bool], mut s: RunSearch<'_>) -> Option<(i64, i64)> {
     // The walk's end (`usize::MAX`) counts as drawn: it ends the run at `k_stop`.
     let drawn = |block: usize| visible.get(block).copied().unwrap_or(true);
-    while *c.k <= k1 {
+    while *s.k <= s.k1 {
         let (mut block, mut t_exit) = walk.next_block();
         while !drawn(block) {
-            if t_exit >= tb {
-                *c.state = RunState::Done;
-                return None;
+            if t_exit >= s.tb {
+                return s.stop();
             }
-            *c.t_enter = t_exit;
+            *s.t_enter = t_exit;
             (block, t_exit) = walk.next_block();
         }
         // The run ends where the ray leaves its last drawn block (`run_exit`); `resume` is where
         // the next one may start (after the hidden block that ended this one).
         let mut run_exit = t_exit;
-        let mut run_ends = t_exit >= tb || block == usize::MAX;
+        let mut run_ends = t_exit >= s.tb || block == usize::MAX;
         let (mut resume, mut done) = (t_exit, run_ends);
         while !run_ends {
             let (next, t_next) = walk.next_block();
-            let next_ends = t_next >= tb || next == usize::MAX;
+            let next_ends = t_next >= s.tb || next == usize::MAX;
             resume = t_next;
             if !drawn(next) {
                 done = next_ends;
@@ -1602,24 +1584,14 @@ fn next_visible_run(
             run_exit = t_next;
             (run_ends, done) = (next_ends, next_ends);
         }
-        // The first sample at or after the entry, and the last before the exit.
-        let first = (*c.k).max(ceil_i64((*c.t_enter - anchor) * inv_step));
-        let last = if run_ends { k_stop } else { (ceil_i64((run_exit - anchor) * inv_step) - 1).min(k1) };
-        if done {
-            *c.state = RunState::Done;
-        } else {
-            *c.k = (*c.k).max(last + 1);
-            *c.t_enter = resume;
-        }
-        if first <= last {
-            return Some((first, last));
+        if let Some(run) = s.take(run_exit, run_ends, resume, done) {
+            return Some(run);
         }
         if done {
             return None;
         }
     }
-    *c.state = RunState::Done;
-    None
+    s.stop()
 }
 
 /// `ceil` without a libm call (the baseline x86-64 target has no rounding instruction).

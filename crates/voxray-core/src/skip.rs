@@ -43,17 +43,20 @@ impl MinMaxGrid {
         let ratio = BLOCK / FINE_BLOCK;
         let blocks = dims.map(|n| (n - 1) / BLOCK + 1);
         let mut ranges = vec![[f32::INFINITY, f32::NEG_INFINITY]; blocks[0] * blocks[1] * blocks[2]];
-        let fb = fine.blocks;
-        for fk in 0..fb[2] {
-            for fj in 0..fb[1] {
-                for fi in 0..fb[0] {
-                    let r = fine.ranges[(fk * fb[1] + fj) * fb[0] + fi];
-                    let dst = &mut ranges[((fk / ratio) * blocks[1] + fj / ratio) * blocks[0] + fi / ratio];
-                    *dst = [dst[0].min(r[0]), dst[1].max(r[1])];
-                }
-            }
+        for (r, parent) in fine.ranges.iter().zip(coarse_parents(fine.blocks, blocks, ratio)) {
+            let dst = &mut ranges[parent];
+            *dst = [dst[0].min(r[0]), dst[1].max(r[1])];
         }
         MinMaxGrid { block: BLOCK, blocks, ranges, fine: Some(Box::new(fine)) }
+    }
+
+    /// Per block of [`MinMaxGrid::finest`]: `visible(range)`, given this grid's own blocks'
+    /// `coarse_visible`. A fine block lies in its coarse block, so the fine blocks of a hidden
+    /// coarse one are hidden without a query.
+    pub fn fine_visible(&self, coarse_visible: &[bool], visible: impl Fn([f32; 2]) -> bool) -> Vec<bool> {
+        let Some(fine) = self.fine.as_deref() else { return coarse_visible.to_vec() };
+        let parents = coarse_parents(fine.blocks, self.blocks, self.block / fine.block);
+        fine.ranges.iter().zip(parents).map(|(&r, parent)| coarse_visible[parent] && visible(r)).collect()
     }
 
     /// The grid of `block`³-voxel blocks, straight from the voxels.
@@ -130,6 +133,17 @@ impl MinMaxGrid {
     pub fn linear(&self, b: [usize; 3]) -> usize {
         (b[2] * self.blocks[1] + b[1]) * self.blocks[0] + b[0]
     }
+}
+
+/// For each block of a fine grid (`fine` blocks, in memory order), the linear index of the coarse
+/// block (`coarse` blocks, `ratio` fine ones per edge) that holds it.
+fn coarse_parents(fine: [usize; 3], coarse: [usize; 3], ratio: usize) -> impl Iterator<Item = usize> {
+    (0..fine[2]).flat_map(move |k| {
+        (0..fine[1]).flat_map(move |j| {
+            let row = ((k / ratio) * coarse[1] + j / ratio) * coarse[0];
+            (0..fine[0]).map(move |i| row + i / ratio)
+        })
+    })
 }
 
 /// The blocks whose range `[8b - 1, 8b + 9]` includes voxel `v`.

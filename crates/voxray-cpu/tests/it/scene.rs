@@ -75,14 +75,7 @@ fn max_abs_diff(a: &[[f32; 4]], b: &[[f32; 4]]) -> f32 {
 
 fn all_properties() -> Vec<(String, VolumeProperty)> {
     let mut out = Vec::new();
-    for blend in [
-        BlendMode::Composite,
-        BlendMode::MaximumIntensity,
-        BlendMode::MinimumIntensity,
-        BlendMode::AverageIntensity,
-        BlendMode::Additive,
-        BlendMode::Isosurface,
-    ] {
+    for blend in BlendMode::ALL {
         for (order, interp, shade) in [
             (ClassifyOrder::InterpolateFirst, Interpolation::Linear, false),
             (ClassifyOrder::ClassifyFirst, Interpolation::Linear, true),

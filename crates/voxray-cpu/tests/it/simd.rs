@@ -29,15 +29,6 @@ const KINDS: [VoxelKind; 8] = [
     VoxelKind::F64,
 ];
 
-const BLENDS: [BlendMode; 6] = [
-    BlendMode::Composite,
-    BlendMode::MaximumIntensity,
-    BlendMode::MinimumIntensity,
-    BlendMode::AverageIntensity,
-    BlendMode::Additive,
-    BlendMode::Isosurface,
-];
-
 // ---------------------------------------------------------------------------------------------
 // Voxels of every type
 
@@ -367,7 +358,7 @@ fn gradient_opacity(span: (f64, f64)) -> PiecewiseFunction {
 /// settings they ignore are switched together, all off or all on.
 fn matrix_properties(span: (f64, f64)) -> Vec<(String, VolumeProperty)> {
     let mut out = Vec::new();
-    for blend in BLENDS {
+    for blend in BlendMode::ALL {
         for bits in 0..16 {
             let interpolation = if bits & 1 == 0 { Interpolation::Linear } else { Interpolation::Nearest };
             let (classify_first, shading, gradient) = (bits & 2 != 0, bits & 4 != 0, bits & 8 != 0);
