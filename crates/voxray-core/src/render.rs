@@ -21,7 +21,7 @@ use std::cell::Cell as StdCell;
 use std::sync::Arc;
 
 use crate::scene::{LayerCaster, MaskGrid, MaskRay};
-use crate::skip::{BlockWalk, MinMaxGrid, StartDepth};
+use crate::skip::{BlockWalk, MinMaxGrid, StartDepth, Visibility};
 use crate::volume::{
     self, corner_extreme_batch, trilinear_blend, trilinear_blend_batch, trilinear_gradient, trilinear_weights, Cell, Sampler,
     Volume, Voxel, BATCH,
@@ -160,13 +160,9 @@ pub struct RayCaster<'a, T: Voxel> {
     inv_data_span: f32,
     iso_values: Vec<f32>,
     minmax: Arc<MinMaxGrid>,
-    /// Per block of the fine grid (`minmax.finest()`): may any sample in it have non-zero opacity?
-    /// Only for the modes where a transparent sample contributes nothing (composite, additive);
-    /// `None` otherwise.
-    visible_blocks: Option<Vec<bool>>,
-    /// With `visible_blocks`: the index-space box of the blocks that may be drawn (empty, lo > hi,
-    /// when none may).
-    visible_bounds: Option<[[f64; 3]; 2]>,
+    /// Per block of both grids: may any sample in it have non-zero opacity? Only for the modes
+    /// where a transparent sample contributes nothing (composite, additive); `None` otherwise.
+    visible_blocks: Option<Arc<Visibility>>,
     /// With `visible_blocks` (and skipping, no cropping or clipping): where each group of
     /// [`GROUP`]x[`GROUP`] composite rays may first reach a drawn block.
     start_depth: Option<StartDepth>,
@@ -217,11 +213,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let mut iso_values: Vec<f32> = property.iso_values.iter().map(|&v| v as f32).collect();
         iso_values.sort_by(f32::total_cmp);
         let minmax = volume.minmax.clone().unwrap_or_else(|| Arc::new(MinMaxGrid::build(data, dims)));
-        // Visibility per coarse block, then per fine block of the visible coarse ones (a fine
-        // block lies in its coarse block, so the others are hidden without a query).
-        let visible_coarse: Option<Vec<bool>> = matches!(property.blend, BlendMode::Composite | BlendMode::Additive)
-            .then(|| minmax.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect());
-        let visible_blocks = visible_coarse.as_deref().map(|coarse| minmax.fine_visible(coarse, |r| lut.any_visible(r[0], r[1])));
+        // Which blocks the table may draw, kept with the grid for the next render.
+        let visible_blocks =
+            matches!(property.blend, BlendMode::Composite | BlendMode::Additive).then(|| minmax.visibility(&lut));
         let (label_gradient_opacity, label_gradient_functions) = match &property.classifier {
             Classifier::Labels(table) if !table.gradient_opacity.is_empty() => {
                 let lo = lut.domain().0 as i64;
@@ -237,17 +231,15 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             }
             _ => (Vec::new(), Vec::new()),
         };
-        let visible_bounds = visible_blocks.as_deref().map(|visible| minmax.finest().bounds_of(visible));
         let rays = RayGenerator::new(&settings.camera, settings.width, settings.height)?;
-        let start_depth = visible_coarse
+        let start_depth = visible_blocks
             .as_deref()
             .filter(|_| settings.empty_space_skipping && settings.crop.is_none() && settings.clip_planes.is_empty())
             .and_then(|visible| {
                 let size = (settings.width, settings.height);
-                StartDepth::new(&rays, size, &grid.world_from_index(), &minmax, visible, GROUP)
+                StartDepth::new(&rays, size, &grid.world_from_index(), &minmax, &visible.coarse, GROUP)
             });
         Ok(RayCaster {
-            visible_bounds,
             start_depth,
             label_gradient_opacity,
             label_gradient_functions,
@@ -616,7 +608,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         }
         let Span { oi, di, inv_di, ta, tb, .. } = grid.ray;
         let (mut start, mut stop) = (ta, tb);
-        if let (Skip::Transparent(_), Some([lo, hi])) = (skip, self.visible_bounds) {
+        if let (Skip::Transparent(_), Some([lo, hi])) = (skip, self.visible_blocks.as_deref().map(|v| v.fine_bounds)) {
             // Outside the box of the drawn blocks every block is transparent: walk only inside it.
             let Some((v0, v1)) = slab(oi, di, inv_di, lo, hi).filter(|_| lo[0] <= hi[0]) else {
                 return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Done, walk: None };
@@ -706,7 +698,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
 
     /// What composite (and additive) rays may jump over.
     pub(crate) fn composite_skip(&self) -> Skip<'_> {
-        self.visible_blocks.as_deref().map_or(Skip::Never, Skip::Transparent)
+        self.visible_blocks.as_deref().map_or(Skip::Never, |v| Skip::Transparent(&v.fine))
     }
 
     /// Composites samples `from..=to` of `grid` into `acc`, leaving out those `mask` hides.

@@ -13,7 +13,7 @@
 //! exposes gathers with run-time feature selection; everything else stays portable code that the
 //! compiler vectorises.
 
-use crate::volume::{CellBatch, VoxelKind, BATCH};
+use crate::volume::{CellBatch, Voxel, VoxelKind, BATCH};
 
 /// Whether this CPU has what the AVX2 paths use (AVX2, FMA, BMI1/2, LZCNT: x86-64-v3).
 pub fn has_avx2() -> bool {
@@ -36,12 +36,10 @@ pub fn gathers(kind: VoxelKind) -> bool {
     matches!(kind, VoxelKind::U8 | VoxelKind::I8 | VoxelKind::U16 | VoxelKind::I16 | VoxelKind::I32 | VoxelKind::F32)
 }
 
-/// What [`cells`] needs of a [`crate::volume::Sampler`]: the voxels and the index maths.
+/// What [`cells`] needs of a [`crate::volume::Sampler`] besides the voxels: the index maths, in
+/// the lanes' types (kept with the sampler, so a batch does not convert them again).
 #[derive(Clone, Copy, Debug)]
 pub struct CellGeometry {
-    pub data: *const u8,
-    pub len: usize,
-    pub kind: VoxelKind,
     pub max_index: [f32; 3],
     pub max_base: [i32; 3],
     pub strides: [i32; 3],
@@ -75,15 +73,15 @@ pub unsafe fn positions(base: &[f64; 3], dp: &[f64; 3], k: i64) -> [[f32; BATCH]
 /// The cells of 8 samples, as [`crate::volume::Sampler::cells`] computes them lane by lane.
 ///
 /// # Safety
-/// The CPU has AVX2; `g` describes a live voxel buffer of `g.len` elements of type `g.kind` (one
-/// [`gathers`] accepts) of at least 4 bytes with `g.len <= i32::MAX`, and `g.max_base`, `g.strides` and
-/// `g.corner_offset` are the sampler's, so that every corner index is below `g.len` (this is
+/// The CPU has AVX2; `T` is one that [`gathers`] accepts, `data` holds at least 4 bytes and at
+/// most `i32::MAX` elements, and `g` is the geometry of a sampler over `data`, so that every
+/// corner index is below `data.len()` (this is
 /// checked: an index out of bounds panics).
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub unsafe fn cells(g: &CellGeometry, p: &[[f32; BATCH]; 3]) -> CellBatch {
+pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3]) -> CellBatch {
     use std::arch::x86_64::*;
     let mut frac = [[0f32; BATCH]; 3];
     let mut base = [[0i32; BATCH]; 3];
@@ -100,29 +98,31 @@ pub unsafe fn cells(g: &CellGeometry, p: &[[f32; BATCH]; 3]) -> CellBatch {
     // Every corner lies between the cell's origin and its far corner; check the far corners.
     let far = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[7]));
     let outside = _mm256_or_si256(
-        _mm256_cmpgt_epi32(far, _mm256_set1_epi32(g.len as i32 - 1)),
+        _mm256_cmpgt_epi32(far, _mm256_set1_epi32(data.len() as i32 - 1)),
         _mm256_cmpgt_epi32(_mm256_setzero_si256(), origin),
     );
     assert!(_mm256_testz_si256(outside, outside) == 1, "cell index out of bounds");
     let mut values = [[0f32; BATCH]; 8];
     for c in 0..8 {
         let idx = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[c]));
-        _mm256_storeu_ps(values[c].as_mut_ptr(), gather(g.data, g.kind, idx));
+        _mm256_storeu_ps(values[c].as_mut_ptr(), gather::<T>(data.as_ptr().cast(), idx));
     }
     CellBatch { values, frac, base }
 }
 
-/// `data[idx[l]]` as `f32` for the 8 lanes.
+/// `data[idx[l]]` as `f32` for the 8 lanes (the match on the type folds away: one gather path
+/// per voxel type).
 ///
 /// # Safety
-/// The CPU has AVX2; `kind` is the element type at `data`, one that [`gathers`] accepts; every
+/// The CPU has AVX2; `T` is the element type at `data`, one that [`gathers`] accepts; every
 /// `idx[l]` is a valid element index; the buffer holds at least 4 bytes.
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn gather(data: *const u8, kind: VoxelKind, idx: std::arch::x86_64::__m256i) -> std::arch::x86_64::__m256 {
+unsafe fn gather<T: Voxel>(data: *const u8, idx: std::arch::x86_64::__m256i) -> std::arch::x86_64::__m256 {
     use std::arch::x86_64::*;
+    let kind = T::KIND;
     // The narrow types read the 4 bytes that END at their element (that start at it, for the
     // first elements of the buffer), which lie inside the buffer as long as it holds at least 4
     // bytes (Sampler::use_gathers requires that), and shift the element out.
@@ -249,7 +249,8 @@ pub unsafe fn lookup_step(t: &LutGeometry, v: &[f32; BATCH]) -> [[f32; BATCH]; 4
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub unsafe fn interior_gradients(
+pub unsafe fn interior_gradients<T: Voxel>(
+    data: &[T],
     g: &CellGeometry,
     values: &[[f32; BATCH]; 8],
     frac: &[[f32; BATCH]; 3],
@@ -288,8 +289,8 @@ pub unsafe fn interior_gradients(
         let mut acc = _mm256_setzero_ps();
         for &(near, far) in &PAIRS[a] {
             let at = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[near]));
-            let before = gather(g.data, g.kind, _mm256_sub_epi32(at, stride));
-            let after = gather(g.data, g.kind, _mm256_add_epi32(at, _mm256_add_epi32(stride, stride)));
+            let before = gather::<T>(data.as_ptr().cast(), _mm256_sub_epi32(at, stride));
+            let after = gather::<T>(data.as_ptr().cast(), _mm256_add_epi32(at, _mm256_add_epi32(stride, stride)));
             // acc += w[near] * (v[far] - before) + w[far] * (after - v[near])
             let term = _mm256_add_ps(mul(w[near], _mm256_sub_ps(v[far], before)), mul(w[far], _mm256_sub_ps(after, v[near])));
             acc = _mm256_add_ps(acc, term);

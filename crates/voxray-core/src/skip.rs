@@ -9,7 +9,9 @@
 
 use crate::camera::RayGenerator;
 use crate::math::{self, Mat4};
+use crate::transfer::{ScalarLut, VisibilityKey};
 use crate::volume::{min_max, Voxel};
+use std::sync::{Arc, Mutex};
 
 /// Voxels per block edge.
 pub const BLOCK: usize = 8;
@@ -31,6 +33,65 @@ pub struct MinMaxGrid {
     /// in the drawn regions, while MIP, whose blocks are decided as the ray reaches them, walks
     /// the coarse grid (fewer steps).
     pub fine: Option<Box<MinMaxGrid>>,
+    /// What the last few transfer functions draw of this grid (see [`MinMaxGrid::visibility`]).
+    pub visibility_cache: VisibilityCache,
+}
+
+/// Which blocks of a [`MinMaxGrid`] (and of its fine grid) one transfer function may draw.
+#[derive(Debug, PartialEq)]
+pub struct Visibility {
+    /// Per block of the grid.
+    pub coarse: Vec<bool>,
+    /// Per block of [`MinMaxGrid::finest`].
+    pub fine: Vec<bool>,
+    /// The index-space box of the drawn fine blocks (empty, lo > hi, when none is drawn).
+    pub fine_bounds: [[f64; 3]; 2],
+}
+
+/// The [`Visibility`] of the last [`VisibilityCache::SLOTS`] tables a grid was classified for, most
+/// recent first. Classifying takes one table query per block, 0.5–2 ms for a 256³ volume: a
+/// camera that moves under a fixed transfer function (or one whose changes keep every zero
+/// opacity zero and every other non-zero) must not pay it each frame. A cache holds only derived
+/// data: cloning a grid starts it empty, and it takes no part in comparisons.
+#[derive(Default)]
+pub struct VisibilityCache(Mutex<Vec<(VisibilityKey, Arc<Visibility>)>>);
+
+impl VisibilityCache {
+    /// Tables remembered per grid: a few volumes of a scene may share one grid, each with its own.
+    pub const SLOTS: usize = 4;
+
+    /// How many tables are remembered.
+    pub fn len(&self) -> usize {
+        self.slots().len()
+    }
+
+    /// Whether no table is remembered.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn slots(&self) -> std::sync::MutexGuard<'_, Vec<(VisibilityKey, Arc<Visibility>)>> {
+        // A panic elsewhere while the lock was held leaves whole entries only: keep using them.
+        self.0.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+}
+
+impl Clone for VisibilityCache {
+    fn clone(&self) -> Self {
+        VisibilityCache::default()
+    }
+}
+
+impl PartialEq for VisibilityCache {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for VisibilityCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "VisibilityCache({} tables)", self.len())
+    }
 }
 
 impl MinMaxGrid {
@@ -47,7 +108,34 @@ impl MinMaxGrid {
             let dst = &mut ranges[parent];
             *dst = [dst[0].min(r[0]), dst[1].max(r[1])];
         }
-        MinMaxGrid { block: BLOCK, blocks, ranges, fine: Some(Box::new(fine)) }
+        MinMaxGrid { block: BLOCK, blocks, ranges, fine: Some(Box::new(fine)), visibility_cache: VisibilityCache::default() }
+    }
+
+    /// Which blocks `lut` may draw: the cached answer when a recent table drew the same values
+    /// (`ScalarLut::same_visibility`, an exact test, so stale flags never hide a visible voxel),
+    /// else classified now and remembered.
+    pub fn visibility(&self, lut: &ScalarLut) -> Arc<Visibility> {
+        if let Some(hit) = {
+            let mut slots = self.visibility_cache.slots();
+            slots.iter().position(|(key, _)| lut.same_visibility(key)).map(|i| {
+                let entry = slots.remove(i);
+                let hit = entry.1.clone();
+                slots.insert(0, entry);
+                hit
+            })
+        } {
+            return hit;
+        }
+        // Classified outside the lock: another thread may classify the same table meanwhile,
+        // which costs time but gives the same flags.
+        let coarse: Vec<bool> = self.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect();
+        let fine = self.fine_visible(&coarse, |r| lut.any_visible(r[0], r[1]));
+        let fine_bounds = self.finest().bounds_of(&fine);
+        let visibility = Arc::new(Visibility { coarse, fine, fine_bounds });
+        let mut slots = self.visibility_cache.slots();
+        slots.insert(0, (lut.visibility_key(), visibility.clone()));
+        slots.truncate(VisibilityCache::SLOTS);
+        visibility
     }
 
     /// Per block of [`MinMaxGrid::finest`]: `visible(range)`, given this grid's own blocks'
@@ -89,7 +177,7 @@ impl MinMaxGrid {
                 }
             }
         }
-        MinMaxGrid { block, blocks, ranges, fine: None }
+        MinMaxGrid { block, blocks, ranges, fine: None, visibility_cache: VisibilityCache::default() }
     }
 
     /// The grid composite rays walk: the fine one where there is one.
@@ -341,6 +429,60 @@ impl StartDepth {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::transfer::{Classifier, Node, Piecewise};
+
+    /// A grey table over `[0, 100]` with opacity `ramp` (value, opacity) and the colour `grey`.
+    fn table(ramp: &[(f64, f64)], grey: f64) -> ScalarLut {
+        let opacity = Piecewise::new("opacity", ramp.iter().map(|&(x, a)| Node::linear(x, [a])).collect(), (0.0, 1.0));
+        let color = Piecewise::new("color", vec![Node::linear(0.0, [grey; 3]), Node::linear(100.0, [1.0; 3])], (0.0, 1.0));
+        let classifier = Classifier::Continuous { color: color.expect("colour"), opacity: opacity.expect("opacity") };
+        ScalarLut::new(&classifier, (0.0, 100.0), 1.0).expect("table")
+    }
+
+    /// The cached block flags are reused only for a table that draws the same values, and then
+    /// equal a fresh classification; a table that makes a hidden value visible is classified
+    /// again (stale flags must never hide a voxel); at most `SLOTS` tables are remembered.
+    #[test]
+    fn visibility_cache_is_exact() {
+        let dims = [40, 33, 27];
+        // Values rise along i, so each table hides a different slab of blocks.
+        let data: Vec<f32> = (0..dims[0] * dims[1] * dims[2]).map(|n| (n % dims[0]) as f32 * 2.5).collect();
+        let grid = MinMaxGrid::build(&data, dims);
+        let fresh = |lut: &ScalarLut| {
+            let coarse: Vec<bool> = grid.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect();
+            let fine: Vec<bool> = grid.finest().ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect();
+            let fine_bounds = grid.finest().bounds_of(&fine);
+            Visibility { coarse, fine, fine_bounds }
+        };
+        let high = table(&[(0.0, 0.0), (60.0, 0.0), (80.0, 0.5)], 0.0);
+        let first = grid.visibility(&high);
+        assert_eq!(*first, fresh(&high));
+        assert!(first.fine.contains(&false) && first.fine.contains(&true), "the table hides some blocks and draws others");
+        // Same table again, and one with other colours and non-zero opacities: the cached flags.
+        assert!(Arc::ptr_eq(&first, &grid.visibility(&high)));
+        let recoloured = table(&[(0.0, 0.0), (60.0, 0.0), (80.0, 0.9)], 0.5);
+        assert!(Arc::ptr_eq(&first, &grid.visibility(&recoloured)));
+        // Opacity from zero to non-zero where the cached flags hide every block: classified again.
+        let low = table(&[(0.0, 0.3), (20.0, 0.0), (60.0, 0.0), (80.0, 0.5)], 0.0);
+        let second = grid.visibility(&low);
+        assert!(!Arc::ptr_eq(&first, &second));
+        assert_eq!(*second, fresh(&low));
+        let first_low_block = grid.finest().linear([0, 0, 0]);
+        assert!(!first.fine[first_low_block] && second.fine[first_low_block]);
+        // Both stay cached, most recent first; older tables fall out past SLOTS.
+        assert!(Arc::ptr_eq(&first, &grid.visibility(&high)));
+        assert_eq!(grid.visibility_cache.len(), 2);
+        for cut in [10.0, 30.0, 50.0, 70.0] {
+            let lut = table(&[(0.0, 0.0), (cut, 0.0), (cut + 5.0, 1.0)], 0.0);
+            assert_eq!(*grid.visibility(&lut), fresh(&lut));
+        }
+        assert_eq!(grid.visibility_cache.len(), VisibilityCache::SLOTS);
+        assert!(!Arc::ptr_eq(&first, &grid.visibility(&high)), "the oldest table was dropped");
+        // A clone starts with an empty cache and still compares equal.
+        let copy = grid.clone();
+        assert!(copy.visibility_cache.is_empty());
+        assert_eq!(copy, grid);
+    }
 
     /// The walk visits, in order, the blocks a finely sampled ray passes through, reports the
     /// `t` where it leaves each, and after leaving the grid keeps answering `(usize::MAX, ∞)`.
@@ -403,7 +545,7 @@ mod tests {
         use crate::camera::Camera;
         let blocks = [6usize, 5, 4];
         let dims = [blocks[0] * BLOCK - 3, blocks[1] * BLOCK, blocks[2] * BLOCK - 7];
-        let grid = MinMaxGrid { block: BLOCK, blocks, ranges: vec![[0.0, 0.0]; blocks.iter().product()], fine: None };
+        let grid = MinMaxGrid { block: BLOCK, blocks, ranges: vec![[0.0, 0.0]; blocks.iter().product()], fine: None, visibility_cache: VisibilityCache::default() };
         // Two drawn clumps and a few single blocks.
         let visible: Vec<bool> = (0..grid.ranges.len())
             .map(|i| {

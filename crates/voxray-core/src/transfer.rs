@@ -294,6 +294,16 @@ pub struct ScalarLut {
     visible_before: Vec<u32>,
 }
 
+/// What [`ScalarLut::any_visible`] depends on; see [`ScalarLut::visibility_key`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct VisibilityKey {
+    lo: u32,
+    scale: u32,
+    last: u32,
+    labels: bool,
+    visible_before: Vec<u32>,
+}
+
 /// Continuous tables have this many entries: 4x VTK's minimum of 1024, far below 8-bit
 /// resolution for the smooth functions people use, and small enough (64 KiB for the composite
 /// fast path) to stay in cache.
@@ -374,6 +384,29 @@ impl ScalarLut {
     /// entry for a label table and linear interpolation between entries otherwise.
     pub fn domain(&self) -> (f32, f32, bool) {
         (self.lo, self.scale, self.labels)
+    }
+
+    /// Whether [`ScalarLut::any_visible`] answers every query as it did for the table `key` was
+    /// taken from (see [`ScalarLut::visibility_key`]).
+    pub fn same_visibility(&self, key: &VisibilityKey) -> bool {
+        key.lo == self.lo.to_bits()
+            && key.scale == self.scale.to_bits()
+            && key.last == self.last.to_bits()
+            && key.labels == self.labels
+            && key.visible_before == self.visible_before
+    }
+
+    /// Everything [`ScalarLut::any_visible`] reads, so that what it decided per block can be
+    /// kept for the next render with a table that draws the same values (colour and opacity
+    /// changes that keep every zero a zero and every non-zero a non-zero).
+    pub fn visibility_key(&self) -> VisibilityKey {
+        VisibilityKey {
+            lo: self.lo.to_bits(),
+            scale: self.scale.to_bits(),
+            last: self.last.to_bits(),
+            labels: self.labels,
+            visible_before: self.visible_before.clone(),
+        }
     }
 
     /// Whether any value in `[v_min, v_max]` has non-zero opacity: exact for this table, including

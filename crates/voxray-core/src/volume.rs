@@ -354,6 +354,8 @@ pub struct Sampler<'a, T: Voxel> {
     corner_offset: [usize; 8],
     /// [`Sampler::cells`] reads with AVX2 gathers (see [`Sampler::use_gathers`]).
     gather: bool,
+    /// The index maths of the gathers (set with `gather`).
+    geometry: simd::CellGeometry,
 }
 
 impl<'a, T: Voxel> Sampler<'a, T> {
@@ -372,6 +374,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
                 [0, di, dj, di + dj, dk, di + dk, dj + dk, di + dj + dk]
             },
             gather: false,
+            geometry: simd::CellGeometry { max_index: [0.0; 3], max_base: [0; 3], strides: [0; 3], corner_offset: [0; 8] },
         }
     }
 
@@ -382,6 +385,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         // at) the element: the buffer must hold at least one word.
         let bytes = std::mem::size_of_val(self.data);
         self.gather = on && simd::has_avx2() && simd::gathers(T::KIND) && self.data.len() <= i32::MAX as usize && bytes >= 4;
+        self.geometry = self.geometry();
     }
 
     #[inline(always)]
@@ -541,12 +545,11 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     pub fn cells(&self, p: &[[f32; BATCH]; 3]) -> CellBatch {
         #[cfg(target_arch = "x86_64")]
         if self.gather {
-            let g = self.geometry();
             // SAFETY: `gather` is set only with AVX2, a type with a gather (T::KIND names T) and
-            // at most i32::MAX voxels (use_gathers), so strides and offsets fit i32; `g` is this
-            // sampler's own geometry over its live data, and cells() checks the corner indices.
+            // at most i32::MAX voxels (use_gathers), so strides and offsets fit i32; the geometry
+            // is this sampler's own over its data, and cells() checks the corner indices.
             #[allow(unsafe_code)]
-            return unsafe { simd::cells(&g, p) };
+            return unsafe { simd::cells(self.data, &self.geometry, p) };
         }
         let strides = [1, self.stride_j, self.stride_k];
         let mut frac = [[0f32; BATCH]; 3];
@@ -579,12 +582,10 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         CellBatch { values, frac, base }
     }
 
-    /// What the AVX2 kernels need to read this sampler's cells.
+    /// What the AVX2 kernels need to read this sampler's cells (the casts to i32 are exact where
+    /// `use_gathers` turns them on).
     fn geometry(&self) -> simd::CellGeometry {
         simd::CellGeometry {
-            data: self.data.as_ptr().cast(),
-            len: self.data.len(),
-            kind: T::KIND,
             max_index: self.max_index,
             max_base: self.max_base,
             strides: [1, self.stride_j as i32, self.stride_k as i32],
@@ -609,7 +610,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
                 // SAFETY: as in cells(): AVX2, a gathering type, this sampler's geometry; and
                 // every lane's cell is interior (checked just above).
                 #[allow(unsafe_code)]
-                return unsafe { simd::interior_gradients(&self.geometry(), &cells.values, &cells.frac, &cells.base) };
+                return unsafe { simd::interior_gradients(self.data, &self.geometry, &cells.values, &cells.frac, &cells.base) };
             }
         }
         let mut out = [[0f32; BATCH]; 3];
