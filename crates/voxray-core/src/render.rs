@@ -777,7 +777,16 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Interpolate-first: the blended scalar's entry. Classify-first: the first corner's,
         // which is the sample's when all 8 corners agree (the others are done one by one).
         let scalars = if MODE == CLASSIFY_FIRST { cells.values[0] } else { trilinear_blend_batch(&cells, self.avx2) };
-        let rgba = self.lut.lookup_step_batch(&scalars, self.avx2);
+        let rgba = if MODE == INTERPOLATE_FIRST {
+            // Most batches of a drawn block can still be all transparent (80% in the CT): they
+            // composite nothing, and skip the colour lookups and the gradients.
+            match self.lut.lookup_step_batch_if_visible(&scalars, n, self.avx2) {
+                Some(rgba) => rgba,
+                None => return true,
+            }
+        } else {
+            self.lut.lookup_step_batch(&scalars, self.avx2)
+        };
         // Interpolate-first gradients, for the whole batch at once where any sample is visible.
         let gradients = (MODE == INTERPOLATE_FIRST && needs_gradient && rgba[3][..n].iter().any(|&a| a > 0.0))
             .then(|| self.sampler.cell_gradients(&cells));

@@ -216,6 +216,20 @@ pub struct LutGeometry {
 #[target_feature(enable = "avx2")]
 #[inline]
 pub unsafe fn lookup_step(t: &LutGeometry, v: &[f32; BATCH]) -> [[f32; BATCH]; 4] {
+    lookup_step_if_visible(t, v, 0).unwrap_or([[0.0; BATCH]; 4])
+}
+
+/// [`lookup_step`], or `None` when none of the first `n` lanes has a non-zero opacity (`n = 0`:
+/// always the entries). The opacities are gathered first, so an all-transparent batch costs a
+/// quarter of the table reads.
+///
+/// # Safety
+/// As for [`lookup_step`].
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn lookup_step_if_visible(t: &LutGeometry, v: &[f32; BATCH], n: usize) -> Option<[[f32; BATCH]; 4]> {
     use std::arch::x86_64::*;
     let x = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(v.as_ptr()), _mm256_set1_ps(t.lo)), _mm256_set1_ps(t.scale));
     let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(t.last));
@@ -228,14 +242,25 @@ pub unsafe fn lookup_step(t: &LutGeometry, v: &[f32; BATCH]) -> [[f32; BATCH]; 4
         (i, j, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
     };
     let (below, above) = (_mm256_slli_epi32::<2>(below), _mm256_slli_epi32::<2>(above));
-    let mut out = [[0f32; BATCH]; 4];
-    for ch in 0..4 {
-        let c = _mm256_set1_epi32(ch as i32);
+    let channel = |ch: i32| {
+        let c = _mm256_set1_epi32(ch);
         let a = _mm256_i32gather_ps::<4>(t.table.cast(), _mm256_add_epi32(below, c));
         let b = _mm256_i32gather_ps::<4>(t.table.cast(), _mm256_add_epi32(above, c));
-        _mm256_storeu_ps(out[ch].as_mut_ptr(), _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), w)));
+        _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), w))
+    };
+    let alpha = channel(3);
+    if n > 0 {
+        let visible = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(alpha, _mm256_setzero_ps())) as u32;
+        if visible & ((1u32 << n) - 1) == 0 {
+            return None;
+        }
     }
-    out
+    let mut out = [[0f32; BATCH]; 4];
+    _mm256_storeu_ps(out[3].as_mut_ptr(), alpha);
+    for ch in 0..3 {
+        _mm256_storeu_ps(out[ch].as_mut_ptr(), channel(ch as i32));
+    }
+    Some(out)
 }
 
 /// [`crate::volume::Sampler::cell_gradient`] of 8 cells that all lie a voxel away from every face

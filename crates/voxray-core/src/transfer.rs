@@ -454,6 +454,20 @@ impl ScalarLut {
         [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
     }
 
+    /// What the AVX2 table lookups need of this table.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn geometry(&self) -> crate::simd::LutGeometry {
+        crate::simd::LutGeometry {
+            table: self.step_rgba.as_ptr(),
+            entries: self.step_rgba.len(),
+            lo: self.lo,
+            scale: self.scale,
+            last: self.last,
+            labels: self.labels,
+        }
+    }
+
     /// [`ScalarLut::lookup_step`] of every lane, with the same arithmetic (so the same bits):
     /// `[channel][lane]`. `avx2`: with AVX2 gathers (only where [`crate::simd::has_avx2`]).
     #[inline(always)]
@@ -461,18 +475,10 @@ impl ScalarLut {
         #[cfg(target_arch = "x86_64")]
         if avx2 {
             debug_assert!(crate::simd::has_avx2());
-            let t = crate::simd::LutGeometry {
-                table: self.step_rgba.as_ptr(),
-                entries: self.step_rgba.len(),
-                lo: self.lo,
-                scale: self.scale,
-                last: self.last,
-                labels: self.labels,
-            };
             // SAFETY: callers pass `avx2` only where the CPU has it; the table is this one's,
             // with at most MAX_DENSE_LABELS (2^24) entries and `last = len - 1`.
             #[allow(unsafe_code)]
-            return unsafe { crate::simd::lookup_step(&t, v) };
+            return unsafe { crate::simd::lookup_step(&self.geometry(), v) };
         }
         let mut out = [[0f32; BATCH]; 4];
         for l in 0..BATCH {
@@ -483,6 +489,39 @@ impl ScalarLut {
             }
         }
         out
+    }
+
+    /// [`ScalarLut::lookup_step_batch`], or `None` when none of the first `n` lanes (`1..=BATCH`)
+    /// has a non-zero opacity: the opacities are looked up first, and a transparent batch skips
+    /// the colours (with AVX2, 2 gathers instead of 8).
+    #[inline(always)]
+    pub fn lookup_step_batch_if_visible(&self, v: &[f32; BATCH], n: usize, avx2: bool) -> Option<[[f32; BATCH]; 4]> {
+        debug_assert!((1..=BATCH).contains(&n));
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            debug_assert!(crate::simd::has_avx2());
+            // SAFETY: as in lookup_step_batch.
+            #[allow(unsafe_code)]
+            return unsafe { crate::simd::lookup_step_if_visible(&self.geometry(), v, n) };
+        }
+        let located: [(usize, usize, f32); BATCH] = std::array::from_fn(|l| self.locate(v[l]));
+        let alpha: [f32; BATCH] = std::array::from_fn(|l| {
+            let (i, j, t) = located[l];
+            let (a, b) = (self.step_rgba[i][3], self.step_rgba[j][3]);
+            a + (b - a) * t
+        });
+        if alpha[..n].iter().all(|&a| a <= 0.0) {
+            return None;
+        }
+        let mut out = [[0f32; BATCH]; 4];
+        out[3] = alpha;
+        for (l, &(i, j, t)) in located.iter().enumerate() {
+            let (a, b) = (&self.step_rgba[i], &self.step_rgba[j]);
+            for c in 0..3 {
+                out[c][l] = a[c] + (b[c] - a[c]) * t;
+            }
+        }
+        Some(out)
     }
 
     /// The raw opacity (per unit distance) at `v`.
