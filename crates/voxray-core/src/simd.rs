@@ -103,11 +103,86 @@ pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3
     );
     assert!(_mm256_testz_si256(outside, outside) == 1, "cell index out of bounds");
     let mut values = [[0f32; BATCH]; 8];
-    for c in 0..8 {
-        let idx = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[c]));
-        _mm256_storeu_ps(values[c].as_mut_ptr(), gather::<T>(data.as_ptr().cast(), idx));
+    // Corners 2c and 2c + 1 are neighbours along i: for 1- and 2-byte voxels, one gather of both
+    // per lane. (4-byte voxels gather faster one by one: the 8-byte pair gathers and their
+    // shuffles cost 3-10% more time in an A/B run.)
+    if g.corner_offset[1] == 1 && std::mem::size_of::<T>() <= 2 {
+        for c in (0..8).step_by(2) {
+            let idx = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[c]));
+            let (near, far) = gather_pair::<T>(data.as_ptr().cast(), idx);
+            _mm256_storeu_ps(values[c].as_mut_ptr(), near);
+            _mm256_storeu_ps(values[c + 1].as_mut_ptr(), far);
+        }
+    } else {
+        for c in 0..8 {
+            let idx = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[c]));
+            _mm256_storeu_ps(values[c].as_mut_ptr(), gather::<T>(data.as_ptr().cast(), idx));
+        }
     }
     CellBatch { values, frac, base }
+}
+
+/// `(data[idx[l]], data[idx[l] + 1])` as `f32` for the 8 lanes, with half the gathers (or, for
+/// 4-byte types, half the element loads) of two [`gather`]s: 4-byte types gather both as one
+/// 8-byte element, 2-byte types as one 4-byte word, 1-byte types as the 4-byte word that ends at
+/// `idx + 1` (that starts at the buffer, for the first elements). Each value is converted as
+/// [`gather`] converts it, so the bits are the same.
+///
+/// # Safety
+/// As for [`gather`], and every `idx[l] + 1` is a valid element index too.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn gather_pair<T: Voxel>(
+    data: *const u8,
+    idx: std::arch::x86_64::__m256i,
+) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
+    use std::arch::x86_64::*;
+    let kind = T::KIND;
+    match kind {
+        VoxelKind::F32 | VoxelKind::I32 => {
+            // Lanes 0-3 and 4-7 as (near, far) pairs, split apart and back into lane order.
+            let lo = _mm256_i32gather_epi64::<4>(data.cast(), _mm256_castsi256_si128(idx));
+            let hi = _mm256_i32gather_epi64::<4>(data.cast(), _mm256_extracti128_si256::<1>(idx));
+            let (lo, hi) = (_mm256_castsi256_ps(lo), _mm256_castsi256_ps(hi));
+            // shuffle: [l0 l1 l4 l5 | l2 l3 l6 l7]; the permute restores 0..8.
+            let order = |v: __m256| _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(v)));
+            let near = order(_mm256_shuffle_ps::<0x88>(lo, hi));
+            let far = order(_mm256_shuffle_ps::<0xDD>(lo, hi));
+            if kind == VoxelKind::F32 {
+                (near, far)
+            } else {
+                (_mm256_cvtepi32_ps(_mm256_castps_si256(near)), _mm256_cvtepi32_ps(_mm256_castps_si256(far)))
+            }
+        }
+        VoxelKind::U16 | VoxelKind::I16 => {
+            let word = _mm256_i32gather_epi32::<2>(data.cast(), idx);
+            let (near, far) = if kind == VoxelKind::U16 {
+                (_mm256_srli_epi32::<16>(_mm256_slli_epi32::<16>(word)), _mm256_srli_epi32::<16>(word))
+            } else {
+                (_mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(word)), _mm256_srai_epi32::<16>(word))
+            };
+            (_mm256_cvtepi32_ps(near), _mm256_cvtepi32_ps(far))
+        }
+        VoxelKind::U8 | VoxelKind::I8 => {
+            // The far element `idx + 1` is byte p = idx + 1 - start (3, or less at the start).
+            let next = _mm256_add_epi32(idx, _mm256_set1_epi32(1));
+            let start = _mm256_sub_epi32(_mm256_max_epi32(next, _mm256_set1_epi32(3)), _mm256_set1_epi32(3));
+            let word = _mm256_i32gather_epi32::<1>(data.cast(), start);
+            let p = _mm256_sub_epi32(next, start);
+            // The far element to the top byte, the near one just below it.
+            let top = _mm256_sllv_epi32(word, _mm256_slli_epi32::<3>(_mm256_sub_epi32(_mm256_set1_epi32(3), p)));
+            let below = _mm256_slli_epi32::<8>(top);
+            let (near, far) = if kind == VoxelKind::U8 {
+                (_mm256_srli_epi32::<24>(below), _mm256_srli_epi32::<24>(top))
+            } else {
+                (_mm256_srai_epi32::<24>(below), _mm256_srai_epi32::<24>(top))
+            };
+            (_mm256_cvtepi32_ps(near), _mm256_cvtepi32_ps(far))
+        }
+        VoxelKind::U32 | VoxelKind::F64 => unreachable!("no gather for {kind:?}"),
+    }
 }
 
 /// `data[idx[l]]` as `f32` for the 8 lanes (the match on the type folds away: one gather path
@@ -323,4 +398,48 @@ pub unsafe fn interior_gradients<T: Voxel>(
         _mm256_storeu_ps(out[a].as_mut_ptr(), mul(_mm256_set1_ps(0.5), acc));
     }
     out
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod tests {
+    use super::*;
+
+    /// Both gathers read every element as `Voxel::to_f32` converts it, including the first
+    /// elements of the buffer (where the 1-byte reads start at the buffer) and the last.
+    fn gathers_read_each_element<T: Voxel>(make: impl Fn(usize) -> T) {
+        if !has_avx2() {
+            return;
+        }
+        let data: Vec<T> = (0..11).map(make).collect();
+        let lanes = [0i32, 1, 2, 3, 5, 7, 8, 9];
+        // SAFETY: AVX2 was detected; every index and index + 1 is below data.len() = 11, and the
+        // buffer holds at least 4 bytes.
+        #[allow(unsafe_code)]
+        let (single, (near, far)) = unsafe {
+            let idx = std::arch::x86_64::_mm256_loadu_si256(lanes.as_ptr().cast());
+            let mut out = [[0f32; BATCH]; 3];
+            std::arch::x86_64::_mm256_storeu_ps(out[0].as_mut_ptr(), gather::<T>(data.as_ptr().cast(), idx));
+            let (n, f) = gather_pair::<T>(data.as_ptr().cast(), idx);
+            std::arch::x86_64::_mm256_storeu_ps(out[1].as_mut_ptr(), n);
+            std::arch::x86_64::_mm256_storeu_ps(out[2].as_mut_ptr(), f);
+            (out[0], (out[1], out[2]))
+        };
+        for (l, &i) in lanes.iter().enumerate() {
+            let i = i as usize;
+            assert_eq!(single[l].to_bits(), data[i].to_f32().to_bits(), "{} lane {l}", T::NAME);
+            assert_eq!(near[l].to_bits(), data[i].to_f32().to_bits(), "{} lane {l}", T::NAME);
+            assert_eq!(far[l].to_bits(), data[i + 1].to_f32().to_bits(), "{} lane {l}", T::NAME);
+        }
+    }
+
+    #[test]
+    fn gathers_match_the_scalar_reads() {
+        // Values with the sign bit and high bits set, so that a wrong shift or sign shows.
+        gathers_read_each_element(|i| (i as u8).wrapping_mul(37).wrapping_add(200));
+        gathers_read_each_element(|i| (i as i8).wrapping_mul(37).wrapping_sub(100));
+        gathers_read_each_element(|i| (i as u16).wrapping_mul(9_001).wrapping_add(40_000));
+        gathers_read_each_element(|i| (i as i16).wrapping_mul(9_001).wrapping_sub(20_000));
+        gathers_read_each_element(|i| (i as i32).wrapping_mul(-700_001_113));
+        gathers_read_each_element(|i| i as f32 * -1.75 + 0.1);
+    }
 }
