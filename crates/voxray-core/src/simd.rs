@@ -122,6 +122,30 @@ pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3
     CellBatch { values, frac, base }
 }
 
+/// `(data[idx[l]], data[idx[l] + 3])` as `f32` for the 8 lanes of a 1-byte type: both ends of
+/// the 4-byte word at `idx`, one gather.
+///
+/// # Safety
+/// As for [`gather`], `T` is a 1-byte type, and every `idx[l] + 3` is a valid element index.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn gather_ends_u8<T: Voxel>(
+    data: *const u8,
+    idx: std::arch::x86_64::__m256i,
+) -> (std::arch::x86_64::__m256, std::arch::x86_64::__m256) {
+    use std::arch::x86_64::*;
+    let word = _mm256_i32gather_epi32::<1>(data.cast(), idx);
+    let first = _mm256_slli_epi32::<24>(word);
+    let (first, last) = match T::KIND {
+        VoxelKind::U8 => (_mm256_srli_epi32::<24>(first), _mm256_srli_epi32::<24>(word)),
+        VoxelKind::I8 => (_mm256_srai_epi32::<24>(first), _mm256_srai_epi32::<24>(word)),
+        kind => unreachable!("gather_ends_u8 for {kind:?}"),
+    };
+    (_mm256_cvtepi32_ps(first), _mm256_cvtepi32_ps(last))
+}
+
 /// `(data[idx[l]], data[idx[l] + 1])` as `f32` for the 8 lanes, with half the gathers (or, for
 /// 4-byte types, half the element loads) of two [`gather`]s: 4-byte types gather both as one
 /// 8-byte element, 2-byte types as one 4-byte word, 1-byte types as the 4-byte word that ends at
@@ -383,14 +407,40 @@ pub unsafe fn interior_gradients<T: Voxel>(
             _mm256_mullo_epi32(_mm256_loadu_si256(base[a].as_ptr().cast()), _mm256_set1_epi32(g.strides[a])),
         );
     }
-    let mut out = [[0f32; BATCH]; 3];
+    let ptr: *const u8 = data.as_ptr().cast();
+    // The voxel before and after each pair along its axis: `[axis][pair]`. For 1- and 2-byte
+    // voxels with i-neighbour corners, with fewer gathers: along j and k the "before" (and
+    // "after") voxels of pairs 2p and 2p + 1 are i-neighbours (their near corners differ by
+    // one voxel along i), one pair gather each; along i, a 1-byte voxel's before and after are
+    // the two ends of the 4-byte word that starts at the before voxel.
+    let paired = g.corner_offset[1] == 1 && std::mem::size_of::<T>() <= 2;
+    let mut before = [[_mm256_setzero_ps(); 4]; 3];
+    let mut after = [[_mm256_setzero_ps(); 4]; 3];
     for a in 0..3 {
         let stride = _mm256_set1_epi32(g.strides[a]);
+        let at = |pair: usize| _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[PAIRS[a][pair].0]));
+        if paired && a > 0 {
+            for pair in [0, 2] {
+                (before[a][pair], before[a][pair + 1]) = gather_pair::<T>(ptr, _mm256_sub_epi32(at(pair), stride));
+                (after[a][pair], after[a][pair + 1]) =
+                    gather_pair::<T>(ptr, _mm256_add_epi32(at(pair), _mm256_add_epi32(stride, stride)));
+            }
+        } else if paired && std::mem::size_of::<T>() == 1 {
+            for pair in 0..4 {
+                (before[a][pair], after[a][pair]) = gather_ends_u8::<T>(ptr, _mm256_sub_epi32(at(pair), stride));
+            }
+        } else {
+            for pair in 0..4 {
+                before[a][pair] = gather::<T>(ptr, _mm256_sub_epi32(at(pair), stride));
+                after[a][pair] = gather::<T>(ptr, _mm256_add_epi32(at(pair), _mm256_add_epi32(stride, stride)));
+            }
+        }
+    }
+    let mut out = [[0f32; BATCH]; 3];
+    for a in 0..3 {
         let mut acc = _mm256_setzero_ps();
-        for &(near, far) in &PAIRS[a] {
-            let at = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[near]));
-            let before = gather::<T>(data.as_ptr().cast(), _mm256_sub_epi32(at, stride));
-            let after = gather::<T>(data.as_ptr().cast(), _mm256_add_epi32(at, _mm256_add_epi32(stride, stride)));
+        for (pair, &(near, far)) in PAIRS[a].iter().enumerate() {
+            let (before, after) = (before[a][pair], after[a][pair]);
             // acc += w[near] * (v[far] - before) + w[far] * (after - v[near])
             let term = _mm256_add_ps(mul(w[near], _mm256_sub_ps(v[far], before)), mul(w[far], _mm256_sub_ps(after, v[near])));
             acc = _mm256_add_ps(acc, term);
@@ -424,6 +474,23 @@ mod tests {
             std::arch::x86_64::_mm256_storeu_ps(out[2].as_mut_ptr(), f);
             (out[0], (out[1], out[2]))
         };
+        if std::mem::size_of::<T>() == 1 {
+            let starts = [0i32, 1, 2, 3, 4, 5, 6, 7];
+            // SAFETY: AVX2; every start + 3 is below 11.
+            #[allow(unsafe_code)]
+            let (first, last) = unsafe {
+                let idx = std::arch::x86_64::_mm256_loadu_si256(starts.as_ptr().cast());
+                let (f, l) = gather_ends_u8::<T>(data.as_ptr().cast(), idx);
+                let mut out = [[0f32; BATCH]; 2];
+                std::arch::x86_64::_mm256_storeu_ps(out[0].as_mut_ptr(), f);
+                std::arch::x86_64::_mm256_storeu_ps(out[1].as_mut_ptr(), l);
+                (out[0], out[1])
+            };
+            for (l, &i) in starts.iter().enumerate() {
+                assert_eq!(first[l].to_bits(), data[i as usize].to_f32().to_bits(), "{} lane {l}", T::NAME);
+                assert_eq!(last[l].to_bits(), data[i as usize + 3].to_f32().to_bits(), "{} lane {l}", T::NAME);
+            }
+        }
         for (l, &i) in lanes.iter().enumerate() {
             let i = i as usize;
             assert_eq!(single[l].to_bits(), data[i].to_f32().to_bits(), "{} lane {l}", T::NAME);

@@ -545,7 +545,13 @@ mod tests {
         use crate::camera::Camera;
         let blocks = [6usize, 5, 4];
         let dims = [blocks[0] * BLOCK - 3, blocks[1] * BLOCK, blocks[2] * BLOCK - 7];
-        let grid = MinMaxGrid { block: BLOCK, blocks, ranges: vec![[0.0, 0.0]; blocks.iter().product()], fine: None, visibility_cache: VisibilityCache::default() };
+        let grid = MinMaxGrid {
+            block: BLOCK,
+            blocks,
+            ranges: vec![[0.0, 0.0]; blocks.iter().product()],
+            fine: None,
+            visibility_cache: VisibilityCache::default(),
+        };
         // Two drawn clumps and a few single blocks.
         let visible: Vec<bool> = (0..grid.ranges.len())
             .map(|i| {
