@@ -354,10 +354,26 @@ pub unsafe fn lookup_step_if_visible(t: &LutGeometry, v: &[f32; BATCH], n: usize
             return None;
         }
     }
+    // The colours: each lane's two entries as whole 16-byte loads, turned into channel vectors by
+    // a 4x4 transpose per half (16 loads instead of 6 gathers of 8).
+    let (mut ib, mut ia) = ([0i32; BATCH], [0i32; BATCH]);
+    _mm256_storeu_si256(ib.as_mut_ptr().cast(), below);
+    _mm256_storeu_si256(ia.as_mut_ptr().cast(), above);
+    let channels = |index: &[i32; BATCH]| -> [__m256; 3] {
+        // `index` is in floats (entry * 4).
+        let entry = |l: usize| _mm_loadu_ps(t.table.cast::<f32>().add(index[l] as usize));
+        let r: [__m256; 4] = std::array::from_fn(|l| _mm256_set_m128(entry(l + 4), entry(l)));
+        let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+        let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+        let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+        let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+        [_mm256_shuffle_ps::<0x44>(t0, t2), _mm256_shuffle_ps::<0xEE>(t0, t2), _mm256_shuffle_ps::<0x44>(t1, t3)]
+    };
+    let (a, b) = (channels(&ib), channels(&ia));
     let mut out = [[0f32; BATCH]; 4];
     _mm256_storeu_ps(out[3].as_mut_ptr(), alpha);
     for ch in 0..3 {
-        _mm256_storeu_ps(out[ch].as_mut_ptr(), channel(ch as i32));
+        _mm256_storeu_ps(out[ch].as_mut_ptr(), _mm256_add_ps(a[ch], _mm256_mul_ps(_mm256_sub_ps(b[ch], a[ch]), w)));
     }
     Some(out)
 }
