@@ -777,8 +777,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Interpolate-first: the blended scalar's entry. Classify-first: the first corner's,
         // which is the sample's when all 8 corners agree (the others are done one by one).
         let scalars = if MODE == CLASSIFY_FIRST { cells.values[0] } else { trilinear_blend_batch(&cells, self.avx2) };
-        let rgba = if MODE == INTERPOLATE_FIRST {
-            // Most batches of a drawn block can still be all transparent (80% in the CT): they
+        // Whether the entries alone decide which lanes are drawn: always for interpolate-first;
+        // for classify-first without gradients when every lane's corners agree (inside label
+        // regions), since the other lanes are classified one by one below.
+        let entries_decide = MODE == INTERPOLATE_FIRST || (!needs_gradient && cells.all_uniform(n));
+        let rgba = if entries_decide {
+            // Many batches of a drawn block are still all transparent (80% in the CT): they
             // composite nothing, and skip the colour lookups and the gradients.
             match self.lut.lookup_step_batch_if_visible(&scalars, n, self.avx2) {
                 Some(rgba) => rgba,

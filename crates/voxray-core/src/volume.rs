@@ -682,6 +682,18 @@ impl CellBatch {
     pub fn uniform(&self, l: usize) -> bool {
         (1..8).all(|c| self.values[c][l] == self.values[0][l])
     }
+
+    /// Whether [`CellBatch::uniform`] holds for each of the first `n` lanes (lane-parallel).
+    #[inline(always)]
+    pub fn all_uniform(&self, n: usize) -> bool {
+        let mut same = [true; BATCH];
+        for c in 1..8 {
+            for l in 0..BATCH {
+                same[l] &= self.values[c][l] == self.values[0][l];
+            }
+        }
+        same[..n].iter().all(|&s| s)
+    }
 }
 
 /// [`trilinear_blend`] of every lane, in the same operation order (so the same bits); `avx2`:
