@@ -482,7 +482,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 0.0
             } else if let Some(n) = self.specular_power_int {
                 // Integer powers (VTK's default is 10) by multiplication: far cheaper than powf.
-                cos_2theta.powi(n)
+                powi_inline(cos_2theta, n)
             } else {
                 cos_2theta.powf(s.specular_power)
             };
@@ -1599,6 +1599,29 @@ fn next_visible_run(walk: &mut BlockWalk, visible: &[bool], mut s: RunSearch<'_>
     s.stop()
 }
 
+/// `x^n` by square-and-multiply, the loop of compiler-rt's `__powisf2` (which `f32::powi` calls
+/// out of line), so the same bits, inlined into the shading of every visible sample.
+#[inline(always)]
+fn powi_inline(mut x: f32, n: i32) -> f32 {
+    let mut b = n.unsigned_abs();
+    let mut r = 1.0f32;
+    loop {
+        if b & 1 != 0 {
+            r *= x;
+        }
+        b /= 2;
+        if b == 0 {
+            break;
+        }
+        x *= x;
+    }
+    if n < 0 {
+        1.0 / r
+    } else {
+        r
+    }
+}
+
 /// `ceil` without a libm call (the baseline x86-64 target has no rounding instruction).
 #[inline(always)]
 fn ceil_i64(x: f64) -> i64 {
@@ -1743,5 +1766,23 @@ impl<T: Voxel> LayerCaster for RayCaster<'_, T> {
     }
     fn mask_grid(&self, labels: &[i64], show_inside: bool) -> MaskGrid {
         MaskGrid::build(self.data, self.dims, labels, show_inside)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The inlined power gives `f32::powi`'s bits (compiler-rt's loop) for the specular powers
+    /// shading uses.
+    #[test]
+    fn powi_inline_matches_powi() {
+        for n in -3..=128 {
+            for i in 0..=1000 {
+                let x = i as f32 / 1000.0;
+                let (ours, std) = (powi_inline(x, n), std::hint::black_box(x).powi(std::hint::black_box(n)));
+                assert_eq!(ours.to_bits(), std.to_bits(), "{x}^{n}: {ours} vs {std}");
+            }
+        }
     }
 }
