@@ -238,6 +238,11 @@ pub fn correct_opacity(alpha: f32, length_over_unit: f32) -> f32 {
         0.0
     } else if alpha >= 1.0 {
         1.0
+    } else if length_over_unit == 1.0 {
+        // A step of one unit distance (the common case: 1-voxel steps of 1 mm voxels): powf's
+        // exact result for the exponent 1, without the libm call, which in the AVX2 sample loop
+        // also spills the vector registers.
+        1.0 - (1.0 - alpha)
     } else {
         1.0 - (1.0 - alpha).powf(length_over_unit)
     }
@@ -591,6 +596,16 @@ mod tests {
         let missing = lut.lookup(1.0);
         assert_eq!(missing.alpha, 0.5);
         assert_eq!(missing.rgb, LabelTable::fallback_color(1));
+    }
+
+    /// The unit-step shortcut is powf's own result, bit for bit.
+    #[test]
+    fn unit_step_opacity_is_powf_exactly() {
+        for i in 1..10_000 {
+            let a = i as f32 / 10_000.0;
+            let powf = 1.0 - (1.0 - a).powf(std::hint::black_box(1.0f32));
+            assert_eq!(correct_opacity(a, 1.0).to_bits(), powf.to_bits(), "alpha {a}");
+        }
     }
 
     #[test]
