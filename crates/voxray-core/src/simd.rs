@@ -103,10 +103,8 @@ pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3
     );
     assert!(_mm256_testz_si256(outside, outside) == 1, "cell index out of bounds");
     let mut values = [[0f32; BATCH]; 8];
-    // Corners 2c and 2c + 1 are neighbours along i: for 1- and 2-byte voxels, one gather of both
-    // per lane. (4-byte voxels gather faster one by one: the 8-byte pair gathers and their
-    // shuffles cost 3-10% more time in an A/B run.)
-    if g.corner_offset[1] == 1 && std::mem::size_of::<T>() <= 2 {
+    // Corners 2c and 2c + 1 are neighbours along i: one gather of both per lane where it pays.
+    if pairs_along_i::<T>(g) {
         for c in (0..8).step_by(2) {
             let idx = _mm256_add_epi32(origin, _mm256_set1_epi32(g.corner_offset[c]));
             let (near, far) = gather_pair::<T>(data.as_ptr().cast(), idx);
@@ -120,6 +118,14 @@ pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3
         }
     }
     CellBatch { values, frac, base }
+}
+
+/// Whether [`gather_pair`] reads the i-neighbour corners of this geometry's cells: 1- and 2-byte
+/// voxels on an axis of more than one voxel (on a one-voxel axis both "corners" are the same).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn pairs_along_i<T: Voxel>(g: &CellGeometry) -> bool {
+    g.corner_offset[1] == 1 && std::mem::size_of::<T>() <= 2
 }
 
 /// `(data[idx[l]], data[idx[l] + 3])` as `f32` for the 8 lanes of a 1-byte type: both ends of
@@ -146,14 +152,16 @@ unsafe fn gather_ends_u8<T: Voxel>(
     (_mm256_cvtepi32_ps(first), _mm256_cvtepi32_ps(last))
 }
 
-/// `(data[idx[l]], data[idx[l] + 1])` as `f32` for the 8 lanes, with half the gathers (or, for
-/// 4-byte types, half the element loads) of two [`gather`]s: 4-byte types gather both as one
-/// 8-byte element, 2-byte types as one 4-byte word, 1-byte types as the 4-byte word that ends at
-/// `idx + 1` (that starts at the buffer, for the first elements). Each value is converted as
-/// [`gather`] converts it, so the bits are the same.
+/// `(data[idx[l]], data[idx[l] + 1])` as `f32` for the 8 lanes of a 1- or 2-byte type, with half
+/// the gathers of two [`gather`]s: 2-byte types gather both as one 4-byte word, 1-byte types as
+/// the 4-byte word that ends at `idx + 1` (that starts at the buffer, for the first elements).
+/// Each value is converted as [`gather`] converts it, so the bits are the same. (4-byte types
+/// gather faster one by one: 8-byte pair gathers and their shuffles cost 3-10% more time in an
+/// A/B run.)
 ///
 /// # Safety
-/// As for [`gather`], and every `idx[l] + 1` is a valid element index too.
+/// As for [`gather`], `T` is a 1- or 2-byte type, and every `idx[l] + 1` is a valid element
+/// index too.
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
@@ -165,21 +173,6 @@ unsafe fn gather_pair<T: Voxel>(
     use std::arch::x86_64::*;
     let kind = T::KIND;
     match kind {
-        VoxelKind::F32 | VoxelKind::I32 => {
-            // Lanes 0-3 and 4-7 as (near, far) pairs, split apart and back into lane order.
-            let lo = _mm256_i32gather_epi64::<4>(data.cast(), _mm256_castsi256_si128(idx));
-            let hi = _mm256_i32gather_epi64::<4>(data.cast(), _mm256_extracti128_si256::<1>(idx));
-            let (lo, hi) = (_mm256_castsi256_ps(lo), _mm256_castsi256_ps(hi));
-            // shuffle: [l0 l1 l4 l5 | l2 l3 l6 l7]; the permute restores 0..8.
-            let order = |v: __m256| _mm256_castpd_ps(_mm256_permute4x64_pd::<0xD8>(_mm256_castps_pd(v)));
-            let near = order(_mm256_shuffle_ps::<0x88>(lo, hi));
-            let far = order(_mm256_shuffle_ps::<0xDD>(lo, hi));
-            if kind == VoxelKind::F32 {
-                (near, far)
-            } else {
-                (_mm256_cvtepi32_ps(_mm256_castps_si256(near)), _mm256_cvtepi32_ps(_mm256_castps_si256(far)))
-            }
-        }
         VoxelKind::U16 | VoxelKind::I16 => {
             let word = _mm256_i32gather_epi32::<2>(data.cast(), idx);
             let (near, far) = if kind == VoxelKind::U16 {
@@ -205,7 +198,7 @@ unsafe fn gather_pair<T: Voxel>(
             };
             (_mm256_cvtepi32_ps(near), _mm256_cvtepi32_ps(far))
         }
-        VoxelKind::U32 | VoxelKind::F64 => unreachable!("no gather for {kind:?}"),
+        _ => unreachable!("no pair gather for {kind:?}"),
     }
 }
 
@@ -294,7 +287,7 @@ pub unsafe fn corner_extreme(c: &[[f32; BATCH]; 8], maximum: bool) -> [f32; BATC
     out
 }
 
-/// What [`lookup_step`] needs of a [`crate::transfer::ScalarLut`].
+/// What [`lookup_step_if_visible`] needs of a [`crate::transfer::ScalarLut`].
 #[derive(Clone, Copy, Debug)]
 pub struct LutGeometry {
     pub table: *const [f32; 4],
@@ -305,25 +298,14 @@ pub struct LutGeometry {
     pub labels: bool,
 }
 
-/// [`crate::transfer::ScalarLut::lookup_step`] of 8 values: `[channel][lane]`, same bits.
+/// [`crate::transfer::ScalarLut::lookup_step`] of 8 values, `[channel][lane]`, same bits; or
+/// `None` when none of the first `n` lanes has a non-zero opacity (`n = 0`: always the entries).
+/// The opacities are gathered first, so an all-transparent batch costs a quarter of the table
+/// reads.
 ///
 /// # Safety
 /// The CPU has AVX2; `t` describes a live table of `t.entries` entries (at most 2^24), and
 /// `t.last = entries - 1`.
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-#[target_feature(enable = "avx2")]
-#[inline]
-pub unsafe fn lookup_step(t: &LutGeometry, v: &[f32; BATCH]) -> [[f32; BATCH]; 4] {
-    lookup_step_if_visible(t, v, 0).unwrap_or([[0.0; BATCH]; 4])
-}
-
-/// [`lookup_step`], or `None` when none of the first `n` lanes has a non-zero opacity (`n = 0`:
-/// always the entries). The opacities are gathered first, so an all-transparent batch costs a
-/// quarter of the table reads.
-///
-/// # Safety
-/// As for [`lookup_step`].
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
@@ -429,7 +411,7 @@ pub unsafe fn interior_gradients<T: Voxel>(
     // "after") voxels of pairs 2p and 2p + 1 are i-neighbours (their near corners differ by
     // one voxel along i), one pair gather each; along i, a 1-byte voxel's before and after are
     // the two ends of the 4-byte word that starts at the before voxel.
-    let paired = g.corner_offset[1] == 1 && std::mem::size_of::<T>() <= 2;
+    let paired = pairs_along_i::<T>(g);
     let mut before = [[_mm256_setzero_ps(); 4]; 3];
     let mut after = [[_mm256_setzero_ps(); 4]; 3];
     for a in 0..3 {
@@ -470,8 +452,9 @@ pub unsafe fn interior_gradients<T: Voxel>(
 mod tests {
     use super::*;
 
-    /// Both gathers read every element as `Voxel::to_f32` converts it, including the first
-    /// elements of the buffer (where the 1-byte reads start at the buffer) and the last.
+    /// The gathers read every element as `Voxel::to_f32` converts it (pairs for the 1- and 2-byte
+    /// types), including the first elements of the buffer (where the 1-byte reads start at the
+    /// buffer) and the last.
     fn gathers_read_each_element<T: Voxel>(make: impl Fn(usize) -> T) {
         if !has_avx2() {
             return;
@@ -480,14 +463,17 @@ mod tests {
         let lanes = [0i32, 1, 2, 3, 5, 7, 8, 9];
         // SAFETY: AVX2 was detected; every index and index + 1 is below data.len() = 11, and the
         // buffer holds at least 4 bytes.
+        let narrow = std::mem::size_of::<T>() <= 2;
         #[allow(unsafe_code)]
         let (single, (near, far)) = unsafe {
             let idx = std::arch::x86_64::_mm256_loadu_si256(lanes.as_ptr().cast());
             let mut out = [[0f32; BATCH]; 3];
             std::arch::x86_64::_mm256_storeu_ps(out[0].as_mut_ptr(), gather::<T>(data.as_ptr().cast(), idx));
-            let (n, f) = gather_pair::<T>(data.as_ptr().cast(), idx);
-            std::arch::x86_64::_mm256_storeu_ps(out[1].as_mut_ptr(), n);
-            std::arch::x86_64::_mm256_storeu_ps(out[2].as_mut_ptr(), f);
+            if narrow {
+                let (n, f) = gather_pair::<T>(data.as_ptr().cast(), idx);
+                std::arch::x86_64::_mm256_storeu_ps(out[1].as_mut_ptr(), n);
+                std::arch::x86_64::_mm256_storeu_ps(out[2].as_mut_ptr(), f);
+            }
             (out[0], (out[1], out[2]))
         };
         if std::mem::size_of::<T>() == 1 {
@@ -510,8 +496,10 @@ mod tests {
         for (l, &i) in lanes.iter().enumerate() {
             let i = i as usize;
             assert_eq!(single[l].to_bits(), data[i].to_f32().to_bits(), "{} lane {l}", T::NAME);
-            assert_eq!(near[l].to_bits(), data[i].to_f32().to_bits(), "{} lane {l}", T::NAME);
-            assert_eq!(far[l].to_bits(), data[i + 1].to_f32().to_bits(), "{} lane {l}", T::NAME);
+            if narrow {
+                assert_eq!(near[l].to_bits(), data[i].to_f32().to_bits(), "{} lane {l}", T::NAME);
+                assert_eq!(far[l].to_bits(), data[i + 1].to_f32().to_bits(), "{} lane {l}", T::NAME);
+            }
         }
     }
 

@@ -115,16 +115,15 @@ impl MinMaxGrid {
     /// (`ScalarLut::same_visibility`, an exact test, so stale flags never hide a visible voxel),
     /// else classified now and remembered.
     pub fn visibility(&self, lut: &ScalarLut) -> Arc<Visibility> {
-        if let Some(hit) = {
+        {
             let mut slots = self.visibility_cache.slots();
-            slots.iter().position(|(key, _)| lut.same_visibility(key)).map(|i| {
+            if let Some(i) = slots.iter().position(|(key, _)| lut.same_visibility(key)) {
+                // Most recent first.
                 let entry = slots.remove(i);
                 let hit = entry.1.clone();
                 slots.insert(0, entry);
-                hit
-            })
-        } {
-            return hit;
+                return hit;
+            }
         }
         // Classified outside the lock: another thread may classify the same table meanwhile,
         // which costs time but gives the same flags.

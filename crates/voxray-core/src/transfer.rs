@@ -477,23 +477,7 @@ impl ScalarLut {
     /// `[channel][lane]`. `avx2`: with AVX2 gathers (only where [`crate::simd::has_avx2`]).
     #[inline(always)]
     pub fn lookup_step_batch(&self, v: &[f32; BATCH], avx2: bool) -> [[f32; BATCH]; 4] {
-        #[cfg(target_arch = "x86_64")]
-        if avx2 {
-            debug_assert!(crate::simd::has_avx2());
-            // SAFETY: callers pass `avx2` only where the CPU has it; the table is this one's,
-            // with at most MAX_DENSE_LABELS (2^24) entries and `last = len - 1`.
-            #[allow(unsafe_code)]
-            return unsafe { crate::simd::lookup_step(&self.geometry(), v) };
-        }
-        let mut out = [[0f32; BATCH]; 4];
-        for l in 0..BATCH {
-            let (i, j, t) = self.locate(v[l]);
-            let (a, b) = (&self.step_rgba[i], &self.step_rgba[j]);
-            for c in 0..4 {
-                out[c][l] = a[c] + (b[c] - a[c]) * t;
-            }
-        }
-        out
+        self.lookup_step_lanes(v, 0, avx2).unwrap_or([[0.0; BATCH]; 4])
     }
 
     /// [`ScalarLut::lookup_step_batch`], or `None` when none of the first `n` lanes (`1..=BATCH`)
@@ -502,10 +486,17 @@ impl ScalarLut {
     #[inline(always)]
     pub fn lookup_step_batch_if_visible(&self, v: &[f32; BATCH], n: usize, avx2: bool) -> Option<[[f32; BATCH]; 4]> {
         debug_assert!((1..=BATCH).contains(&n));
+        self.lookup_step_lanes(v, n, avx2)
+    }
+
+    /// Both batch lookups: `None` when `n > 0` and none of the first `n` lanes is visible.
+    #[inline(always)]
+    fn lookup_step_lanes(&self, v: &[f32; BATCH], n: usize, avx2: bool) -> Option<[[f32; BATCH]; 4]> {
         #[cfg(target_arch = "x86_64")]
         if avx2 {
             debug_assert!(crate::simd::has_avx2());
-            // SAFETY: as in lookup_step_batch.
+            // SAFETY: callers pass `avx2` only where the CPU has it; the table is this one's,
+            // with at most MAX_DENSE_LABELS (2^24) entries and `last = len - 1`.
             #[allow(unsafe_code)]
             return unsafe { crate::simd::lookup_step_if_visible(&self.geometry(), v, n) };
         }
@@ -515,7 +506,7 @@ impl ScalarLut {
             let (a, b) = (self.step_rgba[i][3], self.step_rgba[j][3]);
             a + (b - a) * t
         });
-        if alpha[..n].iter().all(|&a| a <= 0.0) {
+        if n > 0 && alpha[..n].iter().all(|&a| a <= 0.0) {
             return None;
         }
         let mut out = [[0f32; BATCH]; 4];
