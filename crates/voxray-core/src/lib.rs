@@ -13,6 +13,7 @@
 //! - Colours are linear RGB in `[0, 1]`; images are premultiplied RGBA rows from the top.
 
 pub mod camera;
+pub mod cell_bounds;
 pub mod error;
 pub mod math;
 pub mod property;

@@ -20,6 +20,7 @@ use crate::transfer::{correct_opacity, Classifier, LutEntry, PiecewiseFunction, 
 use std::cell::Cell as StdCell;
 use std::sync::Arc;
 
+use crate::cell_bounds::CellBounds;
 use crate::scene::{LayerCaster, MaskGrid, MaskRay};
 use crate::skip::{BlockWalk, MinMaxGrid, StartDepth, Visibility};
 use crate::volume::{
@@ -163,6 +164,9 @@ pub struct RayCaster<'a, T: Voxel> {
     /// Per block of both grids: may any sample in it have non-zero opacity? Only for the modes
     /// where a transparent sample contributes nothing (composite, additive); `None` otherwise.
     visible_blocks: Option<Arc<Visibility>>,
+    /// Linear MIP and MinIP with skipping and the batched loops: the volume's sample bounds, with
+    /// which a batch whose cells cannot beat the running extreme is passed over unread.
+    cell_bounds: Option<Arc<CellBounds>>,
     /// With `visible_blocks` (and skipping, no cropping or clipping): where each group of
     /// [`GROUP`]x[`GROUP`] composite rays may first reach a drawn block.
     start_depth: Option<StartDepth>,
@@ -216,6 +220,14 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Which blocks the table may draw, kept with the grid for the next render.
         let visible_blocks =
             matches!(property.blend, BlendMode::Composite | BlendMode::Additive).then(|| minmax.visibility(&lut));
+        let maximum = match property.blend {
+            BlendMode::MaximumIntensity => Some(true),
+            BlendMode::MinimumIntensity => Some(false),
+            _ => None,
+        };
+        let cell_bounds = maximum
+            .filter(|_| settings.empty_space_skipping && settings.simd && property.interpolation == Interpolation::Linear)
+            .map(|maximum| minmax.cell_bounds(data, dims, maximum));
         let (label_gradient_opacity, label_gradient_functions) = match &property.classifier {
             Classifier::Labels(table) if !table.gradient_opacity.is_empty() => {
                 let lo = lut.domain().0 as i64;
@@ -269,6 +281,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             inv_data_span: if span > 0.0 { (1.0 / span) as f32 } else { 1.0 },
             iso_values,
             minmax,
+            cell_bounds,
             visible_blocks,
             skipping: settings.empty_space_skipping,
             simd: settings.simd,
@@ -1183,7 +1196,13 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                         }
                     }
                     Piece::Batch { first, n } => {
-                        let cells = self.sampler.cells(&grid.positions(first, self.avx2));
+                        let p = grid.positions(first, self.avx2);
+                        if let Some(bounds) = self.cell_bounds.as_deref().filter(|b| b.maximum == maximum) {
+                            if !self.sampler.cells_may_beat(bounds, &p, best.get(), n, self.avx2) {
+                                continue;
+                            }
+                        }
+                        let cells = self.sampler.cells(&p);
                         let extremes = corner_extreme_batch(&cells, maximum, self.avx2);
                         let s = trilinear_blend_batch(&cells, self.avx2);
                         for l in 0..n {

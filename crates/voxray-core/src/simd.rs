@@ -13,6 +13,7 @@
 //! exposes gathers with run-time feature selection; everything else stays portable code that the
 //! compiler vectorises.
 
+use crate::cell_bounds::CellBounds;
 use crate::volume::{CellBatch, Voxel, VoxelKind, BATCH};
 
 /// Whether this CPU has what the AVX2 paths use (AVX2, FMA, BMI1/2, LZCNT: x86-64-v3).
@@ -118,6 +119,48 @@ pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3
         }
     }
     CellBatch { values, frac, base }
+}
+
+/// [`crate::volume::Sampler::cells_may_beat`]: whether the group bound of any of the first `n`
+/// lanes' cells beats `best` (above it for MIP bounds, below for MinIP).
+///
+/// # Safety
+/// The CPU has AVX2; `g` is the geometry of a sampler over a grid whose groups are
+/// `bounds.groups` (`CellBounds::groups_for`), and `bounds.q` has fewer than `i32::MAX` entries
+/// (this is checked: an index out of bounds panics).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn cells_may_beat(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: f32, n: usize) -> bool {
+    use std::arch::x86_64::*;
+    let [gx, gy, _] = bounds.groups;
+    let group_strides = [1, gx as i32, (gx * gy) as i32];
+    let mut idx = _mm256_setzero_si256();
+    for a in 0..3 {
+        // The cell base exactly as `cells` computes it, then its group.
+        let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), _mm256_set1_ps(g.max_index[a]));
+        let b = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(g.max_base[a]));
+        idx = _mm256_add_epi32(idx, _mm256_mullo_epi32(_mm256_srli_epi32::<1>(b), _mm256_set1_epi32(group_strides[a])));
+    }
+    // The last real entry is q.len() - 2: its 4-byte word ends in the padding entry.
+    let outside = _mm256_or_si256(
+        _mm256_cmpgt_epi32(idx, _mm256_set1_epi32(bounds.q.len() as i32 - 2)),
+        _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx),
+    );
+    assert!(_mm256_testz_si256(outside, outside) == 1, "cell group index out of bounds");
+    // Little-endian: entry idx is the low half of the word at byte 2 * idx.
+    let word = _mm256_i32gather_epi32::<2>(bounds.q.as_ptr().cast(), idx);
+    let q = _mm256_cvtepi32_ps(_mm256_and_si256(word, _mm256_set1_epi32(0xFFFF)));
+    // decode(): lo + q * step, the same two operations.
+    let bound = _mm256_add_ps(_mm256_set1_ps(bounds.lo), _mm256_mul_ps(q, _mm256_set1_ps(bounds.step)));
+    let beats = if bounds.maximum {
+        _mm256_cmp_ps::<_CMP_GT_OQ>(bound, _mm256_set1_ps(best))
+    } else {
+        _mm256_cmp_ps::<_CMP_LT_OQ>(bound, _mm256_set1_ps(best))
+    };
+    let lanes = (1u32 << n) - 1;
+    (_mm256_movemask_ps(beats) as u32) & lanes != 0
 }
 
 /// Whether [`gather_pair`] reads the i-neighbour corners of this geometry's cells: 1- and 2-byte

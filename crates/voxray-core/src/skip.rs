@@ -8,10 +8,11 @@
 //! whole range classifies to zero opacity can be skipped without changing a single bit.
 
 use crate::camera::RayGenerator;
+use crate::cell_bounds::CellBounds;
 use crate::math::{self, Mat4};
 use crate::transfer::{ScalarLut, VisibilityKey};
 use crate::volume::{min_max, Voxel};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, OnceLock};
 
 /// Voxels per block edge.
 pub const BLOCK: usize = 8;
@@ -35,6 +36,8 @@ pub struct MinMaxGrid {
     pub fine: Option<Box<MinMaxGrid>>,
     /// What the last few transfer functions draw of this grid (see [`MinMaxGrid::visibility`]).
     pub visibility_cache: VisibilityCache,
+    /// The MIP and MinIP sample bounds of the grid's volume (see [`MinMaxGrid::cell_bounds`]).
+    pub cell_bounds: CellBoundsCache,
 }
 
 /// Which blocks of a [`MinMaxGrid`] (and of its fine grid) one transfer function may draw.
@@ -94,6 +97,31 @@ impl std::fmt::Debug for VisibilityCache {
     }
 }
 
+/// The [`CellBounds`] of a grid's volume, for MIP (`[0]`) and MinIP (`[1]`), each built the
+/// first time a render asks for it and kept with the grid (a quarter byte per voxel each). Like
+/// [`VisibilityCache`] it holds only derived data: a clone starts empty, and it takes no part in
+/// comparisons.
+#[derive(Default)]
+pub struct CellBoundsCache([OnceLock<Arc<CellBounds>>; 2]);
+
+impl Clone for CellBoundsCache {
+    fn clone(&self) -> Self {
+        CellBoundsCache::default()
+    }
+}
+
+impl PartialEq for CellBoundsCache {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for CellBoundsCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "CellBoundsCache(max: {}, min: {})", self.0[0].get().is_some(), self.0[1].get().is_some())
+    }
+}
+
 impl MinMaxGrid {
     /// The [`BLOCK`]³ grid of `data`, with its [`FINE_BLOCK`]³ grid: one pass over the voxels
     /// builds the fine ranges, and each coarse range is the union of its fine blocks' (a coarse
@@ -108,7 +136,26 @@ impl MinMaxGrid {
             let dst = &mut ranges[parent];
             *dst = [dst[0].min(r[0]), dst[1].max(r[1])];
         }
-        MinMaxGrid { block: BLOCK, blocks, ranges, fine: Some(Box::new(fine)), visibility_cache: VisibilityCache::default() }
+        MinMaxGrid {
+            block: BLOCK,
+            blocks,
+            ranges,
+            fine: Some(Box::new(fine)),
+            visibility_cache: VisibilityCache::default(),
+            cell_bounds: CellBoundsCache::default(),
+        }
+    }
+
+    /// The MIP (`maximum`) or MinIP bounds of `data`, the volume this grid was built from: the
+    /// kept ones, else built now (one pass over the voxels) and kept.
+    pub fn cell_bounds<T: Voxel>(&self, data: &[T], dims: [usize; 3], maximum: bool) -> Arc<CellBounds> {
+        let slot = &self.cell_bounds.0[usize::from(!maximum)];
+        slot.get_or_init(|| {
+            // The blocks' ranges cover every voxel: their union is the volume's range.
+            let range = self.ranges.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), r| (lo.min(r[0]), hi.max(r[1])));
+            Arc::new(CellBounds::build(data, dims, maximum, range))
+        })
+        .clone()
     }
 
     /// Which blocks `lut` may draw: the cached answer when a recent table drew the same values
@@ -176,7 +223,14 @@ impl MinMaxGrid {
                 }
             }
         }
-        MinMaxGrid { block, blocks, ranges, fine: None, visibility_cache: VisibilityCache::default() }
+        MinMaxGrid {
+            block,
+            blocks,
+            ranges,
+            fine: None,
+            visibility_cache: VisibilityCache::default(),
+            cell_bounds: CellBoundsCache::default(),
+        }
     }
 
     /// The grid composite rays walk: the fine one where there is one.
@@ -550,6 +604,7 @@ mod tests {
             ranges: vec![[0.0, 0.0]; blocks.iter().product()],
             fine: None,
             visibility_cache: VisibilityCache::default(),
+            cell_bounds: CellBoundsCache::default(),
         };
         // Two drawn clumps and a few single blocks.
         let visible: Vec<bool> = (0..grid.ranges.len())

@@ -14,6 +14,7 @@
 use crate::error::{Error, Result};
 use std::sync::Arc;
 
+use crate::cell_bounds::CellBounds;
 use crate::math::{self, Mat3, Mat4, Vec3};
 use crate::simd;
 use crate::skip::MinMaxGrid;
@@ -580,6 +581,38 @@ impl<'a, T: Voxel> Sampler<'a, T> {
             }
         }
         CellBatch { values, frac, base }
+    }
+
+    /// Whether any of the first `n` lanes' cells (the ones [`Sampler::cells`] finds for `p`) lies
+    /// in a group whose bound beats `best`: above it for MIP bounds, below it for MinIP. When
+    /// not, no corner of any of them beats `best` either. `avx2`: with AVX2 (only where
+    /// [`simd::has_avx2`]).
+    ///
+    /// # Panics
+    /// If `bounds` is not of this sampler's grid.
+    #[inline(always)]
+    pub fn cells_may_beat(&self, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: f32, n: usize, avx2: bool) -> bool {
+        debug_assert!(n <= BATCH);
+        assert_eq!(bounds.groups, CellBounds::groups_for(self.dims), "cell bounds of another grid");
+        #[cfg(target_arch = "x86_64")]
+        if avx2 && bounds.q.len() < i32::MAX as usize {
+            debug_assert!(simd::has_avx2());
+            // SAFETY: callers pass `avx2` only where the CPU has it; the groups were checked
+            // just above, the length here, and the kernel checks its indices.
+            #[allow(unsafe_code)]
+            return unsafe { simd::cells_may_beat(&self.geometry(), bounds, p, best, n) };
+        }
+        let _ = avx2;
+        (0..n).any(|l| {
+            let base: [usize; 3] =
+                std::array::from_fn(|a| floor_index(clamp_index(p[a][l], self.max_index[a])).min(self.max_base[a]) as usize);
+            let bound = bounds.bound(base);
+            if bounds.maximum {
+                bound > best
+            } else {
+                bound < best
+            }
+        })
     }
 
     /// What the AVX2 kernels need to read this sampler's cells (the casts to i32 are exact where

@@ -1,0 +1,300 @@
+//! Bounds of the samples of small groups of cells, for MIP and MinIP.
+//!
+//! A linear MIP sample is passed over when none of its cell's 8 corners beats the running
+//! maximum (the interpolant lies between them), but finding that out takes the 8 corner reads the
+//! sample itself would. In the bench scenes 59–75% of the MIP batches that reach the sample loop
+//! (in blocks the block walk could not pass over) have no lane that could beat it. A
+//! [`CellBounds`] answers for a whole batch with one 16-bit read per lane: the largest (MIP) or
+//! smallest (MinIP) voxel of each group of 2x2x2 cells, quantised outward to 16 bits so that the
+//! grid costs a quarter byte per voxel. Only a batch in which no lane's bound beats the running
+//! extreme is passed over, and then every lane's corners would have failed the per-sample test
+//! too, so the image keeps its bits.
+
+use crate::volume::Voxel;
+
+/// Cells per group edge.
+pub const CELL_GROUP: usize = 2;
+
+/// Per group of [`CELL_GROUP`]³ cells, a bound of its voxels: the largest, rounded up
+/// (`maximum`), or the smallest, rounded down, as `lo + q * step` with a 16-bit `q`.
+///
+/// Cell `b` along an axis (the one [`crate::volume::Sampler::cell`] gives, `b <= max_base`)
+/// belongs to group `b / 2`, which holds the voxels `2g ..= 2g + 2` (clamped to the grid).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CellBounds {
+    /// Upper bounds (MIP) or lower bounds (MinIP).
+    pub maximum: bool,
+    /// Groups along (i, j, k).
+    pub groups: [usize; 3],
+    /// The quantised bounds, i fastest, and one more entry: the AVX2 check reads each bound as
+    /// the low half of a 4-byte word.
+    pub q: Vec<u16>,
+    pub lo: f32,
+    pub step: f32,
+}
+
+impl CellBounds {
+    /// Groups along each axis of a grid of `dims` voxels.
+    pub fn groups_for(dims: [usize; 3]) -> [usize; 3] {
+        dims.map(|n| n.saturating_sub(2) / CELL_GROUP + 1)
+    }
+
+    /// The bounds of `data` (`dims` voxels, finite values from `lo` to `hi` as `f32`). One pass
+    /// over the voxels, a slice of `k` at a time: each slice's groups along i, then j, then
+    /// folded into the group layer along k that is open; a layer is quantised once complete.
+    pub fn build<T: Voxel>(data: &[T], dims: [usize; 3], maximum: bool, (lo, hi): (f32, f32)) -> Self {
+        let step = quantum(lo, hi);
+        let quant = Quantiser { lo, step, maximum };
+        let groups = Self::groups_for(dims);
+        let [nx, ny, nz] = dims;
+        let [gx, gy, gz] = groups;
+        let red = |a: f32, b: f32| if maximum { a.max(b) } else { a.min(b) };
+        // Group g along an axis of n voxels holds voxels 2g ..= 2g + 2, clamped.
+        let span = |g: usize, n: usize| [2 * g, (2 * g + 1).min(n - 1), (2 * g + 2).min(n - 1)];
+        let mut q = vec![0u16; gx * gy * gz + 1];
+        let mut rows = vec![0f32; gx * ny];
+        let mut slice = vec![0f32; gx * gy];
+        // The open layer along k: the fold of its slices so far.
+        let mut layer = vec![0f32; gx * gy];
+        let mut open = false;
+        for k in 0..nz {
+            for j in 0..ny {
+                let row = &data[(k * ny + j) * nx..(k * ny + j + 1) * nx];
+                for (g, r) in rows[j * gx..(j + 1) * gx].iter_mut().enumerate() {
+                    let [a, b, c] = span(g, nx);
+                    *r = red(red(row[a].to_f32(), row[b].to_f32()), row[c].to_f32());
+                }
+            }
+            for gj in 0..gy {
+                let [a, b, c] = span(gj, ny).map(|j| &rows[j * gx..(j + 1) * gx]);
+                for (g, s) in slice[gj * gx..(gj + 1) * gx].iter_mut().enumerate() {
+                    *s = red(red(a[g], b[g]), c[g]);
+                }
+            }
+            // Slice k is the last of layer k/2 - 1 (even k > 0) and the first of layer k/2.
+            let g = k / 2;
+            if open {
+                for (l, &s) in layer.iter_mut().zip(&slice) {
+                    *l = red(*l, s);
+                }
+            }
+            if k % 2 == 0 && k > 0 {
+                quant.layer(&layer, &mut q[(g - 1) * gx * gy..g * gx * gy]);
+                open = false;
+            }
+            if !open && g < gz {
+                layer.copy_from_slice(&slice);
+                open = true;
+            }
+        }
+        if open {
+            quant.layer(&layer, &mut q[(gz - 1) * gx * gy..gz * gx * gy]);
+        }
+        CellBounds { maximum, groups, q, lo, step }
+    }
+
+    /// The bound of the group holding cell `base`, as the AVX2 check computes it.
+    #[inline(always)]
+    pub fn bound(&self, base: [usize; 3]) -> f32 {
+        let [gx, gy, _] = self.groups;
+        let g = base[0] / CELL_GROUP + gx * (base[1] / CELL_GROUP + gy * (base[2] / CELL_GROUP));
+        decode(self.lo, self.step, self.q[g])
+    }
+}
+
+/// The value of a quantised bound. The AVX2 check computes it with the same two operations.
+#[inline(always)]
+pub fn decode(lo: f32, step: f32, q: u16) -> f32 {
+    lo + f32::from(q) * step
+}
+
+/// The smallest step with `decode(lo, step, u16::MAX) >= hi`, so that every value of
+/// `[lo, hi]` has an upper bound (0 where `lo == hi`: every bound is `lo`).
+fn quantum(lo: f32, hi: f32) -> f32 {
+    if hi <= lo {
+        return 0.0;
+    }
+    let mut step = ((f64::from(hi) - f64::from(lo)) / f64::from(u16::MAX)) as f32;
+    while decode(lo, step, u16::MAX) < hi {
+        step = step.next_up();
+    }
+    step
+}
+
+/// Rounds values to their 16-bit bounds.
+struct Quantiser {
+    lo: f32,
+    step: f32,
+    maximum: bool,
+}
+
+impl Quantiser {
+    fn layer(&self, values: &[f32], out: &mut [u16]) {
+        for (o, &v) in out.iter_mut().zip(values) {
+            *o = self.bound(v);
+        }
+    }
+
+    /// The smallest `q` whose value is at least `v` (`maximum`), else the largest whose value is
+    /// at most `v`. `v` lies in `[lo, hi]`; `decode` is monotonic in `q`, so a first guess from
+    /// the division is moved to the exact answer in a step or two.
+    fn bound(&self, v: f32) -> u16 {
+        if self.step == 0.0 {
+            return 0;
+        }
+        let at = |q: u16| decode(self.lo, self.step, q);
+        let guess = ((f64::from(v) - f64::from(self.lo)) / f64::from(self.step)).clamp(0.0, f64::from(u16::MAX));
+        if self.maximum {
+            let mut q = guess.ceil() as u16;
+            while q > 0 && at(q - 1) >= v {
+                q -= 1;
+            }
+            while at(q) < v {
+                q += 1;
+            }
+            q
+        } else {
+            let mut q = guess.floor() as u16;
+            while q < u16::MAX && at(q + 1) <= v {
+                q += 1;
+            }
+            while at(q) > v {
+                q -= 1;
+            }
+            q
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small deterministic volume of `f32` values over a wide range, with a spike.
+    fn volume(dims: [usize; 3]) -> Vec<f32> {
+        let mut x = 12345u32;
+        (0..dims[0] * dims[1] * dims[2])
+            .map(|i| {
+                x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+                if i == 17 {
+                    1.0e4
+                } else {
+                    ((x >> 8) % 20_000) as f32 * 0.37 - 1500.0
+                }
+            })
+            .collect()
+    }
+
+    /// Every group's bound against its voxels, from a brute-force fold: the bound holds (at or
+    /// above every voxel for MIP, at or below for MinIP), and it is within one quantum of the
+    /// extreme (so the grid does prune).
+    #[test]
+    fn bounds_hold_and_are_tight() {
+        for dims in [[7, 6, 5], [2, 9, 4], [1, 5, 3], [8, 1, 1], [1, 1, 1]] {
+            let data = volume(dims);
+            for maximum in [true, false] {
+                let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+                let b = CellBounds::build(&data, dims, maximum, range);
+                assert_eq!(b.groups, CellBounds::groups_for(dims));
+                assert_eq!(b.q.len(), b.groups.iter().product::<usize>() + 1);
+                for gk in 0..b.groups[2] {
+                    for gj in 0..b.groups[1] {
+                        for gi in 0..b.groups[0] {
+                            let g = [gi, gj, gk];
+                            let range = |a: usize| (2 * g[a])..=(2 * g[a] + 2).min(dims[a] - 1);
+                            let mut extreme = if maximum { f32::NEG_INFINITY } else { f32::INFINITY };
+                            for k in range(2) {
+                                for j in range(1) {
+                                    for i in range(0) {
+                                        let v = data[i + dims[0] * (j + dims[1] * k)];
+                                        extreme = if maximum { extreme.max(v) } else { extreme.min(v) };
+                                    }
+                                }
+                            }
+                            let bound = b.bound([2 * gi, 2 * gj, 2 * gk]);
+                            assert_eq!(bound, b.bound([(2 * gi + 1).min(dims[0].saturating_sub(2)), 2 * gj, 2 * gk]));
+                            if maximum {
+                                assert!(
+                                    bound >= extreme && bound - extreme <= b.step * 1.01,
+                                    "{dims:?} {g:?}: {bound} vs {extreme}"
+                                );
+                            } else {
+                                assert!(
+                                    bound <= extreme && extreme - bound <= b.step * 1.01,
+                                    "{dims:?} {g:?}: {bound} vs {extreme}"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// `Sampler::cells_may_beat`, AVX2 and portable, on batches of positions in and around the
+    /// grid (clamped the way the cells are): both give the same answer, and where it is "no",
+    /// no corner of any of the lanes' cells beats the running extreme. Both answers occur.
+    #[test]
+    fn batch_check_is_exact_on_both_paths() {
+        use crate::volume::{Sampler, BATCH};
+        let dims = [9, 7, 6];
+        let data = volume(dims);
+        let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let mut sampler = Sampler::new(&data, dims);
+        sampler.use_gathers(true);
+        let mut x = 7u32;
+        let mut unit = || {
+            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            f32::from((x >> 16) as u16) / 65535.0
+        };
+        for maximum in [true, false] {
+            let bounds = CellBounds::build(&data, dims, maximum, range);
+            let mut answers = [0usize; 2];
+            for _ in 0..4000 {
+                let p: [[f32; BATCH]; 3] =
+                    std::array::from_fn(|a| std::array::from_fn(|_| unit() * (dims[a] as f32 + 2.0) - 1.0));
+                let n = 1 + (unit() * (BATCH as f32 - 0.01)) as usize;
+                // Half the time a uniform value, half the time near the batch's own corner
+                // extreme (within two quanta either way), where the decision is tight.
+                let best = if unit() < 0.5 {
+                    range.0 + unit() * (range.1 - range.0)
+                } else {
+                    let cells = sampler.cells(&p);
+                    let all = (0..n).flat_map(|l| (0..8).map(move |c| cells.values[c][l]));
+                    let e = if maximum { all.fold(f32::NEG_INFINITY, f32::max) } else { all.fold(f32::INFINITY, f32::min) };
+                    e + (unit() * 4.0 - 2.0) * bounds.step
+                };
+                let portable = sampler.cells_may_beat(&bounds, &p, best, n, false);
+                let fast = sampler.cells_may_beat(&bounds, &p, best, n, crate::simd::has_avx2());
+                assert_eq!(portable, fast, "{p:?} best {best} n {n}");
+                answers[usize::from(portable)] += 1;
+                if !portable {
+                    let cells = sampler.cells(&p);
+                    for l in 0..n {
+                        let corners = (0..8).map(|c| cells.values[c][l]);
+                        assert!(corners.clone().all(|c| if maximum { c <= best } else { c >= best }), "lane {l} of {p:?}");
+                    }
+                }
+            }
+            assert!(answers.iter().all(|&a| a > 100), "{answers:?}");
+        }
+    }
+
+    /// The quantiser's edge cases: a constant volume, the range's ends, and a range whose ends
+    /// are far apart in magnitude.
+    #[test]
+    fn quantiser_edges() {
+        let b = CellBounds::build(&[3.5f32; 8], [2, 2, 2], true, (3.5, 3.5));
+        assert_eq!((b.step, b.bound([0, 0, 0])), (0.0, 3.5));
+        for (lo, hi) in [(-1.0e30f32, 1.0e30f32), (0.0, 1.0), (-3.0, 1.0e-7), (1.0, 1.0 + 1.0e-6)] {
+            let step = quantum(lo, hi);
+            assert!(decode(lo, step, u16::MAX) >= hi);
+            for v in [lo, hi, lo + (hi - lo) / 3.0, hi - (hi - lo) / 7.0] {
+                let up = Quantiser { lo, step, maximum: true }.bound(v);
+                let down = Quantiser { lo, step, maximum: false }.bound(v);
+                assert!(decode(lo, step, up) >= v && (up == 0 || decode(lo, step, up - 1) < v));
+                assert!(decode(lo, step, down) <= v && (down == u16::MAX || decode(lo, step, down + 1) > v));
+            }
+        }
+    }
+}
