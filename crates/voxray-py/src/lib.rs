@@ -542,7 +542,8 @@ fn render_scene<'py>(
             })
         })?
         .map_err(err)?;
-    let flat: Vec<f32> = rgba.iter().flatten().copied().collect();
+    // The same allocation as f32s (same alignment, same bytes): numpy takes it over, no copy.
+    let flat: Vec<f32> = bytemuck::allocation::cast_vec(rgba);
     let out = numpy::PyArray1::from_vec(py, flat);
     Ok((out.reshape([height, width, 4])?, used))
 }
