@@ -1082,7 +1082,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// value of its left and upper neighbours (above the larger, for MinIP). Neighbouring rays
     /// see similar extremes, so most blocks and samples are passed over at once instead of
     /// raising the running extreme step by step. A ray whose extreme does not beat its guess is
-    /// cast again from scratch, so every pixel is exactly what [`RayCaster::extreme`] gives.
+    /// cast again from a guess 4 and then 16 times further below (at an edge of the image's
+    /// bright regions, a cast from a lower guess still passes over most blocks), and at last
+    /// from scratch, so every pixel is exactly what [`RayCaster::extreme`] gives.
     #[inline(always)]
     fn extreme_block(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]], maximum: bool) {
         let width = x1 - x0;
@@ -1104,10 +1106,15 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                     None => None,
                     Some(span) => {
                         let mut v = none;
-                        if let Some(g) = guess {
-                            let g = if maximum { g - margin } else { g + margin };
-                            v = self.extreme_value(&span, maximum, None, g);
-                            if !((maximum && v > g) || (!maximum && v < g)) {
+                        if let Some(g0) = guess {
+                            // Margins of 1/64, 1/16 and 1/4 of the data range (interleaved A/B:
+                            // x1.08 on the CT, where 9.6% of the rays missed the first guess).
+                            for m in [1.0f32, 4.0, 16.0] {
+                                let g = if maximum { g0 - m * margin } else { g0 + m * margin };
+                                v = self.extreme_value(&span, maximum, None, g);
+                                if (maximum && v > g) || (!maximum && v < g) {
+                                    break;
+                                }
                                 v = none;
                             }
                         }
