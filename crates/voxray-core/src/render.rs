@@ -155,6 +155,8 @@ pub struct RayCaster<'a, T: Voxel> {
     crop: Option<[f64; 6]>,
     clip_planes: Vec<(Vec3, Vec3)>,
     step: f64,
+    /// `1 / step`.
+    inv_step: f64,
     inv_unit: f32,
     /// Data range, for VTK's normalised scalar `s_n = (s - lo) / (hi - lo)`.
     data_lo: f32,
@@ -276,6 +278,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             crop: settings.crop,
             clip_planes: settings.clip_planes.iter().map(|p| (p.origin, p.normal)).collect(),
             step,
+            inv_step: 1.0 / step,
             inv_unit: (1.0 / property.opacity_unit_distance) as f32,
             data_lo: volume.range.0 as f32,
             inv_data_span: if span > 0.0 { (1.0 / span) as f32 } else { 1.0 },
@@ -596,6 +599,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             ray: *ray,
             step,
             step_f32: step as f32,
+            inv_step: self.inv_step,
             k0,
             k1,
             base: [oi[0] + anchor * di[0], oi[1] + anchor * di[1], oi[2] + anchor * di[2]],
@@ -660,7 +664,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             RunState::Walk => {}
         }
         let (anchor, tb, k1) = (grid.ray.anchor, c.t_stop, grid.k1);
-        let inv_step = 1.0 / grid.step;
+        let inv_step = grid.inv_step;
         // The last sample of a run that reaches the walk's end: k1 at the interval's end; where
         // the walk stops early (the box of drawn blocks), one sample past the stop for rounding
         // (a sample too many is transparent there, and so harmless).
@@ -1408,6 +1412,8 @@ pub(crate) struct SampleGrid {
     pub(crate) ray: Span,
     pub(crate) step: f64,
     pub(crate) step_f32: f32,
+    /// `1 / step`, computed once per render (not per run: divisions are slow).
+    pub(crate) inv_step: f64,
     pub(crate) k0: i64,
     pub(crate) k1: i64,
     pub(crate) base: [f64; 3],

@@ -241,7 +241,8 @@ impl MinMaxGrid {
     /// The block holding the index-space position `p` (clamped into the grid).
     #[inline(always)]
     pub fn block_of(&self, p: [f64; 3]) -> [usize; 3] {
-        let b = |a: usize| ((p[a].max(0.0) as usize) / self.block).min(self.blocks[a] - 1);
+        // Blocks are 8 or 4 voxels: a shift, not a division (tens of cycles) per ray and axis.
+        let b = |a: usize| div_block(p[a].max(0.0) as usize, self.block).min(self.blocks[a] - 1);
         [b(0), b(1), b(2)]
     }
 
@@ -273,6 +274,16 @@ impl MinMaxGrid {
     #[inline(always)]
     pub fn linear(&self, b: [usize; 3]) -> usize {
         (b[2] * self.blocks[1] + b[1]) * self.blocks[0] + b[0]
+    }
+}
+
+/// `v / block`, by a shift where `block` is a power of two (always, in the renderer).
+#[inline(always)]
+fn div_block(v: usize, block: usize) -> usize {
+    if block.is_power_of_two() {
+        v >> block.trailing_zeros()
+    } else {
+        v / block
     }
 }
 
@@ -475,7 +486,7 @@ impl StartDepth {
     /// its rays cannot reach a drawn block).
     #[inline(always)]
     pub fn at(&self, x: usize, y: usize) -> [f64; 2] {
-        self.t_range[(y / self.group) * self.groups_x + x / self.group]
+        self.t_range[div_block(y, self.group) * self.groups_x + div_block(x, self.group)]
     }
 }
 
