@@ -63,7 +63,7 @@ test-python: install ## Python tests only
 
 bench: install ## CPU benchmark against VTK (prints ms/frame and ratios)
 	$(PIP) install --quiet nilearn
-	$(PY) bench/run.py
+	$(PY) bench/run.py --rounds 3
 
 lint: ## clippy with warnings as errors, and rustfmt check
 	cargo clippy --workspace --all-targets -- -D warnings

@@ -384,6 +384,17 @@ def code_state() -> str:
     return ", ".join(parts)
 
 
+def _pool(a: dict, b: dict) -> dict:
+    """Two rounds of one renderer on one scene as one result: all frames, the larger peak RSS."""
+    out = dict(b)
+    for key in ("seconds", "cpu_seconds"):
+        out[key] = list(a.get(key) or []) + list(b.get(key) or [])
+    out["rss_peak_mib"] = max(a["rss_peak_mib"], b["rss_peak_mib"])
+    out["rss_before_mib"] = min(a["rss_before_mib"], b["rss_before_mib"])
+    out["loadavg"] = (a["loadavg"] + b["loadavg"]) / 2
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="smoke run: 3 frames, 256x256 (unless given)")
@@ -395,6 +406,9 @@ def main(argv=None):
     ap.add_argument("--no-ref", action="store_true", help="skip the converged reference (no image errors)")
     ap.add_argument("--save-images", metavar="DIR", default=None, help="keep the last frames as .npy/.png here")
     ap.add_argument("--json", metavar="FILE", default=None, help="also write all raw results as JSON")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="per scene, run voxray and VTK alternately this many times and pool their frames "
+                         "(default 1): on a noisy machine the load then falls on both renderers alike")
     ap.add_argument("--timeout", type=float, default=1800.0, help="per-subprocess timeout in seconds")
     ap.add_argument("--no-snapshot", action="store_true",
                     help="import voxray from the tree in each subprocess instead of a copy frozen at the start")
@@ -418,7 +432,8 @@ def main(argv=None):
     print(f"code: {code_state()}")
     print(f"date {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}")
     print(f"command: {' '.join([sys.executable] + sys.argv)}")
-    print(f"settings: {frames} frames, {size}x{size}, orbit ResetCamera+Az{AZIMUTH0:g}+El{ELEVATION0:g} then "
+    rounds = f" x {args.rounds} rounds (voxray and VTK alternating, frames pooled)" if args.rounds > 1 else ""
+    print(f"settings: {frames} frames{rounds}, {size}x{size}, orbit ResetCamera+Az{AZIMUTH0:g}+El{ELEVATION0:g} then "
           f"+{ORBIT_STEP:g} deg azimuth/frame, sample distance 1 voxel (min spacing), linear interpolation; "
           f"reference: voxray at {REF_FACTOR:g} voxel; threads: each renderer's default (all cores)")
     if vtk_ok:
@@ -449,9 +464,17 @@ def main(argv=None):
         sc = SCENES[name]
         print(f"== {name}: {sc['title']}, blend {sc['blend']}{', shaded' if sc['shade'] else ''}", flush=True)
         results, images = {}, {}
-        for r in renderers:
+        timed = [r for r in renderers if r != "ref"]
+        order = timed * max(args.rounds, 1) + [r for r in renderers if r == "ref"]
+        for i, r in enumerate(order):
             res, img = run_worker(name, r, frames, size, tmp, args.timeout)
+            if r in results and "error" not in res and "error" not in results[r]:
+                res = _pool(results[r], res)
+            elif r in results:
+                res = results[r] if "error" in results[r] else res
             results[r], images[r] = res, img
+            if r in order[i + 1:]:
+                continue  # more rounds of this renderer to come: report the pooled result once
             if snap_dir and "voxray_path" in res and not res["voxray_path"].startswith(snap_dir):
                 print(f"   WARNING: {r} imported voxray from {res['voxray_path']}, not the frozen copy", flush=True)
             if "error" in res:
