@@ -503,6 +503,23 @@ mod tests {
         ScalarLut::new(&classifier, (0.0, 100.0), 1.0).expect("table")
     }
 
+    /// The MIP and MinIP sample bounds are built once per grid and mode: a second render gets the
+    /// same grid back, the two modes get their own, and a clone of the grid starts without them.
+    #[test]
+    fn cell_bounds_are_built_once_per_mode() {
+        let dims = [9, 7, 5];
+        let data: Vec<f32> = (0..dims.iter().product::<usize>()).map(|i| ((i * 37) % 101) as f32).collect();
+        let grid = MinMaxGrid::build(&data, dims);
+        let max = grid.cell_bounds(&data, dims, true);
+        assert!(Arc::ptr_eq(&max, &grid.cell_bounds(&data, dims, true)));
+        let min = grid.cell_bounds(&data, dims, false);
+        assert!(max.maximum && !min.maximum && !Arc::ptr_eq(&max, &min));
+        assert_eq!(*max, CellBounds::build(&data, dims, true, (0.0, 100.0)));
+        let copy = grid.clone();
+        assert!(copy.cell_bounds.0.iter().all(|slot| slot.get().is_none()));
+        assert_eq!(copy, grid);
+    }
+
     /// The cached block flags are reused only for a table that draws the same values, and then
     /// equal a fresh classification; a table that makes a hidden value visible is classified
     /// again (stale flags must never hide a voxel); at most `SLOTS` tables are remembered.
