@@ -468,10 +468,11 @@ def main(argv=None):
         order = timed * max(args.rounds, 1) + [r for r in renderers if r == "ref"]
         for i, r in enumerate(order):
             res, img = run_worker(name, r, frames, size, tmp, args.timeout)
-            if r in results and "error" not in res and "error" not in results[r]:
-                res = _pool(results[r], res)
-            elif r in results:
-                res = results[r] if "error" in results[r] else res
+            prev = results.get(r)
+            if prev is not None:
+                # Pool the rounds; a round that failed makes the renderer's result that error.
+                ok = "error" not in prev and "error" not in res
+                res = _pool(prev, res) if ok else (prev if "error" in prev else res)
             results[r], images[r] = res, img
             if r in order[i + 1:]:
                 continue  # more rounds of this renderer to come: report the pooled result once

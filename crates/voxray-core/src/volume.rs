@@ -355,14 +355,14 @@ pub struct Sampler<'a, T: Voxel> {
     corner_offset: [usize; 8],
     /// [`Sampler::cells`] reads with AVX2 gathers (see [`Sampler::use_gathers`]).
     gather: bool,
-    /// The index maths of the gathers (set with `gather`).
+    /// The index maths of the AVX2 kernels, in their lanes' types (derived from `dims`).
     geometry: simd::CellGeometry,
 }
 
 impl<'a, T: Voxel> Sampler<'a, T> {
     pub fn new(data: &'a [T], dims: [usize; 3]) -> Self {
         debug_assert_eq!(data.len(), dims[0] * dims[1] * dims[2]);
-        Sampler {
+        let mut sampler = Sampler {
             data,
             dims,
             stride_j: dims[0],
@@ -376,7 +376,9 @@ impl<'a, T: Voxel> Sampler<'a, T> {
             },
             gather: false,
             geometry: simd::CellGeometry { max_index: [0.0; 3], max_base: [0; 3], strides: [0; 3], corner_offset: [0; 8] },
-        }
+        };
+        sampler.geometry = sampler.kernel_geometry();
+        sampler
     }
 
     /// Lets [`Sampler::cells`] read with AVX2 gathers where the CPU, the voxel type and the size
@@ -386,7 +388,6 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         // at) the element: the buffer must hold at least one word.
         let bytes = std::mem::size_of_val(self.data);
         self.gather = on && simd::has_avx2() && simd::gathers(T::KIND) && self.data.len() <= i32::MAX as usize && bytes >= 4;
-        self.geometry = self.geometry();
     }
 
     #[inline(always)]
@@ -600,7 +601,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
             // SAFETY: callers pass `avx2` only where the CPU has it; the groups were checked
             // just above, the length here, and the kernel checks its indices.
             #[allow(unsafe_code)]
-            return unsafe { simd::cells_may_beat(&self.geometry(), bounds, p, best, n) };
+            return unsafe { simd::cells_may_beat(&self.geometry, bounds, p, best, n) };
         }
         let _ = avx2;
         (0..n).any(|l| {
@@ -615,9 +616,10 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         })
     }
 
-    /// What the AVX2 kernels need to read this sampler's cells (the casts to i32 are exact where
-    /// `use_gathers` turns them on).
-    fn geometry(&self) -> simd::CellGeometry {
+    /// What the AVX2 kernels need to read this sampler's cells (the casts of the strides and
+    /// offsets to i32 are exact where `use_gathers` turns the gathers on; `max_index` and
+    /// `max_base`, all that `cells_may_beat` reads, are exact always).
+    fn kernel_geometry(&self) -> simd::CellGeometry {
         simd::CellGeometry {
             max_index: self.max_index,
             max_base: self.max_base,
