@@ -31,6 +31,73 @@ pub struct CellBounds {
     pub q: Vec<u16>,
     pub lo: f32,
     pub step: f32,
+    /// Per [`NearGrid`] block: the bound of every group near it (the largest of their bounds for
+    /// MIP, the smallest for MinIP), decoded.
+    pub near: NearGrid<f32>,
+}
+
+/// Cells per edge of a [`NearGrid`] block.
+pub const NEAR_BLOCK: usize = 8;
+
+/// Samples per segment of the coarse scans: a batch's lanes test the first samples of
+/// consecutive segments of this many against a [`NearGrid`] (see [`NearGrid`]).
+pub const SEGMENT: usize = 8;
+
+/// The largest per-axis index-space step for which a [`NearGrid`] block covers a whole segment:
+/// `(SEGMENT - 1)` steps move a cell base by at most `NEAR_BLOCK` (rounding included).
+pub const NEAR_MAX_STEP: f64 = 1.125;
+
+/// A value per block of [`NEAR_BLOCK`]³ cells (cells `8b ..= 8b + 7` along each axis) that holds
+/// for every group of cells in the block and in its 26 neighbours: cells `8b - 8 ..= 8b + 15`,
+/// or groups `4b - 4 ..= 4b + 7`. A ray whose index-space step is at most [`NEAR_MAX_STEP`] per
+/// axis keeps the [`SEGMENT`] samples that start with a sample in block `b` inside those cells,
+/// so one read decides a segment: MIP's coarse scan (can any group near beat the running
+/// maximum?) reads 64 samples' worth per batch of reads where a batch of the fine tests reads 8.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NearGrid<V> {
+    /// Blocks along (i, j, k).
+    pub blocks: [usize; 3],
+    /// Per block, i fastest.
+    pub values: Vec<V>,
+}
+
+impl<V: Copy> NearGrid<V> {
+    /// The blocks over a grid of `groups` groups of cells, each folding (`fold`) `group(n)` of
+    /// the groups near it (group `n`, i fastest). Three separable passes of a window of 12
+    /// groups along each axis.
+    pub fn build(groups: [usize; 3], group: impl Fn(usize) -> V, fold: impl Fn(V, V) -> V) -> Self {
+        const { assert!(NEAR_BLOCK == 4 * CELL_GROUP) };
+        let blocks = groups.map(|g| (g - 1) / 4 + 1);
+        // The groups near block b along an axis of n groups.
+        let window = |b: usize, n: usize| (4 * b).saturating_sub(4)..(4 * b + 8).min(n);
+        let mut dims = groups;
+        let mut values: Vec<V> = (0..groups.iter().product()).map(&group).collect();
+        for axis in 0..3 {
+            let mut next_dims = dims;
+            next_dims[axis] = blocks[axis];
+            let stride: usize = dims[..axis].iter().product();
+            let mut next = Vec::with_capacity(next_dims.iter().product());
+            for outer in 0..dims[axis + 1..].iter().product() {
+                for b in 0..blocks[axis] {
+                    for inner in 0..stride {
+                        let at = |g: usize| values[(outer * dims[axis] + g) * stride + inner];
+                        let mut w = window(b, dims[axis]);
+                        let first = at(w.next().expect("a window holds a group"));
+                        next.push(w.fold(first, |acc, g| fold(acc, at(g))));
+                    }
+                }
+            }
+            (dims, values) = (next_dims, next);
+        }
+        NearGrid { blocks, values }
+    }
+
+    /// The entry of the block that holds cell `base`.
+    #[inline(always)]
+    pub fn at(&self, base: [usize; 3]) -> V {
+        let b = base.map(|c| c / NEAR_BLOCK);
+        self.values[(b[2] * self.blocks[1] + b[1]) * self.blocks[0] + b[0]]
+    }
 }
 
 impl CellBounds {
@@ -90,7 +157,10 @@ impl CellBounds {
         if open {
             quant.layer(&layer, &mut q[(gz - 1) * gx * gy..gz * gx * gy]);
         }
-        CellBounds { maximum, groups, q, lo, step }
+        let fold = |a: u16, b: u16| if maximum { a.max(b) } else { a.min(b) };
+        let near = NearGrid::build(groups, |g| q[g], fold);
+        let near = NearGrid { blocks: near.blocks, values: near.values.into_iter().map(|q| decode(lo, step, q)).collect() };
+        CellBounds { maximum, groups, q, lo, step, near }
     }
 
     /// The bound of the group holding cell `base`, as the AVX2 check computes it.
@@ -277,6 +347,83 @@ mod tests {
                 }
             }
             assert!(answers.iter().all(|&a| a > 100), "{answers:?}");
+        }
+    }
+
+    /// The near grid of the bounds: each block's value is exactly the fold of the groups' bounds
+    /// in its window (brute force), and a segment of `SEGMENT` samples with an index-space step
+    /// of up to `NEAR_MAX_STEP` per axis, from a start in the block, only reads cells whose
+    /// groups lie in that window, on random rays, with starts on cell edges too, and steps at
+    /// the limit. `Sampler::near_may_beat` gives the same lanes with AVX2 and without.
+    #[test]
+    fn near_grid_covers_its_segments() {
+        use crate::volume::{Sampler, BATCH};
+        let mut x = 3u32;
+        let mut unit = || {
+            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            f64::from((x >> 16) as u16) / 65535.0
+        };
+        for dims in [[40, 29, 21], [3, 50, 1], [1, 1, 1], [18, 2, 35]] {
+            let data = volume(dims);
+            let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+            let mut sampler = Sampler::new(&data, dims);
+            sampler.use_gathers(true);
+            for maximum in [true, false] {
+                let b = CellBounds::build(&data, dims, maximum, range);
+                let near = &b.near;
+                let [gx, gy, gz] = b.groups;
+                assert_eq!(near.blocks, b.groups.map(|g| (g - 1) / 4 + 1));
+                let window = |nb: usize, n: usize| (4 * nb).saturating_sub(4)..(4 * nb + 8).min(n);
+                for (n, &value) in near.values.iter().enumerate() {
+                    let nb = [n % near.blocks[0], n / near.blocks[0] % near.blocks[1], n / (near.blocks[0] * near.blocks[1])];
+                    let mut fold = if maximum { f32::NEG_INFINITY } else { f32::INFINITY };
+                    for k in window(nb[2], gz) {
+                        for j in window(nb[1], gy) {
+                            for i in window(nb[0], gx) {
+                                let v = decode(b.lo, b.step, b.q[(k * gy + j) * gx + i]);
+                                fold = if maximum { fold.max(v) } else { fold.min(v) };
+                            }
+                        }
+                    }
+                    assert_eq!(value, fold, "{dims:?} block {nb:?}");
+                }
+                for _ in 0..2000 {
+                    // A start anywhere in and around the grid (on a cell edge one time in four)
+                    // and a step of up to the limit per axis (at the limit one time in four).
+                    let start: [f64; 3] = std::array::from_fn(|a| {
+                        let p = unit() * (dims[a] as f64 + 2.0) - 1.0;
+                        if unit() < 0.25 {
+                            p.round() - 1e-7
+                        } else {
+                            p
+                        }
+                    });
+                    let dp: [f64; 3] = std::array::from_fn(|_| {
+                        let d = if unit() < 0.25 { NEAR_MAX_STEP } else { unit() * NEAR_MAX_STEP };
+                        if unit() < 0.5 {
+                            -d
+                        } else {
+                            d
+                        }
+                    });
+                    let p: [[f32; BATCH]; 3] =
+                        std::array::from_fn(|a| std::array::from_fn(|l| (start[a] + l as f64 * dp[a]) as f32));
+                    let cells = sampler.cells(&p);
+                    let nb: [usize; 3] = std::array::from_fn(|a| cells.base[a][0] as usize / NEAR_BLOCK);
+                    for l in 1..SEGMENT {
+                        for (a, &n) in [gx, gy, gz].iter().enumerate() {
+                            let g = cells.base[a][l] as usize / CELL_GROUP;
+                            assert!(window(nb[a], n).contains(&g), "{dims:?} start {start:?} step {dp:?}: lane {l} axis {a}");
+                        }
+                        let base = std::array::from_fn(|a| cells.base[a][l] as usize);
+                        let (bound, value) = (b.bound(base), near.at(std::array::from_fn(|a| cells.base[a][0] as usize)));
+                        assert!(if maximum { bound <= value } else { bound >= value });
+                    }
+                    let best = range.0 + unit() as f32 * (range.1 - range.0);
+                    let portable = sampler.near_may_beat(near, &p, best, maximum, false);
+                    assert_eq!(portable, sampler.near_may_beat(near, &p, best, maximum, crate::simd::has_avx2()));
+                }
+            }
         }
     }
 

@@ -20,9 +20,9 @@ use crate::transfer::{correct_opacity, Classifier, LutEntry, PiecewiseFunction, 
 use std::cell::Cell as StdCell;
 use std::sync::Arc;
 
-use crate::cell_bounds::CellBounds;
+use crate::cell_bounds::{CellBounds, NEAR_MAX_STEP, SEGMENT};
 use crate::scene::{LayerCaster, MaskGrid, MaskRay};
-use crate::skip::{BlockWalk, MinMaxGrid, StartDepth, Visibility};
+use crate::skip::{BlockWalk, DrawnGroups, MinMaxGrid, StartDepth, Visibility};
 use crate::volume::{
     self, corner_extreme_batch, trilinear_blend, trilinear_blend_batch, trilinear_gradient, trilinear_weights, Cell, Sampler,
     Volume, Voxel, BATCH,
@@ -222,6 +222,14 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Which blocks the table may draw, kept with the grid for the next render.
         let visible_blocks =
             matches!(property.blend, BlendMode::Composite | BlendMode::Additive).then(|| minmax.visibility(&lut));
+        // The composite block loop's linear modes test their batches against the drawn cell
+        // groups (built on the first render with this table, then kept with its visibility).
+        if let Some(v) = visible_blocks.as_deref() {
+            let batched = property.interpolation == Interpolation::Linear && property.blend == BlendMode::Composite;
+            if batched && settings.simd && settings.empty_space_skipping {
+                v.drawn_groups(&minmax, &lut, data, dims);
+            }
+        }
         let maximum = match property.blend {
             BlendMode::MaximumIntensity => Some(true),
             BlendMode::MinimumIntensity => Some(false),
@@ -604,6 +612,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             k1,
             base: [oi[0] + anchor * di[0], oi[1] + anchor * di[1], oi[2] + anchor * di[2]],
             dp: [di[0] * step, di[1] * step, di[2] * step],
+            coarse_scan: di.iter().all(|d| (d * step).abs() <= NEAR_MAX_STEP),
         }
     }
 
@@ -649,6 +658,33 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 start,
             )),
         }
+    }
+
+    /// The samples `(first k, last k)` of `grid` that may lie in a drawn block, for a ray known to
+    /// be in none outside `[t_first, t_last]` (a [`StartDepth`] interval): those inside the box
+    /// of the drawn blocks, as [`RayCaster::cursor_within`] bounds its walk, as one run; `None`
+    /// if there are none. A composite ray that takes this range instead of a block walk must
+    /// pass over the batches of hidden cells itself ([`RayCaster::composite_some`]).
+    pub(crate) fn drawn_range(&self, grid: &SampleGrid, [t_first, t_last]: [f64; 2]) -> Option<(i64, i64)> {
+        if grid.k1 < grid.k0 {
+            // Shorter than a step: its one sample (see `cursor_within`).
+            return Some((grid.k0, grid.k0));
+        }
+        let Span { oi, di, inv_di, ta, tb, anchor } = grid.ray;
+        let (mut start, mut stop) = (ta, tb);
+        if let Some([lo, hi]) = self.visible_blocks.as_deref().map(|v| v.fine_bounds) {
+            let (v0, v1) = slab(oi, di, inv_di, lo, hi).filter(|_| lo[0] <= hi[0])?;
+            (start, stop) = (start.max(v0).max(t_first), stop.min(v1).min(t_last));
+            if start > stop {
+                return None;
+            }
+        }
+        // As `next_run` takes a run: the first sample at or after the start; the last one the
+        // interval's end, or one past an earlier stop for rounding (a sample too many is
+        // transparent there, and so harmless).
+        let first = grid.k0.max(ceil_i64((start - anchor) * grid.inv_step));
+        let last = if stop >= tb { grid.k1 } else { ceil_i64((stop - anchor) * grid.inv_step).min(grid.k1) };
+        (first <= last).then_some((first, last))
     }
 
     /// The next run `(first k, last k)` of samples not ruled out by `skip`, or `None` at the end.
@@ -759,7 +795,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     ) -> bool {
         let mut k = from;
         while k <= to {
-            if !self.composite_some::<MODE>(grid, &mut k, to, to_eye, acc) {
+            if !self.composite_some::<MODE>(grid, &mut k, to, to_eye, acc, None) {
                 return false;
             }
         }
@@ -781,23 +817,49 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         to: i64,
         to_eye: [f32; 3],
         acc: &mut [f32; 4],
+        drawn: Option<&DrawnGroups>,
     ) -> bool {
-        let (first, n) = match grid.next_piece(k, to) {
-            Piece::End(end) => {
-                let (p, _, seg, full) = grid.sample(end);
-                return self.composite_step::<MODE>(p, seg, full, to_eye, acc);
+        // `lanes`: the batch's samples that may be drawn (bit l: lane l).
+        let (n, positions, lanes) = loop {
+            match grid.next_piece(k, to) {
+                Piece::End(end) => {
+                    let (p, _, seg, full) = grid.sample(end);
+                    return self.composite_step::<MODE>(p, seg, full, to_eye, acc);
+                }
+                Piece::Batch { first, n } => {
+                    let positions = grid.positions(first, self.avx2);
+                    // Without a block walk (see `drawn_range`), the samples whose cells lie in
+                    // hidden groups are passed over here: they are transparent. A batch starts
+                    // at its first drawn sample, as a walk's run would, so that a drawn stretch
+                    // takes as few batches (and gradient gathers) as it can.
+                    let mut lanes = (1u32 << n) - 1;
+                    if let Some(groups) = drawn {
+                        lanes = self.sampler.cells_drawn(groups, &positions, n, self.avx2);
+                        if lanes & 1 == 0 {
+                            if lanes == 0 {
+                                if *k > to {
+                                    return true;
+                                }
+                            } else {
+                                *k = first + i64::from(lanes.trailing_zeros());
+                            }
+                            continue;
+                        }
+                    }
+                    break (n, positions, lanes);
+                }
             }
-            Piece::Batch { first, n } => (first, n),
         };
         let needs_gradient = self.property.shading.enabled || self.gradient_opacity.is_some();
-        let cells = self.sampler.cells(&grid.positions(first, self.avx2));
+        let cells = self.sampler.cells(&positions);
         // Interpolate-first: the blended scalar's entry. Classify-first: the first corner's,
         // which is the sample's when all 8 corners agree (the others are done one by one).
         let scalars = if MODE == CLASSIFY_FIRST { cells.values[0] } else { trilinear_blend_batch(&cells, self.avx2) };
         // Whether the entries alone decide which lanes are drawn: always for interpolate-first;
         // for classify-first without gradients when every lane's corners agree (inside label
-        // regions), since the other lanes are classified one by one below.
-        let entries_decide = MODE == INTERPOLATE_FIRST || (!needs_gradient && cells.all_uniform(n));
+        // regions), since the other lanes are classified one by one below. Lanes of hidden
+        // groups need not agree: every corner there is transparent, and so is its entry.
+        let entries_decide = MODE == INTERPOLATE_FIRST || (!needs_gradient && cells.all_uniform_in(lanes));
         let rgba = if entries_decide {
             // Many batches of a drawn block are still all transparent (80% in the CT): they
             // composite nothing, and skip the colour lookups and the gradients.
@@ -812,6 +874,10 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let gradients = (MODE == INTERPOLATE_FIRST && needs_gradient && rgba[3][..n].iter().any(|&a| a > 0.0))
             .then(|| self.sampler.cell_gradients(&cells));
         for l in 0..n {
+            if lanes & (1 << l) == 0 {
+                // In a hidden group: transparent.
+                continue;
+            }
             let sample = if MODE == CLASSIFY_FIRST && (needs_gradient || !cells.uniform(l)) {
                 self.classify_cell::<MODE>(&cells.lane(l), grid.step_f32, true, to_eye)
             } else if rgba[3][l] > 0.0 {
@@ -853,6 +919,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         }
         let width = x1 - x0;
         let skip = self.composite_skip();
+        // With skipping, these rays take no block walk: each batch tests its own cells' groups.
+        let drawn = self.visible_blocks.as_deref().filter(|_| self.skipping).and_then(Visibility::built_groups);
         let mut rays: Vec<Ray> = Vec::with_capacity(GROUP * GROUP);
         for gy in (y0..y1).step_by(GROUP) {
             for gx in (x0..x1).step_by(GROUP) {
@@ -869,8 +937,14 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                         let (origin, dir) = self.rays.ray(x, y);
                         let Some(span) = self.clip_ray(origin, dir) else { continue };
                         let grid = self.sample_grid(&span);
-                        let mut cursor = self.cursor_within(&grid, skip, t_range);
-                        let Some((k, to)) = self.next_run(&grid, &mut cursor, skip) else { continue };
+                        let (cursor, (k, to)) = if drawn.is_some() {
+                            let Some(range) = self.drawn_range(&grid, t_range) else { continue };
+                            (RunCursor::done(), range)
+                        } else {
+                            let mut cursor = self.cursor_within(&grid, skip, t_range);
+                            let Some(range) = self.next_run(&grid, &mut cursor, skip) else { continue };
+                            (cursor, range)
+                        };
                         let to_eye = [-dir[0] as f32, -dir[1] as f32, -dir[2] as f32];
                         rays.push(Ray { grid, cursor, k, to, acc: [0.0; 4], to_eye, slot });
                     }
@@ -879,7 +953,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                     let mut i = 0;
                     while i < rays.len() {
                         let r = &mut rays[i];
-                        let mut alive = self.composite_some::<MODE>(&r.grid, &mut r.k, r.to, r.to_eye, &mut r.acc);
+                        let mut alive = self.composite_some::<MODE>(&r.grid, &mut r.k, r.to, r.to_eye, &mut r.acc, drawn);
                         if alive && r.k > r.to {
                             match self.next_run(&r.grid, &mut r.cursor, skip) {
                                 Some((k, to)) => (r.k, r.to) = (k, to),
@@ -1194,9 +1268,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         };
         // The run loop is written out (not march_runs with a closure) so that all of it inlines
         // into the AVX2 build of the block loop.
-        let skip = Skip::Extreme { maximum, best };
+        let bounds = self.cell_bounds.as_deref().filter(|b| b.maximum == maximum);
+        // With the sample bounds, no block walk: each batch tests its cells' blocks, then groups.
+        let skip = if bounds.is_some() { Skip::Never } else { Skip::Extreme { maximum, best } };
         let grid = self.sample_grid(ray);
         let mut cursor = self.cursor(&grid, skip);
+        let mut scan = SegmentScan::NONE;
         while let Some((from, to)) = self.next_run(&grid, &mut cursor, skip) {
             let mut k = from;
             while k <= to {
@@ -1207,9 +1284,27 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                         }
                     }
                     Piece::Batch { first, n } => {
+                        if let Some(bounds) = bounds.filter(|_| grid.coarse_scan) {
+                            // The coarse scan first: whole segments whose groups cannot beat the
+                            // running extreme (which only improves, so a pass stays valid).
+                            if !scan.covers(first) {
+                                let starts = grid.segment_starts(first, self.avx2);
+                                let beat = self.sampler.near_may_beat(&bounds.near, &starts, best.get(), maximum, self.avx2);
+                                scan = SegmentScan::new(first, !beat);
+                            }
+                            if let Some(next) = scan.pass_from(first) {
+                                match grid.resume_after(next, to) {
+                                    Some(resume) => k = resume,
+                                    None => break,
+                                }
+                                continue;
+                            }
+                        }
                         let p = grid.positions(first, self.avx2);
-                        if let Some(bounds) = self.cell_bounds.as_deref().filter(|b| b.maximum == maximum) {
-                            if !self.sampler.cells_may_beat(bounds, &p, best.get(), n, self.avx2) {
+                        if let Some(bounds) = bounds {
+                            if !self.sampler.blocks_may_beat(&self.minmax, &p, best.get(), n, maximum, self.avx2)
+                                || !self.sampler.cells_may_beat(bounds, &p, best.get(), n, self.avx2)
+                            {
                                 continue;
                             }
                         }
@@ -1418,6 +1513,8 @@ pub(crate) struct SampleGrid {
     pub(crate) k1: i64,
     pub(crate) base: [f64; 3],
     pub(crate) dp: [f64; 3],
+    /// Whether the step is short enough for the coarse scans (see [`NearGrid`](crate::cell_bounds::NearGrid)).
+    pub(crate) coarse_scan: bool,
 }
 
 /// The next piece of a run for the batched loops (see [`SampleGrid::next_piece`]).
@@ -1465,6 +1562,40 @@ impl SampleGrid {
         p
     }
 
+    /// The positions of samples `k + SEGMENT * l` for the 8 lanes, the first samples of 8
+    /// consecutive segments (the same bits as [`SampleGrid::sample`] gives them).
+    #[inline(always)]
+    pub(crate) fn segment_starts(&self, k: i64, avx2: bool) -> [[f32; BATCH]; 3] {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            debug_assert!(crate::simd::has_avx2());
+            // SAFETY: callers pass `avx2` only where the CPU has it.
+            #[allow(unsafe_code)]
+            return unsafe { crate::simd::segment_starts(&self.base, &self.dp, k) };
+        }
+        let mut p = [[0f32; BATCH]; 3];
+        for a in 0..3 {
+            for l in 0..BATCH {
+                p[a][l] = (self.base[a] + (k + (SEGMENT * l) as i64) as f64 * self.dp[a]) as f32;
+            }
+        }
+        p
+    }
+
+    /// Where a run `..=to` goes on after a coarse scan passed over its samples up to `next`
+    /// (exclusive): there, or at the interval's last sample, which has a position of its own and
+    /// is always taken; `None` when the run is over.
+    #[inline(always)]
+    pub(crate) fn resume_after(&self, next: i64, to: i64) -> Option<i64> {
+        if next <= to {
+            Some(next)
+        } else if to == self.k1 {
+            Some(to)
+        } else {
+            None
+        }
+    }
+
     /// `(index-space position, t, segment length, is a full step)` of sample `k`.
     #[inline(always)]
     pub(crate) fn sample(&self, k: i64) -> ([f32; 3], f64, f32, bool) {
@@ -1486,6 +1617,44 @@ impl SampleGrid {
             (t.clamp(ta, tb), (seg_end - seg_start).max(0.0))
         };
         ([(oi[0] + t * di[0]) as f32, (oi[1] + t * di[1]) as f32, (oi[2] + t * di[2]) as f32], t, seg as f32, false)
+    }
+}
+
+/// Where a ray's coarse scan stands (see [`NearGrid`](crate::cell_bounds::NearGrid)): from sample `from`, segment `j` (samples
+/// `from + SEGMENT * j ..`) may be passed over where bit `j` of `pass` is set. One batch of
+/// reads answers for `BATCH` segments; the fine tests take over in the segments it cannot pass.
+#[derive(Clone, Copy)]
+pub(crate) struct SegmentScan {
+    from: i64,
+    pass: u32,
+}
+
+impl SegmentScan {
+    /// A scan that covers no sample.
+    pub(crate) const NONE: SegmentScan = SegmentScan { from: i64::MIN / 4, pass: 0 };
+
+    /// Whether sample `k` lies in the scanned segments.
+    #[inline(always)]
+    fn covers(&self, k: i64) -> bool {
+        (0..(SEGMENT * BATCH) as i64).contains(&(k - self.from))
+    }
+
+    /// If sample `k`'s segment may be passed over: the first sample after it and the passable
+    /// segments that follow it.
+    #[inline(always)]
+    fn pass_from(&self, k: i64) -> Option<i64> {
+        if !self.covers(k) {
+            return None;
+        }
+        let j = (k - self.from) / SEGMENT as i64;
+        let run = (self.pass >> j).trailing_ones();
+        (run > 0).then(|| self.from + SEGMENT as i64 * (j + i64::from(run)))
+    }
+
+    /// The scan from `k` on with the segments whose lanes are set in `pass`.
+    #[inline(always)]
+    fn new(k: i64, pass: u32) -> Self {
+        SegmentScan { from: k, pass: pass & ((1 << BATCH) - 1) }
     }
 }
 
@@ -1686,6 +1855,13 @@ pub(crate) struct RunCursor {
     t_stop: f64,
     state: RunState,
     walk: Option<BlockWalk>,
+}
+
+impl RunCursor {
+    /// A cursor with no more runs.
+    fn done() -> Self {
+        RunCursor { k: 0, t_enter: 0.0, t_stop: 0.0, state: RunState::Done, walk: None }
+    }
 }
 
 #[derive(Clone, Copy)]

@@ -13,7 +13,8 @@
 //! exposes gathers with run-time feature selection; everything else stays portable code that the
 //! compiler vectorises.
 
-use crate::cell_bounds::CellBounds;
+use crate::cell_bounds::{CellBounds, NearGrid, NEAR_BLOCK, SEGMENT};
+use crate::skip::DrawnGroups;
 use crate::volume::{CellBatch, Voxel, VoxelKind, BATCH};
 
 /// Whether this CPU has what the AVX2 paths use (AVX2, FMA, BMI1/2, LZCNT: x86-64-v3).
@@ -161,6 +162,158 @@ pub unsafe fn cells_may_beat(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; B
     };
     let lanes = (1u32 << n) - 1;
     (_mm256_movemask_ps(beats) as u32) & lanes != 0
+}
+
+/// [`crate::volume::Sampler::cells_drawn`]: which of the first `n` lanes' cells lie in a drawn
+/// group (a bit mask, bit `l`: lane `l`).
+///
+/// # Safety
+/// The CPU has AVX2; `g` is the geometry of a sampler over a grid whose cell groups are
+/// `groups.groups`, and `groups.bits` has fewer than `i32::MAX / 32` words (this is checked:
+/// an index out of bounds panics).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn cells_drawn(g: &CellGeometry, groups: &DrawnGroups, p: &[[f32; BATCH]; 3], n: usize) -> u32 {
+    use std::arch::x86_64::*;
+    const { assert!(crate::cell_bounds::CELL_GROUP == 2) };
+    let [gx, gy, _] = groups.groups;
+    let group_strides = [1, gx as i32, (gx * gy) as i32];
+    let mut idx = _mm256_setzero_si256();
+    for a in 0..3 {
+        // The cell base exactly as `cells` computes it, then its group.
+        let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), _mm256_set1_ps(g.max_index[a]));
+        let b = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(g.max_base[a]));
+        idx = _mm256_add_epi32(idx, _mm256_mullo_epi32(_mm256_srli_epi32::<1>(b), _mm256_set1_epi32(group_strides[a])));
+    }
+    let outside = _mm256_or_si256(
+        _mm256_cmpgt_epi32(idx, _mm256_set1_epi32(groups.bits.len() as i32 * 32 - 1)),
+        _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx),
+    );
+    assert!(_mm256_testz_si256(outside, outside) == 1, "cell group index out of bounds");
+    let word = _mm256_i32gather_epi32::<4>(groups.bits.as_ptr().cast(), _mm256_srli_epi32::<5>(idx));
+    let bit = _mm256_and_si256(_mm256_srlv_epi32(word, _mm256_and_si256(idx, _mm256_set1_epi32(31))), _mm256_set1_epi32(1));
+    let drawn = _mm256_cmpeq_epi32(bit, _mm256_set1_epi32(1));
+    let lanes = (1u32 << n) - 1;
+    (_mm256_movemask_ps(_mm256_castsi256_ps(drawn)) as u32) & lanes
+}
+
+/// [`crate::volume::Sampler::blocks_may_beat`]: whether the block range of any of the first `n`
+/// lanes' cells beats `best`.
+///
+/// # Safety
+/// The CPU has AVX2; `g` is the geometry of a sampler over a grid of `blocks` blocks of
+/// [`crate::skip::BLOCK`]³ voxels, and `ranges` has fewer than `i32::MAX / 2` entries (this
+/// is checked: an index out of bounds panics).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn blocks_may_beat(
+    g: &CellGeometry,
+    ranges: &[[f32; 2]],
+    blocks: [usize; 3],
+    p: &[[f32; BATCH]; 3],
+    best: f32,
+    n: usize,
+    maximum: bool,
+) -> bool {
+    use std::arch::x86_64::*;
+    const { assert!(crate::skip::BLOCK == 8) };
+    let block_strides = [1, blocks[0] as i32, (blocks[0] * blocks[1]) as i32];
+    let mut idx = _mm256_setzero_si256();
+    for a in 0..3 {
+        let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), _mm256_set1_ps(g.max_index[a]));
+        let b = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(g.max_base[a]));
+        idx = _mm256_add_epi32(idx, _mm256_mullo_epi32(_mm256_srli_epi32::<3>(b), _mm256_set1_epi32(block_strides[a])));
+    }
+    let outside = _mm256_or_si256(
+        _mm256_cmpgt_epi32(idx, _mm256_set1_epi32(ranges.len() as i32 - 1)),
+        _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx),
+    );
+    assert!(_mm256_testz_si256(outside, outside) == 1, "block index out of bounds");
+    // [min, max] per block: float 2b is the minimum, 2b + 1 the maximum.
+    let at = _mm256_add_epi32(_mm256_slli_epi32::<1>(idx), _mm256_set1_epi32(i32::from(maximum)));
+    let bound = _mm256_i32gather_ps::<4>(ranges.as_ptr().cast(), at);
+    let beats = if maximum {
+        _mm256_cmp_ps::<_CMP_GT_OQ>(bound, _mm256_set1_ps(best))
+    } else {
+        _mm256_cmp_ps::<_CMP_LT_OQ>(bound, _mm256_set1_ps(best))
+    };
+    let lanes = (1u32 << n) - 1;
+    (_mm256_movemask_ps(beats) as u32) & lanes != 0
+}
+
+/// The sample positions `base + (k + SEGMENT * l) * dp` of the first samples of 8 consecutive
+/// segments ([`positions`] with a stride).
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn segment_starts(base: &[f64; 3], dp: &[f64; 3], k: i64) -> [[f32; BATCH]; 3] {
+    use std::arch::x86_64::*;
+    let s = SEGMENT as f64;
+    let k0 = _mm256_add_pd(_mm256_set1_pd(k as f64), _mm256_setr_pd(0.0, s, 2.0 * s, 3.0 * s));
+    let k1 = _mm256_add_pd(k0, _mm256_set1_pd(4.0 * s));
+    let mut out = [[0f32; BATCH]; 3];
+    for a in 0..3 {
+        let (b, d) = (_mm256_set1_pd(base[a]), _mm256_set1_pd(dp[a]));
+        let lo = _mm256_cvtpd_ps(_mm256_add_pd(b, _mm256_mul_pd(k0, d)));
+        let hi = _mm256_cvtpd_ps(_mm256_add_pd(b, _mm256_mul_pd(k1, d)));
+        _mm256_storeu_ps(out[a].as_mut_ptr(), _mm256_set_m128(hi, lo));
+    }
+    out
+}
+
+/// The index of the [`NearGrid`] block (of `blocks` blocks) of each lane's cell, the cell base
+/// exactly as [`cells`] computes it; checked against `len` entries (an index out of bounds
+/// panics).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn near_blocks(g: &CellGeometry, blocks: [usize; 3], len: usize, p: &[[f32; BATCH]; 3]) -> std::arch::x86_64::__m256i {
+    use std::arch::x86_64::*;
+    const { assert!(NEAR_BLOCK == 8) };
+    let strides = [1, blocks[0] as i32, (blocks[0] * blocks[1]) as i32];
+    let mut idx = _mm256_setzero_si256();
+    for a in 0..3 {
+        let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), _mm256_set1_ps(g.max_index[a]));
+        let b = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(g.max_base[a]));
+        idx = _mm256_add_epi32(idx, _mm256_mullo_epi32(_mm256_srli_epi32::<3>(b), _mm256_set1_epi32(strides[a])));
+    }
+    let outside = _mm256_or_si256(
+        _mm256_cmpgt_epi32(idx, _mm256_set1_epi32(len as i32 - 1)),
+        _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx),
+    );
+    assert!(_mm256_testz_si256(outside, outside) == 1, "near block index out of bounds");
+    idx
+}
+
+/// [`crate::volume::Sampler::near_may_beat`]: the lanes whose cell's [`NearGrid`] bound beats
+/// `best` (above it for MIP bounds, below for MinIP).
+///
+/// # Safety
+/// The CPU has AVX2; `g` is the geometry of a sampler over the grid of `near`, which has fewer
+/// than `i32::MAX` entries (the indices are checked: one out of bounds panics).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn near_may_beat(g: &CellGeometry, near: &NearGrid<f32>, p: &[[f32; BATCH]; 3], best: f32, maximum: bool) -> u32 {
+    use std::arch::x86_64::*;
+    let idx = near_blocks(g, near.blocks, near.values.len(), p);
+    let bound = _mm256_i32gather_ps::<4>(near.values.as_ptr(), idx);
+    let beats = if maximum {
+        _mm256_cmp_ps::<_CMP_GT_OQ>(bound, _mm256_set1_ps(best))
+    } else {
+        _mm256_cmp_ps::<_CMP_LT_OQ>(bound, _mm256_set1_ps(best))
+    };
+    _mm256_movemask_ps(beats) as u32
 }
 
 /// Whether [`gather_pair`] reads the i-neighbour corners of this geometry's cells: 1- and 2-byte

@@ -49,6 +49,88 @@ pub struct Visibility {
     pub fine: Vec<bool>,
     /// The index-space box of the drawn fine blocks (empty, lo > hi, when none is drawn).
     pub fine_bounds: [[f64; 3]; 2],
+    /// The same question per group of cells, built from the voxels on first use (see
+    /// [`Visibility::drawn_groups`]).
+    groups: OnceLock<DrawnGroups>,
+}
+
+impl Visibility {
+    pub fn new(coarse: Vec<bool>, fine: Vec<bool>, fine_bounds: [[f64; 3]; 2]) -> Self {
+        Visibility { coarse, fine, fine_bounds, groups: OnceLock::new() }
+    }
+
+    /// [`DrawnGroups`] for this visibility's table, built the first time a render asks (from
+    /// `data`, the volume of `grid`, which must be the grid this was classified on) and kept
+    /// with it. `lut` is the table, or any with the same [`ScalarLut::visibility_key`]: the
+    /// answers are the same.
+    pub fn drawn_groups<T: Voxel>(&self, grid: &MinMaxGrid, lut: &ScalarLut, data: &[T], dims: [usize; 3]) -> &DrawnGroups {
+        self.groups.get_or_init(|| DrawnGroups::build(&self.fine, grid.finest().blocks, lut, data, dims))
+    }
+
+    /// The [`DrawnGroups`], if [`Visibility::drawn_groups`] has built them.
+    pub fn built_groups(&self) -> Option<&DrawnGroups> {
+        self.groups.get()
+    }
+}
+
+/// Per group of 2x2x2 cells (the groups of [`CellBounds`]: voxels `2g ..= 2g + 2` along each
+/// axis), one bit: may any value of its voxels be drawn? A composite sample whose cell is in
+/// a group without the bit is transparent (its value lies between its cell's corners), so a
+/// batch tests its samples with one gather instead of reading their 8 corners each. The grid is
+/// 64 times finer than the fine blocks' and leaves out most of the transparent samples of the
+/// drawn blocks (80% of the CT's batches there); it costs a bit per 8 voxels, per table.
+#[derive(Debug, PartialEq)]
+pub struct DrawnGroups {
+    /// Groups along (i, j, k) ([`CellBounds::groups_for`]).
+    pub groups: [usize; 3],
+    /// Bit `n % 32` of word `n / 32`: group `n`, i fastest.
+    pub bits: Vec<u32>,
+}
+
+impl DrawnGroups {
+    /// The groups of `data` (`dims` voxels) that `lut` may draw, given the drawn fine blocks
+    /// (`fine`, over `fine_blocks` blocks): a group lies in one fine block, so only the groups of
+    /// drawn blocks read their voxels.
+    pub fn build<T: Voxel>(fine: &[bool], fine_blocks: [usize; 3], lut: &ScalarLut, data: &[T], dims: [usize; 3]) -> Self {
+        const { assert!(FINE_BLOCK == 4 && crate::cell_bounds::CELL_GROUP == 2) };
+        let groups = CellBounds::groups_for(dims);
+        let [gx, gy, gz] = groups;
+        let mut bits = vec![0u32; (gx * gy * gz).div_ceil(32)];
+        // Group g along an axis of n voxels holds voxels 2g ..= 2g + 2, clamped.
+        let voxels = |g: usize, n: usize| 2 * g..=(2 * g + 2).min(n - 1);
+        let mut block = 0;
+        for bk in 0..fine_blocks[2] {
+            for bj in 0..fine_blocks[1] {
+                for bi in 0..fine_blocks[0] {
+                    block += 1;
+                    if !fine[block - 1] {
+                        continue;
+                    }
+                    for gk in 2 * bk..(2 * bk + 2).min(gz) {
+                        for gj in 2 * bj..(2 * bj + 2).min(gy) {
+                            for gi in 2 * bi..(2 * bi + 2).min(gx) {
+                                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                                for k in voxels(gk, dims[2]) {
+                                    for j in voxels(gj, dims[1]) {
+                                        let row = (k * dims[1] + j) * dims[0];
+                                        for v in &data[row + 2 * gi..=row + (2 * gi + 2).min(dims[0] - 1)] {
+                                            let v = v.to_f32();
+                                            (lo, hi) = (lo.min(v), hi.max(v));
+                                        }
+                                    }
+                                }
+                                if lut.any_visible(lo, hi) {
+                                    let n = (gk * gy + gj) * gx + gi;
+                                    bits[n / 32] |= 1 << (n % 32);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        DrawnGroups { groups, bits }
+    }
 }
 
 /// The [`Visibility`] of the last [`VisibilityCache::SLOTS`] tables a grid was classified for, most
@@ -177,7 +259,7 @@ impl MinMaxGrid {
         let coarse: Vec<bool> = self.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect();
         let fine = self.fine_visible(&coarse, |r| lut.any_visible(r[0], r[1]));
         let fine_bounds = self.finest().bounds_of(&fine);
-        let visibility = Arc::new(Visibility { coarse, fine, fine_bounds });
+        let visibility = Arc::new(Visibility::new(coarse, fine, fine_bounds));
         let mut slots = self.visibility_cache.slots();
         slots.insert(0, (lut.visibility_key(), visibility.clone()));
         slots.truncate(VisibilityCache::SLOTS);
@@ -533,7 +615,7 @@ mod tests {
             let coarse: Vec<bool> = grid.ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect();
             let fine: Vec<bool> = grid.finest().ranges.iter().map(|r| lut.any_visible(r[0], r[1])).collect();
             let fine_bounds = grid.finest().bounds_of(&fine);
-            Visibility { coarse, fine, fine_bounds }
+            Visibility::new(coarse, fine, fine_bounds)
         };
         let high = table(&[(0.0, 0.0), (60.0, 0.0), (80.0, 0.5)], 0.0);
         let first = grid.visibility(&high);
@@ -761,6 +843,72 @@ mod tests {
                     }
                     assert_eq!(*range, [lo, hi], "dims {dims:?}, block {b}, {bb:?}");
                 }
+            }
+        }
+    }
+
+    /// The drawn cell groups against a brute-force classification of every group's voxels, and
+    /// `Sampler::cells_drawn`, AVX2 and portable, on batches of positions in and around grids
+    /// with odd and one-voxel axes (clamped the way the cells are): both give the same lanes,
+    /// and every lane left out has a cell whose 8 corners (so its blend too) are transparent.
+    /// Both kinds of lane occur.
+    #[test]
+    fn drawn_groups_are_exact_on_both_paths() {
+        use crate::volume::{Sampler, BATCH};
+        let mut x = 99u32;
+        let mut unit = || {
+            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            f32::from((x >> 16) as u16) / 65535.0
+        };
+        for dims in [[23, 17, 11], [9, 1, 6], [1, 1, 1], [5, 13, 2], [2, 2, 35]] {
+            // Values rise along i and j and have a spike, so the table hides some groups and
+            // draws others, some of them alone in their block.
+            let data: Vec<f32> = (0..dims.iter().product::<usize>())
+                .map(|n| if n == 40 { 90.0 } else { ((n % dims[0]) * 4 + (n / dims[0] % dims[1]) * 3) as f32 })
+                .collect();
+            let grid = MinMaxGrid::build(&data, dims);
+            let lut = table(&[(0.0, 0.0), (40.0, 0.0), (41.0, 0.5)], 0.0);
+            let visibility = grid.visibility(&lut);
+            let groups = visibility.drawn_groups(&grid, &lut, &data, dims);
+            assert!(std::ptr::eq(groups, grid.visibility(&lut).built_groups().expect("kept")), "built once");
+            let [gx, gy, gz] = CellBounds::groups_for(dims);
+            assert_eq!((groups.groups, groups.bits.len()), ([gx, gy, gz], (gx * gy * gz).div_ceil(32)));
+            for n in 0..gx * gy * gz {
+                let g = [n % gx, n / gx % gy, n / (gx * gy)];
+                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                for (i, &v) in data.iter().enumerate() {
+                    let ijk = [i % dims[0], i / dims[0] % dims[1], i / (dims[0] * dims[1])];
+                    if (0..3).all(|a| (2 * g[a]..=2 * g[a] + 2).contains(&ijk[a])) {
+                        (lo, hi) = (lo.min(v), hi.max(v));
+                    }
+                }
+                assert_eq!(groups.bits[n / 32] >> (n % 32) & 1 == 1, lut.any_visible(lo, hi), "{dims:?} group {g:?}");
+            }
+            let mut sampler = Sampler::new(&data, dims);
+            sampler.use_gathers(true);
+            let mut lanes_seen = [0usize; 2];
+            for _ in 0..3000 {
+                let p: [[f32; BATCH]; 3] =
+                    std::array::from_fn(|a| std::array::from_fn(|_| unit() * (dims[a] as f32 + 2.0) - 1.0));
+                let n = 1 + (unit() * (BATCH as f32 - 0.01)) as usize;
+                let portable = sampler.cells_drawn(groups, &p, n, false);
+                let fast = sampler.cells_drawn(groups, &p, n, crate::simd::has_avx2());
+                assert_eq!(portable, fast, "{dims:?} {p:?} n {n}");
+                assert_eq!(portable >> n, 0, "only the first n lanes");
+                let cells = sampler.cells(&p);
+                for l in 0..n {
+                    let drawn = portable & (1 << l) != 0;
+                    lanes_seen[usize::from(drawn)] += 1;
+                    if !drawn {
+                        for c in 0..8 {
+                            let corner = cells.values[c][l];
+                            assert!(!lut.any_visible(corner, corner), "{dims:?} lane {l} of {p:?}: corner {corner}");
+                        }
+                    }
+                }
+            }
+            if dims != [1, 1, 1] {
+                assert!(lanes_seen.iter().all(|&a| a > 100), "{dims:?}: {lanes_seen:?}");
             }
         }
     }

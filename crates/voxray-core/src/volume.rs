@@ -14,10 +14,10 @@
 use crate::error::{Error, Result};
 use std::sync::Arc;
 
-use crate::cell_bounds::CellBounds;
+use crate::cell_bounds::{CellBounds, NearGrid, CELL_GROUP};
 use crate::math::{self, Mat3, Mat4, Vec3};
 use crate::simd;
-use crate::skip::MinMaxGrid;
+use crate::skip::{DrawnGroups, MinMaxGrid};
 
 /// The voxel types voxray renders without a cast copy.
 pub trait Voxel: Copy + PartialOrd + Send + Sync + 'static {
@@ -616,6 +616,104 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         })
     }
 
+    /// Which of the first `n` lanes' cells (the ones [`Sampler::cells`] finds for `p`) lie in a
+    /// drawn group of `groups`, as a bit mask (bit `l`: lane `l`). A sample whose bit is clear is
+    /// transparent: its value lies between its cell's corners, all in a hidden group.
+    ///
+    /// # Panics
+    /// If a cell's group lies outside `groups` (groups of another grid).
+    #[inline(always)]
+    pub fn cells_drawn(&self, groups: &DrawnGroups, p: &[[f32; BATCH]; 3], n: usize, avx2: bool) -> u32 {
+        debug_assert!(n <= BATCH);
+        // Checked once per render by the caller; the indices below are checked in any case.
+        debug_assert_eq!(groups.groups, CellBounds::groups_for(self.dims), "groups of another grid");
+        #[cfg(target_arch = "x86_64")]
+        if avx2 && groups.bits.len() < (i32::MAX / 32) as usize {
+            debug_assert!(simd::has_avx2());
+            // SAFETY: callers pass `avx2` only where the CPU has it; the length was checked
+            // here, and the kernel checks its indices.
+            #[allow(unsafe_code)]
+            return unsafe { simd::cells_drawn(&self.geometry, groups, p, n) };
+        }
+        let _ = avx2;
+        let [gx, gy, _] = groups.groups;
+        (0..n).fold(0, |mask, l| {
+            let group: [usize; 3] = std::array::from_fn(|a| {
+                floor_index(clamp_index(p[a][l], self.max_index[a])).min(self.max_base[a]) as usize / CELL_GROUP
+            });
+            let g = (group[2] * gy + group[1]) * gx + group[0];
+            mask | ((groups.bits[g / 32] >> (g % 32)) & 1) << l
+        })
+    }
+
+    /// Whether the range of the block (of `grid`, [`crate::skip::BLOCK`]³ voxels) of any of the
+    /// first `n` lanes' cells beats `best`: its maximum above it (`maximum`), or its minimum below.
+    /// When not, no corner of those cells does (a block's range covers its cells' corners).
+    ///
+    /// # Panics
+    /// If a cell's block lies outside `grid` (a grid of another volume).
+    #[inline(always)]
+    pub fn blocks_may_beat(
+        &self,
+        grid: &MinMaxGrid,
+        p: &[[f32; BATCH]; 3],
+        best: f32,
+        n: usize,
+        maximum: bool,
+        avx2: bool,
+    ) -> bool {
+        debug_assert!(n <= BATCH && grid.block == crate::skip::BLOCK);
+        #[cfg(target_arch = "x86_64")]
+        if avx2 && grid.ranges.len() < (i32::MAX / 2) as usize {
+            debug_assert!(simd::has_avx2());
+            // SAFETY: callers pass `avx2` only where the CPU has it; the length was checked
+            // here, and the kernel checks its indices.
+            #[allow(unsafe_code)]
+            return unsafe { simd::blocks_may_beat(&self.geometry, &grid.ranges, grid.blocks, p, best, n, maximum) };
+        }
+        let _ = avx2;
+        (0..n).any(|l| {
+            let b: [usize; 3] = std::array::from_fn(|a| {
+                floor_index(clamp_index(p[a][l], self.max_index[a])).min(self.max_base[a]) as usize / crate::skip::BLOCK
+            });
+            let r = grid.ranges[grid.linear(b)];
+            if maximum {
+                r[1] > best
+            } else {
+                r[0] < best
+            }
+        })
+    }
+
+    /// The lanes (bit `l`: lane `l`) whose cell (the one [`Sampler::cells`] finds for `p`) lies
+    /// in a block of `near` whose bound beats `best` (above it for MIP bounds, `maximum`; below
+    /// for MinIP).
+    ///
+    /// # Panics
+    /// If a cell's block lies outside `near` (the grid of another volume).
+    #[inline(always)]
+    pub fn near_may_beat(&self, near: &NearGrid<f32>, p: &[[f32; BATCH]; 3], best: f32, maximum: bool, avx2: bool) -> u32 {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 && near.values.len() < i32::MAX as usize {
+            debug_assert!(simd::has_avx2());
+            // SAFETY: callers pass `avx2` only where the CPU has it; the length was checked
+            // here, and the kernel checks its indices.
+            #[allow(unsafe_code)]
+            return unsafe { simd::near_may_beat(&self.geometry, near, p, best, maximum) };
+        }
+        let _ = avx2;
+        (0..BATCH).fold(0, |mask, l| {
+            let b = near.at(self.cell_base(p, l));
+            mask | u32::from(if maximum { b > best } else { b < best }) << l
+        })
+    }
+
+    /// The base (lowest corner) of lane `l`'s cell, as [`Sampler::cells`] finds it.
+    #[inline(always)]
+    fn cell_base(&self, p: &[[f32; BATCH]; 3], l: usize) -> [usize; 3] {
+        std::array::from_fn(|a| floor_index(clamp_index(p[a][l], self.max_index[a])).min(self.max_base[a]) as usize)
+    }
+
     /// What the AVX2 kernels need to read this sampler's cells (the casts of the strides and
     /// offsets to i32 are exact where `use_gathers` turns the gathers on; `max_index` and
     /// `max_base`, all that `cells_may_beat` reads, are exact always).
@@ -718,16 +816,17 @@ impl CellBatch {
         (1..8).all(|c| self.values[c][l] == self.values[0][l])
     }
 
-    /// Whether [`CellBatch::uniform`] holds for each of the first `n` lanes (lane-parallel).
+    /// Whether [`CellBatch::uniform`] holds for each lane in `lanes` (bit `l`: lane `l`;
+    /// lane-parallel).
     #[inline(always)]
-    pub fn all_uniform(&self, n: usize) -> bool {
-        let mut same = [true; BATCH];
+    pub fn all_uniform_in(&self, lanes: u32) -> bool {
+        let mut differs = 0u32;
         for c in 1..8 {
             for l in 0..BATCH {
-                same[l] &= self.values[c][l] == self.values[0][l];
+                differs |= u32::from(self.values[c][l] != self.values[0][l]) << l;
             }
         }
-        same[..n].iter().all(|&s| s)
+        differs & lanes == 0
     }
 }
 
