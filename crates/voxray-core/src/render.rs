@@ -1279,6 +1279,14 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             while k <= to {
                 match grid.next_piece(&mut k, to) {
                     Piece::End(end) => {
+                        // An end sample whose group cannot beat the extreme changes nothing
+                        // (the closure is compiled apart, without AVX2: not called for it).
+                        if let Some(bounds) = bounds {
+                            let bound = bounds.bound(self.sampler.base_of(grid.sample(end).0));
+                            if if maximum { bound <= best.get() } else { bound >= best.get() } {
+                                continue;
+                            }
+                        }
                         if !single(&grid, end) {
                             return;
                         }

@@ -711,7 +711,13 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     /// The base (lowest corner) of lane `l`'s cell, as [`Sampler::cells`] finds it.
     #[inline(always)]
     fn cell_base(&self, p: &[[f32; BATCH]; 3], l: usize) -> [usize; 3] {
-        std::array::from_fn(|a| floor_index(clamp_index(p[a][l], self.max_index[a])).min(self.max_base[a]) as usize)
+        self.base_of([p[0][l], p[1][l], p[2][l]])
+    }
+
+    /// The base (lowest corner) of the cell at `p`, as [`Sampler::cell`] finds it.
+    #[inline(always)]
+    pub fn base_of(&self, p: [f32; 3]) -> [usize; 3] {
+        std::array::from_fn(|a| floor_index(clamp_index(p[a], self.max_index[a])).min(self.max_base[a]) as usize)
     }
 
     /// What the AVX2 kernels need to read this sampler's cells (the casts of the strides and
