@@ -520,12 +520,14 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     }
 
     /// The ray's index-space origin and direction, anchor and clipped interval `[t_a, t_b]`.
+    #[inline(always)]
     fn clip_ray(&self, origin: Vec3, dir: Vec3) -> Option<Span> {
         let entry = self.entry(origin, dir)?;
         self.span_from(&entry, origin, dir, entry.t0.max(0.0))
     }
 
     /// Where the ray meets the volume's (unclipped) point bounds.
+    #[inline(always)]
     pub(crate) fn entry(&self, origin: Vec3, dir: Vec3) -> Option<Entry> {
         let oi = math::transform_point(&self.index_from_world, origin);
         let di = math::transform_vector(&self.index_from_world, dir);
@@ -537,6 +539,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// The drawn interval of a ray that met the box: from the entry (or the camera) to the exit,
     /// cut by the cropping box and the clipping planes. Samples lie on `anchor + k·step`; a scene
     /// gives every volume the same anchor so that their samples coincide.
+    #[inline(always)]
     pub(crate) fn span_from(&self, entry: &Entry, origin: Vec3, dir: Vec3, anchor: f64) -> Option<Span> {
         let Entry { oi, di, inv_di, t0, t1 } = *entry;
         let (mut ta, mut tb) = (t0.max(0.0), t1);
@@ -595,6 +598,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     }
 
     /// The samples of an interval: `anchor + k·step` for `k0 <= k <= k1`.
+    #[inline(always)]
     pub(crate) fn sample_grid(&self, ray: &Span) -> SampleGrid {
         let Span { oi, di, anchor, ta, tb, .. } = *ray;
         let step = self.step;
@@ -665,6 +669,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// of the drawn blocks, as [`RayCaster::cursor_within`] bounds its walk, as one run; `None`
     /// if there are none. A composite ray that takes this range instead of a block walk must
     /// pass over the batches of hidden cells itself ([`RayCaster::composite_some`]).
+    #[inline(always)]
     pub(crate) fn drawn_range(&self, grid: &SampleGrid, [t_first, t_last]: [f64; 2]) -> Option<(i64, i64)> {
         if grid.k1 < grid.k0 {
             // Shorter than a step: its one sample (see `cursor_within`).
@@ -1902,6 +1907,7 @@ pub(crate) fn inverse(d: f64) -> f64 {
 
 /// Ray/box intersection (slab method): the `t` interval where `o + t·d` lies in `[lo, hi]`
 /// (`inv_d = 1 / d` per axis).
+#[inline(always)]
 fn slab(o: [f64; 3], d: [f64; 3], inv_d: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> Option<(f64, f64)> {
     let mut t0 = f64::NEG_INFINITY;
     let mut t1 = f64::INFINITY;
