@@ -1265,12 +1265,6 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 best.get() > saturation
             }
         };
-        let single = |grid: &SampleGrid, k: i64| {
-            let cell = self.sampler.cell(grid.sample(k).0);
-            let v = cell.values.iter().copied();
-            let e = if maximum { v.fold(f32::NEG_INFINITY, f32::max) } else { v.fold(f32::INFINITY, f32::min) };
-            fold(e, trilinear_blend(&cell.values, cell.frac))
-        };
         // The run loop is written out (not march_runs with a closure) so that all of it inlines
         // into the AVX2 build of the block loop.
         let bounds = self.cell_bounds.as_deref().filter(|b| b.maximum == maximum);
@@ -1284,15 +1278,21 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             while k <= to {
                 match grid.next_piece(&mut k, to) {
                     Piece::End(end) => {
-                        // An end sample whose group cannot beat the extreme changes nothing
-                        // (the closure is compiled apart, without AVX2: not called for it).
+                        // An end sample (its own position) whose group cannot beat the extreme
+                        // changes nothing: its cell is not read.
+                        let p = grid.sample(end).0;
                         if let Some(bounds) = bounds {
-                            let bound = bounds.bound(self.sampler.base_of(grid.sample(end).0));
+                            let bound = bounds.bound(self.sampler.base_of(p));
                             if if maximum { bound <= best.get() } else { bound >= best.get() } {
                                 continue;
                             }
                         }
-                        if !single(&grid, end) {
+                        // Written out, not a closure: a closure called twice is compiled on its
+                        // own, without the AVX2 features of the block loop.
+                        let cell = self.sampler.cell(p);
+                        let v = cell.values.iter().copied();
+                        let e = if maximum { v.fold(f32::NEG_INFINITY, f32::max) } else { v.fold(f32::INFINITY, f32::min) };
+                        if !fold(e, trilinear_blend(&cell.values, cell.frac)) {
                             return;
                         }
                     }

@@ -590,11 +590,14 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     /// [`simd::has_avx2`]).
     ///
     /// # Panics
-    /// If `bounds` is not of this sampler's grid.
+    /// If a cell's group lies outside `bounds` (the bounds of another grid; in debug builds, any
+    /// bounds of another grid).
     #[inline(always)]
     pub fn cells_may_beat(&self, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: f32, n: usize, avx2: bool) -> bool {
         debug_assert!(n <= BATCH);
-        assert_eq!(bounds.groups, CellBounds::groups_for(self.dims), "cell bounds of another grid");
+        // Checked per batch in debug builds only: the kernel checks its indices, and the portable
+        // loop's reads are bounds-checked.
+        debug_assert_eq!(bounds.groups, CellBounds::groups_for(self.dims), "cell bounds of another grid");
         #[cfg(target_arch = "x86_64")]
         if avx2 && bounds.q.len() < i32::MAX as usize {
             debug_assert!(simd::has_avx2());
@@ -625,7 +628,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     #[inline(always)]
     pub fn cells_drawn(&self, groups: &DrawnGroups, p: &[[f32; BATCH]; 3], n: usize, avx2: bool) -> u32 {
         debug_assert!(n <= BATCH);
-        // Checked once per render by the caller; the indices below are checked in any case.
+        // The renderer builds both from one volume; the indices below are checked in any case.
         debug_assert_eq!(groups.groups, CellBounds::groups_for(self.dims), "groups of another grid");
         #[cfg(target_arch = "x86_64")]
         if avx2 && groups.bits.len() < (i32::MAX / 32) as usize {
