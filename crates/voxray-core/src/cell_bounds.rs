@@ -33,7 +33,7 @@ pub struct CellBounds {
     pub step: f32,
     /// Per [`NearGrid`] block: the bound of every group near it (the largest of their bounds for
     /// MIP, the smallest for MinIP), decoded.
-    pub near: NearGrid<f32>,
+    pub near: NearGrid,
 }
 
 /// Cells per edge of a [`NearGrid`] block.
@@ -54,24 +54,24 @@ pub const NEAR_MAX_STEP: f64 = 1.125;
 /// so one read decides a segment: MIP's coarse scan (can any group near beat the running
 /// maximum?) reads 64 samples' worth per batch of reads where a batch of the fine tests reads 8.
 #[derive(Clone, Debug, PartialEq)]
-pub struct NearGrid<V> {
+pub struct NearGrid {
     /// Blocks along (i, j, k).
     pub blocks: [usize; 3],
     /// Per block, i fastest.
-    pub values: Vec<V>,
+    pub values: Vec<f32>,
 }
 
-impl<V: Copy> NearGrid<V> {
+impl NearGrid {
     /// The blocks over a grid of `groups` groups of cells, each folding (`fold`) `group(n)` of
     /// the groups near it (group `n`, i fastest). Three separable passes of a window of 12
     /// groups along each axis.
-    pub fn build(groups: [usize; 3], group: impl Fn(usize) -> V, fold: impl Fn(V, V) -> V) -> Self {
+    pub fn build(groups: [usize; 3], group: impl Fn(usize) -> f32, fold: impl Fn(f32, f32) -> f32) -> Self {
         const { assert!(NEAR_BLOCK == 4 * CELL_GROUP) };
         let blocks = groups.map(|g| (g - 1) / 4 + 1);
         // The groups near block b along an axis of n groups.
         let window = |b: usize, n: usize| (4 * b).saturating_sub(4)..(4 * b + 8).min(n);
         let mut dims = groups;
-        let mut values: Vec<V> = (0..groups.iter().product()).map(&group).collect();
+        let mut values: Vec<f32> = (0..groups.iter().product()).map(&group).collect();
         for axis in 0..3 {
             let mut next_dims = dims;
             next_dims[axis] = blocks[axis];
@@ -94,7 +94,7 @@ impl<V: Copy> NearGrid<V> {
 
     /// The entry of the block that holds cell `base`.
     #[inline(always)]
-    pub fn at(&self, base: [usize; 3]) -> V {
+    pub fn at(&self, base: [usize; 3]) -> f32 {
         let b = base.map(|c| c / NEAR_BLOCK);
         self.values[(b[2] * self.blocks[1] + b[1]) * self.blocks[0] + b[0]]
     }
@@ -157,9 +157,8 @@ impl CellBounds {
         if open {
             quant.layer(&layer, &mut q[(gz - 1) * gx * gy..gz * gx * gy]);
         }
-        let fold = |a: u16, b: u16| if maximum { a.max(b) } else { a.min(b) };
-        let near = NearGrid::build(groups, |g| q[g], fold);
-        let near = NearGrid { blocks: near.blocks, values: near.values.into_iter().map(|q| decode(lo, step, q)).collect() };
+        // decode() is monotonic, so the fold of the decoded bounds is the decoded fold.
+        let near = NearGrid::build(groups, |g| decode(lo, step, q[g]), |a, b| if maximum { a.max(b) } else { a.min(b) });
         CellBounds { maximum, groups, q, lo, step, near }
     }
 

@@ -637,17 +637,13 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Whole(grid.k1), walk: None };
         }
         let Span { oi, di, inv_di, ta, tb, .. } = grid.ray;
-        let (mut start, mut stop) = (ta, tb);
-        if let (Skip::Transparent(_), Some([lo, hi])) = (skip, self.visible_blocks.as_deref().map(|v| v.fine_bounds)) {
+        let (start, stop) = if matches!(skip, Skip::Transparent(_)) {
             // Outside the box of the drawn blocks every block is transparent: walk only inside it.
-            let Some((v0, v1)) = slab(oi, di, inv_di, lo, hi).filter(|_| lo[0] <= hi[0]) else {
-                return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Done, walk: None };
-            };
-            (start, stop) = (start.max(v0).max(t_first), stop.min(v1).min(t_last));
-            if start > stop {
-                return RunCursor { k: grid.k0, t_enter: 0.0, t_stop: 0.0, state: RunState::Done, walk: None };
-            }
-        }
+            let Some(interval) = self.drawn_interval(&grid.ray, [t_first, t_last]) else { return RunCursor::done() };
+            interval
+        } else {
+            (ta, tb)
+        };
         RunCursor {
             k: grid.k0,
             t_enter: start,
@@ -670,26 +666,28 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// if there are none. A composite ray that takes this range instead of a block walk must
     /// pass over the batches of hidden cells itself ([`RayCaster::composite_some`]).
     #[inline(always)]
-    pub(crate) fn drawn_range(&self, grid: &SampleGrid, [t_first, t_last]: [f64; 2]) -> Option<(i64, i64)> {
+    pub(crate) fn drawn_range(&self, grid: &SampleGrid, t_range: [f64; 2]) -> Option<(i64, i64)> {
         if grid.k1 < grid.k0 {
             // Shorter than a step: its one sample (see `cursor_within`).
             return Some((grid.k0, grid.k0));
         }
-        let Span { oi, di, inv_di, ta, tb, anchor } = grid.ray;
-        let (mut start, mut stop) = (ta, tb);
-        if let Some([lo, hi]) = self.visible_blocks.as_deref().map(|v| v.fine_bounds) {
-            let (v0, v1) = slab(oi, di, inv_di, lo, hi).filter(|_| lo[0] <= hi[0])?;
-            (start, stop) = (start.max(v0).max(t_first), stop.min(v1).min(t_last));
-            if start > stop {
-                return None;
-            }
-        }
-        // As `next_run` takes a run: the first sample at or after the start; the last one the
-        // interval's end, or one past an earlier stop for rounding (a sample too many is
-        // transparent there, and so harmless).
-        let first = grid.k0.max(ceil_i64((start - anchor) * grid.inv_step));
-        let last = if stop >= tb { grid.k1 } else { ceil_i64((stop - anchor) * grid.inv_step).min(grid.k1) };
+        let (start, stop) = self.drawn_interval(&grid.ray, t_range)?;
+        // As `next_run` takes a run: the first sample at or after the start.
+        let first = grid.k0.max(ceil_i64((start - grid.ray.anchor) * grid.inv_step));
+        let last = grid.last_before(stop);
         (first <= last).then_some((first, last))
+    }
+
+    /// The part `(start, stop)` of a composite ray's interval that may meet a drawn block: inside
+    /// the box of the drawn fine blocks and `[t_first, t_last]` (a [`StartDepth`] interval);
+    /// `None` if there is none.
+    #[inline(always)]
+    fn drawn_interval(&self, ray: &Span, [t_first, t_last]: [f64; 2]) -> Option<(f64, f64)> {
+        let Span { oi, di, inv_di, ta, tb, .. } = *ray;
+        let Some([lo, hi]) = self.visible_blocks.as_deref().map(|v| v.fine_bounds) else { return Some((ta, tb)) };
+        let (v0, v1) = slab(oi, di, inv_di, lo, hi).filter(|_| lo[0] <= hi[0])?;
+        let (start, stop) = (ta.max(v0).max(t_first), tb.min(v1).min(t_last));
+        (start <= stop).then_some((start, stop))
     }
 
     /// The next run `(first k, last k)` of samples not ruled out by `skip`, or `None` at the end.
@@ -706,10 +704,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         }
         let (anchor, tb, k1) = (grid.ray.anchor, c.t_stop, grid.k1);
         let inv_step = grid.inv_step;
-        // The last sample of a run that reaches the walk's end: k1 at the interval's end; where
-        // the walk stops early (the box of drawn blocks), one sample past the stop for rounding
-        // (a sample too many is transparent there, and so harmless).
-        let k_stop = if tb >= grid.ray.tb { k1 } else { ceil_i64((tb - anchor) * inv_step).min(k1) };
+        let k_stop = grid.last_before(tb);
         let RunCursor { k, t_enter, state, walk, .. } = c;
         let walk = walk.as_mut()?;
         let search = RunSearch { k, t_enter, state, anchor, inv_step, tb, k1, k_stop };
@@ -1282,8 +1277,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                         // changes nothing: its cell is not read.
                         let p = grid.sample(end).0;
                         if let Some(bounds) = bounds {
-                            let bound = bounds.bound(self.sampler.base_of(p));
-                            if if maximum { bound <= best.get() } else { bound >= best.get() } {
+                            if !volume::beats(bounds.bound(self.sampler.base_of(p)), best.get(), maximum) {
                                 continue;
                             }
                         }
@@ -1559,40 +1553,46 @@ impl SampleGrid {
     /// the same bits as [`SampleGrid::sample`] gives them one by one.
     #[inline(always)]
     pub(crate) fn positions(&self, k: i64, avx2: bool) -> [[f32; BATCH]; 3] {
+        self.positions_every(k, 1, avx2)
+    }
+
+    /// The positions of samples `k + SEGMENT * l` for the 8 lanes, the first samples of 8
+    /// consecutive segments.
+    #[inline(always)]
+    pub(crate) fn segment_starts(&self, k: i64, avx2: bool) -> [[f32; BATCH]; 3] {
+        self.positions_every(k, SEGMENT, avx2)
+    }
+
+    /// The positions of samples `k + stride * l` for the 8 lanes, the same bits as
+    /// [`SampleGrid::sample`] gives them one by one.
+    #[inline(always)]
+    fn positions_every(&self, k: i64, stride: usize, avx2: bool) -> [[f32; BATCH]; 3] {
         #[cfg(target_arch = "x86_64")]
         if avx2 {
             debug_assert!(crate::simd::has_avx2());
             // SAFETY: callers pass `avx2` only where the CPU has it.
             #[allow(unsafe_code)]
-            return unsafe { crate::simd::positions(&self.base, &self.dp, k) };
+            return unsafe { crate::simd::positions(&self.base, &self.dp, k, stride) };
         }
         let mut p = [[0f32; BATCH]; 3];
         for a in 0..3 {
             for l in 0..BATCH {
-                p[a][l] = (self.base[a] + (k + l as i64) as f64 * self.dp[a]) as f32;
+                p[a][l] = (self.base[a] + (k + (stride * l) as i64) as f64 * self.dp[a]) as f32;
             }
         }
         p
     }
 
-    /// The positions of samples `k + SEGMENT * l` for the 8 lanes, the first samples of 8
-    /// consecutive segments (the same bits as [`SampleGrid::sample`] gives them).
+    /// The last sample of a run that reaches `stop`: k1 at the interval's end; where a walk or a
+    /// range stops early (the box of drawn blocks), one sample past the stop for rounding (a
+    /// sample too many is transparent there, and so harmless).
     #[inline(always)]
-    pub(crate) fn segment_starts(&self, k: i64, avx2: bool) -> [[f32; BATCH]; 3] {
-        #[cfg(target_arch = "x86_64")]
-        if avx2 {
-            debug_assert!(crate::simd::has_avx2());
-            // SAFETY: callers pass `avx2` only where the CPU has it.
-            #[allow(unsafe_code)]
-            return unsafe { crate::simd::segment_starts(&self.base, &self.dp, k) };
+    pub(crate) fn last_before(&self, stop: f64) -> i64 {
+        if stop >= self.ray.tb {
+            self.k1
+        } else {
+            ceil_i64((stop - self.ray.anchor) * self.inv_step).min(self.k1)
         }
-        let mut p = [[0f32; BATCH]; 3];
-        for a in 0..3 {
-            for l in 0..BATCH {
-                p[a][l] = (self.base[a] + (k + (SEGMENT * l) as i64) as f64 * self.dp[a]) as f32;
-            }
-        }
-        p
     }
 
     /// Where a run `..=to` goes on after a coarse scan passed over its samples up to `next`

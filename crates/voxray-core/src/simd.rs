@@ -13,7 +13,7 @@
 //! exposes gathers with run-time feature selection; everything else stays portable code that the
 //! compiler vectorises.
 
-use crate::cell_bounds::{CellBounds, NearGrid, NEAR_BLOCK, SEGMENT};
+use crate::cell_bounds::{CellBounds, NearGrid, NEAR_BLOCK};
 use crate::skip::DrawnGroups;
 use crate::volume::{CellBatch, Voxel, VoxelKind, BATCH};
 
@@ -48,8 +48,11 @@ pub struct CellGeometry {
     pub corner_offset: [i32; 8],
 }
 
-/// [`crate::render`]'s sample positions `base + (k + l) * dp` in `f64`, rounded to `f32`, for the 8
-/// lanes: the same operations as the scalar code (a multiply and an add, no FMA), so the same bits.
+/// [`crate::render`]'s sample positions `base + (k + stride * l) * dp` in `f64`, rounded to `f32`,
+/// for the 8 lanes: the same operations as the scalar code (a multiply and an add, no FMA), so
+/// the same bits. `stride` 1: a batch of consecutive samples; [`crate::cell_bounds::SEGMENT`]: the
+/// first samples of
+/// 8 consecutive segments.
 ///
 /// # Safety
 /// The CPU has AVX2.
@@ -57,11 +60,13 @@ pub struct CellGeometry {
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub unsafe fn positions(base: &[f64; 3], dp: &[f64; 3], k: i64) -> [[f32; BATCH]; 3] {
+pub unsafe fn positions(base: &[f64; 3], dp: &[f64; 3], k: i64, stride: usize) -> [[f32; BATCH]; 3] {
     use std::arch::x86_64::*;
-    // k + l is an integer below 2^53 (at most MAX_SAMPLES_PER_RAY samples), exact in f64 either way.
-    let k0 = _mm256_add_pd(_mm256_set1_pd(k as f64), _mm256_setr_pd(0.0, 1.0, 2.0, 3.0));
-    let k1 = _mm256_add_pd(k0, _mm256_set1_pd(4.0));
+    // k + stride * l is an integer below 2^53 (at most MAX_SAMPLES_PER_RAY samples, strides of
+    // at most SEGMENT), exact in f64 either way.
+    let s = stride as f64;
+    let k0 = _mm256_add_pd(_mm256_set1_pd(k as f64), _mm256_setr_pd(0.0, s, 2.0 * s, 3.0 * s));
+    let k1 = _mm256_add_pd(k0, _mm256_set1_pd(4.0 * s));
     let mut out = [[0f32; BATCH]; 3];
     for a in 0..3 {
         let (b, d) = (_mm256_set1_pd(base[a]), _mm256_set1_pd(dp[a]));
@@ -135,33 +140,14 @@ pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3
 #[inline]
 pub unsafe fn cells_may_beat(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: f32, n: usize) -> bool {
     use std::arch::x86_64::*;
-    let [gx, gy, _] = bounds.groups;
-    let group_strides = [1, gx as i32, (gx * gy) as i32];
-    let mut idx = _mm256_setzero_si256();
-    for a in 0..3 {
-        // The cell base exactly as `cells` computes it, then its group.
-        let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), _mm256_set1_ps(g.max_index[a]));
-        let b = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(g.max_base[a]));
-        idx = _mm256_add_epi32(idx, _mm256_mullo_epi32(_mm256_srli_epi32::<1>(b), _mm256_set1_epi32(group_strides[a])));
-    }
     // The last real entry is q.len() - 2: its 4-byte word ends in the padding entry.
-    let outside = _mm256_or_si256(
-        _mm256_cmpgt_epi32(idx, _mm256_set1_epi32(bounds.q.len() as i32 - 2)),
-        _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx),
-    );
-    assert!(_mm256_testz_si256(outside, outside) == 1, "cell group index out of bounds");
+    let idx = coarse_indices::<1>(g, bounds.groups, bounds.q.len() as i32 - 2, p, "cell group");
     // Little-endian: entry idx is the low half of the word at byte 2 * idx.
     let word = _mm256_i32gather_epi32::<2>(bounds.q.as_ptr().cast(), idx);
     let q = _mm256_cvtepi32_ps(_mm256_and_si256(word, _mm256_set1_epi32(0xFFFF)));
     // decode(): lo + q * step, the same two operations.
     let bound = _mm256_add_ps(_mm256_set1_ps(bounds.lo), _mm256_mul_ps(q, _mm256_set1_ps(bounds.step)));
-    let beats = if bounds.maximum {
-        _mm256_cmp_ps::<_CMP_GT_OQ>(bound, _mm256_set1_ps(best))
-    } else {
-        _mm256_cmp_ps::<_CMP_LT_OQ>(bound, _mm256_set1_ps(best))
-    };
-    let lanes = (1u32 << n) - 1;
-    (_mm256_movemask_ps(beats) as u32) & lanes != 0
+    lanes_beating(bound, best, bounds.maximum) & ((1u32 << n) - 1) != 0
 }
 
 /// [`crate::volume::Sampler::cells_drawn`]: which of the first `n` lanes' cells lie in a drawn
@@ -178,25 +164,11 @@ pub unsafe fn cells_may_beat(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; B
 pub unsafe fn cells_drawn(g: &CellGeometry, groups: &DrawnGroups, p: &[[f32; BATCH]; 3], n: usize) -> u32 {
     use std::arch::x86_64::*;
     const { assert!(crate::cell_bounds::CELL_GROUP == 2) };
-    let [gx, gy, _] = groups.groups;
-    let group_strides = [1, gx as i32, (gx * gy) as i32];
-    let mut idx = _mm256_setzero_si256();
-    for a in 0..3 {
-        // The cell base exactly as `cells` computes it, then its group.
-        let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), _mm256_set1_ps(g.max_index[a]));
-        let b = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(g.max_base[a]));
-        idx = _mm256_add_epi32(idx, _mm256_mullo_epi32(_mm256_srli_epi32::<1>(b), _mm256_set1_epi32(group_strides[a])));
-    }
-    let outside = _mm256_or_si256(
-        _mm256_cmpgt_epi32(idx, _mm256_set1_epi32(groups.bits.len() as i32 * 32 - 1)),
-        _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx),
-    );
-    assert!(_mm256_testz_si256(outside, outside) == 1, "cell group index out of bounds");
+    let idx = coarse_indices::<1>(g, groups.groups, groups.bits.len() as i32 * 32 - 1, p, "cell group");
     let word = _mm256_i32gather_epi32::<4>(groups.bits.as_ptr().cast(), _mm256_srli_epi32::<5>(idx));
     let bit = _mm256_and_si256(_mm256_srlv_epi32(word, _mm256_and_si256(idx, _mm256_set1_epi32(31))), _mm256_set1_epi32(1));
     let drawn = _mm256_cmpeq_epi32(bit, _mm256_set1_epi32(1));
-    let lanes = (1u32 << n) - 1;
-    (_mm256_movemask_ps(_mm256_castsi256_ps(drawn)) as u32) & lanes
+    (_mm256_movemask_ps(_mm256_castsi256_ps(drawn)) as u32) & ((1u32 << n) - 1)
 }
 
 /// [`crate::volume::Sampler::blocks_may_beat`]: whether the block range of any of the first `n`
@@ -221,77 +193,55 @@ pub unsafe fn blocks_may_beat(
 ) -> bool {
     use std::arch::x86_64::*;
     const { assert!(crate::skip::BLOCK == 8) };
-    let block_strides = [1, blocks[0] as i32, (blocks[0] * blocks[1]) as i32];
+    let idx = coarse_indices::<3>(g, blocks, ranges.len() as i32 - 1, p, "block");
+    // [min, max] per block: float 2b is the minimum, 2b + 1 the maximum.
+    let at = _mm256_add_epi32(_mm256_slli_epi32::<1>(idx), _mm256_set1_epi32(i32::from(maximum)));
+    let bound = _mm256_i32gather_ps::<4>(ranges.as_ptr().cast(), at);
+    lanes_beating(bound, best, maximum) & ((1u32 << n) - 1) != 0
+}
+
+/// Per lane, the linear index of the coarse cell that holds the lane's cell, in a grid of `dims`
+/// coarse cells of `2^SHIFT` cells per edge (2x2x2-cell groups, 8³ blocks): the cell base
+/// exactly as [`cells`] computes it, shifted. Checked to lie in `0..=last` (an index out of
+/// bounds panics, naming `what`).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn coarse_indices<const SHIFT: i32>(
+    g: &CellGeometry,
+    dims: [usize; 3],
+    last: i32,
+    p: &[[f32; BATCH]; 3],
+    what: &str,
+) -> std::arch::x86_64::__m256i {
+    use std::arch::x86_64::*;
+    let strides = [1, dims[0] as i32, (dims[0] * dims[1]) as i32];
     let mut idx = _mm256_setzero_si256();
     for a in 0..3 {
         let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), _mm256_set1_ps(g.max_index[a]));
         let b = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(g.max_base[a]));
-        idx = _mm256_add_epi32(idx, _mm256_mullo_epi32(_mm256_srli_epi32::<3>(b), _mm256_set1_epi32(block_strides[a])));
+        idx = _mm256_add_epi32(idx, _mm256_mullo_epi32(_mm256_srli_epi32::<SHIFT>(b), _mm256_set1_epi32(strides[a])));
     }
-    let outside = _mm256_or_si256(
-        _mm256_cmpgt_epi32(idx, _mm256_set1_epi32(ranges.len() as i32 - 1)),
-        _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx),
-    );
-    assert!(_mm256_testz_si256(outside, outside) == 1, "block index out of bounds");
-    // [min, max] per block: float 2b is the minimum, 2b + 1 the maximum.
-    let at = _mm256_add_epi32(_mm256_slli_epi32::<1>(idx), _mm256_set1_epi32(i32::from(maximum)));
-    let bound = _mm256_i32gather_ps::<4>(ranges.as_ptr().cast(), at);
+    let outside =
+        _mm256_or_si256(_mm256_cmpgt_epi32(idx, _mm256_set1_epi32(last)), _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx));
+    assert!(_mm256_testz_si256(outside, outside) == 1, "{what} index out of bounds");
+    idx
+}
+
+/// The lanes whose `bound` beats `best`: above it (`maximum`) or below it, as a bit mask.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn lanes_beating(bound: std::arch::x86_64::__m256, best: f32, maximum: bool) -> u32 {
+    use std::arch::x86_64::*;
     let beats = if maximum {
         _mm256_cmp_ps::<_CMP_GT_OQ>(bound, _mm256_set1_ps(best))
     } else {
         _mm256_cmp_ps::<_CMP_LT_OQ>(bound, _mm256_set1_ps(best))
     };
-    let lanes = (1u32 << n) - 1;
-    (_mm256_movemask_ps(beats) as u32) & lanes != 0
-}
-
-/// The sample positions `base + (k + SEGMENT * l) * dp` of the first samples of 8 consecutive
-/// segments ([`positions`] with a stride).
-///
-/// # Safety
-/// The CPU has AVX2.
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-#[target_feature(enable = "avx2")]
-#[inline]
-pub unsafe fn segment_starts(base: &[f64; 3], dp: &[f64; 3], k: i64) -> [[f32; BATCH]; 3] {
-    use std::arch::x86_64::*;
-    let s = SEGMENT as f64;
-    let k0 = _mm256_add_pd(_mm256_set1_pd(k as f64), _mm256_setr_pd(0.0, s, 2.0 * s, 3.0 * s));
-    let k1 = _mm256_add_pd(k0, _mm256_set1_pd(4.0 * s));
-    let mut out = [[0f32; BATCH]; 3];
-    for a in 0..3 {
-        let (b, d) = (_mm256_set1_pd(base[a]), _mm256_set1_pd(dp[a]));
-        let lo = _mm256_cvtpd_ps(_mm256_add_pd(b, _mm256_mul_pd(k0, d)));
-        let hi = _mm256_cvtpd_ps(_mm256_add_pd(b, _mm256_mul_pd(k1, d)));
-        _mm256_storeu_ps(out[a].as_mut_ptr(), _mm256_set_m128(hi, lo));
-    }
-    out
-}
-
-/// The index of the [`NearGrid`] block (of `blocks` blocks) of each lane's cell, the cell base
-/// exactly as [`cells`] computes it; checked against `len` entries (an index out of bounds
-/// panics).
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn near_blocks(g: &CellGeometry, blocks: [usize; 3], len: usize, p: &[[f32; BATCH]; 3]) -> std::arch::x86_64::__m256i {
-    use std::arch::x86_64::*;
-    const { assert!(NEAR_BLOCK == 8) };
-    let strides = [1, blocks[0] as i32, (blocks[0] * blocks[1]) as i32];
-    let mut idx = _mm256_setzero_si256();
-    for a in 0..3 {
-        let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), _mm256_set1_ps(g.max_index[a]));
-        let b = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(g.max_base[a]));
-        idx = _mm256_add_epi32(idx, _mm256_mullo_epi32(_mm256_srli_epi32::<3>(b), _mm256_set1_epi32(strides[a])));
-    }
-    let outside = _mm256_or_si256(
-        _mm256_cmpgt_epi32(idx, _mm256_set1_epi32(len as i32 - 1)),
-        _mm256_cmpgt_epi32(_mm256_setzero_si256(), idx),
-    );
-    assert!(_mm256_testz_si256(outside, outside) == 1, "near block index out of bounds");
-    idx
+    _mm256_movemask_ps(beats) as u32
 }
 
 /// [`crate::volume::Sampler::near_may_beat`]: the lanes whose cell's [`NearGrid`] bound beats
@@ -304,16 +254,11 @@ unsafe fn near_blocks(g: &CellGeometry, blocks: [usize; 3], len: usize, p: &[[f3
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub unsafe fn near_may_beat(g: &CellGeometry, near: &NearGrid<f32>, p: &[[f32; BATCH]; 3], best: f32, maximum: bool) -> u32 {
+pub unsafe fn near_may_beat(g: &CellGeometry, near: &NearGrid, p: &[[f32; BATCH]; 3], best: f32, maximum: bool) -> u32 {
     use std::arch::x86_64::*;
-    let idx = near_blocks(g, near.blocks, near.values.len(), p);
-    let bound = _mm256_i32gather_ps::<4>(near.values.as_ptr(), idx);
-    let beats = if maximum {
-        _mm256_cmp_ps::<_CMP_GT_OQ>(bound, _mm256_set1_ps(best))
-    } else {
-        _mm256_cmp_ps::<_CMP_LT_OQ>(bound, _mm256_set1_ps(best))
-    };
-    _mm256_movemask_ps(beats) as u32
+    const { assert!(NEAR_BLOCK == 8) };
+    let idx = coarse_indices::<3>(g, near.blocks, near.values.len() as i32 - 1, p, "near block");
+    lanes_beating(_mm256_i32gather_ps::<4>(near.values.as_ptr(), idx), best, maximum)
 }
 
 /// Whether [`gather_pair`] reads the i-neighbour corners of this geometry's cells: 1- and 2-byte

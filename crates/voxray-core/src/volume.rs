@@ -607,16 +607,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
             return unsafe { simd::cells_may_beat(&self.geometry, bounds, p, best, n) };
         }
         let _ = avx2;
-        (0..n).any(|l| {
-            let base: [usize; 3] =
-                std::array::from_fn(|a| floor_index(clamp_index(p[a][l], self.max_index[a])).min(self.max_base[a]) as usize);
-            let bound = bounds.bound(base);
-            if bounds.maximum {
-                bound > best
-            } else {
-                bound < best
-            }
-        })
+        (0..n).any(|l| beats(bounds.bound(self.cell_base(p, l)), best, bounds.maximum))
     }
 
     /// Which of the first `n` lanes' cells (the ones [`Sampler::cells`] finds for `p`) lie in a
@@ -641,9 +632,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         let _ = avx2;
         let [gx, gy, _] = groups.groups;
         (0..n).fold(0, |mask, l| {
-            let group: [usize; 3] = std::array::from_fn(|a| {
-                floor_index(clamp_index(p[a][l], self.max_index[a])).min(self.max_base[a]) as usize / CELL_GROUP
-            });
+            let group = self.cell_base(p, l).map(|c| c / CELL_GROUP);
             let g = (group[2] * gy + group[1]) * gx + group[0];
             mask | ((groups.bits[g / 32] >> (g % 32)) & 1) << l
         })
@@ -676,15 +665,8 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         }
         let _ = avx2;
         (0..n).any(|l| {
-            let b: [usize; 3] = std::array::from_fn(|a| {
-                floor_index(clamp_index(p[a][l], self.max_index[a])).min(self.max_base[a]) as usize / crate::skip::BLOCK
-            });
-            let r = grid.ranges[grid.linear(b)];
-            if maximum {
-                r[1] > best
-            } else {
-                r[0] < best
-            }
+            let r = grid.ranges[grid.linear(self.cell_base(p, l).map(|c| c / crate::skip::BLOCK))];
+            beats(r[usize::from(maximum)], best, maximum)
         })
     }
 
@@ -695,7 +677,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     /// # Panics
     /// If a cell's block lies outside `near` (the grid of another volume).
     #[inline(always)]
-    pub fn near_may_beat(&self, near: &NearGrid<f32>, p: &[[f32; BATCH]; 3], best: f32, maximum: bool, avx2: bool) -> u32 {
+    pub fn near_may_beat(&self, near: &NearGrid, p: &[[f32; BATCH]; 3], best: f32, maximum: bool, avx2: bool) -> u32 {
         #[cfg(target_arch = "x86_64")]
         if avx2 && near.values.len() < i32::MAX as usize {
             debug_assert!(simd::has_avx2());
@@ -705,10 +687,7 @@ impl<'a, T: Voxel> Sampler<'a, T> {
             return unsafe { simd::near_may_beat(&self.geometry, near, p, best, maximum) };
         }
         let _ = avx2;
-        (0..BATCH).fold(0, |mask, l| {
-            let b = near.at(self.cell_base(p, l));
-            mask | u32::from(if maximum { b > best } else { b < best }) << l
-        })
+        (0..BATCH).fold(0, |mask, l| mask | u32::from(beats(near.at(self.cell_base(p, l)), best, maximum)) << l)
     }
 
     /// The base (lowest corner) of lane `l`'s cell, as [`Sampler::cells`] finds it.
@@ -836,6 +815,17 @@ impl CellBatch {
             }
         }
         differs & lanes == 0
+    }
+}
+
+/// Whether a bound `v` of some samples beats the running extreme `best`: above it for MIP
+/// (`maximum`), below it for MinIP. When not, none of those samples can change the extreme.
+#[inline(always)]
+pub fn beats(v: f32, best: f32, maximum: bool) -> bool {
+    if maximum {
+        v > best
+    } else {
+        v < best
     }
 }
 
