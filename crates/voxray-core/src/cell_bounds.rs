@@ -4,9 +4,9 @@
 //! maximum (the interpolant lies between them), but finding that out takes the 8 corner reads the
 //! sample itself would. In the bench scenes 59–75% of the MIP batches that reach the sample loop
 //! (in blocks the block walk could not pass over) have no lane that could beat it. A
-//! [`CellBounds`] answers for a whole batch with one 16-bit read per lane: the largest (MIP) or
-//! smallest (MinIP) voxel of each group of 2x2x2 cells, quantised outward to 16 bits so that the
-//! grid costs a quarter byte per voxel. Only a batch in which no lane's bound beats the running
+//! [`CellBounds`] answers for a whole batch with one byte read per lane: the largest (MIP) or
+//! smallest (MinIP) voxel of each group of 2x2x2 cells, quantised outward to 8 bits so that the
+//! grid costs an eighth of a byte per voxel. Only a batch in which no lane's bound beats the running
 //! extreme is passed over, and then every lane's corners would have failed the per-sample test
 //! too, so the image keeps its bits.
 
@@ -15,8 +15,17 @@ use crate::volume::Voxel;
 /// Cells per group edge.
 pub const CELL_GROUP: usize = 2;
 
+/// A quantised bound: a byte. Timer-sampled profiles (`perf record -e cpu-clock`) put the
+/// largest share of the CT MIP's time on waiting for the gather of the bounds; with half the
+/// bytes (the CT's bounds take 1.1 MiB, within a core's 2 MiB L2) the MIP scenes ran x1.03-1.23
+/// faster. 255 levels are still finer than the MIP guess margin (1/64 of the range).
+pub type Quantum = u8;
+
+/// Entries after the last bound, so that the AVX2 check's 4-byte read of it stays in the array.
+pub const PADDING: usize = 3;
+
 /// Per group of [`CELL_GROUP`]³ cells, a bound of its voxels: the largest, rounded up
-/// (`maximum`), or the smallest, rounded down, as `lo + q * step` with a 16-bit `q`.
+/// (`maximum`), or the smallest, rounded down, as `lo + q * step` with a [`Quantum`] `q`.
 ///
 /// Cell `b` along an axis (the one [`crate::volume::Sampler::cell`] gives, `b <= max_base`)
 /// belongs to group `b / 2`, which holds the voxels `2g ..= 2g + 2` (clamped to the grid).
@@ -26,9 +35,9 @@ pub struct CellBounds {
     pub maximum: bool,
     /// Groups along (i, j, k).
     pub groups: [usize; 3],
-    /// The quantised bounds, i fastest, and one more entry: the AVX2 check reads each bound as
-    /// the low half of a 4-byte word.
-    pub q: Vec<u16>,
+    /// The quantised bounds, i fastest, and [`PADDING`] more entries: the AVX2 check reads each
+    /// bound as the low byte of a 4-byte word.
+    pub q: Vec<Quantum>,
     pub lo: f32,
     pub step: f32,
     /// Per [`NearGrid`] block: the bound of every group near it (the largest of their bounds for
@@ -118,7 +127,7 @@ impl CellBounds {
         let red = |a: f32, b: f32| if maximum { a.max(b) } else { a.min(b) };
         // Group g along an axis of n voxels holds voxels 2g ..= 2g + 2, clamped.
         let span = |g: usize, n: usize| [2 * g, (2 * g + 1).min(n - 1), (2 * g + 2).min(n - 1)];
-        let mut q = vec![0u16; gx * gy * gz + 1];
+        let mut q = vec![0 as Quantum; gx * gy * gz + PADDING];
         let mut rows = vec![0f32; gx * ny];
         let mut slice = vec![0f32; gx * gy];
         // The open layer along k: the fold of its slices so far.
@@ -173,24 +182,24 @@ impl CellBounds {
 
 /// The value of a quantised bound. The AVX2 check computes it with the same two operations.
 #[inline(always)]
-pub fn decode(lo: f32, step: f32, q: u16) -> f32 {
+pub fn decode(lo: f32, step: f32, q: Quantum) -> f32 {
     lo + f32::from(q) * step
 }
 
-/// The smallest step with `decode(lo, step, u16::MAX) >= hi`, so that every value of
+/// The smallest step with `decode(lo, step, Quantum::MAX) >= hi`, so that every value of
 /// `[lo, hi]` has an upper bound (0 where `lo == hi`: every bound is `lo`).
 fn quantum(lo: f32, hi: f32) -> f32 {
     if hi <= lo {
         return 0.0;
     }
-    let mut step = ((f64::from(hi) - f64::from(lo)) / f64::from(u16::MAX)) as f32;
-    while decode(lo, step, u16::MAX) < hi {
+    let mut step = ((f64::from(hi) - f64::from(lo)) / f64::from(Quantum::MAX)) as f32;
+    while decode(lo, step, Quantum::MAX) < hi {
         step = step.next_up();
     }
     step
 }
 
-/// Rounds values to their 16-bit bounds.
+/// Rounds values to their quantised bounds.
 struct Quantiser {
     lo: f32,
     step: f32,
@@ -198,7 +207,7 @@ struct Quantiser {
 }
 
 impl Quantiser {
-    fn layer(&self, values: &[f32], out: &mut [u16]) {
+    fn layer(&self, values: &[f32], out: &mut [Quantum]) {
         for (o, &v) in out.iter_mut().zip(values) {
             *o = self.bound(v);
         }
@@ -207,14 +216,14 @@ impl Quantiser {
     /// The smallest `q` whose value is at least `v` (`maximum`), else the largest whose value is
     /// at most `v`. `v` lies in `[lo, hi]`; `decode` is monotonic in `q`, so a first guess from
     /// the division is moved to the exact answer in a step or two.
-    fn bound(&self, v: f32) -> u16 {
+    fn bound(&self, v: f32) -> Quantum {
         if self.step == 0.0 {
             return 0;
         }
-        let at = |q: u16| decode(self.lo, self.step, q);
-        let guess = ((f64::from(v) - f64::from(self.lo)) / f64::from(self.step)).clamp(0.0, f64::from(u16::MAX));
+        let at = |q: Quantum| decode(self.lo, self.step, q);
+        let guess = ((f64::from(v) - f64::from(self.lo)) / f64::from(self.step)).clamp(0.0, f64::from(Quantum::MAX));
         if self.maximum {
-            let mut q = guess.ceil() as u16;
+            let mut q = guess.ceil() as Quantum;
             while q > 0 && at(q - 1) >= v {
                 q -= 1;
             }
@@ -223,8 +232,8 @@ impl Quantiser {
             }
             q
         } else {
-            let mut q = guess.floor() as u16;
-            while q < u16::MAX && at(q + 1) <= v {
+            let mut q = guess.floor() as Quantum;
+            while q < Quantum::MAX && at(q + 1) <= v {
                 q += 1;
             }
             while at(q) > v {
@@ -265,7 +274,7 @@ mod tests {
                 let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
                 let b = CellBounds::build(&data, dims, maximum, range);
                 assert_eq!(b.groups, CellBounds::groups_for(dims));
-                assert_eq!(b.q.len(), b.groups.iter().product::<usize>() + 1);
+                assert_eq!(b.q.len(), b.groups.iter().product::<usize>() + PADDING);
                 for gk in 0..b.groups[2] {
                     for gj in 0..b.groups[1] {
                         for gi in 0..b.groups[0] {
@@ -434,12 +443,12 @@ mod tests {
         assert_eq!((b.step, b.bound([0, 0, 0])), (0.0, 3.5));
         for (lo, hi) in [(-1.0e30f32, 1.0e30f32), (0.0, 1.0), (-3.0, 1.0e-7), (1.0, 1.0 + 1.0e-6)] {
             let step = quantum(lo, hi);
-            assert!(decode(lo, step, u16::MAX) >= hi);
+            assert!(decode(lo, step, Quantum::MAX) >= hi);
             for v in [lo, hi, lo + (hi - lo) / 3.0, hi - (hi - lo) / 7.0] {
                 let up = Quantiser { lo, step, maximum: true }.bound(v);
                 let down = Quantiser { lo, step, maximum: false }.bound(v);
                 assert!(decode(lo, step, up) >= v && (up == 0 || decode(lo, step, up - 1) < v));
-                assert!(decode(lo, step, down) <= v && (down == u16::MAX || decode(lo, step, down + 1) > v));
+                assert!(decode(lo, step, down) <= v && (down == Quantum::MAX || decode(lo, step, down + 1) > v));
             }
         }
     }

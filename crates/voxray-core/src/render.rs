@@ -1149,7 +1149,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let best = StdCell::new(init);
         let linear = self.property.interpolation == Interpolation::Linear;
         if linear && self.simd && mask.is_none() {
-            self.extreme_batched(ray, maximum, &best);
+            self.extreme_batched(&self.sample_grid(ray), maximum, &best);
         } else {
             self.extreme_serial(ray, maximum, linear, mask, &best);
         }
@@ -1170,26 +1170,39 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // 1/64 of the data range: below the neighbour's value by more than typical noise.
         let margin = 1.0 / (64.0 * self.inv_data_span);
         let mut above: Vec<Option<f32>> = vec![None; width];
+        let batched = self.property.interpolation == Interpolation::Linear && self.simd;
+        let mut row: Vec<Option<SampleGrid>> = Vec::with_capacity(width);
         for y in y0..y1 {
+            // The row's rays are set up first, in a loop of their own: each set-up is a long
+            // chain of dependent steps (ray, box, sample grid), and here the core overlaps the
+            // chains of neighbouring rays, where after each cast (which ends on a branch that
+            // cannot be predicted) it would start the next one alone.
+            row.clear();
+            for x in x0..x1 {
+                let (origin, dir) = self.rays.ray(x, y);
+                // No closures here: a closure would be compiled on its own, without the AVX2
+                // features of the caller this function is inlined into.
+                row.push(match self.clip_ray(origin, dir) {
+                    Some(span) => Some(self.sample_grid(&span)),
+                    None => None,
+                });
+            }
             let mut left: Option<f32> = None;
-            for (i, x) in (x0..x1).enumerate() {
+            for i in 0..width {
                 let guess = match (left, above[i]) {
                     (Some(a), Some(b)) => Some(if maximum { a.min(b) } else { a.max(b) }),
                     (a, b) => a.or(b),
                 };
-                let (origin, dir) = self.rays.ray(x, y);
-                // No closures here: a closure would be compiled on its own, without the AVX2
-                // features of the caller this function is inlined into.
-                let value = match self.clip_ray(origin, dir) {
+                let value = match &row[i] {
                     None => None,
-                    Some(span) => {
+                    Some(grid) => {
                         let mut v = none;
                         if let Some(g0) = guess {
                             // Margins of 1/64, 1/16 and 1/4 of the data range (interleaved A/B:
                             // x1.08 on the CT, where 9.6% of the rays missed the first guess).
                             for m in [1.0f32, 4.0, 16.0] {
                                 let g = if maximum { g0 - m * margin } else { g0 + m * margin };
-                                v = self.extreme_value(&span, maximum, None, g);
+                                v = self.extreme_from(grid, batched, maximum, g);
                                 if (maximum && v > g) || (!maximum && v < g) {
                                     break;
                                 }
@@ -1197,7 +1210,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                             }
                         }
                         if v == none {
-                            v = self.extreme_value(&span, maximum, None, none);
+                            v = self.extreme_from(grid, batched, maximum, none);
                         }
                         Some(v)
                     }
@@ -1206,6 +1219,20 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 (left, above[i]) = (value, value);
             }
         }
+    }
+
+    /// [`RayCaster::extreme_value`] (no mask) for a ray whose sample grid is known; `batched`:
+    /// linear sampling with SIMD.
+    #[inline(always)]
+    fn extreme_from(&self, grid: &SampleGrid, batched: bool, maximum: bool, init: f32) -> f32 {
+        let best = StdCell::new(init);
+        if batched {
+            self.extreme_batched(grid, maximum, &best);
+        } else {
+            let linear = self.property.interpolation == Interpolation::Linear;
+            self.extreme_serial(&grid.ray, maximum, linear, None, &best);
+        }
+        best.get()
     }
 
     /// The sample loop of [`RayCaster::extreme`], one sample at a time.
@@ -1243,7 +1270,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// order with the per-sample loop's rules (a sample counts only if a corner beats the running
     /// extreme; the ray stops at saturation), so `best` ends with the same bits.
     #[inline(always)]
-    fn extreme_batched(&self, ray: &Span, maximum: bool, best: &StdCell<f32>) {
+    fn extreme_batched(&self, grid: &SampleGrid, maximum: bool, best: &StdCell<f32>) {
         let saturation = self.extreme_saturation[usize::from(maximum)];
         // Folds one sample in; false once the pixel is final.
         let fold = |corner_extreme: f32, s: f32| {
@@ -1265,8 +1292,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let bounds = self.cell_bounds.as_deref().filter(|b| b.maximum == maximum);
         // With the sample bounds, no block walk: each batch tests its cells' blocks, then groups.
         let skip = if bounds.is_some() { Skip::Never } else { Skip::Extreme { maximum, best } };
-        let grid = self.sample_grid(ray);
-        let mut cursor = self.cursor(&grid, skip);
+        let mut cursor = self.cursor(grid, skip);
         let mut scan = SegmentScan::NONE;
         while let Some((from, to)) = self.next_run(&grid, &mut cursor, skip) {
             let mut k = from;
@@ -1309,7 +1335,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                         }
                         let p = grid.positions(first, self.avx2);
                         if let Some(bounds) = bounds {
-                            if !self.sampler.blocks_may_beat(&self.minmax, &p, best.get(), n, maximum, self.avx2)
+                            // After the coarse scan, the group bounds alone: a batch the scan let
+                            // through mostly beats its 8³ blocks too, so their test was a second
+                            // read, waited on before the first (x1.08-1.12 on the CT and MNI MIP).
+                            // Without the scan (long steps), the blocks first, then the groups.
+                            if (!grid.coarse_scan
+                                && !self.sampler.blocks_may_beat(&self.minmax, &p, best.get(), n, maximum, self.avx2))
                                 || !self.sampler.cells_may_beat(bounds, &p, best.get(), n, self.avx2)
                             {
                                 continue;

@@ -140,11 +140,12 @@ pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3
 #[inline]
 pub unsafe fn cells_may_beat(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: f32, n: usize) -> bool {
     use std::arch::x86_64::*;
-    // The last real entry is q.len() - 2: its 4-byte word ends in the padding entry.
-    let idx = coarse_indices::<1>(g, bounds.groups, bounds.q.len() as i32 - 2, p, "cell group");
-    // Little-endian: entry idx is the low half of the word at byte 2 * idx.
-    let word = _mm256_i32gather_epi32::<2>(bounds.q.as_ptr().cast(), idx);
-    let q = _mm256_cvtepi32_ps(_mm256_and_si256(word, _mm256_set1_epi32(0xFFFF)));
+    const { assert!(size_of::<crate::cell_bounds::Quantum>() == 1 && crate::cell_bounds::PADDING == 3) };
+    // The last real entry is q.len() - 4: its 4-byte word ends in the padding.
+    let idx = coarse_indices::<1>(g, bounds.groups, bounds.q.len() as i32 - 4, p, "cell group");
+    // Little-endian: entry idx is the low byte of the word at byte idx.
+    let word = _mm256_i32gather_epi32::<1>(bounds.q.as_ptr().cast(), idx);
+    let q = _mm256_cvtepi32_ps(_mm256_and_si256(word, _mm256_set1_epi32(0xFF)));
     // decode(): lo + q * step, the same two operations.
     let bound = _mm256_add_ps(_mm256_set1_ps(bounds.lo), _mm256_mul_ps(q, _mm256_set1_ps(bounds.step)));
     lanes_beating(bound, best, bounds.maximum) & ((1u32 << n) - 1) != 0

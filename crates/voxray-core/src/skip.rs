@@ -180,7 +180,7 @@ impl std::fmt::Debug for VisibilityCache {
 }
 
 /// The [`CellBounds`] of a grid's volume, for MIP (`[0]`) and MinIP (`[1]`), each built the
-/// first time a render asks for it and kept with the grid (a quarter byte per voxel each). Like
+/// first time a render asks for it and kept with the grid (an eighth of a byte per voxel each). Like
 /// [`VisibilityCache`] it holds only derived data: a clone starts empty, and it takes no part in
 /// comparisons.
 #[derive(Default)]
