@@ -1180,8 +1180,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             row.clear();
             for x in x0..x1 {
                 let (origin, dir) = self.rays.ray(x, y);
-                // No closures here: a closure would be compiled on its own, without the AVX2
-                // features of the caller this function is inlined into.
+                // No closures here (so no `Option::map`): a closure would be compiled on its
+                // own, without the AVX2 features of the caller this function is inlined into.
+                #[allow(clippy::manual_map)]
                 row.push(match self.clip_ray(origin, dir) {
                     Some(span) => Some(self.sample_grid(&span)),
                     None => None,
@@ -1294,7 +1295,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let skip = if bounds.is_some() { Skip::Never } else { Skip::Extreme { maximum, best } };
         let mut cursor = self.cursor(grid, skip);
         let mut scan = SegmentScan::NONE;
-        while let Some((from, to)) = self.next_run(&grid, &mut cursor, skip) {
+        while let Some((from, to)) = self.next_run(grid, &mut cursor, skip) {
             let mut k = from;
             while k <= to {
                 match grid.next_piece(&mut k, to) {
