@@ -174,9 +174,19 @@ impl CellBounds {
     /// The bound of the group holding cell `base`, as the AVX2 check computes it.
     #[inline(always)]
     pub fn bound(&self, base: [usize; 3]) -> f32 {
+        decode(self.lo, self.step, self.q[self.group_of(base)])
+    }
+
+    /// Prefetches the bound of the group holding cell `base` (see [`crate::simd::prefetch`]).
+    #[inline(always)]
+    pub fn prefetch(&self, base: [usize; 3]) {
+        crate::simd::prefetch(self.q.as_ptr().wrapping_add(self.group_of(base)));
+    }
+
+    #[inline(always)]
+    fn group_of(&self, base: [usize; 3]) -> usize {
         let [gx, gy, _] = self.groups;
-        let g = base[0] / CELL_GROUP + gx * (base[1] / CELL_GROUP + gy * (base[2] / CELL_GROUP));
-        decode(self.lo, self.step, self.q[g])
+        base[0] / CELL_GROUP + gx * (base[1] / CELL_GROUP + gy * (base[2] / CELL_GROUP))
     }
 }
 

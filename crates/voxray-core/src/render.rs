@@ -1188,6 +1188,18 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                     None => None,
                 });
             }
+            // The end samples (the ray's first and last) are read on their own, each a chain of
+            // reads its cast waits on (its group bound, then maybe its corners), from a part of
+            // the volume no ray near has read yet: they are asked for here, well before.
+            if let Some(bounds) = self.cell_bounds.as_deref().filter(|b| batched && b.maximum == maximum) {
+                for grid in row.iter().flatten() {
+                    for end in [grid.k0, grid.k1] {
+                        let p = grid.sample(end).0;
+                        bounds.prefetch(self.sampler.base_of(p));
+                        self.sampler.prefetch_cell(p);
+                    }
+                }
+            }
             let mut left: Option<f32> = None;
             for i in 0..width {
                 let guess = match (left, above[i]) {

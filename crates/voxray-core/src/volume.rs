@@ -696,6 +696,18 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         self.base_of([p[0][l], p[1][l], p[2][l]])
     }
 
+    /// Prefetches the voxels of the cell at `p` (see [`simd::prefetch`]): for a read that is
+    /// known long before it is made.
+    #[inline(always)]
+    pub fn prefetch_cell(&self, p: [f32; 3]) {
+        let [i, j, k] = self.base_of(p);
+        let o = i + j * self.stride_j + k * self.stride_k;
+        // The cell's 8 corners lie in (at most) these 4 rows of 2 voxels.
+        for row in [o, o + self.stride_j, o + self.stride_k, o + self.stride_j + self.stride_k] {
+            simd::prefetch(self.data.as_ptr().wrapping_add(row));
+        }
+    }
+
     /// The base (lowest corner) of the cell at `p`, as [`Sampler::cell`] finds it.
     #[inline(always)]
     pub fn base_of(&self, p: [f32; 3]) -> [usize; 3] {
