@@ -62,27 +62,25 @@ fn on_threads(threads: Option<usize>, run: impl FnOnce() -> Result<Image> + Send
 
 fn render_tiles(renderer: &dyn PixelRenderer) -> Image {
     let (width, height) = renderer.size();
-    let (tiles_x, tiles_y) = (width.div_ceil(TILE), height.div_ceil(TILE));
-    // Each tile renders into its own buffer; the tiles are then copied into place. Every pixel is
-    // a pure function of (x, y), so the bytes do not depend on which thread rendered which tile.
-    let tiles: Vec<Vec<[f32; 4]>> = (0..tiles_x * tiles_y)
-        .into_par_iter()
-        .map(|tile| {
-            let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
-            let (x1, y1) = ((x0 + TILE).min(width), (y0 + TILE).min(height));
-            let mut out = Vec::with_capacity((x1 - x0) * (y1 - y0));
-            renderer.render_block(x0, y0, x1, y1, &mut out);
-            out
-        })
-        .collect();
     let mut rgba = vec![[0f32; 4]; width * height];
-    for (tile, pixels) in tiles.iter().enumerate() {
-        let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
-        let w = (x0 + TILE).min(width) - x0;
-        for (row, chunk) in pixels.chunks(w).enumerate() {
-            let start = (y0 + row) * width + x0;
-            rgba[start..start + w].copy_from_slice(chunk);
-        }
+    if rgba.is_empty() {
+        return Image { width, height, rgba };
     }
+    // Each band of TILE rows is a task: its tiles are rendered one after another into a small
+    // buffer and copied into the band's own rows of the image, so the image is the only
+    // frame-sized allocation (with a buffer per tile, they were a second copy: 16 MiB more peak
+    // RSS at 1024²). Every pixel is a pure function of (x, y), so the bytes do not depend on
+    // which thread rendered which band.
+    rgba.par_chunks_mut(width * TILE).enumerate().for_each(|(band, rows)| {
+        let (y0, y1) = (band * TILE, ((band + 1) * TILE).min(height));
+        let mut pixels = Vec::with_capacity(TILE * TILE);
+        for x0 in (0..width).step_by(TILE) {
+            let x1 = (x0 + TILE).min(width);
+            renderer.render_block(x0, y0, x1, y1, &mut pixels);
+            for (row, chunk) in pixels.chunks(x1 - x0).enumerate() {
+                rows[row * width + x0..row * width + x1].copy_from_slice(chunk);
+            }
+        }
+    });
     Image { width, height, rgba }
 }
