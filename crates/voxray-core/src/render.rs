@@ -1303,7 +1303,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // The run loop is written out (not march_runs with a closure) so that all of it inlines
         // into the AVX2 build of the block loop.
         let bounds = self.cell_bounds.as_deref().filter(|b| b.maximum == maximum);
-        // With the sample bounds, no block walk: each batch tests its cells' blocks, then groups.
+        // With the sample bounds, no block walk: a coarse scan over segments, then each batch
+        // tests its cells' groups (and, where the steps are too long for the scan, its blocks first).
         let skip = if bounds.is_some() { Skip::Never } else { Skip::Extreme { maximum, best } };
         let mut cursor = self.cursor(grid, skip);
         let mut scan = SegmentScan::NONE;
@@ -1349,8 +1350,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                         let p = grid.positions(first, self.avx2);
                         if let Some(bounds) = bounds {
                             // After the coarse scan, the group bounds alone: a batch the scan let
-                            // through mostly beats its 8³ blocks too, so their test was a second
-                            // read, waited on before the first (x1.08-1.12 on the CT and MNI MIP).
+                            // through mostly beats its 8³ blocks too, so testing them was one more
+                            // read to wait on before the group read (x1.08-1.12 on the CT and MNI
+                            // MIP without it).
                             // Without the scan (long steps), the blocks first, then the groups.
                             if (!grid.coarse_scan
                                 && !self.sampler.blocks_may_beat(&self.minmax, &p, best.get(), n, maximum, self.avx2))
