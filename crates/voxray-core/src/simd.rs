@@ -449,8 +449,6 @@ pub unsafe fn corner_extreme(c: &[[f32; BATCH]; 8], maximum: bool) -> [f32; BATC
 #[derive(Clone, Copy, Debug)]
 pub struct LutGeometry {
     pub table: *const [f32; 4],
-    /// The table's opacities alone ([`crate::transfer::ScalarLut`]'s `step_alpha`).
-    pub alpha: *const f32,
     pub entries: usize,
     pub lo: f32,
     pub scale: f32,
@@ -464,8 +462,8 @@ pub struct LutGeometry {
 /// reads.
 ///
 /// # Safety
-/// The CPU has AVX2; `t` describes a live table of `t.entries` entries (at most 2^24) and its
-/// opacities (as many), and `t.last = entries - 1`.
+/// The CPU has AVX2; `t` describes a live table of `t.entries` entries (at most 2^24), and
+/// `t.last = entries - 1`.
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
@@ -482,16 +480,14 @@ pub unsafe fn lookup_step_if_visible(t: &LutGeometry, v: &[f32; BATCH], n: usize
         let j = _mm256_min_epi32(_mm256_add_epi32(i, _mm256_set1_epi32(1)), _mm256_set1_epi32(t.entries as i32 - 1));
         (i, j, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
     };
-    // The opacities from their own table: 16 KiB for 4096 entries, which stays in L1 where the
-    // whole table (64 KiB) did not, and most batches read nothing else (timer-sampled profiles
-    // put 4% of the CT composite's time on waiting for this gather from the whole table).
-    let alpha = {
-        let a = _mm256_i32gather_ps::<4>(t.alpha, below);
-        let b = _mm256_i32gather_ps::<4>(t.alpha, above);
+    let (below, above) = (_mm256_slli_epi32::<2>(below), _mm256_slli_epi32::<2>(above));
+    let channel = |ch: i32| {
+        let c = _mm256_set1_epi32(ch);
+        let a = _mm256_i32gather_ps::<4>(t.table.cast(), _mm256_add_epi32(below, c));
+        let b = _mm256_i32gather_ps::<4>(t.table.cast(), _mm256_add_epi32(above, c));
         _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), w))
     };
-    // Entry indices in floats, for the colours' 16-byte loads.
-    let (below, above) = (_mm256_slli_epi32::<2>(below), _mm256_slli_epi32::<2>(above));
+    let alpha = channel(3);
     if n > 0 {
         let visible = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_GT_OQ>(alpha, _mm256_setzero_ps())) as u32;
         if visible & ((1u32 << n) - 1) == 0 {

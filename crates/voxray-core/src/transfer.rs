@@ -288,9 +288,6 @@ pub struct ScalarLut {
     entries: Vec<LutEntry>,
     /// `(r, g, b, alpha_step)` of each entry, packed for the composite fast path.
     step_rgba: Vec<[f32; 4]>,
-    /// `alpha_step` of each entry again, on its own: the batches look up their opacities first,
-    /// and most read nothing else (see `simd::lookup_step_if_visible`).
-    step_alpha: Vec<f32>,
     /// Value at entry 0.
     lo: f32,
     /// Entries per value unit.
@@ -378,8 +375,7 @@ impl ScalarLut {
         }
         let last = (entries.len() - 1) as f32;
         let step_rgba = entries.iter().map(|e| [e.rgb[0], e.rgb[1], e.rgb[2], e.alpha_step]).collect();
-        let step_alpha = entries.iter().map(|e| e.alpha_step).collect();
-        ScalarLut { entries, step_rgba, step_alpha, lo, scale, last, labels, visible_before }
+        ScalarLut { entries, step_rgba, lo, scale, last, labels, visible_before }
     }
 
     /// The entries, in order (for ports such as the GPU crate, which upload the table as it is
@@ -469,7 +465,6 @@ impl ScalarLut {
     fn geometry(&self) -> crate::simd::LutGeometry {
         crate::simd::LutGeometry {
             table: self.step_rgba.as_ptr(),
-            alpha: self.step_alpha.as_ptr(),
             entries: self.step_rgba.len(),
             lo: self.lo,
             scale: self.scale,
@@ -508,7 +503,7 @@ impl ScalarLut {
         let located: [(usize, usize, f32); BATCH] = std::array::from_fn(|l| self.locate(v[l]));
         let alpha: [f32; BATCH] = std::array::from_fn(|l| {
             let (i, j, t) = located[l];
-            let (a, b) = (self.step_alpha[i], self.step_alpha[j]);
+            let (a, b) = (self.step_rgba[i][3], self.step_rgba[j][3]);
             a + (b - a) * t
         });
         if n > 0 && alpha[..n].iter().all(|&a| a <= 0.0) {
