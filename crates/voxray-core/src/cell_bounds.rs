@@ -330,11 +330,7 @@ mod tests {
         let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
         let mut sampler = Sampler::new(&data, dims);
         sampler.use_gathers(true);
-        let mut x = 7u32;
-        let mut unit = || {
-            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            f32::from((x >> 16) as u16) / 65535.0
-        };
+        let mut unit = crate::test_rng::units_f32(7);
         for maximum in [true, false] {
             let bounds = CellBounds::build(&data, dims, maximum, range);
             let mut answers = [0usize; 2];
@@ -376,11 +372,7 @@ mod tests {
     #[test]
     fn near_grid_covers_its_segments() {
         use crate::volume::{Sampler, BATCH};
-        let mut x = 3u32;
-        let mut unit = || {
-            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            f64::from((x >> 16) as u16) / 65535.0
-        };
+        let mut unit = crate::test_rng::units_f64(3);
         for dims in [[40, 29, 21], [3, 50, 1], [1, 1, 1], [18, 2, 35]] {
             let data = volume(dims);
             let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));

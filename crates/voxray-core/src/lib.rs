@@ -30,3 +30,25 @@ pub use property::{BlendMode, ClassifyOrder, ClipPlane, Interpolation, RenderSet
 pub use scene::{Layer, Mask, Overlap, SceneOptions};
 pub use transfer::{Classifier, ColorFunction, LabelTable, MissingLabel, Node, Piecewise, PiecewiseFunction};
 pub use volume::{Grid, Volume, VoxelSlice};
+
+/// Deterministic random numbers for the tests: streams of values in `[0, 1]` (the high half of a
+/// 32-bit linear congruential generator, over 65535).
+#[cfg(test)]
+pub(crate) mod test_rng {
+    fn lcg(mut x: u32) -> impl FnMut() -> u16 {
+        move || {
+            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (x >> 16) as u16
+        }
+    }
+
+    pub(crate) fn units_f32(seed: u32) -> impl FnMut() -> f32 {
+        let mut next = lcg(seed);
+        move || f32::from(next()) / 65535.0
+    }
+
+    pub(crate) fn units_f64(seed: u32) -> impl FnMut() -> f64 {
+        let mut next = lcg(seed);
+        move || f64::from(next()) / 65535.0
+    }
+}

@@ -855,11 +855,7 @@ mod tests {
     #[test]
     fn drawn_groups_are_exact_on_both_paths() {
         use crate::volume::{Sampler, BATCH};
-        let mut x = 99u32;
-        let mut unit = || {
-            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            f32::from((x >> 16) as u16) / 65535.0
-        };
+        let mut unit = crate::test_rng::units_f32(99);
         for dims in [[23, 17, 11], [9, 1, 6], [1, 1, 1], [5, 13, 2], [2, 2, 35]] {
             // Values rise along i and j and have a spike, so the table hides some groups and
             // draws others, some of them alone in their block.
