@@ -484,6 +484,81 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         ]
     }
 
+    /// [`RayCaster::finish_sample`] for a batch of interpolate-first samples with gradients: the
+    /// table entries `rgba` and index-space gradients `g_index` (`[axis][lane]`) of the lanes in
+    /// `lanes` (a bit mask; the others come out transparent). Each lane takes exactly the
+    /// operations `finish_sample` does (with `world_gradient` first), so the same bits; written as
+    /// loops over the lanes, which the compiler turns into vector code where it can.
+    #[inline(always)]
+    fn finish_batch(
+        &self,
+        rgba: &[[f32; BATCH]; 4],
+        g_index: &[[f32; BATCH]; 3],
+        lanes: u32,
+        to_eye: [f32; 3],
+    ) -> ([[f32; BATCH]; 3], [f32; BATCH]) {
+        let mut alpha = [0f32; BATCH];
+        for l in 0..BATCH {
+            alpha[l] = if lanes >> l & 1 == 1 && rgba[3][l] > 0.0 { rgba[3][l] } else { 0.0 };
+        }
+        let m = &self.world_grad_from_index_grad;
+        let mut g = [[0f32; BATCH]; 3];
+        for (a, row) in m.iter().enumerate() {
+            for l in 0..BATCH {
+                g[a][l] = row[0] * g_index[0][l] + row[1] * g_index[1][l] + row[2] * g_index[2][l];
+            }
+        }
+        if let Some(go) = &self.gradient_opacity {
+            for l in 0..BATCH {
+                if alpha[l] > 0.0 {
+                    alpha[l] *= self.gradient_opacity_factor(go, [g[0][l], g[1][l], g[2][l]]);
+                }
+            }
+        }
+        let mut color = [rgba[0], rgba[1], rgba[2]];
+        if self.property.shading.enabled {
+            self.shade_batch(&mut color, &g, to_eye);
+        }
+        (color, alpha)
+    }
+
+    /// [`RayCaster::shade`] of every lane (`[channel][lane]` colours, `[axis][lane]` gradients),
+    /// the same operations per lane, as selects instead of branches.
+    #[inline(always)]
+    fn shade_batch(&self, rgb: &mut [[f32; BATCH]; 3], g: &[[f32; BATCH]; 3], to_eye: [f32; 3]) {
+        let s = &self.property.shading;
+        let mut diffuse = [0f32; BATCH];
+        let mut cos_2theta = [0f32; BATCH];
+        let mut lit = [false; BATCH];
+        for l in 0..BATCH {
+            let len = (g[0][l] * g[0][l] + g[1][l] * g[1][l] + g[2][l] * g[2][l]).sqrt();
+            let ndl = ((g[0][l] * to_eye[0] + g[1][l] * to_eye[1] + g[2][l] * to_eye[2]) / len).abs();
+            lit[l] = len > 0.0;
+            diffuse[l] = if lit[l] { ndl } else { 0.0 };
+            cos_2theta[l] = 2.0 * ndl * ndl - 1.0;
+        }
+        let powered = match self.specular_power_int {
+            Some(n) => powi_batch(cos_2theta, n),
+            None => {
+                let mut p = cos_2theta;
+                for v in &mut p {
+                    *v = v.powf(s.specular_power);
+                }
+                p
+            }
+        };
+        for l in 0..BATCH {
+            // Not `cos_2theta > 0`: as in `shade`, a NaN takes the power (and stays NaN).
+            #[allow(clippy::neg_cmp_op_on_partial_ord)]
+            let specular = if lit[l] && !(cos_2theta[l] <= 0.0) { powered[l] } else { 0.0 };
+            let k = s.ambient + s.diffuse * diffuse[l];
+            let add = s.specular * specular;
+            for c in rgb.iter_mut() {
+                c[l] = (k * c[l] + add).clamp(0.0, 1.0);
+            }
+        }
+    }
+
     /// Gradient-opacity factor for a world gradient of the scalar.
     #[inline]
     fn gradient_opacity_factor(&self, go: &PiecewiseFunction, g: [f32; 3]) -> f32 {
@@ -873,6 +948,35 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Interpolate-first gradients, for the whole batch at once where any sample is visible.
         let gradients = (MODE == INTERPOLATE_FIRST && needs_gradient && rgba[3][..n].iter().any(|&a| a > 0.0))
             .then(|| self.sampler.cell_gradients(&cells));
+        if let (INTERPOLATE_FIRST, Some(g)) = (MODE, &gradients) {
+            // Loops, not closures, here and in what this calls: a closure may be compiled on
+            // its own, without the AVX2 features of the block loop (see `extreme_block`).
+            let mut visible = 0u32;
+            for l in 0..n {
+                visible |= u32::from(rgba[3][l] > 0.0) << l;
+            }
+            visible &= lanes;
+            // With fewer visible lanes, the lanes' own loop below is faster: it shades only those
+            // (bench/ab.py: 3 lanes and up gave x1.13-1.32 on the shaded scenes, 1 or 4 less).
+            if visible.count_ones() >= FINISH_IN_LANES_FROM {
+                // Gradient opacity and shading for the whole batch in lanes, then compositing in
+                // order: a lane loop per step, without the per-sample branches that the shaded
+                // scenes' visible and hidden samples, mixed within a batch, mispredict.
+                let (colors, alphas) = self.finish_batch(&rgba, g, visible, to_eye);
+                let mut todo = visible;
+                while todo != 0 {
+                    let l = todo.trailing_zeros() as usize;
+                    todo &= todo - 1;
+                    if alphas[l] > 0.0 {
+                        over(acc, [colors[0][l], colors[1][l], colors[2][l]], alphas[l]);
+                        if acc[3] >= EARLY_TERMINATION_ALPHA {
+                            return false;
+                        }
+                    }
+                }
+                return true;
+            }
+        }
         for l in 0..n {
             if lanes & (1 << l) == 0 {
                 // In a hidden group: transparent.
@@ -1498,6 +1602,10 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
 /// [`RayCaster::composite_block`]).
 const GROUP: usize = 4;
 
+/// The fewest visible samples of a shaded interpolate-first batch that are finished (gradient
+/// opacity, shading) together in lanes rather than one by one.
+const FINISH_IN_LANES_FROM: u32 = 3;
+
 impl<T: Voxel> RayCaster<'_, T> {
     /// [`RayCaster::render_block_any`] compiled for x86-64-v3, like [`RayCaster::render_pixel_avx2`].
     #[cfg(target_arch = "x86_64")]
@@ -1857,6 +1965,33 @@ fn next_visible_run(walk: &mut BlockWalk, visible: &[bool], mut s: RunSearch<'_>
         }
     }
     s.stop()
+}
+
+/// [`powi_inline`] of every lane: the same multiplications in the same order.
+#[inline(always)]
+fn powi_batch(mut x: [f32; BATCH], n: i32) -> [f32; BATCH] {
+    let mut b = n.unsigned_abs();
+    let mut r = [1.0f32; BATCH];
+    loop {
+        if b & 1 != 0 {
+            for l in 0..BATCH {
+                r[l] *= x[l];
+            }
+        }
+        b /= 2;
+        if b == 0 {
+            break;
+        }
+        for v in &mut x {
+            *v *= *v;
+        }
+    }
+    if n < 0 {
+        for v in &mut r {
+            *v = 1.0 / *v;
+        }
+    }
+    r
 }
 
 /// `x^n` by square-and-multiply, the loop of compiler-rt's `__powisf2` (which `f32::powi` calls
