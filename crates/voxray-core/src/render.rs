@@ -894,6 +894,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         acc: &mut [f32; 4],
         drawn: Option<&DrawnGroups>,
     ) -> bool {
+        let needs_gradient = self.property.shading.enabled || self.gradient_opacity.is_some();
         // `lanes`: the batch's samples that may be drawn (bit l: lane l).
         let (n, positions, lanes) = loop {
             match grid.next_piece(k, to) {
@@ -904,20 +905,24 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 Piece::Batch { first, n } => {
                     let positions = grid.positions(first, self.avx2);
                     // Without a block walk (see `drawn_range`), the samples whose cells lie in
-                    // hidden groups are passed over here: they are transparent. A batch starts
-                    // at its first drawn sample, as a walk's run would, so that a drawn stretch
-                    // takes as few batches (and gradient gathers) as it can.
+                    // hidden groups are passed over here: they are transparent.
                     let mut lanes = (1u32 << n) - 1;
                     if let Some(groups) = drawn {
                         lanes = self.sampler.cells_drawn(groups, &positions, n, self.avx2);
-                        if lanes & 1 == 0 {
-                            if lanes == 0 {
-                                if *k > to {
-                                    return true;
-                                }
-                            } else {
-                                *k = first + i64::from(lanes.trailing_zeros());
+                        if lanes == 0 {
+                            if *k > to {
+                                return true;
                             }
+                            continue;
+                        }
+                        if lanes & 1 == 0 && needs_gradient {
+                            // A batch that starts at its first drawn sample: a drawn stretch
+                            // takes as few batches, and so gradient gathers, as it can. Without
+                            // gradients the batch goes on as it is (its hidden lanes are
+                            // transparent): starting over would make the next batch's reads wait
+                            // on this test (x1.06-1.14 on the composite scenes without it; the
+                            // shaded CT was x0.98 without it).
+                            *k = first + i64::from(lanes.trailing_zeros());
                             continue;
                         }
                     }
@@ -925,7 +930,6 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 }
             }
         };
-        let needs_gradient = self.property.shading.enabled || self.gradient_opacity.is_some();
         let cells = self.sampler.cells(&positions);
         // Interpolate-first: the blended scalar's entry. Classify-first: the first corner's,
         // which is the sample's when all 8 corners agree (the others are done one by one).
