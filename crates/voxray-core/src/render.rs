@@ -24,8 +24,8 @@ use crate::cell_bounds::{CellBounds, NEAR_MAX_STEP, SEGMENT};
 use crate::scene::{LayerCaster, MaskGrid, MaskRay};
 use crate::skip::{BlockWalk, DrawnGroups, MinMaxGrid, StartDepth, Visibility};
 use crate::volume::{
-    self, corner_extreme_batch, trilinear_blend, trilinear_blend_batch, trilinear_gradient, trilinear_weights, Cell, Sampler,
-    Volume, Voxel, BATCH,
+    self, corner_extreme_batch, trilinear_blend, trilinear_blend_batch, trilinear_gradient, trilinear_weights, Cell, CellBatch,
+    Sampler, Volume, Voxel, BATCH,
 };
 use crate::with_voxels;
 
@@ -522,6 +522,50 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         (color, alpha)
     }
 
+    /// The colour and opacity of every lane of a classify-first batch without gradients: the
+    /// lanes in `straddling` (a bit mask) blend their 8 corners' classifications as
+    /// [`RayCaster::classify_cell`] does, with the same operations in the same order (so the
+    /// same bits); the other lanes of `lanes` take their table entry `rgba` (all their corners
+    /// agree), and the rest come out transparent. `seg`: the samples' segment length (a full
+    /// step).
+    #[inline(always)]
+    fn classify_first_lanes(
+        &self,
+        cells: &CellBatch,
+        seg: f32,
+        rgba: &[[f32; BATCH]; 4],
+        lanes: u32,
+        straddling: u32,
+    ) -> ([[f32; BATCH]; 3], [f32; BATCH]) {
+        let mut w = [[0f32; BATCH]; 8];
+        for l in 0..BATCH {
+            let lane = trilinear_weights([cells.frac[0][l], cells.frac[1][l], cells.frac[2][l]]);
+            for c in 0..8 {
+                w[c][l] = lane[c];
+            }
+        }
+        let (a_sum, c_sum) = self.lut.classify_first_sums(&cells.values, &w, self.avx2);
+        let length_over_unit = seg * self.inv_unit;
+        let mut color = [rgba[0], rgba[1], rgba[2]];
+        let mut alpha = [0f32; BATCH];
+        for l in 0..BATCH {
+            if straddling >> l & 1 == 1 {
+                // As classify_cell: transparent where `a_sum <= 0` (a NaN goes on, as there).
+                #[allow(clippy::neg_cmp_op_on_partial_ord)]
+                if !(a_sum[l] <= 0.0) {
+                    let inv = 1.0 / a_sum[l];
+                    alpha[l] = correct_opacity(a_sum[l].min(1.0), length_over_unit);
+                    for (ch, sum) in color.iter_mut().zip(&c_sum) {
+                        ch[l] = sum[l] * inv;
+                    }
+                }
+            } else if lanes >> l & 1 == 1 {
+                alpha[l] = rgba[3][l];
+            }
+        }
+        (color, alpha)
+    }
+
     /// [`RayCaster::shade`] of every lane (`[channel][lane]` colours, `[axis][lane]` gradients),
     /// the same operations per lane, as selects instead of branches.
     #[inline(always)]
@@ -952,6 +996,34 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Interpolate-first gradients, for the whole batch at once where any sample is visible.
         let gradients = (MODE == INTERPOLATE_FIRST && needs_gradient && rgba[3][..n].iter().any(|&a| a > 0.0))
             .then(|| self.sampler.cell_gradients(&cells));
+        if MODE == CLASSIFY_FIRST && !needs_gradient && !entries_decide {
+            // Cells that straddle labels, classified corner by corner for the whole batch in
+            // lanes (AVX2 gathers of the table) rather than lane by lane.
+            let mut differs = 0u32;
+            for c in 1..8 {
+                for l in 0..BATCH {
+                    differs |= u32::from(cells.values[c][l] != cells.values[0][l]) << l;
+                }
+            }
+            let straddling = differs & lanes;
+            // With one such lane, its own classification below is as fast (bench/ab.py on the
+            // frog's LabelTable scene: 2 lanes and up x1.10-1.14, 1 x1.07).
+            if straddling.count_ones() >= CLASSIFY_IN_LANES_FROM {
+                let (colors, alphas) = self.classify_first_lanes(&cells, grid.step_f32, &rgba, lanes, straddling);
+                let mut todo = lanes;
+                while todo != 0 {
+                    let l = todo.trailing_zeros() as usize;
+                    todo &= todo - 1;
+                    if alphas[l] > 0.0 {
+                        over(acc, [colors[0][l], colors[1][l], colors[2][l]], alphas[l]);
+                        if acc[3] >= EARLY_TERMINATION_ALPHA {
+                            return false;
+                        }
+                    }
+                }
+                return true;
+            }
+        }
         if let (INTERPOLATE_FIRST, Some(g)) = (MODE, &gradients) {
             // Loops, not closures, here and in what this calls: a closure may be compiled on
             // its own, without the AVX2 features of the block loop (see `extreme_block`).
@@ -1609,6 +1681,10 @@ const GROUP: usize = 4;
 /// The fewest visible samples of a shaded interpolate-first batch that are finished (gradient
 /// opacity, shading) together in lanes rather than one by one.
 const FINISH_IN_LANES_FROM: u32 = 3;
+
+/// The fewest cells straddling labels in a classify-first batch without gradients that are
+/// classified together in lanes rather than one by one.
+const CLASSIFY_IN_LANES_FROM: u32 = 2;
 
 impl<T: Voxel> RayCaster<'_, T> {
     /// [`RayCaster::render_block_any`] compiled for x86-64-v3, like [`RayCaster::render_pixel_avx2`].

@@ -518,6 +518,72 @@ pub unsafe fn lookup_step_if_visible(t: &LutGeometry, v: &[f32; BATCH], n: usize
     Some(out)
 }
 
+/// [`crate::transfer::ScalarLut`]'s raw entries, for [`classify_first_sums`].
+pub struct EntryGeometry {
+    pub table: *const crate::transfer::LutEntry,
+    pub entries: usize,
+    pub lo: f32,
+    pub scale: f32,
+    pub last: f32,
+    pub labels: bool,
+}
+
+/// [`crate::transfer::ScalarLut::classify_first_sums`]: per lane, `Σ w[c] · alpha` and
+/// `Σ w[c] · alpha · rgb` over the 8 corners in order, each corner's entry located and
+/// interpolated as `ScalarLut::lookup` does (labels: the nearest entry, lerped with itself at
+/// t = 0, as there), so the same bits.
+///
+/// # Safety
+/// The CPU has AVX2; `t` describes a live table of `t.entries` entries (at most 2^24), and
+/// `t.last = entries - 1`.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn classify_first_sums(
+    t: &EntryGeometry,
+    values: &[[f32; BATCH]; 8],
+    w: &[[f32; BATCH]; 8],
+) -> ([f32; BATCH], [[f32; BATCH]; 3]) {
+    use std::arch::x86_64::*;
+    const FLOATS: i32 = (size_of::<crate::transfer::LutEntry>() / 4) as i32;
+    const { assert!(FLOATS == 5) };
+    let base = t.table.cast::<f32>();
+    let mut a_sum = _mm256_setzero_ps();
+    let mut c_sum = [_mm256_setzero_ps(); 3];
+    for c in 0..8 {
+        let x = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(values[c].as_ptr()), _mm256_set1_ps(t.lo)), _mm256_set1_ps(t.scale));
+        let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(t.last));
+        let (below, above, tw) = if t.labels {
+            let i = _mm256_cvttps_epi32(_mm256_add_ps(x, _mm256_set1_ps(0.5)));
+            (i, i, _mm256_setzero_ps())
+        } else {
+            let i = _mm256_cvttps_epi32(x);
+            let j = _mm256_min_epi32(_mm256_add_epi32(i, _mm256_set1_epi32(1)), _mm256_set1_epi32(t.entries as i32 - 1));
+            (i, j, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
+        };
+        let (below, above) =
+            (_mm256_mullo_epi32(below, _mm256_set1_epi32(FLOATS)), _mm256_mullo_epi32(above, _mm256_set1_epi32(FLOATS)));
+        // LutEntry::lerp of one field (labels: the entry with itself, as there).
+        let field = |f: i32| {
+            let a = _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(below, _mm256_set1_epi32(f)));
+            let b = if t.labels { a } else { _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(above, _mm256_set1_epi32(f))) };
+            _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(b, a), tw))
+        };
+        let wa = _mm256_mul_ps(_mm256_loadu_ps(w[c].as_ptr()), field(4));
+        a_sum = _mm256_add_ps(a_sum, wa);
+        for (ch, sum) in c_sum.iter_mut().enumerate() {
+            *sum = _mm256_add_ps(*sum, _mm256_mul_ps(wa, field(ch as i32)));
+        }
+    }
+    let mut out = ([0f32; BATCH], [[0f32; BATCH]; 3]);
+    _mm256_storeu_ps(out.0.as_mut_ptr(), a_sum);
+    for ch in 0..3 {
+        _mm256_storeu_ps(out.1[ch].as_mut_ptr(), c_sum[ch]);
+    }
+    out
+}
+
 /// [`crate::volume::Sampler::cell_gradient`] of 8 cells that all lie a voxel away from every face
 /// (the caller checks), in the same operation order as the scalar `interior_cell_gradient`, so
 /// the same bits: `[axis][lane]`.

@@ -250,7 +250,9 @@ pub fn correct_opacity(alpha: f32, length_over_unit: f32) -> f32 {
 
 /// One lookup-table entry: colour, the opacity corrected for a full step, and the raw opacity
 /// (per unit distance) for partial steps and for blend modes that use it uncorrected.
+// repr(C): the AVX2 classify-first kernel gathers the fields by offset (rgb 0-2, alpha 4).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
 pub struct LutEntry {
     pub rgb: [f32; 3],
     pub alpha_step: f32,
@@ -520,6 +522,55 @@ impl ScalarLut {
         Some(out)
     }
 
+    /// The classify-first sums of 8 lanes' cells: per lane, over the corners `c` in order,
+    /// `Σ w[c] · alpha(values[c])` and `Σ w[c] · alpha · rgb` with the raw [`ScalarLut::lookup`]
+    /// entries, the same operations as [`crate::render`]'s per-cell blend (so the same bits).
+    /// `avx2`: with AVX2 gathers (only where [`crate::simd::has_avx2`]).
+    #[inline(always)]
+    pub fn classify_first_sums(
+        &self,
+        values: &[[f32; BATCH]; 8],
+        w: &[[f32; BATCH]; 8],
+        avx2: bool,
+    ) -> ([f32; BATCH], [[f32; BATCH]; 3]) {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            debug_assert!(crate::simd::has_avx2());
+            // SAFETY: callers pass `avx2` only where the CPU has it; the table is this one's,
+            // with at most MAX_DENSE_LABELS (2^24) entries (5 floats each, below i32::MAX) and
+            // `last = len - 1`.
+            #[allow(unsafe_code)]
+            return unsafe { crate::simd::classify_first_sums(&self.entry_geometry(), values, w) };
+        }
+        let mut a_sum = [0f32; BATCH];
+        let mut c_sum = [[0f32; BATCH]; 3];
+        for c in 0..8 {
+            for l in 0..BATCH {
+                let e = self.lookup(values[c][l]);
+                let wa = w[c][l] * e.alpha;
+                a_sum[l] += wa;
+                for ch in 0..3 {
+                    c_sum[ch][l] += wa * e.rgb[ch];
+                }
+            }
+        }
+        (a_sum, c_sum)
+    }
+
+    /// [`ScalarLut::geometry`] over the raw entries.
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn entry_geometry(&self) -> crate::simd::EntryGeometry {
+        crate::simd::EntryGeometry {
+            table: self.entries.as_ptr(),
+            entries: self.entries.len(),
+            lo: self.lo,
+            scale: self.scale,
+            last: self.last,
+            labels: self.labels,
+        }
+    }
+
     /// The raw opacity (per unit distance) at `v`.
     #[inline(always)]
     pub fn lookup_alpha(&self, v: f32) -> f32 {
@@ -603,5 +654,38 @@ mod tests {
     fn opacity_correction_matches_closed_form() {
         assert!((correct_opacity(0.1, 2.0) - (1.0 - 0.9f32 * 0.9)).abs() < 1e-6);
         assert_eq!(correct_opacity(1.0, 0.1), 1.0);
+    }
+
+    /// The AVX2 classify-first sums are the portable loop's bits, for labels (nearest entry) and
+    /// continuous tables (interpolated), with values outside the table's domain too.
+    #[test]
+    fn classify_first_sums_match_the_portable_loop() {
+        if !crate::simd::has_avx2() {
+            return;
+        }
+        let table = LabelTable::new(
+            vec![(0, [0.0; 4]), (2, [1.0, 0.0, 0.0, 0.25]), (5, [0.2, 0.7, 0.1, 0.9])],
+            MissingLabel::HashedColor { opacity: 0.5 },
+        )
+        .expect("valid");
+        let color =
+            Piecewise::new("color", vec![Node::linear(-3.0, [0.1, 0.9, 0.3]), Node::linear(40.0, [1.0, 0.2, 0.6])], (0.0, 1.0))
+                .expect("valid");
+        let luts = [
+            ScalarLut::new(&Classifier::Labels(table), (0.0, 6.0), 1.0).expect("lut"),
+            ScalarLut::new(&Classifier::Continuous { color, opacity: ramp() }, (-5.0, 50.0), 0.7).expect("lut"),
+        ];
+        let mut next = crate::test_rng::units_f32(7);
+        for lut in &luts {
+            for _ in 0..200 {
+                let values: [[f32; BATCH]; 8] = std::array::from_fn(|_| std::array::from_fn(|_| next() * 70.0 - 10.0));
+                let w: [[f32; BATCH]; 8] = std::array::from_fn(|_| std::array::from_fn(|_| next()));
+                let (a, c) = lut.classify_first_sums(&values, &w, false);
+                let (a2, c2) = lut.classify_first_sums(&values, &w, true);
+                assert_eq!(a.map(f32::to_bits), a2.map(f32::to_bits));
+                assert_eq!(c.map(|ch| ch.map(f32::to_bits)), c2.map(|ch| ch.map(f32::to_bits)));
+                assert!(a.iter().any(|&v| v > 0.0), "the test draws visible corners");
+            }
+        }
     }
 }
