@@ -49,14 +49,19 @@ demo: install ## install, then render the bundled examples to PNGs under example
 
 # The GPU crate's tests run one at a time: several Vulkan instances at once on Mesa's software
 # driver (lavapipe, what CI has) slow each other down by 40x (20 s serial, 800 s parallel).
+# GALLIVM_PERF=nopt: lavapipe compiles the compute shaders without LLVM's optimisation passes. On a
+# machine whose Mesa shader cache is empty (a fresh CI machine) compiling them was most of the
+# suite: 928 s, against 340 s with nopt (27 s with a warm cache either way); all pass both ways.
+# It only touches Mesa's software drivers, not a real GPU.
+GPU_TEST_ENV := GALLIVM_PERF=nopt
 test: install ## install, then run every Rust and Python test
 	cargo test --workspace --release --exclude voxray-gpu
-	cargo test -p voxray-gpu --release -- --test-threads=1
+	$(GPU_TEST_ENV) cargo test -p voxray-gpu --release -- --test-threads=1
 	$(PY) -m pytest tests --doctest-modules python/voxray
 
 test-rust: ## Rust tests only
 	cargo test --workspace --release --exclude voxray-gpu
-	cargo test -p voxray-gpu --release -- --test-threads=1
+	$(GPU_TEST_ENV) cargo test -p voxray-gpu --release -- --test-threads=1
 
 test-python: install ## Python tests only
 	$(PY) -m pytest tests --doctest-modules python/voxray
