@@ -485,8 +485,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     }
 
     /// [`RayCaster::finish_sample`] for a batch of interpolate-first samples with gradients: the
-    /// table entries `rgba` and index-space gradients `g_index` (`[axis][lane]`) of the lanes in
-    /// `lanes` (a bit mask; the others come out transparent). Each lane takes exactly the
+    /// table entries `rgba` and index-space gradients `g_index` (`[axis][lane]`) of the visible
+    /// lanes `lanes` (a bit mask of lanes with `rgba` opacity above 0; the others come out
+    /// transparent). Each lane takes exactly the
     /// operations `finish_sample` does (with `world_gradient` first), so the same bits; written as
     /// loops over the lanes, which the compiler turns into vector code where it can.
     #[inline(always)]
@@ -499,7 +500,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     ) -> ([[f32; BATCH]; 3], [f32; BATCH]) {
         let mut alpha = [0f32; BATCH];
         for l in 0..BATCH {
-            alpha[l] = if lanes >> l & 1 == 1 && rgba[3][l] > 0.0 { rgba[3][l] } else { 0.0 };
+            alpha[l] = if lanes >> l & 1 == 1 { rgba[3][l] } else { 0.0 };
         }
         let m = &self.world_grad_from_index_grad;
         let mut g = [[0f32; BATCH]; 3];
@@ -982,7 +983,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // for classify-first without gradients when every lane's corners agree (inside label
         // regions), since the other lanes are classified one by one below. Lanes of hidden
         // groups need not agree: every corner there is transparent, and so is its entry.
-        let entries_decide = MODE == INTERPOLATE_FIRST || (!needs_gradient && cells.all_uniform_in(lanes));
+        // Classify-first without gradients: the drawn lanes whose cells straddle labels.
+        let straddling = if MODE == CLASSIFY_FIRST && !needs_gradient { cells.differing() & lanes } else { 0 };
+        let entries_decide = MODE == INTERPOLATE_FIRST || (!needs_gradient && straddling == 0);
         let rgba = if entries_decide {
             // Many batches of a drawn block are still all transparent (80% in the CT): they
             // composite nothing, and skip the colour lookups and the gradients.
@@ -996,33 +999,13 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Interpolate-first gradients, for the whole batch at once where any sample is visible.
         let gradients = (MODE == INTERPOLATE_FIRST && needs_gradient && rgba[3][..n].iter().any(|&a| a > 0.0))
             .then(|| self.sampler.cell_gradients(&cells));
-        if MODE == CLASSIFY_FIRST && !needs_gradient && !entries_decide {
-            // Cells that straddle labels, classified corner by corner for the whole batch in
-            // lanes (AVX2 gathers of the table) rather than lane by lane.
-            let mut differs = 0u32;
-            for c in 1..8 {
-                for l in 0..BATCH {
-                    differs |= u32::from(cells.values[c][l] != cells.values[0][l]) << l;
-                }
-            }
-            let straddling = differs & lanes;
-            // With one such lane, its own classification below is as fast (bench/ab.py on the
-            // frog's LabelTable scene: 2 lanes and up x1.10-1.14, 1 x1.07).
-            if straddling.count_ones() >= CLASSIFY_IN_LANES_FROM {
-                let (colors, alphas) = self.classify_first_lanes(&cells, grid.step_f32, &rgba, lanes, straddling);
-                let mut todo = lanes;
-                while todo != 0 {
-                    let l = todo.trailing_zeros() as usize;
-                    todo &= todo - 1;
-                    if alphas[l] > 0.0 {
-                        over(acc, [colors[0][l], colors[1][l], colors[2][l]], alphas[l]);
-                        if acc[3] >= EARLY_TERMINATION_ALPHA {
-                            return false;
-                        }
-                    }
-                }
-                return true;
-            }
+        // Cells that straddle labels, classified corner by corner for the whole batch in lanes
+        // (AVX2 gathers of the table) rather than lane by lane. With one such lane, its own
+        // classification below is as fast (bench/ab.py on the frog's LabelTable scene: 2 lanes
+        // and up x1.10-1.14, 1 x1.07).
+        if straddling.count_ones() >= CLASSIFY_IN_LANES_FROM {
+            let (colors, alphas) = self.classify_first_lanes(&cells, grid.step_f32, &rgba, lanes, straddling);
+            return composite_lanes(acc, &colors, &alphas, lanes);
         }
         if let (INTERPOLATE_FIRST, Some(g)) = (MODE, &gradients) {
             // Loops, not closures, here and in what this calls: a closure may be compiled on
@@ -1039,18 +1022,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 // order: a lane loop per step, without the per-sample branches that the shaded
                 // scenes' visible and hidden samples, mixed within a batch, mispredict.
                 let (colors, alphas) = self.finish_batch(&rgba, g, visible, to_eye);
-                let mut todo = visible;
-                while todo != 0 {
-                    let l = todo.trailing_zeros() as usize;
-                    todo &= todo - 1;
-                    if alphas[l] > 0.0 {
-                        over(acc, [colors[0][l], colors[1][l], colors[2][l]], alphas[l]);
-                        if acc[3] >= EARLY_TERMINATION_ALPHA {
-                            return false;
-                        }
-                    }
-                }
-                return true;
+                return composite_lanes(acc, &colors, &alphas, visible);
             }
         }
         for l in 0..n {
@@ -2045,6 +2017,24 @@ fn next_visible_run(walk: &mut BlockWalk, visible: &[bool], mut s: RunSearch<'_>
         }
     }
     s.stop()
+}
+
+/// Composites the lanes in `lanes` (a bit mask) of a batch finished in lanes, in order, into
+/// `acc`, leaving out those of opacity 0; false once the ray is opaque (the per-sample loop's
+/// rules, so the same bits).
+#[inline(always)]
+fn composite_lanes(acc: &mut [f32; 4], colors: &[[f32; BATCH]; 3], alphas: &[f32; BATCH], mut lanes: u32) -> bool {
+    while lanes != 0 {
+        let l = lanes.trailing_zeros() as usize;
+        lanes &= lanes - 1;
+        if alphas[l] > 0.0 {
+            over(acc, [colors[0][l], colors[1][l], colors[2][l]], alphas[l]);
+            if acc[3] >= EARLY_TERMINATION_ALPHA {
+                return false;
+            }
+        }
+    }
+    true
 }
 
 /// [`powi_inline`] of every lane: the same multiplications in the same order.

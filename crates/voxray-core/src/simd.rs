@@ -445,15 +445,40 @@ pub unsafe fn corner_extreme(c: &[[f32; BATCH]; 8], maximum: bool) -> [f32; BATC
     out
 }
 
-/// What [`lookup_step_if_visible`] needs of a [`crate::transfer::ScalarLut`].
+/// What the table kernels ([`lookup_step_if_visible`], [`classify_first_sums`]) need of a
+/// [`crate::transfer::ScalarLut`], over one of its tables of `E` per entry.
 #[derive(Clone, Copy, Debug)]
-pub struct LutGeometry {
-    pub table: *const [f32; 4],
+pub struct LutGeometry<E> {
+    pub table: *const E,
     pub entries: usize,
     pub lo: f32,
     pub scale: f32,
     pub last: f32,
     pub labels: bool,
+}
+
+/// Where each lane's value falls in the table of `t`, as `ScalarLut::locate` finds it: the entry
+/// below, the entry above (the same one for labels) and the weight of the one above (0 for
+/// labels).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn locate<E>(
+    t: &LutGeometry<E>,
+    v: &[f32; BATCH],
+) -> (std::arch::x86_64::__m256i, std::arch::x86_64::__m256i, std::arch::x86_64::__m256) {
+    use std::arch::x86_64::*;
+    let x = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(v.as_ptr()), _mm256_set1_ps(t.lo)), _mm256_set1_ps(t.scale));
+    let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(t.last));
+    if t.labels {
+        let i = _mm256_cvttps_epi32(_mm256_add_ps(x, _mm256_set1_ps(0.5)));
+        (i, i, _mm256_setzero_ps())
+    } else {
+        let i = _mm256_cvttps_epi32(x);
+        let j = _mm256_min_epi32(_mm256_add_epi32(i, _mm256_set1_epi32(1)), _mm256_set1_epi32(t.entries as i32 - 1));
+        (i, j, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
+    }
 }
 
 /// [`crate::transfer::ScalarLut::lookup_step`] of 8 values, `[channel][lane]`, same bits; or
@@ -468,18 +493,9 @@ pub struct LutGeometry {
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub unsafe fn lookup_step_if_visible(t: &LutGeometry, v: &[f32; BATCH], n: usize) -> Option<[[f32; BATCH]; 4]> {
+pub unsafe fn lookup_step_if_visible(t: &LutGeometry<[f32; 4]>, v: &[f32; BATCH], n: usize) -> Option<[[f32; BATCH]; 4]> {
     use std::arch::x86_64::*;
-    let x = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(v.as_ptr()), _mm256_set1_ps(t.lo)), _mm256_set1_ps(t.scale));
-    let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(t.last));
-    let (below, above, w) = if t.labels {
-        let i = _mm256_cvttps_epi32(_mm256_add_ps(x, _mm256_set1_ps(0.5)));
-        (i, i, _mm256_setzero_ps())
-    } else {
-        let i = _mm256_cvttps_epi32(x);
-        let j = _mm256_min_epi32(_mm256_add_epi32(i, _mm256_set1_epi32(1)), _mm256_set1_epi32(t.entries as i32 - 1));
-        (i, j, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
-    };
+    let (below, above, w) = locate(t, v);
     let (below, above) = (_mm256_slli_epi32::<2>(below), _mm256_slli_epi32::<2>(above));
     let channel = |ch: i32| {
         let c = _mm256_set1_epi32(ch);
@@ -518,16 +534,6 @@ pub unsafe fn lookup_step_if_visible(t: &LutGeometry, v: &[f32; BATCH], n: usize
     Some(out)
 }
 
-/// [`crate::transfer::ScalarLut`]'s raw entries, for [`classify_first_sums`].
-pub struct EntryGeometry {
-    pub table: *const crate::transfer::LutEntry,
-    pub entries: usize,
-    pub lo: f32,
-    pub scale: f32,
-    pub last: f32,
-    pub labels: bool,
-}
-
 /// [`crate::transfer::ScalarLut::classify_first_sums`]: per lane, `Σ w[c] · alpha` and
 /// `Σ w[c] · alpha · rgb` over the 8 corners in order, each corner's entry located and
 /// interpolated as `ScalarLut::lookup` does (labels: the nearest entry, lerped with itself at
@@ -541,7 +547,7 @@ pub struct EntryGeometry {
 #[target_feature(enable = "avx2")]
 #[inline]
 pub unsafe fn classify_first_sums(
-    t: &EntryGeometry,
+    t: &LutGeometry<crate::transfer::LutEntry>,
     values: &[[f32; BATCH]; 8],
     w: &[[f32; BATCH]; 8],
 ) -> ([f32; BATCH], [[f32; BATCH]; 3]) {
@@ -552,16 +558,7 @@ pub unsafe fn classify_first_sums(
     let mut a_sum = _mm256_setzero_ps();
     let mut c_sum = [_mm256_setzero_ps(); 3];
     for c in 0..8 {
-        let x = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(values[c].as_ptr()), _mm256_set1_ps(t.lo)), _mm256_set1_ps(t.scale));
-        let x = _mm256_min_ps(_mm256_max_ps(x, _mm256_setzero_ps()), _mm256_set1_ps(t.last));
-        let (below, above, tw) = if t.labels {
-            let i = _mm256_cvttps_epi32(_mm256_add_ps(x, _mm256_set1_ps(0.5)));
-            (i, i, _mm256_setzero_ps())
-        } else {
-            let i = _mm256_cvttps_epi32(x);
-            let j = _mm256_min_epi32(_mm256_add_epi32(i, _mm256_set1_epi32(1)), _mm256_set1_epi32(t.entries as i32 - 1));
-            (i, j, _mm256_sub_ps(x, _mm256_cvtepi32_ps(i)))
-        };
+        let (below, above, tw) = locate(t, &values[c]);
         let (below, above) =
             (_mm256_mullo_epi32(below, _mm256_set1_epi32(FLOATS)), _mm256_mullo_epi32(above, _mm256_set1_epi32(FLOATS)));
         // LutEntry::lerp of one field (labels: the entry with itself, as there).

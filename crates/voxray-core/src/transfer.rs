@@ -461,13 +461,15 @@ impl ScalarLut {
         [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
     }
 
-    /// What the AVX2 table lookups need of this table.
+    /// What the AVX2 table lookups need of this table, over `table`: `step_rgba` or `entries`,
+    /// which have one element per entry.
     #[cfg(target_arch = "x86_64")]
     #[inline(always)]
-    fn geometry(&self) -> crate::simd::LutGeometry {
+    fn geometry<E>(&self, table: &[E]) -> crate::simd::LutGeometry<E> {
+        debug_assert_eq!(table.len(), self.entries.len());
         crate::simd::LutGeometry {
-            table: self.step_rgba.as_ptr(),
-            entries: self.step_rgba.len(),
+            table: table.as_ptr(),
+            entries: table.len(),
             lo: self.lo,
             scale: self.scale,
             last: self.last,
@@ -500,7 +502,7 @@ impl ScalarLut {
             // SAFETY: callers pass `avx2` only where the CPU has it; the table is this one's,
             // with at most MAX_DENSE_LABELS (2^24) entries and `last = len - 1`.
             #[allow(unsafe_code)]
-            return unsafe { crate::simd::lookup_step_if_visible(&self.geometry(), v, n) };
+            return unsafe { crate::simd::lookup_step_if_visible(&self.geometry(&self.step_rgba), v, n) };
         }
         let located: [(usize, usize, f32); BATCH] = std::array::from_fn(|l| self.locate(v[l]));
         let alpha: [f32; BATCH] = std::array::from_fn(|l| {
@@ -540,7 +542,7 @@ impl ScalarLut {
             // with at most MAX_DENSE_LABELS (2^24) entries (5 floats each, below i32::MAX) and
             // `last = len - 1`.
             #[allow(unsafe_code)]
-            return unsafe { crate::simd::classify_first_sums(&self.entry_geometry(), values, w) };
+            return unsafe { crate::simd::classify_first_sums(&self.geometry(&self.entries), values, w) };
         }
         let mut a_sum = [0f32; BATCH];
         let mut c_sum = [[0f32; BATCH]; 3];
@@ -555,20 +557,6 @@ impl ScalarLut {
             }
         }
         (a_sum, c_sum)
-    }
-
-    /// [`ScalarLut::geometry`] over the raw entries.
-    #[cfg(target_arch = "x86_64")]
-    #[inline(always)]
-    fn entry_geometry(&self) -> crate::simd::EntryGeometry {
-        crate::simd::EntryGeometry {
-            table: self.entries.as_ptr(),
-            entries: self.entries.len(),
-            lo: self.lo,
-            scale: self.scale,
-            last: self.last,
-            labels: self.labels,
-        }
     }
 
     /// The raw opacity (per unit distance) at `v`.

@@ -816,17 +816,17 @@ impl CellBatch {
         (1..8).all(|c| self.values[c][l] == self.values[0][l])
     }
 
-    /// Whether [`CellBatch::uniform`] holds for each lane in `lanes` (bit `l`: lane `l`;
-    /// lane-parallel).
+    /// The lanes for which [`CellBatch::uniform`] does not hold, as a bit mask (bit `l`: lane
+    /// `l`; lane-parallel).
     #[inline(always)]
-    pub fn all_uniform_in(&self, lanes: u32) -> bool {
+    pub fn differing(&self) -> u32 {
         let mut differs = 0u32;
         for c in 1..8 {
             for l in 0..BATCH {
                 differs |= u32::from(self.values[c][l] != self.values[0][l]) << l;
             }
         }
-        differs & lanes == 0
+        differs
     }
 }
 
