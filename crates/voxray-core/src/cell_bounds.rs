@@ -40,9 +40,10 @@ pub struct CellBounds {
     pub q: Vec<Quantum>,
     pub lo: f32,
     pub step: f32,
-    /// Per [`NearGrid`] block: the bound of every group near it (the largest of their bounds for
+    /// Per octant of ray directions (see [`CellBounds::near_for`]) and [`NearGrid`] block: the
+    /// bound of every group a segment from the block reaches (the largest of their bounds for
     /// MIP, the smallest for MinIP), decoded.
-    pub near: NearGrid,
+    pub near: [NearGrid; 8],
 }
 
 /// Cells per edge of a [`NearGrid`] block.
@@ -57,11 +58,22 @@ pub const SEGMENT: usize = 8;
 pub const NEAR_MAX_STEP: f64 = 1.125;
 
 /// A value per block of [`NEAR_BLOCK`]³ cells (cells `8b ..= 8b + 7` along each axis) that holds
-/// for every group of cells in the block and in its 26 neighbours: cells `8b - 8 ..= 8b + 15`,
-/// or groups `4b - 4 ..= 4b + 7`. A ray whose index-space step is at most [`NEAR_MAX_STEP`] per
-/// axis keeps the [`SEGMENT`] samples that start with a sample in block `b` inside those cells,
-/// so one read decides a segment: MIP's coarse scan (can any group near beat the running
-/// maximum?) reads 64 samples' worth per batch of reads where a batch of the fine tests reads 8.
+/// for every group of cells a segment starting in the block can reach, for rays going one way
+/// along each axis (one grid per octant of directions, see [`CellBounds::near_for`]). A ray
+/// whose index-space step is at most [`NEAR_MAX_STEP`] per axis keeps the [`SEGMENT`] samples
+/// that start with a sample in block `b` inside cells `8b ..= 8b + 15` along an axis it goes up
+/// (`dp >= 0`), and inside cells `8b - 8 ..= 8b + 7` along an axis it goes down: groups
+/// `4b ..= 4b + 7` or `4b - 4 ..= 4b + 3`. So one read decides a segment: MIP's coarse scan (can
+/// any group near beat the running maximum?) reads 64 samples' worth per batch of reads where a
+/// batch of the fine tests reads 8.
+///
+/// Sample positions are `base + k * dp` in `f64`, rounded to `f32` (monotonic in `k` at every
+/// rounding step), and cell bases are floors clamped to the grid (monotonic too), so a segment
+/// never steps back against its direction, not even by a rounding error.
+///
+/// One grid for all directions (cells `8b - 8 ..= 8b + 15`) covered a 24³-cell window where a
+/// segment reaches into a 16³ one: in the CT MIP 49% of the scanned segments passed it, 36% pass
+/// their octant's grid (fine batch tests: 1.51 M a frame, then 1.15 M).
 #[derive(Clone, Debug, PartialEq)]
 pub struct NearGrid {
     /// Blocks along (i, j, k).
@@ -70,18 +82,26 @@ pub struct NearGrid {
     pub values: Vec<f32>,
 }
 
+/// The groups a segment from block `b` reaches along an axis of `n` groups, going down
+/// (`backward`) or up.
+pub fn near_window(b: usize, n: usize, backward: bool) -> std::ops::Range<usize> {
+    const { assert!(NEAR_BLOCK == 4 * CELL_GROUP) };
+    if backward {
+        (4 * b).saturating_sub(4)..(4 * b + 4).min(n)
+    } else {
+        4 * b..(4 * b + 8).min(n)
+    }
+}
+
 impl NearGrid {
-    /// The blocks over a grid of `groups` groups of cells, each folding (`fold`) `group(n)` of
-    /// the groups near it (group `n`, i fastest). Three separable passes of a window of 12
-    /// groups along each axis.
-    pub fn build(groups: [usize; 3], group: impl Fn(usize) -> f32, fold: impl Fn(f32, f32) -> f32) -> Self {
-        const { assert!(NEAR_BLOCK == 4 * CELL_GROUP) };
+    /// The grids of the 8 octants over a grid of `groups` groups of cells (octant bit `a` set:
+    /// going down along axis `a`), each block folding (`fold`) `group(n)` of the groups in its
+    /// window (group `n`, i fastest). Separable passes of a window of 8 groups along each axis;
+    /// octants that go the same way along the first axes share those passes.
+    pub fn build_octants(groups: [usize; 3], group: impl Fn(usize) -> f32, fold: impl Fn(f32, f32) -> f32) -> [Self; 8] {
         let blocks = groups.map(|g| (g - 1) / 4 + 1);
-        // The groups near block b along an axis of n groups.
-        let window = |b: usize, n: usize| (4 * b).saturating_sub(4)..(4 * b + 8).min(n);
-        let mut dims = groups;
-        let mut values: Vec<f32> = (0..groups.iter().product()).map(&group).collect();
-        for axis in 0..3 {
+        // One axis's pass: `values` over `dims`, folded over the windows along `axis`.
+        let pass = |dims: [usize; 3], values: &[f32], axis: usize, backward: bool| -> ([usize; 3], Vec<f32>) {
             let mut next_dims = dims;
             next_dims[axis] = blocks[axis];
             let stride: usize = dims[..axis].iter().product();
@@ -90,15 +110,25 @@ impl NearGrid {
                 for b in 0..blocks[axis] {
                     for inner in 0..stride {
                         let at = |g: usize| values[(outer * dims[axis] + g) * stride + inner];
-                        let mut w = window(b, dims[axis]);
+                        let mut w = near_window(b, dims[axis], backward);
                         let first = at(w.next().expect("a window holds a group"));
                         next.push(w.fold(first, |acc, g| fold(acc, at(g))));
                     }
                 }
             }
-            (dims, values) = (next_dims, next);
-        }
-        NearGrid { blocks, values }
+            (next_dims, next)
+        };
+        let values: Vec<f32> = (0..groups.iter().product()).map(&group).collect();
+        let along_i = [false, true].map(|down| pass(groups, &values, 0, down));
+        let along_ij: [_; 4] = std::array::from_fn(|o| {
+            let (dims, v) = &along_i[o & 1];
+            pass(*dims, v, 1, o & 2 != 0)
+        });
+        std::array::from_fn(|o| {
+            let (dims, v) = &along_ij[o & 3];
+            let (_, values) = pass(*dims, v, 2, o & 4 != 0);
+            NearGrid { blocks, values }
+        })
     }
 
     /// The entry of the block that holds cell `base`.
@@ -167,8 +197,18 @@ impl CellBounds {
             quant.layer(&layer, &mut q[(gz - 1) * gx * gy..gz * gx * gy]);
         }
         // decode() is monotonic, so the fold of the decoded bounds is the decoded fold.
-        let near = NearGrid::build(groups, |g| decode(lo, step, q[g]), |a, b| if maximum { a.max(b) } else { a.min(b) });
+        let near = NearGrid::build_octants(groups, |g| decode(lo, step, q[g]), |a, b| if maximum { a.max(b) } else { a.min(b) });
         CellBounds { maximum, groups, q, lo, step, near }
+    }
+
+    /// The near grid for segments whose index-space step is `dp`: octant bit `a` is the sign bit
+    /// of `dp[a]` (either grid holds for a zero step).
+    #[inline(always)]
+    pub fn near_for(&self, dp: &[f64; 3]) -> &NearGrid {
+        let octant = usize::from(dp[0].is_sign_negative())
+            | usize::from(dp[1].is_sign_negative()) << 1
+            | usize::from(dp[2].is_sign_negative()) << 2;
+        &self.near[octant]
     }
 
     /// The bound of the group holding cell `base`, as the AVX2 check computes it.
@@ -364,15 +404,24 @@ mod tests {
         }
     }
 
-    /// The near grid of the bounds: each block's value is exactly the fold of the groups' bounds
-    /// in its window (brute force), and a segment of `SEGMENT` samples with an index-space step
-    /// of up to `NEAR_MAX_STEP` per axis, from a start in the block, only reads cells whose
-    /// groups lie in that window, on random rays, with starts on cell edges too, and steps at
-    /// the limit. `Sampler::near_may_beat` gives the same lanes with AVX2 and without.
+    /// The near grids of the bounds: each octant's block value is exactly the fold of the
+    /// groups' bounds in its window (brute force, windows written out here), and a segment of
+    /// `SEGMENT` samples with an index-space step of up to `NEAR_MAX_STEP` per axis, from a start
+    /// in the block, only reads cells whose groups lie in the window of its direction's octant,
+    /// on random rays, with starts on cell edges too, steps at the limit and zero steps of
+    /// either sign. `Sampler::near_may_beat` gives the same lanes with AVX2 and without.
     #[test]
     fn near_grid_covers_its_segments() {
         use crate::volume::{Sampler, BATCH};
         let mut unit = crate::test_rng::units_f64(3);
+        // Groups 4b ..= 4b + 7 going up, 4b - 4 ..= 4b + 3 going down.
+        let window = |nb: usize, n: usize, down: bool| {
+            if down {
+                (4 * nb).saturating_sub(4)..(4 * nb + 4).min(n)
+            } else {
+                4 * nb..(4 * nb + 8).min(n)
+            }
+        };
         for dims in [[40, 29, 21], [3, 50, 1], [1, 1, 1], [18, 2, 35]] {
             let data = volume(dims);
             let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
@@ -380,26 +429,28 @@ mod tests {
             sampler.use_gathers(true);
             for maximum in [true, false] {
                 let b = CellBounds::build(&data, dims, maximum, range);
-                let near = &b.near;
                 let [gx, gy, gz] = b.groups;
-                assert_eq!(near.blocks, b.groups.map(|g| (g - 1) / 4 + 1));
-                let window = |nb: usize, n: usize| (4 * nb).saturating_sub(4)..(4 * nb + 8).min(n);
-                for (n, &value) in near.values.iter().enumerate() {
-                    let nb = [n % near.blocks[0], n / near.blocks[0] % near.blocks[1], n / (near.blocks[0] * near.blocks[1])];
-                    let mut fold = if maximum { f32::NEG_INFINITY } else { f32::INFINITY };
-                    for k in window(nb[2], gz) {
-                        for j in window(nb[1], gy) {
-                            for i in window(nb[0], gx) {
-                                let v = decode(b.lo, b.step, b.q[(k * gy + j) * gx + i]);
-                                fold = if maximum { fold.max(v) } else { fold.min(v) };
+                for (octant, near) in b.near.iter().enumerate() {
+                    let down = |a: usize| octant >> a & 1 == 1;
+                    assert_eq!(near.blocks, b.groups.map(|g| (g - 1) / 4 + 1));
+                    for (n, &value) in near.values.iter().enumerate() {
+                        let nb = [n % near.blocks[0], n / near.blocks[0] % near.blocks[1], n / (near.blocks[0] * near.blocks[1])];
+                        let mut fold = if maximum { f32::NEG_INFINITY } else { f32::INFINITY };
+                        for k in window(nb[2], gz, down(2)) {
+                            for j in window(nb[1], gy, down(1)) {
+                                for i in window(nb[0], gx, down(0)) {
+                                    let v = decode(b.lo, b.step, b.q[(k * gy + j) * gx + i]);
+                                    fold = if maximum { fold.max(v) } else { fold.min(v) };
+                                }
                             }
                         }
+                        assert_eq!(value, fold, "{dims:?} octant {octant} block {nb:?}");
                     }
-                    assert_eq!(value, fold, "{dims:?} block {nb:?}");
                 }
-                for _ in 0..2000 {
+                for _ in 0..4000 {
                     // A start anywhere in and around the grid (on a cell edge one time in four)
-                    // and a step of up to the limit per axis (at the limit one time in four).
+                    // and a step of up to the limit per axis (at the limit one time in four,
+                    // zero one time in ten).
                     let start: [f64; 3] = std::array::from_fn(|a| {
                         let p = unit() * (dims[a] as f64 + 2.0) - 1.0;
                         if unit() < 0.25 {
@@ -409,13 +460,21 @@ mod tests {
                         }
                     });
                     let dp: [f64; 3] = std::array::from_fn(|_| {
-                        let d = if unit() < 0.25 { NEAR_MAX_STEP } else { unit() * NEAR_MAX_STEP };
+                        let u = unit();
+                        let d = if u < 0.1 {
+                            0.0
+                        } else if u < 0.35 {
+                            NEAR_MAX_STEP
+                        } else {
+                            unit() * NEAR_MAX_STEP
+                        };
                         if unit() < 0.5 {
                             -d
                         } else {
                             d
                         }
                     });
+                    let near = b.near_for(&dp);
                     let p: [[f32; BATCH]; 3] =
                         std::array::from_fn(|a| std::array::from_fn(|l| (start[a] + l as f64 * dp[a]) as f32));
                     let cells = sampler.cells(&p);
@@ -423,7 +482,11 @@ mod tests {
                     for l in 1..SEGMENT {
                         for (a, &n) in [gx, gy, gz].iter().enumerate() {
                             let g = cells.base[a][l] as usize / CELL_GROUP;
-                            assert!(window(nb[a], n).contains(&g), "{dims:?} start {start:?} step {dp:?}: lane {l} axis {a}");
+                            let down = dp[a].is_sign_negative();
+                            assert!(
+                                window(nb[a], n, down).contains(&g),
+                                "{dims:?} start {start:?} step {dp:?}: lane {l} axis {a}"
+                            );
                         }
                         let base = std::array::from_fn(|a| cells.base[a][l] as usize);
                         let (bound, value) = (b.bound(base), near.at(std::array::from_fn(|a| cells.base[a][0] as usize)));

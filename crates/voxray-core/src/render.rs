@@ -1488,7 +1488,13 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                             // running extreme (which only improves, so a pass stays valid).
                             if !scan.covers(first) {
                                 let starts = grid.segment_starts(first, self.avx2);
-                                let beat = self.sampler.near_may_beat(&bounds.near, &starts, best.get(), maximum, self.avx2);
+                                let beat = self.sampler.near_may_beat(
+                                    bounds.near_for(&grid.dp),
+                                    &starts,
+                                    best.get(),
+                                    maximum,
+                                    self.avx2,
+                                );
                                 scan = SegmentScan::new(first, !beat);
                             }
                             if let Some(next) = scan.pass_from(first) {
