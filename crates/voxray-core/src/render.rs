@@ -20,7 +20,7 @@ use crate::transfer::{correct_opacity, Classifier, LutEntry, PiecewiseFunction, 
 use std::cell::Cell as StdCell;
 use std::sync::Arc;
 
-use crate::cell_bounds::{CellBounds, NEAR_MAX_STEP, SEGMENT};
+use crate::cell_bounds::{CellBounds, NearGrid, NEAR_MAX_STEP, SEGMENT};
 use crate::scene::{LayerCaster, MaskGrid, MaskRay};
 use crate::skip::{BlockWalk, DrawnGroups, MinMaxGrid, StartDepth, Visibility};
 use crate::volume::{
@@ -1315,6 +1315,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// cast again from a guess 4 and then 16 times further below (at an edge of the image's
     /// bright regions, a cast from a lower guess still passes over most blocks), and at last
     /// from scratch, so every pixel is exactly what [`RayCaster::extreme`] gives.
+    ///
+    /// With the sample bounds and AVX2, the rows after a block's first are cast in packets of
+    /// [`PACKET`] rays ([`RayCaster::extreme_packet`]), each lane guessing from the row above.
     #[inline(always)]
     fn extreme_block(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]], maximum: bool) {
         let width = x1 - x0;
@@ -1323,6 +1326,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let margin = 1.0 / (64.0 * self.inv_data_span);
         let mut above: Vec<Option<f32>> = vec![None; width];
         let batched = self.property.interpolation == Interpolation::Linear && self.simd;
+        let packets = self.cell_bounds.as_deref().filter(|b| batched && self.avx2 && b.maximum == maximum);
+        // The fold's start for the guesses of packet lanes: the other end of the range.
+        let none_other = if maximum { f32::INFINITY } else { f32::NEG_INFINITY };
         let mut row: Vec<Option<SampleGrid>> = Vec::with_capacity(width);
         for y in y0..y1 {
             // The row's rays are set up first, in a loop of their own: each set-up is a long
@@ -1353,37 +1359,223 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                 }
             }
             let mut left: Option<f32> = None;
-            for i in 0..width {
+            let mut i = 0;
+            while i < width {
+                if let Some(bounds) = packets.filter(|_| y > y0 && i + PACKET <= width) {
+                    let lanes: [Option<&SampleGrid>; PACKET] = std::array::from_fn(|l| row[i + l].as_ref());
+                    if let Some(near) = self.packet_near(&lanes, bounds) {
+                        // Each lane's guess: the least extreme of the pixels above it, above left and
+                        // above right (its left neighbour is in the packet; lane 0's "above left"
+                        // is its left neighbour, already done). Then the rounds of margins as for
+                        // one ray, each a packet of the lanes that missed, then from scratch.
+                        let guess: [Option<f32>; PACKET] = std::array::from_fn(|l| {
+                            let near_above = &above[(i + l).saturating_sub(1)..(i + l + 2).min(width)];
+                            near_above.iter().try_fold(none_other, |g, a| a.map(|a| if maximum { g.min(a) } else { g.max(a) }))
+                        });
+                        let mut value = [none; PACKET];
+                        let mut todo = lanes;
+                        for (round, m) in [1.0f32, 4.0, 16.0, f32::INFINITY].into_iter().enumerate() {
+                            // A few lanes that missed are cast again one by one: a packet's step
+                            // costs the same with one lane as with eight.
+                            if round > 0 && todo.iter().flatten().count() <= PACKET_RECAST_FROM {
+                                for l in 0..PACKET {
+                                    if let Some(grid) = todo[l] {
+                                        let margins = [4.0, 16.0];
+                                        value[l] =
+                                            self.extreme_guessed(grid, guess[l], &margins[round - 1..], margin, batched, maximum);
+                                    }
+                                }
+                                break;
+                            }
+                            let init: [f32; PACKET] = std::array::from_fn(|l| match guess[l] {
+                                Some(g) if m.is_finite() => {
+                                    if maximum {
+                                        g - m * margin
+                                    } else {
+                                        g + m * margin
+                                    }
+                                }
+                                _ => none,
+                            });
+                            let v = self.extreme_packet(&todo, init, bounds, near, maximum);
+                            for l in 0..PACKET {
+                                if todo[l].is_some() {
+                                    let beat = (maximum && v[l] > init[l]) || (!maximum && v[l] < init[l]);
+                                    if beat || init[l] == none {
+                                        value[l] = v[l];
+                                        todo[l] = None;
+                                    }
+                                }
+                            }
+                            if todo.iter().all(Option::is_none) {
+                                break;
+                            }
+                        }
+                        for l in 0..PACKET {
+                            let value = lanes[l].map(|_| value[l]);
+                            out[(y - y0) * width + i + l] = value.and_then(|v| self.extreme_pixel(v)).unwrap_or([0.0; 4]);
+                            (left, above[i + l]) = (value, value);
+                        }
+                        i += PACKET;
+                        continue;
+                    }
+                }
                 let guess = match (left, above[i]) {
                     (Some(a), Some(b)) => Some(if maximum { a.min(b) } else { a.max(b) }),
                     (a, b) => a.or(b),
                 };
+                // No closure (see the row's set-up).
+                #[allow(clippy::manual_map)]
                 let value = match &row[i] {
                     None => None,
-                    Some(grid) => {
-                        let mut v = none;
-                        if let Some(g0) = guess {
-                            // Margins of 1/64, 1/16 and 1/4 of the data range (interleaved A/B:
-                            // x1.08 on the CT, where 9.6% of the rays missed the first guess).
-                            for m in [1.0f32, 4.0, 16.0] {
-                                let g = if maximum { g0 - m * margin } else { g0 + m * margin };
-                                v = self.extreme_from(grid, batched, maximum, g);
-                                if (maximum && v > g) || (!maximum && v < g) {
-                                    break;
-                                }
-                                v = none;
-                            }
-                        }
-                        if v == none {
-                            v = self.extreme_from(grid, batched, maximum, none);
-                        }
-                        Some(v)
-                    }
+                    // Margins of 1/64, 1/16 and 1/4 of the data range (interleaved A/B: x1.08 on
+                    // the CT, where 9.6% of the rays missed the first guess).
+                    Some(grid) => Some(self.extreme_guessed(grid, guess, &[1.0, 4.0, 16.0], margin, batched, maximum)),
                 };
                 out[(y - y0) * width + i] = value.and_then(|v| self.extreme_pixel(v)).unwrap_or([0.0; 4]);
                 (left, above[i]) = (value, value);
+                i += 1;
             }
         }
+    }
+
+    /// The ray's extreme, cast first from the guess `g0` moved by each of `margins` (times
+    /// `margin`) in turn until the result beats it, then from scratch: the same value as a cast
+    /// from scratch whenever that beats the guesses.
+    #[inline(always)]
+    fn extreme_guessed(
+        &self,
+        grid: &SampleGrid,
+        g0: Option<f32>,
+        margins: &[f32],
+        margin: f32,
+        batched: bool,
+        maximum: bool,
+    ) -> f32 {
+        let none = if maximum { f32::NEG_INFINITY } else { f32::INFINITY };
+        if let Some(g0) = g0 {
+            for &m in margins {
+                let g = if maximum { g0 - m * margin } else { g0 + m * margin };
+                let v = self.extreme_from(grid, batched, maximum, g);
+                if (maximum && v > g) || (!maximum && v < g) {
+                    return v;
+                }
+            }
+        }
+        self.extreme_from(grid, batched, maximum, none)
+    }
+
+    /// The near grid of a packet's rays: `None` unless every ray in it has steps short enough
+    /// for the coarse scan and all go the same way along each axis.
+    #[inline(always)]
+    fn packet_near<'b>(&self, lanes: &[Option<&SampleGrid>; PACKET], bounds: &'b CellBounds) -> Option<&'b NearGrid> {
+        let mut near: Option<&NearGrid> = None;
+        for grid in lanes.iter().flatten() {
+            let n = bounds.near_for(&grid.dp);
+            if !grid.coarse_scan || near.is_some_and(|m| !std::ptr::eq(m, n)) {
+                return None;
+            }
+            near = Some(n);
+        }
+        near
+    }
+
+    /// MIP or MinIP of a packet of rays (`None`: no ray in that lane), lane `l` started from
+    /// `init[l]`: [`RayCaster::extreme_batched`] with the rays in the lanes. Each step takes one
+    /// sample of every ray (its `j`-th full step), so one gather of group bounds, one of near
+    /// blocks and one of cells serve all of them, and the packet's rays share one loop, one
+    /// branch per step. Same rules per sample (a sample counts only where a corner beats the
+    /// lane's running extreme), so each lane ends with the extreme the ray alone reaches (the
+    /// order of the samples does not change a maximum); a lane goes on past saturation, which
+    /// changes no pixel. `near`: the rays' octant's near grid ([`RayCaster::packet_near`]).
+    #[inline(always)]
+    fn extreme_packet(
+        &self,
+        lanes: &[Option<&SampleGrid>; PACKET],
+        init: [f32; PACKET],
+        bounds: &CellBounds,
+        near: &NearGrid,
+        maximum: bool,
+    ) -> [f32; PACKET] {
+        let mut best = init;
+        // A function, not a closure: a closure called from several places is compiled on its
+        // own, without the AVX2 features of the block loop.
+        #[inline(always)]
+        fn fold(best: &mut f32, corner_extreme: f32, s: f32, maximum: bool) {
+            if maximum && corner_extreme > *best {
+                *best = best.max(s);
+            } else if !maximum && corner_extreme < *best {
+                *best = best.min(s);
+            }
+        }
+        let (mut base, mut dp) = ([[0f64; PACKET]; 3], [[0f64; PACKET]; 3]);
+        let mut first = [0f64; PACKET];
+        let mut count = [0i64; PACKET];
+        for l in 0..PACKET {
+            let Some(grid) = lanes[l] else { continue };
+            // The end samples, one at a time (each has its own position).
+            // One end sample where the interval holds a single sample (k1 <= k0).
+            let ends = if grid.k1 > grid.k0 { 2 } else { 1 };
+            for &end in &[grid.k0, grid.k1][..ends] {
+                let p = grid.sample(end).0;
+                if !volume::beats(bounds.bound(self.sampler.base_of(p)), best[l], maximum) {
+                    continue;
+                }
+                let cell = self.sampler.cell(p);
+                let v = cell.values.iter().copied();
+                let e = if maximum { v.fold(f32::NEG_INFINITY, f32::max) } else { v.fold(f32::INFINITY, f32::min) };
+                fold(&mut best[l], e, trilinear_blend(&cell.values, cell.frac), maximum);
+            }
+            for a in 0..3 {
+                (base[a][l], dp[a][l]) = (grid.base[a], grid.dp[a]);
+            }
+            first[l] = (grid.k0 + 1) as f64;
+            count[l] = (grid.k1 - grid.k0 - 1).max(0);
+        }
+        // Past saturation a lane's pixel is final (as the ray alone stops there).
+        let saturation = self.extreme_saturation[usize::from(maximum)];
+        let saturated = |b: f32| if maximum { b >= saturation } else { b <= saturation };
+        let mut done = (0..PACKET).fold(0u32, |m, l| m | u32::from(saturated(best[l])) << l);
+        let steps = count.iter().copied().max().unwrap_or(0);
+        let mut segment = 0u32;
+        let mut j = 0i64;
+        while j < steps {
+            let live = (0..PACKET).fold(0u32, |m, l| m | u32::from(j < count[l]) << l) & !done;
+            if live == 0 {
+                break;
+            }
+            // The j-th full step of every lane: base + k·dp with k exact in f64, as
+            // SampleGrid::positions computes it.
+            let mut p = [[0f32; BATCH]; 3];
+            for a in 0..3 {
+                for l in 0..PACKET {
+                    p[a][l] = (base[a][l] + (first[l] + j as f64) * dp[a][l]) as f32;
+                }
+            }
+            // Segment by segment (SEGMENT steps from a multiple of SEGMENT): the near blocks
+            // first, then each step's group bounds, then the cells of the lanes that beat them.
+            if j % SEGMENT as i64 == 0 {
+                segment = self.sampler.near_beating_each(near, &p, &best, maximum, self.avx2) & live;
+                if segment == 0 {
+                    j += SEGMENT as i64;
+                    continue;
+                }
+            }
+            let mut beat = self.sampler.cells_beating_each(bounds, &p, &best, self.avx2) & segment & live;
+            if beat != 0 {
+                let cells = self.sampler.cells(&p);
+                let extremes = corner_extreme_batch(&cells, maximum, self.avx2);
+                let s = trilinear_blend_batch(&cells, self.avx2);
+                while beat != 0 {
+                    let l = beat.trailing_zeros() as usize;
+                    beat &= beat - 1;
+                    fold(&mut best[l], extremes[l], s[l], maximum);
+                    done |= u32::from(saturated(best[l])) << l;
+                }
+            }
+            j += 1;
+        }
+        best
     }
 
     /// [`RayCaster::extreme_value`] (no mask) for a ray whose sample grid is known; `batched`:
@@ -1651,6 +1843,13 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
         self.render_block_any(x0, y0, x1, y1, out);
     }
 }
+
+/// Rays per MIP or MinIP packet (see [`RayCaster::extreme_packet`]).
+const PACKET: usize = BATCH;
+
+/// The most lanes of a packet that missed their guess which are cast again one by one; more are
+/// cast again as a packet.
+const PACKET_RECAST_FROM: usize = 4;
 
 /// Rays are interleaved in groups of `GROUP x GROUP` neighbouring pixels (see
 /// [`RayCaster::composite_block`]).

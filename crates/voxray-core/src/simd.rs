@@ -167,6 +167,58 @@ pub unsafe fn cells_may_beat(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; B
     lanes_beating(bound, best, bounds.maximum) & ((1u32 << n) - 1) != 0
 }
 
+/// [`crate::volume::Sampler::cells_beating_each`]: the lanes whose cell group's bound beats that
+/// lane's own `best`, as a bit mask.
+///
+/// # Safety
+/// As for [`cells_may_beat`].
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn cells_beating_each(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: &[f32; BATCH]) -> u32 {
+    use std::arch::x86_64::*;
+    const { assert!(size_of::<crate::cell_bounds::Quantum>() == 1 && crate::cell_bounds::PADDING == 3) };
+    let idx = coarse_indices::<1>(g, bounds.groups, bounds.q.len() as i32 - 4, p, "cell group");
+    let word = _mm256_i32gather_epi32::<1>(bounds.q.as_ptr().cast(), idx);
+    let q = _mm256_cvtepi32_ps(_mm256_and_si256(word, _mm256_set1_epi32(0xFF)));
+    let bound = _mm256_add_ps(_mm256_set1_ps(bounds.lo), _mm256_mul_ps(q, _mm256_set1_ps(bounds.step)));
+    lanes_beating_each(bound, _mm256_loadu_ps(best.as_ptr()), bounds.maximum)
+}
+
+/// [`crate::volume::Sampler::near_beating_each`]: the lanes whose cell's [`NearGrid`] bound
+/// beats that lane's own `best`.
+///
+/// # Safety
+/// As for [`near_may_beat`].
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn near_beating_each(
+    g: &CellGeometry,
+    near: &NearGrid,
+    p: &[[f32; BATCH]; 3],
+    best: &[f32; BATCH],
+    maximum: bool,
+) -> u32 {
+    use std::arch::x86_64::*;
+    const { assert!(NEAR_BLOCK == 8) };
+    let idx = coarse_indices::<3>(g, near.blocks, near.values.len() as i32 - 1, p, "near block");
+    lanes_beating_each(_mm256_i32gather_ps::<4>(near.values.as_ptr(), idx), _mm256_loadu_ps(best.as_ptr()), maximum)
+}
+
+/// The lanes whose `bound` beats their `best`.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn lanes_beating_each(bound: std::arch::x86_64::__m256, best: std::arch::x86_64::__m256, maximum: bool) -> u32 {
+    use std::arch::x86_64::*;
+    let beats = if maximum { _mm256_cmp_ps::<_CMP_GT_OQ>(bound, best) } else { _mm256_cmp_ps::<_CMP_LT_OQ>(bound, best) };
+    _mm256_movemask_ps(beats) as u32
+}
+
 /// [`crate::volume::Sampler::cells_drawn`]: which of the first `n` lanes' cells lie in a drawn
 /// group (a bit mask, bit `l`: lane `l`).
 ///

@@ -610,6 +610,47 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         (0..n).any(|l| beats(bounds.bound(self.cell_base(p, l)), best, bounds.maximum))
     }
 
+    /// The lanes (bit `l`: lane `l`) whose cell's group bound beats that lane's own `best`
+    /// (above it for MIP bounds, below for MinIP): [`Sampler::cells_may_beat`] for a packet of
+    /// rays, one sample each.
+    ///
+    /// # Panics
+    /// If a cell's group lies outside `bounds` (the bounds of another grid).
+    #[inline(always)]
+    pub fn cells_beating_each(&self, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: &[f32; BATCH], avx2: bool) -> u32 {
+        debug_assert_eq!(bounds.groups, CellBounds::groups_for(self.dims), "cell bounds of another grid");
+        #[cfg(target_arch = "x86_64")]
+        if avx2 && bounds.q.len() < i32::MAX as usize {
+            debug_assert!(simd::has_avx2());
+            // SAFETY: as in cells_may_beat.
+            #[allow(unsafe_code)]
+            return unsafe { simd::cells_beating_each(&self.geometry, bounds, p, best) };
+        }
+        let _ = avx2;
+        (0..BATCH).fold(0, |mask, l| mask | u32::from(beats(bounds.bound(self.cell_base(p, l)), best[l], bounds.maximum)) << l)
+    }
+
+    /// [`Sampler::near_may_beat`] with a `best` per lane.
+    #[inline(always)]
+    pub fn near_beating_each(
+        &self,
+        near: &NearGrid,
+        p: &[[f32; BATCH]; 3],
+        best: &[f32; BATCH],
+        maximum: bool,
+        avx2: bool,
+    ) -> u32 {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 && near.values.len() < i32::MAX as usize {
+            debug_assert!(simd::has_avx2());
+            // SAFETY: as in near_may_beat.
+            #[allow(unsafe_code)]
+            return unsafe { simd::near_beating_each(&self.geometry, near, p, best, maximum) };
+        }
+        let _ = avx2;
+        (0..BATCH).fold(0, |mask, l| mask | u32::from(beats(near.at(self.cell_base(p, l)), best[l], maximum)) << l)
+    }
+
     /// Which of the first `n` lanes' cells (the ones [`Sampler::cells`] finds for `p`) lie in a
     /// drawn group of `groups`, as a bit mask (bit `l`: lane `l`). A sample whose bit is clear is
     /// transparent: its value lies between its cell's corners, all in a hidden group.
