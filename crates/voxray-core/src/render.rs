@@ -1498,33 +1498,27 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         maximum: bool,
     ) -> [f32; PACKET] {
         let mut best = init;
-        // A function, not a closure: a closure called from several places is compiled on its
-        // own, without the AVX2 features of the block loop.
-        #[inline(always)]
-        fn fold(best: &mut f32, corner_extreme: f32, s: f32, maximum: bool) {
-            if maximum && corner_extreme > *best {
-                *best = best.max(s);
-            } else if !maximum && corner_extreme < *best {
-                *best = best.min(s);
-            }
+        // Past saturation a lane's pixel is final (as the ray alone stops there).
+        let saturation = self.extreme_saturation[usize::from(maximum)];
+        let mut done = 0u32;
+        for (l, b) in best.iter().enumerate() {
+            done |= u32::from(if maximum { *b >= saturation } else { *b <= saturation }) << l;
         }
         let (mut base, mut dp) = ([[0f64; PACKET]; 3], [[0f64; PACKET]; 3]);
         let mut first = [0f64; PACKET];
         let mut count = [0i64; PACKET];
+        // The end samples (each has its own position): the first ones of all lanes together,
+        // then the last ones (none where the interval holds a single sample, k1 <= k0).
+        let mut ends = [[[0f32; PACKET]; 3]; 2];
+        let mut has_end = [0u32; 2];
         for l in 0..PACKET {
             let Some(grid) = lanes[l] else { continue };
-            // The end samples, one at a time (each has its own position).
-            // One end sample where the interval holds a single sample (k1 <= k0).
-            let ends = if grid.k1 > grid.k0 { 2 } else { 1 };
-            for &end in &[grid.k0, grid.k1][..ends] {
+            for (e, end) in [grid.k0, grid.k1].into_iter().enumerate().take(if grid.k1 > grid.k0 { 2 } else { 1 }) {
                 let p = grid.sample(end).0;
-                if !volume::beats(bounds.bound(self.sampler.base_of(p)), best[l], maximum) {
-                    continue;
+                for a in 0..3 {
+                    ends[e][a][l] = p[a];
                 }
-                let cell = self.sampler.cell(p);
-                let v = cell.values.iter().copied();
-                let e = if maximum { v.fold(f32::NEG_INFINITY, f32::max) } else { v.fold(f32::INFINITY, f32::min) };
-                fold(&mut best[l], e, trilinear_blend(&cell.values, cell.frac), maximum);
+                has_end[e] |= 1 << l;
             }
             for a in 0..3 {
                 (base[a][l], dp[a][l]) = (grid.base[a], grid.dp[a]);
@@ -1532,16 +1526,29 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             first[l] = (grid.k0 + 1) as f64;
             count[l] = (grid.k1 - grid.k0 - 1).max(0);
         }
-        // Past saturation a lane's pixel is final (as the ray alone stops there).
-        let saturation = self.extreme_saturation[usize::from(maximum)];
-        let saturated = |b: f32| if maximum { b >= saturation } else { b <= saturation };
-        let mut done = (0..PACKET).fold(0u32, |m, l| m | u32::from(saturated(best[l])) << l);
+        for (p, lanes) in ends.iter().zip(has_end) {
+            let beat = self.sampler.cells_beating_each(bounds, p, &best, self.avx2) & lanes & !done;
+            if beat != 0 {
+                self.fold_packet(p, beat, &mut best, &mut done, maximum, saturation);
+            }
+        }
         let steps = count.iter().copied().max().unwrap_or(0);
         let mut segment = 0u32;
+        // The lanes with a j-th step, worked out again where the next lane runs out of steps.
+        let (mut live, mut live_until) = (0u32, 0i64);
         let mut j = 0i64;
         while j < steps {
-            let live = (0..PACKET).fold(0u32, |m, l| m | u32::from(j < count[l]) << l) & !done;
-            if live == 0 {
+            if j >= live_until {
+                (live, live_until) = (0, i64::MAX);
+                for (l, &n) in count.iter().enumerate() {
+                    if j < n {
+                        live |= 1 << l;
+                        live_until = live_until.min(n);
+                    }
+                }
+            }
+            let lanes = live & !done;
+            if lanes == 0 {
                 break;
             }
             // The j-th full step of every lane: base + k·dp with k exact in f64, as
@@ -1555,27 +1562,48 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             // Segment by segment (SEGMENT steps from a multiple of SEGMENT): the near blocks
             // first, then each step's group bounds, then the cells of the lanes that beat them.
             if j % SEGMENT as i64 == 0 {
-                segment = self.sampler.near_beating_each(near, &p, &best, maximum, self.avx2) & live;
+                segment = self.sampler.near_beating_each(near, &p, &best, maximum, self.avx2) & lanes;
                 if segment == 0 {
                     j += SEGMENT as i64;
                     continue;
                 }
             }
-            let mut beat = self.sampler.cells_beating_each(bounds, &p, &best, self.avx2) & segment & live;
+            let beat = self.sampler.cells_beating_each(bounds, &p, &best, self.avx2) & segment & lanes;
             if beat != 0 {
-                let cells = self.sampler.cells(&p);
-                let extremes = corner_extreme_batch(&cells, maximum, self.avx2);
-                let s = trilinear_blend_batch(&cells, self.avx2);
-                while beat != 0 {
-                    let l = beat.trailing_zeros() as usize;
-                    beat &= beat - 1;
-                    fold(&mut best[l], extremes[l], s[l], maximum);
-                    done |= u32::from(saturated(best[l])) << l;
-                }
+                self.fold_packet(&p, beat, &mut best, &mut done, maximum, saturation);
             }
             j += 1;
         }
         best
+    }
+
+    /// Reads the cells of the packet's samples at `p` and folds lanes `beat` into their running
+    /// extremes with the per-sample rule (a sample counts only where a corner beats the lane's
+    /// extreme); a lane that reaches `saturation` joins `done`.
+    #[inline(always)]
+    fn fold_packet(
+        &self,
+        p: &[[f32; BATCH]; 3],
+        mut beat: u32,
+        best: &mut [f32; PACKET],
+        done: &mut u32,
+        maximum: bool,
+        saturation: f32,
+    ) {
+        let cells = self.sampler.cells(p);
+        let extremes = corner_extreme_batch(&cells, maximum, self.avx2);
+        let s = trilinear_blend_batch(&cells, self.avx2);
+        while beat != 0 {
+            let l = beat.trailing_zeros() as usize;
+            beat &= beat - 1;
+            let b = &mut best[l];
+            if maximum && extremes[l] > *b {
+                *b = b.max(s[l]);
+            } else if !maximum && extremes[l] < *b {
+                *b = b.min(s[l]);
+            }
+            *done |= u32::from(if maximum { *b >= saturation } else { *b <= saturation }) << l;
+        }
     }
 
     /// [`RayCaster::extreme_value`] (no mask) for a ray whose sample grid is known; `batched`:
