@@ -1348,8 +1348,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             }
             // The end samples (the ray's first and last) are read on their own, each a chain of
             // reads its cast waits on (its group bound, then maybe its corners), from a part of
-            // the volume no ray near has read yet: they are asked for here, well before.
-            if let Some(bounds) = self.cell_bounds.as_deref().filter(|b| batched && b.maximum == maximum) {
+            // the volume no ray near has read yet: they are asked for here, well before. Not in
+            // the rows cast in packets, which gather their end samples together (x1.01-1.03
+            // without the prefetch there).
+            if let Some(bounds) =
+                self.cell_bounds.as_deref().filter(|b| batched && b.maximum == maximum && (packets.is_none() || y == y0))
+            {
                 for grid in row.iter().flatten() {
                     for end in [grid.k0, grid.k1] {
                         let p = grid.sample(end).0;
