@@ -8,7 +8,8 @@
 //! smallest (MinIP) voxel of each group of 2x2x2 cells, quantised outward to 8 bits so that the
 //! grid costs an eighth of a byte per voxel. Only a batch in which no lane's bound beats the running
 //! extreme is passed over, and then every lane's corners would have failed the per-sample test
-//! too, so the image keeps its bits.
+//! too, so the image keeps its bits. The near grids of the coarse scan ([`NearGrid`], one per
+//! octant of ray directions) add a sixteenth of a byte per voxel (8 floats per 8³ cells).
 
 use crate::volume::Voxel;
 
