@@ -392,6 +392,14 @@ mod tests {
                 let portable = sampler.cells_may_beat(&bounds, &p, best, n, false);
                 let fast = sampler.cells_may_beat(&bounds, &p, best, n, crate::simd::has_avx2());
                 assert_eq!(portable, fast, "{p:?} best {best} n {n}");
+                // A running extreme per lane (a packet of rays): the same lanes on both paths.
+                let each: [f32; BATCH] = std::array::from_fn(|_| best + (unit() * 4.0 - 2.0) * bounds.step);
+                let portable_each = sampler.cells_beating_each(&bounds, &p, &each, false);
+                assert_eq!(
+                    portable_each,
+                    sampler.cells_beating_each(&bounds, &p, &each, crate::simd::has_avx2()),
+                    "{p:?} {each:?}"
+                );
                 answers[usize::from(portable)] += 1;
                 if !portable {
                     let cells = sampler.cells(&p);
@@ -496,6 +504,9 @@ mod tests {
                     let best = range.0 + unit() as f32 * (range.1 - range.0);
                     let portable = sampler.near_may_beat(near, &p, best, maximum, false);
                     assert_eq!(portable, sampler.near_may_beat(near, &p, best, maximum, crate::simd::has_avx2()));
+                    let each: [f32; BATCH] = std::array::from_fn(|_| range.0 + unit() as f32 * (range.1 - range.0));
+                    let portable_each = sampler.near_beating_each(near, &p, &each, maximum, false);
+                    assert_eq!(portable_each, sampler.near_beating_each(near, &p, &each, maximum, crate::simd::has_avx2()));
                 }
             }
         }

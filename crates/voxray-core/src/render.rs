@@ -1326,7 +1326,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let margin = 1.0 / (64.0 * self.inv_data_span);
         let mut above: Vec<Option<f32>> = vec![None; width];
         let batched = self.property.interpolation == Interpolation::Linear && self.simd;
-        let packets = self.cell_bounds.as_deref().filter(|b| batched && self.avx2 && b.maximum == maximum);
+        let bounds = self.cell_bounds.as_deref().filter(|b| batched && b.maximum == maximum);
+        let packets = bounds.filter(|_| self.avx2);
         // The fold's start for the guesses of packet lanes: the other end of the range.
         let none_other = if maximum { f32::INFINITY } else { f32::NEG_INFINITY };
         let mut row: Vec<Option<SampleGrid>> = Vec::with_capacity(width);
@@ -1351,9 +1352,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             // the volume no ray near has read yet: they are asked for here, well before. Not in
             // the rows cast in packets, which gather their end samples together (x1.01-1.03
             // without the prefetch there).
-            if let Some(bounds) =
-                self.cell_bounds.as_deref().filter(|b| batched && b.maximum == maximum && (packets.is_none() || y == y0))
-            {
+            if let Some(bounds) = bounds.filter(|_| packets.is_none() || y == y0) {
                 for grid in row.iter().flatten() {
                     for end in [grid.k0, grid.k1] {
                         let p = grid.sample(end).0;
@@ -1505,8 +1504,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Past saturation a lane's pixel is final (as the ray alone stops there).
         let saturation = self.extreme_saturation[usize::from(maximum)];
         let mut done = 0u32;
-        for (l, b) in best.iter().enumerate() {
-            done |= u32::from(if maximum { *b >= saturation } else { *b <= saturation }) << l;
+        for (l, &b) in best.iter().enumerate() {
+            done |= u32::from(saturated(b, saturation, maximum)) << l;
         }
         let (mut base, mut dp) = ([[0f64; PACKET]; 3], [[0f64; PACKET]; 3]);
         let mut first = [0f64; PACKET];
@@ -1600,13 +1599,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         while beat != 0 {
             let l = beat.trailing_zeros() as usize;
             beat &= beat - 1;
-            let b = &mut best[l];
-            if maximum && extremes[l] > *b {
-                *b = b.max(s[l]);
-            } else if !maximum && extremes[l] < *b {
-                *b = b.min(s[l]);
-            }
-            *done |= u32::from(if maximum { *b >= saturation } else { *b <= saturation }) << l;
+            best[l] = fold_extreme(best[l], extremes[l], s[l], maximum);
+            *done |= u32::from(saturated(best[l], saturation, maximum)) << l;
         }
     }
 
@@ -1663,18 +1657,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let saturation = self.extreme_saturation[usize::from(maximum)];
         // Folds one sample in; false once the pixel is final.
         let fold = |corner_extreme: f32, s: f32| {
-            let b = best.get();
-            if maximum {
-                if corner_extreme > b {
-                    best.set(b.max(s));
-                }
-                best.get() < saturation
-            } else {
-                if corner_extreme < b {
-                    best.set(b.min(s));
-                }
-                best.get() > saturation
-            }
+            best.set(fold_extreme(best.get(), corner_extreme, s, maximum));
+            !saturated(best.get(), saturation, maximum)
         };
         // The run loop is written out (not march_runs with a closure) so that all of it inlines
         // into the AVX2 build of the block loop.
@@ -1873,6 +1857,30 @@ impl<T: Voxel> PixelRenderer for RayCaster<'_, T> {
             return unsafe { self.render_block_avx2(x0, y0, x1, y1, out) };
         }
         self.render_block_any(x0, y0, x1, y1, out);
+    }
+}
+
+/// MIP's (`maximum`) or MinIP's rule for one sample: `s` counts only where a corner of its cell
+/// (`corner_extreme`, the largest or smallest) beats the running extreme `best` (the interpolant
+/// lies between the corners, so where none beats it the blend is not needed).
+#[inline(always)]
+fn fold_extreme(best: f32, corner_extreme: f32, s: f32, maximum: bool) -> f32 {
+    if maximum && corner_extreme > best {
+        best.max(s)
+    } else if !maximum && corner_extreme < best {
+        best.min(s)
+    } else {
+        best
+    }
+}
+
+/// Whether the running extreme has reached the saturation value: the pixel is final.
+#[inline(always)]
+fn saturated(best: f32, saturation: f32, maximum: bool) -> bool {
+    if maximum {
+        best >= saturation
+    } else {
+        best <= saturation
     }
 }
 

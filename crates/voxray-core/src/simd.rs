@@ -143,8 +143,8 @@ pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3
     CellBatch { values, frac, base }
 }
 
-/// [`crate::volume::Sampler::cells_may_beat`]: whether the group bound of any of the first `n`
-/// lanes' cells beats `best` (above it for MIP bounds, below for MinIP).
+/// [`crate::volume::Sampler::cells_beating_each`]: the lanes whose cell's group bound beats that
+/// lane's `best` (above it for MIP bounds, below for MinIP), as a bit mask.
 ///
 /// # Safety
 /// The CPU has AVX2; `g` is the geometry of a sampler over a grid whose groups are
@@ -154,7 +154,7 @@ pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
 #[inline]
-pub unsafe fn cells_may_beat(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: f32, n: usize) -> bool {
+pub unsafe fn cells_beating_each(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: &[f32; BATCH]) -> u32 {
     use std::arch::x86_64::*;
     const { assert!(size_of::<crate::cell_bounds::Quantum>() == 1 && crate::cell_bounds::PADDING == 3) };
     // The last real entry is q.len() - 4: its 4-byte word ends in the padding.
@@ -164,33 +164,15 @@ pub unsafe fn cells_may_beat(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; B
     let q = _mm256_cvtepi32_ps(_mm256_and_si256(word, _mm256_set1_epi32(0xFF)));
     // decode(): lo + q * step, the same two operations.
     let bound = _mm256_add_ps(_mm256_set1_ps(bounds.lo), _mm256_mul_ps(q, _mm256_set1_ps(bounds.step)));
-    lanes_beating(bound, best, bounds.maximum) & ((1u32 << n) - 1) != 0
-}
-
-/// [`crate::volume::Sampler::cells_beating_each`]: the lanes whose cell group's bound beats that
-/// lane's own `best`, as a bit mask.
-///
-/// # Safety
-/// As for [`cells_may_beat`].
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-#[target_feature(enable = "avx2")]
-#[inline]
-pub unsafe fn cells_beating_each(g: &CellGeometry, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: &[f32; BATCH]) -> u32 {
-    use std::arch::x86_64::*;
-    const { assert!(size_of::<crate::cell_bounds::Quantum>() == 1 && crate::cell_bounds::PADDING == 3) };
-    let idx = coarse_indices::<1>(g, bounds.groups, bounds.q.len() as i32 - 4, p, "cell group");
-    let word = _mm256_i32gather_epi32::<1>(bounds.q.as_ptr().cast(), idx);
-    let q = _mm256_cvtepi32_ps(_mm256_and_si256(word, _mm256_set1_epi32(0xFF)));
-    let bound = _mm256_add_ps(_mm256_set1_ps(bounds.lo), _mm256_mul_ps(q, _mm256_set1_ps(bounds.step)));
-    lanes_beating_each(bound, _mm256_loadu_ps(best.as_ptr()), bounds.maximum)
+    lanes_beating(bound, _mm256_loadu_ps(best.as_ptr()), bounds.maximum)
 }
 
 /// [`crate::volume::Sampler::near_beating_each`]: the lanes whose cell's [`NearGrid`] bound
-/// beats that lane's own `best`.
+/// beats that lane's `best` (above it for MIP bounds, below for MinIP).
 ///
 /// # Safety
-/// As for [`near_may_beat`].
+/// The CPU has AVX2; `g` is the geometry of a sampler over the grid of `near`, which has fewer
+/// than `i32::MAX` entries (the indices are checked: one out of bounds panics).
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
@@ -205,18 +187,7 @@ pub unsafe fn near_beating_each(
     use std::arch::x86_64::*;
     const { assert!(NEAR_BLOCK == 8) };
     let idx = coarse_indices::<3>(g, near.blocks, near.values.len() as i32 - 1, p, "near block");
-    lanes_beating_each(_mm256_i32gather_ps::<4>(near.values.as_ptr(), idx), _mm256_loadu_ps(best.as_ptr()), maximum)
-}
-
-/// The lanes whose `bound` beats their `best`.
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn lanes_beating_each(bound: std::arch::x86_64::__m256, best: std::arch::x86_64::__m256, maximum: bool) -> u32 {
-    use std::arch::x86_64::*;
-    let beats = if maximum { _mm256_cmp_ps::<_CMP_GT_OQ>(bound, best) } else { _mm256_cmp_ps::<_CMP_LT_OQ>(bound, best) };
-    _mm256_movemask_ps(beats) as u32
+    lanes_beating(_mm256_i32gather_ps::<4>(near.values.as_ptr(), idx), _mm256_loadu_ps(best.as_ptr()), maximum)
 }
 
 /// [`crate::volume::Sampler::cells_drawn`]: which of the first `n` lanes' cells lie in a drawn
@@ -266,7 +237,7 @@ pub unsafe fn blocks_may_beat(
     // [min, max] per block: float 2b is the minimum, 2b + 1 the maximum.
     let at = _mm256_add_epi32(_mm256_slli_epi32::<1>(idx), _mm256_set1_epi32(i32::from(maximum)));
     let bound = _mm256_i32gather_ps::<4>(ranges.as_ptr().cast(), at);
-    lanes_beating(bound, best, maximum) & ((1u32 << n) - 1) != 0
+    lanes_beating(bound, _mm256_set1_ps(best), maximum) & ((1u32 << n) - 1) != 0
 }
 
 /// Per lane, the linear index of the coarse cell that holds the lane's cell, in a grid of `dims`
@@ -298,36 +269,15 @@ unsafe fn coarse_indices<const SHIFT: i32>(
     idx
 }
 
-/// The lanes whose `bound` beats `best`: above it (`maximum`) or below it, as a bit mask.
+/// The lanes whose `bound` beats their `best`: above it (`maximum`) or below it, as a bit mask.
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn lanes_beating(bound: std::arch::x86_64::__m256, best: f32, maximum: bool) -> u32 {
+unsafe fn lanes_beating(bound: std::arch::x86_64::__m256, best: std::arch::x86_64::__m256, maximum: bool) -> u32 {
     use std::arch::x86_64::*;
-    let beats = if maximum {
-        _mm256_cmp_ps::<_CMP_GT_OQ>(bound, _mm256_set1_ps(best))
-    } else {
-        _mm256_cmp_ps::<_CMP_LT_OQ>(bound, _mm256_set1_ps(best))
-    };
+    let beats = if maximum { _mm256_cmp_ps::<_CMP_GT_OQ>(bound, best) } else { _mm256_cmp_ps::<_CMP_LT_OQ>(bound, best) };
     _mm256_movemask_ps(beats) as u32
-}
-
-/// [`crate::volume::Sampler::near_may_beat`]: the lanes whose cell's [`NearGrid`] bound beats
-/// `best` (above it for MIP bounds, below for MinIP).
-///
-/// # Safety
-/// The CPU has AVX2; `g` is the geometry of a sampler over the grid of `near`, which has fewer
-/// than `i32::MAX` entries (the indices are checked: one out of bounds panics).
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-#[target_feature(enable = "avx2")]
-#[inline]
-pub unsafe fn near_may_beat(g: &CellGeometry, near: &NearGrid, p: &[[f32; BATCH]; 3], best: f32, maximum: bool) -> u32 {
-    use std::arch::x86_64::*;
-    const { assert!(NEAR_BLOCK == 8) };
-    let idx = coarse_indices::<3>(g, near.blocks, near.values.len() as i32 - 1, p, "near block");
-    lanes_beating(_mm256_i32gather_ps::<4>(near.values.as_ptr(), idx), best, maximum)
 }
 
 /// Whether [`gather_pair`] reads the i-neighbour corners of this geometry's cells: 1- and 2-byte

@@ -595,6 +595,18 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     #[inline(always)]
     pub fn cells_may_beat(&self, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: f32, n: usize, avx2: bool) -> bool {
         debug_assert!(n <= BATCH);
+        self.cells_beating_each(bounds, p, &[best; BATCH], avx2) & ((1u32 << n) - 1) != 0
+    }
+
+    /// The lanes (bit `l`: lane `l`) whose cell's group bound beats that lane's own `best`
+    /// (above it for MIP bounds, below for MinIP): [`Sampler::cells_may_beat`] with a running
+    /// extreme per lane, for a packet of rays, one sample each.
+    ///
+    /// # Panics
+    /// If a cell's group lies outside `bounds` (the bounds of another grid; in debug builds, any
+    /// bounds of another grid).
+    #[inline(always)]
+    pub fn cells_beating_each(&self, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: &[f32; BATCH], avx2: bool) -> u32 {
         // Checked per batch in debug builds only: the kernel checks its indices, and the portable
         // loop's reads are bounds-checked.
         debug_assert_eq!(bounds.groups, CellBounds::groups_for(self.dims), "cell bounds of another grid");
@@ -604,51 +616,10 @@ impl<'a, T: Voxel> Sampler<'a, T> {
             // SAFETY: callers pass `avx2` only where the CPU has it; the groups were checked
             // just above, the length here, and the kernel checks its indices.
             #[allow(unsafe_code)]
-            return unsafe { simd::cells_may_beat(&self.geometry, bounds, p, best, n) };
-        }
-        let _ = avx2;
-        (0..n).any(|l| beats(bounds.bound(self.cell_base(p, l)), best, bounds.maximum))
-    }
-
-    /// The lanes (bit `l`: lane `l`) whose cell's group bound beats that lane's own `best`
-    /// (above it for MIP bounds, below for MinIP): [`Sampler::cells_may_beat`] for a packet of
-    /// rays, one sample each.
-    ///
-    /// # Panics
-    /// If a cell's group lies outside `bounds` (the bounds of another grid).
-    #[inline(always)]
-    pub fn cells_beating_each(&self, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: &[f32; BATCH], avx2: bool) -> u32 {
-        debug_assert_eq!(bounds.groups, CellBounds::groups_for(self.dims), "cell bounds of another grid");
-        #[cfg(target_arch = "x86_64")]
-        if avx2 && bounds.q.len() < i32::MAX as usize {
-            debug_assert!(simd::has_avx2());
-            // SAFETY: as in cells_may_beat.
-            #[allow(unsafe_code)]
             return unsafe { simd::cells_beating_each(&self.geometry, bounds, p, best) };
         }
         let _ = avx2;
         (0..BATCH).fold(0, |mask, l| mask | u32::from(beats(bounds.bound(self.cell_base(p, l)), best[l], bounds.maximum)) << l)
-    }
-
-    /// [`Sampler::near_may_beat`] with a `best` per lane.
-    #[inline(always)]
-    pub fn near_beating_each(
-        &self,
-        near: &NearGrid,
-        p: &[[f32; BATCH]; 3],
-        best: &[f32; BATCH],
-        maximum: bool,
-        avx2: bool,
-    ) -> u32 {
-        #[cfg(target_arch = "x86_64")]
-        if avx2 && near.values.len() < i32::MAX as usize {
-            debug_assert!(simd::has_avx2());
-            // SAFETY: as in near_may_beat.
-            #[allow(unsafe_code)]
-            return unsafe { simd::near_beating_each(&self.geometry, near, p, best, maximum) };
-        }
-        let _ = avx2;
-        (0..BATCH).fold(0, |mask, l| mask | u32::from(beats(near.at(self.cell_base(p, l)), best[l], maximum)) << l)
     }
 
     /// Which of the first `n` lanes' cells (the ones [`Sampler::cells`] finds for `p`) lie in a
@@ -719,16 +690,30 @@ impl<'a, T: Voxel> Sampler<'a, T> {
     /// If a cell's block lies outside `near` (the grid of another volume).
     #[inline(always)]
     pub fn near_may_beat(&self, near: &NearGrid, p: &[[f32; BATCH]; 3], best: f32, maximum: bool, avx2: bool) -> u32 {
+        self.near_beating_each(near, p, &[best; BATCH], maximum, avx2)
+    }
+
+    /// [`Sampler::near_may_beat`] with a running extreme per lane (`best[l]`), for a packet of
+    /// rays.
+    #[inline(always)]
+    pub fn near_beating_each(
+        &self,
+        near: &NearGrid,
+        p: &[[f32; BATCH]; 3],
+        best: &[f32; BATCH],
+        maximum: bool,
+        avx2: bool,
+    ) -> u32 {
         #[cfg(target_arch = "x86_64")]
         if avx2 && near.values.len() < i32::MAX as usize {
             debug_assert!(simd::has_avx2());
             // SAFETY: callers pass `avx2` only where the CPU has it; the length was checked
             // here, and the kernel checks its indices.
             #[allow(unsafe_code)]
-            return unsafe { simd::near_may_beat(&self.geometry, near, p, best, maximum) };
+            return unsafe { simd::near_beating_each(&self.geometry, near, p, best, maximum) };
         }
         let _ = avx2;
-        (0..BATCH).fold(0, |mask, l| mask | u32::from(beats(near.at(self.cell_base(p, l)), best, maximum)) << l)
+        (0..BATCH).fold(0, |mask, l| mask | u32::from(beats(near.at(self.cell_base(p, l)), best[l], maximum)) << l)
     }
 
     /// The base (lowest corner) of lane `l`'s cell, as [`Sampler::cells`] finds it.
