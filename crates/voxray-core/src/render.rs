@@ -1391,23 +1391,14 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
                                 break;
                             }
                             let init: [f32; PACKET] = std::array::from_fn(|l| match guess[l] {
-                                Some(g) if m.is_finite() => {
-                                    if maximum {
-                                        g - m * margin
-                                    } else {
-                                        g + m * margin
-                                    }
-                                }
+                                Some(g) if m.is_finite() => lowered_guess(g, m * margin, maximum),
                                 _ => none,
                             });
                             let v = self.extreme_packet(&todo, init, bounds, near, maximum);
                             for l in 0..PACKET {
-                                if todo[l].is_some() {
-                                    let beat = (maximum && v[l] > init[l]) || (!maximum && v[l] < init[l]);
-                                    if beat || init[l] == none {
-                                        value[l] = v[l];
-                                        todo[l] = None;
-                                    }
+                                if todo[l].is_some() && (volume::beats(v[l], init[l], maximum) || init[l] == none) {
+                                    value[l] = v[l];
+                                    todo[l] = None;
                                 }
                             }
                             if todo.iter().all(Option::is_none) {
@@ -1458,9 +1449,9 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let none = if maximum { f32::NEG_INFINITY } else { f32::INFINITY };
         if let Some(g0) = g0 {
             for &m in margins {
-                let g = if maximum { g0 - m * margin } else { g0 + m * margin };
+                let g = lowered_guess(g0, m * margin, maximum);
                 let v = self.extreme_from(grid, batched, maximum, g);
-                if (maximum && v > g) || (!maximum && v < g) {
+                if volume::beats(v, g, maximum) {
                     return v;
                 }
             }
@@ -1871,6 +1862,17 @@ fn fold_extreme(best: f32, corner_extreme: f32, s: f32, maximum: bool) -> f32 {
         best.min(s)
     } else {
         best
+    }
+}
+
+/// A MIP (`maximum`) or MinIP guess `g` moved by `by` away from the extreme: below it for MIP,
+/// above it for MinIP, so that a ray whose extreme is near the guess still beats it.
+#[inline(always)]
+fn lowered_guess(g: f32, by: f32, maximum: bool) -> f32 {
+    if maximum {
+        g - by
+    } else {
+        g + by
     }
 }
 
