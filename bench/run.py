@@ -109,13 +109,24 @@ def _mni152():
     return arr, spacing, origin
 
 
-def _read(path):
+def _read(path, stored=False):
     import voxray
 
     v = voxray.read(path)
     # Direction deliberately dropped: the fixed-point mapper ignores it, so both renderers get
     # the raw array with spacing and origin only.
+    if stored:
+        return np.ascontiguousarray(v.stored_array), tuple(v.spacing), tuple(v.origin), v.rescale
     return np.ascontiguousarray(v.array), tuple(v.spacing), tuple(v.origin)
+
+
+def load_stored(key: str):
+    """(array, spacing, origin, (slope, intercept)): the data as ``voxray.read`` keeps it. The CT
+    file holds bytes with ``scl_slope`` = 2.2086, which voxray keeps as bytes with a rescale; its
+    values (``load_data``) are what SimpleITK decodes, float32."""
+    if key == "ct":
+        return _read(os.path.join(DATA, "ct-avm", "CT_AVM.nii.gz"), stored=True)
+    return (*load_data(key), (1.0, 0.0))
 
 
 def load_data(key: str):
@@ -240,12 +251,23 @@ def worker(name: str, renderer: str, frames: int, size: int, out_npy: str) -> di
 
     scene = SCENES[name]
     t0 = time.perf_counter()
-    arr, spacing, origin = load_data(scene["data"])
+    # voxray renders the data as voxray.read keeps it (the CT: its bytes and their rescale). VTK
+    # gets the decoded values, as SimpleITK gives them, unless VOXRAY_BENCH_VTK_STORED=1
+    # (--vtk-stored): then the stored integers too, with the transfer functions' nodes moved into
+    # stored units (what a vtkNIFTIImageReader user, who gets the bytes, would do).
+    vtk_stored = os.environ.get("VOXRAY_BENCH_VTK_STORED") == "1"
+    if renderer != "vtk" or vtk_stored:
+        arr, spacing, origin, rescale = load_stored(scene["data"])
+    else:
+        (arr, spacing, origin), rescale = load_data(scene["data"]), (1.0, 0.0)
     load_s = time.perf_counter() - t0
     sd = float(min(spacing))
     vk, xk = scene_tf(scene)
+    if renderer == "vtk" and rescale != (1.0, 0.0):
+        slope, intercept = rescale
+        vk = {k: [((p[0] - intercept) / slope, *p[1:]) for p in v] for k, v in vk.items()}
     res = dict(scene=name, renderer=renderer, sample_distance=sd, load_s=load_s, dims=list(arr.shape[::-1]),
-               dtype=str(arr.dtype))
+               dtype=str(arr.dtype), rescale=list(rescale))
     rss_before = _reset_peak()
     if renderer == "vtk":
         import vtk_reference
@@ -275,7 +297,7 @@ def worker(name: str, renderer: str, frames: int, size: int, out_npy: str) -> di
                if k in ("position", "focal_point", "view_up", "view_angle")}
         res.update(window=out["window"], gl_renderer=out["gl_renderer"])
     else:
-        vol = voxray.Volume(arr, spacing=spacing, origin=origin)
+        vol = voxray.Volume(arr, spacing=spacing, origin=origin, rescale_slope=rescale[0], rescale_intercept=rescale[1])
         cam = voxray.Camera.looking_at(vol.bounds, aspect=1.0, azimuth=AZIMUTH0, elevation=ELEVATION0)
         # backend="cpu": this is the CPU engine's benchmark. ("auto" would also probe for a GPU on
         # the first frame, which loads the Vulkan drivers: ~50 MiB of RSS and a slower first frame.)
@@ -412,8 +434,13 @@ def main(argv=None):
     ap.add_argument("--timeout", type=float, default=1800.0, help="per-subprocess timeout in seconds")
     ap.add_argument("--no-snapshot", action="store_true",
                     help="import voxray from the tree in each subprocess instead of a copy frozen at the start")
+    ap.add_argument("--vtk-stored", action="store_true",
+                    help="give VTK the stored integers of rescaled data (the CT's bytes) with the transfer "
+                         "functions moved into stored units, as voxray renders them; default: the decoded floats")
     ap.add_argument("--worker", nargs=5, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.vtk_stored:
+        os.environ["VOXRAY_BENCH_VTK_STORED"] = "1"
 
     if args.worker:
         name, renderer, frames, size, npy = args.worker
@@ -436,6 +463,9 @@ def main(argv=None):
     print(f"settings: {frames} frames{rounds}, {size}x{size}, orbit ResetCamera+Az{AZIMUTH0:g}+El{ELEVATION0:g} then "
           f"+{ORBIT_STEP:g} deg azimuth/frame, sample distance 1 voxel (min spacing), linear interpolation; "
           f"reference: voxray at {REF_FACTOR:g} voxel; threads: each renderer's default (all cores)")
+    print("data: voxray renders each file as voxray.read keeps it (the CT: uint8 bytes with rescale slope 2.2086); "
+          + ("VTK the same stored integers, transfer-function nodes moved into stored units (--vtk-stored)"
+             if args.vtk_stored else "VTK the decoded values, float32 for the CT (as SimpleITK gives them)"))
     if vtk_ok:
         import vtk
 

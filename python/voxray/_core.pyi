@@ -17,9 +17,15 @@ class Volume:
         origin: Sequence[float],
         direction: Sequence[Sequence[float]],
         world_from_volume: Sequence[Sequence[float]],
+        rescale_slope: float = 1.0,
+        rescale_intercept: float = 0.0,
     ) -> None: ...
     @property
-    def range(self) -> Tuple[float, float]: ...
+    def range(self) -> Tuple[float, float]:
+        """(min, max) of the values (after the rescale)."""
+    @property
+    def stored_range(self) -> Tuple[float, float]:
+        """(min, max) of the stored voxels."""
     @property
     def dims(self) -> List[int]: ...
     @property

@@ -189,6 +189,8 @@ def info(
     typer.echo(f"file:      {input}")
     typer.echo(f"dims:      {vol.dims[0]} x {vol.dims[1]} x {vol.dims[2]}  ({a.size} voxels)")
     typer.echo(f"type:      {vol.dtype}")
+    if vol.is_rescaled:
+        typer.echo(f"stored:    {vol.stored_dtype}, value = stored * {vol.rescale[0]:.9g} + {vol.rescale[1]:.9g}")
     typer.echo(f"spacing:   {fmt(vol.spacing)}")
     typer.echo(f"origin:    {fmt(vol.origin)}")
     typer.echo("direction: " + "  ".join(fmt(row) for row in vol.direction))

@@ -746,6 +746,126 @@ def read_image(path: PathLike) -> ImageData:
     return _from_sitk(img, p)
 
 
+# NIfTI ``datatype`` codes of the integer types whose scaled values SimpleITK hands over as float32
+# (32-bit integers are left out: float32 cannot hold their values exactly).
+_NIFTI_STORED = {2: np.uint8, 256: np.int8, 4: np.int16, 512: np.uint16}
+
+
+def _float_neighbours(x: float, n: int) -> np.ndarray:
+    """The float32 numbers within ``n`` steps of ``x`` (nearest first), as float64."""
+    x32 = np.float32(x)
+    up, down = [x32], [x32]
+    for _ in range(n):
+        up.append(np.nextafter(up[-1], np.float32(np.inf)))
+        down.append(np.nextafter(down[-1], np.float32(-np.inf)))
+    out = [x32] + [v for pair in zip(up[1:], down[1:]) for v in pair]
+    return np.array(out, dtype=np.float64)
+
+
+def stored_form(
+    values: np.ndarray, slope: float, intercept: float, stored: "np.typing.DTypeLike"
+) -> Optional[Tuple[np.ndarray, float, float]]:
+    """The integers behind a scaled float32 volume, if they reproduce it exactly.
+
+    A NIfTI file of bytes or 16-bit integers with ``scl_slope`` reaches numpy as float32:
+    ``value = float32(stored * slope + intercept)``. Rendering from the integers gives the same
+    image from a half or a quarter of the memory. The header's slope reaches Python only as
+    printed text (6 digits), so the exact float32 slope and intercept are found among the
+    neighbours of the printed ones; the decoded integers must then give back every voxel's
+    float32 bits, or ``None`` is returned and the floats are kept.
+
+    Parameters
+    ----------
+    values : numpy.ndarray
+        float32 voxels (any shape).
+    slope, intercept : float
+        The scaling as the header gives it (approximately); ``slope`` > 0.
+    stored : numpy dtype
+        The file's integer type (8 or 16 bits).
+
+    Returns
+    -------
+    (stored array, slope, intercept) or None
+        ``value == float32(float64(stored) * slope + intercept)`` for every voxel.
+    """
+    stored = np.dtype(stored)
+    if values.dtype != np.float32 or stored.kind not in "iu" or stored.itemsize > 2 or values.size == 0:
+        return None
+    if not (np.isfinite(slope) and slope > 0 and np.isfinite(intercept)):
+        return None
+    info = np.iinfo(stored)
+    flat = values.reshape(-1)
+    out = np.empty(flat.shape, dtype=stored)
+    chunk = 1 << 20  # bounds the temporaries at 4 MiB each
+    # A guess in float32 (off by far less than half a step for 16-bit integers); the check below
+    # is exact.
+    b32, inv32 = np.float32(intercept), np.float32(1.0 / slope)
+    for start in range(0, flat.size, chunk):
+        q = np.rint((flat[start:start + chunk] - b32) * inv32)
+        if q.min() < info.min or q.max() > info.max:
+            return None
+        out[start:start + chunk] = q
+    # One observed value per stored integer present, and which integers occur, in tables indexed
+    # by the integers' bit patterns (no wider copy of the volume).
+    unsigned = np.dtype(f"u{stored.itemsize}")
+    index = out.view(unsigned)
+    present = np.zeros(1 << (8 * stored.itemsize), dtype=bool)
+    observed = np.zeros(present.shape, dtype=np.float32)
+    present[index] = True
+    observed[index] = flat
+    ids = np.flatnonzero(present)
+    ints = ids.astype(unsigned).view(stored).astype(np.float64)
+    want = observed[ids]
+    exact = None
+    slopes = _float_neighbours(slope, 256)
+    for b in _float_neighbours(intercept, 0 if intercept == 0 else 64):
+        for part in np.array_split(slopes, max(1, slopes.size * ids.size // (1 << 22))):
+            decoded = (ints[None, :] * part[:, None] + b).astype(np.float32)
+            hits = np.flatnonzero((decoded == want[None, :]).all(axis=1))
+            if hits.size:
+                exact = (float(part[hits[0]]), float(b))
+                break
+        if exact is not None:
+            break
+    if exact is None:
+        return None
+    a, b = exact
+    table = np.zeros(present.shape, dtype=np.float32)
+    table[ids] = (ints * a + b).astype(np.float32)
+    for start in range(0, flat.size, chunk):
+        if not np.array_equal(table[index[start:start + chunk]], flat[start:start + chunk]):
+            return None
+    return out.reshape(values.shape), a, b
+
+
+def _read_scaled(path: PathLike) -> Tuple[ImageData, Optional[Tuple[float, float]]]:
+    """:func:`read_image`, but a scaled NIfTI of 8- or 16-bit integers comes back as its stored
+    integers with their ``(slope, intercept)`` when they reproduce SimpleITK's float32 values
+    exactly (see :func:`stored_form`); otherwise ``(read_image(path), None)``."""
+    import SimpleITK as sitk
+
+    p = os.fspath(path)
+    if not os.path.exists(p):
+        raise _not_found(p)
+    img = _read_dicom_folder(p) if os.path.isdir(p) else _read_file(p, p)
+    keys = set(img.GetMetaDataKeys()) if img.GetDimension() == 3 else set()
+    if img.GetPixelID() == sitk.sitkFloat32 and {"scl_slope", "scl_inter", "datatype"} <= keys:
+        try:
+            slope = float(img.GetMetaData("scl_slope"))
+            intercept = float(img.GetMetaData("scl_inter"))
+            code = int(img.GetMetaData("datatype"))
+        except ValueError:
+            code = None
+        if code in _NIFTI_STORED:
+            found = stored_form(sitk.GetArrayViewFromImage(img), slope, intercept, _NIFTI_STORED[code])
+            if found is not None:
+                stored, a, b = found
+                image = ImageData(array=stored, spacing=img.GetSpacing(), origin=img.GetOrigin(),
+                                  direction=np.asarray(img.GetDirection(), dtype=np.float64).reshape(3, 3), path=p)
+                return image, (a, b)
+    return _from_sitk(img, p), None
+
+
 def write_image(
     path: PathLike,
     array: Union[np.ndarray, ImageData],

@@ -52,6 +52,14 @@ class Volume:
         Column ``c`` is the world direction of index axis ``c`` (identity by default).
     world_from_volume : 4x4, optional
         An extra affine transform applied on top (like ``vtkVolume.SetUserMatrix``).
+    rescale_slope, rescale_intercept : float, optional
+        The voxel values are ``array * rescale_slope + rescale_intercept`` (NIfTI's
+        ``scl_slope``/``scl_inter``, DICOM's RescaleSlope/RescaleIntercept); transfer functions,
+        iso values, gradient opacity and :attr:`range` are in those values. The renderer reads
+        the stored integers and never decodes them, so a CT of bytes with a slope takes a quarter
+        of the memory of its float32 values and renders the same image (up to float rounding of
+        the table positions). The slope must be > 0. :func:`read` sets them for scaled NIfTI
+        files.
 
     Examples
     --------
@@ -59,6 +67,10 @@ class Volume:
     >>> vol = voxray.Volume(np.zeros((4, 5, 6), np.uint8), spacing=(1, 1, 2))
     >>> vol.dims, vol.bounds
     ((6, 5, 4), (0.0, 5.0, 0.0, 4.0, 0.0, 6.0))
+    >>> ct = voxray.Volume(np.arange(24, dtype=np.uint8).reshape(2, 3, 4), rescale_slope=2.5,
+    ...                    rescale_intercept=-10)
+    >>> ct.range, ct.stored_dtype, ct.dtype
+    ((-10.0, 47.5), dtype('uint8'), dtype('float32'))
     """
 
     def __init__(
@@ -70,6 +82,8 @@ class Volume:
         direction: Optional[Any] = None,
         world_from_volume: Optional[Any] = None,
         name: Optional[str] = None,
+        rescale_slope: float = 1.0,
+        rescale_intercept: float = 0.0,
     ):
         arr = np.asarray(array)
         if arr.ndim != 3:
@@ -93,18 +107,53 @@ class Volume:
         self.direction = np.eye(3) if direction is None else _matrix("direction", direction, 3)
         self.world_from_volume = np.eye(4) if world_from_volume is None else _matrix("world_from_volume", world_from_volume, 4)
         self.name = name
+        slope, intercept = float(rescale_slope), float(rescale_intercept)
+        if not (np.isfinite(slope) and slope > 0):
+            raise VoxrayError(f"rescale_slope = {rescale_slope!r}; it must be finite and > 0")
+        if not np.isfinite(intercept):
+            raise VoxrayError(f"rescale_intercept = {rescale_intercept!r}; it must be finite")
+        self.rescale: Tuple[float, float] = (slope, intercept)
         self._vol = _core.Volume(self._array, self.spacing, self.origin, self.direction.tolist(),
-                                 self.world_from_volume.tolist())
+                                 self.world_from_volume.tolist(), slope, intercept)
+
+    @property
+    def is_rescaled(self) -> bool:
+        """Whether the stored voxels are decoded by a rescale other than the identity."""
+        return self.rescale != (1.0, 0.0)
 
     @property
     def array(self) -> np.ndarray:
-        """The voxels, shape (nz, ny, nx) (read-only view)."""
+        """The voxel values, shape (nz, ny, nx), read-only.
+
+        The stored array itself (a view) unless the volume is rescaled; then a decoded copy,
+        ``float32(float64(stored) * slope + intercept)`` (float64 for 32-bit and float stored
+        types), made on each call: the volume keeps only :attr:`stored_array`.
+        """
+        if not self.is_rescaled:
+            return self.stored_array
+        slope, intercept = self.rescale
+        dtype = np.float32 if self._array.dtype.itemsize <= 2 and self._array.dtype.kind in "iu" else np.float64
+        values = (self._array.astype(np.float64) * slope + intercept).astype(dtype)
+        values.flags.writeable = False
+        return values
+
+    @property
+    def stored_array(self) -> np.ndarray:
+        """The voxels as stored (and rendered), shape (nz, ny, nx) (read-only view)."""
         view = self._array.view()
         view.flags.writeable = False
         return view
 
     @property
     def dtype(self) -> np.dtype:
+        """The type of :attr:`array` (the values)."""
+        if not self.is_rescaled:
+            return self._array.dtype
+        return np.dtype(np.float32 if self._array.dtype.itemsize <= 2 and self._array.dtype.kind in "iu" else np.float64)
+
+    @property
+    def stored_dtype(self) -> np.dtype:
+        """The type of :attr:`stored_array`, which the renderer reads."""
         return self._array.dtype
 
     @property
@@ -114,8 +163,11 @@ class Volume:
 
     @property
     def range(self) -> Tuple[float, float]:
-        """(min, max) of the voxel values."""
-        return tuple(self._vol.range)  # type: ignore[return-value]
+        """(min, max) of the voxel values (after the rescale, rounded as :attr:`array` holds them)."""
+        lo, hi = self._vol.range
+        if self.is_rescaled:
+            lo, hi = (float(self.dtype.type(v)) for v in (lo, hi))
+        return (lo, hi)
 
     @property
     def world_from_index(self) -> np.ndarray:
@@ -135,7 +187,8 @@ class Volume:
     def with_transform(self, world_from_volume: Any) -> "Volume":
         """The same voxels (shared, not copied) with another ``world_from_volume``."""
         return Volume(self._array, spacing=self.spacing, origin=self.origin, direction=self.direction,
-                      world_from_volume=world_from_volume, name=self.name)
+                      world_from_volume=world_from_volume, name=self.name, rescale_slope=self.rescale[0],
+                      rescale_intercept=self.rescale[1])
 
     @classmethod
     def from_vtk(cls, image: Any, *, scalars: Optional[str] = None) -> "Volume":
@@ -159,7 +212,8 @@ class Volume:
     def _image_data(self):
         from .io import ImageData
 
-        return ImageData(array=self._array, spacing=self.spacing, origin=self.origin, direction=self.direction, path=self.name)
+        # VTK and PyVista images carry no rescale: they get the values.
+        return ImageData(array=self.array, spacing=self.spacing, origin=self.origin, direction=self.direction, path=self.name)
 
     @classmethod
     def _from_image_data(cls, image: Any) -> "Volume":
@@ -167,20 +221,32 @@ class Volume:
 
     def __repr__(self) -> str:
         name = f" {self.name!r}" if self.name else ""
-        return (f"Volume{name}(dims={self.dims}, dtype={self.dtype}, spacing={self.spacing}, "
+        stored = f", stored as {self.stored_dtype} * {self.rescale[0]:g} + {self.rescale[1]:g}" if self.is_rescaled else ""
+        return (f"Volume{name}(dims={self.dims}, dtype={self.dtype}{stored}, spacing={self.spacing}, "
                 f"origin={self.origin}, range={self.range})")
 
 
 def read(path: Union[str, "os.PathLike[str]"]) -> Volume:
     """Reads a volume with SimpleITK: .mha/.mhd/.nrrd/.nii(.gz)/.vtk/... or a DICOM series folder.
 
-    Spacing, origin and direction are kept, and so is the voxel type.
+    Spacing, origin and direction are kept, and so is the voxel type. A NIfTI file of 8- or
+    16-bit integers with a ``scl_slope``/``scl_inter`` keeps its integers, with the scaling as
+    the volume's ``rescale_slope``/``rescale_intercept``, when they reproduce every float32
+    value SimpleITK decodes (:func:`voxray.io.stored_form`): the same image from a quarter
+    (bytes) or half (16 bits) of the memory. ``vol.array`` still gives the float32 values.
 
     Examples
     --------
     >>> import voxray
     >>> vol = voxray.read("frogtissue.mhd")  # doctest: +SKIP
+    >>> ct = voxray.read("CT_AVM.nii.gz")  # doctest: +SKIP
+    >>> ct.stored_dtype, ct.rescale  # doctest: +SKIP
+    (dtype('uint8'), (2.208627462387085, 0.0))
     """
-    from .io import read_image
+    from .io import _read_scaled
 
-    return Volume._from_image_data(read_image(path))
+    image, rescale = _read_scaled(path)
+    if rescale is None:
+        return Volume._from_image_data(image)
+    return Volume(image.array, spacing=image.spacing, origin=image.origin, direction=image.direction, name=image.path,
+                  rescale_slope=rescale[0], rescale_intercept=rescale[1])

@@ -29,7 +29,7 @@ pub use error::{Error, Result};
 pub use property::{BlendMode, ClassifyOrder, ClipPlane, Interpolation, RenderSettings, Shading, VolumeProperty};
 pub use scene::{Layer, Mask, Overlap, SceneOptions};
 pub use transfer::{Classifier, ColorFunction, LabelTable, MissingLabel, Node, Piecewise, PiecewiseFunction};
-pub use volume::{Grid, Volume, VoxelSlice};
+pub use volume::{Grid, Rescale, Volume, VoxelSlice};
 
 /// Deterministic random numbers for the tests: streams of values in `[0, 1]` (the high half of a
 /// 32-bit linear congruential generator, over 65535).

@@ -147,8 +147,10 @@ pub struct RayCaster<'a, T: Voxel> {
     /// Transpose of the linear part of `index_from_world`: turns an index-space gradient into a
     /// world-space one (`∇_world f = Mᵀ ∇_index f`).
     world_grad_from_index_grad: [[f32; 3]; 3],
-    /// Mean world voxel spacing: VTK measures gradient magnitudes for gradient opacity per mean voxel.
-    mean_spacing: f32,
+    /// Turns the stored scalar's world gradient into the magnitude gradient-opacity functions
+    /// read: VTK measures it in values per mean world voxel spacing, so this is the mean spacing
+    /// times the rescale's slope.
+    gradient_magnitude_scale: f32,
     /// Point bounds in index space, `[lo, hi]` per axis.
     box_lo: Vec3,
     box_hi: Vec3,
@@ -197,6 +199,34 @@ pub(crate) enum Skip<'s> {
     Extreme { maximum: bool, best: &'s StdCell<f32> },
 }
 
+/// The property's iso values in the volume's stored units, sorted (shared with the GPU port).
+pub fn stored_iso_values(property: &VolumeProperty, volume: &Volume<'_>) -> Vec<f32> {
+    let mut iso: Vec<f32> = property.iso_values.iter().map(|&v| volume.rescale.stored(v) as f32).collect();
+    iso.sort_by(f32::total_cmp);
+    iso
+}
+
+/// What turns the length of a stored scalar's world gradient into gradient opacity's argument:
+/// values per mean world voxel spacing (VTK's measure; shared with the GPU port).
+pub fn gradient_magnitude_scale(world_spacing: &Vec3, volume: &Volume<'_>) -> f32 {
+    (world_spacing.iter().sum::<f64>() / 3.0 * volume.rescale.slope) as f32
+}
+
+/// MinIP may stop at or below `[0]`, MIP at or above `[1]` (stored units): beyond the transfer
+/// functions' nodes the classification is constant, and no voxel goes beyond the volume's range.
+/// Shared with the GPU port.
+pub fn extreme_saturation(classifier: &Classifier, volume: &Volume<'_>) -> [f32; 2] {
+    let (lo, hi) = volume.range;
+    match classifier {
+        Classifier::Continuous { color, opacity } => {
+            let nodes_lo = volume.rescale.stored(color.x_range().0.min(opacity.x_range().0));
+            let nodes_hi = volume.rescale.stored(color.x_range().1.max(opacity.x_range().1));
+            [nodes_lo.max(lo) as f32, nodes_hi.min(hi) as f32]
+        }
+        Classifier::Labels(_) => [lo as f32, hi as f32],
+    }
+}
+
 impl<'a, T: Voxel> RayCaster<'a, T> {
     pub fn new(volume: &Volume<'_>, data: &'a [T], property: &VolumeProperty, settings: &RenderSettings) -> Result<Self> {
         property.validate()?;
@@ -207,7 +237,10 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let spacing = grid.world_spacing();
         let step = sample_step(grid, settings)?;
         let step_over_unit = (step / property.opacity_unit_distance) as f32;
-        let lut = ScalarLut::new(&property.classifier, volume.range, step_over_unit)?;
+        // The table is written in values; the voxels are read in stored units (see `Rescale`).
+        let value_lut = ScalarLut::new(&property.classifier, volume.value_range(), step_over_unit)?;
+        let label_lo = ScalarLut::first_label_id(volume.value_range());
+        let lut = value_lut.in_stored_units(volume.rescale);
         let mut world_grad_from_index_grad = [[0f32; 3]; 3];
         for (j, row) in world_grad_from_index_grad.iter_mut().enumerate() {
             for (a, v) in row.iter_mut().enumerate() {
@@ -216,8 +249,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         }
         let dims = grid.dims;
         let span = volume.range.1 - volume.range.0;
-        let mut iso_values: Vec<f32> = property.iso_values.iter().map(|&v| v as f32).collect();
-        iso_values.sort_by(f32::total_cmp);
+        let iso_values = stored_iso_values(property, volume);
         let minmax = volume.minmax.clone().unwrap_or_else(|| Arc::new(MinMaxGrid::build(data, dims)));
         // Which blocks the table may draw, kept with the grid for the next render.
         let visible_blocks =
@@ -240,7 +272,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             .map(|maximum| minmax.cell_bounds(data, dims, maximum));
         let (label_gradient_opacity, label_gradient_functions) = match &property.classifier {
             Classifier::Labels(table) if !table.gradient_opacity.is_empty() => {
-                let lo = lut.domain().0 as i64;
+                let lo = label_lo;
                 let mut index = vec![None; lut.entries().len()];
                 let mut functions = Vec::new();
                 for (id, f) in &table.gradient_opacity {
@@ -280,7 +312,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             height: settings.height,
             index_from_world,
             world_grad_from_index_grad,
-            mean_spacing: (spacing.iter().sum::<f64>() / 3.0) as f32,
+            gradient_magnitude_scale: gradient_magnitude_scale(&spacing, volume),
             box_lo: [0.0; 3],
             box_hi: [(dims[0] - 1) as f64, (dims[1] - 1) as f64, (dims[2] - 1) as f64],
             crop: settings.crop,
@@ -297,13 +329,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             skipping: settings.empty_space_skipping,
             simd: settings.simd,
             avx2: settings.simd && crate::simd::has_avx2(),
-            extreme_saturation: match &property.classifier {
-                Classifier::Continuous { color, opacity } => {
-                    let (lo, hi) = (color.x_range().0.min(opacity.x_range().0), color.x_range().1.max(opacity.x_range().1));
-                    [lo.max(volume.range.0) as f32, hi.min(volume.range.1) as f32]
-                }
-                Classifier::Labels(_) => [volume.range.0 as f32, volume.range.1 as f32],
-            },
+            extreme_saturation: extreme_saturation(&property.classifier, volume),
             specular_power_int: {
                 let p = property.shading.specular_power;
                 (p.fract() == 0.0 && p <= 128.0).then_some(p as i32)
@@ -457,9 +483,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// this id, else the property's.
     #[inline]
     fn label_gradient_opacity(&self, id: f32) -> Option<&PiecewiseFunction> {
-        let index = (id - self.lut.domain().0) as i64;
         self.label_gradient_opacity
-            .get(usize::try_from(index).ok()?)
+            .get(self.lut.label_entry(id)?)
             .and_then(|n| n.map(|n| &self.label_gradient_functions[n]))
             .or(self.gradient_opacity.as_ref())
     }
@@ -607,7 +632,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
     /// Gradient-opacity factor for a world gradient of the scalar.
     #[inline]
     fn gradient_opacity_factor(&self, go: &PiecewiseFunction, g: [f32; 3]) -> f32 {
-        let magnitude = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt() * self.mean_spacing;
+        let magnitude = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt() * self.gradient_magnitude_scale;
         go.eval(magnitude as f64)[0] as f32
     }
 

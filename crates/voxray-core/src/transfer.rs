@@ -348,7 +348,7 @@ impl ScalarLut {
                 Ok(ScalarLut::finish(entries, lo as f32, ((n - 1) as f64 / span) as f32, false))
             }
             Classifier::Labels(table) => {
-                let lo = data_range.0.round() as i64;
+                let lo = ScalarLut::first_label_id(data_range);
                 let hi = data_range.1.round() as i64;
                 if hi - lo >= MAX_DENSE_LABELS {
                     return Err(Error::tf(
@@ -365,6 +365,35 @@ impl ScalarLut {
                 Ok(ScalarLut::finish(entries, lo as f32, 1.0, true))
             }
         }
+    }
+
+    /// The id of a label table's entry 0 for a volume whose values span `data_range`.
+    pub fn first_label_id(data_range: (f64, f64)) -> i64 {
+        data_range.0.round() as i64
+    }
+
+    /// This table read from stored voxels: a value `v = slope · s + intercept` falls where the
+    /// stored number `s` now falls, so the renderer looks up stored samples without decoding them.
+    /// The identity leaves the table as it is, bit for bit.
+    pub fn in_stored_units(mut self, rescale: crate::volume::Rescale) -> Self {
+        if !rescale.is_identity() {
+            // x = (v - lo) · scale = (s - (lo - intercept) / slope) · (scale · slope).
+            self.lo = rescale.stored(f64::from(self.lo)) as f32;
+            self.scale = (f64::from(self.scale) * rescale.slope) as f32;
+        }
+        self
+    }
+
+    /// The entry of a label table that id `v` (stored units) rounds to, not clamped (it may lie
+    /// past the last), or `None` below the first: how per-label settings are indexed.
+    pub fn label_entry(&self, v: f32) -> Option<usize> {
+        let x = (v - self.lo) * self.scale;
+        // Also `None` for NaN.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
+        if !(x >= -0.5) {
+            return None;
+        }
+        Some((x + 0.5) as usize)
     }
 
     fn finish(entries: Vec<LutEntry>, lo: f32, scale: f32, labels: bool) -> Self {
@@ -626,6 +655,37 @@ mod tests {
         let missing = lut.lookup(1.0);
         assert_eq!(missing.alpha, 0.5);
         assert_eq!(missing.rgb, LabelTable::fallback_color(1));
+    }
+
+    /// A table read in stored units looks up a stored number as the value it decodes to, and the
+    /// identity leaves the table's bits alone.
+    #[test]
+    fn stored_units_move_the_domain_only() {
+        use crate::volume::Rescale;
+        let color =
+            Piecewise::new("color", vec![Node::linear(-40.0, [0.1, 0.9, 0.3]), Node::linear(900.0, [1.0, 0.2, 0.6])], (0.0, 1.0))
+                .expect("valid");
+        let opacity =
+            Piecewise::new("opacity", vec![Node::linear(10.0, [0.0]), Node::linear(700.0, [0.8])], (0.0, 1.0)).expect("valid");
+        let values = ScalarLut::new(&Classifier::Continuous { color, opacity }, (0.0, 1.0), 0.5).expect("lut");
+        assert_eq!(values.clone().in_stored_units(Rescale::IDENTITY).domain(), values.domain());
+        let rescale = Rescale { slope: 3.7, intercept: -52.0 };
+        let stored = values.clone().in_stored_units(rescale);
+        for s in 0..=255 {
+            let (a, b) = (stored.lookup(s as f32), values.lookup(rescale.value(s as f64) as f32));
+            assert!((a.alpha - b.alpha).abs() < 1e-5 && (a.rgb[0] - b.rgb[0]).abs() < 1e-5, "stored {s}");
+            let visible = values.any_visible(rescale.value(s as f64) as f32, rescale.value(s as f64 + 1.0) as f32);
+            assert_eq!(stored.any_visible(s as f32, s as f32 + 1.0), visible, "stored {s}");
+        }
+        // Labels: ids 1000.. stored as 0.., one per step.
+        let table = LabelTable::new(vec![(1001, [1.0, 0.0, 0.0, 0.5])], MissingLabel::Hidden).expect("valid");
+        let labels = ScalarLut::new(&Classifier::Labels(table), (1000.0, 1003.0), 1.0).expect("lut");
+        let stored = labels.in_stored_units(Rescale { slope: 1.0, intercept: 1000.0 });
+        assert_eq!(stored.lookup(1.0).alpha, 0.5);
+        assert_eq!(stored.lookup(2.0).alpha, 0.0);
+        assert_eq!(stored.label_entry(1.0), Some(1));
+        assert_eq!(stored.label_entry(-1.0), None);
+        assert_eq!(stored.label_entry(7.0), Some(7), "past the last entry: not clamped");
     }
 
     /// The unit-step shortcut is powf's own result, bit for bit.

@@ -273,13 +273,72 @@ impl Grid {
     }
 }
 
+/// How stored voxels map to the values that transfer functions, iso values and gradient-opacity
+/// functions are written in: `value = slope · stored + intercept` (NIfTI's `scl_slope` and
+/// `scl_inter`, DICOM's RescaleSlope and RescaleIntercept, `vtkNIFTIImageReader`'s
+/// `GetRescaleSlope`).
+///
+/// A CT stored as bytes with a slope is rendered from its bytes (a quarter of the memory of the
+/// decoded float32 array, and a quarter of the bytes each cell read brings in): the renderer never
+/// decodes a voxel. It maps the user's values into stored units once per render instead (the
+/// tables' domain, the iso values, the gradient magnitudes), which gives the decoded volume's image
+/// up to the rounding of those few constants: trilinear interpolation commutes with an affine map.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rescale {
+    pub slope: f64,
+    pub intercept: f64,
+}
+
+impl Rescale {
+    /// `value = stored`.
+    pub const IDENTITY: Rescale = Rescale { slope: 1.0, intercept: 0.0 };
+
+    /// Finite, with a positive slope. A negative slope would turn every ordering the skipping
+    /// relies on around (a block's largest stored value would hold its smallest value); a reader
+    /// that meets one keeps the decoded values instead.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.slope.is_finite() && self.slope > 0.0) {
+            return Err(Error::Volume(format!("rescale slope = {}; it must be finite and > 0", self.slope)));
+        }
+        if !self.intercept.is_finite() {
+            return Err(Error::Volume(format!("rescale intercept = {}; it must be finite", self.intercept)));
+        }
+        Ok(())
+    }
+
+    pub fn is_identity(&self) -> bool {
+        *self == Rescale::IDENTITY
+    }
+
+    /// The value of a stored number.
+    #[inline]
+    pub fn value(&self, stored: f64) -> f64 {
+        self.slope * stored + self.intercept
+    }
+
+    /// The stored number of a value (not rounded: thresholds and table domains move with it).
+    #[inline]
+    pub fn stored(&self, value: f64) -> f64 {
+        (value - self.intercept) / self.slope
+    }
+}
+
+impl Default for Rescale {
+    fn default() -> Self {
+        Rescale::IDENTITY
+    }
+}
+
 /// A volume: a grid and its voxels, borrowed in their native type, with the finite value range.
 #[derive(Clone, Debug)]
 pub struct Volume<'a> {
     pub grid: Grid,
     pub data: VoxelSlice<'a>,
-    /// `(min, max)` of the voxel values.
+    /// `(min, max)` of the stored voxels (in stored units: see [`Volume::value_range`]).
     pub range: (f64, f64),
+    /// What the stored voxels mean (identity unless the caller sets one with
+    /// [`Volume::with_rescale`]).
+    pub rescale: Rescale,
     /// Per-block value ranges for empty-space skipping, if the caller keeps them with the volume
     /// (the renderer builds them per frame otherwise).
     pub minmax: Option<Arc<MinMaxGrid>>,
@@ -298,7 +357,7 @@ impl<'a> Volume<'a> {
             )));
         }
         let range = with_voxels!(data, d => value_range(d, grid.dims))?;
-        Ok(Volume { grid, data, range, minmax: None })
+        Ok(Volume { grid, data, range, rescale: Rescale::IDENTITY, minmax: None })
     }
 
     /// Builds a volume with a range computed earlier by [`value_range`] (no second pass).
@@ -307,7 +366,21 @@ impl<'a> Volume<'a> {
         if data.len() != grid.voxel_count() {
             return Err(Error::Volume(format!("{} voxels given for dims {:?}", data.len(), grid.dims)));
         }
-        Ok(Volume { grid, data, range, minmax: None })
+        Ok(Volume { grid, data, range, rescale: Rescale::IDENTITY, minmax: None })
+    }
+}
+
+impl Volume<'_> {
+    /// The same voxels read through `rescale` (validated).
+    pub fn with_rescale(mut self, rescale: Rescale) -> Result<Self> {
+        rescale.validate()?;
+        self.rescale = rescale;
+        Ok(self)
+    }
+
+    /// `(min, max)` of the voxel values, after the rescale.
+    pub fn value_range(&self) -> (f64, f64) {
+        (self.rescale.value(self.range.0), self.rescale.value(self.range.1))
     }
 }
 

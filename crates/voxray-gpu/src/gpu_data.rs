@@ -47,7 +47,7 @@ pub struct Layer {
     pub crop_lo: [f32; 3],
     pub has_crop: u32,
     pub crop_hi: [f32; 3],
-    pub mean_spacing: f32,
+    pub gradient_magnitude_scale: f32,
     pub dims: [i32; 3],
     pub blend: u32,
     pub texel_origin: [i32; 3],

@@ -6,14 +6,20 @@
 use crate::gpu_data::{self, Frame, Layer};
 use voxray_core::math::{self, Vec3};
 use voxray_core::render::EARLY_TERMINATION_ALPHA;
-use voxray_core::{BlendMode, Classifier, ClassifyOrder, Error, Interpolation, RenderSettings, Result, Volume, VolumeProperty};
+use voxray_core::render::{extreme_saturation, gradient_magnitude_scale, stored_iso_values};
+use voxray_core::{
+    BlendMode, Classifier, ClassifyOrder, Error, Interpolation, RenderSettings, Rescale, Result, Volume, VolumeProperty,
+};
 
 /// What the lookup table of a frame depends on: when it is unchanged, the uploaded table is
 /// reused.
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct LutKey {
     pub classifier: Classifier,
+    /// The volume's value range (after its rescale).
     pub data_range: (f64, f64),
+    /// The table is read in the volume's stored units (`ScalarLut::in_stored_units`).
+    pub rescale: Rescale,
     pub step_over_unit: f32,
 }
 
@@ -81,8 +87,7 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
     // Iso values, sorted as RayCaster::new sorts them.
     let iso_offset = aux.len() as u32;
     if property.blend == BlendMode::Isosurface {
-        let mut iso: Vec<f32> = property.iso_values.iter().map(|&v| v as f32).collect();
-        iso.sort_by(f32::total_cmp);
+        let iso = stored_iso_values(property, volume);
         aux.extend(iso.iter().map(|&v| [v, 0.0, 0.0, 0.0]));
     }
     let iso_count = aux.len() as u32 - iso_offset;
@@ -101,13 +106,7 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
     // world_grad_from_index_grad[j][a] = index_from_world[a][j] (the transpose of the linear part).
     let grad_row = |j: usize| [index_from_world[0][j] as f32, index_from_world[1][j] as f32, index_from_world[2][j] as f32, 0.0];
     let crop = settings.crop;
-    let (saturation_lo, saturation_hi) = match &property.classifier {
-        Classifier::Continuous { color, opacity } => {
-            let (lo, hi) = (color.x_range().0.min(opacity.x_range().0), color.x_range().1.max(opacity.x_range().1));
-            (lo.max(volume.range.0) as f32, hi.min(volume.range.1) as f32)
-        }
-        Classifier::Labels(_) => (volume.range.0 as f32, volume.range.1 as f32),
-    };
+    let [saturation_lo, saturation_hi] = extreme_saturation(&property.classifier, volume);
     let p = property.shading.specular_power;
     let layer = Layer {
         index_from_world: [row(0), row(1), row(2)],
@@ -123,7 +122,7 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
         crop_lo: crop.map_or([0.0; 3], |c| [c[0] as f32, c[2] as f32, c[4] as f32]),
         has_crop: u32::from(crop.is_some()),
         crop_hi: crop.map_or([0.0; 3], |c| [c[1] as f32, c[3] as f32, c[5] as f32]),
-        mean_spacing: (spacing.iter().sum::<f64>() / 3.0) as f32,
+        gradient_magnitude_scale: gradient_magnitude_scale(&spacing, volume),
         dims: [dims[0] as i32, dims[1] as i32, dims[2] as i32],
         blend: match property.blend {
             BlendMode::Composite => gpu_data::BLEND_COMPOSITE,
@@ -170,6 +169,11 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
         label_go_offset: gpu_data::NO_LABEL_GO,
         _pad: [0; 3],
     };
-    let lut_key = LutKey { classifier: property.classifier.clone(), data_range: volume.range, step_over_unit };
+    let lut_key = LutKey {
+        classifier: property.classifier.clone(),
+        data_range: volume.value_range(),
+        rescale: volume.rescale,
+        step_over_unit,
+    };
     Ok(PreparedFrame { frame, layer, lut_key, aux })
 }

@@ -72,7 +72,7 @@ struct Layer {
     crop_lo: vec3<f32>,
     has_crop: u32,
     crop_hi: vec3<f32>,
-    mean_spacing: f32,
+    gradient_magnitude_scale: f32,
     dims: vec3<i32>,
     blend: u32,
     // Added to every voxel index before `fetch`: where this volume (or brick) sits in the texture.
@@ -714,7 +714,7 @@ fn scalar_gradient(p: vec3<f32>) -> vec3<f32> {
 
 // Mirrors `RayCaster::gradient_opacity_factor`.
 fn gradient_opacity_factor(f: GoFunction, g: vec3<f32>) -> f32 {
-    let magnitude = sqrt(g.x * g.x + g.y * g.y + g.z * g.z) * layers[li].mean_spacing;
+    let magnitude = sqrt(g.x * g.x + g.y * g.y + g.z * g.z) * layers[li].gradient_magnitude_scale;
     return gradient_opacity_eval(f, magnitude);
 }
 
@@ -821,11 +821,12 @@ fn dominant_label(cell: Cell) -> f32 {
 // Mirrors `RayCaster::label_gradient_opacity`: the label's own function, else the property's
 // (count 0: none).
 fn label_gradient_opacity(id: f32) -> GoFunction {
-    // `(id - lo) as i64`; a negative index has no function at all (`usize::try_from(..).ok()?`).
-    let index = i32(id - layers[li].lut_lo);
-    if (index < 0) {
+    // `ScalarLut::label_entry`: below the first entry there is no function at all.
+    let x = (id - layers[li].lut_lo) * layers[li].lut_scale;
+    if (!(x >= -0.5)) {
         return GoFunction(false, 0u, 0u);
     }
+    let index = u32(x + 0.5);
     let base = layers[li].label_go_offset;
     if (base != NO_LABEL_GO) {
         if (f32(index) <= layers[li].lut_last) {

@@ -340,7 +340,9 @@ impl GpuRenderer {
                 Some(l) => scene::in_layer(l, e),
                 None => e,
             };
-            let lut = ScalarLut::new(&key.classifier, key.data_range, key.step_over_unit).map_err(in_layer)?;
+            let lut = ScalarLut::new(&key.classifier, key.data_range, key.step_over_unit)
+                .map_err(in_layer)?
+                .in_stored_units(key.rescale);
             let entries = lut.entries();
             let rgba_bytes = (rgba.len() + entries.len()) as u64 * 16;
             if rgba_bytes > limit {
@@ -405,7 +407,9 @@ impl GpuRenderer {
                 p.blocks = flags.blocks;
                 p.blocks_offset = data.len() as u32;
                 data.extend_from_slice(&flags.flags);
-                if let Some(go) = label_gradient_opacity(&lkey.classifier, r.lut_lo, r.lut_last as usize + 1) {
+                if let Some(go) =
+                    label_gradient_opacity(&lkey.classifier, ScalarLut::first_label_id(lkey.data_range), r.lut_last as usize + 1)
+                {
                     p.label_go_offset = data.len() as u32;
                     data.extend(go);
                 }
@@ -606,12 +610,12 @@ fn block_flags(volume: &Volume<'_>) -> BlockFlags {
 /// `(offset, count)` of its nodes relative to the start of this block (count 0: none, use the
 /// property's), then the nodes `(x, y, midpoint, sharpness)` as f32 bits. `None` when the table
 /// has none.
-fn label_gradient_opacity(classifier: &Classifier, lut_lo: f32, entries: usize) -> Option<Vec<[u32; 4]>> {
+fn label_gradient_opacity(classifier: &Classifier, first_id: i64, entries: usize) -> Option<Vec<[u32; 4]>> {
     let Classifier::Labels(table) = classifier else { return None };
     if table.gradient_opacity.is_empty() {
         return None;
     }
-    let lo = lut_lo as i64;
+    let lo = first_id;
     let mut out = vec![[0u32; 4]; entries];
     for (id, f) in &table.gradient_opacity {
         let Some(index) = id.checked_sub(lo).and_then(|d| usize::try_from(d).ok()).filter(|&i| i < entries) else { continue };

@@ -13,8 +13,8 @@ use voxray_core::skip::MinMaxGrid;
 use voxray_core::transfer::{LabelTable, MissingLabel, Node, Piecewise};
 use voxray_core::volume::{value_range, VoxelKind};
 use voxray_core::{
-    BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, Mask, Overlap, RenderSettings, SceneOptions, Shading,
-    VolumeProperty, VoxelSlice,
+    BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, Mask, Overlap, RenderSettings, Rescale, SceneOptions,
+    Shading, VolumeProperty, VoxelSlice,
 };
 use voxray_gpu::{AdapterChoice, GpuContext, GpuRenderer};
 
@@ -74,7 +74,9 @@ struct Volume {
     array: Py<PyUntypedArray>,
     dtype: VoxelKind,
     grid: Grid,
+    /// Of the stored voxels.
     range: (f64, f64),
+    rescale: Rescale,
     /// Built on the first render and kept: the voxels of a Volume never change.
     minmax: OnceLock<Arc<MinMaxGrid>>,
 }
@@ -82,7 +84,8 @@ struct Volume {
 #[pymethods]
 impl Volume {
     #[new]
-    #[pyo3(signature = (array, spacing, origin, direction, world_from_volume))]
+    #[pyo3(signature = (array, spacing, origin, direction, world_from_volume, rescale_slope=1.0, rescale_intercept=0.0))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         array: Bound<'_, PyUntypedArray>,
@@ -90,7 +93,11 @@ impl Volume {
         origin: [f64; 3],
         direction: [[f64; 3]; 3],
         world_from_volume: [[f64; 4]; 4],
+        rescale_slope: f64,
+        rescale_intercept: f64,
     ) -> PyResult<Self> {
+        let rescale = Rescale { slope: rescale_slope, intercept: rescale_intercept };
+        rescale.validate().map_err(|e| to_py_err(py, e))?;
         if array.ndim() != 3 {
             return Err(to_py_err(
                 py,
@@ -114,13 +121,19 @@ impl Volume {
             let result = py.detach(|| no_panic(|| voxray_core::with_voxels!(slice, d => value_range(d, dims))));
             result?.map_err(|e| to_py_err(py, e))?
         };
-        Ok(Volume { array: array.unbind(), dtype, grid, range, minmax: OnceLock::new() })
+        Ok(Volume { array: array.unbind(), dtype, grid, range, rescale, minmax: OnceLock::new() })
     }
 
-    /// (min, max) of the voxel values.
+    /// (min, max) of the stored voxels.
+    #[getter]
+    fn stored_range(&self) -> (f64, f64) {
+        self.range
+    }
+
+    /// (min, max) of the voxel values (after the rescale).
     #[getter]
     fn range(&self) -> (f64, f64) {
-        self.range
+        (self.rescale.value(self.range.0), self.rescale.value(self.range.1))
     }
 
     /// (nx, ny, nz).
@@ -505,7 +518,9 @@ fn render_scene<'py>(
         volumes.iter().map(|v| Borrowed::new(v.array.bind(py), v.dtype)).collect::<PyResult<_>>()?;
     let mut core_layers = Vec::with_capacity(layers.len());
     for ((layer, volume), voxels) in layers.iter().zip(&volumes).zip(&borrowed) {
-        let core_volume = voxray_core::Volume::with_range(layer.grid.clone(), voxels.slice()?, volume.range).map_err(err)?;
+        let core_volume = voxray_core::Volume::with_range(layer.grid.clone(), voxels.slice()?, volume.range)
+            .and_then(|v| v.with_rescale(volume.rescale))
+            .map_err(err)?;
         core_layers.push(voxray_core::Layer {
             volume: core_volume,
             property: layer.property.clone(),
