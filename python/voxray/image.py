@@ -10,6 +10,9 @@ import numpy as np
 
 __all__ = ["Image"]
 
+# Rows per band of the conversions (64 rows of 1024 pixels: 1 MiB of float32 RGBA).
+_BAND_ROWS = 64
+
 
 class Image:
     """A rendered image.
@@ -51,19 +54,42 @@ class Image:
 
     def to_float(self) -> np.ndarray:
         """(H, W, 4) float32 in [0, 1]: over the background when there is one, else straight alpha."""
-        p = self.premultiplied
-        alpha = p[..., 3:4]
-        if self.background is not None:
-            rgb = p[..., :3] + (1.0 - alpha) * np.asarray(self.background, np.float32)
-            return np.concatenate([rgb, np.ones_like(alpha)], axis=-1).clip(0.0, 1.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            rgb = np.where(alpha > 0, p[..., :3] / np.maximum(alpha, 1e-12), 0.0)
-        return np.concatenate([rgb, alpha], axis=-1).clip(0.0, 1.0).astype(np.float32)
+        out = np.empty(self.premultiplied.shape, np.float32)
+        for rows in self._bands():
+            self._float_rows(rows, out[rows])
+        return out
 
     @property
     def rgba(self) -> np.ndarray:
         """(H, W, 4) uint8."""
-        return np.round(self.to_float() * 255.0).astype(np.uint8)
+        out = np.empty(self.premultiplied.shape, np.uint8)
+        band = np.empty((min(_BAND_ROWS, self.height),) + self.premultiplied.shape[1:], np.float32)
+        for rows in self._bands():
+            f = band[: rows.stop - rows.start]
+            self._float_rows(rows, f)
+            np.multiply(f, 255.0, out=f)
+            np.round(f, out=f)
+            out[rows] = f  # the float-to-uint8 cast astype(np.uint8) makes
+        return out
+
+    def _bands(self):
+        """Row bands: the conversions work band by band, so that their temporaries stay a few
+        hundred KiB (whole-image temporaries were ~50 MiB at 1024², more than the render's)."""
+        return (slice(r, min(r + _BAND_ROWS, self.height)) for r in range(0, self.height, _BAND_ROWS))
+
+    def _float_rows(self, rows: slice, out: np.ndarray) -> None:
+        """:meth:`to_float` of the rows ``rows`` into ``out``, elementwise as for the whole image."""
+        p = self.premultiplied[rows]
+        alpha = p[..., 3:4]
+        if self.background is not None:
+            np.multiply(1.0 - alpha, np.asarray(self.background, np.float32), out=out[..., :3])
+            np.add(p[..., :3], out[..., :3], out=out[..., :3])
+            out[..., 3] = 1.0
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                out[..., :3] = np.where(alpha > 0, p[..., :3] / np.maximum(alpha, 1e-12), 0.0)
+            out[..., 3:4] = alpha
+        np.clip(out, 0.0, 1.0, out=out)
 
     def __array__(self, dtype=None, copy=None) -> np.ndarray:
         a = self.rgba
