@@ -9,6 +9,10 @@ Usage (each DIR holds a ``voxray`` package with its built ``_core.abi3.so``, e.g
 ``python/voxray`` with ``target/release/lib_core.so`` copied in as ``voxray/_core.abi3.so``)::
 
     .venv/bin/python bench/ab.py DIR_A DIR_B --scenes ct-composite frog --rounds 3
+
+The CT is rendered from its decoded float32 values here (``run.load_data``), not from the bytes
+``bench/run.py`` gives voxray since session 12, so that builds from before volumes had a rescale
+can be compared too.
 """
 
 from __future__ import annotations

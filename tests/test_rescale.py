@@ -252,3 +252,23 @@ def test_read_the_ct_as_its_bytes(shared_data):
     result = CliRunner().invoke(app, ["info", str(path)])
     assert result.exit_code == 0, result.output
     assert "stored:    uint8, value = stored * 2.20862746 + 0" in result.output
+
+
+@pytest.mark.parametrize("backend", ["cpu", pytest.param("gpu", marks=needs_gpu)])
+def test_a_mask_reads_the_values_of_a_rescaled_label_layer(backend):
+    """Mask ids are label values: ids 1000-1002 stored as 0-2 hide what the decoded ids hide."""
+    seg = np.zeros((36, 36, 36), np.uint8)
+    seg[:, :, 18:] = 1
+    seg[:, 24:, :] = 2
+    rescaled_seg, decoded_seg = pair(seg, slope=1.0, intercept=1000.0)
+    blob = pair(stored_blob())[0]
+    kw = dict(size=(40, 36), azimuth=30, elevation=20, backend=backend)
+    images = []
+    for seg_volume in (rescaled_seg, decoded_seg):
+        labels = voxray.Layer(seg_volume, labels=voxray.LabelTable({1001: (1, 0, 0), 1002: (0, 1, 0)}), visible=False)
+        masked = voxray.Layer(blob, cmap="viridis", range=(value(0), value(210)), opacity=OPACITY,
+                              mask=voxray.Mask(labels, hide=[1001]))
+        images.append(voxray.render([labels, masked], **kw).premultiplied)
+    unmasked = voxray.render(blob, cmap="viridis", range=(value(0), value(210)), opacity=OPACITY, **kw).premultiplied
+    assert np.abs(images[0] - images[1]).max() <= 1e-6
+    assert np.abs(images[1] - unmasked).max() > 0.05, "the mask hides part of the blob"

@@ -2509,8 +2509,8 @@ impl<T: Voxel> LayerCaster for RayCaster<'_, T> {
     ) {
         RayCaster::iso_hits(self, span, to_eye, mask, hit)
     }
-    fn mask_grid(&self, labels: &[i64], show_inside: bool) -> MaskGrid {
-        MaskGrid::build(self.data, self.dims, labels, show_inside)
+    fn mask_grid(&self, labels: &[i64], show_inside: bool, rescale: crate::volume::Rescale) -> MaskGrid {
+        MaskGrid::build(self.data, self.dims, labels, show_inside, rescale)
     }
 }
 

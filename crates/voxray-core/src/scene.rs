@@ -42,7 +42,7 @@ use crate::property::{BlendMode, ClipPlane, RenderSettings, VolumeProperty};
 use crate::render::{
     finish_opaque, over, serial_pixels, Entry, PixelRenderer, RayCaster, RunCursor, SampleGrid, Span, EARLY_TERMINATION_ALPHA,
 };
-use crate::volume::{Volume, Voxel};
+use crate::volume::{Rescale, Volume, Voxel};
 use crate::with_voxels;
 
 /// How composite layers that have a sample at the same depth combine.
@@ -103,19 +103,34 @@ pub struct MaskGrid {
 }
 
 impl MaskGrid {
-    pub fn build<T: Voxel>(data: &[T], dims: [usize; 3], labels: &[i64], show_inside: bool) -> Self {
-        let mut set = labels.to_vec();
-        set.sort_unstable();
+    /// The bits of a label layer whose stored voxels `data` mean `rescale`d values (the ids).
+    pub fn build<T: Voxel>(data: &[T], dims: [usize; 3], labels: &[i64], show_inside: bool, rescale: Rescale) -> Self {
         let mut hidden = vec![0u64; data.len().div_ceil(64)];
-        for (n, v) in data.iter().enumerate() {
-            let v = v.to_f64();
-            let inside = v.fract() == 0.0 && set.binary_search(&(v as i64)).is_ok();
-            if inside != show_inside {
+        for (n, is_hidden) in mask_hides(data, labels, show_inside, rescale).enumerate() {
+            if is_hidden {
                 hidden[n / 64] |= 1 << (n % 64);
             }
         }
         MaskGrid { dims, hidden, outside_hidden: show_inside }
     }
+}
+
+/// Per stored voxel of a mask's label layer: whether the mask hides it, i.e. whether its value
+/// (after `rescale`) is an id in `labels`, or for `show_inside` whether it is not. Shared with
+/// the GPU port, which uploads these bits.
+pub fn mask_hides<'d, T: Voxel>(
+    data: &'d [T],
+    labels: &[i64],
+    show_inside: bool,
+    rescale: Rescale,
+) -> impl Iterator<Item = bool> + 'd {
+    let mut set = labels.to_vec();
+    set.sort_unstable();
+    data.iter().map(move |v| {
+        let v = rescale.value(v.to_f64());
+        let inside = v.fract() == 0.0 && set.binary_search(&(v as i64)).is_ok();
+        inside != show_inside
+    })
 }
 
 /// A mask along one ray: the label layer's index-space ray and its bits.
@@ -173,7 +188,7 @@ pub(crate) trait LayerCaster: Sync {
         mask: Option<&MaskRay<'_>>,
         hit: &mut dyn FnMut(f64, [f32; 3], f32) -> bool,
     );
-    fn mask_grid(&self, labels: &[i64], show_inside: bool) -> MaskGrid;
+    fn mask_grid(&self, labels: &[i64], show_inside: bool, rescale: Rescale) -> MaskGrid;
 }
 
 /// Prefixes an error with the layer it comes from.
@@ -388,7 +403,11 @@ impl<'a> SceneCaster<'a> {
         }
         let masks = layers
             .iter()
-            .map(|l| l.mask.as_ref().map(|m| (m.layer, casters[m.layer].mask_grid(&m.labels, m.show_inside))))
+            .map(|l| {
+                l.mask
+                    .as_ref()
+                    .map(|m| (m.layer, casters[m.layer].mask_grid(&m.labels, m.show_inside, layers[m.layer].volume.rescale)))
+            })
             .collect();
         Ok(SceneCaster {
             family: family(layers[visible[0]].property.blend),

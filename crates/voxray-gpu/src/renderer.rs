@@ -85,6 +85,8 @@ struct BlockFlags {
 #[derive(Clone, Debug, PartialEq, Eq, Hash)]
 struct MaskKey {
     volume: VolumeKey,
+    /// The mask layer's rescale (slope, intercept) as bits: its ids are values.
+    rescale: (u64, u64),
     labels: Vec<i64>,
     show_inside: bool,
 }

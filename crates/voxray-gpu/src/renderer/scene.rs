@@ -12,7 +12,7 @@ use crate::Image;
 use std::collections::HashMap;
 use voxray_core::scene::{layer_settings, validate_scene, Layer as SceneLayer, Overlap, SceneOptions};
 use voxray_core::volume::Voxel;
-use voxray_core::{with_voxels, BlendMode, Error, Grid, RenderSettings, Result, Volume, VoxelSlice};
+use voxray_core::{with_voxels, BlendMode, Error, Grid, RenderSettings, Rescale, Result, Volume, VoxelSlice};
 
 /// Mirrors `scene::in_layer`: prefixes an error with the layer it comes from.
 pub(super) fn in_layer(n: usize, e: Error) -> Error {
@@ -24,18 +24,9 @@ pub(super) fn in_layer(n: usize, e: Error) -> Error {
     }
 }
 
-/// Mirrors `MaskGrid::build`: 1 where the mask hides a voxel (its label in the set, or not in it
-/// for `show_inside`).
-fn hidden_bits<T: Voxel>(data: &[T], labels: &[i64], show_inside: bool) -> Vec<u8> {
-    let mut set = labels.to_vec();
-    set.sort_unstable();
-    data.iter()
-        .map(|v| {
-            let v = v.to_f64();
-            let inside = v.fract() == 0.0 && set.binary_search(&(v as i64)).is_ok();
-            u8::from(inside != show_inside)
-        })
-        .collect()
+/// `MaskGrid::build`'s bits, one byte per voxel: 1 where the mask hides a voxel.
+fn hidden_bits<T: Voxel>(data: &[T], labels: &[i64], show_inside: bool, rescale: Rescale) -> Vec<u8> {
+    voxray_core::scene::mask_hides(data, labels, show_inside, rescale).map(u8::from).collect()
 }
 
 /// Hands out the texture slots of a scene (`voxels_scene.wgsl`), at most `SLOTS_PER_KIND` per
@@ -127,7 +118,12 @@ impl GpuRenderer {
             let source = &layers[mask.layer].volume;
             let mut labels = mask.labels.clone();
             labels.sort_unstable();
-            let key = MaskKey { volume: VolumeKey::of(source), labels, show_inside: mask.show_inside };
+            let key = MaskKey {
+                volume: VolumeKey::of(source),
+                rescale: (source.rescale.slope.to_bits(), source.rescale.intercept.to_bits()),
+                labels,
+                show_inside: mask.show_inside,
+            };
             let slot = match mask_slot.get(&key) {
                 Some(&s) => s,
                 None => {
@@ -202,7 +198,7 @@ impl GpuRenderer {
             m.last_used = self.frame;
             return Ok(());
         }
-        let bits = with_voxels!(source.data, d => hidden_bits(d, &mask.labels, mask.show_inside));
+        let bits = with_voxels!(source.data, d => hidden_bits(d, &mask.labels, mask.show_inside, source.rescale));
         let grid = Grid::new(source.grid.dims);
         let volume = Volume::with_range(grid, VoxelSlice::U8(&bits), (0.0, 1.0))?;
         let texture = upload::upload(&self.ctx, &volume, self.frame)?;
