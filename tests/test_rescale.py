@@ -133,6 +133,8 @@ def test_volume_api_of_a_rescaled_volume():
     raw = np.arange(2 * 3 * 4, dtype=np.int16).reshape(2, 3, 4) - 5
     vol = voxray.Volume(raw, spacing=(1, 2, 3), rescale_slope=0.5, rescale_intercept=100)
     assert vol.is_rescaled and vol.rescale == (0.5, 100.0)
+    with pytest.raises(AttributeError):
+        vol.rescale = (1.0, 0.0)  # fixed with the voxels: the renderer's volume holds it too
     assert vol.stored_dtype == np.int16 and vol.dtype == np.float32
     assert vol.range == (97.5, 109.0)
     np.testing.assert_array_equal(vol.array, (raw * 0.5 + 100).astype(np.float32))

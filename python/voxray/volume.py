@@ -112,9 +112,14 @@ class Volume:
             raise VoxrayError(f"rescale_slope = {rescale_slope!r}; it must be finite and > 0")
         if not np.isfinite(intercept):
             raise VoxrayError(f"rescale_intercept = {rescale_intercept!r}; it must be finite")
-        self.rescale: Tuple[float, float] = (slope, intercept)
+        self._rescale = (slope, intercept)
         self._vol = _core.Volume(self._array, self.spacing, self.origin, self.direction.tolist(),
                                  self.world_from_volume.tolist(), slope, intercept)
+
+    @property
+    def rescale(self) -> Tuple[float, float]:
+        """``(slope, intercept)``: the values are ``stored_array * slope + intercept``."""
+        return self._rescale
 
     @property
     def is_rescaled(self) -> bool:
@@ -132,8 +137,7 @@ class Volume:
         if not self.is_rescaled:
             return self.stored_array
         slope, intercept = self.rescale
-        dtype = np.float32 if self._array.dtype.itemsize <= 2 and self._array.dtype.kind in "iu" else np.float64
-        values = (self._array.astype(np.float64) * slope + intercept).astype(dtype)
+        values = (self._array.astype(np.float64) * slope + intercept).astype(self.dtype)
         values.flags.writeable = False
         return values
 
@@ -146,10 +150,12 @@ class Volume:
 
     @property
     def dtype(self) -> np.dtype:
-        """The type of :attr:`array` (the values)."""
+        """The type of :attr:`array` (the values): the stored type, or for a rescaled volume
+        float32 (8- and 16-bit integers, whose values float32 holds exactly enough) or float64."""
         if not self.is_rescaled:
             return self._array.dtype
-        return np.dtype(np.float32 if self._array.dtype.itemsize <= 2 and self._array.dtype.kind in "iu" else np.float64)
+        small = self._array.dtype.itemsize <= 2 and self._array.dtype.kind in "iu"
+        return np.dtype(np.float32 if small else np.float64)
 
     @property
     def stored_dtype(self) -> np.dtype:
