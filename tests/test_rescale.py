@@ -274,3 +274,23 @@ def test_a_mask_reads_the_values_of_a_rescaled_label_layer(backend):
     unmasked = voxray.render(blob, cmap="viridis", range=(value(0), value(210)), opacity=OPACITY, **kw).premultiplied
     assert np.abs(images[0] - images[1]).max() <= 1e-6
     assert np.abs(images[1] - unmasked).max() > 0.05, "the mask hides part of the blob"
+
+
+@pytest.mark.parametrize("backend", ["cpu", pytest.param("gpu", marks=needs_gpu)])
+def test_per_label_gradient_opacity_on_a_rescaled_label_volume(backend):
+    """Ids 1000, 1002, 1004 stored as 0, 1, 2 (slope 2): per-label settings are found through the
+    table's domain in stored units (`ScalarLut::label_entry` and its WGSL port), on both backends
+    the decoded volume's image."""
+    seg = np.zeros((30, 32, 34), np.uint8)
+    seg[6:24, 6:26, 4:16] = 1
+    seg[8:22, 8:24, 18:30] = 2
+    rescaled, decoded = pair(seg, slope=2.0, intercept=1000.0, spacing=(1, 1, 1))
+    table = voxray.LabelTable({1002: (1.0, 0.3, 0.1), 1004: (0.2, 0.5, 1.0)}, opacity=0.7, missing="hide")
+    table.set_gradient_opacity(1004, voxray.OpacityTF([(0.0, 0.0), (0.5, 1.0)]))  # label 1004: its shell only
+    kw = dict(labels=table, interpolation="smooth", shade=True, size=(40, 36), azimuth=25, elevation=15, backend=backend)
+    a, b = voxray.render(rescaled, **kw).premultiplied, voxray.render(decoded, **kw).premultiplied
+    plain = voxray.render(decoded, **dict(kw, labels=voxray.LabelTable(
+        {1002: (1.0, 0.3, 0.1), 1004: (0.2, 0.5, 1.0)}, opacity=0.7, missing="hide"))).premultiplied
+    assert b[..., 3].max() > 0.3
+    assert np.abs(b - plain).max() > 0.05, "label 1004's gradient opacity changes the image"
+    assert np.abs(a - b).max() <= 1e-6

@@ -24,9 +24,6 @@ class Volume:
     def range(self) -> Tuple[float, float]:
         """(min, max) of the values (after the rescale)."""
     @property
-    def stored_range(self) -> Tuple[float, float]:
-        """(min, max) of the stored voxels."""
-    @property
     def dims(self) -> List[int]: ...
     @property
     def world_from_index(self) -> List[List[float]]: ...

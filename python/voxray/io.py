@@ -674,6 +674,11 @@ def _from_sitk(img: "sitk.Image", display: str) -> ImageData:
             )
     else:
         arr = sitk.GetArrayFromImage(img)  # the one copy out of the ITK buffer
+    return _with_geometry(img, arr, display)
+
+
+def _with_geometry(img: "sitk.Image", arr: np.ndarray, display: str) -> ImageData:
+    """``arr`` (voxels in ``img``'s layout) placed where ``img`` is."""
     return ImageData(
         array=arr,
         spacing=img.GetSpacing(),
@@ -681,6 +686,13 @@ def _from_sitk(img: "sitk.Image", display: str) -> ImageData:
         direction=np.asarray(img.GetDirection(), dtype=np.float64).reshape(3, 3),
         path=display,
     )
+
+
+def _read_sitk(p: str) -> "sitk.Image":
+    """The SimpleITK image of a file, or of a folder read as a DICOM series."""
+    if not os.path.exists(p):
+        raise _not_found(p)
+    return _read_dicom_folder(p) if os.path.isdir(p) else _read_file(p, p)
 
 
 def read_image(path: PathLike) -> ImageData:
@@ -737,13 +749,7 @@ def read_image(path: PathLike) -> ImageData:
     >>> ct = read_image("dicom_folder/")                      # doctest: +SKIP
     """
     p = os.fspath(path)
-    if not os.path.exists(p):
-        raise _not_found(p)
-    if os.path.isdir(p):
-        img = _read_dicom_folder(p)
-    else:
-        img = _read_file(p, p)
-    return _from_sitk(img, p)
+    return _from_sitk(_read_sitk(p), p)
 
 
 # NIfTI ``datatype`` codes of the integer types whose scaled values SimpleITK hands over as float32
@@ -845,9 +851,7 @@ def _read_scaled(path: PathLike) -> Tuple[ImageData, Optional[Tuple[float, float
     import SimpleITK as sitk
 
     p = os.fspath(path)
-    if not os.path.exists(p):
-        raise _not_found(p)
-    img = _read_dicom_folder(p) if os.path.isdir(p) else _read_file(p, p)
+    img = _read_sitk(p)
     keys = set(img.GetMetaDataKeys()) if img.GetDimension() == 3 else set()
     if img.GetPixelID() == sitk.sitkFloat32 and {"scl_slope", "scl_inter", "datatype"} <= keys:
         try:
@@ -860,9 +864,7 @@ def _read_scaled(path: PathLike) -> Tuple[ImageData, Optional[Tuple[float, float
             found = stored_form(sitk.GetArrayViewFromImage(img), slope, intercept, _NIFTI_STORED[code])
             if found is not None:
                 stored, a, b = found
-                image = ImageData(array=stored, spacing=img.GetSpacing(), origin=img.GetOrigin(),
-                                  direction=np.asarray(img.GetDirection(), dtype=np.float64).reshape(3, 3), path=p)
-                return image, (a, b)
+                return _with_geometry(img, stored, p), (a, b)
     return _from_sitk(img, p), None
 
 

@@ -151,6 +151,9 @@ pub struct RayCaster<'a, T: Voxel> {
     /// read: VTK measures it in values per mean world voxel spacing, so this is the mean spacing
     /// times the rescale's slope.
     gradient_magnitude_scale: f32,
+    /// The same for the smooth label mode's label indicators, which are 0 to 1 whatever the
+    /// rescale: the mean world voxel spacing alone.
+    mean_spacing: f32,
     /// Point bounds in index space, `[lo, hi]` per axis.
     box_lo: Vec3,
     box_hi: Vec3,
@@ -206,10 +209,17 @@ pub fn stored_iso_values(property: &VolumeProperty, volume: &Volume<'_>) -> Vec<
     iso
 }
 
+/// The mean world voxel spacing: VTK measures gradient magnitudes for gradient opacity per mean
+/// voxel (shared with the GPU port).
+pub fn mean_spacing(world_spacing: &Vec3) -> f64 {
+    world_spacing.iter().sum::<f64>() / 3.0
+}
+
 /// What turns the length of a stored scalar's world gradient into gradient opacity's argument:
-/// values per mean world voxel spacing (VTK's measure; shared with the GPU port).
+/// values per mean world voxel spacing (shared with the GPU port). Label indicator gradients
+/// (the smooth label mode) take [`mean_spacing`] alone.
 pub fn gradient_magnitude_scale(world_spacing: &Vec3, volume: &Volume<'_>) -> f32 {
-    (world_spacing.iter().sum::<f64>() / 3.0 * volume.rescale.slope) as f32
+    (mean_spacing(world_spacing) * volume.rescale.slope) as f32
 }
 
 /// MinIP may stop at or below `[0]`, MIP at or above `[1]` (stored units): beyond the transfer
@@ -272,11 +282,10 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             .map(|maximum| minmax.cell_bounds(data, dims, maximum));
         let (label_gradient_opacity, label_gradient_functions) = match &property.classifier {
             Classifier::Labels(table) if !table.gradient_opacity.is_empty() => {
-                let lo = label_lo;
                 let mut index = vec![None; lut.entries().len()];
                 let mut functions = Vec::new();
                 for (id, f) in &table.gradient_opacity {
-                    if let Some(slot) = usize::try_from(id - lo).ok().and_then(|i| index.get_mut(i)) {
+                    if let Some(slot) = usize::try_from(id - label_lo).ok().and_then(|i| index.get_mut(i)) {
                         *slot = Some(functions.len());
                         functions.push(f.clone());
                     }
@@ -313,6 +322,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             index_from_world,
             world_grad_from_index_grad,
             gradient_magnitude_scale: gradient_magnitude_scale(&spacing, volume),
+            mean_spacing: mean_spacing(&spacing) as f32,
             box_lo: [0.0; 3],
             box_hi: [(dims[0] - 1) as f64, (dims[1] - 1) as f64, (dims[2] - 1) as f64],
             crop: settings.crop,
@@ -421,7 +431,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             (shade || go.is_some())
                 .then(|| if support.count == 1 { [0.0; 3] } else { self.world_gradient(support.gradients[b]) });
         if let (Some(go), Some(g)) = (go, gradient) {
-            alpha *= self.gradient_opacity_factor(go, g);
+            alpha *= self.gradient_opacity_factor(go, g, self.mean_spacing);
         }
         if alpha <= 0.0 {
             return None;
@@ -537,7 +547,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         if let Some(go) = &self.gradient_opacity {
             for l in 0..BATCH {
                 if alpha[l] > 0.0 {
-                    alpha[l] *= self.gradient_opacity_factor(go, [g[0][l], g[1][l], g[2][l]]);
+                    alpha[l] *= self.gradient_opacity_factor(go, [g[0][l], g[1][l], g[2][l]], self.gradient_magnitude_scale);
                 }
             }
         }
@@ -629,10 +639,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         }
     }
 
-    /// Gradient-opacity factor for a world gradient of the scalar.
+    /// Gradient-opacity factor for a world gradient `g`, whose length times `scale` is the
+    /// function's argument: [`RayCaster::gradient_magnitude_scale`] for the scalar's gradients,
+    /// [`RayCaster::mean_spacing`] for label indicators.
     #[inline]
-    fn gradient_opacity_factor(&self, go: &PiecewiseFunction, g: [f32; 3]) -> f32 {
-        let magnitude = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt() * self.gradient_magnitude_scale;
+    fn gradient_opacity_factor(&self, go: &PiecewiseFunction, g: [f32; 3], scale: f32) -> f32 {
+        let magnitude = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt() * scale;
         go.eval(magnitude as f64)[0] as f32
     }
 
@@ -1212,7 +1224,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let gradient = (shade || self.gradient_opacity.is_some())
             .then(|| self.world_gradient(self.sampler.voxel_gradient(self.sampler.nearest_index(p))));
         if let (Some(go), Some(g)) = (&self.gradient_opacity, gradient) {
-            alpha *= self.gradient_opacity_factor(go, g);
+            alpha *= self.gradient_opacity_factor(go, g, self.gradient_magnitude_scale);
         }
         if alpha <= 0.0 {
             return None;
@@ -1285,7 +1297,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         to_eye: [f32; 3],
     ) -> Option<([f32; 3], f32)> {
         if let (Some(go), Some(g)) = (&self.gradient_opacity, scalar_grad) {
-            alpha *= self.gradient_opacity_factor(go, g);
+            alpha *= self.gradient_opacity_factor(go, g, self.gradient_magnitude_scale);
         }
         if alpha <= 0.0 {
             return None;

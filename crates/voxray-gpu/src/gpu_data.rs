@@ -84,7 +84,10 @@ pub struct Layer {
     pub blocks: [u32; 3],
     pub blocks_offset: u32,
     pub label_go_offset: u32,
-    pub _pad: [u32; 3],
+    /// `RayCaster::mean_spacing`: the gradient-opacity scale of the smooth label mode's label
+    /// indicators (`gradient_magnitude_scale` is the scalar's).
+    pub mean_spacing: f32,
+    pub _pad: [u32; 2],
 }
 
 const _: () = assert!(std::mem::size_of::<Frame>() == 112);

@@ -6,7 +6,7 @@
 use crate::gpu_data::{self, Frame, Layer};
 use voxray_core::math::{self, Vec3};
 use voxray_core::render::EARLY_TERMINATION_ALPHA;
-use voxray_core::render::{extreme_saturation, gradient_magnitude_scale, stored_iso_values};
+use voxray_core::render::{extreme_saturation, gradient_magnitude_scale, mean_spacing, stored_iso_values};
 use voxray_core::{
     BlendMode, Classifier, ClassifyOrder, Error, Interpolation, RenderSettings, Rescale, Result, Volume, VolumeProperty,
 };
@@ -167,7 +167,8 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
         blocks: [1; 3],
         blocks_offset: 0,
         label_go_offset: gpu_data::NO_LABEL_GO,
-        _pad: [0; 3],
+        mean_spacing: mean_spacing(&spacing) as f32,
+        _pad: [0; 2],
     };
     let lut_key = LutKey {
         classifier: property.classifier.clone(),

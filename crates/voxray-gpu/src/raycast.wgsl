@@ -110,7 +110,8 @@ struct Layer {
     blocks: vec3<u32>,
     blocks_offset: u32,
     label_go_offset: u32,
-    _pad0: u32,
+    // The gradient-opacity scale of label indicators (the smooth label mode).
+    mean_spacing: f32,
     _pad1: u32,
     _pad2: u32,
 }
@@ -713,8 +714,8 @@ fn scalar_gradient(p: vec3<f32>) -> vec3<f32> {
 }
 
 // Mirrors `RayCaster::gradient_opacity_factor`.
-fn gradient_opacity_factor(f: GoFunction, g: vec3<f32>) -> f32 {
-    let magnitude = sqrt(g.x * g.x + g.y * g.y + g.z * g.z) * layers[li].gradient_magnitude_scale;
+fn gradient_opacity_factor(f: GoFunction, g: vec3<f32>, scale: f32) -> f32 {
+    let magnitude = sqrt(g.x * g.x + g.y * g.y + g.z * g.z) * scale;
     return gradient_opacity_eval(f, magnitude);
 }
 
@@ -969,7 +970,7 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
         gradient = world_gradient(support.gradients[b]);
     }
     if (go.count > 0u) {
-        alpha *= gradient_opacity_factor(go, gradient);
+        alpha *= gradient_opacity_factor(go, gradient, layers[li].mean_spacing);
     }
     if (alpha <= 0.0) {
         return vec4<f32>(0.0);
@@ -1066,7 +1067,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
         scalar_grad = world_gradient(g);
     }
     if (has_go) {
-        alpha *= gradient_opacity_factor(property_go(), scalar_grad);
+        alpha *= gradient_opacity_factor(property_go(), scalar_grad, layers[li].gradient_magnitude_scale);
     }
     if (alpha <= 0.0) {
         return vec4<f32>(0.0);

@@ -124,12 +124,6 @@ impl Volume {
         Ok(Volume { array: array.unbind(), dtype, grid, range, rescale, minmax: OnceLock::new() })
     }
 
-    /// (min, max) of the stored voxels.
-    #[getter]
-    fn stored_range(&self) -> (f64, f64) {
-        self.range
-    }
-
     /// (min, max) of the voxel values (after the rescale).
     #[getter]
     fn range(&self) -> (f64, f64) {
