@@ -11,7 +11,7 @@
 //! too, so the image keeps its bits. The near grids of the coarse scan ([`NearGrid`], one per
 //! octant of ray directions) add a sixteenth of a byte per voxel (8 floats per 8³ cells).
 
-use crate::volume::Voxel;
+use crate::volume::{fold_planes, higher, lower, Voxel};
 
 /// Cells per group edge.
 pub const CELL_GROUP: usize = 2;
@@ -153,50 +153,22 @@ impl CellBounds {
         let step = quantum(lo, hi);
         let quant = Quantiser { lo, step, maximum };
         let groups = Self::groups_for(dims);
-        let [nx, ny, nz] = dims;
         let [gx, gy, gz] = groups;
-        let red = |a: f32, b: f32| if maximum { a.max(b) } else { a.min(b) };
-        // Group g along an axis of n voxels holds voxels 2g ..= 2g + 2, clamped.
-        let span = |g: usize, n: usize| [2 * g, (2 * g + 1).min(n - 1), (2 * g + 2).min(n - 1)];
         let mut q = vec![0 as Quantum; gx * gy * gz + PADDING];
-        let mut rows = vec![0f32; gx * ny];
-        let mut slice = vec![0f32; gx * gy];
-        // The open layer along k: the fold of its slices so far.
+        // The groups' extremes in the voxels' type, then as f32: the conversion is monotonic, so
+        // it gives the extremes of the converted voxels.
         let mut layer = vec![0f32; gx * gy];
-        let mut open = false;
-        for k in 0..nz {
-            for j in 0..ny {
-                let row = &data[(k * ny + j) * nx..(k * ny + j + 1) * nx];
-                for (g, r) in rows[j * gx..(j + 1) * gx].iter_mut().enumerate() {
-                    let [a, b, c] = span(g, nx);
-                    *r = red(red(row[a].to_f32(), row[b].to_f32()), row[c].to_f32());
+        fold_groups(
+            data,
+            dims,
+            |_| true,
+            |gk, lo, hi| {
+                for (l, &v) in layer.iter_mut().zip(if maximum { hi } else { lo }) {
+                    *l = v.to_f32();
                 }
-            }
-            for gj in 0..gy {
-                let [a, b, c] = span(gj, ny).map(|j| &rows[j * gx..(j + 1) * gx]);
-                for (g, s) in slice[gj * gx..(gj + 1) * gx].iter_mut().enumerate() {
-                    *s = red(red(a[g], b[g]), c[g]);
-                }
-            }
-            // Slice k is the last of layer k/2 - 1 (even k > 0) and the first of layer k/2.
-            let g = k / 2;
-            if open {
-                for (l, &s) in layer.iter_mut().zip(&slice) {
-                    *l = red(*l, s);
-                }
-            }
-            if k % 2 == 0 && k > 0 {
-                quant.layer(&layer, &mut q[(g - 1) * gx * gy..g * gx * gy]);
-                open = false;
-            }
-            if !open && g < gz {
-                layer.copy_from_slice(&slice);
-                open = true;
-            }
-        }
-        if open {
-            quant.layer(&layer, &mut q[(gz - 1) * gx * gy..gz * gx * gy]);
-        }
+                quant.layer(&layer, &mut q[gk * gx * gy..(gk + 1) * gx * gy]);
+            },
+        );
         // decode() is monotonic, so the fold of the decoded bounds is the decoded fold.
         let near = NearGrid::build_octants(groups, |g| decode(lo, step, q[g]), |a, b| if maximum { a.max(b) } else { a.min(b) });
         CellBounds { maximum, groups, q, lo, step, near }
@@ -235,6 +207,51 @@ impl CellBounds {
 #[inline(always)]
 pub fn decode(lo: f32, step: f32, q: Quantum) -> f32 {
     lo + f32::from(q) * step
+}
+
+/// Per layer `gk` of cell groups (group `g` along an axis of `n` voxels holds voxels `2g ..=
+/// 2g + 2`, clamped), the minimum and the maximum of each group's voxels, `[gj][gi]`, in the
+/// voxels' own type, handed to `visit(gk, lo, hi)`; a layer with `wanted(gk)` false is passed
+/// over unread. A layer's 3 voxel planes are folded element by element into one, then each
+/// group row's 3 rows of it, then each group's 3 voxels of that row: the first two folds run
+/// along contiguous memory in independent lanes, so they vectorise (a volume's first frame
+/// waits on this pass), and the temporaries are one plane.
+pub fn fold_groups<T: Voxel>(
+    data: &[T],
+    dims: [usize; 3],
+    wanted: impl Fn(usize) -> bool,
+    mut visit: impl FnMut(usize, &[T], &[T]),
+) {
+    let [nx, ny, nz] = dims;
+    let [gx, gy, gz] = CellBounds::groups_for(dims);
+    let plane = nx * ny;
+    let span = |g: usize, n: usize| [2 * g, (2 * g + 1).min(n - 1), (2 * g + 2).min(n - 1)];
+    let (mut plane_lo, mut plane_hi) = (vec![data[0]; plane], vec![data[0]; plane]);
+    let (mut row_lo, mut row_hi) = (vec![data[0]; nx], vec![data[0]; nx]);
+    let (mut lo, mut hi) = (vec![data[0]; gx * gy], vec![data[0]; gx * gy]);
+    for gk in (0..gz).filter(|&gk| wanted(gk)) {
+        let [a, b, c] = span(gk, nz);
+        plane_lo.copy_from_slice(&data[a * plane..][..plane]);
+        plane_hi.copy_from_slice(&data[a * plane..][..plane]);
+        for k in [b, c] {
+            let p = &data[k * plane..][..plane];
+            fold_planes(&mut plane_lo, &mut plane_hi, p, p);
+        }
+        for gj in 0..gy {
+            let [a, b, c] = span(gj, ny);
+            row_lo.copy_from_slice(&plane_lo[a * nx..][..nx]);
+            row_hi.copy_from_slice(&plane_hi[a * nx..][..nx]);
+            for j in [b, c] {
+                fold_planes(&mut row_lo, &mut row_hi, &plane_lo[j * nx..][..nx], &plane_hi[j * nx..][..nx]);
+            }
+            for gi in 0..gx {
+                let [a, b, c] = span(gi, nx);
+                lo[gj * gx + gi] = lower(lower(row_lo[a], row_lo[b]), row_lo[c]);
+                hi[gj * gx + gi] = higher(higher(row_hi[a], row_hi[b]), row_hi[c]);
+            }
+        }
+        visit(gk, &lo, &hi);
+    }
 }
 
 /// The smallest step with `decode(lo, step, Quantum::MAX) >= hi`, so that every value of
@@ -312,6 +329,50 @@ mod tests {
                 }
             })
             .collect()
+    }
+
+    /// `fold_groups` gives each group's exact minimum and maximum, in the voxels' type, for
+    /// every layer asked for and no other, on odd, even and one-voxel axes.
+    #[test]
+    fn fold_groups_matches_brute_force() {
+        fn check<T: Voxel + std::fmt::Debug>(dims: [usize; 3], value: impl Fn(usize) -> T) {
+            let data: Vec<T> = (0..dims.iter().product::<usize>()).map(value).collect();
+            let [gx, gy, gz] = CellBounds::groups_for(dims);
+            let mut visited = vec![];
+            fold_groups(
+                &data,
+                dims,
+                |gk| gk % 3 != 1,
+                |gk, lo, hi| {
+                    visited.push(gk);
+                    assert_eq!((lo.len(), hi.len()), (gx * gy, gx * gy));
+                    for gj in 0..gy {
+                        for gi in 0..gx {
+                            let g = [gi, gj, gk];
+                            let range = |a: usize| (2 * g[a])..=(2 * g[a] + 2).min(dims[a] - 1);
+                            let mut voxels = vec![];
+                            for k in range(2) {
+                                for j in range(1) {
+                                    for i in range(0) {
+                                        voxels.push(data[i + dims[0] * (j + dims[1] * k)]);
+                                    }
+                                }
+                            }
+                            let min = voxels.iter().copied().fold(voxels[0], |m, v| if v < m { v } else { m });
+                            let max = voxels.iter().copied().fold(voxels[0], |m, v| if v > m { v } else { m });
+                            assert_eq!((lo[gj * gx + gi], hi[gj * gx + gi]), (min, max), "{} {dims:?} {g:?}", T::NAME);
+                        }
+                    }
+                },
+            );
+            assert_eq!(visited, (0..gz).filter(|gk| gk % 3 != 1).collect::<Vec<_>>());
+        }
+        for dims in [[7, 6, 5], [2, 9, 4], [1, 5, 3], [8, 1, 1], [1, 1, 1], [33, 10, 12]] {
+            let mix = |i: usize| (i.wrapping_mul(2_654_435_761) >> 7) % 1000;
+            check(dims, |i| mix(i) as f32 * 0.37 - 150.0);
+            check(dims, |i| (mix(i) % 256) as u8);
+            check(dims, |i| mix(i) as i16 - 500);
+        }
     }
 
     /// Every group's bound against its voxels, from a brute-force fold: the bound holds (at or

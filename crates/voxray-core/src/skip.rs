@@ -11,7 +11,7 @@ use crate::camera::RayGenerator;
 use crate::cell_bounds::CellBounds;
 use crate::math::{self, Mat4};
 use crate::transfer::{ScalarLut, VisibilityKey};
-use crate::volume::{min_max, Voxel};
+use crate::volume::{fold_planes, higher, lower, Voxel};
 use std::sync::{Arc, Mutex, OnceLock};
 
 /// Voxels per block edge.
@@ -96,39 +96,27 @@ impl DrawnGroups {
         let groups = CellBounds::groups_for(dims);
         let [gx, gy, gz] = groups;
         let mut bits = vec![0u32; (gx * gy * gz).div_ceil(32)];
-        // Group g along an axis of n voxels holds voxels 2g ..= 2g + 2, clamped.
-        let voxels = |g: usize, n: usize| 2 * g..=(2 * g + 2).min(n - 1);
-        let mut block = 0;
-        for bk in 0..fine_blocks[2] {
-            for bj in 0..fine_blocks[1] {
-                for bi in 0..fine_blocks[0] {
-                    block += 1;
-                    if !fine[block - 1] {
-                        continue;
-                    }
-                    for gk in 2 * bk..(2 * bk + 2).min(gz) {
-                        for gj in 2 * bj..(2 * bj + 2).min(gy) {
-                            for gi in 2 * bi..(2 * bi + 2).min(gx) {
-                                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-                                for k in voxels(gk, dims[2]) {
-                                    for j in voxels(gj, dims[1]) {
-                                        let row = (k * dims[1] + j) * dims[0];
-                                        for v in &data[row + 2 * gi..=row + (2 * gi + 2).min(dims[0] - 1)] {
-                                            let v = v.to_f32();
-                                            (lo, hi) = (lo.min(v), hi.max(v));
-                                        }
-                                    }
-                                }
-                                if lut.any_visible(lo, hi) {
-                                    let n = (gk * gy + gj) * gx + gi;
-                                    bits[n / 32] |= 1 << (n % 32);
-                                }
-                            }
+        // Group g lies in fine block g / 2 along each axis; a layer of groups whose layer of fine
+        // blocks draws nothing is not read.
+        let [fx, fy, _] = fine_blocks;
+        let layer_drawn: Vec<bool> = fine.chunks(fx * fy).map(|layer| layer.contains(&true)).collect();
+        crate::cell_bounds::fold_groups(
+            data,
+            dims,
+            |gk| layer_drawn[gk / 2],
+            |gk, lo, hi| {
+                for gj in 0..gy {
+                    let blocks = &fine[(gk / 2 * fy + gj / 2) * fx..][..fx];
+                    for gi in 0..gx {
+                        let g = gj * gx + gi;
+                        if blocks[gi / 2] && lut.any_visible(lo[g].to_f32(), hi[g].to_f32()) {
+                            let n = (gk * gy + gj) * gx + gi;
+                            bits[n / 32] |= 1 << (n % 32);
                         }
                     }
                 }
-            }
-        }
+            },
+        );
         DrawnGroups { groups, bits }
     }
 }
@@ -278,30 +266,37 @@ impl MinMaxGrid {
     /// The grid of `block`³-voxel blocks, straight from the voxels.
     pub fn build_level<T: Voxel>(data: &[T], dims: [usize; 3], block: usize) -> Self {
         let blocks = dims.map(|n| (n - 1) / block + 1);
-        let mut ranges = vec![[f32::INFINITY, f32::NEG_INFINITY]; blocks[0] * blocks[1] * blocks[2]];
-        // First the range of each x-run of every voxel row, then fold rows into blocks: every
-        // voxel is read once.
+        let mut ranges = Vec::with_capacity(blocks[0] * blocks[1] * blocks[2]);
+        // Block b along an axis of n voxels covers voxels `block·b - 1 ..= block·b + block + 1`.
+        let span = |b: usize, n: usize| (b * block).saturating_sub(1)..=(b * block + block + 1).min(n - 1);
         let (nx, ny, nz) = (dims[0], dims[1], dims[2]);
-        let mut row_ranges = vec![[0f32; 2]; blocks[0]];
-        for k in 0..nz {
-            for j in 0..ny {
-                let row = &data[(k * ny + j) * nx..(k * ny + j + 1) * nx];
-                for (bi, r) in row_ranges.iter_mut().enumerate() {
-                    let lo = (bi * block).saturating_sub(1);
-                    let hi = (bi * block + block + 1).min(nx - 1);
-                    let (mn, mx) = min_max(&row[lo..=hi]);
-                    *r = [mn.to_f32(), mx.to_f32()];
+        let plane = nx * ny;
+        // Per layer of blocks, its voxel planes are folded into one plane of minima and one of
+        // maxima, voxel by voxel; per row of blocks, that plane's rows into one row; then each
+        // block's stretch of the row. The folds run along contiguous memory in independent
+        // lanes, so they vectorise: the first frame of a volume waits on this pass.
+        let (mut plane_lo, mut plane_hi) = (vec![data[0]; plane], vec![data[0]; plane]);
+        let (mut row_lo, mut row_hi) = (vec![data[0]; nx], vec![data[0]; nx]);
+        for bk in 0..blocks[2] {
+            let ks = span(bk, nz);
+            let first = &data[ks.start() * plane..][..plane];
+            plane_lo.copy_from_slice(first);
+            plane_hi.copy_from_slice(first);
+            for k in ks.start() + 1..=*ks.end() {
+                fold_planes(&mut plane_lo, &mut plane_hi, &data[k * plane..][..plane], &data[k * plane..][..plane]);
+            }
+            for bj in 0..blocks[1] {
+                let js = span(bj, ny);
+                row_lo.copy_from_slice(&plane_lo[js.start() * nx..][..nx]);
+                row_hi.copy_from_slice(&plane_hi[js.start() * nx..][..nx]);
+                for j in js.start() + 1..=*js.end() {
+                    fold_planes(&mut row_lo, &mut row_hi, &plane_lo[j * nx..][..nx], &plane_hi[j * nx..][..nx]);
                 }
-                // Voxel row (j, k) belongs to every block row whose range [8b - 1, 8b + 9] holds j.
-                for bk in block_span(k, blocks[2], block) {
-                    for bj in block_span(j, blocks[1], block) {
-                        let base = (bk * blocks[1] + bj) * blocks[0];
-                        for (bi, r) in row_ranges.iter().enumerate() {
-                            let dst = &mut ranges[base + bi];
-                            dst[0] = dst[0].min(r[0]);
-                            dst[1] = dst[1].max(r[1]);
-                        }
-                    }
+                for bi in 0..blocks[0] {
+                    let is = span(bi, nx);
+                    let lo = row_lo[is.clone()].iter().fold(row_lo[*is.start()], |m, &v| lower(m, v));
+                    let hi = row_hi[is.clone()].iter().fold(row_hi[*is.start()], |m, &v| higher(m, v));
+                    ranges.push([lo.to_f32(), hi.to_f32()]);
                 }
             }
         }
@@ -381,12 +376,6 @@ fn coarse_parents(fine: [usize; 3], coarse: [usize; 3], ratio: usize) -> impl It
 }
 
 /// The blocks whose range `[8b - 1, 8b + 9]` includes voxel `v`.
-fn block_span(v: usize, nblocks: usize, block: usize) -> std::ops::RangeInclusive<usize> {
-    let first = v.saturating_sub(block + 1) / block + usize::from(v > block + 1 && !(v - block - 1).is_multiple_of(block));
-    let last = ((v + 1) / block).min(nblocks - 1);
-    first.min(last)..=last
-}
-
 /// Walks the blocks a ray crosses, front to back (a 3D DDA, Amanatides & Woo): the ray
 /// `o + t·d` in index space from `t_start`; yields each block and the `t` at which the ray
 /// leaves it, then `(usize::MAX, ∞)` once the ray has left the grid.
@@ -804,15 +793,6 @@ mod tests {
         assert_eq!(g.ranges[0], [0.0, 9.0]);
         assert_eq!(g.ranges[1], [7.0, 16.0]);
         assert_eq!(g.ranges[2], [15.0, 16.0]);
-        for block in [BLOCK, FINE_BLOCK] {
-            for v in 0..40 {
-                let span = block_span(v, 11, block);
-                for b in 0..11 {
-                    let inside = b * block <= v + 1 && v <= b * block + block + 1;
-                    assert_eq!(span.contains(&b), inside, "voxel {v}, block {b} of {block}");
-                }
-            }
-        }
     }
 
     /// Both levels hold, per block, exactly the range of the voxels `block·b - 1 ..= block·b +
@@ -820,15 +800,14 @@ mod tests {
     /// of the block sizes.
     #[test]
     fn both_levels_match_brute_force() {
-        for dims in [[17, 9, 3], [16, 24, 8], [33, 5, 21], [1, 7, 2]] {
-            let n = dims[0] * dims[1] * dims[2];
-            let data: Vec<f32> = (0..n).map(|i| ((i * 7919) % 101) as f32 - 50.0).collect();
-            let coarse = MinMaxGrid::build(&data, dims);
+        fn check<T: Voxel>(data: &[T], dims: [usize; 3]) {
+            let coarse = MinMaxGrid::build(data, dims);
             let fine = coarse.fine.as_deref().expect("fine grid");
             assert!(fine.fine.is_none() && std::ptr::eq(coarse.finest(), fine));
             for grid in [&coarse, fine] {
                 let b = grid.block;
                 assert_eq!(grid.blocks, dims.map(|d| (d - 1) / b + 1));
+                assert_eq!(grid.ranges.len(), grid.blocks.iter().product::<usize>());
                 for (idx, range) in grid.ranges.iter().enumerate() {
                     let bb =
                         [idx % grid.blocks[0], (idx / grid.blocks[0]) % grid.blocks[1], idx / (grid.blocks[0] * grid.blocks[1])];
@@ -836,14 +815,24 @@ mod tests {
                     for k in (bb[2] * b).saturating_sub(1)..=(bb[2] * b + b + 1).min(dims[2] - 1) {
                         for j in (bb[1] * b).saturating_sub(1)..=(bb[1] * b + b + 1).min(dims[1] - 1) {
                             for i in (bb[0] * b).saturating_sub(1)..=(bb[0] * b + b + 1).min(dims[0] - 1) {
-                                let v = data[(k * dims[1] + j) * dims[0] + i];
+                                let v = data[(k * dims[1] + j) * dims[0] + i].to_f32();
                                 (lo, hi) = (lo.min(v), hi.max(v));
                             }
                         }
                     }
-                    assert_eq!(*range, [lo, hi], "dims {dims:?}, block {b}, {bb:?}");
+                    assert_eq!(*range, [lo, hi], "{}, dims {dims:?}, block {b}, {bb:?}", T::NAME);
                 }
             }
+        }
+        for dims in [[17, 9, 3], [16, 24, 8], [33, 5, 21], [1, 7, 2], [70, 41, 37], [2, 1, 1]] {
+            let n = dims[0] * dims[1] * dims[2];
+            let f: Vec<f32> = (0..n).map(|i| ((i * 7919) % 101) as f32 - 50.0).collect();
+            check(&f, dims);
+            check(&(0..n).map(|i| ((i * 7919) % 251) as u8).collect::<Vec<_>>(), dims);
+            check(&(0..n).map(|i| ((i * 7919) % 4001) as i16 - 2000).collect::<Vec<_>>(), dims);
+            check(&(0..n).map(|i| ((i * 104_729) % 65_521) as u16).collect::<Vec<_>>(), dims);
+            check(&(0..n).map(|i| ((i * 104_729) % 1_000_003) as i32 - 500_000).collect::<Vec<_>>(), dims);
+            check(&f.iter().map(|&v| f64::from(v) * 0.25).collect::<Vec<_>>(), dims);
         }
     }
 

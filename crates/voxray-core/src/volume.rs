@@ -386,7 +386,11 @@ impl Volume<'_> {
 
 /// Min and max over all voxels; an error naming the first non-finite voxel's index.
 pub fn value_range<T: Voxel>(data: &[T], dims: [usize; 3]) -> Result<(f64, f64)> {
-    if let Some(n) = data.iter().position(|v| !v.is_finite()) {
+    // One pass that vectorises finds whether any voxel is NaN or infinite (never, for integers:
+    // the test compiles away); only then a second pass finds the first, for the message.
+    let (lo, hi, all_finite) = min_max_finite(data);
+    if !all_finite {
+        let n = data.iter().position(|v| !v.is_finite()).expect("a non-finite voxel");
         let (i, j, k) = (n % dims[0], (n / dims[0]) % dims[1], n / (dims[0] * dims[1]));
         let bad = data.iter().filter(|v| !v.is_finite()).count();
         return Err(Error::Volume(format!(
@@ -395,23 +399,78 @@ pub fn value_range<T: Voxel>(data: &[T], dims: [usize; 3]) -> Result<(f64, f64)>
             data[n].to_f64()
         )));
     }
-    let (lo, hi) = min_max(data);
     Ok((lo.to_f64(), hi.to_f64()))
 }
 
-/// Min and max of finite values in their own type (so the loop vectorises); `data` is not empty.
+/// Lanes of running minima and maxima: LLVM keeps a min/max reduction into one accumulator
+/// scalar (for floats, since it may not reorder the compares; for integers, behind the generic
+/// compare), but vectorises independent lanes, one vector min and max per chunk.
+const MIN_MAX_LANES: usize = 32;
+
+/// `x` if it is below `m`, else `m`: the per-lane step of [`min_max`] (a select, which
+/// vectorises to one min instruction).
+#[inline(always)]
+pub fn lower<T: Voxel>(m: T, x: T) -> T {
+    if x < m {
+        x
+    } else {
+        m
+    }
+}
+
+/// `x` if it is above `m`, else `m` (see [`lower`]).
+#[inline(always)]
+pub fn higher<T: Voxel>(m: T, x: T) -> T {
+    if x > m {
+        x
+    } else {
+        m
+    }
+}
+
+/// Folds `lo_in` into `lo` and `hi_in` into `hi`, element by element.
+#[inline]
+pub fn fold_planes<T: Voxel>(lo: &mut [T], hi: &mut [T], lo_in: &[T], hi_in: &[T]) {
+    for (l, &x) in lo.iter_mut().zip(lo_in) {
+        *l = lower(*l, x);
+    }
+    for (h, &x) in hi.iter_mut().zip(hi_in) {
+        *h = higher(*h, x);
+    }
+}
+
+/// Min and max of finite values in their own type; `data` is not empty.
 #[inline]
 pub fn min_max<T: Voxel>(data: &[T]) -> (T, T) {
-    let (mut lo, mut hi) = (data[0], data[0]);
-    for &v in data {
-        if v < lo {
-            lo = v;
-        }
-        if v > hi {
-            hi = v;
+    let (lo, hi, _) = min_max_finite(data);
+    (lo, hi)
+}
+
+/// [`min_max`], and whether every value is finite (NaN never wins a compare, so it is looked
+/// for apart). `data` is not empty.
+#[inline]
+fn min_max_finite<T: Voxel>(data: &[T]) -> (T, T, bool) {
+    let mut lo = [data[0]; MIN_MAX_LANES];
+    let mut hi = [data[0]; MIN_MAX_LANES];
+    let mut finite = [true; MIN_MAX_LANES];
+    let mut chunks = data.chunks_exact(MIN_MAX_LANES);
+    for chunk in &mut chunks {
+        let chunk: &[T; MIN_MAX_LANES] = chunk.try_into().expect("a whole chunk");
+        for l in 0..MIN_MAX_LANES {
+            lo[l] = lower(lo[l], chunk[l]);
+            hi[l] = higher(hi[l], chunk[l]);
+            finite[l] &= chunk[l].is_finite();
         }
     }
-    (lo, hi)
+    let (mut mn, mut mx, mut all_finite) = (data[0], data[0], finite.iter().all(|&f| f));
+    for (&l, &h) in lo.iter().zip(&hi) {
+        (mn, mx) = (lower(mn, l), higher(mx, h));
+    }
+    for &v in chunks.remainder() {
+        (mn, mx) = (lower(mn, v), higher(mx, v));
+        all_finite &= v.is_finite();
+    }
+    (mn, mx, all_finite)
 }
 
 /// Reads voxels of one typed volume with clamp-to-edge addressing.
@@ -1082,6 +1141,31 @@ mod tests {
         let err = value_range(&data, [2, 3, 4]).unwrap_err().to_string();
         assert!(err.contains("(0, 1, 3)"), "{err}");
         assert!(err.contains("1 voxel"), "{err}");
+    }
+
+    /// The lane-wise min/max and finite test against a plain fold, on lengths below, at and
+    /// past one chunk of lanes, with the extremes and the non-finite voxel in the chunks or in
+    /// the remainder.
+    #[test]
+    fn value_range_matches_a_plain_fold() {
+        let mut unit = crate::test_rng::units_f32(5);
+        for n in [1usize, 2, 31, 32, 33, 64, 95, 1000, 4133] {
+            let data: Vec<f32> = (0..n).map(|_| unit() * 200.0 - 100.0).collect();
+            let plain = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            let dims = [n, 1, 1];
+            assert_eq!(value_range(&data, dims).expect("finite"), (f64::from(plain.0), f64::from(plain.1)), "n {n}");
+            let bytes: Vec<u8> = data.iter().map(|&v| (v + 100.0) as u8).collect();
+            let plain = bytes.iter().fold((u8::MAX, 0u8), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            assert_eq!(min_max(&bytes), plain, "n {n}");
+            for at in [0, n / 2, n - 1] {
+                for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+                    let mut with_bad = data.clone();
+                    with_bad[at] = bad;
+                    let err = value_range(&with_bad, dims).unwrap_err().to_string();
+                    assert!(err.contains(&format!("({at}, 0, 0)")) && err.contains("1 voxel"), "n {n}, at {at}: {err}");
+                }
+            }
+        }
     }
 
     #[test]
