@@ -233,21 +233,27 @@ def test_server_refuses_scenes_naming_other_files(frog_server, shared_data):
 def test_non_loopback_host_requires_the_token(shared_data):
     frog, colors, _ = _files(shared_data)
     session = ViewerSession.from_files([frog], labels=[colors], size=(32, 32))
+
+    def status(expected, reply):
+        # The reply's body in the message: a failure says what the server answered.
+        assert reply[0] == expected, f"HTTP {reply[0]}, expected {expected}: {reply[1][:300]!r}"
+        return reply
+
     with ViewerServer(session, host="0.0.0.0") as server:  # requests below go to 127.0.0.1 only
         port, token = server.port, server.token
         assert token and len(token) >= 30 and f"?token={token}" in server.url
-        assert _request(port, "GET", "/")[0] == 403
-        assert _request(port, "GET", "/static/viewer.js")[0] == 403
-        assert _request(port, "GET", "/api/session")[0] == 403
-        assert _request(port, "GET", "/api/session?token=" + token[:-1] + "x")[0] == 403
-        assert _request(port, "GET", "/api/session", headers={"X-Voxray-Token": "wrong"})[0] == 403
-        assert _post(port, "/api/render", {"scene": session.initial})[0] == 403
-        status, _, headers = _request(port, "GET", f"/?token={token}")
-        assert status == 200 and headers["Set-Cookie"].startswith(f"voxray_token_{port}={token};")
-        assert "HttpOnly" in headers["Set-Cookie"] and "SameSite=Strict" in headers["Set-Cookie"]
-        assert _request(port, "GET", "/static/viewer.js", headers={"Cookie": f"voxray_token_{port}={token}"})[0] == 200
-        assert _request(port, "GET", "/api/session", headers={"X-Voxray-Token": token})[0] == 200
-        assert _post(port, "/api/render", {"scene": session.initial}, {"X-Voxray-Token": token})[0] == 200
+        status(403, _request(port, "GET", "/"))
+        status(403, _request(port, "GET", "/static/viewer.js"))
+        status(403, _request(port, "GET", "/api/session"))
+        status(403, _request(port, "GET", "/api/session?token=" + token[:-1] + "x"))
+        status(403, _request(port, "GET", "/api/session", headers={"X-Voxray-Token": "wrong"}))
+        status(403, _post(port, "/api/render", {"scene": session.initial}))
+        _, _, headers = status(200, _request(port, "GET", f"/?token={token}"))
+        assert headers["Set-Cookie"].startswith(f"voxray_token_{port}={token};"), headers
+        assert "HttpOnly" in headers["Set-Cookie"] and "SameSite=Strict" in headers["Set-Cookie"], headers
+        status(200, _request(port, "GET", "/static/viewer.js", headers={"Cookie": f"voxray_token_{port}={token}"}))
+        status(200, _request(port, "GET", "/api/session", headers={"X-Voxray-Token": token}))
+        status(200, _post(port, "/api/render", {"scene": session.initial}, {"X-Voxray-Token": token}))
 
 
 @contextlib.contextmanager
