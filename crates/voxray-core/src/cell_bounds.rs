@@ -146,9 +146,9 @@ impl CellBounds {
         dims.map(|n| n.saturating_sub(2) / CELL_GROUP + 1)
     }
 
-    /// The bounds of `data` (`dims` voxels, finite values from `lo` to `hi` as `f32`). One pass
-    /// over the voxels, a slice of `k` at a time: each slice's groups along i, then j, then
-    /// folded into the group layer along k that is open; a layer is quantised once complete.
+    /// The bounds of `data` (`dims` voxels, finite values from `lo` to `hi` as `f32`): each
+    /// layer of groups' extremes from [`fold_groups`] (a plane of voxels at a time, which
+    /// reads each voxel plane 1.5 times), quantised as it comes.
     pub fn build<T: Voxel>(data: &[T], dims: [usize; 3], maximum: bool, (lo, hi): (f32, f32)) -> Self {
         let step = quantum(lo, hi);
         let quant = Quantiser { lo, step, maximum };

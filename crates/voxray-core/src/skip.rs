@@ -375,7 +375,6 @@ fn coarse_parents(fine: [usize; 3], coarse: [usize; 3], ratio: usize) -> impl It
     })
 }
 
-/// The blocks whose range `[8b - 1, 8b + 9]` includes voxel `v`.
 /// Walks the blocks a ray crosses, front to back (a 3D DDA, Amanatides & Woo): the ray
 /// `o + t·d` in index space from `t_start`; yields each block and the `t` at which the ray
 /// leaves it, then `(usize::MAX, ∞)` once the ray has left the grid.
