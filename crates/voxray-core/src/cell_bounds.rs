@@ -11,7 +11,7 @@
 //! too, so the image keeps its bits. The near grids of the coarse scan ([`NearGrid`], one per
 //! octant of ray directions) add a sixteenth of a byte per voxel (8 floats per 8³ cells).
 
-use crate::volume::{fold_planes, higher, lower, Voxel};
+use crate::volume::{fold_windows, Voxel};
 
 /// Cells per group edge.
 pub const CELL_GROUP: usize = 2;
@@ -147,8 +147,7 @@ impl CellBounds {
     }
 
     /// The bounds of `data` (`dims` voxels, finite values from `lo` to `hi` as `f32`): each
-    /// layer of groups' extremes from [`fold_groups`] (a plane of voxels at a time, which
-    /// reads each voxel plane 1.5 times), quantised as it comes.
+    /// layer of groups' extremes from [`fold_groups`], quantised as it comes.
     pub fn build<T: Voxel>(data: &[T], dims: [usize; 3], maximum: bool, (lo, hi): (f32, f32)) -> Self {
         let step = quantum(lo, hi);
         let quant = Quantiser { lo, step, maximum };
@@ -212,46 +211,10 @@ pub fn decode(lo: f32, step: f32, q: Quantum) -> f32 {
 /// Per layer `gk` of cell groups (group `g` along an axis of `n` voxels holds voxels `2g ..=
 /// 2g + 2`, clamped), the minimum and the maximum of each group's voxels, `[gj][gi]`, in the
 /// voxels' own type, handed to `visit(gk, lo, hi)`; a layer with `wanted(gk)` false is passed
-/// over unread. A layer's 3 voxel planes are folded element by element into one, then each
-/// group row's 3 rows of it, then each group's 3 voxels of that row: the first two folds run
-/// along contiguous memory in independent lanes, so they vectorise (a volume's first frame
-/// waits on this pass), and the temporaries are one plane.
-pub fn fold_groups<T: Voxel>(
-    data: &[T],
-    dims: [usize; 3],
-    wanted: impl Fn(usize) -> bool,
-    mut visit: impl FnMut(usize, &[T], &[T]),
-) {
-    let [nx, ny, nz] = dims;
-    let [gx, gy, gz] = CellBounds::groups_for(dims);
-    let plane = nx * ny;
-    let span = |g: usize, n: usize| [2 * g, (2 * g + 1).min(n - 1), (2 * g + 2).min(n - 1)];
-    let (mut plane_lo, mut plane_hi) = (vec![data[0]; plane], vec![data[0]; plane]);
-    let (mut row_lo, mut row_hi) = (vec![data[0]; nx], vec![data[0]; nx]);
-    let (mut lo, mut hi) = (vec![data[0]; gx * gy], vec![data[0]; gx * gy]);
-    for gk in (0..gz).filter(|&gk| wanted(gk)) {
-        let [a, b, c] = span(gk, nz);
-        plane_lo.copy_from_slice(&data[a * plane..][..plane]);
-        plane_hi.copy_from_slice(&data[a * plane..][..plane]);
-        for k in [b, c] {
-            let p = &data[k * plane..][..plane];
-            fold_planes(&mut plane_lo, &mut plane_hi, p, p);
-        }
-        for gj in 0..gy {
-            let [a, b, c] = span(gj, ny);
-            row_lo.copy_from_slice(&plane_lo[a * nx..][..nx]);
-            row_hi.copy_from_slice(&plane_hi[a * nx..][..nx]);
-            for j in [b, c] {
-                fold_planes(&mut row_lo, &mut row_hi, &plane_lo[j * nx..][..nx], &plane_hi[j * nx..][..nx]);
-            }
-            for gi in 0..gx {
-                let [a, b, c] = span(gi, nx);
-                lo[gj * gx + gi] = lower(lower(row_lo[a], row_lo[b]), row_lo[c]);
-                hi[gj * gx + gi] = higher(higher(row_hi[a], row_hi[b]), row_hi[c]);
-            }
-        }
-        visit(gk, &lo, &hi);
-    }
+/// over unread ([`fold_windows`], whose windows are the groups).
+pub fn fold_groups<T: Voxel>(data: &[T], dims: [usize; 3], wanted: impl Fn(usize) -> bool, visit: impl FnMut(usize, &[T], &[T])) {
+    let group = |axis: usize, g: usize| 2 * g..=(2 * g + 2).min(dims[axis] - 1);
+    fold_windows::<T, { CELL_GROUP + 1 }>(data, dims, CellBounds::groups_for(dims), group, wanted, visit);
 }
 
 /// The smallest step with `decode(lo, step, Quantum::MAX) >= hi`, so that every value of

@@ -11,7 +11,7 @@ use crate::camera::RayGenerator;
 use crate::cell_bounds::CellBounds;
 use crate::math::{self, Mat4};
 use crate::transfer::{ScalarLut, VisibilityKey};
-use crate::volume::{fold_planes, higher, lower, Voxel};
+use crate::volume::{fold_windows, Voxel};
 use std::sync::{Arc, Mutex, OnceLock};
 
 /// Voxels per block edge.
@@ -198,7 +198,7 @@ impl MinMaxGrid {
     /// block's voxels `8b - 1 ..= 8b + 9` are fine blocks `2b` and `2b + 1`'s `8b - 1 ..= 8b + 5`
     /// and `8b + 3 ..= 8b + 9`).
     pub fn build<T: Voxel>(data: &[T], dims: [usize; 3]) -> Self {
-        let fine = Self::build_level(data, dims, FINE_BLOCK);
+        let fine = Self::build_level(data, dims);
         let ratio = BLOCK / FINE_BLOCK;
         let blocks = dims.map(|n| (n - 1) / BLOCK + 1);
         let mut ranges = vec![[f32::INFINITY, f32::NEG_INFINITY]; blocks[0] * blocks[1] * blocks[2]];
@@ -263,43 +263,24 @@ impl MinMaxGrid {
         fine.ranges.iter().zip(parents).map(|(&r, parent)| coarse_visible[parent] && visible(r)).collect()
     }
 
-    /// The grid of `block`³-voxel blocks, straight from the voxels.
-    pub fn build_level<T: Voxel>(data: &[T], dims: [usize; 3], block: usize) -> Self {
+    /// The grid of [`FINE_BLOCK`]³-voxel blocks, straight from the voxels.
+    pub fn build_level<T: Voxel>(data: &[T], dims: [usize; 3]) -> Self {
+        let block = FINE_BLOCK;
         let blocks = dims.map(|n| (n - 1) / block + 1);
         let mut ranges = Vec::with_capacity(blocks[0] * blocks[1] * blocks[2]);
         // Block b along an axis of n voxels covers voxels `block·b - 1 ..= block·b + block + 1`.
-        let span = |b: usize, n: usize| (b * block).saturating_sub(1)..=(b * block + block + 1).min(n - 1);
-        let (nx, ny, nz) = (dims[0], dims[1], dims[2]);
-        let plane = nx * ny;
-        // Per layer of blocks, its voxel planes are folded into one plane of minima and one of
-        // maxima, voxel by voxel; per row of blocks, that plane's rows into one row; then each
-        // block's stretch of the row. The folds run along contiguous memory in independent
-        // lanes, so they vectorise: the first frame of a volume waits on this pass.
-        let (mut plane_lo, mut plane_hi) = (vec![data[0]; plane], vec![data[0]; plane]);
-        let (mut row_lo, mut row_hi) = (vec![data[0]; nx], vec![data[0]; nx]);
-        for bk in 0..blocks[2] {
-            let ks = span(bk, nz);
-            let first = &data[ks.start() * plane..][..plane];
-            plane_lo.copy_from_slice(first);
-            plane_hi.copy_from_slice(first);
-            for k in ks.start() + 1..=*ks.end() {
-                fold_planes(&mut plane_lo, &mut plane_hi, &data[k * plane..][..plane], &data[k * plane..][..plane]);
-            }
-            for bj in 0..blocks[1] {
-                let js = span(bj, ny);
-                row_lo.copy_from_slice(&plane_lo[js.start() * nx..][..nx]);
-                row_hi.copy_from_slice(&plane_hi[js.start() * nx..][..nx]);
-                for j in js.start() + 1..=*js.end() {
-                    fold_planes(&mut row_lo, &mut row_hi, &plane_lo[j * nx..][..nx], &plane_hi[j * nx..][..nx]);
-                }
-                for bi in 0..blocks[0] {
-                    let is = span(bi, nx);
-                    let lo = row_lo[is.clone()].iter().fold(row_lo[*is.start()], |m, &v| lower(m, v));
-                    let hi = row_hi[is.clone()].iter().fold(row_hi[*is.start()], |m, &v| higher(m, v));
-                    ranges.push([lo.to_f32(), hi.to_f32()]);
-                }
-            }
-        }
+        let span = |axis: usize, b: usize| (b * block).saturating_sub(1)..=(b * block + block + 1).min(dims[axis] - 1);
+        // A window spans `block + 3` voxels along i.
+        fold_windows::<T, { FINE_BLOCK + 3 }>(
+            data,
+            dims,
+            blocks,
+            span,
+            |_| true,
+            |_, lo, hi| {
+                ranges.extend(lo.iter().zip(hi).map(|(l, h)| [l.to_f32(), h.to_f32()]));
+            },
+        );
         MinMaxGrid {
             block,
             blocks,

@@ -402,15 +402,15 @@ pub fn value_range<T: Voxel>(data: &[T], dims: [usize; 3]) -> Result<(f64, f64)>
     Ok((lo.to_f64(), hi.to_f64()))
 }
 
-/// Lanes of running minima and maxima: LLVM keeps a min/max reduction into one accumulator
+/// Lanes of running minima and maxima in [`min_max_finite`]: LLVM keeps a min/max reduction into one accumulator
 /// scalar (for floats, since it may not reorder the compares; for integers, behind the generic
 /// compare), but vectorises independent lanes, one vector min and max per chunk.
 const MIN_MAX_LANES: usize = 32;
 
-/// `x` if it is below `m`, else `m`: the per-lane step of [`min_max`] (a select, which
+/// `x` if it is below `m`, else `m`: the per-lane step of the folds here (a select, which
 /// vectorises to one min instruction).
 #[inline(always)]
-pub fn lower<T: Voxel>(m: T, x: T) -> T {
+fn lower<T: Voxel>(m: T, x: T) -> T {
     if x < m {
         x
     } else {
@@ -420,7 +420,7 @@ pub fn lower<T: Voxel>(m: T, x: T) -> T {
 
 /// `x` if it is above `m`, else `m` (see [`lower`]).
 #[inline(always)]
-pub fn higher<T: Voxel>(m: T, x: T) -> T {
+fn higher<T: Voxel>(m: T, x: T) -> T {
     if x > m {
         x
     } else {
@@ -430,7 +430,7 @@ pub fn higher<T: Voxel>(m: T, x: T) -> T {
 
 /// Folds `lo_in` into `lo` and `hi_in` into `hi`, element by element.
 #[inline]
-pub fn fold_planes<T: Voxel>(lo: &mut [T], hi: &mut [T], lo_in: &[T], hi_in: &[T]) {
+fn fold_planes<T: Voxel>(lo: &mut [T], hi: &mut [T], lo_in: &[T], hi_in: &[T]) {
     for (l, &x) in lo.iter_mut().zip(lo_in) {
         *l = lower(*l, x);
     }
@@ -439,15 +439,63 @@ pub fn fold_planes<T: Voxel>(lo: &mut [T], hi: &mut [T], lo_in: &[T], hi_in: &[T
     }
 }
 
-/// Min and max of finite values in their own type; `data` is not empty.
-#[inline]
-pub fn min_max<T: Voxel>(data: &[T]) -> (T, T) {
-    let (lo, hi, _) = min_max_finite(data);
-    (lo, hi)
+/// The minimum and maximum of the voxels of every window of a grid of `windows` windows, one
+/// layer along k at a time: `visit(wk, lo, hi)` gets layer `wk`'s extremes, `[wj][wi]`, in the
+/// voxels' own type. `window(axis, w)` is the voxels window `w` spans along `axis` (they may
+/// overlap, and are clamped to the volume by the caller), at most `W` along i; a layer with `wanted(wk)` false is
+/// passed over unread. The skip grid's blocks and the MIP bounds' cell groups are both such
+/// windows.
+///
+/// A layer's voxel planes are folded element by element into one plane, then each window row's
+/// rows of it into one row, then each window's stretch of that row. The first two folds run
+/// along contiguous memory in independent lanes, so they vectorise (a volume's first frame waits
+/// on this pass; a fold per window, reading strided stretches, does not), and the temporaries
+/// are one plane.
+pub fn fold_windows<T: Voxel, const W: usize>(
+    data: &[T],
+    dims: [usize; 3],
+    windows: [usize; 3],
+    window: impl Fn(usize, usize) -> std::ops::RangeInclusive<usize>,
+    wanted: impl Fn(usize) -> bool,
+    mut visit: impl FnMut(usize, &[T], &[T]),
+) {
+    let [nx, ny, _] = dims;
+    let [wx, wy, wz] = windows;
+    let plane = nx * ny;
+    let (mut plane_lo, mut plane_hi) = (vec![data[0]; plane], vec![data[0]; plane]);
+    let (mut row_lo, mut row_hi) = (vec![data[0]; nx], vec![data[0]; nx]);
+    let (mut lo, mut hi) = (vec![data[0]; wx * wy], vec![data[0]; wx * wy]);
+    for wk in (0..wz).filter(|&wk| wanted(wk)) {
+        let ks = window(2, wk);
+        plane_lo.copy_from_slice(&data[ks.start() * plane..][..plane]);
+        plane_hi.copy_from_slice(&data[ks.start() * plane..][..plane]);
+        for k in ks.start() + 1..=*ks.end() {
+            let p = &data[k * plane..][..plane];
+            fold_planes(&mut plane_lo, &mut plane_hi, p, p);
+        }
+        for wj in 0..wy {
+            let js = window(1, wj);
+            row_lo.copy_from_slice(&plane_lo[js.start() * nx..][..nx]);
+            row_hi.copy_from_slice(&plane_hi[js.start() * nx..][..nx]);
+            for j in js.start() + 1..=*js.end() {
+                fold_planes(&mut row_lo, &mut row_hi, &plane_lo[j * nx..][..nx], &plane_hi[j * nx..][..nx]);
+            }
+            for wi in 0..wx {
+                // W steps with the index clamped to the window's end: a loop of known length,
+                // unrolled, where a window's own length would make it a loop per window.
+                let (first, last) = window(0, wi).into_inner();
+                debug_assert!(last - first < W, "window {wi} spans more than {W} voxels");
+                let at = |t: usize| (first + t).min(last);
+                lo[wj * wx + wi] = (1..W).fold(row_lo[first], |m, t| lower(m, row_lo[at(t)]));
+                hi[wj * wx + wi] = (1..W).fold(row_hi[first], |m, t| higher(m, row_hi[at(t)]));
+            }
+        }
+        visit(wk, &lo, &hi);
+    }
 }
 
-/// [`min_max`], and whether every value is finite (NaN never wins a compare, so it is looked
-/// for apart). `data` is not empty.
+/// Min and max of finite values in their own type, and whether every value is finite (NaN
+/// never wins a compare, so it is looked for apart). `data` is not empty.
 #[inline]
 fn min_max_finite<T: Voxel>(data: &[T]) -> (T, T, bool) {
     let mut lo = [data[0]; MIN_MAX_LANES];
@@ -1156,7 +1204,7 @@ mod tests {
             assert_eq!(value_range(&data, dims).expect("finite"), (f64::from(plain.0), f64::from(plain.1)), "n {n}");
             let bytes: Vec<u8> = data.iter().map(|&v| (v + 100.0) as u8).collect();
             let plain = bytes.iter().fold((u8::MAX, 0u8), |(lo, hi), &v| (lo.min(v), hi.max(v)));
-            assert_eq!(min_max(&bytes), plain, "n {n}");
+            assert_eq!(min_max_finite(&bytes), (plain.0, plain.1, true), "n {n}");
             for at in [0, n / 2, n - 1] {
                 for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
                     let mut with_bad = data.clone();
