@@ -4,7 +4,8 @@ SHELL := /bin/bash
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
-DATA ?= $(abspath ../shared/data)
+# The test volumes: small copies kept in the repo (tests/data, each with its README).
+DATA ?= $(abspath tests/data)
 export VOXRAY_DATA := $(DATA)
 # One build runs everywhere: the ray caster picks its AVX2 kernels at run time where the CPU has
 # them (x86-64-v3) and its portable loops elsewhere, with the same image either way
@@ -21,7 +22,7 @@ system-deps: ## system packages (EGL/Mesa for the VTK reference renders, Mesa Vu
 $(VENV)/.deps: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg anywidget playwright
+	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg anywidget playwright hypothesis atheris
 	touch $@
 
 # The viewer's front end (TypeScript, frontend/) is built into python/voxray/viewer/static/, which is

@@ -44,9 +44,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, os.path.join(ROOT, "tests"))  # vtk_reference.py lives there
 
-DATA = os.path.join(ROOT, "..", "shared", "data")
-if not os.path.isdir(DATA):
-    DATA = "/work/shared/data"
+DATA = os.environ.get("VOXRAY_DATA") or os.path.join(ROOT, "tests", "data")
 
 AZIMUTH0, ELEVATION0, ORBIT_STEP = 30.0, 20.0, 36.0
 REF_FACTOR = 0.1  # reference sample distance, in voxels

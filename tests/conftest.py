@@ -1,4 +1,4 @@
-"""Shared pytest fixtures for voxray's tests."""
+"""Shared pytest fixtures for voxray's tests (the CI rule on skips is in the root conftest.py)."""
 
 from __future__ import annotations
 
@@ -7,16 +7,14 @@ from pathlib import Path
 
 import pytest
 
-#: Folder with the shared real-world test volumes (each sub-folder has a README).
-#: Override with the VOXRAY_DATA environment variable.
-DATA = Path(
-    os.environ.get("VOXRAY_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")
-)
+#: Folder with the real-world test volumes (each sub-folder has a README): the small copies kept in
+#: the repository (tests/data), so a clone runs every test. Override with VOXRAY_DATA.
+DATA = Path(os.environ.get("VOXRAY_DATA") or Path(__file__).resolve().parent / "data")
 
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
-    """The shared test-data folder; skips the test when it is not available."""
+    """The test-data folder; skips the test when it is not available (a failure under CI)."""
     if not DATA.is_dir():
         pytest.skip(f"voxray test data not found at {DATA} (set VOXRAY_DATA to its folder)")
     return DATA
