@@ -127,8 +127,8 @@ def render(
             clip_planes=planes, sample_distance=sample_distance, opacity_unit_distance=opacity_unit_distance,
             background=bg, threads=threads, backend=backend, **kwargs,
         )
-        output.parent.mkdir(parents=True, exist_ok=True)
-        img.save(output)
+        with _NewFolders(output):
+            img.save(output)
     except (VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
     typer.echo(f"wrote {output} ({w}x{h})")
@@ -143,8 +143,8 @@ def _render_scene(path: Path, output: Path, *, size: Optional[str], azimuth: flo
         # render() orbits on top of the scene's own view and keeps its size and backend unless given.
         img = voxray.render(scene, size=_size(size) if size is not None else None, azimuth=azimuth, elevation=elevation,
                             roll=roll, zoom=zoom, threads=threads, backend=backend)
-        output.parent.mkdir(parents=True, exist_ok=True)
-        img.save(output)
+        with _NewFolders(output):
+            img.save(output)
     except (VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
     h, w = img.premultiplied.shape[:2]

@@ -57,10 +57,10 @@ from __future__ import annotations
 
 import os
 import re
-import secrets
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
+from ._atomic import write_text
 from .errors import ColorFileError, VoxrayError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -480,30 +480,6 @@ def _write_freesurfer_text(entries: Sequence[ColorTableEntry]) -> str:
     return "\n".join(out) + "\n"
 
 
-def _atomic_write_text(path: str, text: str) -> None:
-    """Writes ``text`` to a temporary file next to ``path``, then renames it over ``path``."""
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        import errno
-
-        raise FileNotFoundError(errno.ENOENT, f"{os.strerror(errno.ENOENT)} (the folder to write into)", folder)
-    if os.path.isdir(path):
-        raise VoxrayError(f"{path}: is a folder; give a file name to write the colour table to")
-    tmp = os.path.join(folder, f".{os.path.basename(path)}.{secrets.token_hex(6)}.tmp")
-    try:
-        with open(tmp, "x", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
 def write_colortable(path: PathLike, entries: Iterable[ColorTableEntry], *, format: Optional[str] = None,
                      background: Optional[int] = 0) -> None:
     """Writes label entries as a colour table, atomically (no partial file on failure).
@@ -562,7 +538,7 @@ def write_colortable(path: PathLike, entries: Iterable[ColorTableEntry], *, form
         text = _write_itksnap_text(rows)
     else:
         text = _write_freesurfer_text(rows)
-    _atomic_write_text(p, text)
+    write_text(p, text)
 
 
 # --------------------------------------------------------------------------

@@ -19,16 +19,15 @@ only by the functions that need them: ``pip install voxray[export]``.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
-import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from ._atomic import atomic_paths, check_target
 from .errors import VoxrayError
 from .transfer import LabelTable
 from .volume import Volume
@@ -74,44 +73,6 @@ def _extension(path: PathLike, formats: Dict[str, str], what: str) -> str:
         raise VoxrayError(f"{os.fspath(path)}: {got} is not a supported {what} format; "
                           f"use one of {', '.join(formats)}")
     return ext
-
-
-def _check_folder(path: Path) -> None:
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise VoxrayError(f"{path}: the folder {parent} does not exist")
-
-
-def _new_temp(final: Path) -> Path:
-    """Creates an empty, hidden temporary file beside ``final`` (same extension, so libraries
-    that pick a format by the name still do), with the permissions a new file normally gets."""
-    for _ in range(100):
-        tmp = final.with_name(f".{final.stem}.{secrets.token_hex(4)}.tmp{final.suffix}")
-        try:
-            os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
-        except FileExistsError:
-            continue
-        return tmp
-    raise VoxrayError(f"{final}: could not create a temporary file in {final.parent}")
-
-
-@contextlib.contextmanager
-def _atomic_files(paths: Sequence[Path]) -> Iterator[List[Path]]:
-    """Yields temporary paths (same folder, same extension) for ``paths``; renames them onto
-    ``paths`` when the block succeeds and removes them when it raises, so no partial file is left."""
-    temps: List[Path] = []
-    try:
-        for p in paths:
-            _check_folder(p)
-            temps.append(_new_temp(p))
-        yield temps
-        for tmp, final in zip(temps, paths):
-            os.replace(tmp, final)
-    except BaseException:
-        for tmp in temps:
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
-        raise
 
 
 def _need(module: str, package: str) -> Any:
@@ -340,7 +301,7 @@ def export_points(
         raise VoxrayError(f"label_table must be a voxray.LabelTable, got {type(label_table).__name__}")
     if cmap is not None and (labels is not None or label_table is not None):
         raise VoxrayError("cmap colours value exports; labels take their colours from the label table")
-    _check_folder(path)
+    check_target(path)
     if ext == ".las":
         _need("laspy", "laspy")
     elif ext == ".ply":
@@ -382,7 +343,7 @@ def export_points(
             rgb = np.round(np.clip(tf(values.astype(np.float64)), 0, 1) * 255).astype(np.uint8)
     cloud = _Cloud(xyz=xyz, attr_name=attr_name, attr=attr, rgb=rgb)
     writer = _POINT_WRITERS[ext]
-    with _atomic_files([path]) as (tmp,):
+    with atomic_paths([path]) as (tmp,):
         writer(tmp, cloud, volume)
     return int(xyz.shape[0])
 
@@ -708,7 +669,7 @@ def export_mesh(
             raise VoxrayError(f"decimate={decimate} must be a fraction of faces to remove in [0, 1)")
     per_part = any(key in str(path.name) for key in ("{label}", "{name}", "{iso}"))
     if not per_part:
-        _check_folder(path)
+        check_target(path)
     trimesh = _need("trimesh", "trimesh")
     _need("skimage", "scikit-image")
     if decimate:
@@ -816,8 +777,8 @@ def export_mesh(
         if len(set(targets)) != len(targets):
             raise VoxrayError(f"{path}: the per-part file names are not unique ({', '.join(map(str, targets))})")
         for t in targets:
-            _check_folder(t)
-        with _atomic_files(targets) as temps:
+            check_target(t)
+        with atomic_paths(targets) as temps:
             for mesh, tmp in zip(meshes, temps):
                 _write_mesh(mesh, tmp, ext)
         parts = [MeshPart(**{**p.__dict__, "path": t}) for p, t in zip(parts, targets)]
@@ -826,7 +787,7 @@ def export_mesh(
         paths = (path,)
     combined = meshes[0] if len(meshes) == 1 else trimesh.util.concatenate(meshes)
     if not per_part:
-        with _atomic_files([path]) as (tmp,):
+        with atomic_paths([path]) as (tmp,):
             _write_mesh(combined, tmp, ext)
     b = combined.bounds
     return MeshReport(

@@ -13,6 +13,11 @@ __all__ = ["Image"]
 # Rows per band of the conversions (64 rows of 1024 pixels: 1 MiB of float32 RGBA).
 _BAND_ROWS = 64
 
+#: Pillow formats that keep an alpha channel; any other gets the opaque picture as RGB, and a
+#: transparent image is refused for it rather than written without its alpha.
+_ALPHA_FORMATS = ("PNG", "TIFF", "WEBP", "TGA")
+_ALPHA_EXTENSIONS = (".png", ".tif", ".webp", ".tga")
+
 
 class Image:
     """A rendered image.
@@ -96,16 +101,66 @@ class Image:
         return a if dtype is None else a.astype(dtype)
 
     def save(self, path: Union[str, "os.PathLike[str]"]) -> None:
-        """Writes a PNG (or any format Pillow knows from the extension)."""
+        """Writes a PNG (or any format Pillow writes, chosen by the extension), atomically.
+
+        The image is encoded in memory first and then written beside ``path`` and renamed over
+        it, so an unknown extension, a format that cannot hold the picture or a failed write
+        leaves an existing file as it was. A format without alpha (JPEG, ...) gets the opaque
+        picture as RGB; a transparent image (``background=None``) is refused for it, naming the
+        formats that keep alpha.
+
+        Raises
+        ------
+        VoxrayError
+            No extension, one Pillow does not write, or a transparent image for a format
+            without alpha.
+
+        Examples
+        --------
+        >>> import os, tempfile, numpy as np
+        >>> path = os.path.join(tempfile.mkdtemp(), "out.jpg")
+        >>> Image(np.zeros((2, 3, 4), np.float32), background=(1, 1, 1)).save(path)
+        >>> Image(np.zeros((2, 3, 4), np.float32), background=None).save(path)
+        Traceback (most recent call last):
+        ...
+        voxray.errors.VoxrayError: ...out.jpg: JPEG keeps no alpha channel and this image is transparent (background=None); use .png, .tif, .webp, .tga to keep alpha, or give a background colour
+        """
+        from ._atomic import write_bytes
+
+        write_bytes(path, self._encode(os.fspath(path)))
+
+    def _encode(self, path: str) -> bytes:
+        """The file bytes of :meth:`save` for ``path``'s extension."""
         from PIL import Image as PILImage
 
-        PILImage.fromarray(self.rgba, mode="RGBA").save(os.fspath(path))
+        from .errors import VoxrayError
+
+        PILImage.init()
+        ext = os.path.splitext(path)[1].lower()
+        fmt = PILImage.registered_extensions().get(ext)
+        if fmt is None or fmt not in PILImage.SAVE:
+            got = f"extension {ext!r}" if ext else "no extension"
+            raise VoxrayError(f"{path}: {got} is not an image format voxray writes; use .png, .jpg, .tif, .webp or .bmp")
+        picture = PILImage.fromarray(self.rgba)
+        if fmt not in _ALPHA_FORMATS:
+            if self.background is None:
+                raise VoxrayError(
+                    f"{path}: {fmt} keeps no alpha channel and this image is transparent (background=None); "
+                    f"use {', '.join(_ALPHA_EXTENSIONS)} to keep alpha, or give a background colour"
+                )
+            picture = picture.convert("RGB")  # opaque: nothing is lost
+        buf = io.BytesIO()
+        try:
+            picture.save(buf, format=fmt)
+        except (OSError, KeyError, ValueError) as exc:
+            raise VoxrayError(f"{path}: cannot write the image as {fmt} ({exc})") from None
+        return buf.getvalue()
 
     def to_png(self) -> bytes:
         from PIL import Image as PILImage
 
         buf = io.BytesIO()
-        PILImage.fromarray(self.rgba, mode="RGBA").save(buf, format="PNG")
+        PILImage.fromarray(self.rgba).save(buf, format="PNG")
         return buf.getvalue()
 
     def _repr_png_(self) -> bytes:

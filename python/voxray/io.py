@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Un
 
 import numpy as np
 
+from ._atomic import atomic_folder, check_target
 from .errors import ColorFileError, ImageReadError, VoxrayError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -925,15 +926,16 @@ def write_image(
             origin=(0.0, 0.0, 0.0) if origin is None else origin,
             direction=np.eye(3) if direction is None else direction,
         )
-    parent = os.path.dirname(os.path.abspath(p))
-    if not os.path.isdir(parent):
-        raise _not_found(parent)
+    check_target(p)
     img = sitk.GetImageFromArray(image.array, isVector=False)
     img.SetSpacing(image.spacing)
     img.SetOrigin(image.origin)
     img.SetDirection(tuple(image.direction.ravel()))
+    # In a temporary folder under the target's own name: a detached header (.mhd, .nhdr, .hdr)
+    # names its data file after it, and both are renamed into place together.
     try:
-        sitk.WriteImage(img, p, useCompression=compress)
+        with atomic_folder(p) as inner:
+            sitk.WriteImage(img, os.fspath(inner), useCompression=compress)
     except RuntimeError as exc:
         detail = _itk_detail(exc)
         raise VoxrayError(f"{p}: cannot write image" + (f"\n{detail}" if detail else "")) from None

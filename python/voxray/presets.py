@@ -68,6 +68,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from ._atomic import write_text
 from .errors import VoxrayError
 from .transfer import ColorTF, OpacityTF, _evaluate
 
@@ -623,8 +624,6 @@ def write_paraview_json(path: PathLike, color: ColorTF, *, name: str, opacity: O
     >>> json.loads(pathlib.Path(path).read_text())[0]["RGBPoints"]
     [0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.5, 0.0]
     """
-    from .colortables import _atomic_write_text
-
     if not isinstance(color, ColorTF):
         raise VoxrayError(f"color must be a voxray.ColorTF, got {type(color).__name__}")
     if opacity is not None and not isinstance(opacity, OpacityTF):
@@ -635,7 +634,7 @@ def write_paraview_json(path: PathLike, color: ColorTF, *, name: str, opacity: O
                               "RGBPoints": [v for p in _linear_color_points(color) for v in p]}
     if opacity is not None:
         preset["Points"] = [v for p in opacity.points for v in p]
-    _atomic_write_text(os.fspath(path), json.dumps([preset], indent=2) + "\n")
+    write_text(path, json.dumps([preset], indent=2) + "\n")
 
 
 # --------------------------------------------------------------------------

@@ -17,6 +17,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from ._atomic import write_text
 from .camera import Camera
 from .errors import VoxrayError
 from .image import Image
@@ -275,9 +276,7 @@ class Scene:
                             volume[key] = Path(os.path.relpath(target, folder)).as_posix()
                         except ValueError:  # another drive (Windows): no relative path exists
                             volume[key] = str(target)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-        os.replace(tmp, path)
+        write_text(path, json.dumps(data, indent=2) + "\n")
 
     def __repr__(self) -> str:
         return f"Scene({len(self.layers)} layers, overlap={self.overlap!r}, size={self.size[0]}x{self.size[1]})"

@@ -11,6 +11,7 @@ from typing import Any, Callable, Iterator, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from ._atomic import atomic_path, check_target
 from .errors import VoxrayError
 
 __all__ = ["turntable", "TURNTABLE_FORMATS"]
@@ -135,9 +136,7 @@ def turntable(
         raise VoxrayError(f"fps={fps} must be a number > 0")
     if ext == ".mp4" and (w % 2 or h % 2):
         raise VoxrayError(f"{path}: MP4 (H.264, yuv420p) needs an even width and height; got {w}x{h}")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise VoxrayError(f"{path}: the folder {parent} does not exist")
+    check_target(path)
     try:
         import imageio.v2 as iio2
         import imageio.v3 as iio3
@@ -160,11 +159,9 @@ def turntable(
                 rgb = rgb + (1.0 - premultiplied[..., 3:4]) * np.asarray(background, np.float32)
             yield np.round(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
 
-    from .export import _atomic_files
-
     advance, close = _progress(frames, progress, f"turntable {path.name}")
     try:
-        with _atomic_files([path]) as (tmp,):
+        with atomic_path(path) as tmp:
             if ext == ".gif":
                 with iio3.imopen(tmp, "w", plugin="pillow", extension=".gif") as writer:
                     for frame in frame_images():
