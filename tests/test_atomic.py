@@ -251,3 +251,10 @@ def test_write_image_detached_header_reads_back(tmp_path):
     np.testing.assert_array_equal(img.array, a)
     assert img.spacing == (0.5, 1.0, 2.0)
     os.remove(tmp_path / "vol.raw")
+
+
+def test_paraview_json_failing_at_the_flush_keeps_the_file(tmp_path, disk_full):
+    path = existing(tmp_path, "gray.json")
+    with pytest.raises(OSError, match="No space left"):
+        voxray.ColorTF([(0, 0, 0, 0), (1, 1, 1, 1)]).to_paraview_json(path, name="gray")
+    assert_untouched(path)

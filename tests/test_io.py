@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import SimpleITK as sitk
 
+from voxray.colortables import ColorTableEntry
 from voxray.errors import ColorFileError, ImageReadError, VoxrayError
 from voxray.io import (
     ImageData,
-    LabelEntry,
     from_vtk_image,
     read_colorfile,
     read_image,
@@ -447,22 +447,28 @@ def test_imagedata_validation():
 # --------------------------------------------------------------------------
 
 
+def entry(index, name, rgb255, alpha):
+    """The ColorTableEntry of a colour-file line (colours given 0-255, as the file has them)."""
+    return ColorTableEntry(index, name, tuple(c / 255.0 for c in rgb255), alpha)
+
+
 def test_frog_colorfile(shared_data):
     labels = read_colorfile(shared_data / "vtk-frogtissue-labels" / "colorfile.txt")
     assert len(labels) == 16
     assert [e.index for e in labels] == list(range(16))
-    assert labels[0] == LabelEntry(0, "background", (0, 0, 0), None)
-    assert labels[1] == LabelEntry(1, "blood", (250, 128, 114), None)
-    assert labels[7].name == "ileum" and labels[7].rgb == (135, 38, 87)
-    assert labels[15] == LabelEntry(15, "stomach", (221, 160, 221), None)
-    assert labels[1].rgba == pytest.approx((250 / 255, 128 / 255, 114 / 255, 1.0))
+    assert labels[0] == entry(0, "background", (0, 0, 0), None)
+    assert labels[1] == entry(1, "blood", (250, 128, 114), None)
+    assert labels[7].name == "ileum" and labels[7].rgb255 == (135, 38, 87)
+    assert labels[15] == entry(15, "stomach", (221, 160, 221), None)
+    assert labels[1].rgb == pytest.approx((250 / 255, 128 / 255, 114 / 255)) and labels[1].alpha is None
+    assert [e.line for e in labels[:3]] == [1, 2, 3]
 
 
 def test_frog_csv_with_header(shared_data):
     folder = shared_data / "vtk-frogtissue-labels"
     csv_labels = read_colorfile(folder / "frogtissue_labels.csv")
     assert csv_labels == read_colorfile(folder / "colorfile.txt")
-    assert csv_labels[13] == LabelEntry(13, "skeleton", (245, 222, 179), None)
+    assert csv_labels[13] == entry(13, "skeleton", (245, 222, 179), None)
 
 
 def test_colorfile_features(tmp_path):
@@ -477,7 +483,7 @@ def test_colorfile_features(tmp_path):
     )
     labels = read_colorfile(path)
     assert [e.index for e in labels] == [0, 1, 7]
-    assert labels[0] == LabelEntry(0, "background", (0, 0, 0), 0.0)
+    assert labels[0] == entry(0, "background", (0, 0, 0), 0.0)
     assert labels[1].name == "left, lung" and labels[1].alpha == 1.0
     assert labels[2].alpha == pytest.approx(128 / 255)
 
@@ -486,12 +492,12 @@ def test_colorfile_header_with_extra_and_alpha_columns(tmp_path):
     path = tmp_path / "labels.csv"
     path.write_text("Name,ID,Group,Red,Green,Blue,Alpha\nliver,3,organ,200,100,50,255\nfat,4,x,1,2,3,0\n")
     assert read_colorfile(path) == [
-        LabelEntry(3, "liver", (200, 100, 50), 1.0),
-        LabelEntry(4, "fat", (1, 2, 3), 0.0),
+        entry(3, "liver", (200, 100, 50), 1.0),
+        entry(4, "fat", (1, 2, 3), 0.0),
     ]
     # "label" is the name when another column is the index.
     path.write_text("index,label,r,g,b\n5,kidney,1,2,3\n")
-    assert read_colorfile(path) == [LabelEntry(5, "kidney", (1, 2, 3), None)]
+    assert read_colorfile(path) == [entry(5, "kidney", (1, 2, 3), None)]
 
 
 @pytest.mark.parametrize("delimiter", [";", "\t", "   "])
@@ -500,8 +506,8 @@ def test_colorfile_other_delimiters(tmp_path, delimiter):
     rows = [["0", "background", "0", "0", "0"], ["2", "brain", "245", "245", "220"]]
     path.write_text("".join(delimiter.join(r) + "\n" for r in rows))
     assert read_colorfile(path) == [
-        LabelEntry(0, "background", (0, 0, 0), None),
-        LabelEntry(2, "brain", (245, 245, 220), None),
+        entry(0, "background", (0, 0, 0), None),
+        entry(2, "brain", (245, 245, 220), None),
     ]
 
 

@@ -260,7 +260,7 @@ def test_the_examples_frog_labels_and_ct_as_a_scene(root, tmp_path):
 
 def test_a_colour_files_alpha_column_means_the_same_in_a_scene_and_on_the_cli(root, tmp_path):
     """``voxray render VOL --labels FILE --label-opacity X`` and a scene with ``labels``/``label_opacity``
-    read the same colour file the same way (the file's alpha column replaces the opacity, as in
+    read the same colour file the same way (the file's alpha column times the opacity, as in
     :meth:`LabelTable.from_colorfile`)."""
     d = root / "data"
     out = tmp_path / "cli.png"

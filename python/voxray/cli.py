@@ -379,7 +379,7 @@ def turntable(
         vol = voxray.read(input)
         kwargs: dict = {}
         if labels is not None:
-            kwargs["labels"] = voxray.LabelTable.from_colorfile(labels, opacity=label_opacity)
+            kwargs["labels"] = _label_table(labels, label_opacity)
         else:
             kwargs["cmap"] = cmap
             kwargs["range"] = value_range if value_range is not None else vol.range
@@ -392,12 +392,9 @@ def turntable(
 
 
 def _label_table(path: Path, opacity: float) -> "object":
-    """A LabelTable from any colour-table format; colour files keep ``from_colorfile``'s meaning of A."""
+    """A LabelTable from any colour-table format (detected), ``opacity`` times the file's alpha."""
     import voxray
-    from .colortables import detect_format
 
-    if detect_format(path) == "colorfile":
-        return voxray.LabelTable.from_colorfile(path, opacity=opacity)
     return voxray.LabelTable.from_file(path, opacity=opacity)
 
 

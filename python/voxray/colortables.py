@@ -5,8 +5,8 @@ depending on the format, an opacity and a visibility. Four formats are read and 
 
 ``"colorfile"``
     The plain ``index,name,R,G,B`` file (optional sixth column ``A``; RGB and A 0-255, A is opacity,
-    255 = opaque), as read by :func:`voxray.io.read_colorfile` (which also accepts a header line and
-    semicolon, tab or whitespace delimiters). Extension ``.csv``.
+    255 = opaque), with an optional header line naming the columns and comma, semicolon, tab or
+    whitespace delimiters (:func:`read_colorfile`). Extension ``.csv``.
 ``"slicer"``
     3D Slicer's colour table (``.ctbl``, ``vtkMRMLColorTableStorageNode``): lines ``id name R G B A``,
     all of R, G, B, A in 0-255 (A is opacity, 255 = opaque, as Slicer divides every value by 255 into
@@ -29,11 +29,13 @@ depending on the format, an opacity and a visibility. Four formats are read and 
     (``CTABreadASCII2`` in freesurfer/freesurfer ``utils/colortab.cpp``, commit 0a9851d4ecc:
     ``ai = (255 - t); /* alpha = 255-trans */``), and every entry of the shipped LUT has ``T = 0``.
 
-Reading returns :class:`ColorTableEntry` rows; :meth:`voxray.LabelTable.from_file` and
-:meth:`voxray.LabelTable.to_file` convert to and from a :class:`~voxray.LabelTable`.
+Every format reads into one model, :class:`ColorTableEntry` (colours 0-1 floats, ``alpha`` an
+opacity in 0-1 or None); :meth:`voxray.LabelTable.from_file` (and ``from_colorfile``, the same
+with ``format="colorfile"``) and :meth:`voxray.LabelTable.to_file` convert to and from a
+:class:`~voxray.LabelTable`.
 
-Opacity: an entry's ``alpha`` is the opacity the file gives the label (``None`` when the format
-has no alpha column); :meth:`LabelTable.from_file` multiplies it by its ``opacity`` argument.
+Opacity, one rule for every format: a label's opacity is the file's alpha for it (1 where the
+format or the line has none) times the ``opacity`` argument of ``from_file``/``from_colorfile``.
 
 Errors are :class:`voxray.ColorFileError` naming the file, the 1-based line, the field and the
 value; a duplicated id names both lines. Writers format everything first and then write a
@@ -55,8 +57,10 @@ Examples
 
 from __future__ import annotations
 
+import csv
 import os
 import re
+import shlex
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
@@ -71,6 +75,7 @@ __all__ = [
     "ColorTableEntry",
     "detect_format",
     "read_colortable",
+    "read_colorfile",
     "write_colortable",
     "table_from_entries",
     "entries_from_table",
@@ -272,12 +277,115 @@ def _check_duplicates(path: str, entries: List[ColorTableEntry]) -> None:
         seen[e.index] = e.line
 
 
-def _read_colorfile(path: str, text: str) -> List[ColorTableEntry]:
-    from .io import read_colorfile
+_INDEX_KEYS = ("index", "idx", "id", "label_id", "labelid", "label_index", "value", "no", "no.", "label")
+_NAME_KEYS = ("name", "label_name", "labelname", "structure", "structure_name", "abbreviation", "label")
+_CHANNEL_KEYS = {"R": ("r", "red"), "G": ("g", "green"), "B": ("b", "blue")}
+_ALPHA_KEYS = ("a", "alpha", "opacity")
 
-    del text  # read_colorfile reads the file itself (header, delimiters, duplicates)
-    return [ColorTableEntry(e.index, e.name, tuple(c / 255.0 for c in e.rgb), e.alpha)  # type: ignore[arg-type]
-            for e in read_colorfile(path)]
+
+def _as_int(text: str) -> Optional[int]:
+    return int(text) if re.fullmatch(r"[+-]?\d+", text) else None
+
+
+def _split_fields(line: str, delimiter: Optional[str]) -> List[str]:
+    if delimiter is None:
+        return shlex.split(line, posix=True)
+    row = next(csv.reader([line], delimiter=delimiter, skipinitialspace=True, strict=True))
+    return [f.strip() for f in row]
+
+
+def _detect_delimiter(line: str) -> Optional[str]:
+    for d in (",", ";", "\t"):
+        if d in line:
+            return d
+    return None  # whitespace
+
+
+def _channel(path: str, line: int, name: str, text: Optional[str]) -> int:
+    value = _as_int(text or "")
+    if value is None or not 0 <= value <= 255:
+        raise ColorFileError(path, line, f"{name} value {text!r} is not an integer in 0..255")
+    return value
+
+
+def _header_columns(path: str, line: int, raw: List[str], header: List[str]) -> Dict[str, Optional[int]]:
+    def find(keys: Sequence[str], exclude: Optional[int] = None) -> Optional[int]:
+        for key in keys:
+            for i, h in enumerate(header):
+                if h == key and i != exclude:
+                    return i
+        return None
+
+    cols: Dict[str, Optional[int]] = {}
+    cols["index"] = find(_INDEX_KEYS)
+    cols["name"] = find(_NAME_KEYS, exclude=cols["index"])
+    for ch, keys in _CHANNEL_KEYS.items():
+        cols[ch] = find(keys)
+    cols["A"] = find(_ALPHA_KEYS)
+    missing = [k for k in ("index", "R", "G", "B") if cols[k] is None]
+    if missing:
+        raise ColorFileError(
+            path, line,
+            f"first field {raw[0]!r} is not an integer index, so the line was taken as a header, "
+            f"but it has no {'/'.join(missing)} column (header: {','.join(raw)})",
+        )
+    return cols
+
+
+def _read_colorfile(path: str, text: str) -> List[ColorTableEntry]:
+    """The colour file: ``index,name,R,G,B[,A]`` lines, an optional header naming the columns,
+    comma/semicolon/tab/whitespace delimiters (see :func:`read_colorfile`)."""
+    lines = _content_lines(text)
+    if not lines:
+        raise ColorFileError(path, None, "no label entries (the file is empty or only has comments)")
+    delimiter = _detect_delimiter(lines[0][1])
+    rows: List[Tuple[int, List[str]]] = []
+    for n, line in lines:
+        try:
+            rows.append((n, _split_fields(line, delimiter)))
+        except (csv.Error, ValueError) as exc:
+            raise ColorFileError(path, n, f"cannot split the line into fields ({exc})") from None
+
+    # Column positions: header-defined, or the fixed index,name,R,G,B[,A] layout.
+    first_line, first = rows[0]
+    header: Optional[List[str]] = None
+    cols: Dict[str, Optional[int]] = {}
+    if first and _as_int(first[0]) is None:
+        header = [re.sub(r"[\s\-]+", "_", h.strip().lower()) for h in first]
+        rows = rows[1:]
+        cols = _header_columns(path, first_line, first, header)
+
+    entries: List[ColorTableEntry] = []
+    seen: Dict[int, int] = {}
+    for n, fields in rows:
+        if header is not None:
+            if len(fields) != len(header):
+                raise ColorFileError(
+                    path, n, f"expected {len(header)} fields as in the header on line {first_line}, got {len(fields)}"
+                )
+            got = {key: None if col is None else fields[col] for key, col in cols.items()}
+            idx_s, name, rs, gs, bs, as_ = (got[k] for k in ("index", "name", "R", "G", "B", "A"))
+        else:
+            if len(fields) not in (5, 6):
+                raise ColorFileError(
+                    path, n, f"expected 5 fields (index,name,R,G,B) or 6 (index,name,R,G,B,A), got {len(fields)}"
+                )
+            idx_s, name, rs, gs, bs = fields[:5]
+            as_ = fields[5] if len(fields) == 6 else None
+        index = _as_int(idx_s or "")
+        if index is None:
+            raise ColorFileError(path, n, f"index {idx_s!r} is not an integer")
+        if index < 0:
+            raise ColorFileError(path, n, f"index {index} is negative")
+        rgb = tuple(_channel(path, n, ch, v) / 255.0 for ch, v in (("R", rs), ("G", gs), ("B", bs)))
+        alpha = None if as_ is None else _channel(path, n, "A", as_) / 255.0
+        if index in seen:
+            raise ColorFileError(path, n, f"duplicate index {index} (already defined on line {seen[index]})")
+        seen[index] = n
+        entries.append(ColorTableEntry(index, name or "", rgb, alpha, True, n))  # type: ignore[arg-type]
+    if not entries:
+        raise ColorFileError(path, None, f"no label entries (only the header on line {first_line})")
+    return entries
 
 
 def _read_slicer(path: str, text: str) -> List[ColorTableEntry]:
@@ -387,6 +495,52 @@ def read_colortable(path: PathLike, *, format: Optional[str] = None) -> List[Col
         raise ColorFileError(p, None, "no label entries (the file is empty or only has comments)")
     _check_duplicates(p, entries)
     return entries
+
+
+def read_colorfile(path: PathLike) -> List[ColorTableEntry]:
+    """Reads a colour file (``index,name,R,G,B``, RGB 0..255): :func:`read_colortable` with
+    ``format="colorfile"``.
+
+    Format
+    ------
+    * One label per line: ``index,name,R,G,B`` or ``index,name,R,G,B,A``; ``index`` is an
+      integer >= 0, R, G, B (and A) are integers 0..255. ``A`` is opacity (255 = opaque, the 3D
+      Slicer colour-table convention); it is stored as ``alpha = A / 255``. FreeSurfer's LUT,
+      whose 4th colour column is a transparency, is a format of its own (``"freesurfer"``).
+    * Optional header: if the first entry line's first field is not an integer, the line is a
+      header naming the columns (case-insensitive). Then the columns used are the index
+      (``index``/``id``/``idx``/``value`` or ``label``), the name (``name``, or ``label`` when
+      another column is the index), ``R``/``red``, ``G``/``green``, ``B``/``blue`` and
+      optionally ``A``/``alpha``/``opacity`` (0..255); extra columns are ignored.
+    * Blank lines and lines starting with ``#`` are ignored; whitespace around fields is
+      stripped; names may be quoted (CSV rules).
+    * Delimiter: the first entry line decides: comma if it has one, else semicolon, else tab,
+      else whitespace (shell-like quoting).
+
+    Returns
+    -------
+    list of ColorTableEntry
+        In file order; ``rgb`` in [0, 1] (the file's values / 255).
+
+    Raises
+    ------
+    FileNotFoundError
+        The file does not exist.
+    ColorFileError
+        Wrong number of fields, non-integer or negative index, RGB/A not an integer in 0..255,
+        duplicate index (both lines are named), a header without the needed columns, or no
+        entries at all. ``.line`` is the 1-based line number (None for whole-file problems).
+
+    Examples
+    --------
+    >>> import os, pathlib, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "colors.txt")
+    >>> _ = pathlib.Path(path).write_text("0,background,0,0,0\\n2,brain,255,255,0,128\\n")
+    >>> entry = read_colorfile(path)[1]
+    >>> entry.name, entry.rgb255, round(entry.alpha, 3)
+    ('brain', (255, 255, 0), 0.502)
+    """
+    return read_colortable(path, format="colorfile")
 
 
 # --------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""Reading and writing volumes and label colour files.
+"""Reading and writing volumes.
 
 Images are read with SimpleITK (MetaImage ``.mha/.mhd``, NRRD ``.nrrd/.nhdr``,
 NIfTI ``.nii/.nii.gz``, legacy VTK structured points ``.vtk``, TIFF stacks,
@@ -8,8 +8,9 @@ a C-contiguous numpy array indexed ``[k, j, i]`` (x fastest, the order of
 
     world = origin + direction @ (spacing * [i, j, k])
 
-Conversions to and from VTK (``vtkImageData``) and pyvista (``pyvista.ImageData``)
-are provided; vtk and pyvista are optional and imported only when used.
+Conversions to and from VTK (``vtkImageData``) and pyvista (``pyvista.ImageData``) are in
+:mod:`voxray.interop`, label colour files in :mod:`voxray.colortables`; ``read_colorfile``,
+``from_vtk_image``, ``to_vtk_image`` and ``to_pyvista`` stay importable from here.
 
 Examples
 --------
@@ -18,18 +19,16 @@ Examples
 >>> image.array.shape, image.spacing                          # doctest: +SKIP
 ((136, 470, 500), (1.0, 1.0, 1.5))
 >>> labels = read_colorfile("colorfile.txt")                  # doctest: +SKIP
->>> labels[1]                                                 # doctest: +SKIP
-LabelEntry(index=1, name='blood', rgb=(250, 128, 114), alpha=None)
+>>> labels[1].name, labels[1].rgb255                          # doctest: +SKIP
+('blood', (250, 128, 114))
 """
 
 from __future__ import annotations
 
-import csv
 import errno
 import math
 import os
 import re
-import shlex
 import tempfile
 import zlib
 from dataclasses import dataclass, field
@@ -38,16 +37,13 @@ from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Un
 import numpy as np
 
 from ._atomic import atomic_folder, check_target
-from .errors import ColorFileError, ImageReadError, VoxrayError
+from .errors import ImageReadError, VoxrayError
 
 if TYPE_CHECKING:  # pragma: no cover
-    import pyvista
     import SimpleITK as sitk
-    from vtkmodules.vtkCommonDataModel import vtkImageData
 
 __all__ = [
     "ImageData",
-    "LabelEntry",
     "SUPPORTED_DTYPES",
     "read_image",
     "write_image",
@@ -941,427 +937,17 @@ def write_image(
         raise VoxrayError(f"{p}: cannot write image" + (f"\n{detail}" if detail else "")) from None
 
 
-# --------------------------------------------------------------------------
-# Label colour files
-# --------------------------------------------------------------------------
+# Colour files are read by voxray.colortables and VTK/pyvista images converted by voxray.interop;
+# these names stay importable from voxray.io, where they were documented.
+from .colortables import read_colorfile  # noqa: E402
+
+_INTEROP = ("from_vtk_image", "to_vtk_image", "to_pyvista")
 
 
-@dataclass(frozen=True)
-class LabelEntry:
-    """One row of a label colour file.
+def __getattr__(name: str) -> Any:
+    # interop imports this module, so its names are looked up on first use, not imported here.
+    if name in _INTEROP:
+        from . import interop
 
-    Attributes
-    ----------
-    index : int
-        Label id (voxel value), >= 0.
-    name : str
-        Label name (may be empty).
-    rgb : tuple of 3 int
-        Colour, each 0..255.
-    alpha : float or None
-        Opacity in [0, 1] (the file's 0..255 ``A`` column divided by 255), or
-        None when the file has no alpha column.
-
-    Examples
-    --------
-    >>> LabelEntry(1, "blood", (250, 128, 114), None).rgba
-    (0.9803921568627451, 0.5019607843137255, 0.4470588235294118, 1.0)
-    """
-
-    index: int
-    name: str
-    rgb: Tuple[int, int, int]
-    alpha: Optional[float] = None
-
-    @property
-    def rgba(self) -> Tuple[float, float, float, float]:
-        """Colour as floats in [0, 1]; alpha 1.0 when the file gave none."""
-        r, g, b = (c / 255.0 for c in self.rgb)
-        return (r, g, b, 1.0 if self.alpha is None else self.alpha)
-
-
-_INT_RE = re.compile(r"[+-]?\d+")
-
-_INDEX_KEYS = ("index", "idx", "id", "label_id", "labelid", "label_index", "value", "no", "no.", "label")
-_NAME_KEYS = ("name", "label_name", "labelname", "structure", "structure_name", "abbreviation", "label")
-_CHANNEL_KEYS = {"R": ("r", "red"), "G": ("g", "green"), "B": ("b", "blue")}
-_ALPHA_KEYS = ("a", "alpha", "opacity")
-
-
-def _as_int(text: str) -> Optional[int]:
-    return int(text) if _INT_RE.fullmatch(text) else None
-
-
-def _split_fields(line: str, delimiter: Optional[str]) -> List[str]:
-    if delimiter is None:
-        return shlex.split(line, posix=True)
-    row = next(csv.reader([line], delimiter=delimiter, skipinitialspace=True, strict=True))
-    return [f.strip() for f in row]
-
-
-def _detect_delimiter(line: str) -> Optional[str]:
-    for d in (",", ";", "\t"):
-        if d in line:
-            return d
-    return None  # whitespace
-
-
-def read_colorfile(path: PathLike) -> List[LabelEntry]:
-    """Read a label colour table (``index,name,R,G,B``, RGB 0..255).
-
-    Format
-    ------
-    * One label per line: ``index,name,R,G,B`` or ``index,name,R,G,B,A``;
-      ``index`` is an integer >= 0, R, G, B (and A) are integers 0..255.
-      ``A`` is opacity (255 = opaque, the 3D Slicer colour-table convention);
-      it is stored as ``alpha = A / 255``.  FreeSurfer's LUT, whose 4th colour
-      column is a transparency, is not detected: its ``A`` would be misread.
-    * Optional header: if the first entry line's first field is not an
-      integer, the line is a header naming the columns (case-insensitive).
-      Then the columns used are the index (``index``/``id``/``idx``/``value``
-      or ``label``), the name (``name``, or ``label`` when another column is the
-      index), ``R``/``red``, ``G``/``green``, ``B``/``blue`` and optionally
-      ``A``/``alpha``/``opacity`` (0..255); extra columns are ignored.
-    * Blank lines and lines starting with ``#`` are ignored; whitespace
-      around fields is stripped; names may be quoted (CSV rules).
-    * Delimiter: the first entry line decides: comma if it has one, else
-      semicolon, else tab, else whitespace (shell-like quoting).
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        The colour file.
-
-    Returns
-    -------
-    list of LabelEntry
-        In file order.
-
-    Raises
-    ------
-    FileNotFoundError
-        The file does not exist.
-    ColorFileError
-        Wrong number of fields, non-integer or negative index, RGB/A not an
-        integer in 0..255, duplicate index (both lines are named), a header
-        without the needed columns, or no entries at all.  ``.line`` is the
-        1-based line number (None for whole-file problems).
-
-    Examples
-    --------
-    >>> labels = read_colorfile("colorfile.txt")              # doctest: +SKIP
-    >>> labels[2].name, labels[2].rgb                         # doctest: +SKIP
-    ('brain', (245, 245, 220))
-    """
-    p = os.fspath(path)
-    if not os.path.exists(p):
-        raise _not_found(p)
-    if os.path.isdir(p):
-        raise ColorFileError(p, None, "is a folder, not a colour file")
-    try:
-        with open(p, encoding="utf-8-sig", newline="") as f:
-            text = f.read()
-    except UnicodeDecodeError as exc:
-        raise ColorFileError(p, None, f"not a UTF-8 text file (byte {exc.start}: {exc.reason})") from None
-
-    entries_lines = [
-        (n, line)
-        for n, line in enumerate(text.splitlines(), start=1)
-        if line.strip() and not line.lstrip().startswith("#")
-    ]
-    if not entries_lines:
-        raise ColorFileError(p, None, "no label entries (the file is empty or only has comments)")
-
-    delimiter = _detect_delimiter(entries_lines[0][1])
-
-    rows: List[Tuple[int, List[str]]] = []
-    for n, line in entries_lines:
-        try:
-            fields = _split_fields(line, delimiter)
-        except (csv.Error, ValueError) as exc:
-            raise ColorFileError(p, n, f"cannot split the line into fields ({exc})") from None
-        rows.append((n, fields))
-
-    # Column positions: header-defined, or the fixed index,name,R,G,B[,A] layout.
-    first_line, first = rows[0]
-    header: Optional[List[str]] = None
-    if first and _as_int(first[0]) is None:
-        header = [re.sub(r"[\s\-]+", "_", h.strip().lower()) for h in first]
-        rows = rows[1:]
-        cols = _header_columns(p, first_line, first, header)
-    else:
-        cols = None
-
-    entries: List[LabelEntry] = []
-    seen: Dict[int, int] = {}
-    for n, fields in rows:
-        if header is not None:
-            if len(fields) != len(header):
-                raise ColorFileError(
-                    p, n,
-                    f"expected {len(header)} fields as in the header on line {first_line}, "
-                    f"got {len(fields)}",
-                )
-            assert cols is not None
-            get = lambda key: None if cols[key] is None else fields[cols[key]]  # noqa: E731
-            idx_s, name, rs, gs, bs, as_ = (get(k) for k in ("index", "name", "R", "G", "B", "A"))
-        else:
-            if len(fields) not in (5, 6):
-                raise ColorFileError(
-                    p, n,
-                    "expected 5 fields (index,name,R,G,B) or 6 (index,name,R,G,B,A), "
-                    f"got {len(fields)}",
-                )
-            idx_s, name, rs, gs, bs = fields[:5]
-            as_ = fields[5] if len(fields) == 6 else None
-
-        index = _as_int(idx_s or "")
-        if index is None:
-            raise ColorFileError(p, n, f"index {idx_s!r} is not an integer")
-        if index < 0:
-            raise ColorFileError(p, n, f"index {index} is negative")
-        rgb = tuple(_channel(p, n, ch, s) for ch, s in (("R", rs), ("G", gs), ("B", bs)))
-        alpha = None if as_ is None else _channel(p, n, "A", as_) / 255.0
-        if index in seen:
-            raise ColorFileError(
-                p, n, f"duplicate index {index} (already defined on line {seen[index]})"
-            )
-        seen[index] = n
-        entries.append(LabelEntry(index, name or "", rgb, alpha))  # type: ignore[arg-type]
-
-    if not entries:
-        raise ColorFileError(p, None, f"no label entries (only the header on line {first_line})")
-    return entries
-
-
-def _channel(path: str, line: int, name: str, text: Optional[str]) -> int:
-    value = _as_int(text or "")
-    if value is None or not 0 <= value <= 255:
-        raise ColorFileError(path, line, f"{name} value {text!r} is not an integer in 0..255")
-    return value
-
-
-def _header_columns(
-    path: str, line: int, raw: List[str], header: List[str]
-) -> Dict[str, Optional[int]]:
-    def find(keys: Sequence[str], exclude: Optional[int] = None) -> Optional[int]:
-        for key in keys:
-            for i, h in enumerate(header):
-                if h == key and i != exclude:
-                    return i
-        return None
-
-    cols: Dict[str, Optional[int]] = {}
-    cols["index"] = find(_INDEX_KEYS)
-    cols["name"] = find(_NAME_KEYS, exclude=cols["index"])
-    for ch, keys in _CHANNEL_KEYS.items():
-        cols[ch] = find(keys)
-    cols["A"] = find(_ALPHA_KEYS)
-    missing = [k for k in ("index", "R", "G", "B") if cols[k] is None]
-    if missing:
-        raise ColorFileError(
-            path, line,
-            f"first field {raw[0]!r} is not an integer index, so the line was taken as a header, "
-            f"but it has no {'/'.join(missing)} column (header: {','.join(raw)})",
-        )
-    return cols
-
-
-# --------------------------------------------------------------------------
-# VTK / pyvista
-# --------------------------------------------------------------------------
-
-
-def _import_vtk(func: str):
-    try:
-        from vtkmodules.util import numpy_support
-        from vtkmodules.vtkCommonDataModel import vtkImageData
-    except ImportError as exc:
-        raise ImportError(f"{func} needs the 'vtk' package: pip install vtk") from exc
-    return vtkImageData, numpy_support
-
-
-def from_vtk_image(obj: "vtkImageData", scalars: Optional[str] = None) -> ImageData:
-    """Wrap a ``vtkImageData`` (or ``pyvista.ImageData``) as :class:`ImageData` without copying.
-
-    Parameters
-    ----------
-    obj : vtkImageData or pyvista.ImageData
-        The image; its point data holds the voxels.
-    scalars : str, optional
-        Name of the point array to use.  Default: the active scalars, or the
-        only point array if there is exactly one.
-
-    Returns
-    -------
-    ImageData
-        ``array`` is a view of the VTK array (no copy), reshaped to
-        ``(nz, ny, nx)``; changing the VTK data changes it.  The geometry
-        includes the extent's start (``origin`` is the world position of the
-        first point) and folds negative VTK spacings into ``direction``.
-        64-bit integer arrays (pyvista's default for integer data) are copied
-        exactly to int32/uint32 if their values fit.
-
-    Raises
-    ------
-    TypeError
-        *obj* is not a vtkImageData.
-    VoxrayError
-        No point scalars, several components, or an unsupported type.
-    ImportError
-        vtk is not installed.
-
-    Examples
-    --------
-    >>> import pyvista as pv, numpy as np                      # doctest: +SKIP
-    >>> grid = pv.ImageData(dimensions=(4, 3, 2), spacing=(1, 1, 2))   # doctest: +SKIP
-    >>> grid.point_data["density"] = np.arange(24, dtype=np.float32)  # doctest: +SKIP
-    >>> from_vtk_image(grid).array.shape                       # doctest: +SKIP
-    (2, 3, 4)
-    """
-    vtkImageData, numpy_support = _import_vtk("from_vtk_image")
-    if not isinstance(obj, vtkImageData):
-        raise TypeError(f"expected a vtkImageData or pyvista.ImageData, got {type(obj).__name__}")
-    what = f"{type(obj).__name__}"
-    pd = obj.GetPointData()
-    names = [pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays())]
-    if scalars is not None:
-        arr = pd.GetAbstractArray(scalars)
-        if arr is None:
-            raise VoxrayError(f"{what} has no point array named {scalars!r} (point arrays: {names})")
-    else:
-        arr = pd.GetScalars()
-        if arr is None and len(names) == 1:
-            arr = pd.GetAbstractArray(0)
-        if arr is None:
-            if names:
-                raise VoxrayError(
-                    f"{what} has several point arrays {names} and none is the active scalars; "
-                    "pass scalars=<name>"
-                )
-            cd = obj.GetCellData()
-            cell = [cd.GetArrayName(i) for i in range(cd.GetNumberOfArrays())]
-            hint = (
-                f" (it has cell data {cell}: convert with vtkCellDataToPointData or "
-                "pyvista's cell_data_to_point_data())"
-                if cell else ""
-            )
-            raise VoxrayError(f"{what} has no point scalars{hint}")
-    name = arr.GetName()
-    if not arr.IsA("vtkDataArray"):
-        raise VoxrayError(f"{what} point array {name!r} is a {arr.GetClassName()}, not numeric")
-    if arr.GetNumberOfComponents() != 1:
-        raise VoxrayError(
-            f"{what} point array {name!r} has {arr.GetNumberOfComponents()} components per "
-            "point; voxray renders scalar volumes"
-        )
-    dims = tuple(int(d) for d in obj.GetDimensions())
-    if 0 in dims:
-        raise VoxrayError(f"{what} is empty (dimensions {dims})")
-    npts = int(np.prod(dims))
-    if arr.GetNumberOfTuples() != npts:
-        raise VoxrayError(
-            f"{what} point array {name!r} has {arr.GetNumberOfTuples()} values, "
-            f"dimensions {dims} need {npts}"
-        )
-    try:
-        flat = numpy_support.vtk_to_numpy(arr)
-    except Exception as exc:  # e.g. vtkBitArray
-        raise VoxrayError(
-            f"{what} point array {name!r} has unsupported type {arr.GetDataTypeAsString()} ({exc})"
-        ) from None
-    if flat.dtype in (np.dtype(np.int64), np.dtype(np.uint64)):
-        narrowed = _narrow_64bit(flat)
-        if narrowed is None:
-            raise VoxrayError(
-                f"{what} point array {name!r} has 64-bit integers with values "
-                f"{flat.min()}..{flat.max()}, outside the int32/uint32 range voxray supports"
-            )
-        flat = narrowed
-    if flat.dtype not in SUPPORTED_DTYPES:
-        raise VoxrayError(
-            f"{what} point array {name!r} has unsupported type {flat.dtype}; "
-            f"voxray supports {_dtype_list()}"
-        )
-    nx, ny, nz = dims
-    volume = flat.reshape(nz, ny, nx)  # a view: vtk_to_numpy shares the VTK buffer
-
-    m = obj.GetDirectionMatrix()
-    direction = np.array([[m.GetElement(r, c) for c in range(3)] for r in range(3)], dtype=np.float64)
-    spacing = np.array(obj.GetSpacing(), dtype=np.float64)
-    if np.any(spacing == 0):
-        raise VoxrayError(f"{what} has a zero spacing {tuple(spacing)}")
-    extent = obj.GetExtent()
-    start = np.array(extent[0::2], dtype=np.float64)
-    origin = np.array(obj.GetOrigin(), dtype=np.float64) + direction @ (spacing * start)
-    negative = spacing < 0
-    direction[:, negative] *= -1.0
-    direction += 0.0  # no negative zeros
-    spacing = np.abs(spacing)
-    return ImageData(volume, tuple(spacing), tuple(origin), direction, path=None)
-
-
-def to_vtk_image(image: ImageData, name: str = "scalars") -> "vtkImageData":
-    """Make a ``vtkImageData`` that shares the voxel memory of *image*.
-
-    Parameters
-    ----------
-    image : ImageData
-    name : str
-        Name of the point-scalar array.
-
-    Returns
-    -------
-    vtkImageData
-        Dimensions, spacing, origin and direction matrix from *image*; the
-        point scalars are a no-copy view of ``image.array`` (keep in mind that
-        writes through either side are visible in the other).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> vimg = to_vtk_image(ImageData(np.zeros((2, 3, 4), np.int16)))   # doctest: +SKIP
-    >>> vimg.GetDimensions()                                             # doctest: +SKIP
-    (4, 3, 2)
-    """
-    vtkImageData, numpy_support = _import_vtk("to_vtk_image")
-    if not isinstance(image, ImageData):
-        raise TypeError(f"expected ImageData, got {type(image).__name__}")
-    out = vtkImageData()
-    nx, ny, nz = image.dims
-    out.SetDimensions(nx, ny, nz)
-    out.SetSpacing(*image.spacing)
-    out.SetOrigin(*image.origin)
-    out.SetDirectionMatrix(*(float(v) for v in image.direction.ravel()))
-    flat = image.array.reshape(-1)  # C-contiguous: a view
-    varr = numpy_support.numpy_to_vtk(flat, deep=False)  # keeps a reference to flat
-    varr.SetName(name)
-    out.GetPointData().SetScalars(varr)
-    return out
-
-
-def to_pyvista(image: ImageData, name: str = "scalars") -> "pyvista.ImageData":
-    """Make a ``pyvista.ImageData`` sharing the voxel memory of *image*.
-
-    Parameters
-    ----------
-    image : ImageData
-    name : str
-        Name of the point-scalar array (made the active scalars).
-
-    Returns
-    -------
-    pyvista.ImageData
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> grid = to_pyvista(ImageData(np.zeros((2, 3, 4), np.uint8)))      # doctest: +SKIP
-    >>> grid.dimensions                                                  # doctest: +SKIP
-    (4, 3, 2)
-    """
-    try:
-        import pyvista
-    except ImportError as exc:
-        raise ImportError("to_pyvista needs the 'pyvista' package: pip install pyvista") from exc
-    return pyvista.wrap(to_vtk_image(image, name=name))
+        return getattr(interop, name)
+    raise AttributeError(f"module 'voxray.io' has no attribute {name!r}")

@@ -81,10 +81,6 @@ __all__ = [
     "color_from_paraview",
     "opacity_from_paraview",
     "write_paraview_json",
-    "color_from_vtk",
-    "color_to_vtk",
-    "opacity_from_vtk",
-    "opacity_to_vtk",
 ]
 
 PathLike = Union[str, "os.PathLike[str]"]
@@ -549,6 +545,8 @@ def color_from_paraview(source: Union[PathLike, Mapping, Sequence], *, name: Opt
         raise VoxrayError(f"{label}: unknown ColorSpace {p.get('ColorSpace')!r}; ParaView's are "
                           "RGB, HSV, Lab, Lab/CIEDE2000, Diverging, Step")
     space = _PV_COLOR_SPACES[space_key]
+    from .interop import _sample_vtk_color, _vtk_color_class
+
     try:
         if space == "RGB" and not log:
             return ColorTF([tuple(row) for row in values])
@@ -637,137 +635,14 @@ def write_paraview_json(path: PathLike, color: ColorTF, *, name: str, opacity: O
     write_text(path, json.dumps([preset], indent=2) + "\n")
 
 
-# --------------------------------------------------------------------------
-# VTK transfer functions
-# --------------------------------------------------------------------------
+_INTEROP = ("color_from_vtk", "color_to_vtk", "opacity_from_vtk", "opacity_to_vtk")
 
 
-def _vtk_color_class():
-    try:
-        from vtkmodules.vtkRenderingCore import vtkColorTransferFunction
-    except ImportError as exc:  # pragma: no cover - vtk is a test dependency
-        raise ImportError("converting to or from VTK needs the 'vtk' package: pip install vtk") from exc
-    return vtkColorTransferFunction
+def __getattr__(name: str) -> Any:
+    # The VTK transfer-function converters live in voxray.interop (which imports the modules this
+    # one does); these names stay importable from here, looked up on first use.
+    if name in _INTEROP:
+        from . import interop
 
-
-def _vtk_piecewise_class():
-    try:
-        from vtkmodules.vtkCommonDataModel import vtkPiecewiseFunction
-    except ImportError as exc:  # pragma: no cover
-        raise ImportError("converting to or from VTK needs the 'vtk' package: pip install vtk") from exc
-    return vtkPiecewiseFunction
-
-
-def _check_vtk(function: Any, cls_name: str) -> None:
-    if not (hasattr(function, "IsA") and function.IsA(cls_name)):
-        raise VoxrayError(f"expected a {cls_name}, got {type(function).__name__}")
-    if function.GetSize() == 0:
-        raise VoxrayError(f"the {cls_name} has no points")
-    if not function.GetClamping():
-        raise VoxrayError(f"the {cls_name} has clamping off (0 outside its points); voxray's functions clamp "
-                          "to the end values like VTK's default: call SetClamping(True) first if that is intended")
-
-
-def _sample_xs(nodes: np.ndarray, n: int, log: bool) -> np.ndarray:
-    n = int(n)
-    if n < 2:
-        raise VoxrayError(f"n={n}: at least 2 samples are needed")
-    lo, hi = float(nodes.min()), float(nodes.max())
-    if hi <= lo:
-        return np.array([lo])
-    grid = np.geomspace(lo, hi, n) if log and lo > 0 else np.linspace(lo, hi, n)
-    return np.union1d(nodes, grid)
-
-
-def _sample_vtk_color(function: Any, nodes: np.ndarray, n: int, log: bool) -> ColorTF:
-    xs = _sample_xs(np.asarray(nodes, dtype=np.float64), n, log)
-    # VTK's HSV/Lab conversions can land a rounding error outside [0, 1]
-    return ColorTF([(float(x), *(min(max(float(c), 0.0), 1.0) for c in function.GetColor(float(x)))) for x in xs])
-
-
-def color_from_vtk(function: Any, *, n: int = 256) -> ColorTF:
-    """A :class:`~voxray.ColorTF` from a ``vtkColorTransferFunction``.
-
-    RGB functions with linear scale convert node by node (``GetNodeValue``: x, r, g, b, midpoint,
-    sharpness), exactly. Other colour spaces (HSV, Lab, Diverging, Step), log scale and
-    ``Discretize`` are evaluated by VTK (``GetColor``) at the nodes and ``n`` samples between the
-    ends. A function with clamping off is refused (voxray's clamp).
-
-    Examples
-    --------
-    >>> from vtkmodules.vtkRenderingCore import vtkColorTransferFunction  # doctest: +SKIP
-    >>> f = vtkColorTransferFunction(); _ = f.AddRGBPoint(0, 1, 0, 0, 0.3, 0.2); _ = f.AddRGBPoint(9, 0, 0, 1)  # doctest: +SKIP
-    >>> color_from_vtk(f).points[0]  # doctest: +SKIP
-    (0.0, 1.0, 0.0, 0.0, 0.3, 0.2)
-    """
-    _check_vtk(function, "vtkColorTransferFunction")
-    nodes = []
-    for i in range(function.GetSize()):
-        node = [0.0] * 6
-        function.GetNodeValue(i, node)
-        nodes.append(tuple(float(v) for v in node))
-    discretize = getattr(function, "GetDiscretize", lambda: 0)()  # vtkDiscretizableColorTransferFunction
-    plain = function.GetColorSpace() == 0 and function.GetScale() == 0 and not discretize
-    if plain:
-        return ColorTF(nodes)
-    return _sample_vtk_color(function, np.array([p[0] for p in nodes]), n, function.GetScale() == 1)
-
-
-def color_to_vtk(color: ColorTF) -> Any:
-    """A ``vtkColorTransferFunction`` (RGB, clamping on) with the nodes of ``color``, midpoint and sharpness kept.
-
-    Examples
-    --------
-    >>> color_to_vtk(ColorTF([(0, 0, 0, 0), (2, 1, 1, 1)])).GetColor(1.0)  # doctest: +SKIP
-    (0.5, 0.5, 0.5)
-    """
-    if not isinstance(color, ColorTF):
-        raise VoxrayError(f"expected a voxray.ColorTF, got {type(color).__name__}")
-    out = _vtk_color_class()()
-    out.SetColorSpaceToRGB()
-    out.SetClamping(True)
-    for x, r, g, b, mid, sharp in color.points:
-        out.AddRGBPoint(x, r, g, b, mid, sharp)
-    return out
-
-
-def opacity_from_vtk(function: Any, *, n: int = 256) -> OpacityTF:
-    """An :class:`~voxray.OpacityTF` from a ``vtkPiecewiseFunction`` (x, y, midpoint, sharpness per node).
-
-    A function with ``UseLogScale`` on is evaluated by VTK (``GetValue``) at the nodes and ``n``
-    log-spaced samples. Clamping off is refused.
-
-    Examples
-    --------
-    >>> from vtkmodules.vtkCommonDataModel import vtkPiecewiseFunction  # doctest: +SKIP
-    >>> f = vtkPiecewiseFunction(); _ = f.AddPoint(0, 0); _ = f.AddPoint(100, 0.8, 0.3, 0.9)  # doctest: +SKIP
-    >>> opacity_from_vtk(f).points[1]  # doctest: +SKIP
-    (100.0, 0.8, 0.3, 0.9)
-    """
-    _check_vtk(function, "vtkPiecewiseFunction")
-    nodes = []
-    for i in range(function.GetSize()):
-        node = [0.0] * 4
-        function.GetNodeValue(i, node)
-        nodes.append(tuple(float(v) for v in node))
-    if getattr(function, "GetUseLogScale", lambda: False)():
-        xs = _sample_xs(np.array([p[0] for p in nodes]), n, True)
-        return OpacityTF([(float(x), min(max(float(function.GetValue(float(x))), 0.0), 1.0)) for x in xs])
-    return OpacityTF(nodes)
-
-
-def opacity_to_vtk(opacity: OpacityTF) -> Any:
-    """A ``vtkPiecewiseFunction`` (clamping on) with the nodes of ``opacity``, midpoint and sharpness kept.
-
-    Examples
-    --------
-    >>> opacity_to_vtk(OpacityTF([(0, 0.0), (4, 1.0)])).GetValue(1.0)  # doctest: +SKIP
-    0.25
-    """
-    if not isinstance(opacity, OpacityTF):
-        raise VoxrayError(f"expected a voxray.OpacityTF, got {type(opacity).__name__}")
-    out = _vtk_piecewise_class()()
-    out.SetClamping(True)
-    for x, y, mid, sharp in opacity.points:
-        out.AddPoint(x, y, mid, sharp)
-    return out
+        return getattr(interop, name)
+    raise AttributeError(f"module 'voxray.presets' has no attribute {name!r}")

@@ -602,14 +602,7 @@ class _SceneReader:
         if a.dtype.kind == "f" and not np.all(np.mod(a, 1) == 0):
             raise self.fail(f"{at}.labels", f"{spec['path']} holds non-integer values ({a.dtype}); a label table needs integer labels")
         try:
-            # A colour file keeps from_colorfile's meaning of its A column (it replaces the
-            # opacity), as `voxray render --labels` reads it; the other formats go through from_file.
-            from .colortables import detect_format
-
-            if detect_format(path) == "colorfile":
-                table = LabelTable.from_colorfile(path, opacity=opacity, background=background)
-            else:
-                table = LabelTable.from_file(path, opacity=opacity, background=background)
+            table = LabelTable.from_file(path, opacity=opacity, background=background)
         except VoxrayError as exc:
             raise self.fail(f"{at}.labels", str(exc)) from None
         present = set(np.unique(a).astype(np.int64).tolist())

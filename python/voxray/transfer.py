@@ -212,7 +212,7 @@ class ColorTF:
     def from_vtk(cls, function: Any, *, n: int = 256) -> "ColorTF":
         """Converts a ``vtkColorTransferFunction`` (nodes with midpoint and sharpness).
 
-        See :func:`voxray.presets.color_from_vtk`.
+        See :func:`voxray.interop.color_from_vtk`.
 
         Examples
         --------
@@ -221,7 +221,7 @@ class ColorTF:
         >>> ColorTF.from_vtk(f).points[1]  # doctest: +SKIP
         (1.0, 1.0, 1.0, 1.0, 0.5, 0.0)
         """
-        from .presets import color_from_vtk
+        from .interop import color_from_vtk
 
         return color_from_vtk(function, n=n)
 
@@ -233,7 +233,7 @@ class ColorTF:
         >>> ColorTF([(0, 0, 0, 0), (1, 1, 1, 1)]).to_vtk().GetColor(0.5)  # doctest: +SKIP
         (0.5, 0.5, 0.5)
         """
-        from .presets import color_to_vtk
+        from .interop import color_to_vtk
 
         return color_to_vtk(self)
 
@@ -317,7 +317,7 @@ class OpacityTF:
     def from_vtk(cls, function: Any, *, n: int = 256) -> "OpacityTF":
         """Converts a ``vtkPiecewiseFunction`` (nodes with midpoint and sharpness).
 
-        See :func:`voxray.presets.opacity_from_vtk`.
+        See :func:`voxray.interop.opacity_from_vtk`.
 
         Examples
         --------
@@ -326,7 +326,7 @@ class OpacityTF:
         >>> OpacityTF.from_vtk(f).points[1]  # doctest: +SKIP
         (255.0, 0.3, 0.25, 0.5)
         """
-        from .presets import opacity_from_vtk
+        from .interop import opacity_from_vtk
 
         return opacity_from_vtk(function, n=n)
 
@@ -338,7 +338,7 @@ class OpacityTF:
         >>> OpacityTF([(0, 0.0), (1, 1.0)]).to_vtk().GetValue(0.25)  # doctest: +SKIP
         0.25
         """
-        from .presets import opacity_to_vtk
+        from .interop import opacity_to_vtk
 
         return opacity_to_vtk(self)
 
@@ -411,24 +411,18 @@ class LabelTable:
     @classmethod
     def from_colorfile(cls, path: Union[str, "os.PathLike[str]"], *, opacity: float = 1.0, background: Optional[int] = 0,
                        missing: str = "color") -> "LabelTable":
-        """Reads a label colour file: lines ``index,name,R,G,B`` with RGB 0-255 (optional header).
+        """Reads a label colour file (lines ``index,name,R,G,B[,A]``, 0-255, optional header):
+        :meth:`from_file` with ``format="colorfile"``.
 
-        An optional sixth column gives the label's alpha (0-255) and overrides ``opacity``.
+        Each label's opacity is the file's ``A / 255`` (1 where there is no ``A`` column) times
+        ``opacity``, the rule of every format.
 
         Examples
         --------
         >>> import voxray
         >>> t = voxray.LabelTable.from_colorfile("colorfile.txt", opacity=0.25)  # doctest: +SKIP
         """
-        from .io import read_colorfile
-
-        entries = read_colorfile(path)
-        table = cls({e.index: e.rgb for e in entries}, opacity=opacity, names={e.index: e.name for e in entries},
-                    background=background, missing=missing, scale=255.0)
-        for e in entries:
-            if e.alpha is not None and e.index != background:
-                table.set_opacity(e.index, float(e.alpha))
-        return table
+        return cls.from_file(path, format="colorfile", opacity=opacity, background=background, missing=missing)
 
     @classmethod
     def from_file(cls, path: Union[str, "os.PathLike[str]"], *, format: Optional[str] = None, opacity: float = 1.0,
@@ -442,8 +436,8 @@ class LabelTable:
         format : {"colorfile", "slicer", "itksnap", "freesurfer"}, optional
             Default: detected from the extension, then the content.
         opacity : float
-            Multiplies each label's opacity from the file (1 where the file has none). Unlike
-            :meth:`from_colorfile`, where a colour file's ``A`` column replaces ``opacity``.
+            Multiplies each label's opacity from the file (1 where the file has none); the same
+            rule for every format.
         background, missing
             As for :class:`LabelTable`.
 

@@ -199,19 +199,19 @@ class Volume:
     @classmethod
     def from_vtk(cls, image: Any, *, scalars: Optional[str] = None) -> "Volume":
         """A volume from a ``vtkImageData`` or ``pyvista.ImageData`` (point scalars, no copy)."""
-        from .io import from_vtk_image
+        from .interop import from_vtk_image
 
         return cls._from_image_data(from_vtk_image(image, scalars))
 
     def to_vtk(self) -> Any:
         """This volume as a ``vtkImageData`` (needs the ``vtk`` package)."""
-        from .io import to_vtk_image
+        from .interop import to_vtk_image
 
         return to_vtk_image(self._image_data())
 
     def to_pyvista(self) -> Any:
         """This volume as a ``pyvista.ImageData`` (needs ``pyvista``)."""
-        from .io import to_pyvista
+        from .interop import to_pyvista
 
         return to_pyvista(self._image_data())
 
