@@ -48,9 +48,6 @@ __all__ = [
     "read_image",
     "write_image",
     "read_colorfile",
-    "from_vtk_image",
-    "to_vtk_image",
-    "to_pyvista",
 ]
 
 PathLike = Union[str, "os.PathLike[str]"]

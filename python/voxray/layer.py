@@ -8,8 +8,11 @@ sample by sample along each ray (see ``docs/multi-volume.md``).
 
 from __future__ import annotations
 
+import functools
+import inspect
 import math
-from typing import Any, Iterable, Optional, Sequence, Tuple, Union
+import textwrap
+from typing import Any, Callable, Iterable, NamedTuple, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -18,10 +21,103 @@ from .errors import VoxrayError
 from .transfer import ColorTF, LabelTable, OpacityTF
 from .volume import Volume
 
-__all__ = ["Layer", "Mask", "BLEND_MODES"]
+__all__ = ["Layer", "Mask", "BLEND_MODES", "DRAWING_KEYWORDS"]
 
 BLEND_MODES = ("composite", "mip", "minip", "average", "additive", "iso")
 INTERPOLATIONS = ("linear", "nearest", "smooth")
+
+
+class _Keyword(NamedTuple):
+    name: str
+    annotation: str
+    default: Any
+    kind: str  # the numpy-doc type line
+    doc: str
+
+
+#: The drawing keywords, declared once: :class:`Layer` and :func:`voxray.render` both take them
+#: (keyword-only), with these defaults and this documentation (see :func:`_drawing_keywords`).
+DRAWING_KEYWORDS: Tuple[_Keyword, ...] = (
+    _Keyword("labels", "Optional[LabelTable]", None, "LabelTable, optional",
+             "Draw the volume as a label field with these colours (classify-first by default)."),
+    _Keyword("cmap", "Optional[str]", None, "str, optional",
+             "Quick colouring of continuous data: a matplotlib colormap (default ``\"gray\"``) over "
+             "``range``, with an opacity ramp from 0 to 1 over the same range for composite blending "
+             "(constant 1 for the other modes) unless ``opacity`` is given."),
+    _Keyword("range", "Optional[Sequence[float]]", None, "(lo, hi), optional",
+             "The value range of ``cmap`` and of its opacity ramp; default the data range."),
+    _Keyword("color", "Optional[ColorTF]", None, "ColorTF, optional",
+             "Explicit colour transfer function (VTK semantics); overrides ``cmap``."),
+    _Keyword("opacity", "Optional[OpacityTF]", None, "OpacityTF, optional",
+             "Explicit opacity transfer function (VTK semantics); overrides the ramp of ``cmap``."),
+    _Keyword("gradient_opacity", "Optional[OpacityTF]", None, "OpacityTF, optional",
+             "Opacity factor by gradient magnitude (scalar units per mean voxel spacing)."),
+    _Keyword("blend", "str", "composite", '{"composite", "mip", "minip", "average", "additive", "iso"}',
+             "How samples along a ray combine. MIP/MinIP classify the extreme value; average and "
+             "additive give VTK's grey images; ``iso`` draws the surfaces at ``iso`` values."),
+    _Keyword("iso", "Union[float, Sequence[float], None]", None, "float or sequence of float",
+             'Iso values for ``blend="iso"``.'),
+    _Keyword("interpolation", "str", "linear", '{"linear", "nearest", "smooth"}',
+             '``"smooth"`` is for label fields: smooth, correctly coloured region boundaries (the '
+             "dominant label of the 8 neighbouring voxels by trilinear weight; see "
+             "``docs/labels.md``), instead of nearest's staircases or classify-first's blurred colours."),
+    _Keyword("classify_first", "Optional[bool]", None, "bool, optional",
+             "Classify the 8 neighbouring voxels, then interpolate colours (default for labels), "
+             "instead of interpolating the scalar first (default for continuous data)."),
+    _Keyword("shade", "bool", False, "bool", "Phong shading with a headlight."),
+    _Keyword("ambient", "float", 0.1, "float", "Phong ambient coefficient (VTK's default 0.1)."),
+    _Keyword("diffuse", "float", 0.7, "float", "Phong diffuse coefficient (VTK's default 0.7)."),
+    _Keyword("specular", "float", 0.2, "float", "Phong specular coefficient (VTK's default 0.2)."),
+    _Keyword("specular_power", "float", 10.0, "float", "Phong specular exponent (VTK's default 10)."),
+    _Keyword("opacity_unit_distance", "float", 1.0, "float",
+             "World distance over which opacity is the transfer function's value (VTK default 1)."),
+    _Keyword("crop", "Any", None, "((i0, i1), (j0, j1), (k0, k1)), optional",
+             "Only the part inside this box of the volume's voxel index coordinates is drawn."),
+)
+
+_DRAWING_MARKER = "<drawing keywords>"
+
+
+def _drawing_doc(doc: str) -> str:
+    """``doc`` with its ``<drawing keywords>`` line replaced by the keywords' numpy-doc entries,
+    at that line's indentation."""
+    out = []
+    for line in doc.splitlines():
+        if line.strip() != _DRAWING_MARKER:
+            out.append(line)
+            continue
+        indent = line[: len(line) - len(line.lstrip())]
+        for k in DRAWING_KEYWORDS:
+            out.append(f"{indent}{k.name} : {k.kind}")
+            out.extend(f"{indent}    {text}" for text in textwrap.wrap(k.doc, 96 - len(indent)))
+    return "\n".join(out) + ("\n" if doc.endswith("\n") else "")
+
+
+def _drawing_keywords(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Gives ``func`` (which takes the drawing keywords as ``**drawing``) the keywords of
+    :data:`DRAWING_KEYWORDS` as keyword-only parameters in its signature (after its positional
+    ones) and its docstring (at its ``<drawing keywords>`` line), and calls it with every one of
+    them filled in (the defaults where not given); an unknown keyword is a TypeError as usual."""
+    sig = inspect.signature(func)
+    params = list(sig.parameters.values())
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    own = [p for p in params if p.kind is p.KEYWORD_ONLY]
+    drawing = [inspect.Parameter(k.name, inspect.Parameter.KEYWORD_ONLY, default=k.default, annotation=k.annotation)
+               for k in DRAWING_KEYWORDS]
+    accepted = {p.name for p in own} | {k.name for k in DRAWING_KEYWORDS}
+    defaults = {k.name: k.default for k in DRAWING_KEYWORDS}
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        for key in kwargs:
+            if key not in accepted:
+                raise TypeError(f"{func.__qualname__}() got an unexpected keyword argument {key!r}")
+        return func(*args, **{**defaults, **kwargs})
+
+    wrapper.__signature__ = sig.replace(parameters=positional + drawing + own)  # type: ignore[attr-defined]
+    if func.__doc__:
+        wrapper.__doc__ = _drawing_doc(func.__doc__)
+    return wrapper
 
 
 def _planes(clip_planes: Iterable[Any], what: str = "clip plane") -> list:
@@ -142,33 +238,14 @@ class Mask:
 class Layer:
     """One volume of a scene and how it is drawn.
 
+    The drawing keywords (``labels`` to ``crop``) are those of :func:`voxray.render`, declared once
+    in :data:`DRAWING_KEYWORDS`.
+
     Parameters
     ----------
     volume : Volume
         The voxels (shared, never copied: several layers may use one volume).
-    labels : LabelTable, optional
-        Draw as a label field with these colours (classify-first by default).
-    cmap, range : str, (lo, hi)
-        Quick colouring of continuous data: a matplotlib colormap over ``range`` (default: the
-        data range), with an opacity ramp from 0 to 1 over the same range for composite blending
-        (constant 1 for the other modes) unless ``opacity`` is given.
-    color, opacity, gradient_opacity : ColorTF, OpacityTF, OpacityTF
-        Explicit transfer functions (VTK semantics); they override ``cmap``.
-    blend : {"composite", "mip", "minip", "average", "additive", "iso"}
-    iso : float or sequence of float
-        Iso values for ``blend="iso"``.
-    interpolation : {"linear", "nearest", "smooth"}
-        ``"smooth"`` is for label fields: smooth, correctly coloured region boundaries (the
-        dominant label of the 8 neighbouring voxels by trilinear weight; see
-        ``docs/labels.md``), instead of nearest's staircases or classify-first's blurred colours.
-    classify_first : bool, optional
-        Classify voxels before interpolating (default for labels).
-    shade, ambient, diffuse, specular, specular_power :
-        Phong shading with a headlight (VTK's defaults 0.1, 0.7, 0.2, 10).
-    opacity_unit_distance : float
-        World distance over which opacity is the transfer function's value (VTK default 1).
-    crop : ((i0, i1), (j0, j1), (k0, k1)), optional
-        Only the part inside this box of the volume's voxel index coordinates is drawn.
+    <drawing keywords>
     clip_planes : iterable of (origin, normal)
         World planes for this layer only; the half-space the normal points into is kept.
     transform : 4x4, optional
@@ -188,33 +265,22 @@ class Layer:
     [20, 35, 0, 15, 0, 15]
     """
 
+    @_drawing_keywords
     def __init__(
         self,
         volume: Volume,
         *,
-        labels: Optional[LabelTable] = None,
-        cmap: Optional[str] = None,
-        range: Optional[Sequence[float]] = None,
-        color: Optional[ColorTF] = None,
-        opacity: Optional[OpacityTF] = None,
-        gradient_opacity: Optional[OpacityTF] = None,
-        blend: str = "composite",
-        iso: Union[float, Sequence[float], None] = None,
-        interpolation: str = "linear",
-        classify_first: Optional[bool] = None,
-        shade: bool = False,
-        ambient: float = 0.1,
-        diffuse: float = 0.7,
-        specular: float = 0.2,
-        specular_power: float = 10.0,
-        opacity_unit_distance: float = 1.0,
-        crop: Any = None,
         clip_planes: Iterable[Any] = (),
         transform: Any = None,
         mask: Optional[Mask] = None,
         visible: bool = True,
         name: Optional[str] = None,
+        **drawing: Any,
     ):
+        labels, cmap, range, color, opacity = (drawing[k] for k in ("labels", "cmap", "range", "color", "opacity"))
+        blend, iso, interpolation, classify_first = (drawing[k] for k in ("blend", "iso", "interpolation",
+                                                                          "classify_first"))
+        gradient_opacity = drawing["gradient_opacity"]
         if not isinstance(volume, Volume):
             raise VoxrayError(f"volume must be a voxray.Volume (see voxray.read), got {type(volume).__name__}")
         if blend not in BLEND_MODES:
@@ -267,13 +333,13 @@ class Layer:
             iso_values=iso_values,
             interpolation=interpolation,
             classify_first=bool(classify_first),
-            shade=bool(shade),
-            ambient=float(ambient),
-            diffuse=float(diffuse),
-            specular=float(specular),
-            specular_power=float(specular_power),
-            opacity_unit_distance=float(opacity_unit_distance),
-            crop=_box(crop, "crop", "((i0, i1), (j0, j1), (k0, k1)) in voxel index coordinates"),
+            shade=bool(drawing["shade"]),
+            ambient=float(drawing["ambient"]),
+            diffuse=float(drawing["diffuse"]),
+            specular=float(drawing["specular"]),
+            specular_power=float(drawing["specular_power"]),
+            opacity_unit_distance=float(drawing["opacity_unit_distance"]),
+            crop=_box(drawing["crop"], "crop", "((i0, i1), (j0, j1), (k0, k1)) in voxel index coordinates"),
             clip_planes=_planes(clip_planes),
             transform=_transform(transform),
             visible=bool(visible),
@@ -303,3 +369,6 @@ class Layer:
         what = f"labels={len(self.labels)}" if self.labels is not None else f"blend={self.blend!r}"
         name = f"{self.name!r}, " if self.name else ""
         return f"Layer({name}{self.volume.dims[0]}x{self.volume.dims[1]}x{self.volume.dims[2]} {self.volume.dtype}, {what})"
+
+
+Layer.__doc__ = _drawing_doc(Layer.__doc__ or "")

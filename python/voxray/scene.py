@@ -18,6 +18,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from ._atomic import write_text
+from ._engine import BACKENDS, render_layers, scene_bounds
 from .camera import Camera
 from .errors import VoxrayError
 from .image import Image
@@ -147,8 +148,6 @@ class Scene:
         self.sample_distance = sample_distance
         self.clip_planes = _planes(clip_planes)
         self.world_crop = _box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates")
-        from .render import BACKENDS
-
         if backend not in BACKENDS:
             raise SceneError(f"backend={backend!r}; choose one of {', '.join(BACKENDS)}")
         self.backend = backend
@@ -169,8 +168,6 @@ class Scene:
         >>> np.asarray(voxray.Scene([vol], size=(16, 16)).render(azimuth=90)).shape
         (16, 16, 4)
         """
-        from .render import render_layers
-
         view = dict(self.view)
         for key, value in (("azimuth", azimuth), ("elevation", elevation), ("roll", roll), ("zoom", zoom), ("dolly", dolly)):
             if value is not None:
@@ -191,8 +188,6 @@ class Scene:
     @property
     def bounds(self) -> Tuple[float, ...]:
         """World bounds of the union of the visible layers."""
-        from .render import scene_bounds
-
         return scene_bounds(self.layers)
 
     # --- the scene file -------------------------------------------------------------------
@@ -409,8 +404,6 @@ class _SceneReader:
                 raise self.fail("crop", f"{spec['crop']!r} must be [x0, x1, y0, y1, z0, z1] with each min <= max")
             kwargs["world_crop"] = box
         if "backend" in spec:
-            from .render import BACKENDS
-
             if spec["backend"] not in BACKENDS:
                 raise self.fail("backend", f"{spec['backend']!r}; choose one of {', '.join(BACKENDS)}")
             kwargs["backend"] = spec["backend"]

@@ -36,7 +36,7 @@ import numpy as np
 from ..camera import Camera
 from ..errors import VoxrayError
 from ..layer import Layer
-from ..render import scene_bounds
+from .._engine import scene_bounds
 from ..scene import Scene, SceneError, _SceneReader
 from ..transfer import LabelTable
 from ..volume import Volume

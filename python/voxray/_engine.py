@@ -1,0 +1,160 @@
+"""The engine call under :func:`voxray.render` and :meth:`voxray.Scene.render`: prepared layers, a
+view and the frame settings in, an :class:`~voxray.Image` out.
+
+Private: :mod:`voxray.render` (the public entry point) and :mod:`voxray.scene` both render through
+:func:`render_layers`, and neither imports the other for it. ``_core.render_scene`` is called in
+exactly one place, :func:`render_layers`.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+import tempfile
+from typing import Any, Iterable, Optional, Sequence, Tuple
+
+import numpy as np
+
+from . import _core
+from .camera import Camera
+from .errors import VoxrayError
+from .image import Image
+from .layer import Layer, _box, _planes
+
+__all__ = ["BACKENDS", "render_layers", "scene_bounds", "gpu_adapters"]
+
+#: The engines ``backend=`` chooses from (see :func:`voxray.render`).
+BACKENDS = ("auto", "cpu", "gpu", "gpu-software")
+
+
+def _size(size: Any) -> Tuple[int, int]:
+    try:
+        w, h = size
+        w, h = int(w), int(h)
+    except (TypeError, ValueError):
+        raise VoxrayError(f"size {size!r} must be (width, height)") from None
+    if w < 1 or h < 1:
+        raise VoxrayError(f"size {w}x{h}: width and height must be at least 1")
+    return w, h
+
+
+def scene_bounds(layers: Sequence[Layer]) -> Tuple[float, ...]:
+    """World bounds of the union of the visible layers."""
+    boxes = np.array([layer.bounds for layer in layers if layer.visible])
+    if boxes.size == 0:
+        raise VoxrayError(f"all {len(layers)} layers are hidden; nothing to draw")
+    return (boxes[:, 0].min(), boxes[:, 1].max(), boxes[:, 2].min(), boxes[:, 3].max(), boxes[:, 4].min(), boxes[:, 5].max())
+
+
+def render_layers(
+    layers: Sequence[Layer],
+    *,
+    camera: Optional[Camera] = None,
+    azimuth: float = 0.0,
+    elevation: float = 0.0,
+    roll: float = 0.0,
+    zoom: float = 1.0,
+    dolly: float = 1.0,
+    parallel: bool = False,
+    size: Tuple[int, int] = (512, 512),
+    background: Optional[Sequence[float]] = (0.0, 0.0, 0.0),
+    threads: Optional[int] = None,
+    empty_space_skipping: bool = True,
+    simd: bool = True,
+    overlap: str = "mix",
+    world_crop: Any = None,
+    sample_distance: Optional[float] = None,
+    clip_planes: Iterable[Any] = (),
+    preview: int = 1,
+    backend: str = "auto",
+) -> Image:
+    """Renders prepared layers: the one path behind :func:`render` and :meth:`Scene.render`."""
+    if backend not in BACKENDS:
+        raise VoxrayError(f"backend={backend!r}; choose one of {', '.join(BACKENDS)}")
+    if isinstance(preview, bool) or not isinstance(preview, (int, np.integer)) or not 1 <= preview <= 16:
+        raise VoxrayError(f"preview={preview!r} must be a whole factor from 1 (full quality) to 16")
+    if overlap not in ("mix", "over"):
+        raise VoxrayError(f"overlap={overlap!r}; choose 'mix' or 'over'")
+    width, height = _size(size)
+    if camera is None:
+        camera = Camera.looking_at(scene_bounds(layers), aspect=width / height, azimuth=azimuth, elevation=elevation,
+                                   roll=roll, zoom=zoom, dolly=dolly, parallel=parallel)
+    else:
+        camera = camera.copy().orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
+    if background is not None:
+        bg = tuple(float(c) for c in background)
+        if len(bg) != 3 or any(not 0.0 <= c <= 1.0 for c in bg):
+            raise VoxrayError(f"background {background!r} must be (r, g, b) in [0, 1], or None for transparent")
+    if threads is not None and int(threads) < 1:
+        raise VoxrayError(f"threads={threads}: at least one thread is needed")
+    core_layers = [layer._core_layer(layers, n) for n, layer in enumerate(layers)]
+    step = None if sample_distance is None else float(sample_distance)
+    if preview > 1:
+        # A preview frame: `preview` times fewer pixels per axis and `preview` times longer steps
+        # (opacity is corrected for the step, so the look is kept), upsampled afterwards.
+        if step is None:
+            step = min(min(layer._layer.world_spacing) for layer in layers if layer.visible)
+        step *= preview
+    render_w, render_h = (width, height) if preview == 1 else (max(1, -(-width // preview)), max(1, -(-height // preview)))
+    if backend != "cpu":
+        _quiet_headless_vulkan()
+    premultiplied, used = _core.render_scene(
+        core_layers,
+        width=render_w,
+        height=render_h,
+        camera=camera,
+        overlap=overlap,
+        sample_distance=step,
+        clip_planes=_planes(clip_planes),
+        world_crop=_box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates"),
+        threads=None if threads is None else int(threads),
+        empty_space_skipping=bool(empty_space_skipping),
+        simd=bool(simd),
+        backend=backend,
+    )
+    if preview > 1:
+        premultiplied = _upsample(premultiplied, width, height)
+    img = Image(premultiplied, background=background)
+    img.camera = camera
+    img.backend = used
+    return img
+
+
+def _quiet_headless_vulkan() -> None:
+    """Mesa's Vulkan drivers print "XDG_RUNTIME_DIR is invalid or not set" to stderr when a GPU
+    instance is created without a valid runtime directory (headless servers, containers, CI).
+    Give the process a private one (mode 0700, as the XDG spec asks) only in that case; a valid
+    setting is left alone."""
+    current = os.environ.get("XDG_RUNTIME_DIR")
+    if current and os.path.isdir(current):
+        return
+    path = tempfile.mkdtemp(prefix="voxray-xdg-")
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    os.environ["XDG_RUNTIME_DIR"] = path
+
+
+def gpu_adapters() -> Tuple[list, Optional[int]]:
+    """The system's GPU adapters (name, backend, device type, driver, software?, largest 3D
+    texture) and the index of the one ``backend="auto"`` would use (None: the CPU engine).
+
+    Examples
+    --------
+    >>> adapters, auto = gpu_adapters()
+    >>> auto is None or not adapters[auto]["software"]
+    True
+    """
+    _quiet_headless_vulkan()
+    rows, auto = _core.gpu_adapters()
+    out = [dict(row, software=row["software"] == "true", max_texture_dimension_3d=int(row["max_texture_dimension_3d"]))
+           for row in rows]
+    return out, auto
+
+
+def _upsample(rgba: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Bilinear upsampling of premultiplied RGBA (Pillow's float mode, per channel)."""
+    from PIL import Image as PILImage
+
+    channels = [np.asarray(PILImage.fromarray(np.ascontiguousarray(rgba[..., c]), mode="F").resize(
+        (width, height), PILImage.BILINEAR)) for c in range(4)]
+    return np.clip(np.stack(channels, axis=-1), 0.0, 1.0).astype(np.float32)
