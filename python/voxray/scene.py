@@ -26,7 +26,7 @@ from .layer import BLEND_MODES, Layer, Mask, _box, _planes, _transform
 from .transfer import ColorTF, LabelTable, OpacityTF
 from .volume import Volume
 
-__all__ = ["Scene", "SceneError", "load_scene"]
+__all__ = ["Scene", "SceneError", "load_scene", "parse_scene_text"]
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -74,6 +74,43 @@ CAMERA_KEYS = {"azimuth", "elevation", "roll", "zoom", "dolly", "parallel", "pos
 
 class SceneError(VoxrayError):
     """A scene file (or dict) is malformed; the message names the file and the key."""
+
+
+def parse_scene_text(text: str, *, format: str = "json", source: str = "scene") -> Any:
+    """The decoded contents of a scene file (JSON, or TOML with ``format="toml"``), not yet
+    checked: the one reader of scene-file text, for :meth:`Scene.load` and the viewer.
+
+    Raises
+    ------
+    SceneError
+        Not valid JSON/TOML (naming ``source``, the line and the column), or TOML before
+        Python 3.11.
+
+    Examples
+    --------
+    >>> parse_scene_text('{"volumes": []}')
+    {'volumes': []}
+    >>> parse_scene_text('{"volumes": [}', source="x.json")
+    Traceback (most recent call last):
+    ...
+    voxray.scene.SceneError: x.json: not valid JSON: Expecting value at line 1, column 14
+    """
+    fmt = str(format).lower()
+    if fmt not in ("json", "toml"):
+        raise SceneError(f"{source}: scene format {format!r}; choose 'json' or 'toml'")
+    if fmt == "toml":
+        try:
+            import tomllib  # Python 3.11+
+        except ModuleNotFoundError:  # pragma: no cover - older Pythons
+            raise SceneError(f"{source}: TOML scene files need Python 3.11 or later; use JSON") from None
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"{source}: not valid TOML: {exc}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SceneError(f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
 
 
 def _unknown(where: str, key: str, allowed: Any) -> str:
@@ -222,20 +259,7 @@ class Scene:
             raise SceneError(f"{path}: no such scene file") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise SceneError(f"{path}: cannot read the scene file ({exc})") from None
-        if path.suffix.lower() == ".toml":
-            try:
-                import tomllib  # Python 3.11+
-            except ModuleNotFoundError:  # pragma: no cover - older Pythons
-                raise SceneError(f"{path}: TOML scene files need Python 3.11 or later; use JSON") from None
-            try:
-                spec = tomllib.loads(text)
-            except tomllib.TOMLDecodeError as exc:
-                raise SceneError(f"{path}: not valid TOML: {exc}") from None
-        else:
-            try:
-                spec = json.loads(text)
-            except json.JSONDecodeError as exc:
-                raise SceneError(f"{path}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
+        spec = parse_scene_text(text, format="toml" if path.suffix.lower() == ".toml" else "json", source=str(path))
         scene = cls.from_dict(spec, base_dir=path.parent, source=str(path))
         return scene
 

@@ -37,7 +37,7 @@ from ..camera import Camera
 from ..errors import VoxrayError
 from ..layer import Layer
 from .._engine import scene_bounds
-from ..scene import Scene, SceneError, _SceneReader
+from ..scene import Scene, SceneError, _SceneReader, parse_scene_text
 from ..transfer import LabelTable
 from ..volume import Volume
 
@@ -375,20 +375,10 @@ class ViewerSession:
             text, fmt = request.get("text"), str(request.get("format") or "json").lower()
             if not isinstance(text, str):
                 raise ViewerError(f"{source}: the scene file's text must be a string")
-            if fmt == "toml":
-                try:
-                    import tomllib
-                except ModuleNotFoundError:  # pragma: no cover - Python < 3.11
-                    raise ViewerError(f"{source}: TOML scene files need Python 3.11 or later; use JSON") from None
-                try:
-                    spec = tomllib.loads(text)
-                except tomllib.TOMLDecodeError as exc:
-                    raise ViewerError(f"{source}: not valid TOML: {exc}") from None
-            else:
-                try:
-                    spec = json.loads(text)
-                except json.JSONDecodeError as exc:
-                    raise ViewerError(f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
+            try:
+                spec = parse_scene_text(text, format=fmt if fmt == "toml" else "json", source=source)
+            except SceneError as exc:
+                raise ViewerError(str(exc)) from None
         else:
             spec = request.get("scene")
         scene = self.normalize(spec, source=source)
