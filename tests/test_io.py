@@ -153,11 +153,11 @@ def test_nifti_direction_and_world_coordinates(shared_data, relpath):
     nx, ny, nz = img.dims
     for ijk in [(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (nx - 1, ny - 1, nz - 1), (17, 42, 63)]:
         expected = ref.TransformIndexToPhysicalPoint(ijk)
-        np.testing.assert_allclose(img.world_from_index(ijk), expected, atol=1e-9)
-        np.testing.assert_allclose(img.index_from_world(expected), ijk, atol=1e-9)
+        np.testing.assert_allclose(img.to_world(ijk), expected, atol=1e-9)
+        np.testing.assert_allclose(img.to_index(expected), ijk, atol=1e-9)
     ijks = np.array([(3, 5, 7), (10.5, 2.25, 1.0)])
     expected = [ref.TransformContinuousIndexToPhysicalPoint(tuple(p)) for p in ijks]
-    np.testing.assert_allclose(img.world_from_index(ijks), expected, atol=1e-9)
+    np.testing.assert_allclose(img.to_world(ijks), expected, atol=1e-9)
     m = img.affine
     np.testing.assert_allclose(m[:3, :3] @ ijks[0] + m[:3, 3], expected[0], atol=1e-9)
 
@@ -409,7 +409,7 @@ def test_write_read_roundtrip_with_direction(tmp_path):
         np.testing.assert_allclose(img.direction, rot, atol=1e-6)
         ref = sitk.ReadImage(str(tmp_path / name))
         np.testing.assert_allclose(
-            img.world_from_index((1, 2, 3)), ref.TransformIndexToPhysicalPoint((1, 2, 3)), atol=1e-6
+            img.to_world((1, 2, 3)), ref.TransformIndexToPhysicalPoint((1, 2, 3)), atol=1e-6
         )
     # ImageData in, geometry carried.
     write_image(tmp_path / "again.mha", img)
@@ -583,7 +583,7 @@ def test_vtk_roundtrip_shares_memory(shared_data):
     # VTK's own index->world agrees with ours (point id = i + nx*(j + ny*k)).
     nx, ny, _ = img.dims
     for i, j, k in [(0, 0, 0), (5, 7, 9), (123, 159, 139)]:
-        np.testing.assert_allclose(vimg.GetPoint(i + nx * (j + ny * k)), img.world_from_index((i, j, k)))
+        np.testing.assert_allclose(vimg.GetPoint(i + nx * (j + ny * k)), img.to_world((i, j, k)))
     back = from_vtk_image(vimg)
     assert np.shares_memory(back.array, img.array)
     np.testing.assert_array_equal(back.array, img.array)
@@ -618,7 +618,7 @@ def test_from_vtk_extent_and_negative_spacing():
     assert img.spacing == (1.0, 2.0, 3.0)
     for pid in [0, 1, 5, 13, 23]:
         k, j, i = np.unravel_index(pid, img.array.shape)
-        np.testing.assert_allclose(img.world_from_index((i, j, k)), v.GetPoint(pid))
+        np.testing.assert_allclose(img.to_world((i, j, k)), v.GetPoint(pid))
         assert img.array[k, j, i] == pid
 
 
@@ -644,7 +644,7 @@ def test_from_pyvista_user_grid():
     img = from_vtk_image(grid)
     assert img.array.shape == (2, 3, 4)
     assert np.shares_memory(img.array, grid.point_data["density"])
-    np.testing.assert_allclose(img.world_from_index((3, 2, 1)), grid.points[23])
+    np.testing.assert_allclose(img.to_world((3, 2, 1)), grid.points[23])
     # pyvista stores Python ints as int64: copied exactly to int32.
     grid.point_data["ids"] = np.arange(24)
     ids = from_vtk_image(grid, scalars="ids")

@@ -108,7 +108,7 @@ class ImageData:
     >>> img = ImageData(np.zeros((4, 3, 2), np.uint8), spacing=(0.5, 0.5, 2.0))
     >>> img.dims
     (2, 3, 4)
-    >>> img.world_from_index([1, 2, 3]).tolist()
+    >>> img.to_world([1, 2, 3]).tolist()
     [0.5, 1.0, 6.0]
     """
 
@@ -174,21 +174,32 @@ class ImageData:
         return self.array.dtype
 
     @property
-    def affine(self) -> np.ndarray:
-        """4x4 world-from-index matrix ``[[direction * spacing, origin], [0, 0, 0, 1]]``.
+    def world_from_index(self) -> np.ndarray:
+        """4x4 matrix from continuous voxel index ``(i, j, k, 1)`` to world coordinates:
+        ``[[direction * spacing, origin], [0, 0, 0, 1]]``.
+
+        The same matrix as :attr:`voxray.Volume.world_from_index` of a volume made from this
+        image with no ``world_from_volume`` (a Volume's includes its ``world_from_volume``:
+        ``world_from_volume @ image.world_from_index``). A new array each time.
 
         Examples
         --------
-        >>> ImageData(np.zeros((1, 1, 1), np.uint8), spacing=(2, 3, 4)).affine.diagonal().tolist()
-        [2.0, 3.0, 4.0, 1.0]
+        >>> ImageData(np.zeros((1, 1, 1), np.uint8), spacing=(2, 3, 4), origin=(1, 0, 0)).world_from_index.tolist()
+        [[2.0, 0.0, 0.0, 1.0], [0.0, 3.0, 0.0, 0.0], [0.0, 0.0, 4.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
         """
         m = np.eye(4)
         m[:3, :3] = self.direction * np.asarray(self.spacing)[None, :]
         m[:3, 3] = self.origin
         return m
 
-    def world_from_index(self, index: Any) -> np.ndarray:
-        """World coordinates of (continuous) voxel indices ``(i, j, k)``.
+    @property
+    def affine(self) -> np.ndarray:
+        """:attr:`world_from_index` under nibabel's name."""
+        return self.world_from_index
+
+    def to_world(self, index: Any) -> np.ndarray:
+        """World coordinates of (continuous) voxel indices ``(i, j, k)``: :attr:`world_from_index`
+        applied to points.
 
         Parameters
         ----------
@@ -201,24 +212,22 @@ class ImageData:
 
         Examples
         --------
-        >>> ImageData(np.zeros((2, 2, 2), np.uint8), origin=(1, 1, 1)).world_from_index([1, 0, 0])
+        >>> ImageData(np.zeros((2, 2, 2), np.uint8), origin=(1, 1, 1)).to_world([1, 0, 0])
         array([2., 1., 1.])
         """
-        ijk = np.asarray(index, dtype=np.float64)
-        m = self.direction * np.asarray(self.spacing)[None, :]
-        return ijk @ m.T + np.asarray(self.origin)
+        m = self.world_from_index
+        return np.asarray(index, dtype=np.float64) @ m[:3, :3].T + m[:3, 3]
 
-    def index_from_world(self, point: Any) -> np.ndarray:
-        """Continuous voxel indices ``(i, j, k)`` of world points (inverse of :meth:`world_from_index`).
+    def to_index(self, point: Any) -> np.ndarray:
+        """Continuous voxel indices ``(i, j, k)`` of world points (the inverse of :meth:`to_world`).
 
         Examples
         --------
-        >>> ImageData(np.zeros((2, 2, 2), np.uint8), spacing=(2, 2, 2)).index_from_world([2, 4, 0])
+        >>> ImageData(np.zeros((2, 2, 2), np.uint8), spacing=(2, 2, 2)).to_index([2, 4, 0])
         array([1., 2., 0.])
         """
-        xyz = np.asarray(point, dtype=np.float64) - np.asarray(self.origin)
-        m = self.direction * np.asarray(self.spacing)[None, :]
-        return xyz @ np.linalg.inv(m).T
+        m = self.world_from_index
+        return (np.asarray(point, dtype=np.float64) - m[:3, 3]) @ np.linalg.inv(m[:3, :3]).T
 
 
 def _vec3(name: str, value: Any) -> Tuple[float, float, float]:

@@ -177,7 +177,10 @@ class Volume:
 
     @property
     def world_from_index(self) -> np.ndarray:
-        """4x4 matrix mapping continuous voxel index (i, j, k, 1) to world coordinates."""
+        """4x4 matrix from continuous voxel index ``(i, j, k, 1)`` to world coordinates, the user
+        transform included: ``world_from_volume @ [[direction * spacing, origin], [0, 0, 0, 1]]``
+        (the second factor is :attr:`voxray.io.ImageData.world_from_index`, the file's geometry).
+        Every placement in voxray (rendering, export, the viewer) uses this matrix."""
         return np.array(self._vol.world_from_index)
 
     @property
