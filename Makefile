@@ -21,7 +21,7 @@ system-deps: ## system packages (EGL/Mesa for the VTK reference renders, Mesa Vu
 $(VENV)/.deps: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg anywidget playwright
+	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg anywidget playwright ruff mypy
 	touch $@
 
 # The viewer's front end (TypeScript, frontend/) is built into python/voxray/viewer/static/, which is
@@ -70,9 +70,10 @@ bench: install ## CPU benchmark against VTK (prints ms/frame and ratios)
 	$(PIP) install --quiet nilearn
 	$(PY) bench/run.py --rounds 3
 
-lint: ## clippy with warnings as errors, and rustfmt check
+lint: $(VENV)/.deps ## clippy with warnings as errors, rustfmt check, ruff on the Python
 	cargo clippy --workspace --all-targets -- -D warnings
 	cargo fmt --all -- --check
+	$(VENV)/bin/ruff check python tests bench examples scripts
 
 fmt: ## format the Rust code
 	cargo fmt --all

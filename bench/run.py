@@ -317,7 +317,7 @@ def worker(name: str, renderer: str, frames: int, size: int, out_npy: str) -> di
                                            elevation=ELEVATION0)
             res["camera_looking_at_summed"] = _cam_dict(alt)
         else:  # "ref": the converged reference at the last frame's camera
-            for k in range(1, frames):
+            for _ in range(1, frames):
                 cam.azimuth(ORBIT_STEP)
             t = time.perf_counter()
             img = voxray.render(vol, camera=cam, sample_distance=sd * REF_FACTOR, **common)
@@ -523,7 +523,7 @@ def main(argv=None):
             a, f = img_err(images["voxray"], images["vtk"])
             print(f"   voxray vs VTK (last frame): mean |RGB diff| {a:.2f} all / {f:.2f} fg (1/255)")
         raw[name] = results
-        xv, vt, rf = results.get("voxray", {}), results.get("vtk", {}), results.get("ref", {})
+        xv, vt = results.get("voxray", {}), results.get("vtk", {})
         row = dict(scene=name, vox=xv.get("seconds"), vtk=vt.get("seconds"),
                    vox_cpu=xv.get("cpu_seconds"), vtk_cpu=vt.get("cpu_seconds"))
         if "camera" in xv and "camera" in vt:
@@ -581,7 +581,8 @@ def main(argv=None):
               f"{e(row, 'err_voxray')} | {e(row, 'err_vtk')} | {rss_s} |")
     print()
     print("ratio > 1: voxray faster (wall: median ms/frame; CPU: median process CPU time per frame, all "
-          "threads, less sensitive to other load on the machine). err: mean |RGB diff| in 1/255 of the last frame against voxray at "
+          "threads, less sensitive to other load on the machine). err: mean |RGB diff| in 1/255 of the last "
+          "frame against voxray at "
           f"sample distance {REF_FACTOR:g} voxel; all pixels / foreground pixels (either image non-black).")
     if not vtk_ok:
         print(f"VTK was not available ({vtk_why}); only voxray was timed.")

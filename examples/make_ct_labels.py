@@ -29,7 +29,9 @@ def main() -> None:
     out.CopyInformation(small)
     sitk.WriteImage(out, str(DATA / "CT_AVM_labels.nii.gz"), useCompression=True)
     # index,name,R,G,B,A (0-255): soft tissue barely there, vessels and bone strong.
-    (DATA / "CT_AVM_labels.txt").write_text("0,background,0,0,0,0\n1,soft tissue,230,190,150,6\n2,vessels and bone,220,40,40,160\n")
+    (DATA / "CT_AVM_labels.txt").write_text(
+        "0,background,0,0,0,0\n1,soft tissue,230,190,150,6\n2,vessels and bone,220,40,40,160\n"
+    )
     print(f"thresholds {otsu.GetThresholds()}; wrote {DATA / 'CT_AVM_labels.nii.gz'} {small.GetSize()}")
 
 

@@ -184,7 +184,7 @@ def test_tf_checks_also_in_the_core(vol):
     ok = [[0, 0, 0.5, 0], [1, 1, 0.5, 0]]
     for opacity, fragment in [([[1, 0, 0.5, 0], [0, 1, 0.5, 0]], "increasing"), ([[0, 0, 0.5, 0], [0, 1, 0.5, 0]], "distinct"),
                               ([[0, math.nan, 0.5, 0]], "NaN"), ([[0, 2, 0.5, 0]], "[0, 1]"), ([], "at least one")]:
-        raises(lambda: voxray._core.Layer(vol._vol, color=color, opacity=opacity), "opacity", fragment)
+        raises(lambda opacity=opacity: voxray._core.Layer(vol._vol, color=color, opacity=opacity), "opacity", fragment)
     raises(lambda: voxray._core.Layer(vol._vol, color=color, opacity=ok, blend="iso"), "iso")
     # The scene-level checks are in the core too.
     cam = Camera.looking_at(vol.bounds)
@@ -286,7 +286,7 @@ def test_sample_distance_absurdly_small_fails_fast(vol, distance):
 
 def test_opacity_unit_distance_invalid(vol):
     for value, shown in [(0, "0"), (-2, "-2"), (math.nan, "NaN")]:
-        raises(lambda: render(vol, opacity_unit_distance=value, **SMALL), "opacity_unit_distance", shown)
+        raises(lambda value=value: render(vol, opacity_unit_distance=value, **SMALL), "opacity_unit_distance", shown)
 
 
 def test_iso_without_values(vol):
@@ -327,7 +327,7 @@ def test_reversed_range_is_an_error(vol):
 
 def test_bad_background(vol):
     for bg in [(0, 0, 0, 0), (1.5, 0, 0), (-0.1, 0, 0), (math.nan, 0, 0)]:
-        raises(lambda: render(vol, background=bg, **SMALL), "background")
+        raises(lambda bg=bg: render(vol, background=bg, **SMALL), "background")
 
 
 def test_bad_clip_planes(vol):
@@ -474,4 +474,5 @@ def test_metaimage_with_wrong_compressed_size_is_read_completely(shared_data):
     for _ in range(2):  # undefined memory shows up as different values from one read to the next
         got = voxray.read(shared_data / "vtk-frogtissue-labels" / "frogtissue.mhd").array
         bad = np.argwhere(got != truth)
-        assert bad.size == 0, f"{len(bad)} voxels differ from the zlib stream, the first at (k, j, i) = {tuple(int(v) for v in bad[0])}"
+        first = tuple(int(v) for v in bad[0]) if bad.size else None
+        assert bad.size == 0, f"{len(bad)} voxels differ from the zlib stream, the first at (k, j, i) = {first}"

@@ -47,7 +47,7 @@ def run_cli(args: Sequence[str], module: bool = True) -> subprocess.CompletedPro
     return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, env=ENV, timeout=120)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def read_volume(path: Path) -> voxray.Volume:
     """Each volume is read once per test session."""
     return voxray.read(path)

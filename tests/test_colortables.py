@@ -268,12 +268,16 @@ def test_only_bad_names_list_close_ones(frog_table):
 # --------------------------------------------------------------------------
 
 BAD = [
-    ("slicer", "t.ctbl", "0 bg 0 0 0 0\n1 a 10 20 30 255\n2 b 300 0 0 255\n", r"t\.ctbl, line 3: R value '300' is not in 0\.\.255"),
+    ("slicer", "t.ctbl", "0 bg 0 0 0 0\n1 a 10 20 30 255\n2 b 300 0 0 255\n",
+      r"t\.ctbl, line 3: R value '300' is not in 0\.\.255"),
     ("slicer", "t.ctbl", "0 bg 0 0 0 0\n1 left ventricle 10 20 30 255\n", r"line 2: expected 6 fields 'id name R G B A'.*got 7"),
     ("slicer", "t.ctbl", "# c\nx bg 0 0 0 0\n", r"line 2: id value 'x' is not an integer"),
-    ("itksnap", "t.txt", '# ITK-SnAP Label Description File\n 1 255 0 0 1.5 1 1 "a"\n', r"line 2: -A- value '1.5' is not in 0\.\.1"),
-    ("itksnap", "t.txt", '# ITK-SnAP Label Description File\n 1 255 0 0 1 1 1 "open\n', r"line 2: the label '\"open' has no closing"),
-    ("itksnap", "t.txt", '# ITK-SnAP Label Description File\n 1 255 0 0 1 1 "a"\n', r"line 2: expected 7 fields before the label"),
+    ("itksnap", "t.txt", '# ITK-SnAP Label Description File\n 1 255 0 0 1.5 1 1 "a"\n',
+      r"line 2: -A- value '1.5' is not in 0\.\.1"),
+    ("itksnap", "t.txt", '# ITK-SnAP Label Description File\n 1 255 0 0 1 1 1 "open\n',
+      r"line 2: the label '\"open' has no closing"),
+    ("itksnap", "t.txt", '# ITK-SnAP Label Description File\n 1 255 0 0 1 1 "a"\n',
+      r"line 2: expected 7 fields before the label"),
     ("itksnap", "t.txt", '# ITK-SnAP Label Description File\n 1 255 0 0 1 2 1 "a"\n', r"line 2: VIS value '2' is not in 0\.\.1"),
     ("freesurfer", "tLUT.txt", "0 Unknown 0 0 0 0\n5 a 1 2 3\n", r"tLUT\.txt, line 2: expected 6 fields 'id name R G B T'"),
     ("freesurfer", "tLUT.txt", "0 Unknown 0 0 0 0\n\n5 a 1 2 3 x\n", r"line 3: T \(transparency\) value 'x' is not an integer"),

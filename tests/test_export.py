@@ -442,7 +442,8 @@ def test_empty_selections_raise_and_write_nothing(tmp_path):
 
 def test_unsupported_extensions_list_the_supported_ones(tmp_path):
     vol = oriented(label_array())
-    with pytest.raises(VoxrayError, match=r"'\.vtk' is not a supported point-cloud format; use one of \.xyz, \.csv, \.pts, \.ply, \.las, \.pcd"):
+    with pytest.raises(VoxrayError, match=r"'\.vtk' is not a supported point-cloud format; "
+                                          r"use one of \.xyz, \.csv, \.pts, \.ply, \.las, \.pcd"):
         voxray.export_points(vol, tmp_path / "cloud.vtk", labels=[1])
     with pytest.raises(VoxrayError, match=r"no extension is not a supported mesh format; use one of \.stl, \.ply, \.obj"):
         voxray.export_mesh(vol, tmp_path / "mesh", labels=[1])

@@ -5,9 +5,8 @@ from __future__ import annotations
 import gzip
 import pickle
 import shutil
-from pathlib import Path
-
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest

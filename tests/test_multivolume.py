@@ -475,13 +475,13 @@ def projection_layers(blend: str):
 def test_mip_across_volumes_is_the_brightest_layer_pixel(blend):
     layers = projection_layers(blend)
     if blend == "minip":  # MinIP of the ramp is dim everywhere; let opacity rise too
-        layers = [Layer(l.volume, transform=(translate(6, 5, -2) if n == 2 else None), blend=blend,
+        layers = [Layer(layer.volume, transform=(translate(6, 5, -2) if n == 2 else None), blend=blend,
                         color=ColorTF([(0, 0.1, 0.1, 0.1), (1100, *COLOURS[n])]), opacity=OpacityTF.ramp(0, 1100))
-                  for n, l in enumerate(layers)]
+                  for n, layer in enumerate(layers)]
     cam, size, _, _ = down_view(-1, 21, -1, 15, z_top=12.0)
     kw = dict(camera=cam, size=size, sample_distance=1.0)
     both = render(layers, **kw)
-    alone = np.stack([render(l, **kw) for l in layers])
+    alone = np.stack([render(layer, **kw) for layer in layers])
     lum = np.where(alone[..., 3] > 0, luminance(alone), np.nan)
     covered = alone[..., 3] > 0
     assert (covered.sum(axis=0) >= 2).sum() > 40, "the test needs pixels where layers overlap"
@@ -675,7 +675,7 @@ def test_label_layer_mixes_with_an_overlapping_volume_by_extinction(classify_fir
     cam, size, X, Y = down_view(0.5, 10.5, 0.5, 6.5, z_top=5.0)
     p = render([white, labels], camera=cam, size=size)
     tau_l, tau_w = -math.log(1 - op), -math.log(1 - a)
-    for row, y in enumerate(Y):
+    for row in range(len(Y)):
         for col, x in enumerate(X):
             c = np.asarray(LABEL_COLOURS[1 + int(x) // 3])
             np.testing.assert_allclose(p[row, col, 3], 1 - ((1 - op) * (1 - a)) ** 4, atol=ATOL)

@@ -137,7 +137,8 @@ def _save(name: str, panels: list) -> None:
     folder = os.environ.get("VOXRAY_MV_IMAGES")
     if not folder:
         return
-    from PIL import Image as PILImage, ImageDraw
+    from PIL import Image as PILImage
+    from PIL import ImageDraw
 
     tiles = []
     for label, rgb in panels:
@@ -381,7 +382,8 @@ def test_sample_distance_of_first_input():
     img = voxray.render([_layer(first), _layer(b)], camera=_camera(dict(view, parallel_projection=False, parallel_scale=1.0)),
                         size=SIZE)
     inner = np.s_[40:88, 40:88]  # rays that leave B through its bottom face (about +-31 pixels)
-    spread = dict(voxray=float(img.premultiplied[inner][..., 3].std() * 255), vtk_coarse_first=float(coarse[inner][..., 3].std() * 255),
+    spread = dict(voxray=float(img.premultiplied[inner][..., 3].std() * 255),
+                  vtk_coarse_first=float(coarse[inner][..., 3].std() * 255),
                   vtk_fine_first=float(fine[inner][..., 3].std() * 255))
     _report("stripes in perspective: std of alpha over the centre (1/255)", spread)
     _save("sample-distance", [("voxray", img.to_float()), ("VTK, coarse first", coarse), ("VTK, fine first", fine)])

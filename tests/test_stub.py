@@ -1,8 +1,14 @@
-"""The `_core.pyi` stub and the native module agree: every name the stub declares exists, and
-every public name the module exports is declared."""
+"""The `_core.pyi` stub and the native module agree: every name the stub declares exists, every
+public name the module exports is declared, and (mypy's stubtest) every function's, method's and
+constructor's parameters (names, kinds, defaults) match the module's."""
 
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
+
+import pytest
 
 import voxray
 from voxray import _core
@@ -41,3 +47,16 @@ def test_module_exports_are_declared():
     declared = _declared()
     public = {n for n in dir(_core) if not n.startswith("_")} | {"__version__"}
     assert public - set(declared) == set(), f"undeclared in _core.pyi: {sorted(public - set(declared))}"
+
+
+def test_stub_signatures_match_the_module(tmp_path):
+    """``python -m mypy.stubtest voxray._core``: generic, it compares whatever the module and the
+    stub hold (PyO3 gives each function and class its text signature), so a changed binding fails
+    here until the stub follows."""
+    pytest.importorskip("mypy.stubtest", reason="mypy is in the dev dependencies (make install)")
+    package_root = str(Path(voxray.__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([package_root, os.environ.get("PYTHONPATH", "")]),
+               MYPYPATH=package_root)
+    proc = subprocess.run([sys.executable, "-m", "mypy.stubtest", "voxray._core", "--concise"],
+                          capture_output=True, text=True, env=env, cwd=tmp_path, timeout=300)
+    assert proc.returncode == 0, f"_core.pyi differs from the built module:\n{proc.stdout}{proc.stderr}"

@@ -84,7 +84,8 @@ LIMITS_MIP = dict(mad=0.8, p99=6.0, bias=0.3, alpha=1.0, ssim=0.995)  # measured
 LIMITS_CLIP = dict(mad=2.5, p99=22.0, bias=2.0, alpha=2.5, ssim=0.995)  # measured <= 1.53, 13.4, 1.29, 1.64, 0.998
 LIMITS_CLIP_SHADED = LIMITS_CT_SHADED  # measured 1.60, 22.5, 0.43, 1.21, 0.9975
 LIMITS_ORIENTED = dict(mad=1.5, p99=12.0, bias=1.0, alpha=2.0, ssim=0.998)  # measured <= 0.70, 6.1, 0.49, 1.12, 0.9997
-LIMITS_ORIENTED_SHADED = dict(mad=3.0, p99=25.0, bias=1.5, alpha=2.0, ssim=0.995)  # faces clipped; measured <= 1.65, 13.7, 0.91, 1.17, 0.9989
+# faces clipped; measured <= 1.65, 13.7, 0.91, 1.17, 0.9989
+LIMITS_ORIENTED_SHADED = dict(mad=3.0, p99=25.0, bias=1.5, alpha=2.0, ssim=0.995)
 
 
 # ------------------------------------------------------------------------ helpers

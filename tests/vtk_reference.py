@@ -170,7 +170,7 @@ def _probe_in_this_process(class_name: str) -> Dict[str, Any]:
     return dict(ok=ok, window=class_name, gl_renderer=img["gl_renderer"], centre=centre.tolist())
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _probe() -> Dict[str, Any]:
     """Find the first window class that renders a volume; cached per process."""
     try:

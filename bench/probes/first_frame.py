@@ -29,6 +29,7 @@ sys.path.insert(0, str(BENCH))
 sys.path.insert(0, str(BENCH.parent / "tests"))
 
 import run as B  # noqa: E402
+
 import voxray  # noqa: E402
 
 

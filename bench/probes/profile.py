@@ -75,7 +75,7 @@ PARTS = {
                    "next_extreme_run", "take", "stop", "covers", "pass_from"},
     "positions": {"positions", "positions_every", "sample"},
     "voxel reads": {"cells", "gather_pair", "gather", "gather_ends_u8", "pairs_along_i", "gathers", "lane",
-                    "uniform", "differing", "cell", "gathers"},
+                    "uniform", "differing", "cell"},
     "blend": {"blend", "trilinear_blend_batch", "trilinear"},
     "table lookups": {"lookup_step_if_visible", "lookup_step_batch_if_visible", "lookup_step_batch", "locate",
                       "lookup_step_lanes", "lookup_step", "classify_first_sums", "label_entry"},

@@ -17,12 +17,12 @@ from .errors import ColorFileError, ImageReadError, VoxrayError
 from .export import MeshReport, export_mesh, export_points
 from .image import Image
 from .layer import Layer, Mask
+from .presets import PRESETS, Preset, preset
 from .render import BLEND_MODES, render
 from .scene import Scene, SceneError, load_scene
 from .transfer import ColorTF, LabelTable, OpacityTF
-from .presets import PRESETS, Preset, preset
-from .volume import Volume, read
 from .turntable import turntable
+from .volume import Volume, read
 
 
 def __getattr__(name: str):

@@ -1,17 +1,21 @@
 """Type stub of the private native module ``voxray._core`` (PyO3). Use the public ``voxray`` API."""
 
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple, final
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import Self
+
+__all__ = ["Volume", "Camera", "Layer", "render_scene", "gpu_adapters", "__version__"]
 
 __version__: str
 
+@final
 class Volume:
     """A C-contiguous numpy array of shape (nz, ny, nx) plus its geometry; never copied or cast."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         array: npt.NDArray[np.generic],
         spacing: Sequence[float],
         origin: Sequence[float],
@@ -19,7 +23,7 @@ class Volume:
         world_from_volume: Sequence[Sequence[float]],
         rescale_slope: float = 1.0,
         rescale_intercept: float = 0.0,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def range(self) -> Tuple[float, float]:
         """(min, max) of the values (after the rescale)."""
@@ -32,6 +36,7 @@ class Volume:
     @property
     def world_spacing(self) -> List[float]: ...
 
+@final
 class Camera:
     position: List[float]
     focal_point: List[float]
@@ -39,8 +44,8 @@ class Camera:
     view_angle: float
     parallel_projection: bool
     parallel_scale: float
-    def __init__(
-        self,
+    def __new__(
+        cls,
         *,
         position: Sequence[float] = ...,
         focal_point: Sequence[float] = ...,
@@ -48,7 +53,7 @@ class Camera:
         view_angle: float = ...,
         parallel_projection: bool = ...,
         parallel_scale: float = ...,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def distance(self) -> float: ...
     def reset(self, bounds: Sequence[float], aspect: float) -> None: ...
@@ -61,11 +66,12 @@ class Camera:
     def orthogonalize_view_up(self) -> None: ...
     def validate(self) -> None: ...
 
+@final
 class Layer:
     """One volume of a scene with its property (validated on construction)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         volume: Volume,
         *,
         color: Optional[Sequence[Sequence[float]]] = None,
@@ -73,6 +79,7 @@ class Layer:
         gradient_opacity: Optional[Sequence[Sequence[float]]] = None,
         labels: Optional[Sequence[Tuple[int, Sequence[float]]]] = None,
         label_missing_opacity: Optional[float] = None,
+        label_gradient_opacity: Sequence[Tuple[int, Sequence[Sequence[float]]]] = ...,
         blend: str = "composite",
         iso_values: Sequence[float] = ...,
         interpolation: str = "linear",
@@ -88,7 +95,7 @@ class Layer:
         mask: Optional[Tuple[int, Sequence[int], bool]] = None,
         visible: bool = True,
         transform: Optional[Sequence[Sequence[float]]] = None,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def world_bounds(self) -> List[float]: ...
     @property

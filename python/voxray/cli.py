@@ -160,6 +160,7 @@ def info(
 ) -> None:
     """Print dims, spacing, origin, direction, type, value range and label counts of INPUT (--gpu: the GPUs)."""
     import voxray
+
     from .render import gpu_adapters
 
     if gpu:

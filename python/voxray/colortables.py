@@ -482,8 +482,9 @@ def read_colortable(path: PathLike, *, format: Optional[str] = None) -> List[Col
     >>> import os, pathlib, tempfile
     >>> path = os.path.join(tempfile.mkdtemp(), "lut.txt")
     >>> _ = pathlib.Path(path).write_text("0  Unknown  0 0 0 0\\n17 Left-Hippocampus 220 216 20 0\\n")
-    >>> read_colortable(path)[1]
-    ColorTableEntry(index=17, name='Left-Hippocampus', rgb=(0.8627450980392157, 0.8470588235294118, 0.0784313725490196), alpha=1.0, visible=True, line=2)
+    >>> entry = read_colortable(path)[1]
+    >>> entry.index, entry.name, entry.rgb255, entry.alpha, entry.visible, entry.line
+    (17, 'Left-Hippocampus', (220, 216, 20), 1.0, True, 2)
     """
     p = os.fspath(path)
     fmt = _normalise_format(format)

@@ -704,7 +704,9 @@ def export_mesh(
                 # offset breaks the exact ties of symmetric integer values around the iso value,
                 # where marching cubes' ambiguous-face test is 0 and can leave non-manifold edges.
                 ftype = np.float32 if a.dtype.itemsize <= 2 else np.float64
-                make = (lambda v=v, ftype=ftype: a.astype(ftype) - ftype(v))
+                def make(v=v, ftype=ftype):
+                    return a.astype(ftype) - ftype(v)
+
                 low = min(lo - v, -_TIE)
                 jobs.append((None, v, make, -_TIE, low - (abs(low) + 1.0), (0, 0, 0)))
     else:

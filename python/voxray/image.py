@@ -123,7 +123,7 @@ class Image:
         >>> Image(np.zeros((2, 3, 4), np.float32), background=None).save(path)
         Traceback (most recent call last):
         ...
-        voxray.errors.VoxrayError: ...out.jpg: JPEG keeps no alpha channel and this image is transparent (background=None); use .png, .tif, .webp, .tga to keep alpha, or give a background colour
+        voxray.errors.VoxrayError: ...out.jpg: JPEG keeps no alpha channel and this image is transparent ...
         """
         from ._atomic import write_bytes
 

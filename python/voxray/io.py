@@ -497,7 +497,7 @@ def _metaimage_with_true_compressed_size(path: str) -> Optional[str]:
     if not path.lower().endswith(".mhd"):
         return None
     try:
-        with open(path, "r", encoding="latin-1") as f:
+        with open(path, encoding="latin-1") as f:
             lines = f.read(1 << 20).splitlines()
     except OSError:
         return None
@@ -588,8 +588,8 @@ def _read_nrrd_spacings_with_space(path: str, display: str, exc: RuntimeError) -
     if not has_data_file:
         # Attached data: point a detached header at the same file, skipping the header lines.
         if header_lines is None or any(
-            l.partition(":")[0].strip().lower() in ("line skip", "lineskip", "byte skip", "byteskip")
-            for l in out
+            line.partition(":")[0].strip().lower() in ("line skip", "lineskip", "byte skip", "byteskip")
+            for line in out
         ):
             raise ImageReadError(
                 display, "cannot read the NRRD header (spacings given together with space)",

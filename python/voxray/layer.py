@@ -220,7 +220,9 @@ class Mask:
         if isinstance(self.source, Layer):
             matches = [n for n, layer in enumerate(layers) if layer is self.source]
             if not matches:
-                raise VoxrayError(f"layer {own}: its mask's source layer is not part of the scene; add it (visible=False to only mask)")
+                raise VoxrayError(
+                    f"layer {own}: its mask's source layer is not part of the scene; add it (visible=False to only mask)"
+                )
             index = matches[0]
         else:
             index = self.source

@@ -304,7 +304,8 @@ _PRESET_LIST = [
                        "419.736 1 0.937033 0.954531 3071 0.827451 0.658824 1",
         gradient_opacity="4 0 1 255 1", shade=1, ambient=0.1, diffuse=0.9, specular=0.2, specular_power=10),
     _slicer(
-        "ct-lung", "CT-Lung", "CT: lung tissue (-599 to -400 HU) at opacity 0.15 in green to orange, everything else transparent.",
+        "ct-lung", "CT-Lung",
+        "CT: lung tissue (-599 to -400 HU) at opacity 0.15 in green to orange, everything else transparent.",
         units="HU",
         scalar_opacity="12 -1000 0 -600 0 -599 0.15 -400 0.15 -399 0 2952 0",
         color_transfer="24 -1000 0.3 0.3 1 -600 0 0 1 -530 0.134704 0.781726 0.0724558 -460 0.929244 1 0.109473 "
@@ -392,7 +393,7 @@ def preset(name: str) -> Preset:
     >>> preset("ct-boen")
     Traceback (most recent call last):
     ...
-    voxray.errors.VoxrayError: unknown preset 'ct-boen' (did you mean ct-bone?); valid presets: ct-bone, ct-soft-tissue, ct-muscle, ct-lung, ct-angio, ct-coronary-arteries, ct-mip, mr-default, mr-angio, mr-mip, mr-t2-brain, mip-gray
+    voxray.errors.VoxrayError: unknown preset 'ct-boen' (did you mean ct-bone?); valid presets: ct-bone, ...
     """
     import difflib
 

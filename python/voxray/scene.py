@@ -33,7 +33,8 @@ PathLike = Union[str, "os.PathLike[str]"]
 TOP_KEYS = {
     "volumes": "list of volume objects (at least one)",
     "overlap": '"mix" (default) or "over"',
-    "camera": "object: azimuth, elevation, roll, zoom, dolly, parallel, position, focal_point, view_up, view_angle, parallel_scale",
+    "camera": "object: azimuth, elevation, roll, zoom, dolly, parallel, position, focal_point, view_up, view_angle, "
+              "parallel_scale",
     "size": "[width, height] in pixels",
     "background": "[r, g, b] in [0, 1], or null for transparent",
     "sample_distance": "world distance between samples (default: the finest voxel spacing)",
@@ -354,7 +355,8 @@ class _SceneReader:
         for i, p in enumerate(value):
             row = self.numbers(f"{where}[{i}]", p)
             if len(row) not in (width, width + 2):
-                raise self.fail(f"{where}[{i}]", f"a point has {width} numbers (or {width + 2} with midpoint, sharpness), got {len(row)}")
+                raise self.fail(f"{where}[{i}]",
+                                f"a point has {width} numbers (or {width + 2} with midpoint, sharpness), got {len(row)}")
             out.append(row)
         return out
 
@@ -568,7 +570,8 @@ class _SceneReader:
             kw["iso"] = self.numbers(f"{at}.iso", iso) if isinstance(iso, list) else self.number(f"{at}.iso", iso)
         if "interpolation" in spec:
             if spec["interpolation"] not in ("linear", "nearest", "smooth"):
-                raise self.fail(f"{at}.interpolation", f"{spec['interpolation']!r}; choose 'linear', 'nearest' or 'smooth' (labels)")
+                raise self.fail(f"{at}.interpolation",
+                                f"{spec['interpolation']!r}; choose 'linear', 'nearest' or 'smooth' (labels)")
             kw["interpolation"] = spec["interpolation"]
         for key in ("classify_first", "shade", "visible"):
             if key in spec:
@@ -617,7 +620,8 @@ class _SceneReader:
             raise self.fail(f"{at}.label_background", f"{background!r} must be an integer label id or null")
         a = volume.array
         if a.dtype.kind == "f" and not np.all(np.mod(a, 1) == 0):
-            raise self.fail(f"{at}.labels", f"{spec['path']} holds non-integer values ({a.dtype}); a label table needs integer labels")
+            raise self.fail(f"{at}.labels",
+                            f"{spec['path']} holds non-integer values ({a.dtype}); a label table needs integer labels")
         try:
             table = LabelTable.from_file(path, opacity=opacity, background=background)
         except VoxrayError as exc:

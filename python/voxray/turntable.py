@@ -12,6 +12,7 @@ from typing import Any, Callable, Iterator, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from ._atomic import atomic_path, check_target
+from ._engine import _size
 from .errors import VoxrayError
 
 __all__ = ["turntable", "TURNTABLE_FORMATS"]
@@ -21,17 +22,6 @@ TURNTABLE_FORMATS = {
     ".gif": "animated GIF (Pillow), looping, 256 colours per frame",
     ".mp4": "H.264 MP4 (imageio-ffmpeg), yuv420p: width and height must be even",
 }
-
-
-def _size(size: Any) -> Tuple[int, int]:
-    try:
-        w, h = size
-        w, h = int(w), int(h)
-    except (TypeError, ValueError):
-        raise VoxrayError(f"size {size!r} must be (width, height)") from None
-    if w < 1 or h < 1:
-        raise VoxrayError(f"size {w}x{h}: width and height must be at least 1")
-    return w, h
 
 
 def _progress(total: int, enabled: Optional[bool], label: str) -> Tuple[Callable[[], None], Callable[[], None]]:

@@ -33,10 +33,9 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .._engine import scene_bounds
 from ..camera import Camera
 from ..errors import VoxrayError
-from ..layer import Layer
-from .._engine import scene_bounds
 from ..scene import Scene, SceneError, _SceneReader, parse_scene_text
 from ..transfer import LabelTable
 from ..volume import Volume
