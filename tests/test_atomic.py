@@ -157,9 +157,12 @@ def test_cli_render_to_an_existing_jpeg_with_a_transparent_background(tmp_path):
 # --- turntable, export, colour tables, scenes, volumes --------------------------------------------
 
 
-def test_turntable_failing_mid_animation_keeps_the_gif(tmp_path, monkeypatch):
+@pytest.mark.parametrize("name", ["spin.gif", "spin.mp4"])
+def test_turntable_failing_mid_animation_keeps_the_file(tmp_path, monkeypatch, name):
     pytest.importorskip("imageio")
-    path = existing(tmp_path, "spin.gif")
+    if name.endswith(".mp4"):
+        pytest.importorskip("imageio_ffmpeg")
+    path = existing(tmp_path, name)
     real = voxray.render
     calls = []
 
