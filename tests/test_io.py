@@ -5,18 +5,17 @@ from __future__ import annotations
 import gzip
 import pickle
 import shutil
-from pathlib import Path
-
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
 import SimpleITK as sitk
 
+from voxray.colortables import ColorTableEntry
 from voxray.errors import ColorFileError, ImageReadError, VoxrayError
 from voxray.io import (
     ImageData,
-    LabelEntry,
     from_vtk_image,
     read_colorfile,
     read_image,
@@ -153,11 +152,11 @@ def test_nifti_direction_and_world_coordinates(shared_data, relpath):
     nx, ny, nz = img.dims
     for ijk in [(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1), (nx - 1, ny - 1, nz - 1), (17, 42, 63)]:
         expected = ref.TransformIndexToPhysicalPoint(ijk)
-        np.testing.assert_allclose(img.world_from_index(ijk), expected, atol=1e-9)
-        np.testing.assert_allclose(img.index_from_world(expected), ijk, atol=1e-9)
+        np.testing.assert_allclose(img.to_world(ijk), expected, atol=1e-9)
+        np.testing.assert_allclose(img.to_index(expected), ijk, atol=1e-9)
     ijks = np.array([(3, 5, 7), (10.5, 2.25, 1.0)])
     expected = [ref.TransformContinuousIndexToPhysicalPoint(tuple(p)) for p in ijks]
-    np.testing.assert_allclose(img.world_from_index(ijks), expected, atol=1e-9)
+    np.testing.assert_allclose(img.to_world(ijks), expected, atol=1e-9)
     m = img.affine
     np.testing.assert_allclose(m[:3, :3] @ ijks[0] + m[:3, 3], expected[0], atol=1e-9)
 
@@ -409,7 +408,7 @@ def test_write_read_roundtrip_with_direction(tmp_path):
         np.testing.assert_allclose(img.direction, rot, atol=1e-6)
         ref = sitk.ReadImage(str(tmp_path / name))
         np.testing.assert_allclose(
-            img.world_from_index((1, 2, 3)), ref.TransformIndexToPhysicalPoint((1, 2, 3)), atol=1e-6
+            img.to_world((1, 2, 3)), ref.TransformIndexToPhysicalPoint((1, 2, 3)), atol=1e-6
         )
     # ImageData in, geometry carried.
     write_image(tmp_path / "again.mha", img)
@@ -447,22 +446,28 @@ def test_imagedata_validation():
 # --------------------------------------------------------------------------
 
 
+def entry(index, name, rgb255, alpha):
+    """The ColorTableEntry of a colour-file line (colours given 0-255, as the file has them)."""
+    return ColorTableEntry(index, name, tuple(c / 255.0 for c in rgb255), alpha)
+
+
 def test_frog_colorfile(shared_data):
     labels = read_colorfile(shared_data / "vtk-frogtissue-labels" / "colorfile.txt")
     assert len(labels) == 16
     assert [e.index for e in labels] == list(range(16))
-    assert labels[0] == LabelEntry(0, "background", (0, 0, 0), None)
-    assert labels[1] == LabelEntry(1, "blood", (250, 128, 114), None)
-    assert labels[7].name == "ileum" and labels[7].rgb == (135, 38, 87)
-    assert labels[15] == LabelEntry(15, "stomach", (221, 160, 221), None)
-    assert labels[1].rgba == pytest.approx((250 / 255, 128 / 255, 114 / 255, 1.0))
+    assert labels[0] == entry(0, "background", (0, 0, 0), None)
+    assert labels[1] == entry(1, "blood", (250, 128, 114), None)
+    assert labels[7].name == "ileum" and labels[7].rgb255 == (135, 38, 87)
+    assert labels[15] == entry(15, "stomach", (221, 160, 221), None)
+    assert labels[1].rgb == pytest.approx((250 / 255, 128 / 255, 114 / 255)) and labels[1].alpha is None
+    assert [e.line for e in labels[:3]] == [1, 2, 3]
 
 
 def test_frog_csv_with_header(shared_data):
     folder = shared_data / "vtk-frogtissue-labels"
     csv_labels = read_colorfile(folder / "frogtissue_labels.csv")
     assert csv_labels == read_colorfile(folder / "colorfile.txt")
-    assert csv_labels[13] == LabelEntry(13, "skeleton", (245, 222, 179), None)
+    assert csv_labels[13] == entry(13, "skeleton", (245, 222, 179), None)
 
 
 def test_colorfile_features(tmp_path):
@@ -477,7 +482,7 @@ def test_colorfile_features(tmp_path):
     )
     labels = read_colorfile(path)
     assert [e.index for e in labels] == [0, 1, 7]
-    assert labels[0] == LabelEntry(0, "background", (0, 0, 0), 0.0)
+    assert labels[0] == entry(0, "background", (0, 0, 0), 0.0)
     assert labels[1].name == "left, lung" and labels[1].alpha == 1.0
     assert labels[2].alpha == pytest.approx(128 / 255)
 
@@ -486,12 +491,12 @@ def test_colorfile_header_with_extra_and_alpha_columns(tmp_path):
     path = tmp_path / "labels.csv"
     path.write_text("Name,ID,Group,Red,Green,Blue,Alpha\nliver,3,organ,200,100,50,255\nfat,4,x,1,2,3,0\n")
     assert read_colorfile(path) == [
-        LabelEntry(3, "liver", (200, 100, 50), 1.0),
-        LabelEntry(4, "fat", (1, 2, 3), 0.0),
+        entry(3, "liver", (200, 100, 50), 1.0),
+        entry(4, "fat", (1, 2, 3), 0.0),
     ]
     # "label" is the name when another column is the index.
     path.write_text("index,label,r,g,b\n5,kidney,1,2,3\n")
-    assert read_colorfile(path) == [LabelEntry(5, "kidney", (1, 2, 3), None)]
+    assert read_colorfile(path) == [entry(5, "kidney", (1, 2, 3), None)]
 
 
 @pytest.mark.parametrize("delimiter", [";", "\t", "   "])
@@ -500,8 +505,8 @@ def test_colorfile_other_delimiters(tmp_path, delimiter):
     rows = [["0", "background", "0", "0", "0"], ["2", "brain", "245", "245", "220"]]
     path.write_text("".join(delimiter.join(r) + "\n" for r in rows))
     assert read_colorfile(path) == [
-        LabelEntry(0, "background", (0, 0, 0), None),
-        LabelEntry(2, "brain", (245, 245, 220), None),
+        entry(0, "background", (0, 0, 0), None),
+        entry(2, "brain", (245, 245, 220), None),
     ]
 
 
@@ -577,7 +582,7 @@ def test_vtk_roundtrip_shares_memory(shared_data):
     # VTK's own index->world agrees with ours (point id = i + nx*(j + ny*k)).
     nx, ny, _ = img.dims
     for i, j, k in [(0, 0, 0), (5, 7, 9), (123, 159, 139)]:
-        np.testing.assert_allclose(vimg.GetPoint(i + nx * (j + ny * k)), img.world_from_index((i, j, k)))
+        np.testing.assert_allclose(vimg.GetPoint(i + nx * (j + ny * k)), img.to_world((i, j, k)))
     back = from_vtk_image(vimg)
     assert np.shares_memory(back.array, img.array)
     np.testing.assert_array_equal(back.array, img.array)
@@ -612,7 +617,7 @@ def test_from_vtk_extent_and_negative_spacing():
     assert img.spacing == (1.0, 2.0, 3.0)
     for pid in [0, 1, 5, 13, 23]:
         k, j, i = np.unravel_index(pid, img.array.shape)
-        np.testing.assert_allclose(img.world_from_index((i, j, k)), v.GetPoint(pid))
+        np.testing.assert_allclose(img.to_world((i, j, k)), v.GetPoint(pid))
         assert img.array[k, j, i] == pid
 
 
@@ -638,7 +643,7 @@ def test_from_pyvista_user_grid():
     img = from_vtk_image(grid)
     assert img.array.shape == (2, 3, 4)
     assert np.shares_memory(img.array, grid.point_data["density"])
-    np.testing.assert_allclose(img.world_from_index((3, 2, 1)), grid.points[23])
+    np.testing.assert_allclose(img.to_world((3, 2, 1)), grid.points[23])
     # pyvista stores Python ints as int64: copied exactly to int32.
     grid.point_data["ids"] = np.arange(24)
     ids = from_vtk_image(grid, scalars="ids")

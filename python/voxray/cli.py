@@ -127,8 +127,8 @@ def render(
             clip_planes=planes, sample_distance=sample_distance, opacity_unit_distance=opacity_unit_distance,
             background=bg, threads=threads, backend=backend, **kwargs,
         )
-        output.parent.mkdir(parents=True, exist_ok=True)
-        img.save(output)
+        with _NewFolders(output):
+            img.save(output)
     except (VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
     typer.echo(f"wrote {output} ({w}x{h})")
@@ -143,8 +143,8 @@ def _render_scene(path: Path, output: Path, *, size: Optional[str], azimuth: flo
         # render() orbits on top of the scene's own view and keeps its size and backend unless given.
         img = voxray.render(scene, size=_size(size) if size is not None else None, azimuth=azimuth, elevation=elevation,
                             roll=roll, zoom=zoom, threads=threads, backend=backend)
-        output.parent.mkdir(parents=True, exist_ok=True)
-        img.save(output)
+        with _NewFolders(output):
+            img.save(output)
     except (VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
     h, w = img.premultiplied.shape[:2]
@@ -160,6 +160,7 @@ def info(
 ) -> None:
     """Print dims, spacing, origin, direction, type, value range and label counts of INPUT (--gpu: the GPUs)."""
     import voxray
+
     from .render import gpu_adapters
 
     if gpu:
@@ -379,7 +380,7 @@ def turntable(
         vol = voxray.read(input)
         kwargs: dict = {}
         if labels is not None:
-            kwargs["labels"] = voxray.LabelTable.from_colorfile(labels, opacity=label_opacity)
+            kwargs["labels"] = _label_table(labels, label_opacity)
         else:
             kwargs["cmap"] = cmap
             kwargs["range"] = value_range if value_range is not None else vol.range
@@ -392,12 +393,9 @@ def turntable(
 
 
 def _label_table(path: Path, opacity: float) -> "object":
-    """A LabelTable from any colour-table format; colour files keep ``from_colorfile``'s meaning of A."""
+    """A LabelTable from any colour-table format (detected), ``opacity`` times the file's alpha."""
     import voxray
-    from .colortables import detect_format
 
-    if detect_format(path) == "colorfile":
-        return voxray.LabelTable.from_colorfile(path, opacity=opacity)
     return voxray.LabelTable.from_file(path, opacity=opacity)
 
 

@@ -17,6 +17,8 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from ._atomic import write_text
+from ._engine import BACKENDS, render_layers, scene_bounds
 from .camera import Camera
 from .errors import VoxrayError
 from .image import Image
@@ -24,14 +26,15 @@ from .layer import BLEND_MODES, Layer, Mask, _box, _planes, _transform
 from .transfer import ColorTF, LabelTable, OpacityTF
 from .volume import Volume
 
-__all__ = ["Scene", "SceneError", "load_scene"]
+__all__ = ["Scene", "SceneError", "load_scene", "parse_scene_text"]
 
 PathLike = Union[str, "os.PathLike[str]"]
 
 TOP_KEYS = {
     "volumes": "list of volume objects (at least one)",
     "overlap": '"mix" (default) or "over"',
-    "camera": "object: azimuth, elevation, roll, zoom, dolly, parallel, position, focal_point, view_up, view_angle, parallel_scale",
+    "camera": "object: azimuth, elevation, roll, zoom, dolly, parallel, position, focal_point, view_up, view_angle, "
+              "parallel_scale",
     "size": "[width, height] in pixels",
     "background": "[r, g, b] in [0, 1], or null for transparent",
     "sample_distance": "world distance between samples (default: the finest voxel spacing)",
@@ -72,6 +75,43 @@ CAMERA_KEYS = {"azimuth", "elevation", "roll", "zoom", "dolly", "parallel", "pos
 
 class SceneError(VoxrayError):
     """A scene file (or dict) is malformed; the message names the file and the key."""
+
+
+def parse_scene_text(text: str, *, format: str = "json", source: str = "scene") -> Any:
+    """The decoded contents of a scene file (JSON, or TOML with ``format="toml"``), not yet
+    checked: the one reader of scene-file text, for :meth:`Scene.load` and the viewer.
+
+    Raises
+    ------
+    SceneError
+        Not valid JSON/TOML (naming ``source``, the line and the column), or TOML before
+        Python 3.11.
+
+    Examples
+    --------
+    >>> parse_scene_text('{"volumes": []}')
+    {'volumes': []}
+    >>> parse_scene_text('{"volumes": [}', source="x.json")
+    Traceback (most recent call last):
+    ...
+    voxray.scene.SceneError: x.json: not valid JSON: Expecting value at line 1, column 14
+    """
+    fmt = str(format).lower()
+    if fmt not in ("json", "toml"):
+        raise SceneError(f"{source}: scene format {format!r}; choose 'json' or 'toml'")
+    if fmt == "toml":
+        try:
+            import tomllib  # Python 3.11+
+        except ModuleNotFoundError:  # pragma: no cover - older Pythons
+            raise SceneError(f"{source}: TOML scene files need Python 3.11 or later; use JSON") from None
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"{source}: not valid TOML: {exc}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SceneError(f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
 
 
 def _unknown(where: str, key: str, allowed: Any) -> str:
@@ -146,8 +186,6 @@ class Scene:
         self.sample_distance = sample_distance
         self.clip_planes = _planes(clip_planes)
         self.world_crop = _box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates")
-        from .render import BACKENDS
-
         if backend not in BACKENDS:
             raise SceneError(f"backend={backend!r}; choose one of {', '.join(BACKENDS)}")
         self.backend = backend
@@ -168,8 +206,6 @@ class Scene:
         >>> np.asarray(voxray.Scene([vol], size=(16, 16)).render(azimuth=90)).shape
         (16, 16, 4)
         """
-        from .render import render_layers
-
         view = dict(self.view)
         for key, value in (("azimuth", azimuth), ("elevation", elevation), ("roll", roll), ("zoom", zoom), ("dolly", dolly)):
             if value is not None:
@@ -190,8 +226,6 @@ class Scene:
     @property
     def bounds(self) -> Tuple[float, ...]:
         """World bounds of the union of the visible layers."""
-        from .render import scene_bounds
-
         return scene_bounds(self.layers)
 
     # --- the scene file -------------------------------------------------------------------
@@ -226,20 +260,7 @@ class Scene:
             raise SceneError(f"{path}: no such scene file") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise SceneError(f"{path}: cannot read the scene file ({exc})") from None
-        if path.suffix.lower() == ".toml":
-            try:
-                import tomllib  # Python 3.11+
-            except ModuleNotFoundError:  # pragma: no cover - older Pythons
-                raise SceneError(f"{path}: TOML scene files need Python 3.11 or later; use JSON") from None
-            try:
-                spec = tomllib.loads(text)
-            except tomllib.TOMLDecodeError as exc:
-                raise SceneError(f"{path}: not valid TOML: {exc}") from None
-        else:
-            try:
-                spec = json.loads(text)
-            except json.JSONDecodeError as exc:
-                raise SceneError(f"{path}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
+        spec = parse_scene_text(text, format="toml" if path.suffix.lower() == ".toml" else "json", source=str(path))
         scene = cls.from_dict(spec, base_dir=path.parent, source=str(path))
         return scene
 
@@ -275,9 +296,7 @@ class Scene:
                             volume[key] = Path(os.path.relpath(target, folder)).as_posix()
                         except ValueError:  # another drive (Windows): no relative path exists
                             volume[key] = str(target)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
-        os.replace(tmp, path)
+        write_text(path, json.dumps(data, indent=2) + "\n")
 
     def __repr__(self) -> str:
         return f"Scene({len(self.layers)} layers, overlap={self.overlap!r}, size={self.size[0]}x{self.size[1]})"
@@ -336,7 +355,8 @@ class _SceneReader:
         for i, p in enumerate(value):
             row = self.numbers(f"{where}[{i}]", p)
             if len(row) not in (width, width + 2):
-                raise self.fail(f"{where}[{i}]", f"a point has {width} numbers (or {width + 2} with midpoint, sharpness), got {len(row)}")
+                raise self.fail(f"{where}[{i}]",
+                                f"a point has {width} numbers (or {width + 2} with midpoint, sharpness), got {len(row)}")
             out.append(row)
         return out
 
@@ -410,8 +430,6 @@ class _SceneReader:
                 raise self.fail("crop", f"{spec['crop']!r} must be [x0, x1, y0, y1, z0, z1] with each min <= max")
             kwargs["world_crop"] = box
         if "backend" in spec:
-            from .render import BACKENDS
-
             if spec["backend"] not in BACKENDS:
                 raise self.fail("backend", f"{spec['backend']!r}; choose one of {', '.join(BACKENDS)}")
             kwargs["backend"] = spec["backend"]
@@ -552,7 +570,8 @@ class _SceneReader:
             kw["iso"] = self.numbers(f"{at}.iso", iso) if isinstance(iso, list) else self.number(f"{at}.iso", iso)
         if "interpolation" in spec:
             if spec["interpolation"] not in ("linear", "nearest", "smooth"):
-                raise self.fail(f"{at}.interpolation", f"{spec['interpolation']!r}; choose 'linear', 'nearest' or 'smooth' (labels)")
+                raise self.fail(f"{at}.interpolation",
+                                f"{spec['interpolation']!r}; choose 'linear', 'nearest' or 'smooth' (labels)")
             kw["interpolation"] = spec["interpolation"]
         for key in ("classify_first", "shade", "visible"):
             if key in spec:
@@ -601,16 +620,10 @@ class _SceneReader:
             raise self.fail(f"{at}.label_background", f"{background!r} must be an integer label id or null")
         a = volume.array
         if a.dtype.kind == "f" and not np.all(np.mod(a, 1) == 0):
-            raise self.fail(f"{at}.labels", f"{spec['path']} holds non-integer values ({a.dtype}); a label table needs integer labels")
+            raise self.fail(f"{at}.labels",
+                            f"{spec['path']} holds non-integer values ({a.dtype}); a label table needs integer labels")
         try:
-            # A colour file keeps from_colorfile's meaning of its A column (it replaces the
-            # opacity), as `voxray render --labels` reads it; the other formats go through from_file.
-            from .colortables import detect_format
-
-            if detect_format(path) == "colorfile":
-                table = LabelTable.from_colorfile(path, opacity=opacity, background=background)
-            else:
-                table = LabelTable.from_file(path, opacity=opacity, background=background)
+            table = LabelTable.from_file(path, opacity=opacity, background=background)
         except VoxrayError as exc:
             raise self.fail(f"{at}.labels", str(exc)) from None
         present = set(np.unique(a).astype(np.int64).tolist())

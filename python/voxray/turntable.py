@@ -11,6 +11,8 @@ from typing import Any, Callable, Iterator, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from ._atomic import atomic_path, check_target
+from ._engine import _size
 from .errors import VoxrayError
 
 __all__ = ["turntable", "TURNTABLE_FORMATS"]
@@ -20,17 +22,6 @@ TURNTABLE_FORMATS = {
     ".gif": "animated GIF (Pillow), looping, 256 colours per frame",
     ".mp4": "H.264 MP4 (imageio-ffmpeg), yuv420p: width and height must be even",
 }
-
-
-def _size(size: Any) -> Tuple[int, int]:
-    try:
-        w, h = size
-        w, h = int(w), int(h)
-    except (TypeError, ValueError):
-        raise VoxrayError(f"size {size!r} must be (width, height)") from None
-    if w < 1 or h < 1:
-        raise VoxrayError(f"size {w}x{h}: width and height must be at least 1")
-    return w, h
 
 
 def _progress(total: int, enabled: Optional[bool], label: str) -> Tuple[Callable[[], None], Callable[[], None]]:
@@ -135,9 +126,7 @@ def turntable(
         raise VoxrayError(f"fps={fps} must be a number > 0")
     if ext == ".mp4" and (w % 2 or h % 2):
         raise VoxrayError(f"{path}: MP4 (H.264, yuv420p) needs an even width and height; got {w}x{h}")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise VoxrayError(f"{path}: the folder {parent} does not exist")
+    check_target(path)
     try:
         import imageio.v2 as iio2
         import imageio.v3 as iio3
@@ -160,11 +149,9 @@ def turntable(
                 rgb = rgb + (1.0 - premultiplied[..., 3:4]) * np.asarray(background, np.float32)
             yield np.round(np.clip(rgb, 0.0, 1.0) * 255.0).astype(np.uint8)
 
-    from .export import _atomic_files
-
     advance, close = _progress(frames, progress, f"turntable {path.name}")
     try:
-        with _atomic_files([path]) as (tmp,):
+        with atomic_path(path) as tmp:
             if ext == ".gif":
                 with iio3.imopen(tmp, "w", plugin="pillow", extension=".gif") as writer:
                     for frame in frame_images():

@@ -177,7 +177,10 @@ class Volume:
 
     @property
     def world_from_index(self) -> np.ndarray:
-        """4x4 matrix mapping continuous voxel index (i, j, k, 1) to world coordinates."""
+        """4x4 matrix from continuous voxel index ``(i, j, k, 1)`` to world coordinates, the user
+        transform included: ``world_from_volume @ [[direction * spacing, origin], [0, 0, 0, 1]]``
+        (the second factor is :attr:`voxray.io.ImageData.world_from_index`, the file's geometry).
+        Every placement in voxray (rendering, export, the viewer) uses this matrix."""
         return np.array(self._vol.world_from_index)
 
     @property
@@ -199,19 +202,19 @@ class Volume:
     @classmethod
     def from_vtk(cls, image: Any, *, scalars: Optional[str] = None) -> "Volume":
         """A volume from a ``vtkImageData`` or ``pyvista.ImageData`` (point scalars, no copy)."""
-        from .io import from_vtk_image
+        from .interop import from_vtk_image
 
         return cls._from_image_data(from_vtk_image(image, scalars))
 
     def to_vtk(self) -> Any:
         """This volume as a ``vtkImageData`` (needs the ``vtk`` package)."""
-        from .io import to_vtk_image
+        from .interop import to_vtk_image
 
         return to_vtk_image(self._image_data())
 
     def to_pyvista(self) -> Any:
         """This volume as a ``pyvista.ImageData`` (needs ``pyvista``)."""
-        from .io import to_pyvista
+        from .interop import to_pyvista
 
         return to_pyvista(self._image_data())
 
