@@ -125,6 +125,7 @@ def paraview_json(data: bytes) -> None:
 def cli_values(data: bytes) -> None:
     # The CLI's option parsers: each input is a valid value or a clean exit(2), never a traceback.
     import typer
+
     from voxray import cli
 
     text = _text(data)
