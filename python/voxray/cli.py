@@ -411,10 +411,12 @@ def view(
     port: int = typer.Option(0, "--port", help="Port (default: a free one)."),
     host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on; any other than loopback requires the random access token printed in the URL."),
     no_browser: bool = typer.Option(False, "--no-browser", help="Print the URL only; do not open a browser."),
+    render_budget: float = typer.Option(4e9, "--render-budget", help="Samples per frame at most (pixels x samples along the longest ray); dearer frames are refused with a message saying what to lower."),
 ) -> None:
     """Open the interactive viewer in the browser (docs/viewer.md): orbit, edit transfer functions and
     labels, move volumes, save PNGs and scene files."""
     from .viewer import ViewerError, ViewerSession, serve
+    from .viewer.server import Limits
 
     if (scene is None) == (not files):
         raise _fail("give volume files or --scene FILE (one of them)")
@@ -431,7 +433,9 @@ def view(
     except (ViewerError, VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
     try:
-        serve(session, host=host, port=port, open_browser=not no_browser)
+        serve(session, host=host, port=port, open_browser=not no_browser, limits=Limits(render_budget=render_budget))
+    except ViewerError as exc:  # a bad --port or --render-budget
+        raise _fail(exc) from None
     except OSError as exc:  # the port is taken, the address is not this machine's, ...
         raise _fail(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
 

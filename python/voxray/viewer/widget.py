@@ -23,7 +23,8 @@ from ..layer import Layer
 from ..scene import Scene
 from ..transfer import LabelTable
 from ..volume import Volume
-from .session import ViewerError, ViewerSession
+from .server import RENDER_BUDGET, check_budget, check_strings, error_reply, log_error
+from .session import Superseded, ViewerError, ViewerSession
 
 __all__ = ["Viewer"]
 
@@ -46,6 +47,9 @@ class Viewer(anywidget.AnyWidget):
         A scene file (JSON/TOML) instead of ``source``.
     height : int
         Widget height in CSS pixels.
+    render_budget : float
+        Samples per frame (pixels x samples along the longest ray) the page may ask for; a dearer
+        frame is answered with an error naming its cost (``Viewer.render`` has no budget).
 
     Attributes
     ----------
@@ -67,10 +71,11 @@ class Viewer(anywidget.AnyWidget):
 
     def __init__(self, source: Any = None, *, labels: Any = None, label_opacity: float = 1.0,
                  size: Tuple[int, int] = (384, 384), scene: Optional[Union[str, Path]] = None, height: int = 600,
-                 **kwargs: Any):
+                 render_budget: float = RENDER_BUDGET, **kwargs: Any):
         self._session = _session(source, labels=labels, label_opacity=label_opacity, size=size, scene=scene)
         super().__init__(scene=self._session.initial, height=int(height), **kwargs)
-        self._pending: Optional[Tuple[Dict[str, Any], List[Any]]] = None
+        self.render_budget = float(render_budget)
+        self._pending: Optional[Dict[str, Any]] = None
         self._wake = threading.Condition()
         self._worker: Optional[threading.Thread] = None
         self.on_msg(self._on_msg)
@@ -119,12 +124,16 @@ class Viewer(anywidget.AnyWidget):
         kind = content.get("type")
         if kind == "render":
             # Renders run on a worker thread, newest request first: a drag does not queue frames.
+            # The worker is started and retired under the lock, so no request finds one that is
+            # about to exit; a replaced request is answered as superseded (every request is answered).
             with self._wake:
-                self._pending = (content, list(buffers or []))
+                old, self._pending = self._pending, content
                 self._wake.notify()
-            if self._worker is None or not self._worker.is_alive():
-                self._worker = threading.Thread(target=self._work, name="voxray-viewer-render", daemon=True)
-                self._worker.start()
+                if self._worker is None:
+                    self._worker = threading.Thread(target=self._work, name="voxray-viewer-render", daemon=True)
+                    self._worker.start()
+            if old is not None:
+                self._send_error(old.get("id"), Superseded(f"render {old.get('id')!r} was superseded by a newer one"))
         else:
             self._reply(content)
 
@@ -134,29 +143,45 @@ class Viewer(anywidget.AnyWidget):
                 if self._pending is None:
                     self._wake.wait(timeout=30.0)
                     if self._pending is None:
+                        self._worker = None
                         return
-                content, _ = self._pending
-                self._pending = None
+                content, self._pending = self._pending, None
             self._reply(content)
 
+    def _send_error(self, rid: Any, exc: BaseException) -> None:
+        status, message = error_reply(exc)
+        if not isinstance(exc, VoxrayError):
+            log_error("widget", exc)
+        try:
+            self.send({"type": "error", "id": rid, "status": status, "error": message})
+        except Exception as send_exc:  # noqa: BLE001 - the comm is closed: nobody to answer
+            log_error("widget reply", send_exc)
+
     def _reply(self, content: Dict[str, Any]) -> None:
+        """Answers one message from the page; any failure, a panicking scene's included, is an error
+        reply (the worker thread outlives every scene)."""
         kind, rid = content.get("type"), content.get("id")
         try:
+            check_strings(content, "message")
             if kind == "session":
                 s = self._session
                 self.send({"type": "session", "id": rid, "scene": self.scene or s.initial, "info": s.info(self.scene or None),
                            "source": s.source})
             elif kind == "render":
-                data, mime, meta = self._session.render(content.get("scene"), quality=str(content.get("quality", "full")))
+                quality = content.get("quality", "full")
+                if quality not in ("full", "fast"):
+                    raise ViewerError(f"quality={quality!r}; choose 'full' or 'fast'")
+                check_budget(self._session.build(content.get("scene")), quality, self.render_budget)
+                data, mime, meta = self._session.render(content.get("scene"), quality=quality)
                 self.send({"type": "frame", "id": rid, "mime": mime, "meta": meta}, buffers=[data])
             elif kind == "scene":
                 self.send({"type": "scene", "id": rid, **self._session.load(content)})
             else:
                 self.send({"type": "error", "id": rid, "status": 400, "error": f"unknown message type {kind!r}"})
-        except ViewerError as exc:
-            self.send({"type": "error", "id": rid, "status": exc.status, "error": str(exc)})
-        except VoxrayError as exc:
-            self.send({"type": "error", "id": rid, "status": 400, "error": str(exc)})
+        except BaseException as exc:  # noqa: BLE001 - every request gets a reply
+            if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+                raise
+            self._send_error(rid, exc)
 
 
 def _session(source: Any, *, labels: Any, label_opacity: float, size: Tuple[int, int],
