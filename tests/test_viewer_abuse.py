@@ -11,8 +11,11 @@ import json
 import math
 import os
 import socket
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,7 +25,7 @@ from voxray.viewer import ViewerServer, ViewerSession
 from voxray.viewer.server import Limits, RenderJob, RenderQueue, json_depth, render_cost
 from voxray.viewer.session import Superseded
 
-from test_viewer import _files, _png, _post, _request
+from test_viewer import _cli_viewer, _files, _png, _post, _request
 
 
 def _connect(port: int) -> socket.socket:
@@ -381,7 +384,7 @@ def test_bad_bodies_get_json_errors(mr_session, capsys):
         check(_post(port, "/api/scene", {"text": deep, "format": "json", "source": "deep.json"}), 400, "deep.json: the scene nests")
         for seq in (b"NaN", b"1e999", b"-Infinity", b"1.5", b'"7"', b"true", b"1e300"):
             check(_raw_post(port, b'{"scene": %s, "seq": %s}' % (json.dumps(scene).encode(), seq)), 400,
-                  f"seq: ")
+                  "seq: ")
         check(_raw_post(port, b"\xff\xfe{}"), 400, "the body is not UTF-8")
         check(_raw_post(port, b"[1, 2]"), 400, "not a JSON object (got list)")
         check(_post(port, "/api/render", {"scene": scene, "quality": "best"}), 400, "quality='best'")
@@ -412,7 +415,7 @@ def test_failing_scenes_get_json_errors_and_one_log_line(shared_data, capsys):
         big = json.loads(json.dumps(scene))
         big["volumes"][1]["label_overrides"] = {"99999999999999999999": {"visible": False}}
         status, body, _ = _post(port, "/api/render", {"scene": big})
-        assert 400 <= status < 500 and "99999999999999999999" in body.decode() or "cannot take" in body.decode(), body
+        assert 400 <= status < 500 and ("99999999999999999999" in body.decode() or "cannot take" in body.decode()), body
         panic = json.loads(json.dumps(scene))
         panic["volumes"][0]["opacity"] = [[-1e308, 0.0], [1e308, 1.0]]
         status, body, _ = _post(port, "/api/render", {"scene": panic})
@@ -422,6 +425,15 @@ def test_failing_scenes_get_json_errors_and_one_log_line(shared_data, capsys):
         def boom(*_a, **_k):
             raise TypeError("a bug in a handler")
 
+        def panic_in_render(*_a, **_k):  # what a core panic raises, for when the one above is fixed
+            raise RuntimeError("internal error in voxray (please report it): index out of bounds")
+
+        session.render, render = panic_in_render, session.render
+        try:
+            status, body, _ = _post(port, "/api/render", {"scene": scene})
+            assert status == 500 and "RuntimeError: internal error in voxray" in json.loads(body)["error"]
+        finally:
+            session.render = render
         session.info, info = boom, session.info
         try:
             conn = __import__("http.client").client.HTTPConnection("127.0.0.1", port, timeout=10)
@@ -441,6 +453,8 @@ def test_failing_scenes_get_json_errors_and_one_log_line(shared_data, capsys):
     assert "Traceback" not in err
     lines = [line for line in err.splitlines() if line.startswith("voxray view:")]
     assert "voxray view: GET /api/session: TypeError: a bug in a handler" in lines
+    assert "voxray view: POST /api/render: RuntimeError: internal error in voxray (please report it): index out of " \
+           "bounds" in lines
 
 
 def test_widget_answers_every_request_and_survives_a_panicking_scene(shared_data):
@@ -556,3 +570,20 @@ def test_soak_eight_clients(shared_data):
 def test_json_depth_skips_strings():
     assert json_depth('{"a": "[[[[", "b": [{"c": "\\"]]"}]}') == 3
     assert json_depth("") == 0 and json_depth("[]") == 1 and json_depth("[[]][[[]]]") == 3
+
+
+def test_cli_view_port_and_render_budget(shared_data):
+    """`voxray view --port 99999` is a one-line error (it was a traceback); --render-budget sets the
+    budget the server refuses dearer frames by."""
+    _, _, mr = _files(shared_data)
+    exe = Path(sys.executable).with_name("voxray")
+    out = subprocess.run([str(exe), "view", str(mr), "--port", "99999", "--no-browser"], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2 and out.stderr == "error: port 99999: give 0 (a free port) to 65535\n", out.stderr
+    with _cli_viewer(str(mr), "--size", "32x32", "--render-budget", "50000") as (url, _):
+        port = int(url.split(":")[2].split("/")[0])
+        scene = json.loads(_request(port, "GET", "/api/session")[1])["scene"]
+        status, body, _ = _post(port, "/api/render", {"scene": scene})  # 32 x 32 x 88 samples
+        assert status == 422 and json.loads(body)["budget"] == 50000 and json.loads(body)["cost"] == 32 * 32 * 88
+        scene["sample_distance"] = 8.0
+        assert _post(port, "/api/render", {"scene": scene})[0] == 200  # 32 x 32 x 44 samples

@@ -43,7 +43,6 @@ import math
 import queue
 import re
 import secrets
-import select
 import selectors
 import socket
 import sys
@@ -400,10 +399,11 @@ class RenderQueue:
             self._cv.notify()
 
     def stop(self) -> None:
+        """Fails the waiting frames; a running one finishes on its own (daemon) thread."""
         with self._cv:
             self._stopped = True
             self._cv.notify_all()
-        self._thread.join(timeout=5)
+        self._thread.join(timeout=0.5)
 
     def _run(self) -> None:
         while True:
@@ -421,7 +421,7 @@ class RenderQueue:
                 continue
             try:
                 job.finish(result=run_render(self.session, job))
-            except BaseException as exc:  # noqa: BLE001 - the render thread must outlive any scene
+            except BaseException as exc:  # the render thread must outlive any scene
                 if _is_exit(exc):
                     raise
                 job.finish(error=exc)
@@ -508,7 +508,11 @@ class _Writer:
         self._sock = sock
 
     def write(self, data: bytes) -> int:
-        self._sock.sendall(data)
+        # In pieces: sendall's timeout bounds a whole call, and a large frame to a slow but live
+        # client should be bounded by its progress, not its size.
+        view = memoryview(data)
+        for at in range(0, len(view), 256 * 1024):
+            self._sock.sendall(view[at:at + 256 * 1024])
         return len(data)
 
     def flush(self) -> None:
@@ -578,10 +582,11 @@ class ViewerServer:
         self._conns: Dict[int, _Conn] = {}  # connections the I/O thread watches
         self._stop = threading.Event()
         self._done = threading.Event()
+        self._closed = False
         self._workers: List[threading.Thread] = []
         self.renders: Optional[RenderQueue] = None
         self._thread: Optional[threading.Thread] = None
-        self.stats = collections.Counter()  # refused and dropped connections, by reason (tests, logs)
+        self.stats: "collections.Counter[str]" = collections.Counter()  # refused and dropped connections, by reason (tests, logs)
 
     @property
     def url(self) -> str:
@@ -836,15 +841,18 @@ class ViewerServer:
                                       f"the request's headers did not arrive within {self.limits.header_timeout:g} s")
 
     def _close_all(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
         for conn in list(self._conns.values()):
             self._drop(conn, None)
         while True:
             try:
-                conn = self._ready.get_nowait()
+                queued = self._ready.get_nowait()
             except queue.Empty:
                 break
-            if conn is not None:
-                _close(conn.sock)
+            if queued is not None:
+                _close(queued.sock)
         if self._workers:
             for _ in self._workers:
                 try:
@@ -870,7 +878,7 @@ class ViewerServer:
                 conn.sock.settimeout(self.limits.socket_timeout)
                 handler = self._handler(conn, conn.addr, self)
                 keep = not handler.close_connection
-            except BaseException as exc:  # noqa: BLE001 - a worker must outlive any request
+            except BaseException as exc:  # a worker must outlive any request
                 if _is_exit(exc):
                     raise
                 if not isinstance(exc, OSError):  # a peer that went away is no news
@@ -895,15 +903,20 @@ class ViewerServer:
 
 
 def _peer_closed(sock: socket.socket) -> bool:
+    """True when the peer has closed (or reset) its side; what it may have sent stays unread."""
+    timeout = sock.gettimeout()
     try:
-        readable, _, _ = select.select([sock], [], [], 0)
-        if not readable:
-            return False
-        return sock.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) == b""
+        sock.setblocking(False)
+        return sock.recv(1, socket.MSG_PEEK) == b""
     except (BlockingIOError, InterruptedError):
         return False
-    except (OSError, ValueError):
+    except OSError:
         return True
+    finally:
+        try:
+            sock.settimeout(timeout)
+        except OSError:
+            pass
 
 
 def _close(sock: socket.socket) -> None:
@@ -924,8 +937,8 @@ class _Handler(BaseHTTPRequestHandler):
     def setup(self) -> None:
         conn: _Conn = self.request
         self.connection = conn.sock
-        self.rfile = _Reader(conn, self.viewer.limits)
-        self.wfile = _Writer(conn.sock)
+        self.rfile = _Reader(conn, self.viewer.limits)  # type: ignore[assignment]
+        self.wfile = _Writer(conn.sock)  # type: ignore[assignment]
         self._replied = False
 
     def handle(self) -> None:
@@ -984,7 +997,7 @@ class _Handler(BaseHTTPRequestHandler):
         clear error), never a dropped connection."""
         try:
             serve()
-        except BaseException as exc:  # noqa: BLE001 - the last line of defence
+        except BaseException as exc:  # the last line of defence
             if _is_exit(exc):
                 raise
             if isinstance(exc, (BrokenPipeError, ConnectionResetError)):
@@ -1097,11 +1110,12 @@ class _Handler(BaseHTTPRequestHandler):
         if client is not None and not (isinstance(client, str) and len(client) <= 200):
             raise ViewerError(f"client: {str(client)[:60]!r} is not a client id (a string of at most 200 characters)")
         seq = _frame_number(req.get("seq"))
+        scene: Any = req.get("scene")
         session = self.viewer.session
-        check_budget(session.build(req.get("scene")), quality, self.viewer.limits.render_budget)
+        check_budget(session.build(scene), quality, self.viewer.limits.render_budget)
         # One client: the page's id if it sent one, else this connection; always within its address.
         key = (self.client_address[0], client if client is not None else self.client_address[1])
-        job = RenderJob(req.get("scene"), quality=quality, client=client, seq=seq, key=key)
+        job = RenderJob(scene, quality=quality, client=client, seq=seq, key=key)
         renders = self.viewer.renders
         assert renders is not None  # serve_forever made it before any worker ran
         renders.submit(job)

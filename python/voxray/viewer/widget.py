@@ -154,7 +154,7 @@ class Viewer(anywidget.AnyWidget):
             log_error("widget", exc)
         try:
             self.send({"type": "error", "id": rid, "status": status, "error": message})
-        except Exception as send_exc:  # noqa: BLE001 - the comm is closed: nobody to answer
+        except Exception as send_exc:  # the comm is closed: nobody to answer
             log_error("widget reply", send_exc)
 
     def _reply(self, content: Dict[str, Any]) -> None:
@@ -171,14 +171,15 @@ class Viewer(anywidget.AnyWidget):
                 quality = content.get("quality", "full")
                 if quality not in ("full", "fast"):
                     raise ViewerError(f"quality={quality!r}; choose 'full' or 'fast'")
-                check_budget(self._session.build(content.get("scene")), quality, self.render_budget)
-                data, mime, meta = self._session.render(content.get("scene"), quality=quality)
+                scene: Any = content.get("scene")
+                check_budget(self._session.build(scene), quality, self.render_budget)
+                data, mime, meta = self._session.render(scene, quality=quality)
                 self.send({"type": "frame", "id": rid, "mime": mime, "meta": meta}, buffers=[data])
             elif kind == "scene":
                 self.send({"type": "scene", "id": rid, **self._session.load(content)})
             else:
                 self.send({"type": "error", "id": rid, "status": 400, "error": f"unknown message type {kind!r}"})
-        except BaseException as exc:  # noqa: BLE001 - every request gets a reply
+        except BaseException as exc:  # every request gets a reply
             if isinstance(exc, (KeyboardInterrupt, SystemExit)):
                 raise
             self._send_error(rid, exc)
