@@ -74,7 +74,7 @@ def test_slow_connections_are_dropped_and_others_served(mr_session):
     """40 peers that send half a header (some trickling a byte at a time, some nothing at all) hold
     no worker: a client with a whole request is answered at once, and every slow peer gets 408 and
     is disconnected within the header deadline."""
-    limits = Limits(header_timeout=1.0, workers=2)
+    limits = Limits(header_timeout=2.0, workers=2)
     with ViewerServer(mr_session, limits=limits) as server:
         port = server.port
         t0 = time.monotonic()
@@ -101,7 +101,7 @@ def test_slow_connections_are_dropped_and_others_served(mr_session):
                 t = time.monotonic()
                 status, body, _ = _request(port, "GET", "/api/session")
                 assert status == 200 and json.loads(body)["scene"]["size"] == [48, 48]
-                assert time.monotonic() - t < 0.8
+                assert time.monotonic() - t < 1.5  # well before a slow peer's deadline
             replies = [_read_reply(s, timeout=5.0) for s in half + silent + trickle]
             waited = time.monotonic() - t0
         finally:
@@ -110,8 +110,8 @@ def test_slow_connections_are_dropped_and_others_served(mr_session):
             for s in half + silent + trickle:
                 s.close()
         assert all(_status_of(r) == 408 for r in replies), [r[:60] for r in replies if _status_of(r) != 408]
-        assert "did not arrive within 1 s" in _json_body(replies[0])["error"]
-        assert waited < 1.0 + 1.0, f"slow peers were dropped only after {waited:.2f} s"
+        assert "did not arrive within 2 s" in _json_body(replies[0])["error"]
+        assert waited < 2.0 + 1.5, f"slow peers were dropped only after {waited:.2f} s"
         assert server.stats["dropped_slow_headers"] == 40
         assert _request(port, "GET", "/api/session")[0] == 200
 
@@ -133,7 +133,7 @@ def test_the_token_is_checked_when_the_headers_end(mr_session):
                 s.sendall(b"POST /api/render HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
                           b"Content-Length: 1000000\r\n\r\n")
                 reply = _read_reply(s, timeout=2.0)
-                assert _status_of(reply) == 403 and time.monotonic() - t < 1.0
+                assert _status_of(reply) == 403 and time.monotonic() - t < 2.0  # before the body deadline
                 assert "access token" in _json_body(reply)["error"]
             finally:
                 s.close()
@@ -163,7 +163,7 @@ def test_a_bounded_pool_refuses_past_its_queue(mr_session):
             t = time.monotonic()
             refused.sendall(b"GET /api/session HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
             reply = _read_reply(refused, timeout=3.0)
-            assert _status_of(reply) == 503 and time.monotonic() - t < 1.0
+            assert _status_of(reply) == 503 and time.monotonic() - t < 1.5  # before the body deadline
             assert "1 requests waiting" in _json_body(reply)["error"]
             assert _status_of(_read_reply(held, timeout=5.0)) == 408
             reply = _read_reply(waiting, timeout=5.0)

@@ -57,7 +57,6 @@ from urllib.parse import parse_qs, urlsplit
 import numpy as np
 
 from ..errors import VoxrayError
-from ..render import scene_bounds
 from .session import FAST_PIXELS, MAX_SIDE, Superseded, ViewerError, ViewerSession
 
 __all__ = ["ViewerServer", "Limits", "RenderQueue", "STATIC", "is_loopback", "serve", "render_cost", "check_budget",
@@ -316,8 +315,10 @@ def render_cost(scene: Any, quality: str = "full") -> Tuple[int, Dict[str, Any]]
         k = min(1.0, math.sqrt(FAST_PIXELS / float(width * height)))
         width, height = max(1, round(width * k)), max(1, round(height * k))
         step *= 2.0
-    b = np.asarray(scene_bounds(visible), float)
-    diagonal = float(np.linalg.norm(b[1::2] - b[0::2]))
+    # The union of the visible layers' world boxes (all layers' when none is visible: such a frame
+    # is cheap, and this stays an upper bound).
+    boxes = np.asarray([layer.bounds for layer in visible], float)
+    diagonal = float(np.linalg.norm(boxes[:, 1::2].max(axis=0) - boxes[:, 0::2].min(axis=0)))
     samples = max(1, math.ceil(diagonal / step))
     return width * height * samples, {"width": width, "height": height, "samples": samples, "step": step,
                                       "diagonal": diagonal}
@@ -868,7 +869,12 @@ class ViewerServer:
 
     def _work(self) -> None:
         while True:
-            conn = self._ready.get()
+            try:
+                conn = self._ready.get(timeout=0.5)
+            except queue.Empty:
+                if self._stop.is_set():
+                    return
+                continue
             if conn is None or self._stop.is_set():
                 if conn is not None:
                     _close(conn.sock)

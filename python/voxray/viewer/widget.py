@@ -112,8 +112,9 @@ class Viewer(anywidget.AnyWidget):
         try:
             data = dict(data)
             data["image/png"] = self.render().to_png()
-        except VoxrayError:
-            pass
+        except Exception as exc:  # the live widget shows the error; the static PNG is left out
+            if not isinstance(exc, VoxrayError):
+                log_error("widget still image", exc)
         return data, meta
 
     # --- messages from the page -------------------------------------------------------------
