@@ -550,7 +550,15 @@ def test_soak_eight_clients(shared_data):
                 for s in socks:
                     s.close()
 
-        threads = [threading.Thread(target=client, args=(n,)) for n in range(8)] + [threading.Thread(target=abuser)]
+        rss = []
+
+        def sampler():  # RSS every tenth of the run, to tell a leak from warm-up
+            while time.monotonic() < stop_at:
+                rss.append(_rss_mb())
+                time.sleep(seconds / 10)
+
+        threads = [threading.Thread(target=client, args=(n,)) for n in range(8)] + \
+            [threading.Thread(target=abuser), threading.Thread(target=sampler)]
         for t in threads:
             t.start()
         for t in threads:
@@ -559,7 +567,8 @@ def test_soak_eight_clients(shared_data):
         served = [stats[n]["ok"] for n in range(8)]
         worst = max(max(stats[n]["latency"]) for n in range(8))
         print(f"\nviewer soak {seconds:g} s: served per client {served} (total {sum(served)}), "
-              f"max latency {worst * 1000:.0f} ms, RSS {rss0:.1f} -> {rss1:.1f} MB")
+              f"max latency {worst * 1000:.0f} ms, RSS {rss0:.1f} -> {rss1:.1f} MB "
+              f"(every tenth: {' '.join(f'{r:.1f}' for r in rss)})")
         assert all(not stats[n]["other"] for n in range(8)), [stats[n]["other"][:2] for n in range(8)]
         assert min(served) >= 3 and min(served) >= 0.5 * max(served), served  # no client starves
         assert worst < 10.0

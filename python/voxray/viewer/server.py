@@ -303,6 +303,8 @@ def render_cost(scene: Any, quality: str = "full") -> Tuple[int, Dict[str, Any]]
     Computed from the scene alone, before anything renders; crops, clip planes and empty-space
     skipping only make a frame cheaper than this.
     """
+    if quality not in ("full", "fast"):
+        raise ViewerError(f"quality={quality!r}; choose 'full' or 'fast'")
     width, height = scene.size
     if width > MAX_SIDE or height > MAX_SIDE:
         raise ViewerError(f"size {width}x{height}: the viewer renders at most {MAX_SIDE} pixels per side")
@@ -663,6 +665,7 @@ class ViewerServer:
         finally:
             self._done.set()
             self._close_all()
+            sel.close()
 
     def _wake(self) -> None:
         try:
@@ -1110,8 +1113,6 @@ class _Handler(BaseHTTPRequestHandler):
 
     def _render(self, req: Dict[str, Any]) -> None:
         quality = req.get("quality", "full")
-        if quality not in ("full", "fast"):
-            raise ViewerError(f"quality={quality!r}; choose 'full' or 'fast'")
         client = req.get("client")
         if client is not None and not (isinstance(client, str) and len(client) <= 200):
             raise ViewerError(f"client: {str(client)[:60]!r} is not a client id (a string of at most 200 characters)")

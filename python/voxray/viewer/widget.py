@@ -170,8 +170,6 @@ class Viewer(anywidget.AnyWidget):
                            "source": s.source})
             elif kind == "render":
                 quality = content.get("quality", "full")
-                if quality not in ("full", "fast"):
-                    raise ViewerError(f"quality={quality!r}; choose 'full' or 'fast'")
                 scene: Any = content.get("scene")
                 check_budget(self._session.build(scene), quality, self.render_budget)
                 data, mime, meta = self._session.render(scene, quality=quality)
