@@ -330,7 +330,6 @@ def test_a_client_that_leaves_loses_its_queued_frame(shared_data):
     session = _gated(shared_data)
     with ViewerServer(session) as server:
         port = server.port
-        body = json.dumps({"scene": session.initial, "client": "a", "seq": 1}).encode()
         results = {}
 
         def post(name, client):
