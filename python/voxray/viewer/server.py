@@ -187,12 +187,12 @@ def error_reply(exc: BaseException) -> Tuple[int, str]:
     if isinstance(exc, ViewerError):
         return int(exc.status), str(exc)
     if isinstance(exc, VoxrayError):
-        return HTTPStatus.BAD_REQUEST, str(exc)
+        return 400, str(exc)
     if isinstance(exc, RecursionError):
-        return HTTPStatus.BAD_REQUEST, f"the request nests too deeply ({_one_line(exc)})"
+        return 400, f"the request nests too deeply ({_one_line(exc)})"
     if isinstance(exc, (OverflowError, ValueError)):
-        return HTTPStatus.BAD_REQUEST, f"the request has a value voxray cannot take ({type(exc).__name__}: {_one_line(exc)})"
-    return HTTPStatus.INTERNAL_SERVER_ERROR, f"internal error ({type(exc).__name__}: {_one_line(exc)})"
+        return 400, f"the request has a value voxray cannot take ({type(exc).__name__}: {_one_line(exc)})"
+    return 500, f"internal error ({type(exc).__name__}: {_one_line(exc)})"
 
 
 def _one_line(exc: BaseException, limit: int = 300) -> str:
