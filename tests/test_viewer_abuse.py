@@ -588,6 +588,9 @@ def test_cli_view_port_and_render_budget(shared_data):
     out = subprocess.run([str(exe), "view", str(mr), "--port", "99999", "--no-browser"], capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 2 and out.stderr == "error: port 99999: give 0 (a free port) to 65535\n", out.stderr
+    out = subprocess.run([str(exe), "view", str(mr), "--render-budget", "nan", "--no-browser"], capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 2 and out.stderr == "error: --render-budget nan: give a positive number of samples\n"
     with _cli_viewer(str(mr), "--size", "32x32", "--render-budget", "50000") as (url, _):
         port = int(url.split(":")[2].split("/")[0])
         scene = json.loads(_request(port, "GET", "/api/session")[1])["scene"]

@@ -420,6 +420,8 @@ def view(
 
     if (scene is None) == (not files):
         raise _fail("give volume files or --scene FILE (one of them)")
+    if not (render_budget > 0 and render_budget != float("inf")):
+        raise _fail(f"--render-budget {render_budget:g}: give a positive number of samples")
     wh = _size(size) if size is not None else None
     try:
         if scene is not None:
