@@ -598,3 +598,24 @@ def test_cli_view_port_and_render_budget(shared_data):
         assert status == 422 and json.loads(body)["budget"] == 50000 and json.loads(body)["cost"] == 32 * 32 * 88
         scene["sample_distance"] = 8.0
         assert _post(port, "/api/render", {"scene": scene})[0] == 200  # 32 x 32 x 44 samples
+
+
+def test_a_failure_on_the_io_thread_drops_one_connection(mr_session, capsys):
+    """A bug met while reading one connection's headers closes that connection (one log line); the
+    thread that serves every connection goes on."""
+    with ViewerServer(mr_session) as server:
+        port = server.port
+        parse = server._parse
+
+        def broken(conn):
+            server._parse = parse
+            raise KeyError("a bug in the header parser")
+
+        server._parse = broken
+        s = _connect(port)
+        s.sendall(b"GET /api/session HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+        assert _read_reply(s, timeout=5.0) == b""
+        s.close()
+        assert _request(port, "GET", "/api/session")[0] == 200
+    err = capsys.readouterr().err
+    assert "voxray view: connection: KeyError: 'a bug in the header parser'" in err and "Traceback" not in err

@@ -651,13 +651,13 @@ class ViewerServer:
                         except (BlockingIOError, InterruptedError):
                             pass
                     else:
-                        self._readable(key.data)
+                        self._guarded(self._readable, key.data)
                 while True:
                     try:
                         conn = self._returned.get_nowait()
                     except queue.Empty:
                         break
-                    self._watch(conn)
+                    self._guarded(self._watch, conn)
                 now = time.monotonic()
                 if now >= next_sweep:
                     self._sweep(now)
@@ -666,6 +666,15 @@ class ViewerServer:
             self._done.set()
             self._close_all()
             sel.close()
+
+    def _guarded(self, step: Any, conn: _Conn) -> None:
+        """One connection's step on the I/O thread: an unexpected failure drops that connection
+        (one log line), never the thread that serves them all."""
+        try:
+            step(conn)
+        except Exception as exc:
+            log_error("connection", exc)
+            self._drop(conn, None)
 
     def _wake(self) -> None:
         try:
