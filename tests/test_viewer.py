@@ -84,7 +84,8 @@ def test_static_assets_are_built_from_the_current_sources():
         h.update(b"\n")
     assert info["files"] == files
     assert info["sources_sha256"] == h.hexdigest(), "frontend/ changed since the assets were built: run `make frontend`"
-    assert "export" in (STATIC / "widget.js").read_text(encoding="utf-8") and "__voxray" in (STATIC / "viewer.js").read_text(encoding="utf-8")
+    assert "export" in (STATIC / "widget.js").read_text(encoding="utf-8")
+    assert "__voxray" in (STATIC / "viewer.js").read_text(encoding="utf-8")
     # maturin puts every file of python/voxray that git does not ignore into the wheel: keep them so.
     if shutil.which("git") and (ROOT / ".git").exists():
         names = [str((STATIC / n).relative_to(ROOT)) for n in ("index.html", "viewer.js", "widget.js", "viewer.css")]

@@ -21,11 +21,10 @@ import numpy as np
 import pytest
 
 import voxray
+from test_viewer import _cli_viewer, _files, _png, _post, _request
 from voxray.viewer import ViewerServer, ViewerSession
 from voxray.viewer.server import Limits, RenderJob, RenderQueue, json_depth, render_cost
 from voxray.viewer.session import Superseded
-
-from test_viewer import _cli_viewer, _files, _png, _post, _request
 
 
 def _connect(port: int) -> socket.socket:
@@ -378,9 +377,11 @@ def test_bad_bodies_get_json_errors(mr_session, capsys):
         check(_post(port, "/api/render", {"scene": bad}), 400, "body.scene.volumes[0].path: '/tmp/a\\x00b' contains a NUL")
         check(_raw_post(port, b'{"scene": {"volumes": [{"path": "\\ud800"}]}}'), 400, "lone surrogate")
         check(_raw_post(port, b"[" * 100_000 + b"]" * 100_000), 400, "the body nests 100000 levels deep")
-        check(_raw_post(port, b'{"a": ' + b"[" * 40 + b"]" * 40 + b"}"), 400, "nests 41 levels deep; the viewer accepts at most 32")
+        check(_raw_post(port, b'{"a": ' + b"[" * 40 + b"]" * 40 + b"}"), 400,
+              "nests 41 levels deep; the viewer accepts at most 32")
         deep = json.dumps({"volumes": []})[:-1] + ', "x": ' + "[" * 50_000 + "]" * 50_000 + "}"
-        check(_post(port, "/api/scene", {"text": deep, "format": "json", "source": "deep.json"}), 400, "deep.json: the scene nests")
+        check(_post(port, "/api/scene", {"text": deep, "format": "json", "source": "deep.json"}), 400,
+              "deep.json: the scene nests")
         for seq in (b"NaN", b"1e999", b"-Infinity", b"1.5", b'"7"', b"true", b"1e300"):
             check(_raw_post(port, b'{"scene": %s, "seq": %s}' % (json.dumps(scene).encode(), seq)), 400,
                   "seq: ")

@@ -5,10 +5,11 @@ Headless (no GPU, no OpenGL), numpy in and out, VTK's transfer-function and came
 Examples
 --------
 >>> import voxray
->>> vol = voxray.read("frogtissue.mhd")                                    # doctest: +SKIP
->>> labels = voxray.LabelTable.from_colorfile("colorfile.txt", opacity=0.25)  # doctest: +SKIP
->>> img = voxray.render(vol, labels=labels, size=(512, 512), azimuth=30, elevation=20)  # doctest: +SKIP
->>> img.save("frog.png")                                                   # doctest: +SKIP
+>>> vol = voxray.read("examples/data/frogtissue.mhd")
+>>> labels = voxray.LabelTable.from_colorfile("examples/data/colorfile.txt", opacity=0.25)
+>>> img = voxray.render(vol, labels=labels, size=(64, 64), azimuth=30, elevation=20)
+>>> import os, tempfile
+>>> img.save(os.path.join(tempfile.mkdtemp(), "frog.png"))
 """
 
 from ._core import __version__

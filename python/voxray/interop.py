@@ -82,10 +82,10 @@ def from_vtk_image(obj: "vtkImageData", scalars: Optional[str] = None) -> ImageD
 
     Examples
     --------
-    >>> import pyvista as pv, numpy as np                      # doctest: +SKIP
-    >>> grid = pv.ImageData(dimensions=(4, 3, 2), spacing=(1, 1, 2))   # doctest: +SKIP
-    >>> grid.point_data["density"] = np.arange(24, dtype=np.float32)  # doctest: +SKIP
-    >>> from_vtk_image(grid).array.shape                       # doctest: +SKIP
+    >>> import pyvista as pv, numpy as np
+    >>> grid = pv.ImageData(dimensions=(4, 3, 2), spacing=(1, 1, 2))
+    >>> grid.point_data["density"] = np.arange(24, dtype=np.float32)
+    >>> from_vtk_image(grid).array.shape
     (2, 3, 4)
     """
     vtkImageData, numpy_support = _import_vtk("from_vtk_image")
@@ -189,8 +189,8 @@ def to_vtk_image(image: ImageData, name: str = "scalars") -> "vtkImageData":
     Examples
     --------
     >>> import numpy as np
-    >>> vimg = to_vtk_image(ImageData(np.zeros((2, 3, 4), np.int16)))   # doctest: +SKIP
-    >>> vimg.GetDimensions()                                             # doctest: +SKIP
+    >>> vimg = to_vtk_image(ImageData(np.zeros((2, 3, 4), np.int16)))
+    >>> vimg.GetDimensions()
     (4, 3, 2)
     """
     vtkImageData, numpy_support = _import_vtk("to_vtk_image")
@@ -225,8 +225,8 @@ def to_pyvista(image: ImageData, name: str = "scalars") -> "pyvista.ImageData":
     Examples
     --------
     >>> import numpy as np
-    >>> grid = to_pyvista(ImageData(np.zeros((2, 3, 4), np.uint8)))      # doctest: +SKIP
-    >>> grid.dimensions                                                  # doctest: +SKIP
+    >>> grid = to_pyvista(ImageData(np.zeros((2, 3, 4), np.uint8)))
+    >>> grid.dimensions
     (4, 3, 2)
     """
     try:
@@ -294,9 +294,9 @@ def color_from_vtk(function: Any, *, n: int = 256) -> ColorTF:
 
     Examples
     --------
-    >>> from vtkmodules.vtkRenderingCore import vtkColorTransferFunction  # doctest: +SKIP
-    >>> f = vtkColorTransferFunction(); _ = f.AddRGBPoint(0, 1, 0, 0, 0.3, 0.2); _ = f.AddRGBPoint(9, 0, 0, 1)  # doctest: +SKIP
-    >>> color_from_vtk(f).points[0]  # doctest: +SKIP
+    >>> from vtkmodules.vtkRenderingCore import vtkColorTransferFunction
+    >>> f = vtkColorTransferFunction(); _ = f.AddRGBPoint(0, 1, 0, 0, 0.3, 0.2); _ = f.AddRGBPoint(9, 0, 0, 1)
+    >>> color_from_vtk(f).points[0]
     (0.0, 1.0, 0.0, 0.0, 0.3, 0.2)
     """
     _check_vtk(function, "vtkColorTransferFunction")
@@ -317,7 +317,7 @@ def color_to_vtk(color: ColorTF) -> Any:
 
     Examples
     --------
-    >>> color_to_vtk(ColorTF([(0, 0, 0, 0), (2, 1, 1, 1)])).GetColor(1.0)  # doctest: +SKIP
+    >>> color_to_vtk(ColorTF([(0, 0, 0, 0), (2, 1, 1, 1)])).GetColor(1.0)
     (0.5, 0.5, 0.5)
     """
     if not isinstance(color, ColorTF):
@@ -338,9 +338,9 @@ def opacity_from_vtk(function: Any, *, n: int = 256) -> OpacityTF:
 
     Examples
     --------
-    >>> from vtkmodules.vtkCommonDataModel import vtkPiecewiseFunction  # doctest: +SKIP
-    >>> f = vtkPiecewiseFunction(); _ = f.AddPoint(0, 0); _ = f.AddPoint(100, 0.8, 0.3, 0.9)  # doctest: +SKIP
-    >>> opacity_from_vtk(f).points[1]  # doctest: +SKIP
+    >>> from vtkmodules.vtkCommonDataModel import vtkPiecewiseFunction
+    >>> f = vtkPiecewiseFunction(); _ = f.AddPoint(0, 0); _ = f.AddPoint(100, 0.8, 0.3, 0.9)
+    >>> opacity_from_vtk(f).points[1]
     (100.0, 0.8, 0.3, 0.9)
     """
     _check_vtk(function, "vtkPiecewiseFunction")
@@ -360,7 +360,7 @@ def opacity_to_vtk(opacity: OpacityTF) -> Any:
 
     Examples
     --------
-    >>> opacity_to_vtk(OpacityTF([(0, 0.0), (4, 1.0)])).GetValue(1.0)  # doctest: +SKIP
+    >>> opacity_to_vtk(OpacityTF([(0, 0.0), (4, 1.0)])).GetValue(1.0)
     0.25
     """
     if not isinstance(opacity, OpacityTF):

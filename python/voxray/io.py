@@ -15,11 +15,11 @@ Conversions to and from VTK (``vtkImageData``) and pyvista (``pyvista.ImageData`
 Examples
 --------
 >>> from voxray.io import read_image, read_colorfile
->>> image = read_image("frogtissue.mhd")                     # doctest: +SKIP
->>> image.array.shape, image.spacing                          # doctest: +SKIP
+>>> image = read_image("examples/data/frogtissue.mhd")
+>>> image.array.shape, image.spacing
 ((136, 470, 500), (1.0, 1.0, 1.5))
->>> labels = read_colorfile("colorfile.txt")                  # doctest: +SKIP
->>> labels[1].name, labels[1].rgb255                          # doctest: +SKIP
+>>> labels = read_colorfile("examples/data/colorfile.txt")
+>>> labels[1].name, labels[1].rgb255
 ('blood', (250, 128, 114))
 """
 
@@ -746,8 +746,8 @@ def read_image(path: PathLike) -> ImageData:
 
     Examples
     --------
-    >>> img = read_image("HeadMRVolume.mhd")                 # doctest: +SKIP
-    >>> img.dims, img.spacing, img.dtype                      # doctest: +SKIP
+    >>> img = read_image("tests/data/vtk-headmr/HeadMRVolume.mhd")
+    >>> img.dims, img.spacing, img.dtype
     ((48, 62, 42), (4.0, 4.0, 4.0), dtype('uint8'))
     >>> ct = read_image("dicom_folder/")                      # doctest: +SKIP
     """
@@ -907,8 +907,11 @@ def write_image(
     Examples
     --------
     >>> import numpy as np
-    >>> write_image("/tmp/cube.mha", np.zeros((8, 8, 8), np.int16),
-    ...             spacing=(0.5, 0.5, 1.0))                  # doctest: +SKIP
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "cube.mha")
+    >>> write_image(path, np.zeros((8, 8, 8), np.int16), spacing=(0.5, 0.5, 1.0))
+    >>> read_image(path).spacing
+    (0.5, 0.5, 1.0)
     """
     import SimpleITK as sitk
 

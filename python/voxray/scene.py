@@ -239,7 +239,9 @@ class Scene:
         --------
         >>> import voxray
         >>> scene = voxray.Scene.from_dict({"volumes": [{"path": "frogtissue.mhd", "labels": "colorfile.txt"}]},
-        ...                                base_dir="examples/data")  # doctest: +SKIP
+        ...                                base_dir="examples/data")
+        >>> scene
+        Scene(1 layers, overlap='mix', size=512x512)
         """
         return _SceneReader(source, Path(base_dir) if base_dir is not None else Path.cwd()).scene(spec)
 
@@ -250,8 +252,10 @@ class Scene:
         Examples
         --------
         >>> import voxray
-        >>> scene = voxray.Scene.load("examples/ct_labels_scene.json")  # doctest: +SKIP
-        >>> scene.render().save("out.png")  # doctest: +SKIP
+        >>> import os, tempfile
+        >>> scene = voxray.Scene.load("examples/scenes/ct_labels.json")
+        >>> scene.size = (64, 64)
+        >>> scene.render().save(os.path.join(tempfile.mkdtemp(), "out.png"))
         """
         path = Path(path)
         try:
@@ -271,7 +275,7 @@ class Scene:
         Examples
         --------
         >>> import voxray
-        >>> voxray.Scene.load("examples/ct_labels_scene.json").to_dict()["overlap"]  # doctest: +SKIP
+        >>> voxray.Scene.load("examples/scenes/ct_labels.json").to_dict()["overlap"]
         'mix'
         """
         if self._spec is None:

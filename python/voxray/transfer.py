@@ -202,7 +202,11 @@ class ColorTF:
 
         Examples
         --------
-        >>> ColorTF([(0, 0, 0, 0), (1, 1, 1, 1)]).to_paraview_json("gray.json", name="gray")  # doctest: +SKIP
+        >>> import os, tempfile
+        >>> path = os.path.join(tempfile.mkdtemp(), "gray.json")
+        >>> ColorTF([(0, 0, 0, 0), (1, 1, 1, 1)]).to_paraview_json(path, name="gray")
+        >>> ColorTF.from_paraview_json(path).points[-1][:4]
+        (1.0, 1.0, 1.0, 1.0)
         """
         from .presets import write_paraview_json
 
@@ -216,9 +220,9 @@ class ColorTF:
 
         Examples
         --------
-        >>> from vtkmodules.vtkRenderingCore import vtkColorTransferFunction  # doctest: +SKIP
-        >>> f = vtkColorTransferFunction(); _ = f.AddRGBPoint(0, 0, 0, 0); _ = f.AddRGBPoint(1, 1, 1, 1)  # doctest: +SKIP
-        >>> ColorTF.from_vtk(f).points[1]  # doctest: +SKIP
+        >>> from vtkmodules.vtkRenderingCore import vtkColorTransferFunction
+        >>> f = vtkColorTransferFunction(); _ = f.AddRGBPoint(0, 0, 0, 0); _ = f.AddRGBPoint(1, 1, 1, 1)
+        >>> ColorTF.from_vtk(f).points[1]
         (1.0, 1.0, 1.0, 1.0, 0.5, 0.0)
         """
         from .interop import color_from_vtk
@@ -230,7 +234,7 @@ class ColorTF:
 
         Examples
         --------
-        >>> ColorTF([(0, 0, 0, 0), (1, 1, 1, 1)]).to_vtk().GetColor(0.5)  # doctest: +SKIP
+        >>> ColorTF([(0, 0, 0, 0), (1, 1, 1, 1)]).to_vtk().GetColor(0.5)
         (0.5, 0.5, 0.5)
         """
         from .interop import color_to_vtk
@@ -321,9 +325,9 @@ class OpacityTF:
 
         Examples
         --------
-        >>> from vtkmodules.vtkCommonDataModel import vtkPiecewiseFunction  # doctest: +SKIP
-        >>> f = vtkPiecewiseFunction(); _ = f.AddPoint(0, 0); _ = f.AddPoint(255, 0.3, 0.25, 0.5)  # doctest: +SKIP
-        >>> OpacityTF.from_vtk(f).points[1]  # doctest: +SKIP
+        >>> from vtkmodules.vtkCommonDataModel import vtkPiecewiseFunction
+        >>> f = vtkPiecewiseFunction(); _ = f.AddPoint(0, 0); _ = f.AddPoint(255, 0.3, 0.25, 0.5)
+        >>> OpacityTF.from_vtk(f).points[1]
         (255.0, 0.3, 0.25, 0.5)
         """
         from .interop import opacity_from_vtk
@@ -335,7 +339,7 @@ class OpacityTF:
 
         Examples
         --------
-        >>> OpacityTF([(0, 0.0), (1, 1.0)]).to_vtk().GetValue(0.25)  # doctest: +SKIP
+        >>> OpacityTF([(0, 0.0), (1, 1.0)]).to_vtk().GetValue(0.25)
         0.25
         """
         from .interop import opacity_to_vtk
@@ -420,7 +424,9 @@ class LabelTable:
         Examples
         --------
         >>> import voxray
-        >>> t = voxray.LabelTable.from_colorfile("colorfile.txt", opacity=0.25)  # doctest: +SKIP
+        >>> t = voxray.LabelTable.from_colorfile("examples/data/colorfile.txt", opacity=0.25)
+        >>> t.names[1], t.rgba(1)[3]
+        ('blood', 0.25)
         """
         return cls.from_file(path, format="colorfile", opacity=opacity, background=background, missing=missing)
 
@@ -443,8 +449,11 @@ class LabelTable:
 
         Examples
         --------
-        >>> t = LabelTable.from_file("FreeSurferColorLUT.txt", opacity=0.5)  # doctest: +SKIP
-        >>> t.names[17], t.rgba(17)  # doctest: +SKIP
+        >>> import os, pathlib, tempfile
+        >>> path = os.path.join(tempfile.mkdtemp(), "FreeSurferColorLUT.txt")
+        >>> _ = pathlib.Path(path).write_text("0 Unknown 0 0 0 0\\n17 Left-Hippocampus 220 216 20 0\\n")
+        >>> t = LabelTable.from_file(path, opacity=0.5)
+        >>> t.names[17], t.rgba(17)
         ('Left-Hippocampus', (0.8627..., 0.8470..., 0.0784..., 0.5))
         """
         from .colortables import read_colortable, table_from_entries
@@ -461,7 +470,11 @@ class LabelTable:
 
         Examples
         --------
-        >>> LabelTable({1: (1, 0, 0)}, names={1: "bone"}).to_file("labels.ctbl")  # doctest: +SKIP
+        >>> import os, tempfile
+        >>> path = os.path.join(tempfile.mkdtemp(), "labels.ctbl")
+        >>> LabelTable({1: (1, 0, 0)}, names={1: "bone"}).to_file(path)
+        >>> LabelTable.from_file(path).names[1]
+        'bone'
         """
         from .colortables import entries_from_table, write_colortable
 

@@ -247,9 +247,9 @@ def read(path: Union[str, "os.PathLike[str]"]) -> Volume:
     Examples
     --------
     >>> import voxray
-    >>> vol = voxray.read("frogtissue.mhd")  # doctest: +SKIP
-    >>> ct = voxray.read("CT_AVM.nii.gz")  # doctest: +SKIP
-    >>> ct.stored_dtype, ct.rescale  # doctest: +SKIP
+    >>> vol = voxray.read("examples/data/frogtissue.mhd")
+    >>> ct = voxray.read("examples/data/CT_AVM.nii.gz")
+    >>> ct.stored_dtype, ct.rescale
     (dtype('uint8'), (2.208627462387085, 0.0))
     """
     from .io import _read_scaled

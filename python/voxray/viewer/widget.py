@@ -17,6 +17,7 @@ from typing import Any, Dict, List, Optional, Tuple, Union
 import anywidget
 import traitlets
 
+from .._atomic import write_text
 from ..errors import VoxrayError
 from ..image import Image
 from ..layer import Layer
@@ -59,9 +60,13 @@ class Viewer(anywidget.AnyWidget):
     Examples
     --------
     >>> import voxray
-    >>> v = voxray.Viewer("frogtissue.mhd", labels="colorfile.txt")  # doctest: +SKIP
-    >>> v                                                               # doctest: +SKIP
-    >>> v.save("frog_view.json")  # what the page shows, for `voxray render --scene`  # doctest: +SKIP
+    >>> import os, tempfile
+    >>> v = voxray.Viewer("examples/data/frogtissue.mhd", labels="examples/data/colorfile.txt")
+    >>> v  # in a notebook: the live view  # doctest: +SKIP
+    >>> path = os.path.join(tempfile.mkdtemp(), "frog_view.json")
+    >>> v.save(path)  # what the page shows, for `voxray render --scene`
+    >>> voxray.Scene.load(path).layers[0].volume.dims
+    (500, 470, 136)
     """
 
     _esm = _STATIC / "widget.js"
@@ -100,9 +105,7 @@ class Viewer(anywidget.AnyWidget):
         if any(str(v.get("path", "")).startswith("memory:") for v in self.scene.get("volumes", [])):
             raise ViewerError("the scene has in-memory volumes (memory:...), which a scene file cannot name; "
                               "open the viewer on files to save it")
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.scene, indent=2) + "\n", encoding="utf-8")
-        tmp.replace(path)
+        write_text(path, json.dumps(self.scene, indent=2) + "\n")
 
     def _repr_mimebundle_(self, **kwargs: Any):  # a still PNG next to the live widget, for static renderers
         bundle = super()._repr_mimebundle_(**kwargs)
