@@ -496,7 +496,7 @@ BAD = {
                        ["clip_planes[0][3]", "finite"]),
     "NaN background": (_raw('{"volumes": [' + GOOD_VOL + '], "background": [0, NaN, 0]}'), ["background[1]", "finite"]),
     "label table of other ids": (_patch(lambda s: s["volumes"][1].update(labels="../data/wrong_colors.txt")),
-                                 ["volumes[1].labels", "none of the 3 ids in wrong_colors.txt occur", "labels.mha",
+                                 ["volumes[1].labels", "none of the 2 ids in wrong_colors.txt (50, 51) occur", "labels.mha",
                                   "0, 1, 2, 3"]),
     "labels on non-integer floats": (_patch(lambda s: s["volumes"][1].update(path="../data/float_values.nrrd")),
                                      ["volumes[1].labels", "float_values.nrrd", "non-integer values"]),

@@ -9,6 +9,7 @@ exactly one place, :func:`render_layers`.
 from __future__ import annotations
 
 import atexit
+import math
 import os
 import shutil
 import tempfile
@@ -28,12 +29,38 @@ __all__ = ["BACKENDS", "render_layers", "scene_bounds", "gpu_adapters"]
 BACKENDS = ("auto", "cpu", "gpu", "gpu-software")
 
 
+#: The largest image side (the core's MAX_IMAGE_SIDE; it also bounds the pixel count).
+MAX_IMAGE_SIDE = 16384
+
+
+def whole_number(value: Any, what: str, lo: int, hi: int) -> int:
+    """``value`` as an int in [lo, hi]: an integer, or a float with no fractional part (never
+    truncated silently), else a VoxrayError naming ``what`` and the value."""
+    if isinstance(value, (bool, np.bool_)):
+        raise VoxrayError(f"{what}={value!r} must be a whole number, not a bool")
+    if isinstance(value, (int, np.integer)):
+        out = int(value)
+    else:
+        try:
+            f = float(value)
+        except (TypeError, ValueError, OverflowError):
+            raise VoxrayError(f"{what}={value!r} must be a whole number") from None
+        if not math.isfinite(f) or not f.is_integer():
+            raise VoxrayError(f"{what}={value!r} must be a whole number (it is not rounded for you)")
+        out = int(f)
+    if not lo <= out <= hi:
+        raise VoxrayError(f"{what}={out} must lie in [{lo}, {hi}]")
+    return out
+
+
 def _size(size: Any) -> Tuple[int, int]:
     try:
         w, h = size
-        w, h = int(w), int(h)
     except (TypeError, ValueError):
         raise VoxrayError(f"size {size!r} must be (width, height)") from None
+    # Whole numbers here (never truncated); the core bounds them (at most MAX_IMAGE_SIDE a side
+    # and 2^26 pixels), naming the size.
+    w, h = (whole_number(v, f"size[{i}]", -(2**62), 2**62) for i, v in enumerate((w, h)))
     if w < 1 or h < 1:
         raise VoxrayError(f"size {w}x{h}: width and height must be at least 1")
     return w, h
@@ -86,8 +113,8 @@ def render_layers(
         bg = tuple(float(c) for c in background)
         if len(bg) != 3 or any(not 0.0 <= c <= 1.0 for c in bg):
             raise VoxrayError(f"background {background!r} must be (r, g, b) in [0, 1], or None for transparent")
-    if threads is not None and int(threads) < 1:
-        raise VoxrayError(f"threads={threads}: at least one thread is needed")
+    if threads is not None:
+        threads = whole_number(threads, "threads", 1, 4096)
     core_layers = [layer._core_layer(layers, n) for n, layer in enumerate(layers)]
     step = None if sample_distance is None else float(sample_distance)
     if preview > 1:

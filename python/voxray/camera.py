@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Sequence
 
 from . import _core
+from .errors import VoxrayError
 
 __all__ = ["Camera"]
 
@@ -64,10 +65,15 @@ class Camera(_core.Camera):
             self.elevation_orthogonal(elevation)
         if roll:
             self.roll(roll)
-        if zoom != 1.0:
-            self.zoom(zoom)
-        if dolly != 1.0:
-            self.dolly(dolly)
+        # A zoom or dolly the camera cannot take fails on the angle or distance it would give:
+        # name the argument the user wrote.
+        for name, factor, apply in (("zoom", zoom, self.zoom), ("dolly", dolly, self.dolly)):
+            if factor != 1.0:
+                try:
+                    apply(factor)
+                    self.validate()
+                except VoxrayError as exc:
+                    raise VoxrayError(f"{name}={factor:g}: {exc}") from None
         return self
 
     def copy(self) -> "Camera":

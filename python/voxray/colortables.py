@@ -66,6 +66,7 @@ from typing import TYPE_CHECKING, Dict, Iterable, List, Optional, Sequence, Tupl
 
 from ._atomic import write_text
 from .errors import ColorFileError, VoxrayError
+from .transfer import MAX_LABEL_ID
 
 if TYPE_CHECKING:  # pragma: no cover
     from .transfer import LabelTable
@@ -254,6 +255,8 @@ def _int_field(path: str, line: int, name: str, text: str, lo: Optional[int] = N
     if not re.fullmatch(r"[+-]?\d+", text):
         raise ColorFileError(path, line, f"{name} value {text!r} is not an integer")
     value = int(text)
+    if hi is None and value > MAX_LABEL_ID:  # an id: within the label range
+        hi = MAX_LABEL_ID
     if (lo is not None and value < lo) or (hi is not None and value > hi):
         rng = f"{lo}..{hi}" if hi is not None else f">= {lo}"
         raise ColorFileError(path, line, f"{name} value {text!r} is not in {rng}")
@@ -377,6 +380,8 @@ def _read_colorfile(path: str, text: str) -> List[ColorTableEntry]:
             raise ColorFileError(path, n, f"index {idx_s!r} is not an integer")
         if index < 0:
             raise ColorFileError(path, n, f"index {index} is negative")
+        if index > MAX_LABEL_ID:
+            raise ColorFileError(path, n, f"index {index} is out of range: ids are integers up to 2^53")
         rgb = tuple(_channel(path, n, ch, v) / 255.0 for ch, v in (("R", rs), ("G", gs), ("B", bs)))
         alpha = None if as_ is None else _channel(path, n, "A", as_) / 255.0
         if index in seen:

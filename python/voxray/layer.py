@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import functools
 import inspect
-import math
 import textwrap
 from typing import Any, Callable, Iterable, NamedTuple, Optional, Sequence, Tuple, Union
 
@@ -18,7 +17,7 @@ import numpy as np
 
 from . import _core
 from .errors import VoxrayError
-from .transfer import ColorTF, LabelTable, OpacityTF
+from .transfer import ColorTF, LabelTable, OpacityTF, _check_range, label_id
 from .volume import Volume
 
 __all__ = ["Layer", "Mask", "BLEND_MODES", "DRAWING_KEYWORDS"]
@@ -167,6 +166,32 @@ def _transform(transform: Any) -> Optional[list]:
     return m.tolist()
 
 
+def check_labels_fit(volume: Volume, table: LabelTable, *, table_name: str = "the label table") -> None:
+    """The one rule for a label table on a volume (the API, the CLI and scene files): the volume
+    holds integer ids, and when the table lists ids (other than its background) at least one of
+    them occurs in the volume: a table with none is the wrong table, not a request for fallback
+    colours (a table listing no ids draws every label in the fallback palette, on purpose).
+
+    Examples
+    --------
+    >>> import numpy as np, voxray
+    >>> vol = voxray.Volume(np.array([0, 1, 2, 2], np.uint8).reshape(1, 2, 2))
+    >>> check_labels_fit(vol, voxray.LabelTable({2: (1, 0, 0)}))
+    >>> check_labels_fit(vol, voxray.LabelTable({7: (1, 0, 0), 9: (0, 1, 0)}))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    voxray.errors.VoxrayError: none of the 2 ids in the label table (7, 9) occur in the 2x2x1 volume (its ids: 0, 1, 2)...
+    """
+    present = volume._label_values()
+    listed = set(table.labels()) - ({table._background} if table._background is not None else set())
+    if listed and not listed & set(present.tolist()):
+        ids = sorted(listed)
+        shown = ", ".join(map(str, ids[:8])) + (", ..." if len(ids) > 8 else "")
+        values = ", ".join(map(str, present[:8].tolist())) + (", ..." if len(present) > 8 else "")
+        raise VoxrayError(f"none of the {len(ids)} ids in {table_name} ({shown}) occur in {volume._describe()} "
+                          f"(its ids: {values}): is it the right table?")
+
+
 class Mask:
     """Hides a layer where another layer's label is (or is not) in a set.
 
@@ -201,9 +226,7 @@ class Mask:
             raise VoxrayError("Mask needs at least one label id")
         clean = []
         for v in ids:
-            if isinstance(v, (bool, np.bool_)) or not float(v).is_integer():
-                raise VoxrayError(f"Mask label {v!r} must be an integer id")
-            clean.append(int(v))
+            clean.append(label_id(v, "Mask label"))
         self.source = source
         self.show_inside = show is not None
         self.ids: Tuple[int, ...] = tuple(clean)
@@ -303,6 +326,7 @@ class Layer:
                 raise VoxrayError(f"labels must be a voxray.LabelTable, got {type(labels).__name__}")
             if color is not None or opacity is not None or cmap is not None or range is not None:
                 raise VoxrayError("give either labels or color/opacity/cmap/range, not both")
+            check_labels_fit(volume, labels)
             kwargs["labels"] = labels._entries()
             kwargs["label_missing_opacity"] = labels._missing_opacity()
             kwargs["label_gradient_opacity"] = labels._gradient_entries()
@@ -310,12 +334,7 @@ class Layer:
                 classify_first = True
         else:
             if range is not None:
-                try:
-                    lo, hi = (float(v) for v in range)
-                except (TypeError, ValueError):
-                    raise VoxrayError(f"range {range!r} must be two numbers (lo, hi)") from None
-                if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-                    raise VoxrayError(f"range ({lo}, {hi}) must be finite with lo < hi")
+                lo, hi = _check_range(range)
             else:
                 lo, hi = volume.range
                 if hi <= lo:

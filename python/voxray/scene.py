@@ -15,14 +15,12 @@ import os
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
-import numpy as np
-
 from ._atomic import write_text
-from ._engine import BACKENDS, render_layers, scene_bounds
+from ._engine import BACKENDS, MAX_IMAGE_SIDE, render_layers, scene_bounds
 from .camera import Camera
 from .errors import VoxrayError
 from .image import Image
-from .layer import BLEND_MODES, Layer, Mask, _box, _planes, _transform
+from .layer import BLEND_MODES, Layer, Mask, _box, _planes, _transform, check_labels_fit
 from .transfer import ColorTF, LabelTable, OpacityTF
 from .volume import Volume
 
@@ -108,10 +106,14 @@ def parse_scene_text(text: str, *, format: str = "json", source: str = "scene") 
             return tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise SceneError(f"{source}: not valid TOML: {exc}") from None
+        except RecursionError:
+            raise SceneError(f"{source}: the TOML nests too deeply to be a scene file") from None
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise SceneError(f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}, column {exc.colno}") from None
+    except RecursionError:
+        raise SceneError(f"{source}: the JSON nests too deeply to be a scene file") from None
 
 
 def _unknown(where: str, key: str, allowed: Any) -> str:
@@ -413,8 +415,9 @@ class _SceneReader:
             kwargs["overlap"] = spec["overlap"]
         if "size" in spec:
             size = self.numbers("size", spec["size"], 2)
-            if any(s < 1 or not float(s).is_integer() for s in size):
-                raise self.fail("size", f"{spec['size']!r} must be two positive whole numbers [width, height]")
+            if any(s < 1 or s > MAX_IMAGE_SIDE or not float(s).is_integer() for s in size):
+                raise self.fail("size", f"{spec['size']!r} must be two whole numbers in [1, {MAX_IMAGE_SIDE}] "
+                                        "[width, height]")
             kwargs["size"] = (int(size[0]), int(size[1]))
         if "background" in spec:
             bg = spec["background"]
@@ -622,23 +625,11 @@ class _SceneReader:
         background = spec.get("label_background", 0)
         if background is not None and (isinstance(background, bool) or not isinstance(background, int)):
             raise self.fail(f"{at}.label_background", f"{background!r} must be an integer label id or null")
-        a = volume.array
-        if a.dtype.kind == "f" and not np.all(np.mod(a, 1) == 0):
-            raise self.fail(f"{at}.labels",
-                            f"{spec['path']} holds non-integer values ({a.dtype}); a label table needs integer labels")
         try:
             table = LabelTable.from_file(path, opacity=opacity, background=background)
+            check_labels_fit(volume, table, table_name=path.name)
         except VoxrayError as exc:
             raise self.fail(f"{at}.labels", str(exc)) from None
-        present = set(np.unique(a).astype(np.int64).tolist())
-        listed = set(table.labels())
-        if not (present & listed) - ({background} if background is not None else set()):
-            sample = sorted(present)[:8]
-            raise self.fail(
-                f"{at}.labels",
-                f"none of the {len(listed)} ids in {path.name} occur in {spec['path']} (its values: "
-                f"{', '.join(map(str, sample))}{', ...' if len(present) > 8 else ''}): is it the right table?",
-            )
         return table
 
     def label_overrides(self, at: str, spec: Any, table: LabelTable) -> LabelTable:

@@ -25,6 +25,39 @@ __all__ = ["ColorTF", "OpacityTF", "LabelTable"]
 
 RGB = Tuple[float, float, float]
 
+#: Label ids are integers of at most 53 bits: every voxel type's values (up to 32-bit integers and
+#: integer-valued floats) fit, they convert to the engine's 64-bit ids and to float64 exactly.
+MAX_LABEL_ID = 2**53
+
+
+def label_id(value: Any, what: str = "label id") -> int:
+    """``value`` as a label id: an integer (or an integer-valued float) within ±2^53.
+
+    Examples
+    --------
+    >>> label_id(3), label_id(4.0)
+    (3, 4)
+    >>> label_id(10**30)
+    Traceback (most recent call last):
+    ...
+    voxray.errors.VoxrayError: label id 1000000000000000000000000000000 is out of range: ids are integers within ±2^53
+    """
+    if isinstance(value, (bool, np.bool_)):
+        raise VoxrayError(f"{what} {value!r} must be an integer, not a bool")
+    if isinstance(value, (int, np.integer)):
+        out = int(value)
+    else:
+        try:
+            f = float(value)
+        except (TypeError, ValueError, OverflowError):
+            raise VoxrayError(f"{what} {value!r} must be an integer") from None
+        if not math.isfinite(f) or not f.is_integer():
+            raise VoxrayError(f"{what} {value!r} must be an integer")
+        out = int(f)
+    if abs(out) > MAX_LABEL_ID:
+        raise VoxrayError(f"{what} {out} is out of range: ids are integers within ±2^53")
+    return out
+
 
 def _check_points(kind: str, points: Sequence[Sequence[float]], nvalues: int) -> Tuple[Tuple[float, ...], ...]:
     """Normalises points to ``(x, *values, midpoint, sharpness)`` and checks their shape.
@@ -72,6 +105,8 @@ def _check_range(range: Sequence[float]) -> Tuple[float, float]:
         raise VoxrayError(f"range {range!r} must be two numbers (lo, hi)") from exc
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise VoxrayError(f"range ({lo}, {hi}) must be finite with lo < hi")
+    if not math.isfinite(hi - lo):
+        raise VoxrayError(f"range ({lo:g}, {hi:g}) is wider than the largest float; narrow it")
     return lo, hi
 
 
@@ -396,7 +431,7 @@ class LabelTable:
             raise VoxrayError(f"label opacity {opacity} must lie in [0, 1]")
         self._colors: Dict[int, RGB] = {}
         for label, rgb in colors.items():
-            label = int(label)
+            label = label_id(label)
             c = tuple(float(v) / scale for v in rgb)
             if len(c) != 3 or any(not (0.0 <= v <= 1.0) for v in c):
                 raise VoxrayError(f"label {label}: colour {tuple(rgb)} must be 3 values in [0, {scale:g}]")
@@ -406,7 +441,7 @@ class LabelTable:
         self.names: Dict[int, str] = dict(names or {})
         self.default_opacity = opacity
         self.missing = missing
-        self._background = None if background is None else int(background)
+        self._background = None if background is None else label_id(background, "background label")
         if background is not None:
             self._colors.setdefault(int(background), (0.0, 0.0, 0.0))
             self._opacity[int(background)] = 0.0
@@ -523,7 +558,7 @@ class LabelTable:
         keep = set()
         out = self.copy()
         for label in ([ids] if isinstance(ids, (int, np.integer)) else list(ids or [])):
-            label = int(label)
+            label = label_id(label)
             if label not in out._colors:
                 out._colors[label] = self.fallback_color(label)
                 out._opacity[label] = self.default_opacity
@@ -587,7 +622,7 @@ class LabelTable:
                     raise VoxrayError(f"no label is named {item!r}; names: {', '.join(sorted(self.names.values()))}")
                 out.extend(matches)
             else:
-                label = int(item)
+                label = label_id(item)
                 if label not in self._colors:
                     raise VoxrayError(f"label {label} is not in the table (labels: {list(self.labels())})")
                 out.append(label)

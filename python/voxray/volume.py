@@ -113,8 +113,57 @@ class Volume:
         if not np.isfinite(intercept):
             raise VoxrayError(f"rescale_intercept = {rescale_intercept!r}; it must be finite")
         self._rescale = (slope, intercept)
-        self._vol = _core.Volume(self._array, self.spacing, self.origin, self.direction.tolist(),
-                                 self.world_from_volume.tolist(), slope, intercept)
+        self._labels: Optional[np.ndarray] = None
+        self._vol = self._core_volume()
+
+    def _core_volume(self) -> Any:
+        # Checks every value (finite), takes the range and starts an empty cache of skip data.
+        slope, intercept = self._rescale
+        return _core.Volume(self._array, self.spacing, self.origin, self.direction.tolist(),
+                            self.world_from_volume.tolist(), slope, intercept)
+
+    def modified(self) -> "Volume":
+        """Says that the voxels were changed in place; returns the volume (VTK's ``Modified()``).
+
+        A volume references its array without copying it and keeps what it derived from the
+        voxels: the value range (and the check that every value is finite), the empty-space
+        skipping grids, the label ids present, and the copy on the GPU. Writing into the array
+        after creating the volume leaves those stale, so the next image could be the old one:
+        call ``modified()`` after every such edit (each volume made by :meth:`with_transform`
+        shares the voxels and needs its own call). It checks the values again, so a NaN written
+        in place is an error here, as it is in ``Volume()``.
+
+        Examples
+        --------
+        >>> import numpy as np, voxray
+        >>> a = np.zeros((4, 4, 4), np.float32)
+        >>> vol = voxray.Volume(a)
+        >>> a[1, 2, 3] = 7.0
+        >>> vol.range, vol.modified().range
+        ((0.0, 0.0), (0.0, 7.0))
+        """
+        self._labels = None
+        self._vol = self._core_volume()
+        return self
+
+    def _label_values(self) -> np.ndarray:
+        """The sorted distinct label ids in the volume (int64), computed once (until
+        :meth:`modified`); a VoxrayError when a float volume holds non-integer values."""
+        if self._labels is None:
+            a = self.array
+            if a.dtype.kind == "f" and not np.all(np.mod(a, 1) == 0):
+                raise VoxrayError(f"{self._describe()} holds non-integer values ({a.dtype}); labels need integer ids")
+            if a.dtype.kind in "iu" and a.dtype.itemsize <= 2:
+                # One counting pass instead of a sort: np.unique on a large atlas takes seconds.
+                lo = int(a.min())
+                counts = np.bincount((a.ravel().astype(np.int64) - lo) if lo else a.ravel())
+                self._labels = np.flatnonzero(counts).astype(np.int64) + lo
+            else:
+                self._labels = np.unique(a).astype(np.int64)
+        return self._labels
+
+    def _describe(self) -> str:
+        return f"volume {self.name!r}" if self.name else f"the {'x'.join(map(str, self.dims))} volume"
 
     @property
     def rescale(self) -> Tuple[float, float]:

@@ -1,0 +1,136 @@
+"""Issue 23's findings on bad input, each a clear error naming the field and value (or, for
+in-place edits, an explicit contract), never another exception or a silently wrong image."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import voxray
+from voxray.errors import VoxrayError
+from voxray.scene import SceneError
+
+
+@pytest.fixture
+def vol():
+    return voxray.Volume(np.arange(64, dtype=np.uint8).reshape(4, 4, 4))
+
+
+def _error(fn, *needles, kind=VoxrayError):
+    with pytest.raises(kind) as err:
+        fn()
+    message = str(err.value)
+    assert "\n" not in message.strip(), message
+    for needle in needles:
+        assert needle in message, f"{needle!r} not in {message!r}"
+    return message
+
+
+@pytest.mark.parametrize("make", [
+    lambda: voxray.LabelTable({10**30: (1, 0, 0)}),
+    lambda: voxray.LabelTable({1: (1, 0, 0)}, background=10**30),
+    lambda: voxray.LabelTable({1: (1, 0, 0)}).only(ids=[10**30]),
+])
+def test_huge_label_ids_are_named(make):
+    _error(make, "1000000000000000000000000000000", "out of range", "2^53")
+
+
+def test_huge_mask_id_is_named(vol):
+    _error(lambda: voxray.Mask(voxray.Layer(vol), hide=[10**30]), "Mask label", "out of range")
+    _error(lambda: voxray.Mask(voxray.Layer(vol), hide=[1.5]), "Mask label 1.5", "integer")
+
+
+def test_huge_id_in_a_colour_file_names_the_line(tmp_path):
+    path = tmp_path / "big.txt"
+    path.write_text("1 ok 1 0 0 1\n99999999999999999999 big 1 0 0 1\n")
+    _error(lambda: voxray.LabelTable.from_colorfile(path), f"{path}, line 2", "99999999999999999999", "out of range")
+
+
+def test_scene_size_past_the_image_limit(tmp_path):
+    spec = {"volumes": [{"path": "HeadMRVolume.mhd"}], "size": [1e300, 1e300]}
+    _error(lambda: voxray.Scene.from_dict(spec, base_dir="tests/data/vtk-headmr"), "size", "[1, 16384]",
+           kind=SceneError)
+
+
+@pytest.mark.parametrize("suffix, text", [(".json", '{"volumes": ' + "[" * 100_000 + "]" * 100_000 + "}"),
+                                          (".toml", "a = " + "[" * 100_000 + "]" * 100_000)])
+def test_deeply_nested_scene_file(tmp_path, suffix, text):
+    path = tmp_path / f"deep{suffix}"
+    path.write_text(text)
+    _error(lambda: voxray.Scene.load(path), str(path), "nests too deeply", kind=SceneError)
+
+
+def test_a_range_wider_than_floats(vol):
+    _error(lambda: voxray.render(vol, range=(-1e308, 1e308), size=(8, 8)), "range", "wider than the largest float")
+
+
+@pytest.mark.parametrize("key, value", [("zoom", 1e-6), ("dolly", 0.0), ("zoom", float("nan"))])
+def test_zoom_and_dolly_name_themselves(vol, key, value):
+    _error(lambda: voxray.render(vol, size=(8, 8), **{key: value}), f"{key}=")
+
+
+@pytest.mark.parametrize("kw, needle", [(dict(size=(8.5, 8)), "size[0]=8.5"), (dict(size=(8, 8), threads=1.5), "threads=1.5"),
+                                         (dict(size=(8, True)), "size[1]=True"), (dict(size=(8, 8), threads=0), "threads=0")])
+def test_fractional_sizes_and_threads_are_refused_not_truncated(vol, kw, needle):
+    _error(lambda: voxray.render(vol, **kw), needle)
+
+
+def test_whole_float_sizes_still_work(vol):
+    assert np.asarray(voxray.render(vol, size=(8.0, 6.0))).shape == (6, 8, 4)
+
+
+def test_labels_need_integer_values_in_the_api_as_in_scene_files():
+    vol = voxray.Volume(np.full((3, 3, 3), 1.5, np.float32))
+    _error(lambda: voxray.render(vol, labels=voxray.LabelTable({1: (1, 0, 0)}), size=(8, 8)), "non-integer values")
+    ok = voxray.Volume(np.full((3, 3, 3), 2.0, np.float32))  # integer-valued floats are labels (the D99 atlas)
+    assert np.asarray(voxray.render(ok, labels=voxray.LabelTable({2: (1, 0, 0)}), size=(8, 8)))[..., 3].max() > 0
+
+
+def test_a_table_with_none_of_the_volume_ids_is_an_error_everywhere(vol, tmp_path):
+    wrong = voxray.LabelTable({200: (1, 0, 0), 201: (0, 1, 0)})
+    _error(lambda: voxray.render(vol, labels=wrong, size=(8, 8)), "none of the 2 ids", "(200, 201)", "right table")
+    # An empty table asks for the fallback palette on purpose.
+    img = np.asarray(voxray.render(vol, labels=voxray.LabelTable({}), size=(8, 8)))
+    assert img[..., 3].max() > 0
+
+
+def test_in_place_edits_take_effect_after_modified():
+    a = np.zeros((8, 8, 8), np.float32)
+    a[2:6, 2:6, 2:6] = 1.0
+    vol = voxray.Volume(a)
+    kw = dict(size=(16, 16), range=(0, 2), blend="mip")
+    before = np.asarray(voxray.render(vol, **kw)).copy()
+    a[2:6, 2:6, 2:6] = 2.0
+    after = np.asarray(voxray.render(vol.modified(), **kw))
+    fresh = np.asarray(voxray.render(voxray.Volume(a.copy()), **kw))
+    assert np.array_equal(after, fresh) and not np.array_equal(after, before)
+    assert vol.range == (0.0, 2.0)
+
+
+def test_nan_written_in_place_is_caught_by_modified():
+    a = np.zeros((4, 4, 4), np.float32)
+    vol = voxray.Volume(a)
+    a[1, 2, 3] = np.nan
+    _error(vol.modified, "NaN")
+
+
+def test_label_ids_follow_modified():
+    a = np.zeros((4, 4, 4), np.uint8)
+    a[1] = 3
+    vol = voxray.Volume(a)
+    table = voxray.LabelTable({5: (1, 0, 0)})
+    _error(lambda: voxray.render(vol, labels=table, size=(8, 8)), "right table")
+    a[2] = 5
+    assert np.asarray(voxray.render(vol.modified(), labels=table, size=(8, 8)))[..., 3].max() > 0
+
+
+def test_scene_mask_with_a_huge_id(tmp_path):
+    spec = {"volumes": [{"path": "HeadMRVolume.mhd", "name": "a"},
+                        {"path": "HeadMRVolume.mhd", "mask": {"volume": "a", "hide": [10**30]}}]}
+    path = tmp_path / "scene.json"
+    path.write_text(json.dumps(spec).replace("HeadMRVolume.mhd", str(__import__("pathlib").Path(
+        "tests/data/vtk-headmr/HeadMRVolume.mhd").resolve())))
+    with pytest.raises(VoxrayError, match="out of range"):
+        voxray.Scene.load(path).render()
