@@ -44,7 +44,7 @@ def voxray_cmd() -> List[str]:
 
 def run_cli(args: Sequence[str], module: bool = True) -> subprocess.CompletedProcess:
     cmd = [sys.executable, "-m", "voxray.cli"] if module else voxray_cmd()
-    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, env=ENV, timeout=120)
+    return subprocess.run(cmd + [str(a) for a in args], capture_output=True, text=True, encoding="utf-8", env=ENV, timeout=120)
 
 
 @functools.cache
@@ -475,7 +475,7 @@ def test_cli_error(cli_errors, name):
 
 
 def test_console_script_help():
-    proc = subprocess.run(voxray_cmd() + ["--help"], capture_output=True, text=True, env=ENV, timeout=60)
+    proc = subprocess.run(voxray_cmd() + ["--help"], capture_output=True, text=True, encoding="utf-8", env=ENV, timeout=60)
     assert proc.returncode == 0
     assert "render" in proc.stdout and "info" in proc.stdout
     assert shutil.which("voxray", path=str(Path(sys.executable).parent)) is not None

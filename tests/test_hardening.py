@@ -4,6 +4,8 @@ in-place edits, an explicit contract), never another exception or a silently wro
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -50,7 +52,7 @@ def test_huge_id_in_a_colour_file_names_the_line(tmp_path):
 
 def test_scene_size_past_the_image_limit(tmp_path):
     spec = {"volumes": [{"path": "HeadMRVolume.mhd"}], "size": [1e300, 1e300]}
-    _error(lambda: voxray.Scene.from_dict(spec, base_dir="tests/data/vtk-headmr"), "size", "[1, 16384]",
+    _error(lambda: voxray.Scene.from_dict(spec, base_dir="tests/data/vtk-headmr"), "size", "at most 16384",
            kind=SceneError)
 
 
@@ -134,3 +136,107 @@ def test_scene_mask_with_a_huge_id(tmp_path):
         "tests/data/vtk-headmr/HeadMRVolume.mhd").resolve())))
     with pytest.raises(VoxrayError, match="out of range"):
         voxray.Scene.load(path).render()
+
+
+# --------------------------------------------------------------------------
+# Files: names SimpleITK would abort on, files that never end, headers larger than their data
+# --------------------------------------------------------------------------
+
+def _in_child(code: str, timeout: float = 60):
+    """Runs ``code`` in a fresh interpreter: an abort (or a hang) there fails this test, not the run."""
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, errors="replace",
+                          timeout=timeout)
+
+
+def test_a_file_name_that_is_not_utf8_is_refused_not_an_abort(tmp_path):
+    import shutil
+
+    src = Path("tests/data/vtk-headmr")
+    name = os.fsdecode(b"\xff.mha")
+    shutil.copy(src / "HeadMRVolume.mhd", tmp_path / "h.mhd")
+    shutil.copy(src / "HeadMRVolume.raw", tmp_path / "HeadMRVolume.raw")
+    from voxray.io import write_image
+
+    write_image(str(tmp_path / "plain.mha"), voxray.read(str(tmp_path / "h.mhd")).array)
+    os.rename(tmp_path / "plain.mha", os.path.join(os.fsencode(tmp_path), b"\xff.mha"))
+    code = ("import os, voxray\n"
+            f"p = os.path.join({str(tmp_path)!r}, {name!r})\n"
+            "for f in (lambda: voxray.read(p), lambda: voxray.Scene.load(p + '.json'),\n"
+            "          lambda: voxray.LabelTable.from_file(p)):\n"
+            "    try:\n"
+            "        f()\n"
+            "    except voxray.VoxrayError as e:\n"
+            "        print('clear:', e)\n"
+            "    except FileNotFoundError as e:\n"
+            "        print('missing:', e.filename is not None)\n")
+    proc = _in_child(code)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = proc.stdout.splitlines()
+    assert lines[0].startswith("clear:") and "not valid UTF-8" in lines[0], proc.stdout
+    assert lines[2].startswith("clear:") and "not valid UTF-8" in lines[2], proc.stdout
+
+
+@pytest.mark.parametrize("reader", ["read", "scene", "colortable", "paraview"])
+def test_a_fifo_is_refused_not_read_forever(tmp_path, reader):
+    fifo = tmp_path / ("fifo.json" if reader in ("scene", "paraview") else "fifo.mha")
+    os.mkfifo(fifo)
+    call = {"read": "voxray.read(p)", "scene": "voxray.Scene.load(p)", "colortable": "voxray.LabelTable.from_file(p)",
+            "paraview": "voxray.ColorTF.from_paraview_json(p)"}[reader]
+    proc = _in_child(f"import voxray\np = {str(fifo)!r}\ntry:\n    {call}\nexcept voxray.VoxrayError as e:\n"
+                     "    print(e)\n", timeout=30)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "FIFO" in proc.stdout and "regular file" in proc.stdout, proc.stdout
+
+
+def test_a_device_is_refused():
+    _error(lambda: voxray.read("/dev/zero"), "/dev/zero", "a device")
+
+
+def test_a_header_larger_than_its_data_is_refused_before_allocating(tmp_path):
+    import resource
+
+    hdr = tmp_path / "huge.mhd"
+    hdr.write_text("NDims = 3\nDimSize = 1000 1000 1000\nElementType = MET_UCHAR\nElementDataFile = huge.raw\n")
+    (tmp_path / "huge.raw").write_bytes(b"\0" * 1024)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    _error(lambda: voxray.read(hdr), str(hdr), "1000000000 bytes of voxel data", "has only 1024")
+    grown_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before
+    assert grown_kib < 200_000, f"the read grew the peak RSS by {grown_kib} KiB before failing"
+
+
+def test_a_negative_size_says_so(tmp_path):
+    hdr = tmp_path / "neg.mhd"
+    hdr.write_text("NDims = 3\nDimSize = -1 2 2\nElementType = MET_UCHAR\nElementDataFile = neg.raw\n")
+    (tmp_path / "neg.raw").write_bytes(b"\0" * 16)
+    _error(lambda: voxray.read(hdr), "axis 0", "negative size")
+
+
+def test_a_header_beyond_the_machine_memory(tmp_path):
+    hdr = tmp_path / "big.mha"
+    hdr.write_text("NDims = 3\nDimSize = 100000 100000 100000\nElementType = MET_DOUBLE\nElementDataFile = LOCAL\n")
+    _error(lambda: voxray.read(hdr), "GiB", "more than this machine's memory")
+
+
+@pytest.mark.parametrize("text, want", [("0,0,1", (0.0, 0.0, 1.0)), ("#ff8000", (1.0, 128 / 255, 0.0)),
+                                         ("none", None), (" 0.5, 0.5 ,0.5 ", (0.5, 0.5, 0.5))])
+def test_background_forms(text, want):
+    from voxray import cli
+
+    got = cli._background(text)
+    assert got == want or np.allclose(got, want)
+
+
+@pytest.mark.parametrize("text, needle", [("2,0,0", "#020000"), ("255,128,0", "#ff8000"), ("#12345", "6 digits"),
+                                           ("-1,0,0", "[0, 1]")])
+def test_background_out_of_range_is_an_error_not_0_255(text, needle, capsys):
+    import typer
+
+    from voxray import cli
+
+    with pytest.raises(typer.Exit) as exc:
+        cli._background(text)
+    assert exc.value.exit_code == 2
+    assert needle in capsys.readouterr().err

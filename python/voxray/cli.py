@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 from typing import List, Optional, Tuple
@@ -42,11 +43,19 @@ def _size(text: str) -> Tuple[int, int]:
 
 
 def _background(text: str) -> Optional[Tuple[float, ...]]:
-    if text.lower() in ("none", "transparent"):
+    """``none``, ``R,G,B`` in [0, 1], or ``#rrggbb``: one reading for each form (a value above 1
+    is an error, not silently taken as 0-255)."""
+    t = text.strip()
+    if t.lower() in ("none", "transparent"):
         return None
+    if t.startswith("#"):
+        if not re.fullmatch(r"#[0-9a-fA-F]{6}", t):
+            raise _fail(f"--background {text!r}: a hex colour has 6 digits, like #1a2b3c")
+        return tuple(int(t[i:i + 2], 16) / 255.0 for i in (1, 3, 5))
     rgb = _floats(text, 3, "--background")
-    if any(c > 1.0 for c in rgb):  # 0-255 given
-        rgb = tuple(c / 255.0 for c in rgb)
+    if any(not (0.0 <= c <= 1.0) for c in rgb):
+        raise _fail(f"--background {text!r}: components lie in [0, 1]; for 0-255 values give a hex colour "
+                    f"(#{''.join(f'{min(max(int(c), 0), 255):02x}' for c in rgb)}) or divide by 255")
     return rgb
 
 
@@ -76,7 +85,7 @@ def render(
     clip_plane: List[str] = typer.Option([], "--clip-plane", help="OX,OY,OZ,NX,NY,NZ in world space; keeps the side the normal points to. Repeatable."),
     sample_distance: Optional[float] = typer.Option(None, "--sample-distance", help="World distance between samples (default: smallest spacing)."),
     opacity_unit_distance: float = typer.Option(1.0, "--opacity-unit-distance", help="World distance over which opacity applies as given."),
-    background: str = typer.Option("0,0,0", "--background", help="R,G,B in [0,1] (or 0-255), or 'none' for transparent."),
+    background: str = typer.Option("0,0,0", "--background", help="R,G,B in [0,1], #rrggbb, or 'none' for transparent."),
     threads: Optional[int] = typer.Option(None, "--threads", help="Worker threads (default: all cores)."),
     backend: str = typer.Option("auto", "--backend", help="auto (a hardware GPU, else the CPU) | cpu | gpu | gpu-software"),
 ) -> None:
@@ -353,7 +362,7 @@ def turntable(
     blend: str = typer.Option("composite", "--blend", help="composite|mip|minip|average|additive|iso"),
     iso: List[float] = typer.Option([], "--iso", help="Iso value (repeatable) for --blend iso."),
     shade: bool = typer.Option(False, "--shade/--no-shade", help="Phong shading with a headlight."),
-    background: str = typer.Option("0,0,0", "--background", help="R,G,B in [0,1] (or 0-255)."),
+    background: str = typer.Option("0,0,0", "--background", help="R,G,B in [0,1] or #rrggbb."),
     progress: Optional[bool] = typer.Option(None, "--progress/--no-progress", help="Progress bar (default: on a terminal)."),
 ) -> None:
     """Render INPUT spinning once around its vertical axis to an animated GIF or MP4."""

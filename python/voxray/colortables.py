@@ -65,6 +65,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 from ._atomic import write_text
+from ._paths import input_problem
 from .errors import ColorFileError, VoxrayError
 from .transfer import MAX_LABEL_ID
 
@@ -230,12 +231,9 @@ def detect_format(path: PathLike, text: Optional[str] = None) -> str:
 
 
 def _read_text(path: str) -> str:
-    if not os.path.exists(path):
-        import errno
-
-        raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), path)
-    if os.path.isdir(path):
-        raise ColorFileError(path, None, "is a folder, not a colour table")
+    problem = input_problem(path, "colour table")
+    if problem is not None:
+        raise ColorFileError(path, None, problem)
     try:
         with open(path, encoding="utf-8-sig", newline="") as f:
             return f.read()

@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Un
 import numpy as np
 
 from ._atomic import atomic_folder, check_target
+from ._paths import input_problem
 from .errors import ImageReadError, VoxrayError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -313,6 +314,10 @@ def _pixel_info() -> Tuple[Dict[int, np.dtype], set]:
     return scalar, complex_ids
 
 
+#: The core's limit per axis (voxray-core's MAX_AXIS_VOXELS).
+MAX_AXIS_VOXELS = 1 << 24
+
+
 def _check_layout(
     display: str, dim: int, size: Sequence[int], ncomp: int, pixel_id: int
 ) -> None:
@@ -321,6 +326,11 @@ def _check_layout(
 
     type_name = sitk.GetPixelIDValueAsString(pixel_id)
     size_txt = " x ".join(str(s) for s in size)
+    for axis, n in enumerate(size):
+        if n > MAX_AXIS_VOXELS:
+            hint = " (a negative size in the header, read as unsigned?)" if n >= 2**31 else ""
+            raise ImageReadError(display, f"the header gives axis {axis} {n} voxels, more than the "
+                                          f"{MAX_AXIS_VOXELS} voxray renders per axis{hint}")
     # Multi-component (RGB, vector, tensor) volumes: voxray renders one scalar
     # per voxel for now.  Keep the door open: a future RGB(A) mode would return
     # arrays of shape (nz, ny, nx, ncomp) here instead of raising.
@@ -421,6 +431,19 @@ def _check_complete(reader: "sitk.ImageFileReader", path: str, display: str) -> 
                 f"file is truncated: the NIfTI header needs {need} bytes "
                 f"({vox_offset} header + {data} voxel data) but the {what} has only {have}",
             )
+    elif low.endswith(".mhd") or low.endswith(".mha") or low.endswith(".nhdr"):
+        need = _voxel_bytes(reader.GetSize(), reader.GetPixelID(), reader.GetNumberOfComponents())
+        data = _raw_data_file(path)
+        if need is not None and data is not None:
+            data_path, offset = data
+            check_input_path(data_path, "data file", folder_ok=False)
+            have = os.path.getsize(data_path) - offset
+            if have < need:
+                raise ImageReadError(
+                    display,
+                    f"the header needs {need} bytes of voxel data, but its uncompressed data file "
+                    f"{os.path.basename(data_path)} has only {max(have, 0)}",
+                )
     elif low.endswith(".vtk"):
         # Lower bound only (binary data cannot be shorter than the voxel data).
         need = _voxel_bytes(reader.GetSize(), reader.GetPixelID(), reader.GetNumberOfComponents())
@@ -463,6 +486,7 @@ def _read_file(path: str, display: str, allow_nrrd_fix: bool = True) -> "sitk.Im
     ncomp = reader.GetNumberOfComponents()
     _check_layout(display, reader.GetDimension(), size, ncomp, reader.GetPixelID())
     _check_complete(reader, path, display)
+    _check_fits_in_memory(size, reader.GetPixelID(), ncomp, display)
     if allow_nrrd_fix:
         fixed = _metaimage_with_true_compressed_size(path)
         if fixed is not None:
@@ -482,6 +506,68 @@ def _read_file(path: str, display: str, allow_nrrd_fix: bool = True) -> "sitk.Im
             f"{expected})",
             _itk_detail(exc),
         ) from None
+
+
+def _check_fits_in_memory(size: Sequence[int], pixel_id: int, ncomp: int, display: str) -> None:
+    """Refuse a header whose voxels could never be held, before ITK tries to allocate them."""
+    need = _voxel_bytes(size, pixel_id, ncomp)
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):  # not POSIX: let ITK's allocation decide
+        return
+    if need is not None and total > 0 and need > total:
+        raise ImageReadError(display, f"its header declares {' x '.join(map(str, size))} voxels ({need / 2**30:.1f} GiB), "
+                                      f"more than this machine's memory ({total / 2**30:.1f} GiB)")
+
+
+def _header_fields(path: str, sep: str) -> Optional[Dict[str, str]]:
+    """A MetaImage (``key = value``) or NRRD (``key: value``) header's fields, lower-cased keys."""
+    try:
+        with open(path, encoding="latin-1") as f:
+            text = f.read(1 << 16)
+    except OSError:
+        return None
+    fields: Dict[str, str] = {}
+    for line in text.splitlines():
+        if sep == ":" and not line.strip():
+            break  # a NRRD header ends at its first blank line
+        key, found, value = line.partition(sep)
+        if found:
+            fields.setdefault(key.strip().lower(), value.strip())
+        if sep == "=" and key.strip().lower() == "elementdatafile":
+            break  # MetaImage: the last header field
+    return fields
+
+
+def _raw_data_file(path: str) -> Optional[Tuple[str, int]]:
+    """(data file, bytes before the voxels) of a detached MetaImage/NRRD whose voxels are stored
+    uncompressed in one file; None for anything else (compressed, lists, patterns, attached)."""
+    low = path.lower()
+    folder = os.path.dirname(os.path.abspath(path))
+    if low.endswith(".mhd") or low.endswith(".mha"):
+        fields = _header_fields(path, "=")
+        if not fields or fields.get("compresseddata", "false").lower() == "true":
+            return None
+        name = fields.get("elementdatafile", "")
+        if not name or name.upper() in ("LOCAL", "LIST") or "%" in name or " " in name:
+            return None
+        try:
+            offset = max(int(fields.get("headersize", "0")), 0)
+        except ValueError:
+            return None
+    else:
+        fields = _header_fields(path, ":")
+        if not fields or fields.get("encoding", "raw").lower() != "raw":
+            return None
+        name = fields.get("data file", fields.get("datafile", ""))
+        if not name or name.upper().startswith("LIST") or "%" in name or " " in name:
+            return None
+        try:
+            offset = max(int(fields.get("byte skip", "0")), 0)
+        except ValueError:
+            return None
+    data = name if os.path.isabs(name) else os.path.join(folder, name)
+    return (data, offset) if os.path.exists(data) else None
 
 
 def _metaimage_with_true_compressed_size(path: str) -> Optional[str]:
@@ -695,7 +781,34 @@ def _read_sitk(p: str) -> "sitk.Image":
     """The SimpleITK image of a file, or of a folder read as a DICOM series."""
     if not os.path.exists(p):
         raise _not_found(p)
+    check_input_path(p, "image")
     return _read_dicom_folder(p) if os.path.isdir(p) else _read_file(p, p)
+
+
+def check_input_path(path: PathLike, what: str = "file", *, folder_ok: bool = True) -> str:
+    """``path`` as a str that the native readers can open safely, else a clear error.
+
+    - SimpleITK's C++ aborts the whole process (``std::logic_error``: in a notebook the kernel
+      dies) on a file name that is not valid UTF-8, such as a Latin-1 byte decoded by Python as
+      a lone surrogate: refused here before any native call.
+    - A FIFO, a socket or a device is not a file: reading one blocks forever (or never ends), so
+      only regular files (and folders, for DICOM series) are read.
+
+    Examples
+    --------
+    >>> import os
+    >>> check_input_path(os.fsdecode(b"/tmp/\\xff.nii"))  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    voxray.errors.ImageReadError: /tmp/\\udcff.nii: the file name is not valid UTF-8, ...
+    """
+    p = os.fspath(path)
+    if isinstance(p, bytes):
+        p = os.fsdecode(p)
+    problem = input_problem(p, what, folder_ok=folder_ok)
+    if problem is not None:
+        raise ImageReadError(p, problem)
+    return p
 
 
 def read_image(path: PathLike) -> ImageData:

@@ -69,6 +69,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from ._atomic import write_text
+from ._paths import input_problem
 from .errors import VoxrayError
 from .transfer import ColorTF, OpacityTF, _evaluate
 
@@ -431,13 +432,14 @@ def read_paraview_json(source: Union[PathLike, Mapping, Sequence]) -> List[Dict[
         data = list(source)
     else:
         where = os.fspath(source)
-        if not os.path.exists(where):
-            import errno
-
-            raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), where)
+        problem = input_problem(where, "ParaView JSON file")
+        if problem is not None:
+            raise VoxrayError(f"{where}: {problem}")
         try:
             with open(where, encoding="utf-8-sig") as f:
                 data = json.load(f)
+        except RecursionError:
+            raise VoxrayError(f"{where}: the JSON nests too deeply to be a ParaView colour map") from None
         except json.JSONDecodeError as exc:
             raise VoxrayError(f"{where}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
         except UnicodeDecodeError as exc:

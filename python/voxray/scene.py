@@ -17,6 +17,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 from ._atomic import write_text
 from ._engine import BACKENDS, MAX_IMAGE_SIDE, render_layers, scene_bounds
+from ._paths import input_problem
 from .camera import Camera
 from .errors import VoxrayError
 from .image import Image
@@ -261,6 +262,9 @@ class Scene:
         """
         path = Path(path)
         try:
+            problem = input_problem(str(path), "scene file")
+            if problem is not None:
+                raise SceneError(f"{path}: {problem}")
             text = path.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise SceneError(f"{path}: no such scene file") from None
@@ -416,8 +420,8 @@ class _SceneReader:
         if "size" in spec:
             size = self.numbers("size", spec["size"], 2)
             if any(s < 1 or s > MAX_IMAGE_SIDE or not float(s).is_integer() for s in size):
-                raise self.fail("size", f"{spec['size']!r} must be two whole numbers in [1, {MAX_IMAGE_SIDE}] "
-                                        "[width, height]")
+                raise self.fail("size", f"{spec['size']!r} must be two positive whole numbers [width, height], "
+                                        f"at most {MAX_IMAGE_SIDE}")
             kwargs["size"] = (int(size[0]), int(size[1]))
         if "background" in spec:
             bg = spec["background"]
