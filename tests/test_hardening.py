@@ -240,3 +240,34 @@ def test_background_out_of_range_is_an_error_not_0_255(text, needle, capsys):
         cli._background(text)
     assert exc.value.exit_code == 2
     assert needle in capsys.readouterr().err
+
+
+def test_sigterm_during_a_turntable_leaves_no_temporary(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "spin.gif"
+    out.write_bytes(b"the previous turntable")
+    proc = subprocess.Popen([sys.executable, "-m", "voxray.cli", "turntable", "tests/data/vtk-headmr/HeadMRVolume.mhd",
+                             "-o", str(out), "--frames", "400", "--size", "96x96", "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and proc.poll() is None:
+            if any(p.name.endswith(".tmp.gif") for p in tmp_path.iterdir()):
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the turntable ended before it could be interrupted"
+        assert any(p.name.endswith(".tmp.gif") for p in tmp_path.iterdir()), "no temporary was ever written"
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+        proc.communicate()
+    assert proc.returncode == 128 + signal.SIGTERM, err.decode(errors="replace")[-2000:]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["spin.gif"]
+    assert out.read_bytes() == b"the previous turntable"
+    assert b"Traceback" not in err

@@ -62,6 +62,14 @@ def test_image_outputs():
     assert rgba.shape == (30, 40, 4) and rgba.dtype == np.uint8
     png = img._repr_png_()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    import io
+
+    from PIL import Image as PILImage
+
+    with PILImage.open(io.BytesIO(png)) as decoded:  # the notebook shows exactly the image's pixels
+        assert decoded.format == "PNG" and decoded.mode == "RGBA" and decoded.size == (40, 30)
+        np.testing.assert_array_equal(np.asarray(decoded), rgba)
+    assert rgba[..., 3].max() > 0 and rgba[..., 3].min() == 0  # covered and transparent pixels both
     f = img.to_float()
     assert f.dtype == np.float32 and f.shape == (30, 40, 4)
     # Straight alpha: where a pixel is covered, colour = premultiplied / alpha.

@@ -182,6 +182,6 @@ def _upsample(rgba: np.ndarray, width: int, height: int) -> np.ndarray:
     """Bilinear upsampling of premultiplied RGBA (Pillow's float mode, per channel)."""
     from PIL import Image as PILImage
 
-    channels = [np.asarray(PILImage.fromarray(np.ascontiguousarray(rgba[..., c]), mode="F").resize(
+    channels = [np.asarray(PILImage.fromarray(np.ascontiguousarray(rgba[..., c], dtype=np.float32)).resize(
         (width, height), PILImage.BILINEAR)) for c in range(4)]
     return np.clip(np.stack(channels, axis=-1), 0.0, 1.0).astype(np.float32)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import signal
 import sys
 from pathlib import Path
 from typing import List, Optional, Tuple
@@ -462,7 +463,14 @@ def presets_cmd() -> None:
         typer.echo(f"    source: {p.source}")
 
 
+def _terminate(signum: int, _frame: object) -> None:
+    # SIGTERM as an exception in the main thread: every open atomic write (voxray._atomic) removes
+    # its temporary on the way out, so a killed render or turntable leaves no hidden .tmp file.
+    raise SystemExit(128 + signum)
+
+
 def main() -> None:
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         app()
     except KeyboardInterrupt:
