@@ -245,12 +245,15 @@ def test_fallback_color_is_what_the_renderer_draws():
     a = np.zeros((5, 9, 9), np.uint8)
     a[:, 2:7, 2:7] = 7
     vol = voxray.Volume(a)
-    table = LabelTable({1: (1, 0, 0)}, opacity=1.0)
+    # The table lists 0 and 7's neighbour 3 (a table listing no id of the volume is refused).
+    table = LabelTable({3: (1, 0, 0)}, opacity=1.0, background=0)
+    a[0, 0, 0] = 3
+    vol = voxray.Volume(a)
     img = np.asarray(voxray.render(vol, labels=table, size=(9, 9), parallel=True, interpolation="nearest"))
     expected = [round(c * 255) for c in LabelTable.fallback_color(7)]
     assert img[4, 4, :3].tolist() == expected
     assert LabelTable.fallback_color(7) != LabelTable.fallback_color(8)
-    hidden = LabelTable({1: (1, 0, 0)}, missing="hide")
+    hidden = LabelTable({3: (1, 0, 0)}, missing="hide")
     assert np.asarray(voxray.render(vol, labels=hidden, size=(9, 9), parallel=True))[4, 4, :3].tolist() == [0, 0, 0]
 
 

@@ -271,3 +271,48 @@ def test_sigterm_during_a_turntable_leaves_no_temporary(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["spin.gif"]
     assert out.read_bytes() == b"the previous turntable"
     assert b"Traceback" not in err
+
+
+@pytest.mark.parametrize("spacing", ["0 1 1", "nan 1 1", "1 inf 1"])
+def test_a_header_spacing_of_zero_or_nan_is_named(tmp_path, spacing):
+    (tmp_path / "r.raw").write_bytes(bytes(8))
+    hdr = tmp_path / "z.mhd"
+    hdr.write_text(f"NDims = 3\nDimSize = 2 2 2\nElementSpacing = {spacing}\nElementType = MET_UCHAR\nElementDataFile = r.raw\n")
+    _error(lambda: voxray.read(hdr), str(hdr), "spacing (", "finite and non-zero")
+
+
+def test_a_negative_header_spacing_flips_the_axis_as_itk_does(tmp_path):
+    (tmp_path / "r.raw").write_bytes(bytes(range(8)))
+    hdr = tmp_path / "n.mhd"
+    hdr.write_text("NDims = 3\nDimSize = 2 2 2\nElementSpacing = -1 1 1\nElementType = MET_UCHAR\nElementDataFile = r.raw\n")
+    vol = voxray.read(hdr)
+    assert vol.spacing == (1.0, 1.0, 1.0) and vol.direction[0, 0] == -1.0
+
+
+@pytest.mark.parametrize("suffix", [".nii", ".nii.gz"])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_nan_or_inf_in_a_nifti_is_refused_not_read_as_zero(tmp_path, suffix, dtype):
+    import SimpleITK as sitk
+
+    a = np.ones((3, 4, 5), dtype)
+    a[0, 1, 2], a[2, 3, 4] = np.nan, -np.inf
+    path = tmp_path / f"bad{suffix}"
+    sitk.WriteImage(sitk.GetImageFromArray(a), str(path))
+    _error(lambda: voxray.read(path), str(path), "holds 2 NaN or infinite voxel values", "nan_to_num")
+    a = np.nan_to_num(a, nan=0.0, neginf=0.0)
+    sitk.WriteImage(sitk.GetImageFromArray(a), str(path))
+    assert voxray.read(path).range == (0.0, 1.0)
+
+
+def test_a_colour_file_of_0_1_components_warns(tmp_path):
+    path = tmp_path / "fractions.txt"
+    path.write_text("0,bg,0,0,0\n1,bone,1,1,1\n2,liver,1,0,0\n")
+    with pytest.warns(voxray.VoxrayWarning, match="every colour component is 0 or 1"):
+        table = voxray.LabelTable.from_colorfile(path)
+    assert table.rgba(1)[:3] == pytest.approx((1 / 255,) * 3)  # read as written, and said
+    (tmp_path / "bytes.txt").write_text("0,bg,0,0,0\n1,bone,255,255,255\n")
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        voxray.LabelTable.from_colorfile(tmp_path / "bytes.txt")

@@ -14,7 +14,7 @@ Examples
 
 from ._core import __version__
 from .camera import Camera
-from .errors import ColorFileError, ImageReadError, VoxrayError
+from .errors import ColorFileError, ImageReadError, VoxrayError, VoxrayWarning
 from .export import MeshReport, export_mesh, export_points
 from .image import Image
 from .layer import Layer, Mask
@@ -54,6 +54,7 @@ __all__ = [
     "SceneError",
     "Volume",
     "VoxrayError",
+    "VoxrayWarning",
     "__version__",
     "preset",
     "export_mesh",

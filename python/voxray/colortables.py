@@ -61,12 +61,13 @@ import csv
 import os
 import re
 import shlex
+import warnings
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 from ._atomic import write_text
 from ._paths import input_problem
-from .errors import ColorFileError, VoxrayError
+from .errors import ColorFileError, VoxrayError, VoxrayWarning
 from .transfer import MAX_LABEL_ID
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -388,6 +389,11 @@ def _read_colorfile(path: str, text: str) -> List[ColorTableEntry]:
         entries.append(ColorTableEntry(index, name or "", rgb, alpha, True, n))  # type: ignore[arg-type]
     if not entries:
         raise ColorFileError(path, None, f"no label entries (only the header on line {first_line})")
+    lit = [e for e in entries if any(e.rgb)]
+    if lit and all(c * 255.0 in (0.0, 1.0) for e in entries for c in e.rgb):
+        warnings.warn(VoxrayWarning(
+            f"{path}: every colour component is 0 or 1; the colour file's R, G, B are 0-255, so these labels "
+            "draw near black. If they are 0-1 fractions, multiply them by 255"), stacklevel=3)
     return entries
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 from typing import Optional, Union
 
-__all__ = ["VoxrayError", "ImageReadError", "ColorFileError"]
+__all__ = ["VoxrayError", "ImageReadError", "ColorFileError", "VoxrayWarning"]
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -112,3 +112,8 @@ class ColorFileError(VoxrayError):
 
     def __reduce__(self):
         return (type(self), (self.path, self.line, self.reason))
+
+
+class VoxrayWarning(UserWarning):
+    """Input that voxray reads as written but that is very likely not what was meant (e.g. a
+    colour file whose every colour component is 0 or 1: 0-255 values that draw near black)."""

@@ -26,6 +26,7 @@ Examples
 from __future__ import annotations
 
 import errno
+import gzip
 import math
 import os
 import re
@@ -399,6 +400,36 @@ def _gzip_uncompressed_at_least(path: str, need: int, display: str) -> int:
     return min(total, need)
 
 
+#: NIfTI datatype codes of float voxels: their numpy type.
+_NIFTI_FLOATS = {"16": np.float32, "64": np.float64}
+
+
+def _check_nifti_finite(path: str, display: str, datatype: str, vox_offset: int, nbytes: int) -> None:
+    """Refuse a float NIfTI holding NaN or Inf, which ITK's NIfTI reader turns into 0 without a
+    word (every other reader path of voxray refuses non-finite values). The stored bytes are
+    streamed once in slabs, so the check holds no second copy of the volume."""
+    kind = _NIFTI_FLOATS.get(datatype.strip())
+    if kind is None:
+        return
+    opener = gzip.open if path.lower().endswith(".gz") else open
+    with opener(path, "rb") as f:
+        order = "<" if int.from_bytes(f.read(4), "little") in (348, 540) else ">"
+        f.seek(vox_offset)
+        dtype = np.dtype(kind).newbyteorder(order)
+        bad = seen = 0
+        slab = (16 << 20) // dtype.itemsize * dtype.itemsize
+        while seen < nbytes:
+            chunk = f.read(min(slab, nbytes - seen))
+            if not chunk:
+                break
+            values = np.frombuffer(chunk[: len(chunk) // dtype.itemsize * dtype.itemsize], dtype)
+            bad += int(values.size - np.count_nonzero(np.isfinite(values)))
+            seen += len(chunk)
+    if bad:
+        raise ImageReadError(display, f"holds {bad} NaN or infinite voxel values, which the NIfTI reader would "
+                                      "silently read as 0; replace them (e.g. numpy.nan_to_num) and save again")
+
+
 def _check_complete(reader: "sitk.ImageFileReader", path: str, display: str) -> None:
     """Catch truncated files that SimpleITK would read silently (NIfTI, legacy VTK).
 
@@ -431,6 +462,8 @@ def _check_complete(reader: "sitk.ImageFileReader", path: str, display: str) -> 
                 f"file is truncated: the NIfTI header needs {need} bytes "
                 f"({vox_offset} header + {data} voxel data) but the {what} has only {have}",
             )
+        if reader.HasMetaDataKey("datatype"):
+            _check_nifti_finite(path, display, reader.GetMetaData("datatype"), vox_offset, data)
     elif low.endswith(".mhd") or low.endswith(".mha") or low.endswith(".nhdr"):
         need = _voxel_bytes(reader.GetSize(), reader.GetPixelID(), reader.GetNumberOfComponents())
         data = _raw_data_file(path)
@@ -485,6 +518,10 @@ def _read_file(path: str, display: str, allow_nrrd_fix: bool = True) -> "sitk.Im
     size = reader.GetSize()
     ncomp = reader.GetNumberOfComponents()
     _check_layout(display, reader.GetDimension(), size, ncomp, reader.GetPixelID())
+    spacing = reader.GetSpacing()
+    if not all(math.isfinite(v) and v != 0 for v in spacing):  # a negative one: ITK flips the axis
+        shown = ", ".join(f"{v:g}" for v in spacing)
+        raise ImageReadError(display, f"the header gives spacing ({shown}); spacing must be finite and non-zero")
     _check_complete(reader, path, display)
     _check_fits_in_memory(size, reader.GetPixelID(), ncomp, display)
     if allow_nrrd_fix:

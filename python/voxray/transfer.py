@@ -50,9 +50,9 @@ def label_id(value: Any, what: str = "label id") -> int:
         try:
             f = float(value)
         except (TypeError, ValueError, OverflowError):
-            raise VoxrayError(f"{what} {value!r} must be an integer") from None
+            raise VoxrayError(f"{what} {value!r} must be an integer id") from None
         if not math.isfinite(f) or not f.is_integer():
-            raise VoxrayError(f"{what} {value!r} must be an integer")
+            raise VoxrayError(f"{what} {value!r} must be an integer id")
         out = int(f)
     if abs(out) > MAX_LABEL_ID:
         raise VoxrayError(f"{what} {out} is out of range: ids are integers within ±2^53")
