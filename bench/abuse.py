@@ -49,7 +49,8 @@ def write(name, text, mode="w"):
 # (name, code): the code raises for a clear error, returns for accepted.
 API: List[Tuple[str, str]] = [
     ("opacity nodes spanning 2e308", "voxray.render(vol, opacity=voxray.OpacityTF([(-1e308, 0), (1e308, 1)]), size=(8, 8))"),
-    ("colour nodes spanning 2e308", "voxray.render(vol, color=voxray.ColorTF([(-1e308, 0, 0, 0), (1e308, 1, 1, 1)]), size=(8, 8))"),
+    ("colour nodes spanning 2e308",
+     "voxray.render(vol, color=voxray.ColorTF([(-1e308, 0, 0, 0), (1e308, 1, 1, 1)]), size=(8, 8))"),
     ("NaN opacity node", "voxray.OpacityTF([(0, float('nan')), (1, 1)])"),
     ("unordered TF nodes", "voxray.OpacityTF([(5, 0), (1, 1)])"),
     ("colour-file id 10^20", "voxray.LabelTable.from_colorfile(write('big.txt', '99999999999999999999 big 1 0 0 1\\n'))"),
@@ -58,7 +59,8 @@ API: List[Tuple[str, str]] = [
     ("Mask id 10^30", "voxray.Mask(voxray.Layer(vol), hide=[10**30])"),
     ("Mask id 1.5", "voxray.Mask(voxray.Layer(vol), hide=[1.5])"),
     ("scene size 1e300", "voxray.Scene.from_dict({'volumes': [{'path': MR}], 'size': [1e300, 1e300]})"),
-    ("scene JSON nested 10^5 deep", "voxray.Scene.load(write('deep.json', '{\"volumes\": ' + '[' * 100000 + ']' * 100000 + '}'))"),
+    ("scene JSON nested 10^5 deep",
+     "voxray.Scene.load(write('deep.json', '{\"volumes\": ' + '[' * 100000 + ']' * 100000 + '}'))"),
     ("scene TOML nested 10^5 deep", "voxray.Scene.load(write('deep.toml', 'a = ' + '[' * 100000 + ']' * 100000))"),
     ("scene path with a lone surrogate", "voxray.Scene.load(os.path.join(D, '\\udc80.json'))"),
     ("scene unknown key", "voxray.Scene.from_dict({'volumes': [{'path': MR, 'colour': 'red'}]})"),
@@ -102,7 +104,8 @@ API: List[Tuple[str, str]] = [
                                "shutil.copy(MR.replace('.mhd', '.raw'), p); voxray.read(p)"),
     ("a FIFO", "p = os.path.join(D, 'fifo.mha'); os.mkfifo(p); voxray.read(p)"),
     ("/dev/zero", "voxray.read('/dev/zero')"),
-    ("a 2000^3 header over 1 kB", "write('h.raw', 'x' * 1024); voxray.read(write('h.mhd', 'NDims = 3\\nDimSize = 2000 2000 2000\\n"
+    ("a 2000^3 header over 1 kB", "write('h.raw', 'x' * 1024); "
+                                  "voxray.read(write('h.mhd', 'NDims = 3\\nDimSize = 2000 2000 2000\\n"
                                   "ElementType = MET_UCHAR\\nElementDataFile = h.raw\\n'))"),
     ("a negative DimSize", "write('n.raw', 'x' * 16); voxray.read(write('n.mhd', 'NDims = 3\\nDimSize = -1 2 2\\n"
                            "ElementType = MET_UCHAR\\nElementDataFile = n.raw\\n'))"),
@@ -115,7 +118,8 @@ API: List[Tuple[str, str]] = [
                           "b = open(p, 'rb').read(); open(p, 'wb').write(b[:-100]); voxray.read(p)"),
     ("colour file with a bad line", "voxray.LabelTable.from_colorfile(write('bad.txt', '1 a 255 0 0\\n2 b x 0 0\\n'))"),
     ("colour file with 0/1 colours (warns)",
-     "import warnings; warnings.simplefilter('error'); voxray.LabelTable.from_colorfile(write('f.txt', '1 a 1 0 0\\n2 b 0 1 0\\n'))"),
+     "import warnings; warnings.simplefilter('error'); "
+     "voxray.LabelTable.from_colorfile(write('f.txt', '1 a 1 0 0\\n2 b 0 1 0\\n'))"),
     ("ParaView JSON nested 10^5 deep", "voxray.ColorTF.from_paraview_json(write('pv.json', '[' * 100000 + ']' * 100000))"),
     ("ParaView JSON without points", "voxray.ColorTF.from_paraview_json(write('pv2.json', '[{\"Name\": \"x\"}]'))"),
     ("image save as .xyz", "voxray.render(vol, size=(8, 8)).save(os.path.join(D, 'x.xyz'))"),
