@@ -115,7 +115,7 @@ pub(crate) enum PipelineKind {
     Scene,
 }
 
-/// The binding of scene texture slot `slot` (`voxels_scene.wgsl`: 10 onwards).
+/// The binding of scene texture slot `slot` (`shaders/voxel_scene.wgsl`: 10 onwards).
 pub(crate) fn scene_texture_binding(slot: usize) -> u32 {
     10 + slot as u32
 }
@@ -314,7 +314,7 @@ impl GpuContext {
             },
             count: None,
         };
-        // Keep in sync with the bindings listed at the top of raycast.wgsl and voxels_scene.wgsl.
+        // Keep in sync with the bindings listed at the top of shaders/frame.wgsl and voxel_scene.wgsl.
         let mut entries = vec![
             uniform(1, std::mem::size_of::<crate::gpu_data::Frame>() as u64),
             uniform(2, LAYERS_BYTES),

@@ -1,9 +1,13 @@
 //! The WGSL sources, embedded at build time, and how they are put together.
 //!
-//! `raycast.wgsl` holds the ray caster; it reads voxels through `fetch(ijk) -> f32` (and mask
-//! bits through `mask_bit`), which a voxel prelude defines. A single volume's module is its
-//! texel kind's prelude followed by the ray caster ([`compose`]); a scene's is the scene prelude,
-//! the ray caster and the scene integrator ([`compose_scene`]).
+//! The shader is split as voxray-core is: one file in `src/shaders/` per core module it ports
+//! (`sample.wgsl` ports `sample`, `render_classify.wgsl` ports `render::classify`, ...). A module
+//! is those files joined in dependency order (each file uses only what the files before it
+//! define): `frame.wgsl` (the records, bindings and shared constants), a voxel prelude that
+//! binds the textures and defines `fetch(ijk) -> f32` and `mask_bit`, then the ray caster
+//! ([`caster_files`]). A single volume's module ([`compose`]) takes its texel kind's prelude and
+//! ends with `render_layer.wgsl` (the entry point `main`); a scene's ([`compose_scene`]) takes
+//! the scene prelude and adds `scene.wgsl` (the entry point `main_scene`).
 
 /// The sample type of a single volume's texture, which picks the prelude (and the pipeline).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -21,14 +25,15 @@ impl TexelKind {
 
     /// The prelude's file name and source.
     pub fn prelude(self) -> (&'static str, &'static str) {
-        match self {
-            TexelKind::Float => ("voxels_float.wgsl", VOXELS_FLOAT),
-            TexelKind::Uint => ("voxels_uint.wgsl", VOXELS_UINT),
-            TexelKind::Sint => ("voxels_sint.wgsl", VOXELS_SINT),
-        }
+        let name = match self {
+            TexelKind::Float => "voxel_float.wgsl",
+            TexelKind::Uint => "voxel_uint.wgsl",
+            TexelKind::Sint => "voxel_sint.wgsl",
+        };
+        (name, source(name))
     }
 
-    /// Index of the kind in a scene's texture slots (`4 * index + n`, see voxels_scene.wgsl).
+    /// Index of the kind in a scene's texture slots (`4 * index + n`, see voxel_scene.wgsl).
     pub fn slot_base(self) -> usize {
         match self {
             TexelKind::Float => 0,
@@ -38,54 +43,107 @@ impl TexelKind {
     }
 }
 
-pub const RAYCAST: &str = include_str!("raycast.wgsl");
-pub const SCENE: &str = include_str!("scene.wgsl");
-pub const VOXELS_FLOAT: &str = include_str!("voxels_float.wgsl");
-pub const VOXELS_UINT: &str = include_str!("voxels_uint.wgsl");
-pub const VOXELS_SINT: &str = include_str!("voxels_sint.wgsl");
-pub const VOXELS_SCENE: &str = include_str!("voxels_scene.wgsl");
+macro_rules! wgsl_files {
+    ($($name:literal),* $(,)?) => {
+        [$(($name, include_str!(concat!("shaders/", $name)))),*]
+    };
+}
 
 /// Every `.wgsl` file of the crate, by file name (the shader test checks that this list matches
-/// the files in `src/`).
-pub const WGSL_FILES: [(&str, &str); 6] = [
-    ("raycast.wgsl", RAYCAST),
-    ("scene.wgsl", SCENE),
-    ("voxels_float.wgsl", VOXELS_FLOAT),
-    ("voxels_uint.wgsl", VOXELS_UINT),
-    ("voxels_sint.wgsl", VOXELS_SINT),
-    ("voxels_scene.wgsl", VOXELS_SCENE),
+/// the files in `src/shaders/`), in the order the modules join them: `frame.wgsl`, the preludes
+/// (a module takes one), the ray caster ([`caster_files`]), and `scene.wgsl` (scenes only).
+pub const WGSL_FILES: [(&str, &str); 19] = wgsl_files![
+    "frame.wgsl",
+    "voxel_float.wgsl",
+    "voxel_uint.wgsl",
+    "voxel_sint.wgsl",
+    "voxel_scene.wgsl",
+    "sample.wgsl",
+    "sample_labels.wgsl",
+    "transfer.wgsl",
+    "skip.wgsl",
+    "mask.wgsl",
+    "render_ray.wgsl",
+    "render_samples.wgsl",
+    "render_shade.wgsl",
+    "render_classify.wgsl",
+    "render_composite.wgsl",
+    "render_extreme.wgsl",
+    "render_project.wgsl",
+    "render_layer.wgsl",
+    "scene.wgsl",
 ];
+
+/// The file every module starts with: the records, the bindings and the shared constants.
+pub const FRAME_FILE: &str = "frame.wgsl";
+/// The scene prelude: a scene's texture slots and `fetch` by slot.
+pub const SCENE_PRELUDE: &str = "voxel_scene.wgsl";
+/// The scene integrator, after the ray caster.
+pub const SCENE_FILE: &str = "scene.wgsl";
+/// Where the ray caster's files sit in [`WGSL_FILES`]: after the preludes, before `scene.wgsl`.
+const CASTER: std::ops::Range<usize> = 5..18;
+
+/// The ray caster after the prelude, in dependency order, up to the single-volume entry point
+/// (`render_layer.wgsl`).
+pub fn caster_files() -> impl Iterator<Item = &'static str> {
+    WGSL_FILES[CASTER].iter().map(|(name, _)| *name)
+}
 
 /// The entry point of the single-volume ray caster.
 pub const ENTRY_POINT: &str = "main";
 /// The entry point of the scene ray caster.
 pub const SCENE_ENTRY_POINT: &str = "main_scene";
 
-fn join(files: &[&str]) -> String {
-    let mut source = String::with_capacity(files.iter().map(|f| f.len() + 1).sum());
-    for f in files {
-        source.push_str(f);
-        source.push('\n');
+/// The source of the embedded file `name` (one of [`WGSL_FILES`]).
+///
+/// # Panics
+/// When `name` is not one of them: the lists above name only embedded files.
+pub fn source(name: &str) -> &'static str {
+    match WGSL_FILES.iter().find(|(n, _)| *n == name) {
+        Some((_, source)) => source,
+        None => panic!("{name} is not an embedded WGSL file"),
     }
-    source
 }
 
-/// The module for single volumes of sample type `kind`: its prelude, then the ray caster.
+/// The files of the module for single volumes of sample type `kind`, in the order they are joined.
+pub fn volume_files(kind: TexelKind) -> Vec<&'static str> {
+    let mut files = vec![FRAME_FILE, kind.prelude().0];
+    files.extend(caster_files());
+    files
+}
+
+/// The files of the scene module, in the order they are joined.
+pub fn scene_files() -> Vec<&'static str> {
+    let mut files = vec![FRAME_FILE, SCENE_PRELUDE];
+    files.extend(caster_files());
+    files.push(SCENE_FILE);
+    files
+}
+
+fn join(files: &[&str]) -> String {
+    let sources: Vec<&str> = files.iter().map(|f| source(f)).collect();
+    let mut joined = String::with_capacity(sources.iter().map(|s| s.len() + 1).sum());
+    for s in sources {
+        joined.push_str(s);
+        joined.push('\n');
+    }
+    joined
+}
+
+/// The module for single volumes of sample type `kind` ([`volume_files`] joined).
 pub fn compose(kind: TexelKind) -> String {
-    join(&[kind.prelude().1, RAYCAST])
+    join(&volume_files(kind))
 }
 
-/// The module for scenes: the scene prelude, the ray caster and the scene integrator.
+/// The module for scenes ([`scene_files`] joined).
 pub fn compose_scene() -> String {
-    join(&[VOXELS_SCENE, RAYCAST, SCENE])
+    join(&scene_files())
 }
 
 /// Every module the crate compiles: (name, the files it is made of, source, entry point).
 pub fn modules() -> Vec<(String, Vec<&'static str>, String, &'static str)> {
-    let mut out: Vec<_> = TexelKind::ALL
-        .iter()
-        .map(|&k| (format!("{k:?} volume"), vec![k.prelude().0, "raycast.wgsl"], compose(k), ENTRY_POINT))
-        .collect();
-    out.push(("scene".into(), vec!["voxels_scene.wgsl", "raycast.wgsl", "scene.wgsl"], compose_scene(), SCENE_ENTRY_POINT));
+    let mut out: Vec<_> =
+        TexelKind::ALL.iter().map(|&k| (format!("{k:?} volume"), volume_files(k), compose(k), ENTRY_POINT)).collect();
+    out.push(("scene".into(), scene_files(), compose_scene(), SCENE_ENTRY_POINT));
     out
 }

@@ -1,6 +1,8 @@
-//! Every `.wgsl` file is parsed and validated with naga, without a GPU.
+//! Every `.wgsl` file is parsed and validated with naga, without a GPU, and the files of each
+//! module are joined in dependency order.
 
-use voxray_gpu::shaders::{modules, TexelKind, WGSL_FILES};
+use std::collections::BTreeSet;
+use voxray_gpu::shaders::{modules, source, TexelKind, WGSL_FILES};
 
 fn validate(name: &str, source: &str) -> naga::Module {
     let module = naga::front::wgsl::parse_str(source)
@@ -13,7 +15,7 @@ fn validate(name: &str, source: &str) -> naga::Module {
 
 #[test]
 fn every_wgsl_file_is_listed() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/shaders");
     let mut on_disk: Vec<String> = std::fs::read_dir(&dir)
         .expect("src/")
         .filter_map(|e| e.ok()?.file_name().into_string().ok())
@@ -22,7 +24,7 @@ fn every_wgsl_file_is_listed() {
     on_disk.sort();
     let mut listed: Vec<String> = WGSL_FILES.iter().map(|(n, _)| n.to_string()).collect();
     listed.sort();
-    assert_eq!(on_disk, listed, "shaders::WGSL_FILES must list every .wgsl file in src/");
+    assert_eq!(on_disk, listed, "shaders::WGSL_FILES must list every .wgsl file in src/shaders/");
     // The embedded text is the file's text.
     for (name, source) in WGSL_FILES {
         assert_eq!(std::fs::read_to_string(dir.join(name)).expect("read"), source, "{name}");
@@ -45,5 +47,67 @@ fn every_module_validates_and_every_file_is_in_one() {
     for kind in TexelKind::ALL {
         let (name, source) = kind.prelude();
         validate(name, source);
+    }
+}
+
+/// The text of `source` without its `//` comments.
+fn code(source: &str) -> String {
+    source.lines().map(|l| l.split_once("//").map_or(l, |(code, _)| code)).collect::<Vec<_>>().join("\n")
+}
+
+/// The names a file declares at module scope (declarations start at column 0 in these files,
+/// after any attributes: `@group(0) @binding(1) var<uniform> frame: Frame;`).
+fn declared(source: &str) -> BTreeSet<String> {
+    let mut out = BTreeSet::new();
+    for line in code(source).lines().filter(|l| !l.starts_with(char::is_whitespace)) {
+        let mut words = line.split_whitespace().skip_while(|w| w.starts_with('@'));
+        let (Some(kind), Some(name)) = (words.next(), words.next()) else { continue };
+        let kind = kind.split('<').next().unwrap_or(kind);
+        if ["fn", "struct", "const", "var", "alias", "override"].contains(&kind) {
+            let end = name.find(|c: char| !(c.is_alphanumeric() || c == '_')).unwrap_or(name.len());
+            out.insert(name[..end].to_string());
+        }
+    }
+    out
+}
+
+/// The identifiers a file uses, leaving out field accesses (`x.name`) and names declared with a
+/// type (`name: T`, struct members, parameters, typed locals), which are not module-scope uses.
+fn used(source: &str) -> BTreeSet<String> {
+    let text = code(source);
+    let bytes = text.as_bytes();
+    let mut out = BTreeSet::new();
+    let mut i = 0;
+    while i < bytes.len() {
+        let c = bytes[i];
+        if c.is_ascii_alphabetic() || c == b'_' {
+            let start = i;
+            while i < bytes.len() && (bytes[i].is_ascii_alphanumeric() || bytes[i] == b'_') {
+                i += 1;
+            }
+            let after = text[i..].trim_start();
+            let field = start > 0 && bytes[start - 1] == b'.';
+            if !field && !after.starts_with(':') {
+                out.insert(text[start..i].to_string());
+            }
+        } else {
+            i += 1;
+        }
+    }
+    out
+}
+
+#[test]
+fn every_module_joins_its_files_in_dependency_order() {
+    for (name, files, _, _) in modules() {
+        let declared_by: Vec<BTreeSet<String>> = files.iter().map(|f| declared(source(f))).collect();
+        for (i, file) in files.iter().enumerate() {
+            assert!(!declared_by[i].is_empty(), "{name}: {file} declares nothing (the parser above is off)");
+            let uses = used(source(file));
+            for (j, later) in files.iter().enumerate().skip(i + 1) {
+                let ahead: Vec<&String> = uses.intersection(&declared_by[j]).collect();
+                assert!(ahead.is_empty(), "{name}: {file} uses {ahead:?} from {later}, which is joined after it");
+            }
+        }
     }
 }

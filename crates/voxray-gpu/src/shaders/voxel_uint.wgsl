@@ -1,6 +1,6 @@
 // Voxel access for volumes stored in native unsigned integer formats (uint8 as R8Uint, uint16 as
 // R16Uint): no conversion on upload and every value exact in f32, as `Voxel::to_f32` gives it.
-// Prepended to raycast.wgsl (see shaders.rs).
+// Joined after frame.wgsl (see shaders.rs).
 
 @group(0) @binding(0) var volume_texels: texture_3d<u32>;
 
@@ -9,7 +9,7 @@ fn fetch(ijk: vec3<i32>) -> f32 {
     return f32(textureLoad(volume_texels, ijk, 0).x);
 }
 
-// Single volumes have no masks (`voxels_scene.wgsl` reads the hidden bits of masked layers).
+// Single volumes have no masks (`voxel_scene.wgsl` reads the hidden bits of masked layers).
 fn mask_bit(slot: u32, ijk: vec3<i32>) -> bool {
     return false;
 }

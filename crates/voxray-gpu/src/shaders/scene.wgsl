@@ -1,7 +1,7 @@
-// Scenes of several volumes: the port of `scene::SceneCaster`. Appended to raycast.wgsl, with the
-// voxels_scene.wgsl prelude (see shaders.rs). Every layer keeps its own record (`layers[l]`), its
-// own texture and table; all share one sample grid along a ray, `t_k = anchor + k·Δ`, anchored
-// where the ray first enters any visible layer's box.
+// Scenes of several volumes: the port of `scene::SceneCaster`. Joined after the single-volume
+// files, with the voxel_scene.wgsl prelude (see shaders.rs). Every layer keeps its own record
+// (`layers[l]`), its own texture and table; all share one sample grid along a ray,
+// `t_k = anchor + k·Δ`, anchored where the ray first enters any visible layer's box.
 //
 // The CPU walks each composite layer's runs of non-skippable samples; without empty-space
 // skipping here every sample of a layer's interval is visited instead, which gives the same

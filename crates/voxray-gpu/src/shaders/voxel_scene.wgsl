@@ -1,7 +1,7 @@
 // Voxel access for scenes of several volumes: up to 4 textures of each sample type, each in its
 // native format (see upload.rs), and the hidden bits of masked layers (R8Uint textures in the
 // uint slots). A layer's `texture_slot` is 4 * kind + n (kind 0 float, 1 uint, 2 sint).
-// Prepended to raycast.wgsl and scene.wgsl (see shaders.rs); `layers` and `li` are theirs.
+// Joined after frame.wgsl (see shaders.rs), whose `layers` and `li` it reads.
 
 @group(0) @binding(10) var volume_f0: texture_3d<f32>;
 @group(0) @binding(11) var volume_f1: texture_3d<f32>;

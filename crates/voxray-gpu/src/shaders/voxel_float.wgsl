@@ -1,6 +1,6 @@
 // Voxel access for volumes stored as R32Float (float32 data as it is; float64, uint32 and int32
 // converted on upload with `Voxel::to_f32`, the conversion the CPU applies on every fetch, so the
-// values are bit-identical). Prepended to raycast.wgsl (see shaders.rs).
+// values are bit-identical). Joined after frame.wgsl (see shaders.rs).
 
 @group(0) @binding(0) var volume_texels: texture_3d<f32>;
 
@@ -10,7 +10,7 @@ fn fetch(ijk: vec3<i32>) -> f32 {
     return textureLoad(volume_texels, ijk, 0).x;
 }
 
-// Single volumes have no masks (`voxels_scene.wgsl` reads the hidden bits of masked layers).
+// Single volumes have no masks (`voxel_scene.wgsl` reads the hidden bits of masked layers).
 fn mask_bit(slot: u32, ijk: vec3<i32>) -> bool {
     return false;
 }

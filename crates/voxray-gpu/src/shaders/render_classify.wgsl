@@ -1,0 +1,204 @@
+// Classification of one sample: colour and segment opacity (both classify orders, the
+// uniform-cell shortcut, gradient opacity, shading), and the smooth label mode's. The port of
+// voxray-core's `render::classify`.
+
+// Mirrors `RayCaster::gradient_opacity_factor`.
+fn gradient_opacity_factor(f: GoFunction, g: vec3<f32>, scale: f32) -> f32 {
+    let magnitude = sqrt(g.x * g.x + g.y * g.y + g.z * g.z) * scale;
+    return gradient_opacity_eval(f, magnitude);
+}
+
+// Mirrors `RayCaster::label_gradient_opacity`: the label's own function, else the property's
+// (count 0: none).
+fn label_gradient_opacity(id: f32) -> GoFunction {
+    // `ScalarLut::label_entry`: below the first entry there is no function at all.
+    let x = (id - layers[li].lut_lo) * layers[li].lut_scale;
+    if (!(x >= -0.5)) {
+        return GoFunction(false, 0u, 0u);
+    }
+    let index = u32(x + 0.5);
+    let base = layers[li].label_go_offset;
+    if (base != NO_LABEL_GO) {
+        if (f32(index) <= layers[li].lut_last) {
+            let e = label_data[base + u32(index)];
+            if (e.y > 0u) {
+                return GoFunction(true, base + e.x, e.y);
+            }
+        }
+    }
+    return property_go();
+}
+
+// Mirrors `RayCaster::classify_smooth_labels`: each label's indicator reconstructed with the
+// cubic B-spline; visible matter where the visible labels' summed indicator passes 1/2 (soft
+// edge of ±1/4); the dominant visible label's colour and opacity; shaded with that label's
+// indicator gradient. (colour, opacity), opacity 0 when transparent.
+fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> {
+    let shade_on = layers[li].shade != 0u;
+    let cell = sampler_cell(p);
+    let v0 = cell.values[0];
+    var uniform_cell = true;
+    for (var c = 1u; c < 8u; c++) {
+        uniform_cell = uniform_cell && cell.values[c] == v0;
+    }
+    // Inside a region: the 8 corners agree and so does the whole block, whose range covers the
+    // B-spline's support.
+    if (uniform_cell && block_is_uniform(p)) {
+        let e = lut_lookup(v0);
+        if (e.alpha <= 0.0) {
+            return vec4<f32>(0.0);
+        }
+        var a = select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
+        let go = label_gradient_opacity(v0);
+        if (go.count > 0u) {
+            a *= gradient_opacity_eval(go, 0.0);
+        }
+        var color = e.rgb;
+        if (shade_on) {
+            color = shade(e.rgb, vec3<f32>(0.0), to_eye);
+        }
+        return vec4<f32>(color, max(a, 0.0));
+    }
+    let support = bspline_support(p);
+    var visible_weight = 0.0;
+    var has_best = false;
+    var b = 0u;
+    var e: LutEntry;
+    for (var i = 0u; i < support.count; i++) {
+        let ei = lut_lookup(support.ids[i]);
+        if (ei.alpha > 0.0) {
+            visible_weight += support.weights[i];
+            if (!has_best || support.weights[i] > support.weights[b]) {
+                has_best = true;
+                b = i;
+                e = ei;
+            }
+        }
+    }
+    if (!has_best) {
+        return vec4<f32>(0.0);
+    }
+    let coverage = clamp((visible_weight - 0.5) * 2.0 + 0.5, 0.0, 1.0);
+    if (coverage <= 0.0) {
+        return vec4<f32>(0.0);
+    }
+    var alpha = coverage * select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
+    let go = label_gradient_opacity(support.ids[b]);
+    var gradient = vec3<f32>(0.0);
+    // One label in the whole support: an exactly zero gradient (as the CPU), not rounding noise.
+    if ((shade_on || go.count > 0u) && support.count > 1u) {
+        gradient = world_gradient(support.gradients[b]);
+    }
+    if (go.count > 0u) {
+        alpha *= gradient_opacity_factor(go, gradient, layers[li].mean_spacing);
+    }
+    if (alpha <= 0.0) {
+        return vec4<f32>(0.0);
+    }
+    var color = e.rgb;
+    if (shade_on) {
+        color = shade(e.rgb, gradient, to_eye);
+    }
+    return vec4<f32>(color, alpha);
+}
+
+// Mirrors `RayCaster::classify`: the shaded colour and segment opacity of the sample at `p`
+// standing for a segment `seg` long; opacity 0 when it is transparent (`None`).
+fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> {
+    if (layers[li].interpolation == INTERPOLATION_SMOOTH_LABELS) {
+        return classify_smooth_labels(p, seg, full, to_eye);
+    }
+    let shade_on = layers[li].shade != 0u;
+    let has_go = layers[li].go_count > 0u;
+    let linear = layers[li].interpolation == INTERPOLATION_LINEAR;
+    // Nearest sampling reads one voxel: both orders are the same (`RayCaster::composite`).
+    let classify_first = linear && layers[li].classify_first != 0u;
+    let needs_gradient = shade_on || has_go;
+    var rgb: vec3<f32>;
+    var alpha: f32;
+    var cell: Cell;
+    // The opacity gradient (index space) of classify-first shading, when there is one.
+    var has_opacity_gradient = false;
+    var opacity_gradient = vec3<f32>(0.0);
+    if (linear) {
+        cell = sampler_cell(p);
+        let v0 = cell.values[0];
+        var uniform_cell = true;
+        for (var c = 1u; c < 8u; c++) {
+            uniform_cell = uniform_cell && cell.values[c] == v0;
+        }
+        if (classify_first && uniform_cell) {
+            // All 8 corners classify alike: one lookup, and the opacity gradient is zero.
+            let e = lut_lookup(v0);
+            if (e.alpha <= 0.0) {
+                return vec4<f32>(0.0);
+            }
+            alpha = select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
+            rgb = e.rgb;
+            has_opacity_gradient = shade_on;
+        } else if (classify_first) {
+            let w = trilinear_weights(cell.frac);
+            var alphas: array<f32, 8>;
+            var a_sum = 0.0;
+            var c_sum = vec3<f32>(0.0);
+            for (var c = 0u; c < 8u; c++) {
+                let e = lut_lookup(cell.values[c]);
+                alphas[c] = e.alpha;
+                let wa = w[c] * e.alpha;
+                a_sum += wa;
+                c_sum += wa * e.rgb;
+            }
+            if (a_sum <= 0.0) {
+                return vec4<f32>(0.0);
+            }
+            let inv = 1.0 / a_sum;
+            alpha = correct_opacity(min(a_sum, 1.0), seg * layers[li].inv_unit);
+            rgb = c_sum * inv;
+            // Label fields shade on the surface of the classified opacity.
+            if (shade_on) {
+                has_opacity_gradient = true;
+                opacity_gradient = trilinear_gradient(alphas, cell.frac);
+            }
+        } else {
+            let v = trilinear_blend(cell.values, cell.frac);
+            let e = lut_lookup_step(v);
+            if (e.w <= 0.0) {
+                return vec4<f32>(0.0);
+            }
+            alpha = select(correct_opacity(lut_lookup_alpha(v), seg * layers[li].inv_unit), e.w, full);
+            rgb = e.xyz;
+        }
+    } else {
+        let e = lut_lookup(sampler_nearest(p));
+        if (e.alpha <= 0.0) {
+            return vec4<f32>(0.0);
+        }
+        alpha = select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
+        rgb = e.rgb;
+    }
+    var scalar_grad = vec3<f32>(0.0);
+    if (needs_gradient) {
+        var g: vec3<f32>;
+        if (linear) {
+            g = cell_gradient(cell);
+        } else {
+            g = voxel_gradient(nearest_index(p));
+        }
+        scalar_grad = world_gradient(g);
+    }
+    if (has_go) {
+        alpha *= gradient_opacity_factor(property_go(), scalar_grad, layers[li].gradient_magnitude_scale);
+    }
+    if (alpha <= 0.0) {
+        return vec4<f32>(0.0);
+    }
+    var color = rgb;
+    if (shade_on) {
+        var g = scalar_grad;
+        if (has_opacity_gradient) {
+            g = world_gradient(opacity_gradient);
+        }
+        color = shade(rgb, g, to_eye);
+    }
+    return vec4<f32>(color, alpha);
+}

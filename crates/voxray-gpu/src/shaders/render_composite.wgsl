@@ -1,0 +1,41 @@
+// Front-to-back compositing with early ray termination. The port of voxray-core's
+// `render::composite` (`over`, `finish_opaque`, `RayCaster::composite`).
+
+// Mirrors `render::over`: front-to-back compositing behind premultiplied `acc`.
+fn over(acc: ptr<function, vec4<f32>>, color: vec3<f32>, alpha: f32) {
+    let t = (1.0 - (*acc).w) * alpha;
+    *acc = *acc + vec4<f32>(t * color, t);
+}
+
+// Mirrors `render::finish_opaque`.
+fn finish_opaque(acc: vec4<f32>) -> vec4<f32> {
+    if (acc.w >= frame.early_termination_alpha && acc.w < 1.0) {
+        let inv = 1.0 / acc.w;
+        return min(acc * inv, vec4<f32>(1.0));
+    }
+    return acc;
+}
+
+// Mirrors `RayCaster::composite_step`; false once the ray is opaque.
+fn composite_step(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>, acc: ptr<function, vec4<f32>>) -> bool {
+    let c = classify(p, seg, full, to_eye);
+    if (c.w <= 0.0) {
+        return true;
+    }
+    over(acc, c.xyz, c.w);
+    return (*acc).w < frame.early_termination_alpha;
+}
+
+// Mirrors `RayCaster::composite` / `composite_with`.
+fn composite(span: Span, to_eye: vec3<f32>) -> vec4<f32> {
+    var acc = vec4<f32>(0.0);
+    let g = sample_grid(span);
+    let last = last_sample(g);
+    for (var k = g.k0; k <= last; k++) {
+        let s = grid_sample(g, k);
+        if (!composite_step(s.p, s.seg, s.full, to_eye, &acc)) {
+            break;
+        }
+    }
+    return finish_opaque(acc);
+}

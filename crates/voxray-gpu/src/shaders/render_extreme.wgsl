@@ -1,0 +1,57 @@
+// Maximum and minimum intensity projection. The port of voxray-core's `render::extreme` (the
+// serial path; the CPU's packets and guesses give the same pixel).
+
+// An optional pixel (`Option<[f32; 4]>`).
+struct MaybePixel {
+    some: bool,
+    rgba: vec4<f32>,
+}
+
+// Mirrors `RayCaster::extreme`: MIP (`maximum`) or MinIP, classified once with the uncorrected
+// opacity; the pixel is (c·a, a), none when `mask` hides every sample.
+fn extreme(span: Span, maximum: bool, mask: MaskRay) -> MaybePixel {
+    var best = select(BIG, -BIG, maximum);
+    var any_sample = false;
+    let linear = layers[li].interpolation == INTERPOLATION_LINEAR;
+    let g = sample_grid(span);
+    let last = last_sample(g);
+    for (var k = g.k0; k <= last; k++) {
+        let smp = grid_sample(g, k);
+        if (mask_hidden(mask, smp.t)) {
+            continue;
+        }
+        let p = smp.p;
+        var s: f32;
+        if (linear) {
+            // The interpolant lies between the cell's corner values: when none of them can
+            // beat the running extreme, the blend is not needed.
+            let cell = sampler_cell(p);
+            var beats = false;
+            for (var c = 0u; c < 8u; c++) {
+                let v = cell.values[c];
+                beats = beats || select((v < best), (v > best), maximum);
+            }
+            if (!beats) {
+                continue;
+            }
+            s = trilinear_blend(cell.values, cell.frac);
+        } else {
+            s = scalar(p);
+        }
+        best = select(min(best, s), max(best, s), maximum);
+        any_sample = true;
+        // Past the saturation value the classified pixel cannot change any more.
+        if (maximum && !(best < layers[li].saturation_hi)) {
+            break;
+        }
+        if (!maximum && !(best > layers[li].saturation_lo)) {
+            break;
+        }
+    }
+    if (!any_sample) {
+        // Every sample was masked out.
+        return MaybePixel(false, vec4<f32>(0.0));
+    }
+    let e = lut_lookup(best);
+    return MaybePixel(true, vec4<f32>(e.rgb * e.alpha, e.alpha));
+}

@@ -1,0 +1,94 @@
+// Where a ray samples, and what it reads there: the sample grid anchored on the ray (partial end
+// segments included), the scalar of the layer's interpolation mode and its world-space gradient.
+// The port of voxray-core's `render::samples` (`SampleGrid`) and `RayCaster::scalar`/
+// `scalar_gradient`/`world_gradient`.
+
+// Mirrors `render::SampleGrid`.
+struct SampleGrid {
+    span: Span,
+    k0: i32,
+    k1: i32,
+    base: vec3<f32>,
+    dp: vec3<f32>,
+}
+
+// Mirrors the set-up of the grid in `RayCaster::march_runs`.
+fn sample_grid(span: Span) -> SampleGrid {
+    let step = layers[li].step;
+    // A tolerance of 1e-4 steps keeps samples that lie on the interval's ends up to rounding.
+    let k0 = i32(ceil((span.ta - span.anchor) / step - 1e-4));
+    let k1 = i32(floor((span.tb - span.anchor) / step + 1e-4));
+    return SampleGrid(span, k0, k1, span.oi + span.anchor * span.di, span.di * step);
+}
+
+// The last sample of the grid: one sample for the whole interval when it holds no grid point
+// (`march_runs` then visits `k0` alone).
+fn last_sample(g: SampleGrid) -> i32 {
+    return max(g.k0, g.k1);
+}
+
+// Mirrors the tuple `(position, t, segment length, is a full step)` of `SampleGrid::sample`.
+struct Sample {
+    p: vec3<f32>,
+    t: f32,
+    seg: f32,
+    full: bool,
+}
+
+// Mirrors `SampleGrid::sample`.
+fn grid_sample(g: SampleGrid, k: i32) -> Sample {
+    let step = layers[li].step;
+    let kf = f32(k);
+    let t = g.span.anchor + kf * step;
+    if (k != g.k0 && k != g.k1) {
+        // The common case: a full step, position straight from k.
+        return Sample(g.base + kf * g.dp, t, step, true);
+    }
+    let ta = g.span.ta;
+    let tb = g.span.tb;
+    var tt: f32;
+    var seg: f32;
+    if (g.k1 < g.k0) {
+        // No grid point in the interval: one sample in its middle for all of it.
+        tt = 0.5 * (ta + tb);
+        seg = tb - ta;
+    } else {
+        let seg_start = select(t - 0.5 * step, ta, k == g.k0);
+        let seg_end = select(t + 0.5 * step, tb, k == g.k1);
+        // The ends may sit a rounding error outside the interval; clamp them onto it.
+        tt = clamp(t, ta, tb);
+        seg = max(seg_end - seg_start, 0.0);
+    }
+    return Sample(g.span.oi + tt * g.span.di, tt, seg, false);
+}
+
+// Mirrors `RayCaster::scalar`.
+fn scalar(p: vec3<f32>) -> f32 {
+    if (layers[li].interpolation == INTERPOLATION_NEAREST) {
+        return sampler_nearest(p);
+    }
+    if (layers[li].interpolation == INTERPOLATION_SMOOTH_LABELS) {
+        return dominant_label(sampler_cell(p));
+    }
+    return sampler_trilinear(p);
+}
+
+// Mirrors `RayCaster::world_gradient`.
+fn world_gradient(g: vec3<f32>) -> vec3<f32> {
+    let m0 = layers[li].world_grad_0;
+    let m1 = layers[li].world_grad_1;
+    let m2 = layers[li].world_grad_2;
+    return vec3<f32>(
+        m0.x * g.x + m0.y * g.y + m0.z * g.z,
+        m1.x * g.x + m1.y * g.y + m1.z * g.z,
+        m2.x * g.x + m2.y * g.y + m2.z * g.z,
+    );
+}
+
+// Mirrors `RayCaster::scalar_gradient` (smooth labels take the linear mode's).
+fn scalar_gradient(p: vec3<f32>) -> vec3<f32> {
+    if (layers[li].interpolation == INTERPOLATION_NEAREST) {
+        return world_gradient(voxel_gradient(nearest_index(p)));
+    }
+    return world_gradient(cell_gradient(sampler_cell(p)));
+}

@@ -1,0 +1,161 @@
+// Sampling a volume: cells, trilinear and nearest interpolation, voxel and cell gradients. The port
+// of voxray-core's `sample` module (`Sampler`, `Cell`, the trilinear helpers). Voxels come from
+// the prelude's `fetch`.
+
+// Mirrors `volume::Cell`.
+struct Cell {
+    values: array<f32, 8>,
+    frac: vec3<f32>,
+    base: vec3<i32>,
+}
+
+// Mirrors `volume::clamp_index` (per component).
+fn clamp_index(x: vec3<f32>, max_index: vec3<f32>) -> vec3<f32> {
+    return min(max(x, vec3<f32>(0.0)), max_index);
+}
+
+// The voxel at `ijk` of the current layer (`Sampler::fetch`).
+fn voxel(ijk: vec3<i32>) -> f32 {
+    return fetch(layers[li].texel_origin + ijk);
+}
+
+// Offset of corner `c` of a cell: `Sampler::corner_offset` in index form (no offset along an
+// axis of one voxel).
+fn corner_offset(c: u32) -> vec3<i32> {
+    let step = select(vec3<i32>(0), vec3<i32>(1), layers[li].dims > vec3<i32>(1));
+    return vec3<i32>(i32(c & 1u), i32((c >> 1u) & 1u), i32((c >> 2u) & 1u)) * step;
+}
+
+// Mirrors `Sampler::cell`.
+fn sampler_cell(p: vec3<f32>) -> Cell {
+    var cell: Cell;
+    let x = clamp_index(p, layers[li].max_index);
+    let max_base = max(layers[li].dims - vec3<i32>(2), vec3<i32>(0));
+    // `floor_index`: truncation, which is floor for x >= 0.
+    let b = min(vec3<i32>(x), max_base);
+    cell.base = b;
+    cell.frac = x - vec3<f32>(b);
+    for (var c = 0u; c < 8u; c++) {
+        cell.values[c] = voxel(b + corner_offset(c));
+    }
+    return cell;
+}
+
+// Mirrors `volume::trilinear_weights`.
+fn trilinear_weights(f: vec3<f32>) -> array<f32, 8> {
+    let fx = f.x;
+    let fy = f.y;
+    let fz = f.z;
+    let gx = 1.0 - fx;
+    let gy = 1.0 - fy;
+    let gz = 1.0 - fz;
+    return array<f32, 8>(
+        gx * gy * gz, fx * gy * gz, gx * fy * gz, fx * fy * gz,
+        gx * gy * fz, fx * gy * fz, gx * fy * fz, fx * fy * fz,
+    );
+}
+
+// Mirrors `volume::trilinear_blend`.
+fn trilinear_blend(c: array<f32, 8>, f: vec3<f32>) -> f32 {
+    let x00 = c[0] + (c[1] - c[0]) * f.x;
+    let x10 = c[2] + (c[3] - c[2]) * f.x;
+    let x01 = c[4] + (c[5] - c[4]) * f.x;
+    let x11 = c[6] + (c[7] - c[6]) * f.x;
+    let y0 = x00 + (x10 - x00) * f.y;
+    let y1 = x01 + (x11 - x01) * f.y;
+    return y0 + (y1 - y0) * f.z;
+}
+
+// Mirrors `volume::trilinear_gradient`.
+fn trilinear_gradient(c: array<f32, 8>, f: vec3<f32>) -> vec3<f32> {
+    let fx = f.x;
+    let fy = f.y;
+    let fz = f.z;
+    let gx = 1.0 - fx;
+    let gy = 1.0 - fy;
+    let gz = 1.0 - fz;
+    let dx = gy * gz * (c[1] - c[0]) + fy * gz * (c[3] - c[2]) + gy * fz * (c[5] - c[4]) + fy * fz * (c[7] - c[6]);
+    let dy = gx * gz * (c[2] - c[0]) + fx * gz * (c[3] - c[1]) + gx * fz * (c[6] - c[4]) + fx * fz * (c[7] - c[5]);
+    let dz = gx * gy * (c[4] - c[0]) + fx * gy * (c[5] - c[1]) + gx * fy * (c[6] - c[2]) + fx * fy * (c[7] - c[3]);
+    return vec3<f32>(dx, dy, dz);
+}
+
+// Mirrors `Sampler::nearest_index`.
+fn nearest_index(p: vec3<f32>) -> vec3<i32> {
+    return min(vec3<i32>(clamp_index(p, layers[li].max_index) + vec3<f32>(0.5)), layers[li].dims - vec3<i32>(1));
+}
+
+// Mirrors `Sampler::nearest`.
+fn sampler_nearest(p: vec3<f32>) -> f32 {
+    return voxel(nearest_index(p));
+}
+
+// Mirrors `Sampler::trilinear`.
+fn sampler_trilinear(p: vec3<f32>) -> f32 {
+    let c = sampler_cell(p);
+    return trilinear_blend(c.values, c.frac);
+}
+
+// Mirrors `Sampler::voxel_difference`: the central difference along `axis` at voxel `ijk`, and
+// the exact one-sided difference at the faces.
+fn voxel_difference(ijk: vec3<i32>, axis: u32, center: f32) -> f32 {
+    let n = layers[li].dims[axis];
+    if (n < 2) {
+        return 0.0;
+    }
+    let lo = max(ijk[axis] - 1, 0);
+    let hi = min(ijk[axis] + 1, n - 1);
+    var q_lo = ijk;
+    q_lo[axis] = lo;
+    var q_hi = ijk;
+    q_hi[axis] = hi;
+    let f_lo = select(voxel(q_lo), center, lo == ijk[axis]);
+    let f_hi = select(voxel(q_hi), center, hi == ijk[axis]);
+    return (f_hi - f_lo) / f32(hi - lo);
+}
+
+// Mirrors `Sampler::voxel_gradient`.
+fn voxel_gradient(ijk: vec3<i32>) -> vec3<f32> {
+    let center = voxel(ijk);
+    return vec3<f32>(voxel_difference(ijk, 0u, center), voxel_difference(ijk, 1u, center), voxel_difference(ijk, 2u, center));
+}
+
+// Mirrors `Sampler::cell_gradient` (with `Sampler::interior_cell_gradient` for cells with a
+// voxel of margin on every side).
+fn cell_gradient(cell: Cell) -> vec3<f32> {
+    let w = trilinear_weights(cell.frac);
+    let b = cell.base;
+    let interior = all(b >= vec3<i32>(1)) && all(b + vec3<i32>(2) < layers[li].dims);
+    var g = vec3<f32>(0.0);
+    if (interior) {
+        // Corner pairs (near, far) along each axis, in the corner order of `sampler_cell`;
+        // `PAIRS` of `interior_cell_gradient`: along axis a the far corner is near + 2^a.
+        let v = cell.values;
+        for (var a = 0u; a < 3u; a++) {
+            var e = vec3<i32>(0);
+            e[a] = 1;
+            var acc = 0.0;
+            for (var pair = 0u; pair < 4u; pair++) {
+                // The 4 corners with bit `a` clear, in increasing order.
+                let low = pair & ((1u << a) - 1u);
+                let near = low | ((pair >> a) << (a + 1u));
+                let far = near | (1u << a);
+                let at = b + corner_offset(near);
+                let before = voxel(at - e);
+                let after = voxel(at + 2 * e);
+                acc += w[near] * (v[far] - before) + w[far] * (after - v[near]);
+            }
+            g[a] = 0.5 * acc;
+        }
+        return g;
+    }
+    let last = layers[li].dims - vec3<i32>(1);
+    for (var c = 0u; c < 8u; c++) {
+        let ijk = min(b + vec3<i32>(i32(c & 1u), i32((c >> 1u) & 1u), i32((c >> 2u) & 1u)), last);
+        let wc = w[c];
+        for (var a = 0u; a < 3u; a++) {
+            g[a] += wc * voxel_difference(ijk, a, cell.values[c]);
+        }
+    }
+    return g;
+}

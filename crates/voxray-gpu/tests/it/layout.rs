@@ -1,0 +1,267 @@
+//! The records and constants the host shares with the shader: each WGSL struct bound as a
+//! uniform or storage buffer has the size and field offsets of its `#[repr(C)]` twin in
+//! `gpu_data.rs` (naga's layouter on the WGSL side, `offset_of!` on the Rust side), and each
+//! WGSL constant equals the Rust constant it stands for. No GPU needed.
+
+use naga::proc::Layouter;
+use naga::{AddressSpace, Literal, Module, TypeInner};
+use std::mem::{offset_of, size_of};
+use voxray_gpu::gpu_data::{self, Frame, Layer};
+use voxray_gpu::shaders::modules;
+
+/// A Rust record's fields: (name, offset, size). The struct pattern (no `..`) makes the list
+/// complete: a field added to the record and not here does not compile.
+macro_rules! rust_fields {
+    ($t:ident { $($f:ident),* $(,)? }) => {{
+        let value = $t::default();
+        let $t { $($f: _),* } = value;
+        vec![$((stringify!($f), offset_of!($t, $f), std::mem::size_of_val(&value.$f))),*]
+    }};
+}
+
+struct RustRecord {
+    name: &'static str,
+    size: usize,
+    fields: Vec<(&'static str, usize, usize)>,
+}
+
+fn rust_records() -> Vec<RustRecord> {
+    vec![
+        RustRecord {
+            name: "Frame",
+            size: size_of::<Frame>(),
+            fields: rust_fields!(Frame {
+                right,
+                half_w,
+                up,
+                half_h,
+                forward,
+                parallel,
+                width,
+                height,
+                layer_count,
+                early_termination_alpha,
+                scene_mode,
+                overlap,
+                visible_count,
+                scene_step,
+                visible,
+            }),
+        },
+        RustRecord {
+            name: "Layer",
+            size: size_of::<Layer>(),
+            fields: rust_fields!(Layer {
+                index_from_world,
+                world_grad,
+                origin_index,
+                step,
+                right_index,
+                inv_unit,
+                up_index,
+                data_lo,
+                max_index,
+                inv_data_span,
+                crop_lo,
+                has_crop,
+                crop_hi,
+                gradient_magnitude_scale,
+                dims,
+                blend,
+                texel_origin,
+                interpolation,
+                lut_lo,
+                lut_scale,
+                lut_last,
+                lut_labels,
+                lut_offset,
+                classify_first,
+                shade,
+                specular_power_int,
+                ambient,
+                diffuse,
+                specular,
+                specular_power,
+                saturation_lo,
+                saturation_hi,
+                go_offset,
+                go_count,
+                iso_offset,
+                iso_count,
+                clip_offset,
+                clip_count,
+                texture_slot,
+                mask_layer,
+                mask_slot,
+                mask_show_inside,
+                blocks,
+                blocks_offset,
+                label_go_offset,
+                mean_spacing,
+                _pad,
+            }),
+        },
+    ]
+}
+
+/// The WGSL constants with the Rust constant each must equal, and the modules they must be in
+/// (`true`: every module; `false`: the scene module only).
+fn shared_constants() -> Vec<(&'static str, Literal, bool)> {
+    let u = |v: u32| Literal::U32(v);
+    vec![
+        ("MAX_LAYERS", u(u32::try_from(gpu_data::MAX_LAYERS).expect("MAX_LAYERS")), true),
+        ("BLEND_COMPOSITE", u(gpu_data::BLEND_COMPOSITE), true),
+        ("BLEND_MAXIMUM", u(gpu_data::BLEND_MAXIMUM), true),
+        ("BLEND_MINIMUM", u(gpu_data::BLEND_MINIMUM), true),
+        ("BLEND_AVERAGE", u(gpu_data::BLEND_AVERAGE), true),
+        ("BLEND_ADDITIVE", u(gpu_data::BLEND_ADDITIVE), true),
+        ("BLEND_ISOSURFACE", u(gpu_data::BLEND_ISOSURFACE), true),
+        ("INTERPOLATION_NEAREST", u(gpu_data::INTERPOLATION_NEAREST), true),
+        ("INTERPOLATION_LINEAR", u(gpu_data::INTERPOLATION_LINEAR), true),
+        ("INTERPOLATION_SMOOTH_LABELS", u(gpu_data::INTERPOLATION_SMOOTH_LABELS), true),
+        ("NO_LABEL_GO", u(gpu_data::NO_LABEL_GO), true),
+        // The smooth label mode reads the volume's min/max grid, built with the core's block size.
+        ("BLOCK", u(u32::try_from(voxray_core::skip::BLOCK).expect("BLOCK")), true),
+        ("SCENE_DEPTH", u(gpu_data::SCENE_DEPTH), false),
+        ("SCENE_MAXIMUM", u(gpu_data::SCENE_MAXIMUM), false),
+        ("SCENE_MINIMUM", u(gpu_data::SCENE_MINIMUM), false),
+        ("SCENE_AVERAGE", u(gpu_data::SCENE_AVERAGE), false),
+        ("SCENE_ADDITIVE", u(gpu_data::SCENE_ADDITIVE), false),
+        ("OVERLAP_MIX", u(gpu_data::OVERLAP_MIX), false),
+        ("NO_MASK", u(gpu_data::NO_MASK), false),
+    ]
+}
+
+/// WGSL constants with no host twin, and why.
+const SHADER_ONLY: [&str; 1] = [
+    // Stands in for f32::INFINITY inside the shader; the host never writes it.
+    "BIG",
+];
+
+fn parse(name: &str, source: &str) -> Module {
+    naga::front::wgsl::parse_str(source)
+        .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string_with_path(source, name)))
+}
+
+/// The structs bound as uniform or storage buffers (directly or as array elements).
+fn bound_structs(module: &Module) -> Vec<naga::Handle<naga::Type>> {
+    let mut out = Vec::new();
+    for (_, var) in module.global_variables.iter() {
+        if !matches!(var.space, AddressSpace::Uniform | AddressSpace::Storage { .. }) {
+            continue;
+        }
+        let mut ty = var.ty;
+        if let TypeInner::Array { base, .. } = module.types[ty].inner {
+            ty = base;
+        }
+        if matches!(module.types[ty].inner, TypeInner::Struct { .. }) && !out.contains(&ty) {
+            out.push(ty);
+        }
+    }
+    out
+}
+
+/// The Rust field (and the byte offset inside it) that WGSL member `name` stands for: the field
+/// of that name, or element `k` of array field `base` for a member `base_k` (WGSL has no arrays
+/// of vec4 rows inside a uniform struct that keep the record's layout, so matrices are rows).
+fn rust_field_for<'r>(record: &'r RustRecord, name: &str, wgsl_size: usize) -> Option<(&'r str, usize, usize)> {
+    if let Some(&(f, offset, size)) = record.fields.iter().find(|(f, _, _)| *f == name) {
+        return Some((f, offset, size));
+    }
+    let (base, k) = name.rsplit_once('_')?;
+    let k: usize = k.parse().ok()?;
+    let &(f, offset, size) = record.fields.iter().find(|(f, _, _)| *f == base)?;
+    (size % wgsl_size == 0 && (k + 1) * wgsl_size <= size).then_some((f, offset + k * wgsl_size, wgsl_size))
+}
+
+/// Every difference between WGSL struct `ty` of `module` and its Rust twin, as messages.
+fn layout_differences(module: &Module, layouter: &Layouter, ty: naga::Handle<naga::Type>) -> Vec<String> {
+    let t = &module.types[ty];
+    let name = t.name.clone().unwrap_or_default();
+    let records = rust_records();
+    let Some(record) = records.iter().find(|r| r.name == name) else {
+        return vec![format!("WGSL struct {name} is bound as a buffer but has no Rust twin in this test")];
+    };
+    let TypeInner::Struct { members, .. } = &t.inner else { unreachable!("bound_structs returns structs") };
+    let mut errors = Vec::new();
+    let wgsl_size = layouter[ty].size as usize;
+    if wgsl_size != record.size {
+        errors.push(format!("{name}: WGSL size {wgsl_size}, Rust size {}", record.size));
+    }
+    // The bytes of each Rust field that some WGSL member covers.
+    let mut covered: Vec<usize> = vec![0; record.fields.len()];
+    for m in members {
+        let member = m.name.clone().unwrap_or_default();
+        let size = layouter[m.ty].size as usize;
+        match rust_field_for(record, &member, size) {
+            None => errors.push(format!("{name}.{member} (WGSL offset {}) has no Rust field of that name", m.offset)),
+            Some((field, offset, rust_size)) => {
+                if offset != m.offset as usize {
+                    errors.push(format!("{name}.{member}: WGSL offset {}, Rust offset {offset} (field {field})", m.offset));
+                }
+                if rust_size != size {
+                    errors.push(format!("{name}.{member}: WGSL size {size}, Rust size {rust_size} (field {field})"));
+                }
+                let i = record.fields.iter().position(|(f, _, _)| *f == field).expect("field");
+                covered[i] += size;
+            }
+        }
+    }
+    for (i, &(field, _, size)) in record.fields.iter().enumerate() {
+        if covered[i] != size {
+            errors.push(format!("{name}: Rust field {field} ({size} bytes) has {} bytes of WGSL members", covered[i]));
+        }
+    }
+    errors
+}
+
+#[test]
+fn every_shared_struct_has_the_layout_of_its_rust_twin() {
+    for (name, _, source, _) in modules() {
+        let module = parse(&name, &source);
+        let mut layouter = Layouter::default();
+        layouter.update(module.to_ctx()).expect("layout");
+        let structs = bound_structs(&module);
+        let names: Vec<_> = structs.iter().map(|&t| module.types[t].name.clone().unwrap_or_default()).collect();
+        assert!(names.contains(&"Frame".into()) && names.contains(&"Layer".into()), "{name}: bound structs {names:?}");
+        let errors: Vec<String> = structs.iter().flat_map(|&t| layout_differences(&module, &layouter, t)).collect();
+        assert!(errors.is_empty(), "{name}: the WGSL records differ from gpu_data.rs:\n  {}", errors.join("\n  "));
+        // The layer array's stride is the Rust record's size, and its length `MAX_LAYERS`.
+        let layers = module.global_variables.iter().find(|(_, v)| v.name.as_deref() == Some("layers")).expect("layers").1;
+        let TypeInner::Array { stride, size, .. } = module.types[layers.ty].inner else { panic!("{name}: layers is no array") };
+        assert_eq!(stride as usize, size_of::<Layer>(), "{name}: stride of layers");
+        let naga::ArraySize::Constant(n) = size else { panic!("{name}: layers has no constant length") };
+        assert_eq!(n.get() as usize, gpu_data::MAX_LAYERS, "{name}: length of layers");
+    }
+}
+
+#[test]
+fn every_shared_constant_equals_the_hosts() {
+    let shared = shared_constants();
+    for (name, _, source, entry) in modules() {
+        let module = parse(&name, &source);
+        let scene = entry == voxray_gpu::shaders::SCENE_ENTRY_POINT;
+        let mut seen = Vec::new();
+        for (_, c) in module.constants.iter() {
+            let constant = c.name.clone().unwrap_or_default();
+            if SHADER_ONLY.contains(&constant.as_str()) {
+                continue;
+            }
+            let Some((_, rust, _)) = shared.iter().find(|(n, _, _)| *n == constant) else {
+                panic!(
+                    "{name}: WGSL constant {constant} has no Rust twin (add it to this test, or to SHADER_ONLY with a reason)"
+                );
+            };
+            let naga::Expression::Literal(wgsl) = module.global_expressions[c.init] else {
+                panic!("{name}: WGSL constant {constant} is not a literal");
+            };
+            assert_eq!(wgsl, *rust, "{name}: WGSL constant {constant} differs from the Rust one");
+            seen.push(constant);
+        }
+        for (constant, _, everywhere) in &shared {
+            if *everywhere || scene {
+                assert!(seen.iter().any(|s| s == constant), "{name}: no WGSL constant {constant}");
+            }
+        }
+    }
+}
