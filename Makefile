@@ -8,7 +8,7 @@ DATA ?= $(abspath ../shared/data)
 export VOXRAY_DATA := $(DATA)
 # One build runs everywhere: the ray caster picks its AVX2 kernels at run time where the CPU has
 # them (x86-64-v3) and its portable loops elsewhere, with the same image either way
-# (crates/voxray-core/src/simd.rs). No target-cpu flag is needed for speed.
+# (crates/voxray-core/src/simd.rs detects them; the kernels sit in sample/, transfer/ and skip/avx2.rs). No target-cpu flag is needed for speed.
 
 .PHONY: help install system-deps frontend demo test test-rust test-python bench lint fmt clean
 
@@ -70,9 +70,10 @@ bench: install ## CPU benchmark against VTK (prints ms/frame and ratios)
 	$(PIP) install --quiet nilearn
 	$(PY) bench/run.py --rounds 3
 
-lint: ## clippy with warnings as errors, and rustfmt check
+lint: ## clippy with warnings as errors, rustfmt check, no import cycle in the core
 	cargo clippy --workspace --all-targets -- -D warnings
 	cargo fmt --all -- --check
+	python3 scripts/check_core_cycles.py crates/voxray-core/src --lines-root crates
 
 fmt: ## format the Rust code
 	cargo fmt --all

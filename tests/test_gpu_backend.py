@@ -107,3 +107,27 @@ def test_bad_backend_is_a_clear_error():
     with pytest.raises(voxray.SceneError, match="backend"):
         voxray.Scene.from_dict({"volumes": [{"path": "CT_AVM.nii.gz"}], "backend": "cuda"},
                                base_dir=Path(__file__).resolve().parents[1] / "examples" / "data")
+
+
+def test_each_engine_is_one_primitive_and_a_missing_adapter_its_own_error():
+    """The bindings render with the engine asked for and nothing else: an engine whose adapter
+    is missing raises ``NoAdapterError`` (the fallback of ``backend="auto"`` is Python's)."""
+    vol = blob(8)
+    layer = voxray._core.Layer(vol._vol, color=[[0, 0, 0, 0, 0.5, 0], [1000, 1, 1, 1, 0.5, 0]],
+                               opacity=[[0, 0, 0.5, 0], [1000, 1, 0.5, 0]])
+    cam = voxray.Camera.looking_at(vol.bounds)
+    rgba, used = voxray._core.render_scene([layer], width=6, height=5, camera=cam, engine="cpu")
+    assert used == "cpu" and rgba.shape == (5, 6, 4) and rgba[..., 3].max() > 0
+    assert issubclass(voxray._core.NoAdapterError, RuntimeError)
+    with pytest.raises(voxray.VoxrayError, match="engine.*gpu-hardware"):
+        voxray._core.render_scene([layer], width=6, height=5, camera=cam, engine="auto")
+    hardware = any(not a["software"] for a in ADAPTERS)
+    software = any(a["software"] for a in ADAPTERS)
+    for engine, present in (("gpu-hardware", hardware), ("gpu-software", software), ("gpu", hardware or software)):
+        if present:
+            assert voxray._core.render_scene([layer], width=6, height=5, camera=cam, engine=engine)[1].startswith("gpu: ")
+        else:
+            with pytest.raises(voxray._core.NoAdapterError, match="needs"):
+                voxray._core.render_scene([layer], width=6, height=5, camera=cam, engine=engine)
+    # "auto" asks for a hardware GPU and falls back to the CPU engine without one.
+    assert voxray.render(vol, size=(6, 5), camera=cam).backend == ("cpu" if not hardware else f"gpu: {ADAPTERS[AUTO]['name']}")

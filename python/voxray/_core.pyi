@@ -102,12 +102,19 @@ def render_scene(
     camera: Camera,
     overlap: str = "mix",
     sample_distance: Optional[float] = None,
+    step_factor: float = 1.0,
     clip_planes: Sequence[Sequence[float]] = ...,
     world_crop: Optional[Sequence[float]] = None,
     threads: Optional[int] = None,
     empty_space_skipping: bool = True,
     simd: bool = True,
-    backend: str = "cpu",
-) -> Tuple[npt.NDArray[np.float32], str]: ...
+    engine: str = "cpu",
+) -> Tuple[npt.NDArray[np.float32], str]:
+    """Renders with one engine: "cpu", "gpu" (any adapter, hardware first), "gpu-software" or
+    "gpu-hardware". A GPU engine without such an adapter raises :class:`NoAdapterError`."""
+    ...
+
+class NoAdapterError(RuntimeError):
+    """No GPU adapter of the kind the engine asks for; the message says what was found."""
 
 def gpu_adapters() -> Tuple[List[Dict[str, str]], Optional[int]]: ...

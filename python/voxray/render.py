@@ -21,6 +21,10 @@ from .volume import Volume
 __all__ = ["render", "render_layers", "BLEND_MODES"]
 
 BACKENDS = ("auto", "cpu", "gpu", "gpu-software")
+# The engines each backend tries, in order (`_core.render_scene`'s `engine`): "auto" takes a
+# hardware GPU when there is one, else the CPU engine (never a software adapter: the CPU engine
+# beats it); "gpu" takes any adapter, hardware first, and is an error without one.
+_ENGINES = {"auto": ("gpu-hardware", "cpu"), "cpu": ("cpu",), "gpu": ("gpu",), "gpu-software": ("gpu-software",)}
 
 #: The default background. Compared by identity: a Scene keeps its own background unless one is given.
 BLACK = (0.0, 0.0, 0.0)
@@ -263,30 +267,34 @@ def render_layers(
     if threads is not None and int(threads) < 1:
         raise VoxrayError(f"threads={threads}: at least one thread is needed")
     core_layers = [layer._core_layer(layers, n) for n, layer in enumerate(layers)]
+    # A preview frame: `preview` times fewer pixels per axis and `preview` times longer steps
+    # (opacity is corrected for the step, so the look is kept), upsampled afterwards. The core
+    # scales the step (given or default) by the factor.
     step = None if sample_distance is None else float(sample_distance)
-    if preview > 1:
-        # A preview frame: `preview` times fewer pixels per axis and `preview` times longer steps
-        # (opacity is corrected for the step, so the look is kept), upsampled afterwards.
-        if step is None:
-            step = min(min(layer._layer.world_spacing) for layer in layers if layer.visible)
-        step *= preview
     render_w, render_h = (width, height) if preview == 1 else (max(1, -(-width // preview)), max(1, -(-height // preview)))
     if backend != "cpu":
         _quiet_headless_vulkan()
-    premultiplied, used = _core.render_scene(
-        core_layers,
+    options = dict(
         width=render_w,
         height=render_h,
         camera=camera,
         overlap=overlap,
         sample_distance=step,
+        step_factor=float(preview),
         clip_planes=_planes(clip_planes),
         world_crop=_box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates"),
         threads=None if threads is None else int(threads),
         empty_space_skipping=bool(empty_space_skipping),
         simd=bool(simd),
-        backend=backend,
     )
+    engines = _ENGINES[backend]
+    for n, engine in enumerate(engines):
+        try:
+            premultiplied, used = _core.render_scene(core_layers, engine=engine, **options)
+            break
+        except _core.NoAdapterError as e:
+            if n + 1 == len(engines):
+                raise VoxrayError(f"backend: {e}") from None
     if preview > 1:
         premultiplied = _upsample(premultiplied, width, height)
     img = Image(premultiplied, background=background)

@@ -22,6 +22,7 @@ impl Error {
     pub fn setting(field: impl Into<String>, message: impl Into<String>) -> Self {
         Error::Setting { field: field.into(), message: message.into() }
     }
+
     pub fn tf(field: impl Into<String>, message: impl Into<String>) -> Self {
         Error::TransferFunction { field: field.into(), message: message.into() }
     }

@@ -13,23 +13,29 @@
 //! - Colours are linear RGB in `[0, 1]`; images are premultiplied RGBA rows from the top.
 
 pub mod camera;
-pub mod cell_bounds;
 pub mod error;
+pub mod mask;
 pub mod math;
+pub mod plan;
 pub mod property;
 pub mod render;
+pub mod sample;
 pub mod scene;
 pub mod simd;
 pub mod skip;
 pub mod transfer;
 pub mod volume;
+pub mod voxel;
 
 pub use camera::Camera;
 pub use error::{Error, Result};
-pub use property::{BlendMode, ClassifyOrder, ClipPlane, Interpolation, RenderSettings, Shading, VolumeProperty};
-pub use scene::{Layer, Mask, Overlap, SceneOptions};
+pub use property::{
+    BlendMode, ClassifyOrder, ClipPlane, Interpolation, Layer, Mask, Overlap, RenderSettings, SceneOptions, Shading,
+    VolumeProperty,
+};
 pub use transfer::{Classifier, ColorFunction, LabelTable, MissingLabel, Node, Piecewise, PiecewiseFunction};
-pub use volume::{Grid, Rescale, Volume, VoxelSlice};
+pub use volume::{Grid, Rescale, Volume};
+pub use voxel::VoxelSlice;
 
 /// Deterministic random numbers for the tests: streams of values in `[0, 1]` (the high half of a
 /// 32-bit linear congruential generator, over 65535).

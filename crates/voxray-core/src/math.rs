@@ -128,6 +128,13 @@ pub fn is_affine(m: &Mat4) -> bool {
     m[3] == [0.0, 0.0, 0.0, 1.0]
 }
 
+/// `x` clamped to `[0, max]`, and 0 for NaN (`f32::max` ignores a NaN operand), so the result
+/// is always a valid index coordinate.
+#[inline(always)]
+pub fn clamp_index(x: f32, max: f32) -> f32 {
+    x.max(0.0).min(max)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

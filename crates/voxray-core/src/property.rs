@@ -4,7 +4,9 @@
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::math::{self, Vec3};
+use crate::skip::SkipCache;
 use crate::transfer::{Classifier, PiecewiseFunction};
+use crate::volume::Volume;
 
 /// How the scalar field is reconstructed between voxels (vtkVolumeProperty::InterpolationType).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -156,6 +158,9 @@ pub struct RenderSettings {
     /// World distance between samples along a ray. `None`: the smallest world voxel spacing
     /// (VTK's GPU mapper with AutoAdjustSampleDistances).
     pub sample_distance: Option<f64>,
+    /// Multiplies the sample distance (given or default): a preview's coarser steps (1: full
+    /// quality). The frame plan applies it (`plan::sample_step`).
+    pub step_factor: f64,
     /// Jump over blocks that cannot contribute (on by default; the image is identical either way).
     pub empty_space_skipping: bool,
     /// The vectorised sample loops (batches of 8 samples, and AVX2 code chosen at run time where
@@ -173,6 +178,7 @@ impl RenderSettings {
             clip_planes: Vec::new(),
             crop: None,
             sample_distance: None,
+            step_factor: 1.0,
             empty_space_skipping: true,
             simd: true,
         }
@@ -211,6 +217,61 @@ impl RenderSettings {
                 return Err(Error::setting("sample_distance", format!("{d} must be finite and > 0")));
             }
         }
+        let f = self.step_factor;
+        if !(f.is_finite() && f >= 1.0) {
+            return Err(Error::setting("step_factor", format!("{f} must be finite and at least 1")));
+        }
         Ok(())
     }
+}
+
+/// How composite layers that have a sample at the same depth combine.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Overlap {
+    /// Co-located media: extinctions add; independent of layer order.
+    #[default]
+    Mix,
+    /// Earlier layers in front of later ones.
+    Over,
+}
+
+/// Hides a layer's samples by the labels of another layer.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mask {
+    /// Index of the label layer in the scene.
+    pub layer: usize,
+    /// The label ids of the set.
+    pub labels: Vec<i64>,
+    /// `true`: show the layer only where the label is in the set; `false`: hide it there.
+    pub show_inside: bool,
+}
+
+/// One volume of a scene with how it is drawn.
+#[derive(Clone, Debug)]
+pub struct Layer<'a> {
+    pub volume: Volume<'a>,
+    pub property: VolumeProperty,
+    /// Cropping box in this layer's continuous voxel index coordinates `[i0, i1, j0, j1, k0, k1]`.
+    pub crop: Option<[f64; 6]>,
+    /// World clipping planes for this layer only (the scene's apply to every layer).
+    pub clip_planes: Vec<ClipPlane>,
+    pub mask: Option<Mask>,
+    /// A hidden layer is not drawn; it can still mask others.
+    pub visible: bool,
+    /// The volume's skip data kept between frames by the caller (built per frame when `None`).
+    pub skip: Option<&'a SkipCache>,
+}
+
+impl<'a> Layer<'a> {
+    pub fn new(volume: Volume<'a>, property: VolumeProperty) -> Self {
+        Layer { volume, property, crop: None, clip_planes: Vec::new(), mask: None, visible: true, skip: None }
+    }
+}
+
+/// Scene-wide options beyond [`RenderSettings`].
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct SceneOptions {
+    pub overlap: Overlap,
+    /// A world-space box `[x0, x1, y0, y1, z0, z1]` that crops every layer.
+    pub world_crop: Option<[f64; 6]>,
 }

@@ -33,281 +33,20 @@
 //! **Masks.** A layer may be masked by a label layer (visible or not): where the mask's nearest
 //! voxel label is (or is not) in a set, the layer's samples are left out.
 
+use crate::camera::RayGenerator;
+use crate::error::Result;
+use crate::mask::{MaskGrid, MaskRay};
+use crate::plan::{family, in_layer, Family, ScenePlan};
+use crate::property::{BlendMode, RenderSettings};
+use crate::render::composite::{finish_opaque, over};
+use crate::render::layer::LayerCaster;
+use crate::render::ray::{Entry, Span};
+use crate::render::samples::{RunCursor, SampleGrid};
+use crate::render::{serial_pixels, PixelRenderer, RayCaster, EARLY_TERMINATION_ALPHA};
+use crate::with_voxels;
 use smallvec::SmallVec;
 
-use crate::camera::RayGenerator;
-use crate::error::{Error, Result};
-use crate::math::Vec3;
-use crate::property::{BlendMode, ClipPlane, RenderSettings, VolumeProperty};
-use crate::render::{
-    finish_opaque, over, serial_pixels, Entry, PixelRenderer, RayCaster, RunCursor, SampleGrid, Span, EARLY_TERMINATION_ALPHA,
-};
-use crate::volume::{Rescale, Volume, Voxel};
-use crate::with_voxels;
-
-/// How composite layers that have a sample at the same depth combine.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum Overlap {
-    /// Co-located media: extinctions add; independent of layer order.
-    #[default]
-    Mix,
-    /// Earlier layers in front of later ones.
-    Over,
-}
-
-/// Hides a layer's samples by the labels of another layer.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Mask {
-    /// Index of the label layer in the scene.
-    pub layer: usize,
-    /// The label ids of the set.
-    pub labels: Vec<i64>,
-    /// `true`: show the layer only where the label is in the set; `false`: hide it there.
-    pub show_inside: bool,
-}
-
-/// One volume of a scene with how it is drawn.
-#[derive(Clone, Debug)]
-pub struct Layer<'a> {
-    pub volume: Volume<'a>,
-    pub property: VolumeProperty,
-    /// Cropping box in this layer's continuous voxel index coordinates `[i0, i1, j0, j1, k0, k1]`.
-    pub crop: Option<[f64; 6]>,
-    /// World clipping planes for this layer only (the scene's apply to every layer).
-    pub clip_planes: Vec<ClipPlane>,
-    pub mask: Option<Mask>,
-    /// A hidden layer is not drawn; it can still mask others.
-    pub visible: bool,
-}
-
-impl<'a> Layer<'a> {
-    pub fn new(volume: Volume<'a>, property: VolumeProperty) -> Self {
-        Layer { volume, property, crop: None, clip_planes: Vec::new(), mask: None, visible: true }
-    }
-}
-
-/// Scene-wide options beyond [`RenderSettings`].
-#[derive(Clone, Debug, PartialEq, Default)]
-pub struct SceneOptions {
-    pub overlap: Overlap,
-    /// A world-space box `[x0, x1, y0, y1, z0, z1]` that crops every layer.
-    pub world_crop: Option<[f64; 6]>,
-}
-
-/// Per-voxel "hidden" bits of a mask, built once per render from the label layer.
-pub struct MaskGrid {
-    dims: [usize; 3],
-    hidden: Vec<u64>,
-    /// Outside the label layer no label is in the set.
-    outside_hidden: bool,
-}
-
-impl MaskGrid {
-    /// The bits of a label layer whose stored voxels `data` mean `rescale`d values (the ids).
-    pub fn build<T: Voxel>(data: &[T], dims: [usize; 3], labels: &[i64], show_inside: bool, rescale: Rescale) -> Self {
-        let mut hidden = vec![0u64; data.len().div_ceil(64)];
-        for (n, is_hidden) in mask_hides(data, labels, show_inside, rescale).enumerate() {
-            if is_hidden {
-                hidden[n / 64] |= 1 << (n % 64);
-            }
-        }
-        MaskGrid { dims, hidden, outside_hidden: show_inside }
-    }
-}
-
-/// Per stored voxel of a mask's label layer: whether the mask hides it, i.e. whether its value
-/// (after `rescale`) is an id in `labels`, or for `show_inside` whether it is not. Shared with
-/// the GPU port, which uploads these bits.
-pub fn mask_hides<'d, T: Voxel>(
-    data: &'d [T],
-    labels: &[i64],
-    show_inside: bool,
-    rescale: Rescale,
-) -> impl Iterator<Item = bool> + 'd {
-    let mut set = labels.to_vec();
-    set.sort_unstable();
-    data.iter().map(move |v| {
-        let v = rescale.value(v.to_f64());
-        let inside = v.fract() == 0.0 && set.binary_search(&(v as i64)).is_ok();
-        inside != show_inside
-    })
-}
-
-/// A mask along one ray: the label layer's index-space ray and its bits.
-pub struct MaskRay<'m> {
-    oi: [f64; 3],
-    di: [f64; 3],
-    grid: &'m MaskGrid,
-}
-
-impl MaskRay<'_> {
-    /// Is the point at `t` hidden? The label is the nearest voxel's; the label layer's voxels
-    /// reach half a voxel beyond its point bounds.
-    #[inline]
-    pub fn hidden(&self, t: f64) -> bool {
-        let mut index = 0usize;
-        let mut stride = 1usize;
-        for a in 0..3 {
-            let x = (self.oi[a] + t * self.di[a] + 0.5).floor();
-            if !(x >= 0.0 && x < self.grid.dims[a] as f64) {
-                return self.grid.outside_hidden;
-            }
-            index += x as usize * stride;
-            stride *= self.grid.dims[a];
-        }
-        self.grid.hidden[index / 64] >> (index % 64) & 1 == 1
-    }
-}
-
-/// What the scene integrator needs from one layer's [`RayCaster`], with its voxel type erased.
-pub(crate) trait LayerCaster: Sync {
-    fn blend(&self) -> BlendMode;
-    fn entry(&self, origin: Vec3, dir: Vec3) -> Option<Entry>;
-    fn span_from(&self, entry: &Entry, origin: Vec3, dir: Vec3, anchor: f64) -> Option<Span>;
-    /// The layer's index-space origin and direction of a world ray (for masks).
-    fn index_ray(&self, origin: Vec3, dir: Vec3) -> ([f64; 3], [f64; 3]);
-    fn sample_grid(&self, span: &Span) -> SampleGrid;
-    fn composite_cursor(&self, grid: &SampleGrid) -> RunCursor;
-    fn next_composite_run(&self, grid: &SampleGrid, cursor: &mut RunCursor) -> Option<(i64, i64)>;
-    fn composite_run(
-        &self,
-        grid: &SampleGrid,
-        from: i64,
-        to: i64,
-        to_eye: [f32; 3],
-        acc: &mut [f32; 4],
-        mask: Option<&MaskRay<'_>>,
-    ) -> bool;
-    fn classify_sample(&self, grid: &SampleGrid, k: i64, to_eye: [f32; 3]) -> Option<([f32; 3], f32)>;
-    fn extreme(&self, span: &Span, maximum: bool, mask: Option<&MaskRay<'_>>) -> Option<[f32; 4]>;
-    fn accumulate_parts(&self, span: &Span, additive: bool, mask: Option<&MaskRay<'_>>) -> (f32, u32);
-    fn iso_hits(
-        &self,
-        span: &Span,
-        to_eye: [f32; 3],
-        mask: Option<&MaskRay<'_>>,
-        hit: &mut dyn FnMut(f64, [f32; 3], f32) -> bool,
-    );
-    fn mask_grid(&self, labels: &[i64], show_inside: bool, rescale: Rescale) -> MaskGrid;
-}
-
-/// Prefixes an error with the layer it comes from.
-fn in_layer(n: usize, e: Error) -> Error {
-    match e {
-        Error::Volume(m) => Error::Volume(format!("layer {n}: {m}")),
-        Error::TransferFunction { field, message } => Error::tf(format!("layers[{n}].{field}"), message),
-        Error::Setting { field, message } => Error::setting(format!("layers[{n}].{field}"), message),
-        Error::Camera(m) => Error::Camera(m),
-    }
-}
-
-/// The two families of scenes (see the module docs).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Family {
-    /// Composite and isosurface layers, composited in depth order.
-    Depth,
-    /// One projection mode (MIP, MinIP, average or additive).
-    Projection(BlendMode),
-}
-
-fn family(blend: BlendMode) -> Family {
-    match blend {
-        BlendMode::Composite | BlendMode::Isosurface => Family::Depth,
-        other => Family::Projection(other),
-    }
-}
-
-fn blend_name(blend: BlendMode) -> &'static str {
-    match blend {
-        BlendMode::Composite => "composite",
-        BlendMode::MaximumIntensity => "mip",
-        BlendMode::MinimumIntensity => "minip",
-        BlendMode::AverageIntensity => "average",
-        BlendMode::Additive => "additive",
-        BlendMode::Isosurface => "iso",
-    }
-}
-
-/// Checks what concerns the scene as a whole; each layer's own inputs are checked when its
-/// caster is built.
-pub fn validate_scene(layers: &[Layer<'_>], settings: &RenderSettings, options: &SceneOptions) -> Result<()> {
-    if layers.is_empty() {
-        return Err(Error::setting("layers", "a scene needs at least one volume"));
-    }
-    let visible: Vec<usize> = (0..layers.len()).filter(|&n| layers[n].visible).collect();
-    let Some(&first) = visible.first() else {
-        return Err(Error::setting("layers", format!("all {} layers are hidden; nothing to draw", layers.len())));
-    };
-    let fam = family(layers[first].property.blend);
-    for &n in &visible[1..] {
-        let b = layers[n].property.blend;
-        if family(b) != fam {
-            return Err(Error::setting(
-                format!("layers[{n}].blend"),
-                format!(
-                    "{:?} cannot be combined with layer {first}'s {:?}: a scene is either composite/iso layers, \
-                     or layers of one projection mode (mip, minip, average or additive)",
-                    blend_name(b),
-                    blend_name(layers[first].property.blend)
-                ),
-            ));
-        }
-    }
-    if settings.crop.is_some() {
-        return Err(Error::setting("crop", "in a scene, crop each layer (its index box) or give a world_crop box"));
-    }
-    for (n, layer) in layers.iter().enumerate() {
-        if let Some(m) = &layer.mask {
-            if m.layer >= layers.len() {
-                return Err(Error::setting(
-                    format!("layers[{n}].mask"),
-                    format!("refers to layer {} but the scene has {} layers", m.layer, layers.len()),
-                ));
-            }
-            if m.layer == n {
-                return Err(Error::setting(format!("layers[{n}].mask"), "a layer cannot mask itself"));
-            }
-            if m.labels.is_empty() {
-                return Err(Error::setting(format!("layers[{n}].mask"), "needs at least one label id"));
-            }
-        }
-    }
-    if let Some(c) = options.world_crop {
-        for a in 0..3 {
-            let (lo, hi) = (c[2 * a], c[2 * a + 1]);
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(Error::setting("world_crop", format!("axis {a}: [{lo}, {hi}] must be finite with min <= max")));
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The world crop box as six clipping planes.
-pub fn crop_planes(c: [f64; 6]) -> [ClipPlane; 6] {
-    let plane = |origin: Vec3, normal: Vec3| ClipPlane { origin, normal };
-    [
-        plane([c[0], 0.0, 0.0], [1.0, 0.0, 0.0]),
-        plane([c[1], 0.0, 0.0], [-1.0, 0.0, 0.0]),
-        plane([0.0, c[2], 0.0], [0.0, 1.0, 0.0]),
-        plane([0.0, c[3], 0.0], [0.0, -1.0, 0.0]),
-        plane([0.0, 0.0, c[4]], [0.0, 0.0, 1.0]),
-        plane([0.0, 0.0, c[5]], [0.0, 0.0, -1.0]),
-    ]
-}
-
-/// The settings one layer is cast with: the scene's planes and crop box plus its own, its own
-/// index crop, and the scene's sample distance. (The GPU crate casts its layers with these too.)
-pub fn layer_settings(layer: &Layer<'_>, settings: &RenderSettings, options: &SceneOptions, step: Option<f64>) -> RenderSettings {
-    let mut s = settings.clone();
-    s.clip_planes.extend(layer.clip_planes.iter().copied());
-    if let Some(c) = options.world_crop {
-        s.clip_planes.extend(crop_planes(c));
-    }
-    s.crop = layer.crop;
-    s.sample_distance = step;
-    s
-}
+pub use crate::property::{Layer, Mask, Overlap, SceneOptions};
 
 /// Validates the scene, prepares every layer once, and hands a [`PixelRenderer`] to `schedule`.
 /// A scene of one visible, unmasked layer is the single-volume renderer itself.
@@ -338,19 +77,16 @@ fn scene_renderer<R>(
     always_general: bool,
     schedule: impl FnOnce(&dyn PixelRenderer) -> R,
 ) -> Result<R> {
-    validate_scene(layers, settings, options)?;
-    settings.validate()?;
-    let visible: Vec<usize> = (0..layers.len()).filter(|&n| layers[n].visible).collect();
-    let masked = layers.iter().any(|l| l.mask.is_some());
-    if let ([only], false, false) = (visible.as_slice(), masked, always_general) {
-        let layer = &layers[*only];
-        let s = layer_settings(layer, settings, options, settings.sample_distance);
+    let plan = ScenePlan::new(layers, settings, options, always_general)?;
+    if let Some(only) = plan.single {
+        let layer = &layers[only];
         return with_voxels!(layer.volume.data, data => {
-            let caster = RayCaster::new(&layer.volume, data, &layer.property, &s).map_err(|e| in_layer(*only, e))?;
+            let caster = RayCaster::with_skip(&layer.volume, data, &layer.property, &plan.settings[only], layer.skip)
+                .map_err(|e| in_layer(only, e))?;
             Ok(schedule(&caster))
         });
     }
-    let caster = SceneCaster::new(layers, settings, options, &visible)?;
+    let caster = SceneCaster::new(layers, settings, &plan, options)?;
     Ok(schedule(&caster))
 }
 
@@ -387,17 +123,12 @@ struct Track<'t> {
 const INLINE_LAYERS: usize = 8;
 
 impl<'a> SceneCaster<'a> {
-    fn new(layers: &'a [Layer<'a>], settings: &RenderSettings, options: &SceneOptions, visible: &[usize]) -> Result<Self> {
-        // The shared step: the scene's, or the finest spacing of any drawn layer.
-        let step = match settings.sample_distance {
-            Some(d) => d,
-            None => visible.iter().flat_map(|&n| layers[n].volume.grid.world_spacing()).fold(f64::INFINITY, f64::min),
-        };
+    fn new(layers: &'a [Layer<'a>], settings: &RenderSettings, plan: &ScenePlan, options: &SceneOptions) -> Result<Self> {
         let mut casters: Vec<Box<dyn LayerCaster + 'a>> = Vec::with_capacity(layers.len());
         for (n, layer) in layers.iter().enumerate() {
-            let s = layer_settings(layer, settings, options, Some(step));
+            let s = &plan.settings[n];
             let caster: Box<dyn LayerCaster + 'a> = with_voxels!(layer.volume.data, data => {
-                Box::new(RayCaster::new(&layer.volume, data, &layer.property, &s).map_err(|e| in_layer(n, e))?)
+                Box::new(RayCaster::with_skip(&layer.volume, data, &layer.property, s, layer.skip).map_err(|e| in_layer(n, e))?)
             });
             casters.push(caster);
         }
@@ -410,15 +141,15 @@ impl<'a> SceneCaster<'a> {
             })
             .collect();
         Ok(SceneCaster {
-            family: family(layers[visible[0]].property.blend),
+            family: family(layers[plan.visible[0]].property.blend),
             layers: casters,
-            visible: visible.to_vec(),
+            visible: plan.visible.clone(),
             masks,
             overlap: options.overlap,
             rays: RayGenerator::new(&settings.camera, settings.width, settings.height)?,
             width: settings.width,
             height: settings.height,
-            step,
+            step: plan.step,
         })
     }
 

@@ -1,33 +1,19 @@
-//! Host-side set-up of one frame: the port of `RayCaster::new` (validation, sample distance,
-//! tables, transforms) that turns a volume, its property and the settings into the records of
-//! `gpu_data`. Everything that depends on the camera is computed here in f64, as the CPU does per
-//! ray, and rounded to f32 once.
+//! Host-side set-up of one frame: packs the core's frame plan (`voxray_core::plan::LayerPlan`:
+//! validation, sample step, table, iso values, transforms) and the camera's ray set-up into the
+//! records of `gpu_data`. Everything that depends on the camera is computed here in f64, as the
+//! CPU does per ray, and rounded to f32 once.
 
 use crate::gpu_data::{self, Frame, Layer};
 use voxray_core::math::{self, Vec3};
+use voxray_core::plan::{LayerPlan, TableSpec};
 use voxray_core::render::EARLY_TERMINATION_ALPHA;
-use voxray_core::render::{extreme_saturation, gradient_magnitude_scale, mean_spacing, stored_iso_values};
-use voxray_core::{
-    BlendMode, Classifier, ClassifyOrder, Error, Interpolation, RenderSettings, Rescale, Result, Volume, VolumeProperty,
-};
-
-/// What the lookup table of a frame depends on: when it is unchanged, the uploaded table is
-/// reused.
-#[derive(Clone, Debug, PartialEq)]
-pub(crate) struct LutKey {
-    pub classifier: Classifier,
-    /// The volume's value range (after its rescale).
-    pub data_range: (f64, f64),
-    /// The table is read in the volume's stored units (`ScalarLut::in_stored_units`).
-    pub rescale: Rescale,
-    pub step_over_unit: f32,
-}
+use voxray_core::{BlendMode, ClassifyOrder, Interpolation, RenderSettings, Result, Volume, VolumeProperty};
 
 /// One frame's records, before the renderer places the tables (`Layer::lut_offset`, ...).
 pub(crate) struct PreparedFrame {
     pub frame: Frame,
     pub layer: Layer,
-    pub lut_key: LutKey,
+    pub lut_key: TableSpec,
     /// Gradient-opacity nodes, iso values and clip planes, at the offsets already set in `layer`.
     pub aux: Vec<[f32; 4]>,
 }
@@ -36,18 +22,13 @@ fn f3(v: Vec3) -> [f32; 3] {
     [v[0] as f32, v[1] as f32, v[2] as f32]
 }
 
-/// Mirrors `RayCaster::new` (same checks, in the same order, with the same messages) and
-/// `RayGenerator::new`, and adds what the shader needs per frame.
+/// The frame plan of `volume` (the checks of `RayCaster::new`) packed into the shader's records,
+/// with `RayGenerator::new`'s camera set-up and what the shader needs per frame.
 pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings) -> Result<PreparedFrame> {
-    property.validate()?;
-    settings.validate()?;
-    let grid = &volume.grid;
-    let index_from_world = grid.index_from_world().ok_or_else(|| Error::Volume("the volume's transform is singular".into()))?;
-    let spacing = grid.world_spacing();
-    let step = voxray_core::render::sample_step(grid, settings)?;
-    let step_over_unit = (step / property.opacity_unit_distance) as f32;
-    let span = volume.range.1 - volume.range.0;
-    let dims = grid.dims;
+    let plan = LayerPlan::new(volume, property, settings)?;
+    let index_from_world = plan.index_from_world;
+    let step = plan.step;
+    let dims = plan.dims;
 
     // RayGenerator::new: the camera frame and the half extents of the view.
     let camera = &settings.camera;
@@ -84,11 +65,10 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
         aux.extend(go.nodes().iter().map(|n| [n.x as f32, n.y[0] as f32, n.midpoint as f32, n.sharpness as f32]));
     }
     let go_count = aux.len() as u32 - go_offset;
-    // Iso values, sorted as RayCaster::new sorts them.
+    // Iso values, in stored units and sorted.
     let iso_offset = aux.len() as u32;
     if property.blend == BlendMode::Isosurface {
-        let iso = stored_iso_values(property, volume);
-        aux.extend(iso.iter().map(|&v| [v, 0.0, 0.0, 0.0]));
+        aux.extend(plan.iso_values.iter().map(|&v| [v, 0.0, 0.0, 0.0]));
     }
     let iso_count = aux.len() as u32 - iso_offset;
     // Clip planes: (normal, n·(camera − p)) and the change of that base per unit of ndc for
@@ -103,10 +83,12 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
     let clip_count = settings.clip_planes.len() as u32;
 
     let row = |r: usize| [index_from_world[r][0] as f32, index_from_world[r][1] as f32, index_from_world[r][2] as f32, 0.0];
-    // world_grad_from_index_grad[j][a] = index_from_world[a][j] (the transpose of the linear part).
-    let grad_row = |j: usize| [index_from_world[0][j] as f32, index_from_world[1][j] as f32, index_from_world[2][j] as f32, 0.0];
+    let grad_row = |j: usize| {
+        let g = plan.world_grad_from_index_grad[j];
+        [g[0], g[1], g[2], 0.0]
+    };
     let crop = settings.crop;
-    let [saturation_lo, saturation_hi] = extreme_saturation(&property.classifier, volume);
+    let [saturation_lo, saturation_hi] = plan.extreme_saturation;
     let p = property.shading.specular_power;
     let layer = Layer {
         index_from_world: [row(0), row(1), row(2)],
@@ -114,15 +96,15 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
         origin_index: f3(math::transform_point(&index_from_world, cam.position)),
         step: step as f32,
         right_index: f3(math::scale(math::transform_vector(&index_from_world, cam.right), half_w)),
-        inv_unit: (1.0 / property.opacity_unit_distance) as f32,
+        inv_unit: plan.inv_unit,
         up_index: f3(math::scale(math::transform_vector(&index_from_world, cam.up), half_h)),
-        data_lo: volume.range.0 as f32,
+        data_lo: plan.data_lo,
         max_index: [(dims[0] - 1) as f32, (dims[1] - 1) as f32, (dims[2] - 1) as f32],
-        inv_data_span: if span > 0.0 { (1.0 / span) as f32 } else { 1.0 },
+        inv_data_span: plan.inv_data_span,
         crop_lo: crop.map_or([0.0; 3], |c| [c[0] as f32, c[2] as f32, c[4] as f32]),
         has_crop: u32::from(crop.is_some()),
         crop_hi: crop.map_or([0.0; 3], |c| [c[1] as f32, c[3] as f32, c[5] as f32]),
-        gradient_magnitude_scale: gradient_magnitude_scale(&spacing, volume),
+        gradient_magnitude_scale: plan.gradient_magnitude_scale,
         dims: [dims[0] as i32, dims[1] as i32, dims[2] as i32],
         blend: match property.blend {
             BlendMode::Composite => gpu_data::BLEND_COMPOSITE,
@@ -140,7 +122,7 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
         },
         classify_first: u32::from(property.classify_order == ClassifyOrder::ClassifyFirst),
         shade: u32::from(property.shading.enabled),
-        specular_power_int: if p.fract() == 0.0 && p <= 128.0 { p as i32 } else { -1 },
+        specular_power_int: plan.specular_power_int.unwrap_or(-1),
         ambient: property.shading.ambient,
         diffuse: property.shading.diffuse,
         specular: property.shading.specular,
@@ -167,14 +149,8 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
         blocks: [1; 3],
         blocks_offset: 0,
         label_go_offset: gpu_data::NO_LABEL_GO,
-        mean_spacing: mean_spacing(&spacing) as f32,
+        mean_spacing: plan.mean_spacing,
         _pad: [0; 2],
     };
-    let lut_key = LutKey {
-        classifier: property.classifier.clone(),
-        data_range: volume.value_range(),
-        rescale: volume.rescale,
-        step_over_unit,
-    };
-    Ok(PreparedFrame { frame, layer, lut_key, aux })
+    Ok(PreparedFrame { frame, layer, lut_key: plan.table, aux })
 }

@@ -10,13 +10,13 @@ mod scene;
 
 use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind};
 use crate::gpu_data::{self, Frame, Layer};
-use crate::prepare::{prepare, LutKey};
+use crate::prepare::prepare;
 use crate::upload::{self, GpuVolume, VolumeKey};
 use crate::Image;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
+use voxray_core::plan::{in_layer, TableSpec};
 use voxray_core::skip::MinMaxGrid;
-use voxray_core::transfer::ScalarLut;
 use voxray_core::{with_voxels, Classifier, Error, RenderSettings, Result, Volume, VolumeProperty};
 
 /// What the renderer has sent to the GPU so far (tests check that a camera change re-uploads no
@@ -36,7 +36,7 @@ pub struct UploadStats {
 
 /// The lookup tables of a frame on the GPU, one per layer, end to end in one pair of buffers.
 struct GpuLut {
-    keys: Vec<LutKey>,
+    keys: Vec<TableSpec>,
     rgba: wgpu::Buffer,
     alpha: wgpu::Buffer,
     /// Per table: where it starts and its index maths (`ScalarLut::domain`).
@@ -65,7 +65,7 @@ impl PlacedLut {
 
 /// What the smooth label data was built from: per layer, its volume and table (`None`: not in
 /// the smooth label mode).
-type SmoothKey = Vec<Option<(VolumeKey, LutKey)>>;
+type SmoothKey = Vec<Option<(VolumeKey, TableSpec)>>;
 
 /// Where a layer's smooth label data sits in `label_data`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -329,7 +329,7 @@ impl GpuRenderer {
 
     /// The tables for `keys` (one per layer): the cached ones, or `ScalarLut::new`'s, uploaded
     /// end to end. `layer_of` names the layer of each key in errors (scenes).
-    fn luts(&mut self, keys: &[LutKey], layer_of: impl Fn(usize) -> Option<usize>) -> Result<()> {
+    fn luts(&mut self, keys: &[TableSpec], layer_of: impl Fn(usize) -> Option<usize>) -> Result<()> {
         if self.lut.as_ref().is_some_and(|l| l.keys == keys) {
             return Ok(());
         }
@@ -339,12 +339,10 @@ impl GpuRenderer {
         let mut placed = Vec::with_capacity(keys.len());
         for (n, key) in keys.iter().enumerate() {
             let in_layer = |e: Error| match layer_of(n) {
-                Some(l) => scene::in_layer(l, e),
+                Some(l) => in_layer(l, e),
                 None => e,
             };
-            let lut = ScalarLut::new(&key.classifier, key.data_range, key.step_over_unit)
-                .map_err(in_layer)?
-                .in_stored_units(key.rescale);
+            let lut = key.build().map_err(in_layer)?;
             let entries = lut.entries();
             let rgba_bytes = (rgba.len() + entries.len()) as u64 * 16;
             if rgba_bytes > limit {
@@ -386,7 +384,7 @@ impl GpuRenderer {
     /// key): per label table entry its own gradient-opacity function (as `RayCaster::new`
     /// indexes them), and per block of the volume whether it holds one value (the shortcut of
     /// `RayCaster::classify_smooth_labels`). Uploaded only when the inputs change.
-    fn smooth_labels(&mut self, records: &mut [Layer], inputs: &[(&Volume<'_>, VolumeKey, &LutKey)]) {
+    fn smooth_labels(&mut self, records: &mut [Layer], inputs: &[(&Volume<'_>, VolumeKey, &TableSpec)]) {
         let smooth = |r: &Layer| r.interpolation == gpu_data::INTERPOLATION_SMOOTH_LABELS;
         let key: SmoothKey = records.iter().zip(inputs).map(|(r, (_, v, l))| smooth(r).then(|| (*v, (*l).clone()))).collect();
         if key.iter().all(Option::is_none) {
@@ -409,9 +407,7 @@ impl GpuRenderer {
                 p.blocks = flags.blocks;
                 p.blocks_offset = data.len() as u32;
                 data.extend_from_slice(&flags.flags);
-                if let Some(go) =
-                    label_gradient_opacity(&lkey.classifier, ScalarLut::first_label_id(lkey.data_range), r.lut_last as usize + 1)
-                {
+                if let Some(go) = label_gradient_opacity(&lkey.classifier, lkey.first_label_id(), r.lut_last as usize + 1) {
                     p.label_go_offset = data.len() as u32;
                     data.extend(go);
                 }
@@ -596,11 +592,10 @@ impl SmoothPlacement {
     }
 }
 
-/// Mirrors the `minmax` of `RayCaster::new` (the volume's own, else `MinMaxGrid::build`), as one
-/// flag per block: does its range hold one value?
+/// The blocks of `RayCaster::new`'s `MinMaxGrid`, as one flag per block: does its range hold one
+/// value? (Built once per volume: the caller keeps the flags by volume key.)
 fn block_flags(volume: &Volume<'_>) -> BlockFlags {
-    let grid =
-        volume.minmax.clone().unwrap_or_else(|| Arc::new(with_voxels!(volume.data, d => MinMaxGrid::build(d, volume.grid.dims))));
+    let grid = with_voxels!(volume.data, d => MinMaxGrid::build(d, volume.grid.dims));
     BlockFlags {
         blocks: [grid.blocks[0] as u32, grid.blocks[1] as u32, grid.blocks[2] as u32],
         flags: grid.ranges.iter().map(|r| [u32::from(r[0] == r[1]), 0, 0, 0]).collect(),

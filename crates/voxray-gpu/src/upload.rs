@@ -17,7 +17,7 @@
 
 use crate::context::{gpu_error, GpuContext};
 use crate::shaders::TexelKind;
-use voxray_core::volume::{Voxel, VoxelSlice};
+use voxray_core::voxel::{Voxel, VoxelSlice};
 use voxray_core::{with_voxels, Error, Result, Volume};
 
 /// Largest slab of voxel bytes handed to `write_texture` at once, so uploading a large volume

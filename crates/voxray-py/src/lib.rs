@@ -2,16 +2,16 @@
 //! mapping only; argument coercion, defaults and docs live in the Python package.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::{Arc, Mutex, OnceLock};
+use std::sync::Mutex;
 
 use numpy::{PyArray3, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 
-use voxray_core::skip::MinMaxGrid;
+use voxray_core::skip::SkipCache;
 use voxray_core::transfer::{LabelTable, MissingLabel, Node, Piecewise};
-use voxray_core::volume::{value_range, VoxelKind};
+use voxray_core::voxel::{value_range, VoxelKind};
 use voxray_core::{
     BlendMode, Classifier, ClassifyOrder, ClipPlane, Grid, Interpolation, Mask, Overlap, RenderSettings, Rescale, SceneOptions,
     Shading, VolumeProperty, VoxelSlice,
@@ -77,8 +77,9 @@ struct Volume {
     /// Of the stored voxels.
     range: (f64, f64),
     rescale: Rescale,
-    /// Built on the first render and kept: the voxels of a Volume never change.
-    minmax: OnceLock<Arc<MinMaxGrid>>,
+    /// The core's skip data, built on the first render and kept: the voxels of a Volume never
+    /// change.
+    skip: SkipCache,
 }
 
 #[pymethods]
@@ -121,7 +122,7 @@ impl Volume {
             let result = py.detach(|| no_panic(|| voxray_core::with_voxels!(slice, d => value_range(d, dims))));
             result?.map_err(|e| to_py_err(py, e))?
         };
-        Ok(Volume { array: array.unbind(), dtype, grid, range, rescale, minmax: OnceLock::new() })
+        Ok(Volume { array: array.unbind(), dtype, grid, range, rescale, skip: SkipCache::default() })
     }
 
     /// (min, max) of the voxel values (after the rescale).
@@ -463,12 +464,14 @@ impl Layer {
     }
 }
 
-/// Renders a scene of layers; returns premultiplied RGBA float32 of shape (height, width, 4),
-/// rows from the top. One layer is the single-volume renderer.
+/// Renders a scene of layers with one engine ("cpu", or a GPU adapter: "gpu" any, hardware first;
+/// "gpu-software"; "gpu-hardware"); returns premultiplied RGBA float32 of shape (height, width, 4),
+/// rows from the top, and the engine used. One layer is the single-volume renderer. A GPU engine
+/// with no such adapter raises `NoAdapterError`: which engine to try instead is the caller's call.
 #[pyfunction]
 #[pyo3(signature = (
-    layers, *, width, height, camera, overlap="mix", sample_distance=None, clip_planes=Vec::new(),
-    world_crop=None, threads=None, empty_space_skipping=true, simd=true, backend="cpu"
+    layers, *, width, height, camera, overlap="mix", sample_distance=None, step_factor=1.0, clip_planes=Vec::new(),
+    world_crop=None, threads=None, empty_space_skipping=true, simd=true, engine="cpu"
 ))]
 #[allow(clippy::too_many_arguments)]
 fn render_scene<'py>(
@@ -479,19 +482,25 @@ fn render_scene<'py>(
     camera: PyRef<'py, Camera>,
     overlap: &str,
     sample_distance: Option<f64>,
+    step_factor: f64,
     clip_planes: Vec<[f64; 6]>,
     world_crop: Option<[f64; 6]>,
     threads: Option<usize>,
     empty_space_skipping: bool,
     simd: bool,
-    backend: &str,
+    engine: &str,
 ) -> PyResult<(Bound<'py, PyArray3<f32>>, String)> {
     let err = |e| to_py_err(py, e);
-    let backend = parse_enum(
+    let adapter = parse_enum(
         py,
-        "backend",
-        backend,
-        &[("cpu", Backend::Cpu), ("gpu", Backend::Gpu), ("auto", Backend::Auto), ("gpu-software", Backend::GpuSoftware)],
+        "engine",
+        engine,
+        &[
+            ("cpu", None),
+            ("gpu", Some(AdapterChoice::Any)),
+            ("gpu-software", Some(AdapterChoice::Software)),
+            ("gpu-hardware", Some(AdapterChoice::Hardware)),
+        ],
     )?;
     let settings = RenderSettings {
         width,
@@ -500,6 +509,7 @@ fn render_scene<'py>(
         clip_planes: planes(&clip_planes),
         crop: None,
         sample_distance,
+        step_factor,
         empty_space_skipping,
         simd,
     };
@@ -522,68 +532,45 @@ fn render_scene<'py>(
             clip_planes: layer.clip_planes.clone(),
             mask: layer.mask.clone(),
             visible: layer.visible,
+            // Layers that share a volume share its cache.
+            skip: Some(&volume.skip),
         });
     }
-    let (rgba, width, height, used) = py
+    type Rendered = (Vec<[f32; 4]>, usize, usize, String);
+    let rendered = py
         .detach(|| {
-            no_panic(|| -> voxray_core::Result<(Vec<[f32; 4]>, usize, usize, String)> {
-                for (layer, volume) in core_layers.iter_mut().zip(&volumes) {
-                    // Built on a volume's first render and kept; layers that share a volume share it.
-                    let dims = volume.grid.dims;
-                    let data = &layer.volume.data;
-                    let grid =
-                        volume.minmax.get_or_init(|| Arc::new(voxray_core::with_voxels!(data, d => MinMaxGrid::build(d, dims))));
-                    layer.volume.minmax = Some(grid.clone());
-                }
-                if let Some(choice) = backend.adapter_choice() {
-                    match with_gpu(choice, |gpu| gpu.render_scene(&core_layers, &settings, &options)) {
-                        Ok(result) => {
-                            let image = result?;
-                            return Ok((image.rgba, image.width, image.height, format!("gpu: {}", gpu_name(choice))));
-                        }
-                        // No adapter: "auto" falls back to the CPU engine, "gpu" is an error.
-                        Err(_) if backend == Backend::Auto => {}
-                        Err(why) => return Err(voxray_core::Error::setting("backend", why)),
+            no_panic(|| -> voxray_core::Result<std::result::Result<Rendered, String>> {
+                let Some(choice) = adapter else {
+                    let image = voxray_cpu::render_scene(&core_layers, &settings, &options, threads)?;
+                    return Ok(Ok((image.rgba, image.width, image.height, "cpu".to_string())));
+                };
+                match with_gpu(choice, |gpu| gpu.render_scene(&core_layers, &settings, &options)) {
+                    Ok(result) => {
+                        let image = result?;
+                        Ok(Ok((image.rgba, image.width, image.height, format!("gpu: {}", gpu_name(choice)))))
                     }
+                    Err(why) => Ok(Err(why)),
                 }
-                let image = voxray_cpu::render_scene(&core_layers, &settings, &options, threads)?;
-                Ok((image.rgba, image.width, image.height, "cpu".to_string()))
             })
         })?
         .map_err(err)?;
+    let (rgba, width, height, used) = rendered.map_err(NoAdapterError::new_err)?;
     // The same allocation as f32s (same alignment, same bytes): numpy takes it over, no copy.
     let flat: Vec<f32> = bytemuck::allocation::cast_vec(rgba);
     let out = numpy::PyArray1::from_vec(py, flat);
     Ok((out.reshape([height, width, 4])?, used))
 }
 
-/// Which engine renders (Python's `backend=`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Backend {
-    Cpu,
-    /// A GPU: hardware first, else a software adapter (Mesa's lavapipe), else an error.
-    Gpu,
-    /// Only a software adapter (for tests on machines without a GPU).
-    GpuSoftware,
-    /// A hardware GPU when there is one, else the CPU engine (never a software adapter: the CPU
-    /// engine beats it).
-    Auto,
-}
-
-impl Backend {
-    fn adapter_choice(self) -> Option<AdapterChoice> {
-        match self {
-            Backend::Cpu => None,
-            Backend::Gpu => Some(AdapterChoice::Any),
-            Backend::GpuSoftware => Some(AdapterChoice::Software),
-            Backend::Auto => Some(AdapterChoice::Auto),
-        }
-    }
-}
+pyo3::create_exception!(
+    _core,
+    NoAdapterError,
+    PyRuntimeError,
+    "No GPU adapter of the kind the engine asks for (the message says what was found); the caller decides whether to fall back to the CPU engine."
+);
 
 /// One GPU renderer per adapter choice, created on first use and kept for the process: the
 /// device, pipelines and uploaded volumes are reused from frame to frame. A failed creation (no
-/// adapter) is remembered too, so "auto" asks the system only once.
+/// adapter) is remembered too, so the system is asked only once per choice.
 type GpuSlot = std::result::Result<GpuRenderer, String>;
 static GPUS: Mutex<Vec<(AdapterChoice, GpuSlot)>> = Mutex::new(Vec::new());
 
@@ -646,6 +633,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Layer>()?;
     m.add_function(wrap_pyfunction!(render_scene, m)?)?;
     m.add_function(wrap_pyfunction!(gpu_adapters, m)?)?;
+    m.add("NoAdapterError", m.py().get_type::<NoAdapterError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -8,9 +8,9 @@ use std::sync::{Arc, OnceLock};
 use voxray_core::camera::RayGenerator;
 use voxray_core::render::render_serial;
 use voxray_core::scene::{render_scene_serial, scene_bounds, Overlap};
-use voxray_core::skip::MinMaxGrid;
+use voxray_core::skip::{MinMaxGrid, SkipCache};
 use voxray_core::transfer::{MissingLabel, ScalarLut};
-use voxray_core::volume::VoxelKind;
+use voxray_core::voxel::VoxelKind;
 use voxray_core::{
     BlendMode, Camera, Classifier, ClassifyOrder, Grid, Interpolation, LabelTable, Layer, Node, Piecewise, PiecewiseFunction,
     RenderSettings, SceneOptions, Volume, VolumeProperty, VoxelSlice,
@@ -186,7 +186,7 @@ enum Fence {
 mod fence {
     use super::{raw_slice, Fence, Voxels};
     use std::ffi::c_void;
-    use voxray_core::volume::VoxelKind;
+    use voxray_core::voxel::VoxelKind;
     use voxray_core::VoxelSlice;
 
     extern "C" {
@@ -817,9 +817,14 @@ fn shared_block_ranges_follow_the_transfer_function_with_simd() {
     fill(&mut values, dims, region_lo, region_hi, 50);
     fill(&mut values, dims, [30, 27, 24], [37, 34, 31], 200);
     let grid = Grid::new(dims);
-    let mut shared = Volume::new(grid.clone(), VoxelSlice::U8(&values)).expect("volume");
+    let shared = Volume::new(grid.clone(), VoxelSlice::U8(&values)).expect("volume");
     let minmax = Arc::new(MinMaxGrid::build(&values, dims));
-    shared.minmax = Some(minmax.clone());
+    let cache = SkipCache::with_grid(minmax.clone());
+    // Renders of `shared` go through a one-layer scene that hands the renderer the kept cache.
+    let layer = |property: &VolumeProperty| Layer { skip: Some(&cache), ..Layer::new(shared.clone(), property.clone()) };
+    let shared_cpu = |property: &VolumeProperty, settings: &RenderSettings| {
+        voxray_cpu::render_scene(&[layer(property)], settings, &SceneOptions::default(), Some(2)).expect("render").rgba
+    };
     let fresh = Volume::new(grid.clone(), VoxelSlice::U8(&values)).expect("volume");
     let classifier = |opacity: &[(f64, f64)]| Classifier::Continuous {
         color: Piecewise::new(
@@ -873,9 +878,9 @@ fn shared_block_ranges_follow_the_transfer_function_with_simd() {
         for (camera_name, camera) in [("parallel down -z", down.clone()), ("oblique", oblique_camera(bounds, 43.0 / 39.0))] {
             let base = settings(&camera, size, None);
             let case = |what: &str| format!("{blend:?} {order:?} {camera_name}: {what}");
-            let first_a = cpu(&shared, &a, &base, Some(2));
-            let image_b = cpu(&shared, &b, &base, Some(2));
-            let again_a = cpu(&shared, &a, &base, Some(2));
+            let first_a = shared_cpu(&a, &base);
+            let image_b = shared_cpu(&b, &base);
+            let again_a = shared_cpu(&a, &base);
             diffs.expect_drawn(&case("A"), &first_a);
             diffs.compare(&case("A after B vs A before B"), size.0, &first_a, &again_a);
             diffs.compare(&case("A, fresh block ranges"), size.0, &first_a, &cpu(&fresh, &a, &base, Some(2)));
@@ -883,7 +888,7 @@ fn shared_block_ranges_follow_the_transfer_function_with_simd() {
                 let what = format!("B with shared block ranges vs fresh ones, simd={simd} skipping={skipping}");
                 diffs.compare(&case(&what), size.0, &image_b, &cpu(&fresh, &b, &paths(&base, simd, skipping), Some(2)));
             }
-            let serial = render_serial(&shared, &b, &paths(&base, false, true)).expect("render");
+            let serial = render_scene_serial(&[layer(&b)], &paths(&base, false, true), &SceneOptions::default()).expect("render");
             diffs.compare(&case("B, render_serial with simd off"), size.0, &image_b, &serial);
             if camera_name.starts_with("parallel") {
                 for &n in &over_region {

@@ -1,32 +1,24 @@
-//! Scenes of several volumes: the host side of `scene.wgsl`, mirroring
-//! `scene::with_scene_renderer` and `SceneCaster::new` (validation, the shared sample distance,
-//! one record, texture and table per layer, masks).
+//! Scenes of several volumes: the host side of `scene.wgsl`. The core's scene plan
+//! (`voxray_core::plan::ScenePlan`: validation, the drawn layers, the single-volume shortcut, the
+//! shared sample step, each layer's settings) packed into one record, texture and table per
+//! layer, and the masks.
 
 use super::{GpuRenderer, MaskKey};
 use crate::context::{gpu_error, scene_texture_binding, PipelineKind};
 use crate::gpu_data::{self, Layer, MAX_LAYERS, NO_MASK, SLOTS_PER_KIND};
-use crate::prepare::{prepare, LutKey};
+use crate::prepare::prepare;
 use crate::shaders::TexelKind;
 use crate::upload::{self, VolumeKey};
 use crate::Image;
 use std::collections::HashMap;
-use voxray_core::scene::{layer_settings, validate_scene, Layer as SceneLayer, Overlap, SceneOptions};
-use voxray_core::volume::Voxel;
+use voxray_core::plan::{in_layer, ScenePlan, TableSpec};
+use voxray_core::scene::{Layer as SceneLayer, Overlap, SceneOptions};
+use voxray_core::voxel::Voxel;
 use voxray_core::{with_voxels, BlendMode, Error, Grid, RenderSettings, Rescale, Result, Volume, VoxelSlice};
-
-/// Mirrors `scene::in_layer`: prefixes an error with the layer it comes from.
-pub(super) fn in_layer(n: usize, e: Error) -> Error {
-    match e {
-        Error::Volume(m) => Error::Volume(format!("layer {n}: {m}")),
-        Error::TransferFunction { field, message } => Error::tf(format!("layers[{n}].{field}"), message),
-        Error::Setting { field, message } => Error::setting(format!("layers[{n}].{field}"), message),
-        Error::Camera(m) => Error::Camera(m),
-    }
-}
 
 /// `MaskGrid::build`'s bits, one byte per voxel: 1 where the mask hides a voxel.
 fn hidden_bits<T: Voxel>(data: &[T], labels: &[i64], show_inside: bool, rescale: Rescale) -> Vec<u8> {
-    voxray_core::scene::mask_hides(data, labels, show_inside, rescale).map(u8::from).collect()
+    voxray_core::mask::mask_hides(data, labels, show_inside, rescale).map(u8::from).collect()
 }
 
 /// Hands out the texture slots of a scene (`voxels_scene.wgsl`), at most `SLOTS_PER_KIND` per
@@ -70,14 +62,12 @@ impl GpuRenderer {
     }
 
     fn submit_scene(&mut self, layers: &[SceneLayer<'_>], settings: &RenderSettings, options: &SceneOptions) -> Result<usize> {
-        validate_scene(layers, settings, options)?;
-        settings.validate()?;
-        let visible: Vec<usize> = (0..layers.len()).filter(|&n| layers[n].visible).collect();
-        if let ([only], false) = (visible.as_slice(), layers.iter().any(|l| l.mask.is_some())) {
-            let layer = &layers[*only];
-            let s = layer_settings(layer, settings, options, settings.sample_distance);
-            return self.submit(&layer.volume, &layer.property, &s).map_err(|e| in_layer(*only, e));
+        let plan = ScenePlan::new(layers, settings, options, false)?;
+        if let Some(only) = plan.single {
+            let layer = &layers[only];
+            return self.submit(&layer.volume, &layer.property, &plan.settings[only]).map_err(|e| in_layer(only, e));
         }
+        let visible = &plan.visible;
         if layers.len() > MAX_LAYERS {
             return Err(Error::setting(
                 "layers",
@@ -85,14 +75,9 @@ impl GpuRenderer {
             ));
         }
         self.ctx.check_health()?;
-        // The shared step: the scene's, or the finest spacing of any drawn layer.
-        let step = settings
-            .sample_distance
-            .unwrap_or_else(|| visible.iter().flat_map(|&n| layers[n].volume.grid.world_spacing()).fold(f64::INFINITY, f64::min));
         let mut prepared = Vec::with_capacity(layers.len());
         for (n, layer) in layers.iter().enumerate() {
-            let s = layer_settings(layer, settings, options, Some(step));
-            prepared.push(prepare(&layer.volume, &layer.property, &s).map_err(|e| in_layer(n, e))?);
+            prepared.push(prepare(&layer.volume, &layer.property, &plan.settings[n]).map_err(|e| in_layer(n, e))?);
         }
         self.frame += 1;
 
@@ -148,7 +133,7 @@ impl GpuRenderer {
         }
 
         // The tables end to end, and the aux arrays end to end.
-        let keys: Vec<LutKey> = prepared.iter().map(|p| p.lut_key.clone()).collect();
+        let keys: Vec<TableSpec> = prepared.iter().map(|p| p.lut_key.clone()).collect();
         self.luts(&keys, Some)?;
         let placed = self.lut.as_ref().map(|l| l.placed.clone()).ok_or_else(|| gpu_error("no lookup table"))?;
         let mut records: Vec<Layer> = Vec::with_capacity(layers.len());
@@ -164,7 +149,7 @@ impl GpuRenderer {
             records.push(record);
         }
 
-        let inputs: Vec<(&Volume<'_>, VolumeKey, &LutKey)> =
+        let inputs: Vec<(&Volume<'_>, VolumeKey, &TableSpec)> =
             layers.iter().zip(&prepared).map(|(l, p)| (&l.volume, VolumeKey::of(&l.volume), &p.lut_key)).collect();
         self.smooth_labels(&mut records, &inputs);
         let first = visible[0];
@@ -185,7 +170,7 @@ impl GpuRenderer {
         for (i, &n) in visible.iter().enumerate() {
             frame.visible[i / 4][i % 4] = n as u32;
         }
-        frame.scene_step = step as f32;
+        frame.scene_step = plan.step as f32;
         debug_assert!(records.iter().all(|r| r.mask_layer == NO_MASK || (r.mask_layer as usize) < layers.len()));
         let pipeline = self.ctx.pipeline(PipelineKind::Scene)?;
         self.dispatch(&pipeline, &slots.textures, &frame, &records, &aux, settings.width, settings.height)

@@ -2,8 +2,9 @@
 //!
 //! A linear MIP sample is passed over when none of its cell's 8 corners beats the running
 //! maximum (the interpolant lies between them), but finding that out takes the 8 corner reads the
-//! sample itself would. In the bench scenes 59–75% of the MIP batches that reach the sample loop
-//! (in blocks the block walk could not pass over) have no lane that could beat it. A
+//! sample itself would. In the bench scenes most of the MIP batches that reach the sample loop
+//! (in blocks the block walk could not pass over) have no lane that could beat it (measured, see
+//! docs/performance.md). A
 //! [`CellBounds`] answers for a whole batch with one byte read per lane: the largest (MIP) or
 //! smallest (MinIP) voxel of each group of 2x2x2 cells, quantised outward to 8 bits so that the
 //! grid costs an eighth of a byte per voxel. Only a batch in which no lane's bound beats the running
@@ -11,7 +12,9 @@
 //! too, so the image keeps its bits. The near grids of the coarse scan ([`NearGrid`], one per
 //! octant of ray directions) add a sixteenth of a byte per voxel (8 floats per 8³ cells).
 
-use crate::volume::{fold_windows, Voxel};
+use crate::sample::Sampler;
+use crate::skip::beats;
+use crate::voxel::{fold_windows, Voxel, BATCH};
 
 /// Cells per group edge.
 pub const CELL_GROUP: usize = 2;
@@ -73,8 +76,8 @@ pub const NEAR_MAX_STEP: f64 = 1.125;
 /// never steps back against its direction, not even by a rounding error.
 ///
 /// One grid for all directions (cells `8b - 8 ..= 8b + 15`) covered a 24³-cell window where a
-/// segment reaches into a 16³ one: in the CT MIP 49% of the scanned segments passed it, 36% pass
-/// their octant's grid (fine batch tests: 1.51 M a frame, then 1.15 M).
+/// segment reaches into a 16³ one; an octant's own grid passes fewer of the scanned segments
+/// (measured, see docs/performance.md).
 #[derive(Clone, Debug, PartialEq)]
 pub struct NearGrid {
     /// Blocks along (i, j, k).
@@ -275,10 +278,85 @@ impl Quantiser {
     }
 }
 
+impl<T: Voxel> Sampler<'_, T> {
+    /// Whether any of the first `n` lanes' cells (the ones [`Sampler::cells`] finds for `p`) lies
+    /// in a group whose bound beats `best`: above it for MIP bounds, below it for MinIP. When
+    /// not, no corner of any of them beats `best` either. `avx2`: with AVX2 (only where
+    /// [`crate::simd::has_avx2`]).
+    ///
+    /// # Panics
+    /// If a cell's group lies outside `bounds` (the bounds of another grid; in debug builds, any
+    /// bounds of another grid).
+    #[inline(always)]
+    pub fn cells_may_beat(&self, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: f32, n: usize, avx2: bool) -> bool {
+        debug_assert!(n <= BATCH);
+        self.cells_beating_each(bounds, p, &[best; BATCH], avx2) & ((1u32 << n) - 1) != 0
+    }
+
+    /// The lanes (bit `l`: lane `l`) whose cell's group bound beats that lane's own `best`
+    /// (above it for MIP bounds, below for MinIP): [`Sampler::cells_may_beat`] with a running
+    /// extreme per lane, for a packet of rays, one sample each.
+    ///
+    /// # Panics
+    /// If a cell's group lies outside `bounds` (the bounds of another grid; in debug builds, any
+    /// bounds of another grid).
+    #[inline(always)]
+    pub fn cells_beating_each(&self, bounds: &CellBounds, p: &[[f32; BATCH]; 3], best: &[f32; BATCH], avx2: bool) -> u32 {
+        // Checked per batch in debug builds only: the kernel checks its indices, and the portable
+        // loop's reads are bounds-checked.
+        debug_assert_eq!(bounds.groups, CellBounds::groups_for(self.dims), "cell bounds of another grid");
+        #[cfg(target_arch = "x86_64")]
+        if avx2 && bounds.q.len() < i32::MAX as usize {
+            debug_assert!(crate::simd::has_avx2());
+            // SAFETY: callers pass `avx2` only where the CPU has it; the groups were checked
+            // just above, the length here, and the kernel checks its indices.
+            #[allow(unsafe_code)]
+            return unsafe { super::avx2::cells_beating_each(&self.geometry, bounds, p, best) };
+        }
+        let _ = avx2;
+        (0..BATCH).fold(0, |mask, l| mask | u32::from(beats(bounds.bound(self.cell_base(p, l)), best[l], bounds.maximum)) << l)
+    }
+
+    /// The lanes (bit `l`: lane `l`) whose cell (the one [`Sampler::cells`] finds for `p`) lies
+    /// in a block of `near` whose bound beats `best` (above it for MIP bounds, `maximum`; below
+    /// for MinIP).
+    ///
+    /// # Panics
+    /// If a cell's block lies outside `near` (the grid of another volume).
+    #[inline(always)]
+    pub fn near_may_beat(&self, near: &NearGrid, p: &[[f32; BATCH]; 3], best: f32, maximum: bool, avx2: bool) -> u32 {
+        self.near_beating_each(near, p, &[best; BATCH], maximum, avx2)
+    }
+
+    /// [`Sampler::near_may_beat`] with a running extreme per lane (`best[l]`), for a packet of
+    /// rays.
+    #[inline(always)]
+    pub fn near_beating_each(
+        &self,
+        near: &NearGrid,
+        p: &[[f32; BATCH]; 3],
+        best: &[f32; BATCH],
+        maximum: bool,
+        avx2: bool,
+    ) -> u32 {
+        #[cfg(target_arch = "x86_64")]
+        if avx2 && near.values.len() < i32::MAX as usize {
+            debug_assert!(crate::simd::has_avx2());
+            // SAFETY: callers pass `avx2` only where the CPU has it; the length was checked
+            // here, and the kernel checks its indices.
+            #[allow(unsafe_code)]
+            return unsafe { super::avx2::near_beating_each(&self.geometry, near, p, best, maximum) };
+        }
+        let _ = avx2;
+        (0..BATCH).fold(0, |mask, l| mask | u32::from(beats(near.at(self.cell_base(p, l)), best[l], maximum)) << l)
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use crate::voxel::Voxel;
 
+    use super::*;
     /// A small deterministic volume of `f32` values over a wide range, with a spike.
     fn volume(dims: [usize; 3]) -> Vec<f32> {
         let mut x = 12345u32;
@@ -389,7 +467,8 @@ mod tests {
     /// no corner of any of the lanes' cells beats the running extreme. Both answers occur.
     #[test]
     fn batch_check_is_exact_on_both_paths() {
-        use crate::volume::{Sampler, BATCH};
+        use crate::sample::Sampler;
+        use crate::voxel::BATCH;
         let dims = [9, 7, 6];
         let data = volume(dims);
         let range = data.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
@@ -445,7 +524,8 @@ mod tests {
     /// either sign. `Sampler::near_may_beat` gives the same lanes with AVX2 and without.
     #[test]
     fn near_grid_covers_its_segments() {
-        use crate::volume::{Sampler, BATCH};
+        use crate::sample::Sampler;
+        use crate::voxel::BATCH;
         let mut unit = crate::test_rng::units_f64(3);
         // Groups 4b ..= 4b + 7 going up, 4b - 4 ..= 4b + 3 going down.
         let window = |nb: usize, n: usize, down: bool| {

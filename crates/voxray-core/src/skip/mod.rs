@@ -6,12 +6,23 @@
 //! interpolate- or classify-first) from voxels `8b ..= 8b + 8`; the extra voxel on each side
 //! keeps that true for a sample that rounding puts a hair outside the block. So a block whose
 //! whole range classifies to zero opacity can be skipped without changing a single bit.
+//!
+//! Long because: the block grid, the two caches kept with it, the block walk and the start depths
+//! are one structure read together; more than a third of the file is their tests.
+
+pub mod avx2;
+pub mod cell_bounds;
+pub mod drawn;
 
 use crate::camera::RayGenerator;
-use crate::cell_bounds::CellBounds;
 use crate::math::{self, Mat4};
+use crate::sample::Sampler;
 use crate::transfer::{ScalarLut, VisibilityKey};
-use crate::volume::{fold_windows, Voxel};
+use crate::voxel::{fold_windows, Voxel, BATCH};
+
+pub use cell_bounds::{CellBounds, NearGrid};
+pub use drawn::DrawnGroups;
+
 use std::sync::{Arc, Mutex, OnceLock};
 
 /// Voxels per block edge.
@@ -73,56 +84,27 @@ impl Visibility {
     }
 }
 
-/// Per group of 2x2x2 cells (the groups of [`CellBounds`]: voxels `2g ..= 2g + 2` along each
-/// axis), one bit: may any value of its voxels be drawn? A composite sample whose cell is in
-/// a group without the bit is transparent (its value lies between its cell's corners), so a
-/// batch tests its samples with one gather instead of reading their 8 corners each. The grid is
-/// 64 times finer than the fine blocks' and leaves out most of the transparent samples of the
-/// drawn blocks (80% of the CT's batches there); it costs a bit per 8 voxels, per table.
-#[derive(Debug, PartialEq)]
-pub struct DrawnGroups {
-    /// Groups along (i, j, k) ([`CellBounds::groups_for`]).
-    pub groups: [usize; 3],
-    /// Bit `n % 32` of word `n / 32`: group `n`, i fastest.
-    pub bits: Vec<u32>,
-}
+/// The skip data of one volume kept between frames: its [`MinMaxGrid`] (which keeps the
+/// visibility of recent tables and the cell bounds with it), built by the first frame that asks.
+/// It lives beside the volume, held by whoever keeps the volume between frames (the Python
+/// `Volume` does), and must only be handed to renders of that volume's voxels.
+#[derive(Debug, Default)]
+pub struct SkipCache(OnceLock<Arc<MinMaxGrid>>);
 
-impl DrawnGroups {
-    /// The groups of `data` (`dims` voxels) that `lut` may draw, given the drawn fine blocks
-    /// (`fine`, over `fine_blocks` blocks): a group lies in one fine block, so only the groups of
-    /// drawn blocks read their voxels.
-    pub fn build<T: Voxel>(fine: &[bool], fine_blocks: [usize; 3], lut: &ScalarLut, data: &[T], dims: [usize; 3]) -> Self {
-        const { assert!(FINE_BLOCK == 4 && crate::cell_bounds::CELL_GROUP == 2) };
-        let groups = CellBounds::groups_for(dims);
-        let [gx, gy, gz] = groups;
-        let mut bits = vec![0u32; (gx * gy * gz).div_ceil(32)];
-        // Group g lies in fine block g / 2 along each axis; a layer of groups whose layer of fine
-        // blocks draws nothing is not read.
-        let [fx, fy, _] = fine_blocks;
-        let layer_drawn: Vec<bool> = fine.chunks(fx * fy).map(|layer| layer.contains(&true)).collect();
-        crate::cell_bounds::fold_groups(
-            data,
-            dims,
-            |gk| layer_drawn[gk / 2],
-            |gk, lo, hi| {
-                for gj in 0..gy {
-                    let blocks = &fine[(gk / 2 * fy + gj / 2) * fx..][..fx];
-                    for gi in 0..gx {
-                        let g = gj * gx + gi;
-                        if blocks[gi / 2] && lut.any_visible(lo[g].to_f32(), hi[g].to_f32()) {
-                            let n = (gk * gy + gj) * gx + gi;
-                            bits[n / 32] |= 1 << (n % 32);
-                        }
-                    }
-                }
-            },
-        );
-        DrawnGroups { groups, bits }
+impl SkipCache {
+    /// A cache holding `grid` (built from the voxels it will be used with).
+    pub fn with_grid(grid: Arc<MinMaxGrid>) -> Self {
+        SkipCache(OnceLock::from(grid))
+    }
+
+    /// The grid of `data` (dims `dims`), built on the first call.
+    pub fn grid<T: Voxel>(&self, data: &[T], dims: [usize; 3]) -> Arc<MinMaxGrid> {
+        self.0.get_or_init(|| Arc::new(MinMaxGrid::build(data, dims))).clone()
     }
 }
 
 /// The [`Visibility`] of the last [`VisibilityCache::SLOTS`] tables a grid was classified for, most
-/// recent first. Classifying takes one table query per block, 0.5–2 ms for a 256³ volume: a
+/// recent first. Classifying takes one table query per block (measured, see docs/performance.md): a
 /// camera that moves under a fixed transfer function (or one whose changes keep every zero
 /// opacity zero and every other non-zero) must not pay it each frame. A cache holds only derived
 /// data: cloning a grid starts it empty, and it takes no part in comparisons.
@@ -541,13 +523,63 @@ impl StartDepth {
     }
 }
 
+/// Whether a bound `v` of some samples beats the running extreme `best`: above it for MIP
+/// (`maximum`), below it for MinIP. When not, none of those samples can change the extreme.
+#[inline(always)]
+pub fn beats(v: f32, best: f32, maximum: bool) -> bool {
+    if maximum {
+        v > best
+    } else {
+        v < best
+    }
+}
+
+impl<T: Voxel> Sampler<'_, T> {
+    /// Whether the range of the block (of `grid`, [`BLOCK`]³ voxels) of any of the
+    /// first `n` lanes' cells beats `best`: its maximum above it (`maximum`), or its minimum below.
+    /// When not, no corner of those cells does (a block's range covers its cells' corners).
+    ///
+    /// # Panics
+    /// If a cell's block lies outside `grid` (a grid of another volume).
+    #[inline(always)]
+    pub fn blocks_may_beat(
+        &self,
+        grid: &MinMaxGrid,
+        p: &[[f32; BATCH]; 3],
+        best: f32,
+        n: usize,
+        maximum: bool,
+        avx2: bool,
+    ) -> bool {
+        debug_assert!(n <= BATCH && grid.block == BLOCK);
+        #[cfg(target_arch = "x86_64")]
+        if avx2 && grid.ranges.len() < (i32::MAX / 2) as usize {
+            debug_assert!(crate::simd::has_avx2());
+            // SAFETY: callers pass `avx2` only where the CPU has it; the length was checked
+            // here, and the kernel checks its indices.
+            #[allow(unsafe_code)]
+            return unsafe { avx2::blocks_may_beat(&self.geometry, &grid.ranges, grid.blocks, p, best, n, maximum) };
+        }
+        let _ = avx2;
+        (0..n).any(|l| {
+            let r = grid.ranges[grid.linear(self.cell_base(p, l).map(|c| c / BLOCK))];
+            beats(r[usize::from(maximum)], best, maximum)
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    use crate::camera::RayGenerator;
+    use crate::math;
+    use crate::math::Mat4;
+    use crate::transfer::ScalarLut;
+    use crate::voxel::Voxel;
+
     use super::*;
     use crate::transfer::{Classifier, Node, Piecewise};
-
     /// A grey table over `[0, 100]` with opacity `ramp` (value, opacity) and the colour `grey`.
-    fn table(ramp: &[(f64, f64)], grey: f64) -> ScalarLut {
+    pub(crate) fn table(ramp: &[(f64, f64)], grey: f64) -> ScalarLut {
         let opacity = Piecewise::new("opacity", ramp.iter().map(|&(x, a)| Node::linear(x, [a])).collect(), (0.0, 1.0));
         let color = Piecewise::new("color", vec![Node::linear(0.0, [grey; 3]), Node::linear(100.0, [1.0; 3])], (0.0, 1.0));
         let classifier = Classifier::Continuous { color: color.expect("colour"), opacity: opacity.expect("opacity") };
@@ -813,68 +845,6 @@ mod tests {
             check(&(0..n).map(|i| ((i * 104_729) % 65_521) as u16).collect::<Vec<_>>(), dims);
             check(&(0..n).map(|i| ((i * 104_729) % 1_000_003) as i32 - 500_000).collect::<Vec<_>>(), dims);
             check(&f.iter().map(|&v| f64::from(v) * 0.25).collect::<Vec<_>>(), dims);
-        }
-    }
-
-    /// The drawn cell groups against a brute-force classification of every group's voxels, and
-    /// `Sampler::cells_drawn`, AVX2 and portable, on batches of positions in and around grids
-    /// with odd and one-voxel axes (clamped the way the cells are): both give the same lanes,
-    /// and every lane left out has a cell whose 8 corners (so its blend too) are transparent.
-    /// Both kinds of lane occur.
-    #[test]
-    fn drawn_groups_are_exact_on_both_paths() {
-        use crate::volume::{Sampler, BATCH};
-        let mut unit = crate::test_rng::units_f32(99);
-        for dims in [[23, 17, 11], [9, 1, 6], [1, 1, 1], [5, 13, 2], [2, 2, 35]] {
-            // Values rise along i and j and have a spike, so the table hides some groups and
-            // draws others, some of them alone in their block.
-            let data: Vec<f32> = (0..dims.iter().product::<usize>())
-                .map(|n| if n == 40 { 90.0 } else { ((n % dims[0]) * 4 + (n / dims[0] % dims[1]) * 3) as f32 })
-                .collect();
-            let grid = MinMaxGrid::build(&data, dims);
-            let lut = table(&[(0.0, 0.0), (40.0, 0.0), (41.0, 0.5)], 0.0);
-            let visibility = grid.visibility(&lut);
-            let groups = visibility.drawn_groups(&grid, &lut, &data, dims);
-            assert!(std::ptr::eq(groups, grid.visibility(&lut).built_groups().expect("kept")), "built once");
-            let [gx, gy, gz] = CellBounds::groups_for(dims);
-            assert_eq!((groups.groups, groups.bits.len()), ([gx, gy, gz], (gx * gy * gz).div_ceil(32)));
-            for n in 0..gx * gy * gz {
-                let g = [n % gx, n / gx % gy, n / (gx * gy)];
-                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-                for (i, &v) in data.iter().enumerate() {
-                    let ijk = [i % dims[0], i / dims[0] % dims[1], i / (dims[0] * dims[1])];
-                    if (0..3).all(|a| (2 * g[a]..=2 * g[a] + 2).contains(&ijk[a])) {
-                        (lo, hi) = (lo.min(v), hi.max(v));
-                    }
-                }
-                assert_eq!(groups.bits[n / 32] >> (n % 32) & 1 == 1, lut.any_visible(lo, hi), "{dims:?} group {g:?}");
-            }
-            let mut sampler = Sampler::new(&data, dims);
-            sampler.use_gathers(true);
-            let mut lanes_seen = [0usize; 2];
-            for _ in 0..3000 {
-                let p: [[f32; BATCH]; 3] =
-                    std::array::from_fn(|a| std::array::from_fn(|_| unit() * (dims[a] as f32 + 2.0) - 1.0));
-                let n = 1 + (unit() * (BATCH as f32 - 0.01)) as usize;
-                let portable = sampler.cells_drawn(groups, &p, n, false);
-                let fast = sampler.cells_drawn(groups, &p, n, crate::simd::has_avx2());
-                assert_eq!(portable, fast, "{dims:?} {p:?} n {n}");
-                assert_eq!(portable >> n, 0, "only the first n lanes");
-                let cells = sampler.cells(&p);
-                for l in 0..n {
-                    let drawn = portable & (1 << l) != 0;
-                    lanes_seen[usize::from(drawn)] += 1;
-                    if !drawn {
-                        for c in 0..8 {
-                            let corner = cells.values[c][l];
-                            assert!(!lut.any_visible(corner, corner), "{dims:?} lane {l} of {p:?}: corner {corner}");
-                        }
-                    }
-                }
-            }
-            if dims != [1, 1, 1] {
-                assert!(lanes_seen.iter().all(|&a| a > 100), "{dims:?}: {lanes_seen:?}");
-            }
         }
     }
 }
