@@ -94,17 +94,18 @@ PART_OF = {f: part for part, fs in PARTS.items() for f in fs}
 
 
 def function_lines() -> dict[str, list[str]]:
-    """For each engine source file, the enclosing function's name for each line (by the last
-    ``fn`` line above it: enough to attribute the hot lines)."""
+    """For each engine source file (by its path under ``src``, e.g. ``render/mod.rs``), the
+    enclosing function's name for each line (by the last ``fn`` line above it: enough to
+    attribute the hot lines)."""
     out = {}
-    for path in SRC.glob("*.rs"):
+    for path in SRC.rglob("*.rs"):
         names, cur = [], "?"
         for line in path.read_text().splitlines():
             m = re.match(r"\s*(?:pub(?:\([a-z]+\))? )?(?:const )?(?:unsafe )?fn ([a-z_0-9]+)", line)
             if m:
                 cur = m.group(1)
             names.append(cur)
-        out[path.name] = names
+        out[path.relative_to(SRC).as_posix()] = names
     return out
 
 
@@ -143,7 +144,8 @@ def attribute(lib: Path, addresses: list[int], fn_lines) -> dict[int, tuple[str,
             cur = int(line, 16)
             frames[cur] = []
         elif cur is not None:
-            frames[cur].append(line.rsplit("/", 1)[-1].split(" ")[0])
+            # The path under the core's src (files of folder modules share names: mod.rs, avx2.rs).
+            frames[cur].append(line.rsplit("voxray-core/src/", 1)[-1].split(" ")[0])
     parts = {}
     for a in addresses:
         part, function = "other", "?"
