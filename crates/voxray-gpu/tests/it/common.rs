@@ -1,15 +1,47 @@
 //! Shared test set-up: the GPU context (software Vulkan unless told otherwise), scenes, and the
 //! image comparison.
 
+use std::io::Write;
+use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
 use voxray_core::transfer::{Node, Piecewise};
 use voxray_core::{Camera, Classifier, RenderSettings, Volume, VolumeProperty};
 use voxray_gpu::{AdapterChoice, GpuContext, GpuRenderer};
 
+/// Whether the tests run under CI (`CI=true`, which `.ci/run` exports): there every test does its
+/// work, and what elsewhere would be a skip fails ([`skip`]).
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v.eq_ignore_ascii_case("true") || v == "1")
+}
+
+/// A test that cannot do its work here: `reason` is printed (`SKIPPED: ...`, visible with or
+/// without `--nocapture`) and the test passes, except under CI ([`in_ci`]), where it fails with
+/// `reason` and `fix` (what the CI machine lacks).
+pub fn skip(reason: &str, fix: &str) {
+    assert!(!in_ci(), "{reason}. CI=true, where no test may skip: {fix}");
+    // Straight to stderr, past the test harness's capture: a skip shows in a passing run too.
+    let _ = writeln!(std::io::stderr(), "SKIPPED: {reason}");
+}
+
+/// The test data folder `sub` (a folder of /work/shared/data's layout): the repository's
+/// `tests/data/sub`, else `$VOXRAY_DATA/sub`. `None` after [`skip`] when neither exists.
+pub fn data_dir(sub: &str) -> Option<PathBuf> {
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data");
+    let env = std::env::var_os("VOXRAY_DATA").map(PathBuf::from);
+    if let Some(dir) = std::iter::once(repo.clone()).chain(env).map(|d| d.join(sub)).find(|d| d.is_dir()) {
+        return Some(dir);
+    }
+    skip(
+        &format!("no test data {sub} in {} or $VOXRAY_DATA", repo.display()),
+        "the repository's tests/data holds it; check that the clone is complete",
+    );
+    None
+}
+
 /// The context every GPU test shares (one device, pipelines compiled once). The adapter is Mesa's
 /// software Vulkan driver (lavapipe) when there is one, so the numbers are the same on every
 /// machine, else any adapter; `VOXRAY_GPU_TEST_ADAPTER=hardware|software|any` forces one.
-/// `None` (and a printed reason) when there is no adapter at all: the test then passes as skipped.
+/// `None` when there is no adapter at all: the test then [`skip`]s (fails under CI).
 pub fn context() -> Option<Arc<GpuContext>> {
     static CONTEXT: OnceLock<Result<Arc<GpuContext>, String>> = OnceLock::new();
     let ctx = CONTEXT.get_or_init(|| {
@@ -36,17 +68,30 @@ pub fn context() -> Option<Arc<GpuContext>> {
     match ctx {
         Ok(ctx) => Some(ctx.clone()),
         Err(reason) => {
-            // Visible with or without --nocapture.
-            eprintln!("SKIPPED (no GPU adapter): {reason}");
+            skip(
+                &format!("no GPU adapter: {reason}"),
+                "CI installs Mesa's lavapipe (mesa-vulkan-drivers), so there must be one; see the Vulkan loader's ICD files",
+            );
             None
         }
     }
 }
 
-/// A renderer on the shared context, or `None` (skip).
+/// A renderer on the shared context, or `None` (skipped, see [`context`]).
 pub fn renderer() -> Option<GpuRenderer> {
     context().map(GpuRenderer::new)
 }
+
+/// A renderer on the shared context, or return from the test (skipped, see [`context`]).
+macro_rules! gpu_or_skip {
+    () => {
+        match $crate::common::renderer() {
+            Some(r) => r,
+            None => return,
+        }
+    };
+}
+pub(crate) use gpu_or_skip;
 
 /// A smooth field with structure at several scales: a shell, a blob and ripples, scaled to
 /// `0..=max`.
@@ -139,6 +184,10 @@ pub fn diff(cpu: &[[f32; 4]], gpu: &[[f32; 4]]) -> Diff {
 /// The parity bounds of the issue: mean ≤ 1/255 and p99 ≤ 4/255 over RGBA, set on lavapipe.
 pub const MEAN_BOUND: f64 = 1.0 / 255.0;
 pub const P99_BOUND: f64 = 4.0 / 255.0;
+/// The bound on any one channel of any one pixel, so that a few wrong pixels (or a NaN) cannot
+/// hide under the mean and the p99: the shaded smooth labels reach 21/255 on lavapipe (the
+/// B-spline indicator's normal is sensitive to the last bit of its sums), every other test 6/255.
+pub const MAX_BOUND: f64 = 32.0 / 255.0;
 
 /// Renders on the CPU (the reference) and the GPU, prints the numbers and checks the bounds.
 pub fn check_parity(
@@ -179,6 +228,7 @@ pub fn check_parity_within(
     assert!(d.drawn > cpu.rgba.len() / 10, "{name}: the scene is nearly empty ({} pixels drawn)", d.drawn);
     assert!(d.mean <= MEAN_BOUND, "{name}: mean abs diff {} > 1/255 ({d:?})", d.mean);
     assert!(d.p99 <= p99_bound, "{name}: p99 abs diff {} > {}/255 ({d:?})", d.p99, p99_bound * 255.0);
+    assert!(d.max <= MAX_BOUND, "{name}: max abs diff {} > 32/255 ({d:?})", d.max);
     d
 }
 
@@ -186,8 +236,7 @@ pub fn check_parity_within(
 pub fn dump(name: &str, width: usize, height: usize, cpu: &[[f32; 4]], gpu: &[[f32; 4]]) {
     if let Some(dir) = std::env::var_os("VOXRAY_GPU_TEST_DUMP") {
         for (which, rgba) in [("cpu", cpu), ("gpu", gpu)] {
-            let path =
-                std::path::Path::new(&dir).join(format!("{}-{which}.ppm", name.replace([' ', ',', '(', ')', ':', '+'], "_")));
+            let path = Path::new(&dir).join(format!("{}-{which}.ppm", name.replace([' ', ',', '(', ')', ':', '+'], "_")));
             std::fs::write(&path, ppm(width, height, rgba)).expect("dump");
         }
     }

@@ -4,15 +4,6 @@ use crate::common::*;
 use voxray_core::{Classifier, Grid, RenderSettings, Volume, VoxelSlice};
 use voxray_gpu::{AdapterChoice, AdapterSummary, GpuRenderer};
 
-macro_rules! gpu_or_skip {
-    () => {
-        match renderer() {
-            Some(r) => r,
-            None => return,
-        }
-    };
-}
-
 fn volume_data() -> (Vec<u16>, [usize; 3]) {
     let dims = [32, 30, 28];
     (u16_field(dims), dims)
@@ -136,7 +127,10 @@ fn an_image_beyond_the_storage_binding_limit_is_refused() {
     let limit = r.context().limits().max_storage_buffer_binding_size;
     let side = ((limit / 16) as f64).sqrt() as usize + 1;
     if side > voxray_core::property::MAX_IMAGE_SIDE || side * side > voxray_core::property::MAX_IMAGE_PIXELS {
-        eprintln!("SKIPPED: the adapter's storage limit ({limit} bytes) is above any image voxray accepts");
+        skip(
+            &format!("the adapter's storage limit ({limit} bytes) is above any image voxray accepts"),
+            "CI's lavapipe has a lower one; run the GPU tests on lavapipe (VOXRAY_GPU_TEST_ADAPTER unset)",
+        );
         return;
     }
     let (data, dims) = volume_data();

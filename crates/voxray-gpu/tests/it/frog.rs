@@ -1,18 +1,10 @@
-//! Parity on real data: the VTK textbook frog's tissue labels (shared/data/vtk-frogtissue-labels),
+//! Parity on real data: the VTK textbook frog's tissue labels (tests/data/vtk-frogtissue-labels),
 //! subsampled to 125x118x68, with the colours of its table and a hashed fallback for the stray
-//! ids. Skipped, with a message, when the data folder is not there.
+//! ids. Skipped, with a message, when the data folder is not there (a failure under CI).
 
 use crate::common::*;
 use std::io::Read;
-use std::path::PathBuf;
 use voxray_core::{Classifier, ClassifyOrder, Grid, LabelTable, MissingLabel, Volume, VolumeProperty, VoxelSlice};
-
-fn data_dir() -> PathBuf {
-    std::env::var_os("VOXRAY_DATA")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"))
-        .join("vtk-frogtissue-labels")
-}
 
 /// The MetaImage header's `key = value` lines.
 fn header(text: &str, key: &str) -> String {
@@ -21,12 +13,9 @@ fn header(text: &str, key: &str) -> String {
 
 #[test]
 fn frog_tissue_labels() {
-    let dir = data_dir();
-    let Ok(mhd) = std::fs::read_to_string(dir.join("frogtissue.mhd")) else {
-        eprintln!("SKIPPED: no frog data at {} (set VOXRAY_DATA)", dir.display());
-        return;
-    };
-    let Some(mut r) = renderer() else { return };
+    let Some(dir) = data_dir("vtk-frogtissue-labels") else { return };
+    let mhd = std::fs::read_to_string(dir.join("frogtissue.mhd")).expect("frogtissue.mhd");
+    let mut r = gpu_or_skip!();
     let dims: Vec<usize> = header(&mhd, "DimSize").split_whitespace().map(|v| v.parse().expect("dim")).collect();
     let spacing: Vec<f64> = header(&mhd, "ElementSpacing").split_whitespace().map(|v| v.parse().expect("spacing")).collect();
     assert_eq!(header(&mhd, "ElementType"), "MET_UCHAR");

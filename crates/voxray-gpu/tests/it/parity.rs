@@ -12,15 +12,6 @@ use voxray_core::{
 const N: usize = 40;
 const SIZE: usize = 72;
 
-macro_rules! gpu_or_skip {
-    () => {
-        match renderer() {
-            Some(r) => r,
-            None => return,
-        }
-    };
-}
-
 fn scene() -> (Vec<u16>, Grid) {
     let dims = [N, N + 4, N - 6];
     (u16_field(dims), Grid::new(dims))

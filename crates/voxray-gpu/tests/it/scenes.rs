@@ -9,15 +9,6 @@ use voxray_core::{
     VolumeProperty, VoxelSlice,
 };
 
-macro_rules! gpu_or_skip {
-    () => {
-        match renderer() {
-            Some(r) => r,
-            None => return,
-        }
-    };
-}
-
 const SIZE: usize = 64;
 
 /// Two overlapping volumes of different types and grids, and a label field aligned with the first.
@@ -93,7 +84,7 @@ fn scene_settings(layers: &[Layer<'_>], azimuth: f64) -> RenderSettings {
 }
 
 fn check(name: &str, layers: &[Layer<'_>], settings: &RenderSettings, options: &SceneOptions) {
-    let Some(mut r) = renderer() else { return };
+    let mut r = gpu_or_skip!();
     let cpu = voxray_cpu::render_scene(layers, settings, options, None).expect("CPU scene");
     let gpu = r.render_scene(layers, settings, options).expect("GPU scene");
     let d = diff(&cpu.rgba, &gpu.rgba);
@@ -111,6 +102,7 @@ fn check(name: &str, layers: &[Layer<'_>], settings: &RenderSettings, options: &
     assert!(d.drawn > cpu.rgba.len() / 10, "{name}: the scene is nearly empty");
     assert!(d.mean <= MEAN_BOUND, "{name}: mean abs diff {} > 1/255 ({d:?})", d.mean);
     assert!(d.p99 <= P99_BOUND, "{name}: p99 abs diff {} > 4/255 ({d:?})", d.p99);
+    assert!(d.max <= MAX_BOUND, "{name}: max abs diff {} > 32/255 ({d:?})", d.max);
 }
 
 #[test]
