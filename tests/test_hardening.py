@@ -316,3 +316,19 @@ def test_a_colour_file_of_0_1_components_warns(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         voxray.LabelTable.from_colorfile(tmp_path / "bytes.txt")
+
+
+@pytest.mark.parametrize("kw", [
+    dict(opacity=voxray.OpacityTF([(-1e308, 0), (1e308, 1)])),
+    dict(color=voxray.ColorTF([(-1e308, 0, 0, 0), (1e308, 1, 1, 1)])),
+    dict(color=voxray.ColorTF([(-1e308, 0, 0, 0), (0, 1, 1, 1)]), opacity=voxray.OpacityTF([(0, 0), (1e308, 1)])),
+])
+def test_transfer_functions_wider_than_a_float_are_errors_not_panics(vol, kw):
+    # A Rust panic (index out of bounds in the table build) and a hang before.
+    _error(lambda: voxray.render(vol, size=(8, 8), **kw), "wider than the largest float")
+
+
+def test_label_values_beyond_2_53_are_an_error():
+    vol = voxray.Volume(np.array([0, 1e30], np.float64).reshape(1, 1, 2))
+    with pytest.raises(VoxrayError, match="2\\^53"):
+        voxray.render(vol, labels=voxray.LabelTable({}), size=(8, 8))

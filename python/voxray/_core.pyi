@@ -6,7 +6,7 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import Self
 
-__all__ = ["Volume", "Camera", "Layer", "render_scene", "gpu_adapters", "__version__"]
+__all__ = ["Volume", "Camera", "Layer", "render_scene", "NoAdapterError", "gpu_adapters", "__version__"]
 
 __version__: str
 

@@ -153,6 +153,10 @@ class Volume:
             a = self.array
             if a.dtype.kind == "f" and not np.all(np.mod(a, 1) == 0):
                 raise VoxrayError(f"{self._describe()} holds non-integer values ({a.dtype}); labels need integer ids")
+            lo, hi = self.range
+            if a.dtype.kind == "f" and max(abs(lo), abs(hi)) > 2**53:
+                raise VoxrayError(f"{self._describe()} holds values up to {max(abs(lo), abs(hi)):g}, beyond the label ids "
+                                  "of +-2^53; is this really a label volume?")
             if a.dtype.kind in "iu" and a.dtype.itemsize <= 2:
                 # One counting pass instead of a sort: np.unique on a large atlas takes seconds.
                 lo = int(a.min())

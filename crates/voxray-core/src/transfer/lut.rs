@@ -84,6 +84,8 @@ pub const CONTINUOUS_LUT_SIZE: usize = 4096;
 
 /// Label tables are dense over the volume's id range up to this many ids.
 pub const MAX_DENSE_LABELS: i64 = 1 << 24;
+/// The largest label id magnitude: every integer up to it is exact in an f64.
+pub const MAX_LABEL_VALUE: f64 = 9_007_199_254_740_992.0;
 
 impl ScalarLut {
     /// Tabulates `classifier` with opacity corrected for steps of `step_over_unit` (= sample
@@ -100,6 +102,12 @@ impl ScalarLut {
                 let hi = c1.max(o1);
                 let n = CONTINUOUS_LUT_SIZE;
                 let span = if hi > lo { hi - lo } else { 1.0 };
+                if !span.is_finite() {
+                    return Err(Error::tf(
+                        "color/opacity",
+                        format!("together the functions span x = {lo:e} to {hi:e}, wider than the largest float; narrow them"),
+                    ));
+                }
                 let entries = (0..n)
                     .map(|i| {
                         let x = lo + span * i as f64 / (n - 1) as f64;
@@ -115,6 +123,16 @@ impl ScalarLut {
                 Ok(ScalarLut::finish(entries, lo as f32, ((n - 1) as f64 / span) as f32, false))
             }
             Classifier::Labels(table) => {
+                // Ids past 2^53 are not integers a float holds exactly (and `as i64` saturates).
+                if !(data_range.0.abs() <= MAX_LABEL_VALUE && data_range.1.abs() <= MAX_LABEL_VALUE) {
+                    return Err(Error::tf(
+                        "labels",
+                        format!(
+                            "the volume's values span {:e}..{:e}, beyond the label ids of +-2^53; is this really a label volume?",
+                            data_range.0, data_range.1
+                        ),
+                    ));
+                }
                 let lo = ScalarLut::first_label_id(data_range);
                 let hi = data_range.1.round() as i64;
                 if hi - lo >= MAX_DENSE_LABELS {
@@ -371,6 +389,22 @@ mod tests {
     use crate::voxel::BATCH;
 
     use super::*;
+    #[test]
+    fn tables_whose_span_overflows_are_errors() {
+        let color = Piecewise::new("color", vec![Node::linear(-1e308, [0.0; 3]), Node::linear(0.0, [1.0; 3])], (0.0, 1.0))
+            .expect("each function alone spans a finite width");
+        let opacity = Piecewise::new("opacity", vec![Node::linear(0.0, [0.0]), Node::linear(1e308, [1.0])], (0.0, 1.0))
+            .expect("each function alone spans a finite width");
+        let both = Classifier::Continuous { color, opacity };
+        let err = ScalarLut::new(&both, (0.0, 1.0), 1.0).expect_err("together they overflow");
+        assert!(err.to_string().contains("wider than the largest float"), "{err}");
+        let labels = Classifier::Labels(LabelTable::new(vec![(1, [1.0, 0.0, 0.0, 1.0])], MissingLabel::Hidden).expect("table"));
+        let err = ScalarLut::new(&labels, (0.0, 1e30), 1.0).expect_err("ids past 2^53");
+        assert!(err.to_string().contains("2^53"), "{err}");
+        let err = ScalarLut::new(&labels, (-9.0e18, 9.0e18), 1.0).expect_err("a span i64 cannot hold");
+        assert!(err.to_string().contains("2^53"), "{err}");
+    }
+
     #[test]
     fn label_lut_rounds_and_falls_back() {
         let table = LabelTable::new(vec![(0, [0.0; 4]), (2, [1.0, 0.0, 0.0, 0.25])], MissingLabel::HashedColor { opacity: 0.5 })

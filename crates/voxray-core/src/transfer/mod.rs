@@ -89,6 +89,15 @@ impl<const N: usize> Piecewise<N> {
                 }
             }
         }
+        // Finite ends can still be a span no f64 holds (-1e308 to 1e308): every table position
+        // is then NaN, which would index nothing.
+        let (first, last) = (nodes[0].x, nodes[nodes.len() - 1].x);
+        if !(last - first).is_finite() {
+            return Err(Error::tf(
+                field,
+                format!("points span x = {first:e} to {last:e}, wider than the largest float; narrow it"),
+            ));
+        }
         Ok(Piecewise { nodes })
     }
 
@@ -289,5 +298,9 @@ mod tests {
         assert!(nan.unwrap_err().to_string().contains("finite"));
         let big = Piecewise::new("opacity", vec![Node::linear(0.0, [1.5])], (0.0, 1.0));
         assert!(big.unwrap_err().to_string().contains("[0, 1]"));
+        // Finite ends whose span overflows (a panic in the table build before).
+        let wide = Piecewise::new("opacity", vec![Node::linear(-1e308, [0.0]), Node::linear(1e308, [1.0])], (0.0, 1.0));
+        assert!(wide.unwrap_err().to_string().contains("wider than the largest float"));
+        assert!(Piecewise::new("opacity", vec![Node::linear(-1e307, [0.0]), Node::linear(1e307, [1.0])], (0.0, 1.0)).is_ok());
     }
 }
