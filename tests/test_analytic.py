@@ -280,7 +280,7 @@ def test_gradient_opacity_constant_volume_is_transparent():
 
 
 def _segments(L: float, step: float):
-    """Segment lengths of render.rs's sampling of [0, L] anchored at 0."""
+    """Segment lengths of the core's sampling (render/samples.rs) of [0, L] anchored at 0."""
     k1 = math.floor(L / step + 1e-4)
     if k1 < 0:
         return [L]

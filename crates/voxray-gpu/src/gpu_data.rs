@@ -1,6 +1,6 @@
 //! The records the shader reads, as `#[repr(C)]` Pod structs with explicit padding.
 //!
-//! Keep in sync with `raycast.wgsl` (`Frame`, `Layer`). WGSL lays a `vec3<f32>` out at a
+//! Keep in sync with `shaders/frame.wgsl` (`Frame`, `Layer`; checked by `tests/it/layout.rs`). WGSL lays a `vec3<f32>` out at a
 //! 16-byte boundary with 12 bytes of size, so every `[f32; 3]` here sits at a multiple of 16 and
 //! is followed by one 4-byte scalar; the size assertions below catch a field added on one side
 //! only.
@@ -30,7 +30,7 @@ pub struct Frame {
 }
 
 /// One volume as the shader sees it: placement, sampling, classification and shading. See
-/// `raycast.wgsl` for what each field means.
+/// `shaders/frame.wgsl` for what each field means.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct Layer {
@@ -99,10 +99,10 @@ const _: () = assert!(std::mem::offset_of!(Layer, dims) == 192);
 const _: () = assert!(std::mem::offset_of!(Layer, lut_lo) == 224);
 const _: () = assert!(std::mem::offset_of!(Layer, clip_count) == 300);
 
-/// Layer records the shader's uniform array holds (`MAX_LAYERS` in raycast.wgsl).
+/// Layer records the shader's uniform array holds (`MAX_LAYERS` in shaders/frame.wgsl).
 pub const MAX_LAYERS: usize = 8;
 
-/// Textures of each sample type a scene can bind (`voxels_scene.wgsl`).
+/// Textures of each sample type a scene can bind (`shaders/voxel_scene.wgsl`).
 pub const SLOTS_PER_KIND: usize = 4;
 /// `Layer::mask_layer` of an unmasked layer.
 pub const NO_MASK: u32 = u32::MAX;
@@ -116,7 +116,7 @@ pub const SCENE_ADDITIVE: u32 = 4;
 pub const OVERLAP_MIX: u32 = 0;
 pub const OVERLAP_OVER: u32 = 1;
 
-/// `Layer::blend` values (the `BLEND_*` constants of `raycast.wgsl`).
+/// `Layer::blend` values (the `BLEND_*` constants of `shaders/frame.wgsl`).
 pub const BLEND_COMPOSITE: u32 = 0;
 pub const BLEND_MAXIMUM: u32 = 1;
 pub const BLEND_MINIMUM: u32 = 2;

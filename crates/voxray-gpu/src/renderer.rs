@@ -144,7 +144,7 @@ pub struct GpuRenderer {
     frame_buffer: wgpu::Buffer,
     layers: wgpu::Buffer,
     aux: GrowBuffer,
-    /// Smooth label data (`label_data` of raycast.wgsl), what it was built from, and where each
+    /// Smooth label data (`label_data` of shaders/frame.wgsl), what it was built from, and where each
     /// layer's part starts.
     smooth: GrowBuffer,
     smooth_key: Option<(SmoothKey, Vec<SmoothPlacement>)>,

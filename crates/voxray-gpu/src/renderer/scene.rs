@@ -21,7 +21,7 @@ fn hidden_bits<T: Voxel>(data: &[T], labels: &[i64], show_inside: bool, rescale:
     voxray_core::mask::mask_hides(data, labels, show_inside, rescale).map(u8::from).collect()
 }
 
-/// Hands out the texture slots of a scene (`voxels_scene.wgsl`), at most `SLOTS_PER_KIND` per
+/// Hands out the texture slots of a scene (`shaders/voxel_scene.wgsl`), at most `SLOTS_PER_KIND` per
 /// sample type.
 struct Slots {
     used: [usize; 3],
