@@ -332,3 +332,22 @@ def test_label_values_beyond_2_53_are_an_error():
     vol = voxray.Volume(np.array([0, 1e30], np.float64).reshape(1, 1, 2))
     with pytest.raises(VoxrayError, match="2\\^53"):
         voxray.render(vol, labels=voxray.LabelTable({}), size=(8, 8))
+
+
+def test_modified_reuploads_the_gpu_copy():
+    from voxray import _core
+
+    if not _core.gpu_adapters()[0]:
+        pytest.skip("no GPU adapter (CI installs lavapipe, where this runs)")
+    # One voxel between the GPU cache key's sampled voxels (every 8th of 32^3), inside the range:
+    # the address, the range and the fingerprint all stay; only modified() says the voxels moved.
+    a = np.zeros((32, 32, 32), np.float32)
+    a[0, 0, 0], a[31, 31, 31] = 1.0, 1.0
+    vol = voxray.Volume(a)
+    kw = dict(size=(32, 32), blend="mip", range=(0, 1), backend="gpu-software", parallel=True)
+    before = np.asarray(voxray.render(vol, **kw)).copy()
+    a[16, 16, 17] = 1.0
+    after = np.asarray(voxray.render(vol.modified(), **kw))
+    fresh = np.asarray(voxray.render(voxray.Volume(a.copy()), **kw))
+    assert not np.array_equal(fresh, before), "the edit must show"
+    assert np.array_equal(after, fresh)

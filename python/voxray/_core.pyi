@@ -6,7 +6,7 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import Self
 
-__all__ = ["Volume", "Camera", "Layer", "render_scene", "NoAdapterError", "gpu_adapters", "__version__"]
+__all__ = ["Volume", "Camera", "Layer", "render_scene", "NoAdapterError", "gpu_adapters", "forget_gpu_volumes", "__version__"]
 
 __version__: str
 
@@ -125,3 +125,6 @@ class NoAdapterError(RuntimeError):
     """No GPU adapter of the kind the engine asks for; the message says what was found."""
 
 def gpu_adapters() -> Tuple[List[Dict[str, str]], Optional[int]]: ...
+def forget_gpu_volumes() -> None:
+    """Drops the GPU renderers' copies of every volume (``Volume.modified()``)."""
+    ...

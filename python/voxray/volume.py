@@ -144,6 +144,7 @@ class Volume:
         """
         self._labels = None
         self._vol = self._core_volume()
+        _core.forget_gpu_volumes()  # the GPU's copy is keyed by the voxels' address, which is unchanged
         return self
 
     def _label_values(self) -> np.ndarray:

@@ -598,6 +598,22 @@ fn gpu_name(choice: AdapterChoice) -> String {
         .unwrap_or_default()
 }
 
+/// Drops every volume the GPU renderers hold, so the next GPU frame uploads its voxels again.
+/// `Volume.modified()` calls it: voxels edited in place keep the address (and maybe the range and
+/// sampled fingerprint) that key the GPU's copy.
+#[pyfunction]
+fn forget_gpu_volumes(py: Python<'_>) {
+    // Without the GIL: a frame rendering on another thread holds the lock until it ends.
+    py.detach(|| {
+        let mut gpus = GPUS.lock().unwrap_or_else(|p| p.into_inner());
+        for (_, slot) in gpus.iter_mut() {
+            if let Ok(renderer) = slot {
+                renderer.forget_volumes();
+            }
+        }
+    });
+}
+
 /// One adapter as Python sees it: field name to text.
 type AdapterRow = std::collections::HashMap<String, String>;
 
@@ -633,6 +649,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Layer>()?;
     m.add_function(wrap_pyfunction!(render_scene, m)?)?;
     m.add_function(wrap_pyfunction!(gpu_adapters, m)?)?;
+    m.add_function(wrap_pyfunction!(forget_gpu_volumes, m)?)?;
     m.add("NoAdapterError", m.py().get_type::<NoAdapterError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
