@@ -35,7 +35,8 @@ def strip_comments(text: str) -> str:
 def module_graph(src: Path) -> dict[str, set[str]]:
     """Edges between top-level modules, and between the files of each folder module (`dir/file`)."""
     graph: dict[str, set[str]] = {}
-    top = {p.stem for p in src.glob("*.rs") if p.name not in ("lib.rs", "main.rs")} | {p.name for p in src.iterdir() if p.is_dir()}
+    top = {p.stem for p in src.glob("*.rs") if p.name not in ("lib.rs", "main.rs")}
+    top |= {p.name for p in src.iterdir() if p.is_dir()}
     for path in sorted(src.rglob("*.rs")):
         rel = path.relative_to(src)
         if rel.name in ("lib.rs", "main.rs") and len(rel.parts) == 1:
