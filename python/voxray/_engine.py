@@ -9,7 +9,6 @@ exactly one place, :func:`render_layers`.
 from __future__ import annotations
 
 import atexit
-import math
 import os
 import shutil
 import tempfile
@@ -18,6 +17,7 @@ from typing import Any, Iterable, Optional, Sequence, Tuple
 import numpy as np
 
 from . import _core
+from ._numbers import exact_int
 from .camera import Camera
 from .errors import VoxrayError
 from .image import Image
@@ -40,18 +40,9 @@ MAX_IMAGE_SIDE = 16384
 def whole_number(value: Any, what: str, lo: int, hi: int) -> int:
     """``value`` as an int in [lo, hi]: an integer, or a float with no fractional part (never
     truncated silently), else a VoxrayError naming ``what`` and the value."""
-    if isinstance(value, (bool, np.bool_)):
-        raise VoxrayError(f"{what}={value!r} must be a whole number, not a bool")
-    if isinstance(value, (int, np.integer)):
-        out = int(value)
-    else:
-        try:
-            f = float(value)
-        except (TypeError, ValueError, OverflowError):
-            raise VoxrayError(f"{what}={value!r} must be a whole number") from None
-        if not math.isfinite(f) or not f.is_integer():
-            raise VoxrayError(f"{what}={value!r} must be a whole number (it is not rounded for you)")
-        out = int(f)
+    out = exact_int(value)
+    if out is None:
+        raise VoxrayError(f"{what}={value!r} must be a whole number (it is not rounded for you)")
     if not lo <= out <= hi:
         raise VoxrayError(f"{what}={out} must lie in [{lo}, {hi}]")
     return out

@@ -619,17 +619,8 @@ def _metaimage_with_true_compressed_size(path: str) -> Optional[str]:
     """
     if not path.lower().endswith(".mhd"):
         return None
-    try:
-        with open(path, encoding="latin-1") as f:
-            lines = f.read(1 << 20).splitlines()
-    except OSError:
-        return None
-    fields = {}
-    for line in lines:
-        key, sep, value = line.partition("=")
-        if sep:
-            fields[key.strip().lower()] = value.strip()
-    if fields.get("compresseddata", "").lower() != "true" or "compresseddatasize" not in fields:
+    fields = _header_fields(path, "=")
+    if not fields or fields.get("compresseddata", "").lower() != "true" or "compresseddatasize" not in fields:
         return None
     data_file = fields.get("elementdatafile", "")
     if not data_file or data_file.upper() in ("LOCAL", "LIST") or "%" in data_file:
@@ -641,6 +632,11 @@ def _metaimage_with_true_compressed_size(path: str) -> Optional[str]:
     except (ValueError, OSError):
         return None
     if actual <= declared:
+        return None
+    try:
+        with open(path, encoding="latin-1") as f:
+            lines = f.read(1 << 20).splitlines()
+    except OSError:
         return None
     out = []
     for line in lines:

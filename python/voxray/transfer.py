@@ -19,6 +19,7 @@ from typing import Any, Dict, Iterable, Mapping, Optional, Sequence, Tuple, Unio
 
 import numpy as np
 
+from ._numbers import exact_int
 from .errors import VoxrayError
 
 __all__ = ["ColorTF", "OpacityTF", "LabelTable"]
@@ -42,18 +43,9 @@ def label_id(value: Any, what: str = "label id") -> int:
     ...
     voxray.errors.VoxrayError: label id 1000000000000000000000000000000 is out of range: ids are integers within ±2^53
     """
-    if isinstance(value, (bool, np.bool_)):
-        raise VoxrayError(f"{what} {value!r} must be an integer, not a bool")
-    if isinstance(value, (int, np.integer)):
-        out = int(value)
-    else:
-        try:
-            f = float(value)
-        except (TypeError, ValueError, OverflowError):
-            raise VoxrayError(f"{what} {value!r} must be an integer id") from None
-        if not math.isfinite(f) or not f.is_integer():
-            raise VoxrayError(f"{what} {value!r} must be an integer id")
-        out = int(f)
+    out = exact_int(value)
+    if out is None:
+        raise VoxrayError(f"{what} {value!r} must be an integer id")
     if abs(out) > MAX_LABEL_ID:
         raise VoxrayError(f"{what} {out} is out of range: ids are integers within ±2^53")
     return out
