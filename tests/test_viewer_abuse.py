@@ -23,7 +23,7 @@ import pytest
 import voxray
 from test_viewer import _cli_viewer, _files, _png, _post, _request
 from voxray.viewer import ViewerServer, ViewerSession
-from voxray.viewer.server import Limits, RenderJob, RenderQueue, json_depth, render_cost
+from voxray.viewer.server import Limits, RenderJob, RenderQueue, check_budget, json_depth, render_cost
 from voxray.viewer.session import Superseded
 
 
@@ -265,10 +265,10 @@ class _GatedSession(ViewerSession):
     gate: threading.Event
     log: list
 
-    def render(self, spec, *, quality="full", client=None, seq=None):
+    def render(self, spec, *, quality="full", client=None, seq=None, cancel=None):
         self.log.append((client, seq))
         self.gate.wait(30)
-        return super().render(spec, quality=quality, client=client, seq=seq)
+        return super().render(spec, quality=quality, client=client, seq=seq, cancel=cancel)
 
 
 def _gated(shared_data) -> _GatedSession:
@@ -312,7 +312,7 @@ def test_render_queue_is_round_robin_and_latest_wins(shared_data):
         while len(session.log) < 4:
             time.sleep(0.01)
         submit("b2", "b", 2)
-        jobs["b2"].cancel.set()
+        jobs["b2"].cancel.cancel()
         submit("c2", "c", 2)
         session.gate.set()
         assert jobs["c2"].done.wait(30) and jobs["b2"].done.wait(1)
@@ -354,6 +354,61 @@ def test_a_client_that_leaves_loses_its_queued_frame(shared_data):
         third.join(30)
         assert results["a"][0] == 200 and results["c"][0] == 200
         assert session.log == [("a", 1), ("c", 1)]
+
+
+class _TimedSession(ViewerSession):
+    """The real session, recording when each render starts and how it ends."""
+
+    started: threading.Event
+    outcome: list
+
+    def render(self, spec, *, quality="full", client=None, seq=None, cancel=None):
+        self.started.set()
+        t0 = time.monotonic()
+        try:
+            result = super().render(spec, quality=quality, client=client, seq=seq, cancel=cancel)
+        except BaseException as exc:
+            self.outcome.append((type(exc).__name__, t0, time.monotonic()))
+            raise
+        self.outcome.append(("done", t0, time.monotonic()))
+        return result
+
+
+def test_a_client_that_leaves_mid_frame_stops_its_render(shared_data):
+    """The frame a client no longer waits for stops at its next tile (issue 23: the viewer passes
+    its job's cancel token to the core), and the next client is served at once."""
+    _, _, mr = _files(shared_data)
+    session = _TimedSession.from_files([mr], size=(32, 32))
+    session.started, session.outcome = threading.Event(), []
+    slow = json.loads(json.dumps(session.initial))
+    # Several seconds of work on this machine (within the viewer's render budget), so that a
+    # render that ignored the cancellation would be seen to run on.
+    slow["size"], slow["sample_distance"] = [512, 512], 0.05
+    assert check_budget(session.build(slow), "full", Limits().render_budget) > 0  # not refused as too costly
+    t = time.monotonic()
+    session.render(dict(slow, size=[128, 128]))
+    sixteenth = time.monotonic() - t  # a sixteenth of the slow frame's pixels
+    session.outcome.clear()
+    session.started.clear()
+    with ViewerServer(session) as server:
+        leaver = _connect(server.port)
+        body = json.dumps({"scene": slow, "client": "b", "seq": 1}).encode()
+        leaver.sendall(b"POST /api/render HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n"
+                       b"Content-Length: %d\r\n\r\n%s" % (len(body), body))
+        assert session.started.wait(10)
+        time.sleep(0.1)
+        leaver.close()
+        closed = time.monotonic()
+        deadline = closed + 30
+        while not session.outcome and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert session.outcome and session.outcome[0][0] == "RenderCancelled", session.outcome
+        # The worker polls its socket every 0.1 s; then one tile per thread is still finished.
+        stopped_after = session.outcome[0][2] - closed
+        assert stopped_after < 0.5 + sixteenth, (stopped_after, sixteenth)
+        status, body, _ = _post(server.port, "/api/render", {"scene": dict(slow, size=[16, 16]), "client": "c",
+                                                             "seq": 1})
+        assert status == 200 and _png(body).shape == (16, 16, 4)
 
 
 # --- always a JSON error reply ---------------------------------------------------------------------

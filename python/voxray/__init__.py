@@ -13,8 +13,9 @@ Examples
 """
 
 from ._core import __version__
+from ._engine import CancelToken
 from .camera import Camera
-from .errors import ColorFileError, ImageReadError, VoxrayError, VoxrayWarning
+from .errors import ColorFileError, ImageReadError, RenderCancelled, VoxrayError, VoxrayWarning
 from .export import MeshReport, export_mesh, export_points
 from .image import Image
 from .layer import Layer, Mask
@@ -39,6 +40,7 @@ def __getattr__(name: str):
 __all__ = [
     "BLEND_MODES",
     "Camera",
+    "CancelToken",
     "ColorFileError",
     "ColorTF",
     "Image",
@@ -49,6 +51,7 @@ __all__ = [
     "Mask",
     "OpacityTF",
     "PRESETS",
+    "RenderCancelled",
     "Preset",
     "Scene",
     "SceneError",

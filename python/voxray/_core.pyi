@@ -6,7 +6,10 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import Self
 
-__all__ = ["Volume", "Camera", "Layer", "render_scene", "NoAdapterError", "gpu_adapters", "forget_gpu_volumes", "__version__"]
+__all__ = [
+    "Volume", "Camera", "Layer", "CancelToken", "render_scene", "NoAdapterError", "gpu_adapters", "forget_gpu_volumes",
+    "__version__",
+]
 
 __version__: str
 
@@ -101,6 +104,16 @@ class Layer:
     @property
     def world_spacing(self) -> List[float]: ...
 
+@final
+class CancelToken:
+    """Stops a render started with it at its next tile (CPU) or band of rows (GPU), from any
+    thread; the render raises ``voxray.errors.RenderCancelled``."""
+
+    def __new__(cls) -> CancelToken: ...
+    def cancel(self) -> None: ...
+    @property
+    def cancelled(self) -> bool: ...
+
 def render_scene(
     layers: Sequence[Layer],
     *,
@@ -116,6 +129,7 @@ def render_scene(
     empty_space_skipping: bool = True,
     simd: bool = True,
     engine: str = "cpu",
+    cancel: Optional[CancelToken] = None,
 ) -> Tuple[npt.NDArray[np.float32], str]:
     """Renders with one engine: "cpu", "gpu" (any adapter, hardware first), "gpu-software" or
     "gpu-hardware". A GPU engine without such an adapter raises :class:`NoAdapterError`."""

@@ -23,7 +23,12 @@ from .errors import VoxrayError
 from .image import Image
 from .layer import Layer, _box, _planes
 
-__all__ = ["BACKENDS", "render_layers", "scene_bounds", "gpu_adapters"]
+__all__ = ["BACKENDS", "CancelToken", "render_layers", "scene_bounds", "gpu_adapters"]
+
+#: A flag that stops a render started with it (``render(..., cancel=token)``) from any thread:
+#: ``token.cancel()``; the render raises :class:`voxray.RenderCancelled` within a tile's time (CPU)
+#: or a band of rows (GPU). A token stays cancelled; use a new one per job.
+CancelToken = _core.CancelToken
 
 #: The engines ``backend=`` chooses from (see :func:`voxray.render`).
 BACKENDS = ("auto", "cpu", "gpu", "gpu-software")
@@ -90,8 +95,16 @@ def render_layers(
     clip_planes: Iterable[Any] = (),
     preview: int = 1,
     backend: str = "auto",
+    cancel: Optional["CancelToken"] = None,
 ) -> Image:
-    """Renders prepared layers: the one path behind :func:`render` and :meth:`Scene.render`."""
+    """Renders prepared layers: the one path behind :func:`render` and :meth:`Scene.render`.
+
+    Ctrl-C (or any signal handler that raises) stops the native render within a tile's time (CPU)
+    or a band of rows (GPU) and raises here; so does ``cancel.cancel()`` from another thread, as
+    :class:`voxray.RenderCancelled`.
+    """
+    if cancel is not None and not isinstance(cancel, CancelToken):
+        raise VoxrayError(f"cancel={cancel!r} must be a voxray.CancelToken")
     if backend not in BACKENDS:
         raise VoxrayError(f"backend={backend!r}; choose one of {', '.join(BACKENDS)}")
     if isinstance(preview, bool) or not isinstance(preview, (int, np.integer)) or not 1 <= preview <= 16:
@@ -130,6 +143,7 @@ def render_layers(
         threads=threads,
         empty_space_skipping=bool(empty_space_skipping),
         simd=bool(simd),
+        cancel=cancel,
     )
     # The backend policy: the engines each backend tries, in order.
     engines = _ENGINES[backend]

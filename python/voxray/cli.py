@@ -469,8 +469,17 @@ def _terminate(signum: int, _frame: object) -> None:
     raise SystemExit(128 + signum)
 
 
+def _interrupt(signum: int, _frame: object) -> None:
+    # Ctrl-C: say so, then KeyboardInterrupt as Python would. A render stops at its next tile (the
+    # native call runs the signal handlers while it waits), open atomic writes remove their
+    # temporaries on the way out, the target is untouched, and typer exits with status 130.
+    typer.echo("voxray: interrupted", err=True)
+    raise KeyboardInterrupt
+
+
 def main() -> None:
     signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, _interrupt)
     try:
         app()
     except KeyboardInterrupt:

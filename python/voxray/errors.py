@@ -20,13 +20,32 @@ from __future__ import annotations
 import os
 from typing import Optional, Union
 
-__all__ = ["VoxrayError", "ImageReadError", "ColorFileError", "VoxrayWarning"]
+__all__ = ["VoxrayError", "ImageReadError", "ColorFileError", "VoxrayWarning", "RenderCancelled"]
 
 PathLike = Union[str, "os.PathLike[str]"]
 
 
 class VoxrayError(ValueError):
     """Base class of all voxray errors (a :class:`ValueError`)."""
+
+
+class RenderCancelled(Exception):
+    """A render was stopped by its :class:`voxray.CancelToken` before the image was finished.
+
+    Not a :class:`VoxrayError`: nothing was wrong with the input, and code that catches
+    ``ValueError`` for bad input should not swallow a cancellation.
+
+    Examples
+    --------
+    >>> import numpy as np, voxray
+    >>> token = voxray.CancelToken()
+    >>> token.cancel()
+    >>> try:
+    ...     voxray.render(voxray.Volume(np.ones((8, 8, 8), np.float32)), size=(16, 16), cancel=token)
+    ... except voxray.RenderCancelled as e:
+    ...     print(e)
+    cancelled: the render was stopped before the image was finished
+    """
 
 
 class ImageReadError(VoxrayError):

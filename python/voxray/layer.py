@@ -345,6 +345,7 @@ class Layer:
                 # Composite needs an opacity ramp to show structure; the other modes read the
                 # classified extreme/sum, where a constant 1 leaves the colour map in charge.
                 opacity = OpacityTF.ramp(lo, hi) if blend == "composite" else OpacityTF.constant(1.0)
+            color, opacity = _as_function(color, ColorTF, "color"), _as_function(opacity, OpacityTF, "opacity")
             kwargs["color"] = [list(p) for p in color.points]
             kwargs["opacity"] = [list(p) for p in opacity.points]
         if gradient_opacity is not None:
@@ -393,3 +394,13 @@ class Layer:
 
 
 Layer.__doc__ = _drawing_doc(Layer.__doc__ or "")
+
+
+def _as_function(value: Any, cls: type, name: str) -> Any:
+    """A ColorTF/OpacityTF as given, or one made from its points (``[(x, r, g, b), ...]`` /
+    ``[(x, a), ...]``); anything else is named."""
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple, np.ndarray)):
+        raise VoxrayError(f"{name} must be a voxray.{cls.__name__} or a list of its points, got {type(value).__name__}")
+    return cls(value)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable, Optional, Sequence, Tuple, Union
 
-from ._engine import BACKENDS, gpu_adapters, render_layers, scene_bounds
+from ._engine import BACKENDS, CancelToken, gpu_adapters, render_layers, scene_bounds
 from .camera import Camera
 from .errors import VoxrayError
 from .image import Image
@@ -42,6 +42,7 @@ def render(
     world_crop: Any = None,
     preview: int = 1,
     backend: str = "auto",
+    cancel: Optional[CancelToken] = None,
     **drawing: Any,
 ) -> Image:
     """Ray-casts one volume or a scene of several on the CPU (no GPU, no OpenGL); returns the image.
@@ -88,6 +89,9 @@ def render(
         else a software one (Mesa's lavapipe), else an error; ``"gpu-software"`` only a software
         adapter (tests). The GPU gives the same image within 1/255 on average. ``img.backend``
         says which one drew it.
+    cancel : voxray.CancelToken, optional
+        Another thread's ``cancel.cancel()`` stops this render, which then raises
+        :class:`voxray.RenderCancelled`. Ctrl-C stops any render without one (KeyboardInterrupt).
     preview : int
         Progressive rendering: a factor ``n > 1`` renders ``n`` times fewer pixels per axis with
         ``n`` times longer steps and upsamples the result (about ``n**3`` times faster), for frames
@@ -121,6 +125,7 @@ def render(
             background="scene" if background is BLACK else background, threads=threads,
             empty_space_skipping=empty_space_skipping, simd=simd, preview=preview,
             backend=None if backend == "auto" else backend,  # the scene's own, unless asked otherwise
+            cancel=cancel,
         )
     if isinstance(volume, (Volume, Layer)):
         items: list = [volume]
@@ -144,5 +149,5 @@ def render(
         layers, camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
         parallel=parallel, size=(512, 512) if size is None else size, background=background, threads=threads,
         empty_space_skipping=empty_space_skipping, simd=simd, overlap=overlap, world_crop=world_crop,
-        sample_distance=sample_distance, clip_planes=clip_planes, preview=preview, backend=backend,
+        sample_distance=sample_distance, clip_planes=clip_planes, preview=preview, backend=backend, cancel=cancel,
     )

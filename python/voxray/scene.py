@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 from ._atomic import write_text
-from ._engine import BACKENDS, MAX_IMAGE_SIDE, render_layers, scene_bounds
+from ._engine import BACKENDS, MAX_IMAGE_SIDE, CancelToken, render_layers, scene_bounds
 from ._paths import input_problem
 from .camera import Camera
 from .errors import VoxrayError
@@ -199,7 +199,8 @@ class Scene:
     def render(self, *, camera: Optional[Camera] = None, azimuth: Optional[float] = None, elevation: Optional[float] = None,
                roll: Optional[float] = None, zoom: Optional[float] = None, dolly: Optional[float] = None,
                size: Optional[Tuple[int, int]] = None, background: Any = "scene", threads: Optional[int] = None,
-               empty_space_skipping: bool = True, simd: bool = True, preview: int = 1, backend: Optional[str] = None) -> Image:
+               empty_space_skipping: bool = True, simd: bool = True, preview: int = 1, backend: Optional[str] = None,
+               cancel: Optional[CancelToken] = None) -> Image:
         """Renders the scene; keywords override the scene's view for this image only.
 
         Examples
@@ -223,7 +224,7 @@ class Scene:
             background=self.background if isinstance(background, str) and background == "scene" else background,
             threads=threads, empty_space_skipping=empty_space_skipping, simd=simd, overlap=self.overlap,
             world_crop=self.world_crop, sample_distance=self.sample_distance, clip_planes=self.clip_planes,
-            preview=preview, backend=backend or self.backend, **view,
+            preview=preview, backend=backend or self.backend, cancel=cancel, **view,
         )
 
     @property

@@ -16,6 +16,9 @@ pub enum Error {
     /// Render settings or property values out of their domain (image size, sample distance, ...).
     #[error("{field}: {message}")]
     Setting { field: String, message: String },
+    /// The render's [`crate::render::Cancel`] flag was set before the frame finished.
+    #[error("cancelled: the render was stopped before the image was finished")]
+    Cancelled,
 }
 
 impl Error {

@@ -213,6 +213,7 @@ pub fn in_layer(n: usize, e: Error) -> Error {
         Error::TransferFunction { field, message } => Error::tf(format!("layers[{n}].{field}"), message),
         Error::Setting { field, message } => Error::setting(format!("layers[{n}].{field}"), message),
         Error::Camera(m) => Error::Camera(m),
+        Error::Cancelled => Error::Cancelled,
     }
 }
 

@@ -1,10 +1,11 @@
 //! # voxray-cpu
 //! Runs voxray-core's [`PixelRenderer`] over the image on a rayon thread pool. All the maths is in
 //! the core; this crate only decides which thread renders which pixels. Each pixel is a pure
-//! function of the scene, so the image is the same bytes for any thread count.
+//! function of the scene, so the image is the same bytes for any thread count. A [`Cancel`] flag
+//! is checked before every tile, so a render stops within one tile's time of being cancelled.
 
 use rayon::prelude::*;
-use voxray_core::render::{with_pixel_renderer, PixelRenderer};
+use voxray_core::render::{with_pixel_renderer, Cancel, PixelRenderer};
 use voxray_core::scene::with_scene_renderer;
 use voxray_core::{Error, Layer, RenderSettings, Result, SceneOptions, Volume, VolumeProperty};
 
@@ -32,7 +33,18 @@ pub fn render(
     settings: &RenderSettings,
     threads: Option<usize>,
 ) -> Result<Image> {
-    on_threads(threads, || with_pixel_renderer(volume, property, settings, render_tiles))
+    render_cancellable(volume, property, settings, threads, &Cancel::new())
+}
+
+/// [`render`], stopping with [`Error::Cancelled`] once `cancel` is set.
+pub fn render_cancellable(
+    volume: &Volume<'_>,
+    property: &VolumeProperty,
+    settings: &RenderSettings,
+    threads: Option<usize>,
+    cancel: &Cancel,
+) -> Result<Image> {
+    on_threads(threads, || with_pixel_renderer(volume, property, settings, |r| render_tiles(r, cancel))?)
 }
 
 /// Renders a scene of several volumes (see `voxray_core::scene`) with `threads` worker threads.
@@ -42,7 +54,18 @@ pub fn render_scene(
     options: &SceneOptions,
     threads: Option<usize>,
 ) -> Result<Image> {
-    on_threads(threads, || with_scene_renderer(layers, settings, options, render_tiles))
+    render_scene_cancellable(layers, settings, options, threads, &Cancel::new())
+}
+
+/// [`render_scene`], stopping with [`Error::Cancelled`] once `cancel` is set.
+pub fn render_scene_cancellable(
+    layers: &[Layer<'_>],
+    settings: &RenderSettings,
+    options: &SceneOptions,
+    threads: Option<usize>,
+    cancel: &Cancel,
+) -> Result<Image> {
+    on_threads(threads, || with_scene_renderer(layers, settings, options, |r| render_tiles(r, cancel))?)
 }
 
 /// Runs `run` on rayon's global pool (`None`) or on a pool of `n` threads.
@@ -60,11 +83,12 @@ fn on_threads(threads: Option<usize>, run: impl FnOnce() -> Result<Image> + Send
     }
 }
 
-fn render_tiles(renderer: &dyn PixelRenderer) -> Image {
+fn render_tiles(renderer: &dyn PixelRenderer, cancel: &Cancel) -> Result<Image> {
+    cancel.check()?;
     let (width, height) = renderer.size();
     let mut rgba = vec![[0f32; 4]; width * height];
     if rgba.is_empty() {
-        return Image { width, height, rgba };
+        return Ok(Image { width, height, rgba });
     }
     // Each band of TILE rows is a task: its tiles are rendered one after another into a small
     // buffer and copied into the band's own rows of the image, so the image is the only
@@ -75,6 +99,9 @@ fn render_tiles(renderer: &dyn PixelRenderer) -> Image {
         let (y0, y1) = (band * TILE, ((band + 1) * TILE).min(height));
         let mut pixels = Vec::with_capacity(TILE * TILE);
         for x0 in (0..width).step_by(TILE) {
+            if cancel.is_cancelled() {
+                return;
+            }
             let x1 = (x0 + TILE).min(width);
             renderer.render_block(x0, y0, x1, y1, &mut pixels);
             for (row, chunk) in pixels.chunks(x1 - x0).enumerate() {
@@ -82,5 +109,7 @@ fn render_tiles(renderer: &dyn PixelRenderer) -> Image {
             }
         }
     });
-    Image { width, height, rgba }
+    // A tile skipped after the flag was set leaves its pixels transparent: never return them.
+    cancel.check()?;
+    Ok(Image { width, height, rgba })
 }

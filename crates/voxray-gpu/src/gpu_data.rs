@@ -27,6 +27,10 @@ pub struct Frame {
     pub visible_count: u32,
     pub scene_step: f32,
     pub visible: [[u32; 4]; 2],
+    /// The image row of the dispatch's first invocation: a frame is dispatched in bands of rows,
+    /// so that a cancelled render stops between bands.
+    pub row0: u32,
+    pub _pad: [u32; 3],
 }
 
 /// One volume as the shader sees it: placement, sampling, classification and shading. See
@@ -90,7 +94,7 @@ pub struct Layer {
     pub _pad: [u32; 2],
 }
 
-const _: () = assert!(std::mem::size_of::<Frame>() == 112);
+const _: () = assert!(std::mem::size_of::<Frame>() == 128);
 const _: () = assert!(std::mem::offset_of!(Frame, visible) == 80);
 const _: () = assert!(std::mem::size_of::<Layer>() == 352);
 const _: () = assert!(std::mem::offset_of!(Layer, blocks) == 320);

@@ -55,6 +55,8 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
         visible_count: 0,
         scene_step: step as f32,
         visible: [[0; 4]; 2],
+        row0: 0,
+        _pad: [0; 3],
     };
 
     let mut aux: Vec<[f32; 4]> = Vec::new();

@@ -16,6 +16,7 @@ use crate::Image;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use voxray_core::plan::{in_layer, TableSpec};
+use voxray_core::render::Cancel;
 use voxray_core::skip::MinMaxGrid;
 use voxray_core::{with_voxels, Classifier, Error, RenderSettings, Result, Volume, VolumeProperty};
 
@@ -264,7 +265,7 @@ impl GpuRenderer {
     /// Renders one image and waits for it: premultiplied RGBA, rows from the top, the same layout
     /// as `voxray_cpu::Image`.
     pub fn render(&mut self, volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings) -> Result<Image> {
-        let slot = self.submit(volume, property, settings)?;
+        let slot = self.submit(volume, property, settings, None)?;
         self.receive(slot)
     }
 
@@ -277,7 +278,7 @@ impl GpuRenderer {
         property: &VolumeProperty,
         settings: &RenderSettings,
     ) -> Result<Option<Image>> {
-        let slot = self.submit(volume, property, settings)?;
+        let slot = self.submit(volume, property, settings, None)?;
         let previous = 1 - slot;
         if self.slots[previous].as_ref().is_some_and(|s| s.pending.is_some()) {
             return self.receive(previous).map(Some);
@@ -464,7 +465,13 @@ impl GpuRenderer {
     }
 
     /// Prepares and submits one frame into an output slot; returns the slot.
-    fn submit(&mut self, volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings) -> Result<usize> {
+    fn submit(
+        &mut self,
+        volume: &Volume<'_>,
+        property: &VolumeProperty,
+        settings: &RenderSettings,
+        cancel: Option<&Cancel>,
+    ) -> Result<usize> {
         self.ctx.check_health()?;
         let mut prepared = prepare(volume, property, settings)?;
         self.frame += 1;
@@ -478,7 +485,16 @@ impl GpuRenderer {
         lut.placed[0].apply(&mut prepared.layer);
         self.smooth_labels(std::slice::from_mut(&mut prepared.layer), &[(volume, key, &prepared.lut_key)]);
         let pipeline = self.ctx.pipeline(PipelineKind::Volume(kind))?;
-        self.dispatch(&pipeline, &[(0, view)], &prepared.frame, &[prepared.layer], &prepared.aux, settings.width, settings.height)
+        self.dispatch(
+            &pipeline,
+            &[(0, view)],
+            &prepared.frame,
+            &[prepared.layer],
+            &prepared.aux,
+            settings.width,
+            settings.height,
+            cancel,
+        )
     }
 
     /// Uploads the frame's records, binds everything and submits the ray caster into a free
@@ -492,6 +508,7 @@ impl GpuRenderer {
         aux: &[[f32; 4]],
         width: usize,
         height: usize,
+        cancel: Option<&Cancel>,
     ) -> Result<usize> {
         let slot = self.slot(width, height)?;
         let Some(lut) = &self.lut else { return Err(gpu_error("no lookup table")) };
@@ -499,7 +516,6 @@ impl GpuRenderer {
         let ctx = self.ctx.clone();
         let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let frame_bytes = bytemuck::bytes_of(frame);
-        ctx.queue.write_buffer(&self.frame_buffer, 0, frame_bytes);
         let layer_bytes: &[u8] = bytemuck::cast_slice(layers);
         ctx.queue.write_buffer(&self.layers, 0, layer_bytes);
         self.aux.write(&ctx, bytemuck::cast_slice(aux));
@@ -524,16 +540,46 @@ impl GpuRenderer {
             layout: &pipeline.layout,
             entries: &entries,
         });
-        let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("voxray frame") });
-        {
-            let mut pass = encoder
-                .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("voxray ray caster"), timestamp_writes: None });
-            pass.set_pipeline(&pipeline.pipeline);
-            pass.set_bind_group(0, &bind_group, &[]);
-            pass.dispatch_workgroups((width as u32).div_ceil(8), (height as u32).div_ceil(8), 1);
+        // Without a cancel flag the frame is one dispatch. With one, it is bands of rows, one
+        // submission each, at most two in flight: the flag is checked between bands, so a
+        // cancelled frame stops within about two bands' time.
+        let rows_per_band = match cancel {
+            None => height.max(1),
+            Some(_) => band_rows(height),
+        };
+        let mut frame = *frame;
+        let mut previous: Option<wgpu::SubmissionIndex> = None;
+        let mut index = None;
+        for y0 in (0..height).step_by(rows_per_band) {
+            if cancel.is_some_and(Cancel::is_cancelled) {
+                if let Some(p) = previous {
+                    wait_for(&ctx, p)?;
+                }
+                return Err(Error::Cancelled);
+            }
+            let rows = rows_per_band.min(height - y0);
+            frame.row0 = y0 as u32;
+            ctx.queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame));
+            let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("voxray frame") });
+            {
+                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                    label: Some("voxray ray caster"),
+                    timestamp_writes: None,
+                });
+                pass.set_pipeline(&pipeline.pipeline);
+                pass.set_bind_group(0, &bind_group, &[]);
+                pass.dispatch_workgroups((width as u32).div_ceil(8), (rows as u32).div_ceil(8), 1);
+            }
+            if y0 + rows >= height {
+                encoder.copy_buffer_to_buffer(&out.output, 0, &out.staging, 0, out.output.size());
+            }
+            let submitted = ctx.queue.submit([encoder.finish()]);
+            if let Some(p) = previous.replace(submitted.clone()) {
+                wait_for(&ctx, p)?;
+            }
+            index = Some(submitted);
         }
-        encoder.copy_buffer_to_buffer(&out.output, 0, &out.staging, 0, out.output.size());
-        let index = ctx.queue.submit([encoder.finish()]);
+        let Some(index) = index else { return Err(gpu_error("an image with no rows")) };
         let result: MapResult = Arc::new(Mutex::new(None));
         let sink = result.clone();
         out.staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
@@ -582,6 +628,20 @@ impl GpuRenderer {
         ctx.check_health()?;
         Ok(Image { width: out.width, height: out.height, rgba })
     }
+}
+
+/// The rows of one band of a cancellable frame: an eighth of the image, rounded up to a whole
+/// number of workgroups (8 rows).
+fn band_rows(height: usize) -> usize {
+    height.div_ceil(8).next_multiple_of(8).max(8)
+}
+
+/// Waits until the GPU has finished submission `index`.
+fn wait_for(ctx: &GpuContext, index: wgpu::SubmissionIndex) -> Result<()> {
+    ctx.device
+        .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
+        .map(|_| ())
+        .map_err(|e| gpu_error(format!("waiting for a band of the frame failed on {}: {e}", ctx.adapter().name)))
 }
 
 impl SmoothPlacement {

@@ -2,13 +2,16 @@
 //! mapping only; argument coercion, defaults and docs live in the Python package.
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::Mutex;
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use numpy::{PyArray3, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 
+use voxray_core::render::Cancel;
 use voxray_core::skip::SkipCache;
 use voxray_core::transfer::{LabelTable, MissingLabel, Node, Piecewise};
 use voxray_core::voxel::{value_range, VoxelKind};
@@ -21,7 +24,10 @@ use voxray_gpu::{AdapterChoice, GpuContext, GpuRenderer};
 /// Maps a core error to `voxray.errors.VoxrayError` (a ValueError): the one place errors cross.
 fn to_py_err(py: Python<'_>, err: voxray_core::Error) -> PyErr {
     let message = err.to_string();
-    match py.import("voxray.errors").and_then(|m| m.getattr("VoxrayError")) {
+    // A cancelled frame is not bad input: its own class, so that callers that catch ValueError
+    // for bad input do not swallow a cancellation.
+    let class = if matches!(err, voxray_core::Error::Cancelled) { "RenderCancelled" } else { "VoxrayError" };
+    match py.import("voxray.errors").and_then(|m| m.getattr(class)) {
         Ok(cls) => match cls.cast_into::<PyType>() {
             Ok(cls) => PyErr::from_type(cls, message),
             Err(_) => pyo3::exceptions::PyValueError::new_err(message),
@@ -471,7 +477,7 @@ impl Layer {
 #[pyfunction]
 #[pyo3(signature = (
     layers, *, width, height, camera, overlap="mix", sample_distance=None, step_factor=1.0, clip_planes=Vec::new(),
-    world_crop=None, threads=None, empty_space_skipping=true, simd=true, engine="cpu"
+    world_crop=None, threads=None, empty_space_skipping=true, simd=true, engine="cpu", cancel=None
 ))]
 #[allow(clippy::too_many_arguments)]
 fn render_scene<'py>(
@@ -489,6 +495,7 @@ fn render_scene<'py>(
     empty_space_skipping: bool,
     simd: bool,
     engine: &str,
+    cancel: Option<PyRef<'py, CancelToken>>,
 ) -> PyResult<(Bound<'py, PyArray3<f32>>, String)> {
     let err = |e| to_py_err(py, e);
     let adapter = parse_enum(
@@ -537,28 +544,85 @@ fn render_scene<'py>(
         });
     }
     type Rendered = (Vec<[f32; 4]>, usize, usize, String);
-    let rendered = py
-        .detach(|| {
-            no_panic(|| -> voxray_core::Result<std::result::Result<Rendered, String>> {
-                let Some(choice) = adapter else {
-                    let image = voxray_cpu::render_scene(&core_layers, &settings, &options, threads)?;
-                    return Ok(Ok((image.rgba, image.width, image.height, "cpu".to_string())));
-                };
-                match with_gpu(choice, |gpu| gpu.render_scene(&core_layers, &settings, &options)) {
-                    Ok(result) => {
-                        let image = result?;
-                        Ok(Ok((image.rgba, image.width, image.height, format!("gpu: {}", gpu_name(choice)))))
-                    }
-                    Err(why) => Ok(Err(why)),
+    let token: Arc<Cancel> = cancel.map(|c| c.inner.clone()).unwrap_or_default();
+    let (layers_ref, settings_ref, options_ref, token_ref) = (&core_layers, &settings, &options, &*token);
+    let render = move || {
+        no_panic(|| -> voxray_core::Result<std::result::Result<Rendered, String>> {
+            let Some(choice) = adapter else {
+                let image = voxray_cpu::render_scene_cancellable(layers_ref, settings_ref, options_ref, threads, token_ref)?;
+                return Ok(Ok((image.rgba, image.width, image.height, "cpu".to_string())));
+            };
+            match with_gpu(choice, |gpu| gpu.render_scene_cancellable(layers_ref, settings_ref, options_ref, token_ref)) {
+                Ok(result) => {
+                    let image = result?;
+                    Ok(Ok((image.rgba, image.width, image.height, format!("gpu: {}", gpu_name(choice)))))
                 }
-            })
-        })?
-        .map_err(err)?;
+                Err(why) => Ok(Err(why)),
+            }
+        })
+    };
+    let (rendered, interrupted) = py.detach(|| {
+        std::thread::scope(|s| {
+            // Python runs signal handlers on the main thread between bytecodes, so a frame rendered
+            // with the GIL released would see Ctrl-C only when it ended. The frame renders on a
+            // worker instead, while this thread runs the handlers every few milliseconds; a handler
+            // that raises (KeyboardInterrupt, the CLI's SIGTERM exit) cancels the frame, and its
+            // exception is what the caller gets.
+            let (done, finished) = mpsc::channel::<()>();
+            let worker = s.spawn(move || {
+                let result = render();
+                let _ = done.send(());
+                result
+            });
+            let mut interrupted: Option<PyErr> = None;
+            while let Err(RecvTimeoutError::Timeout) = finished.recv_timeout(Duration::from_millis(10)) {
+                if interrupted.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        token.cancel();
+                        interrupted = Some(e);
+                    }
+                }
+            }
+            let joined = worker
+                .join()
+                .unwrap_or_else(|_| Err(PyRuntimeError::new_err("internal error in voxray (please report it): render thread")));
+            (joined, interrupted)
+        })
+    });
+    if let Some(e) = interrupted {
+        return Err(e);
+    }
+    let rendered = rendered?.map_err(err)?;
     let (rgba, width, height, used) = rendered.map_err(NoAdapterError::new_err)?;
     // The same allocation as f32s (same alignment, same bytes): numpy takes it over, no copy.
     let flat: Vec<f32> = bytemuck::allocation::cast_vec(rgba);
     let out = numpy::PyArray1::from_vec(py, flat);
     Ok((out.reshape([height, width, 4])?, used))
+}
+
+/// A flag that stops a render started with it (`render_scene(..., cancel=token)`) at its next tile
+/// (CPU) or row band (GPU), from any thread; the render then raises `voxray.errors.RenderCancelled`.
+#[pyclass(frozen, module = "voxray._core")]
+struct CancelToken {
+    inner: Arc<Cancel>,
+}
+
+#[pymethods]
+impl CancelToken {
+    #[new]
+    fn new() -> Self {
+        CancelToken { inner: Arc::new(Cancel::new()) }
+    }
+
+    /// Stops every render using this token; a token stays cancelled.
+    fn cancel(&self) {
+        self.inner.cancel();
+    }
+
+    #[getter]
+    fn cancelled(&self) -> bool {
+        self.inner.is_cancelled()
+    }
 }
 
 pyo3::create_exception!(
@@ -647,6 +711,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Volume>()?;
     m.add_class::<Camera>()?;
     m.add_class::<Layer>()?;
+    m.add_class::<CancelToken>()?;
     m.add_function(wrap_pyfunction!(render_scene, m)?)?;
     m.add_function(wrap_pyfunction!(gpu_adapters, m)?)?;
     m.add_function(wrap_pyfunction!(forget_gpu_volumes, m)?)?;

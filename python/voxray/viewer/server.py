@@ -56,6 +56,7 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
+from .._engine import CancelToken
 from ..errors import VoxrayError
 from .session import FAST_PIXELS, MAX_SIDE, Superseded, ViewerError, ViewerSession
 
@@ -347,9 +348,9 @@ class RenderJob:
     def __init__(self, spec: Any, *, quality: str, client: Optional[str], seq: Optional[int], key: Any):
         self.spec, self.quality, self.client, self.seq, self.key = spec, quality, client, seq, key
         self.done = threading.Event()
-        #: Set when the client has gone (its connection closed): a waiting frame is dropped, and a
-        #: running one will stop once the core can be cancelled (see run_render).
-        self.cancel = threading.Event()
+        #: Cancelled when the client has gone (its connection closed): a waiting frame is dropped,
+        #: and a running one stops at its next tile (see run_render).
+        self.cancel = CancelToken()
         self.result: Optional[Tuple[bytes, str, Dict[str, Any]]] = None
         self.error: Optional[BaseException] = None
 
@@ -361,12 +362,12 @@ class RenderJob:
 def run_render(session: ViewerSession, job: RenderJob) -> Tuple[bytes, str, Dict[str, Any]]:
     """Runs one frame for a request: the only place the server renders.
 
-    Cancellation hook: the core cannot be interrupted yet. When it can, pass ``job.cancel`` (set
-    by the worker whose client closed its connection) to the render here, checked per tile (CPU)
-    or per dispatch (GPU), and turn its "cancelled" error into ``job.finish(error=...)``; the queue
-    already skips frames cancelled before they start.
+    ``job.cancel`` (cancelled by the worker whose client closed its connection) goes to the core,
+    which checks it per tile (CPU) or per band of rows (GPU): a frame nobody waits for stops early
+    and raises :class:`voxray.RenderCancelled`, which the queue hands to the job as its error. The
+    queue also skips frames cancelled before they start.
     """
-    return session.render(job.spec, quality=job.quality, client=job.client, seq=job.seq)
+    return session.render(job.spec, quality=job.quality, client=job.client, seq=job.seq, cancel=job.cancel)
 
 
 class RenderQueue:
@@ -419,7 +420,7 @@ class RenderQueue:
                     self._waiting.clear()
                     return
                 _, job = self._waiting.popitem(last=False)
-            if job.cancel.is_set():  # its client has gone
+            if job.cancel.cancelled:  # its client has gone
                 job.finish(error=ViewerError("the client closed its connection"))
                 continue
             try:
@@ -915,7 +916,7 @@ class ViewerServer:
         first."""
         while not job.done.wait(0.1):
             if _peer_closed(sock):
-                job.cancel.set()
+                job.cancel.cancel()
                 return False
         return True
 

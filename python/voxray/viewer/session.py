@@ -33,7 +33,7 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .._engine import scene_bounds
+from .._engine import CancelToken, scene_bounds
 from ..camera import Camera
 from ..errors import VoxrayError
 from ..scene import Scene, SceneError, _SceneReader, parse_scene_text
@@ -441,14 +441,15 @@ class ViewerSession:
     # --- rendering --------------------------------------------------------------------------
 
     def render(self, spec: Mapping[str, Any], *, quality: str = "full", client: Optional[str] = None,
-               seq: Optional[int] = None) -> Tuple[bytes, str, Dict[str, Any]]:
+               seq: Optional[int] = None, cancel: Optional[CancelToken] = None) -> Tuple[bytes, str, Dict[str, Any]]:
         """Renders a scene dict; returns (encoded image, MIME type, metadata).
 
         ``quality="full"`` is the scene exactly as ``voxray render --scene`` renders it, as PNG.
         ``"fast"`` (while the pointer moves) is at most :data:`FAST_PIXELS` pixels with twice the
         sample distance, as JPEG (PNG with a transparent background). With ``client`` and ``seq``,
         a request that a newer one of the same client overtook before it started raises
-        :class:`Superseded` instead of rendering.
+        :class:`Superseded` instead of rendering. ``cancel`` stops the frame early
+        (:class:`voxray.RenderCancelled`).
         """
         if quality not in ("full", "fast"):
             raise ViewerError(f"quality={quality!r}; choose 'full' or 'fast'")
@@ -473,7 +474,7 @@ class ViewerSession:
                 raise Superseded(f"frame {seq} was superseded by frame {self._latest[client]}")
             t0 = time.perf_counter()
             try:
-                img = scene.render(**kwargs)
+                img = scene.render(cancel=cancel, **kwargs)
             except VoxrayError as exc:
                 raise ViewerError(str(exc)) from None
             ms = (time.perf_counter() - t0) * 1000.0

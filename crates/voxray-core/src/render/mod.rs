@@ -12,6 +12,7 @@
 //! `L` gets `1 - (1 - α)^(L/u)` for any `Δ` and any alignment. VTK's GPU mapper instead skips
 //! the entry sample and takes `L/Δ` full steps; the two agree when `L` is a multiple of `Δ`.
 
+pub mod cancel;
 pub mod classify;
 pub mod composite;
 pub mod extreme;
@@ -20,6 +21,8 @@ pub mod project;
 pub mod ray;
 pub mod samples;
 pub mod shade;
+
+pub use cancel::Cancel;
 
 use crate::camera::RayGenerator;
 use crate::error::Result;

@@ -105,5 +105,6 @@ fn zero_threads_is_an_error() {
     assert!(err.unwrap_err().to_string().contains("threads"));
 }
 
+mod cancel;
 mod scene;
 mod simd;

@@ -12,6 +12,7 @@ use crate::upload::{self, VolumeKey};
 use crate::Image;
 use std::collections::HashMap;
 use voxray_core::plan::{in_layer, ScenePlan, TableSpec};
+use voxray_core::render::Cancel;
 use voxray_core::scene::{Layer as SceneLayer, Overlap, SceneOptions};
 use voxray_core::voxel::Voxel;
 use voxray_core::{with_voxels, BlendMode, Error, Grid, RenderSettings, Rescale, Result, Volume, VoxelSlice};
@@ -57,15 +58,35 @@ impl GpuRenderer {
         settings: &RenderSettings,
         options: &SceneOptions,
     ) -> Result<Image> {
-        let slot = self.submit_scene(layers, settings, options)?;
+        let slot = self.submit_scene(layers, settings, options, None)?;
         self.receive(slot)
     }
 
-    fn submit_scene(&mut self, layers: &[SceneLayer<'_>], settings: &RenderSettings, options: &SceneOptions) -> Result<usize> {
+    /// [`GpuRenderer::render_scene`], stopping with `Error::Cancelled` between bands of rows once
+    /// `cancel` is set.
+    pub fn render_scene_cancellable(
+        &mut self,
+        layers: &[SceneLayer<'_>],
+        settings: &RenderSettings,
+        options: &SceneOptions,
+        cancel: &Cancel,
+    ) -> Result<Image> {
+        cancel.check()?;
+        let slot = self.submit_scene(layers, settings, options, Some(cancel))?;
+        self.receive(slot)
+    }
+
+    fn submit_scene(
+        &mut self,
+        layers: &[SceneLayer<'_>],
+        settings: &RenderSettings,
+        options: &SceneOptions,
+        cancel: Option<&Cancel>,
+    ) -> Result<usize> {
         let plan = ScenePlan::new(layers, settings, options, false)?;
         if let Some(only) = plan.single {
             let layer = &layers[only];
-            return self.submit(&layer.volume, &layer.property, &plan.settings[only]).map_err(|e| in_layer(only, e));
+            return self.submit(&layer.volume, &layer.property, &plan.settings[only], cancel).map_err(|e| in_layer(only, e));
         }
         let visible = &plan.visible;
         if layers.len() > MAX_LAYERS {
@@ -173,7 +194,7 @@ impl GpuRenderer {
         frame.scene_step = plan.step as f32;
         debug_assert!(records.iter().all(|r| r.mask_layer == NO_MASK || (r.mask_layer as usize) < layers.len()));
         let pipeline = self.ctx.pipeline(PipelineKind::Scene)?;
-        self.dispatch(&pipeline, &slots.textures, &frame, &records, &aux, settings.width, settings.height)
+        self.dispatch(&pipeline, &slots.textures, &frame, &records, &aux, settings.width, settings.height, cancel)
     }
 
     /// The hidden bits of a mask on the GPU (an R8Uint texture), built and uploaded once per

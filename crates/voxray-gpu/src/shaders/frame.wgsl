@@ -46,6 +46,11 @@ struct Frame {
     visible_count: u32,
     scene_step: f32,
     visible: array<vec4<u32>, 2>,
+    // The image row of this dispatch's first invocation (`gpu_data::Frame::row0`).
+    row0: u32,
+    _pad_0: u32,
+    _pad_1: u32,
+    _pad_2: u32,
 }
 
 // Keep in sync with `gpu_data::Layer`. All camera-dependent terms are computed on the host in

@@ -343,12 +343,14 @@ fn render_scene_pixel(ndc: vec2<f32>, dir: vec3<f32>) -> vec4<f32> {
 
 @compute @workgroup_size(8, 8, 1)
 fn main_scene(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if (gid.x >= frame.width || gid.y >= frame.height) {
+    // Bands of rows: `frame.row0` is the band's first row.
+    let px = vec2<u32>(gid.x, gid.y + frame.row0);
+    if (px.x >= frame.width || px.y >= frame.height) {
         return;
     }
     let ndc = vec2<f32>(
-        (f32(gid.x) + 0.5) / f32(frame.width) * 2.0 - 1.0,
-        1.0 - (f32(gid.y) + 0.5) / f32(frame.height) * 2.0,
+        (f32(px.x) + 0.5) / f32(frame.width) * 2.0 - 1.0,
+        1.0 - (f32(px.y) + 0.5) / f32(frame.height) * 2.0,
     );
-    out_rgba[gid.y * frame.width + gid.x] = render_scene_pixel(ndc, ray_direction(ndc));
+    out_rgba[px.y * frame.width + px.x] = render_scene_pixel(ndc, ray_direction(ndc));
 }

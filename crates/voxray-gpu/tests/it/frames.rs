@@ -224,3 +224,29 @@ fn adapters_are_listed_and_classified() {
         assert!(list.iter().any(|a| a.name == ctx.adapter().name));
     }
 }
+
+#[test]
+fn a_cancellable_frame_is_banded_into_the_same_image_and_stops_when_cancelled() {
+    use voxray_core::render::Cancel;
+    use voxray_core::{Error, Layer, SceneOptions};
+    let mut r = gpu_or_skip!();
+    let (data, dims) = volume_data();
+    let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
+    let property = property(1000.0);
+    // A height that is not a multiple of the band: the last band is partial.
+    let mut settings = settings(&volume, 40);
+    settings.height = 203;
+    let layers = [Layer::new(volume.clone(), property.clone())];
+    let options = SceneOptions::default();
+    let whole = r.render_scene(&layers, &settings, &options).expect("one dispatch");
+    let banded = r.render_scene_cancellable(&layers, &settings, &options, &Cancel::new()).expect("bands");
+    assert_eq!(whole.rgba, banded.rgba, "the bands tile the image exactly");
+
+    let cancelled = Cancel::new();
+    cancelled.cancel();
+    let stopped = r.render_scene_cancellable(&layers, &settings, &options, &cancelled);
+    assert!(matches!(stopped, Err(Error::Cancelled)), "{stopped:?}");
+    // The renderer is usable after a cancelled frame.
+    let again = r.render_scene(&layers, &settings, &options).expect("after a cancelled frame");
+    assert_eq!(whole.rgba, again.rgba);
+}

@@ -46,6 +46,8 @@ fn rust_records() -> Vec<RustRecord> {
                 visible_count,
                 scene_step,
                 visible,
+                row0,
+                _pad,
             }),
         },
         RustRecord {
