@@ -53,7 +53,9 @@ def test_headmr_metaimage(shared_data):
     assert img.origin == (0.0, 0.0, 0.0)  # header has no Offset: default
     np.testing.assert_array_equal(img.direction, np.eye(3))
     assert img.dtype == np.uint8
-    assert img.array.flags.c_contiguous and img.array.flags.owndata
+    # A detached raw MetaImage is memory-mapped (read-only), not copied out of ITK.
+    assert img.array.flags.c_contiguous and not img.array.flags.owndata and not img.array.flags.writeable
+    assert isinstance(img.array.base, np.memmap)
     assert (img.array.min(), img.array.max()) == (0, 255)
     assert np.unique(img.array).size == 255
     assert img.path == str(shared_data / "vtk-headmr" / "HeadMRVolume.mhd")

@@ -18,6 +18,7 @@ from .errors import ColorFileError, ImageReadError, VoxrayError, VoxrayWarning
 from .export import MeshReport, export_mesh, export_points
 from .image import Image
 from .layer import Layer, Mask
+from .multiscale import Multiscale, open
 from .presets import PRESETS, Preset, preset
 from .render import BLEND_MODES, render
 from .scene import Scene, SceneError, load_scene
@@ -47,6 +48,7 @@ __all__ = [
     "LabelTable",
     "Layer",
     "Mask",
+    "Multiscale",
     "OpacityTF",
     "PRESETS",
     "Preset",
@@ -60,6 +62,7 @@ __all__ = [
     "export_mesh",
     "export_points",
     "load_scene",
+    "open",
     "read",
     "render",
     "turntable",

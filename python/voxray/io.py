@@ -844,6 +844,85 @@ def check_input_path(path: PathLike, what: str = "file", *, folder_ok: bool = Tr
     return p
 
 
+def _raw_layout(path: str) -> Optional[Tuple[str, int, bool]]:
+    """(data file, byte offset of the voxels or -1 for "the last bytes", big-endian?) of a detached
+    MetaImage (``.mhd``) or NRRD (``.nhdr``) header whose voxels lie uncompressed in one file, or
+    None for any other layout (compressed, attached, file lists and patterns, NRRD line skips),
+    which SimpleITK reads instead."""
+    low = path.lower()
+    if low.endswith(".mhd"):
+        fields = _header_fields(path, "=")
+        if not fields or fields.get("compresseddata", "false").lower() == "true":
+            return None
+        name = fields.get("elementdatafile", "")
+        if not name or name.upper() in ("LOCAL", "LIST") or "%" in name or " " in name:
+            return None
+        skip = fields.get("headersize", "0")
+        msb = fields.get("binarydatabyteordermsb", fields.get("elementbyteordermsb", "false"))
+        big = msb.lower() == "true"
+    elif low.endswith(".nhdr"):
+        fields = _header_fields(path, ":")
+        if not fields or fields.get("encoding", "raw").lower() != "raw":
+            return None
+        name = fields.get("data file", fields.get("datafile", ""))
+        if not name or name.upper().startswith("LIST") or "%" in name or " " in name:
+            return None
+        if fields.get("line skip", fields.get("lineskip", "0")).strip() != "0":
+            return None
+        skip = fields.get("byte skip", fields.get("byteskip", "0"))
+        big = fields.get("endian", "little").lower() == "big"
+    else:
+        return None
+    try:
+        offset = int(skip)
+    except ValueError:
+        return None
+    if offset < -1:
+        return None
+    data = name if os.path.isabs(name) else os.path.join(os.path.dirname(os.path.abspath(path)), name)
+    return (data, offset, big) if os.path.isfile(data) else None
+
+
+def _memmap_raw(path: str) -> Optional[ImageData]:
+    """A detached raw ``.mhd``/``.nhdr`` volume with its voxels memory-mapped from the data file
+    (read-only; pages are read when the renderer touches them) instead of copied into memory,
+    or None where SimpleITK must read it (another layout, a header ITK refuses, several
+    components, 64-bit integers, which are narrowed, or a negative spacing, which ITK resolves).
+    The geometry and the voxel type are SimpleITK's reading of the header, so the volume is the
+    one :func:`read_image` would give through ITK, bit for bit (tested)."""
+    import SimpleITK as sitk
+
+    layout = _raw_layout(path)
+    if layout is None:
+        return None
+    reader = sitk.ImageFileReader()
+    reader.SetFileName(path)
+    try:
+        reader.ReadImageInformation()
+    except RuntimeError:
+        return None  # the ITK path gives the error
+    size = reader.GetSize()
+    dtype = _pixel_info()[0].get(reader.GetPixelID())
+    spacing = reader.GetSpacing()
+    if (reader.GetDimension() != 3 or reader.GetNumberOfComponents() != 1 or dtype is None or dtype.itemsize == 8
+            and dtype.kind in "iu" or not all(math.isfinite(s) and s > 0 for s in spacing)):
+        return None
+    _check_layout(path, 3, size, 1, reader.GetPixelID())
+    data_path, offset, big = layout
+    check_input_path(data_path, "data file", folder_ok=False)
+    need = int(np.prod(size, dtype=np.int64)) * dtype.itemsize
+    have = os.path.getsize(data_path)
+    if offset == -1:  # the voxels are the file's last bytes
+        offset = max(have - need, 0)
+    if have - offset < need:
+        raise ImageReadError(path, f"the header needs {need} bytes of voxel data, but its uncompressed data file "
+                                   f"{os.path.basename(data_path)} has only {max(have - offset, 0)}")
+    stored = dtype.newbyteorder(">" if big else "<") if dtype.itemsize > 1 else dtype
+    voxels = np.memmap(data_path, dtype=stored, mode="r", offset=offset, shape=tuple(int(n) for n in size[::-1]))
+    return ImageData(array=voxels, spacing=spacing, origin=reader.GetOrigin(),
+                     direction=np.asarray(reader.GetDirection(), dtype=np.float64).reshape(3, 3), path=path)
+
+
 def read_image(path: PathLike) -> ImageData:
     """Read a 3-D scalar volume with SimpleITK.
 
@@ -878,9 +957,13 @@ def read_image(path: PathLike) -> ImageData:
 
     Notes
     -----
-    The voxels are copied once out of SimpleITK's buffer
-    (``GetArrayFromImage``); the returned array owns its memory.  Peak memory
-    is about twice the volume size while reading.
+    A detached, uncompressed MetaImage (``.mhd`` + ``.raw``) or NRRD (``.nhdr``
+    + raw data file) is memory-mapped, not read: the array is a read-only
+    ``numpy.memmap`` of the data file (byte-swapped into memory only when the
+    file's byte order is not the machine's), whose pages are read when the
+    renderer touches them. Everything else is copied once out of SimpleITK's
+    buffer (``GetArrayFromImage``) into an array that owns its memory; peak
+    memory is then about twice the volume size while reading.
 
     VTK's ``headsq/quarter.nhdr`` style NRRD headers, which combine
     ``spacings`` with a ``space`` field (rejected by ITK), are read by ignoring
@@ -898,7 +981,15 @@ def read_image(path: PathLike) -> ImageData:
     >>> ct = read_image("dicom_folder/")                      # doctest: +SKIP
     """
     p = os.fspath(path)
-    return _from_sitk(_read_sitk(p), p)
+    return _memmapped(p) or _from_sitk(_read_sitk(p), p)
+
+
+def _memmapped(p: str) -> Optional[ImageData]:
+    """:func:`_memmap_raw` of an existing, safe input path (None for a folder or another format)."""
+    if not (p.lower().endswith(".mhd") or p.lower().endswith(".nhdr")) or not os.path.isfile(p):
+        return None
+    check_input_path(p, "image")
+    return _memmap_raw(p)
 
 
 # NIfTI ``datatype`` codes of the integer types whose scaled values SimpleITK hands over as float32
@@ -1000,6 +1091,9 @@ def _read_scaled(path: PathLike) -> Tuple[ImageData, Optional[Tuple[float, float
     import SimpleITK as sitk
 
     p = os.fspath(path)
+    mapped = _memmapped(p)
+    if mapped is not None:
+        return mapped, None
     img = _read_sitk(p)
     keys = set(img.GetMetaDataKeys()) if img.GetDimension() == 3 else set()
     if img.GetPixelID() == sitk.sitkFloat32 and {"scl_slope", "scl_inter", "datatype"} <= keys:

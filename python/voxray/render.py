@@ -9,6 +9,7 @@ from .camera import Camera
 from .errors import VoxrayError
 from .image import Image
 from .layer import BLEND_MODES, Layer, _drawing_keywords
+from .multiscale import Multiscale
 from .scene import Scene
 from .volume import Volume
 
@@ -48,9 +49,11 @@ def render(
 
     Parameters
     ----------
-    volume : Volume, Layer, list of Volume/Layer, or Scene
-        What to draw (see :func:`voxray.read`). Several volumes render as one scene, composited
-        sample by sample along each ray; a plain Volume in a list is drawn with the colouring
+    volume : Volume, Layer, Multiscale, list of them, or Scene
+        What to draw (see :func:`voxray.read`; :func:`voxray.open` gives a Multiscale, drawn at
+        its chosen level with a layer per channel: :meth:`voxray.multiscale.Multiscale.layers`).
+        Several volumes render as one scene, composited sample by sample along each ray; a plain
+        Volume in a list is drawn with the colouring
         keywords below, a :class:`voxray.Layer` with its own. A :class:`voxray.Scene` brings its
         own layers and view; keywords given here override its view.
     <drawing keywords>
@@ -122,7 +125,7 @@ def render(
             empty_space_skipping=empty_space_skipping, simd=simd, preview=preview,
             backend=None if backend == "auto" else backend,  # the scene's own, unless asked otherwise
         )
-    if isinstance(volume, (Volume, Layer)):
+    if isinstance(volume, (Volume, Layer, Multiscale)):
         items: list = [volume]
     elif isinstance(volume, (list, tuple)):
         items = list(volume)
@@ -130,7 +133,8 @@ def render(
             raise VoxrayError("render needs at least one volume; got an empty list")
     else:
         raise VoxrayError(
-            f"volume must be a voxray.Volume, a voxray.Layer, a list of them or a voxray.Scene, got {type(volume).__name__}"
+            f"volume must be a voxray.Volume, a voxray.Layer, a voxray.open(...) volume, a list of them or a voxray.Scene, "
+            f"got {type(volume).__name__}"
         )
     layers = []
     for n, item in enumerate(items):
@@ -138,8 +142,11 @@ def render(
             layers.append(item)
         elif isinstance(item, Volume):
             layers.append(Layer(item, **drawing))
+        elif isinstance(item, Multiscale):
+            layers.extend(item.layers(**drawing))
         else:
-            raise VoxrayError(f"item {n} of the list must be a voxray.Volume or voxray.Layer, got {type(item).__name__}")
+            raise VoxrayError(f"item {n} of the list must be a voxray.Volume, voxray.Layer or voxray.open(...) volume, "
+                              f"got {type(item).__name__}")
     return render_layers(
         layers, camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
         parallel=parallel, size=(512, 512) if size is None else size, background=background, threads=threads,

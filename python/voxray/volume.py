@@ -9,6 +9,7 @@ import numpy as np
 
 from . import _core
 from .errors import VoxrayError
+from .multiscale import materialize
 
 __all__ = ["Volume", "read", "SUPPORTED_DTYPES"]
 
@@ -40,10 +41,12 @@ class Volume:
 
     Parameters
     ----------
-    array : numpy.ndarray
+    array : numpy.ndarray, numpy.memmap, Dask array or Zarr array
         3D array of uint8, int8, uint16, int16, uint32, int32, float32 or float64, shape
-        ``(nz, ny, nx)``. It is referenced, not copied (a non-contiguous array is made contiguous
-        once). Values must be finite.
+        ``(nz, ny, nx)``. A numpy array (a ``np.memmap`` too) is referenced, not copied (a
+        non-contiguous array is made contiguous once); a Dask or Zarr array is read once into
+        one numpy array, chunk by chunk (see :func:`voxray.open` for volumes larger than
+        memory). Values must be finite.
     spacing : (sx, sy, sz)
         Distance between voxel centres along x, y, z.
     origin : (ox, oy, oz)
@@ -85,7 +88,7 @@ class Volume:
         rescale_slope: float = 1.0,
         rescale_intercept: float = 0.0,
     ):
-        arr = np.asarray(array)
+        arr = materialize(array, "the volume's array")
         if arr.ndim != 3:
             raise VoxrayError(f"a volume needs a 3D array (nz, ny, nx); got shape {arr.shape}")
         if arr.dtype.newbyteorder("=") not in SUPPORTED_DTYPES:
@@ -290,7 +293,9 @@ class Volume:
 
 
 def read(path: Union[str, "os.PathLike[str]"]) -> Volume:
-    """Reads a volume with SimpleITK: .mha/.mhd/.nrrd/.nii(.gz)/.vtk/... or a DICOM series folder.
+    """Reads a volume with SimpleITK: .mha/.mhd/.nrrd/.nii(.gz)/.vtk/... or a DICOM series folder;
+    or an OME-Zarr/Zarr store or URL (one channel, the finest level within 2 GiB: see
+    :func:`voxray.open` for the choices).
 
     Spacing, origin and direction are kept, and so is the voxel type. A NIfTI file of 8- or
     16-bit integers with a ``scl_slope``/``scl_inter`` keeps its integers, with the scaling as
@@ -307,7 +312,16 @@ def read(path: Union[str, "os.PathLike[str]"]) -> Volume:
     (dtype('uint8'), (2.208627462387085, 0.0))
     """
     from .io import _read_scaled
+    from .multiscale import is_zarr
 
+    if is_zarr(path):
+        from .multiscale import open as open_lazy
+
+        ms = open_lazy(path)
+        if len(ms.channels) > 1:
+            raise VoxrayError(f"{os.fspath(path)} has {len(ms.channels)} channels ({', '.join(ms.channels)}): read one with "
+                              "voxray.open(path, channel=...).volume(), or render them all with voxray.render(voxray.open(path))")
+        return ms.volume()
     image, rescale = _read_scaled(path)
     if rescale is None:
         return Volume._from_image_data(image)
