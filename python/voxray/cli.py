@@ -187,7 +187,11 @@ def info(
             return
     if input is None:
         raise _fail("give a volume file (or --gpu)")
+    from .multiscale import is_zarr
 
+    if is_zarr(input):
+        _pyramid_info(str(input))
+        return
     try:
         vol = voxray.read(input)
         names = {}
@@ -218,6 +222,63 @@ def info(
                 typer.echo(f"  {int(v):>6}  {c:>10}  {name}".rstrip())
         else:
             typer.echo(f"labels:    {len(values)} distinct integer values (more than --max-labels {max_labels}; not listed)")
+
+
+def _pyramid_info(source: str) -> None:
+    """The levels of a Zarr store (shapes, chunks, bytes, placement), its channels and labels,
+    from the metadata alone: no voxel is read."""
+    import voxray
+
+    try:
+        ms = voxray.open(source)
+    except (VoxrayError, FileNotFoundError) as exc:
+        raise _fail(exc) from None
+    fmt = lambda v: "(" + ", ".join(f"{x:g}" for x in v) + ")"  # noqa: E731
+    typer.echo(f"store:     {source}")
+    typer.echo(f"name:      {ms.name}")
+    typer.echo("axes:      " + ", ".join(f"{n} ({t}{', ' + u if u else ''})" for n, t, u in ms.axes))
+    typer.echo(f"type:      {ms.levels[0].dtype}")
+    if len(ms.channels) > 1:
+        typer.echo(f"channels:  {len(ms.channels)}: {', '.join(ms.channels)}")
+    if ms.time_points > 1:
+        typer.echo(f"time:      {ms.time_points} points")
+    typer.echo(f"levels:    {len(ms.levels)}")
+    for lv in ms.levels:
+        dims = " x ".join(map(str, lv.shape[::-1]))
+        chunks = " x ".join(map(str, lv.chunks[::-1]))
+        typer.echo(f"  {lv.index}: {dims:<22} chunks {chunks:<16} {lv.nbytes / 2**20:>10.2f} MiB per channel  "
+                   f"spacing {fmt(lv.spacing)}  origin {fmt(lv.origin)}")
+    for name, labels in ms.labels.items():
+        typer.echo(f"labels:    {name}: {len(labels.levels)} levels, finest "
+                   f"{' x '.join(map(str, labels.levels[0].shape[::-1]))} {labels.levels[0].dtype}")
+
+
+@app.command()
+def convert(
+    input: Path = typer.Argument(..., help="Any volume voxray reads (file, DICOM folder, Zarr store)."),
+    output: Path = typer.Option(..., "-o", "--output", help="The OME-Zarr store to write (OUT.ome.zarr)."),
+    chunks: int = typer.Option(128, "--chunks", help="Chunk side in voxels (cubes)."),
+    levels: Optional[int] = typer.Option(None, "--levels", help="Number of levels (default: until one chunk holds the coarsest)."),
+    labels: bool = typer.Option(False, "--labels", help="A label volume: coarser levels by the most frequent id, not the mean."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing store (once the new one is complete)."),
+) -> None:
+    """Write INPUT as an OME-Zarr pyramid (NGFF 0.4), level by level, atomically."""
+    from .convert import convert as convert_volume
+
+    try:
+        with typer.progressbar(length=1, label="converting", file=sys.stderr) as bar:
+            last = [0]
+
+            def step(done: int, total: int) -> None:
+                bar.length = total
+                bar.update(done - last[0])
+                last[0] = done
+
+            convert_volume(str(input), output, chunks=chunks, levels=levels, labels=labels, overwrite=overwrite,
+                           progress=step)
+    except (VoxrayError, FileNotFoundError) as exc:
+        raise _fail(exc) from None
+    typer.echo(f"wrote {output}")
 
 
 # --- voxray export points|mesh, voxray turntable (python/voxray/export.py, turntable.py) -------
