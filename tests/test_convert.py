@@ -131,3 +131,15 @@ def test_cli_convert_info_render(tmp_path, shared_data):
     again = run("convert", src, "-o", out)
     assert again.exit_code == 2 and "exists" in again.output
     np.testing.assert_array_equal(voxray.read(out).array, voxray.read(src).array)
+    # voxray render of the store at level 0 is the in-memory image (colours over the coarsest
+    # level's range, the default of a frame).
+    png = tmp_path / "ct.png"
+    drawn = run("render", out, "-o", png, "--size", "48x40", "--level", "0", "--azimuth", "30", "--zoom", "2")
+    assert drawn.exit_code == 0, drawn.output
+    want = voxray.render(voxray.read(src), cmap="gray", range=voxray.open(out).range, size=(48, 40), azimuth=30, zoom=2)
+    from PIL import Image as PILImage
+
+    with PILImage.open(png) as im:
+        np.testing.assert_array_equal(np.asarray(im), np.asarray(want))
+    refused = run("render", src, "-o", png, "--level", "1")
+    assert refused.exit_code == 2 and "--level" in refused.output

@@ -114,18 +114,34 @@ def test_ngff04_levels_geometry_and_labels(tmp_path):
 
 
 def test_ngff04_render_equals_in_memory_volume(tmp_path):
-    ms = voxray.open(write_v04(tmp_path / "img.ome.zarr"))
+    ms = voxray.open(write_v04(tmp_path / "img.ome.zarr"), level=0)
     mem = voxray.Volume(A0, spacing=SCALES[0][::-1], origin=SHIFTS[0][::-1])
-    want = np.asarray(voxray.render(mem, cmap="viridis", **SMALL))
+    want = np.asarray(voxray.render(mem, cmap="viridis", range=(0, 999), **SMALL))
     assert want[..., 3].any()
-    np.testing.assert_array_equal(np.asarray(voxray.render(ms, cmap="viridis", **SMALL)), want)
+    np.testing.assert_array_equal(np.asarray(voxray.render(ms, cmap="viridis", range=(0, 999), **SMALL)), want)
+    assert ms.last_frame["level"] == 0
+    # Without a range a frame colours over the coarsest level's value range (stable as bricks
+    # come and go); a whole level read with Multiscale.layers colours over its own.
+    lo, hi = float(A1.min()), float(A1.max())
+    np.testing.assert_array_equal(np.asarray(voxray.render(ms, cmap="viridis", **SMALL)),
+                                  np.asarray(voxray.render(mem, cmap="viridis", range=(lo, hi), **SMALL)))
+    np.testing.assert_array_equal(np.asarray(voxray.render(ms.layers(0, cmap="viridis"), **SMALL)),
+                                  np.asarray(voxray.render(mem, cmap="viridis", **SMALL)))
     # read() of the store is the finest level.
     np.testing.assert_array_equal(voxray.read(tmp_path / "img.ome.zarr").array, A0)
     # The label image renders with its own colours by default.
     labels = voxray.LabelTable({1: (255, 0, 0), 2: (0, 255, 0)}, scale=255).set_opacity(1, 128 / 255)
     want = np.asarray(voxray.render(voxray.Volume((A0 % 3).astype(np.uint8), spacing=SCALES[0][::-1],
                                                   origin=SHIFTS[0][::-1]), labels=labels, **SMALL))
-    np.testing.assert_array_equal(np.asarray(voxray.render(ms.labels["cells"], **SMALL)), want)
+    np.testing.assert_array_equal(np.asarray(voxray.render(ms.labels["cells"].layers(0), **SMALL)), want)
+    # Unpinned, this view draws level 1 (a pixel is wider than level 1's smallest spacing): the
+    # image of level 1 in memory under the same camera (the reset camera of level 0's bounds).
+    free = voxray.open(tmp_path / "img.ome.zarr")
+    got = voxray.render(free, cmap="viridis", range=(0, 999), **SMALL)
+    assert free.last_frame["level"] == 1
+    level1 = voxray.Volume(A1, spacing=SCALES[1][::-1], origin=SHIFTS[1][::-1])
+    np.testing.assert_array_equal(np.asarray(got), np.asarray(voxray.render(level1, cmap="viridis", range=(0, 999),
+                                                                            camera=got.camera, size=SMALL["size"])))
 
 
 def test_ngff05_time_and_channels_as_layers(tmp_path):

@@ -89,6 +89,8 @@ def render(
     background: str = typer.Option("0,0,0", "--background", help="R,G,B in [0,1], #rrggbb, or 'none' for transparent."),
     threads: Optional[int] = typer.Option(None, "--threads", help="Worker threads (default: all cores)."),
     backend: str = typer.Option("auto", "--backend", help="auto (a hardware GPU, else the CPU) | cpu | gpu | gpu-software"),
+    level: Optional[int] = typer.Option(None, "--level", help="Zarr/OME-Zarr input: draw this level (0 = finest) instead of the one whose voxels are about a pixel."),
+    memory_limit: str = typer.Option("2GiB", "--memory-limit", help="Zarr/OME-Zarr input: bytes for the bricks in view and their cache."),
 ) -> None:
     """Render INPUT (or a --scene file of several volumes) to a PNG."""
     if scene is not None:
@@ -111,8 +113,13 @@ def render(
         v = _floats(text, 6, "--clip-plane")
         planes.append((v[:3], v[3:]))
     bg = _background(background)
+    from .multiscale import is_zarr
+
+    if level is not None and not is_zarr(input):
+        raise _fail("--level picks a level of a Zarr/OME-Zarr store; this input has one")
     try:
-        vol = voxray.read(input)
+        # A Zarr store is opened lazily: the frame reads its level's bricks in view.
+        vol = voxray.open(input, level=level, memory_limit=memory_limit) if is_zarr(input) else voxray.read(input)
         kwargs: dict = {}
         if labels is not None:
             kwargs["labels"] = _label_table(labels, label_opacity)

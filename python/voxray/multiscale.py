@@ -17,7 +17,7 @@ import math
 import os
 import re
 from dataclasses import dataclass
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -182,7 +182,7 @@ class Multiscale:
     def __init__(self, *, name: str, source: str, levels: Sequence[Level], axes: Sequence[Tuple[str, str, str]],
                  channels: Sequence[str], channel_colors: Sequence[Optional[Tuple[float, float, float]]],
                  channel_windows: Sequence[Optional[Tuple[float, float]]], time: Optional[int],
-                 channel: Union[int, str, None], level: Optional[int], memory_limit: int,
+                 channel: Union[int, str, None], level: Optional[int], memory_limit: int, lod_bias: float = 0.0,
                  labels: Optional[Dict[str, "Multiscale"]] = None, label_table: Any = None):
         self.name = name
         self.source = source
@@ -192,6 +192,15 @@ class Multiscale:
         self._channel_colors = tuple(channel_colors)
         self._channel_windows = tuple(channel_windows)
         self.memory_limit = memory_limit
+        try:
+            self.lod_bias = float(lod_bias)
+        except (TypeError, ValueError):
+            self.lod_bias = math.nan
+        if not math.isfinite(self.lod_bias):
+            raise VoxrayError(f"lod_bias={lod_bias!r} must be a finite number (levels of 2x)")
+        self._frames: Any = None  # outofcore.FrameVolumes, made by the first frame
+        self._ranges: Dict[int, Tuple[float, float]] = {}
+        self.last_frame: Optional[Dict[str, Any]] = None
         self.labels: Dict[str, Multiscale] = dict(labels or {})
         self.label_table = label_table
         types = [t for _, t, _ in self.axes]
@@ -324,35 +333,91 @@ class Multiscale:
         return Volume(voxels, spacing=lv.spacing, origin=lv.origin, name=name)
 
     def layers(self, level: Optional[int] = None, *, channel: Union[int, str, None] = None, **drawing: Any) -> List[Any]:
-        """The drawn channels of one level as :class:`voxray.Layer` s on the same grid (one per
-        channel, mixed sample by sample), each read once.
+        """The drawn channels of one level, read whole, as :class:`voxray.Layer` s on the same grid
+        (one per channel, mixed sample by sample). :func:`voxray.render` instead reads only the
+        bricks in view (:meth:`frame_layers`).
 
         ``drawing`` (the keywords of :class:`voxray.Layer`) applies to every channel. Without a
         colouring keyword a channel gets its ``omero`` colour as a ramp from black over its
         window (else its value range) with a matching opacity ramp, and a label image its
         :attr:`label_table`.
         """
+        channels = self._drawn_channels(channel)
+        chosen = self.pick_level(level, channels=len(channels))
+        return [self._layer(self.volume(chosen, channel=c), c, len(channels), drawing, lambda: None) for c in channels]
+
+    def frame_layers(self, camera: Any, width: int, height: int, **drawing: Any) -> List[Any]:
+        """The layers of one frame seen by ``camera`` at ``width`` x ``height`` pixels: the level
+        whose voxel projects to about one pixel (:attr:`lod_bias`; :attr:`level` pins one), only
+        the bricks in view read (through the brick cache), one layer per drawn channel; see
+        :mod:`voxray.outofcore`. :attr:`last_frame` says what was drawn and read.
+
+        Without ``range`` or a colour function, a continuous channel is coloured over its
+        ``omero`` window, else over the value range of the coarsest level (read once), so that the
+        colours do not change with the bricks in view.
+        """
+        from .outofcore import FrameVolumes, plan_frame
+
+        channels = self._drawn_channels(None)
+        plan = plan_frame(self, camera, width, height, lod_bias=self.lod_bias, channels=len(channels))
+        if self._frames is None:
+            self._frames = FrameVolumes(self)
+        self._frames.last_reads = 0
+        out = []
+        for c in channels:
+            vol = self._frames.volume(plan, c)
+            out.append(self._layer(vol, c, len(channels), drawing, lambda c=c: self._value_range(c)))
+        lv = self.levels[plan.level]
+        self.last_frame = dict(level=plan.level, bricks=len(plan.bricks), bricks_total=math.prod(
+            -(-n // c) for n, c in zip(lv.shape, lv.chunks)), bricks_read=self._frames.last_reads,
+            bytes_in_view=plan.nbytes * len(channels), cache_bytes=self._frames.cache.nbytes)
+        return out
+
+    @property
+    def range(self) -> Tuple[float, float]:
+        """(min, max) of the drawn channels' coarsest level (read once): the default colour range
+        of a frame (see :meth:`frame_layers`).
+
+        Examples
+        --------
+        >>> import dask.array as da, voxray
+        >>> voxray.open(da.arange(24, dtype="uint8", chunks=5).reshape(2, 3, 4)).range
+        (0.0, 23.0)
+        """
+        ranges = [self._value_range(c) for c in self._drawn_channels(None)]
+        return (min(r[0] for r in ranges), max(r[1] for r in ranges))
+
+    def _value_range(self, channel: int) -> Tuple[float, float]:
+        """The value range of a channel's coarsest level (the default colour range of frames)."""
+        if channel not in self._ranges:
+            coarsest = materialize(self.array(len(self.levels) - 1, channel=channel), f"{self.source} coarsest level")
+            self._ranges[channel] = (float(coarsest.min()), float(coarsest.max()))
+        return self._ranges[channel]
+
+    def _layer(self, vol: Any, c: int, nchannels: int, drawing: Dict[str, Any],
+               default_range: Callable[[], Optional[Tuple[float, float]]]) -> Any:
+        """The layer of channel ``c`` read into ``vol``; ``default_range()`` gives the colour range
+        when the drawing keywords give none (None: the volume's range)."""
         from .layer import Layer
         from .transfer import ColorTF, OpacityTF
 
-        channels = self._drawn_channels(channel)
-        chosen = self.pick_level(level, channels=len(channels))
+        kwargs = dict(drawing)
         colouring = any(drawing.get(k) is not None for k in ("labels", "cmap", "color", "opacity"))
-        out = []
-        for c in channels:
-            vol = self.volume(chosen, channel=c)
-            kwargs = dict(drawing)
-            if not colouring and self.label_table is not None:
-                kwargs["labels"] = self.label_table
-            elif not colouring and (len(channels) > 1 or self._channel_colors[c] is not None):
-                lo, hi = self._channel_windows[c] or vol.range
-                if not hi > lo:
-                    hi = lo + 1.0
-                rgb = self._channel_colors[c] or (1.0, 1.0, 1.0)
-                kwargs["color"] = ColorTF([(lo, 0.0, 0.0, 0.0), (hi, *rgb)])
-                kwargs["opacity"] = OpacityTF.ramp(lo, hi)
-            out.append(Layer(vol, **kwargs))
-        return out
+        if not colouring and self.label_table is not None:
+            kwargs["labels"] = self.label_table
+        elif not colouring and (nchannels > 1 or self._channel_colors[c] is not None):
+            lo, hi = self._channel_windows[c] or default_range() or vol.range
+            if not hi > lo:
+                hi = lo + 1.0
+            rgb = self._channel_colors[c] or (1.0, 1.0, 1.0)
+            kwargs["color"] = ColorTF([(lo, 0.0, 0.0, 0.0), (hi, *rgb)])
+            kwargs["opacity"] = OpacityTF.ramp(lo, hi)
+        elif kwargs.get("labels") is None and kwargs.get("range") is None and kwargs.get("color") is None:
+            fixed = default_range()
+            if fixed is not None:
+                lo, hi = fixed
+                kwargs["range"] = (lo, hi if hi > lo else lo + 1.0)
+        return Layer(vol, **kwargs)
 
     def __repr__(self) -> str:
         lv = self.levels[0]
@@ -430,6 +495,7 @@ def open(
     time: Optional[int] = None,
     channel: Union[int, str, None] = None,
     memory_limit: Union[int, str] = DEFAULT_MEMORY_LIMIT,
+    lod_bias: float = 0.0,
     timeout: float = DEFAULT_TIMEOUT,
 ) -> Multiscale:
     """Opens a volume lazily: its metadata now, its voxels when a level is drawn.
@@ -451,7 +517,13 @@ def open(
         Draw only this channel (index or ``omero`` label); default every channel, each a layer of
         one scene.
     memory_limit : int or str
-        The bytes a drawn level may take (``"2GiB"``, ``"512MB"``, an int).
+        The bytes a drawn level may take (``"2GiB"``, ``"512MB"``, an int). A frame of
+        :func:`voxray.render` keeps the bricks in view within half of it and its brick cache
+        within the other half.
+    lod_bias : float
+        Level choice of a frame, in levels of 2x: a frame draws the coarsest level whose voxel
+        spans at most ``2**lod_bias`` pixels where the volume is nearest (0: about one pixel;
+        1: twice coarser, faster; -1: finer than the pixels).
     timeout : float
         Seconds a network read may wait (connecting, and between bytes) before it fails.
 
@@ -470,7 +542,7 @@ def open(
     timeout = float(timeout)
     if not (math.isfinite(timeout) and timeout > 0):
         raise VoxrayError(f"timeout={timeout!r} must be a positive number of seconds")
-    choices = dict(level=level, time=time, channel=channel, memory_limit=limit)
+    choices = dict(level=level, time=time, channel=channel, memory_limit=limit, lod_bias=lod_bias)
     if _is_lazy(source) and hasattr(source, "shape") and hasattr(source, "dtype"):
         return _from_arrays(source, "the array", **choices)
     if isinstance(source, (str, os.PathLike)):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Iterable, Optional, Sequence, Tuple, Union
 
-from ._engine import BACKENDS, gpu_adapters, render_layers, scene_bounds
+from ._engine import BACKENDS, _size, gpu_adapters, render_layers, scene_bounds
 from .camera import Camera
 from .errors import VoxrayError
 from .image import Image
@@ -16,6 +16,17 @@ from .volume import Volume
 # BACKENDS, gpu_adapters, render_layers and scene_bounds live in voxray._engine (under this module
 # and voxray.scene alike) and stay importable from here.
 __all__ = ["render", "render_layers", "BLEND_MODES", "BACKENDS", "gpu_adapters", "scene_bounds"]
+
+class _Box:
+    """The finest level's bounds of a multiscale volume, as :func:`scene_bounds` reads a layer's."""
+
+    visible = True
+
+    def __init__(self, ms: Multiscale):
+        from .outofcore import _level_bounds
+
+        self.bounds = _level_bounds(ms.levels[0])
+
 
 #: The default background. Compared by identity: a Scene keeps its own background unless one is given.
 BLACK = (0.0, 0.0, 0.0)
@@ -136,6 +147,21 @@ def render(
             f"volume must be a voxray.Volume, a voxray.Layer, a voxray.open(...) volume, a list of them or a voxray.Scene, "
             f"got {type(volume).__name__}"
         )
+    if any(isinstance(item, Multiscale) for item in items):
+        # A frame of a multiscale volume reads the level and the bricks its camera sees, so the
+        # camera comes first: VTK's reset camera on the finest levels' bounds (stable when the
+        # level changes), then the orbit keywords, which render_layers must not apply again.
+        width, height = _size((512, 512) if size is None else size)
+        bounds = scene_bounds([item for item in items if isinstance(item, Layer)] +
+                              [_Box(item) for item in items if isinstance(item, Multiscale)])
+        if camera is None:
+            camera = Camera.looking_at(bounds, aspect=width / height, azimuth=azimuth, elevation=elevation, roll=roll,
+                                       zoom=zoom, dolly=dolly, parallel=parallel)
+        else:
+            camera = camera.copy().orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
+        azimuth, elevation, roll, zoom, dolly = 0.0, 0.0, 0.0, 1.0, 1.0
+        if isinstance(preview, int) and preview > 1:
+            width, height = max(1, -(-width // preview)), max(1, -(-height // preview))
     layers = []
     for n, item in enumerate(items):
         if isinstance(item, Layer):
@@ -143,7 +169,7 @@ def render(
         elif isinstance(item, Volume):
             layers.append(Layer(item, **drawing))
         elif isinstance(item, Multiscale):
-            layers.extend(item.layers(**drawing))
+            layers.extend(item.frame_layers(camera, width, height, **drawing))
         else:
             raise VoxrayError(f"item {n} of the list must be a voxray.Volume, voxray.Layer or voxray.open(...) volume, "
                               f"got {type(item).__name__}")

@@ -1,0 +1,269 @@
+"""Output-sensitive rendering of a :class:`~voxray.multiscale.Multiscale`: per frame, the level
+whose voxel projects to about one pixel, and only the chunk-aligned bricks the view can reach,
+through an LRU brick cache with a byte budget; then the existing engine, on its own sample grid.
+
+A frame draws **one level for the whole volume** (per-brick levels are not done). The bricks it
+needs are those whose box, grown by an apron of two voxels (a trilinear sample reads the voxel
+after its cell; a gradient one more), meets the view frustum: a ray stays inside the frustum, so
+every voxel any ray of the image reads lies in those bricks. They are copied into a zero-filled
+array of the level's full shape, whose untouched pages the operating system never allocates
+(they read as its shared zero page), and the engine renders that array as it renders any volume:
+the samples are anchored on the level's own box, so the image is the in-memory render of that
+level, bit for bit (tested), while memory holds only the bricks in view.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .errors import VoxrayError
+
+__all__ = ["BrickCache", "FramePlan", "plan_frame", "choose_level", "visible_bricks"]
+
+#: Voxels around a brick that a ray inside the frustum may read for a sample outside it.
+APRON = 2
+
+Brick = Tuple[int, int, int]  # the brick's index along (z, y, x)
+
+
+class BrickCache:
+    """An LRU cache of bricks (numpy arrays) with a byte budget: the least recently used bricks
+    are dropped when a new one would exceed it. ``misses`` counts the bricks read from the store.
+
+    Examples
+    --------
+    >>> cache = BrickCache(16)
+    >>> a = cache.get(("l", 0), lambda: np.zeros(8, np.uint8))
+    >>> b = cache.get(("l", 1), lambda: np.zeros(8, np.uint8))
+    >>> c = cache.get(("l", 2), lambda: np.zeros(8, np.uint8))  # drops ("l", 0)
+    >>> cache.misses, cache.nbytes, ("l", 0) in cache
+    (3, 16, False)
+    """
+
+    def __init__(self, budget: int):
+        self.budget = int(budget)
+        self._bricks: "OrderedDict[Any, np.ndarray]" = OrderedDict()
+        self.nbytes = 0
+        self.misses = 0
+
+    def __contains__(self, key: Any) -> bool:
+        return key in self._bricks
+
+    def get(self, key: Any, read: Any) -> np.ndarray:
+        """The brick under ``key``, from the cache (now the most recently used) or ``read()``."""
+        brick = self.lookup(key)
+        if brick is None:
+            brick = np.ascontiguousarray(read())
+            self.misses += 1
+            self.put(key, brick)
+        return brick
+
+    def lookup(self, key: Any) -> Optional[np.ndarray]:
+        """The brick under ``key`` (now the most recently used), or None."""
+        brick = self._bricks.get(key)
+        if brick is not None:
+            self._bricks.move_to_end(key)
+        return brick
+
+    def put(self, key: Any, brick: np.ndarray) -> None:
+        """Keeps ``brick``, dropping the least recently used ones beyond the budget (a brick
+        larger than the whole budget is not kept)."""
+        if key in self._bricks:
+            self.nbytes -= self._bricks.pop(key).nbytes
+        while self._bricks and self.nbytes + brick.nbytes > self.budget:
+            _, old = self._bricks.popitem(last=False)
+            self.nbytes -= old.nbytes
+        if brick.nbytes <= self.budget:
+            self._bricks[key] = brick
+            self.nbytes += brick.nbytes
+
+
+def _frame_axes(camera: Any) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(eye, forward, right, up) of a camera, unit vectors (the core's camera frame)."""
+    eye = np.asarray(camera.position, dtype=np.float64)
+    forward = np.asarray(camera.focal_point, dtype=np.float64) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(camera.view_up, dtype=np.float64))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    return eye, forward, right, up
+
+
+def _pixel_size(camera: Any, height: int, depth: float) -> float:
+    """World size of one pixel at ``depth`` in front of the camera."""
+    if camera.parallel_projection:
+        return 2.0 * camera.parallel_scale / height
+    return 2.0 * math.tan(math.radians(camera.view_angle) / 2.0) * max(depth, 0.0) / height
+
+
+def _nearest_depth(camera: Any, bounds: Sequence[float]) -> float:
+    """Depth (along the view direction) of the nearest point of the box in front of the camera:
+    where the finest detail of the image is."""
+    eye, forward, _, _ = _frame_axes(camera)
+    corners = np.array(list(itertools.product(bounds[0:2], bounds[2:4], bounds[4:6])))
+    lo, hi = np.asarray(bounds[0::2]), np.asarray(bounds[1::2])
+    if np.all(eye >= lo) and np.all(eye <= hi):
+        return 0.0
+    return float(max(((corners - eye) @ forward).min(), 0.0))
+
+
+def choose_level(ms: Any, camera: Any, width: int, height: int, *, lod_bias: float = 0.0) -> int:
+    """The coarsest level whose smallest voxel spacing, at the nearest point of the volume, is at
+    most ``2**lod_bias`` pixels (0 when even level 0's voxels are bigger): a positive bias trades
+    quality for speed, a negative one samples finer than the pixels."""
+    bounds = _level_bounds(ms.levels[0])
+    pixel = _pixel_size(camera, height, _nearest_depth(camera, bounds)) * 2.0 ** float(lod_bias)
+    chosen = 0
+    for lv in ms.levels:
+        if min(lv.spacing) <= pixel * (1 + 1e-9):
+            chosen = lv.index
+    return chosen
+
+
+def _level_bounds(lv: Any) -> Tuple[float, ...]:
+    out: List[float] = []
+    for axis in range(3):
+        n = lv.shape[2 - axis]
+        out += [lv.origin[axis], lv.origin[axis] + (n - 1) * lv.spacing[axis]]
+    return tuple(out)
+
+
+def _brick_boxes(lv: Any) -> Tuple[List[Brick], np.ndarray]:
+    """Every brick of a level (indices along z, y, x) and its voxel index box ``(z0, z1, y0, y1,
+    x0, x1)``, ends exclusive."""
+    counts = [-(-n // c) for n, c in zip(lv.shape, lv.chunks)]
+    bricks = list(itertools.product(*(range(c) for c in counts)))
+    starts = np.array(bricks, dtype=np.int64).reshape(-1, 3) * np.asarray(lv.chunks)
+    ends = np.minimum(starts + np.asarray(lv.chunks), np.asarray(lv.shape))
+    return bricks, np.stack([starts[:, 0], ends[:, 0], starts[:, 1], ends[:, 1], starts[:, 2], ends[:, 2]], axis=1)
+
+
+def visible_bricks(lv: Any, camera: Any, width: int, height: int) -> List[Brick]:
+    """The bricks of level ``lv`` whose box grown by :data:`APRON` voxels meets the view frustum
+    (the half-space in front of a perspective camera, within the image's four side planes)."""
+    bricks, boxes = _brick_boxes(lv)
+    spacing = np.asarray(lv.spacing)[::-1]  # z, y, x
+    origin = np.asarray(lv.origin)[::-1]
+    lo = (np.maximum(boxes[:, 0::2] - APRON, 0)) * spacing + origin  # world z, y, x of the first voxel
+    hi = (np.minimum(boxes[:, 1::2] - 1 + APRON, np.asarray(lv.shape) - 1)) * spacing + origin
+    # The 8 corners of every box, world (x, y, z).
+    corners = np.stack([np.stack([np.where(c[2], hi[:, 2], lo[:, 2]), np.where(c[1], hi[:, 1], lo[:, 1]),
+                                  np.where(c[0], hi[:, 0], lo[:, 0])], axis=1)
+                        for c in itertools.product((0, 1), repeat=3)], axis=1)  # (bricks, 8, 3)
+    eye, forward, right, up = _frame_axes(camera)
+    rel = corners - eye
+    depth, x, y = rel @ forward, rel @ right, rel @ up
+    if camera.parallel_projection:
+        half_h = camera.parallel_scale
+        half_w = half_h * width / height
+        planes = [x + half_w, half_w - x, y + half_h, half_h - y]
+    else:
+        th = math.tan(math.radians(camera.view_angle) / 2.0)
+        tw = th * width / height
+        planes = [depth, tw * depth + x, tw * depth - x, th * depth + y, th * depth - y]
+    # A box is outside when all its corners lie outside one plane (conservative: never misses one).
+    inside = np.ones(len(bricks), dtype=bool)
+    for side in planes:
+        inside &= (side >= 0).any(axis=1)
+    return [b for b, keep in zip(bricks, inside) if keep]
+
+
+@dataclass
+class FramePlan:
+    """What one frame of a Multiscale draws: the level and the bricks in view."""
+
+    level: int
+    bricks: List[Brick]
+    nbytes: int  # of the bricks in view, per channel
+
+
+def plan_frame(ms: Any, camera: Any, width: int, height: int, *, level: Optional[int] = None,
+               lod_bias: float = 0.0, channels: int = 1) -> FramePlan:
+    """The level (``level``, the Multiscale's pinned one, else :func:`choose_level`, made coarser
+    until the bricks in view fit half of ``memory_limit``) and its bricks in view."""
+    pinned = level if level is not None else ms.level
+    chosen = ms._level(pinned) if pinned is not None else choose_level(ms, camera, width, height, lod_bias=lod_bias)
+    budget = ms.memory_limit // 2  # the other half holds the brick cache
+    while True:
+        lv = ms.levels[chosen]
+        bricks = visible_bricks(lv, camera, width, height)
+        nbytes = sum(_brick_bytes(lv, b) for b in bricks)
+        if nbytes * channels <= budget or (pinned is None and chosen == len(ms.levels) - 1):
+            break
+        if pinned is not None:
+            raise VoxrayError(f"{ms.source}: level {chosen} needs {nbytes * channels} bytes of bricks in view, more than "
+                              f"half of memory_limit={ms.memory_limit} bytes; pick a coarser level or raise memory_limit")
+        chosen += 1
+    if nbytes * channels > budget:
+        raise VoxrayError(f"{ms.source}: even level {chosen} needs {nbytes * channels} bytes of bricks in view, more "
+                          f"than half of memory_limit={ms.memory_limit} bytes; raise memory_limit")
+    return FramePlan(level=chosen, bricks=bricks, nbytes=nbytes)
+
+
+def _brick_bytes(lv: Any, brick: Brick) -> int:
+    n = 1
+    for b, c, size in zip(brick, lv.chunks, lv.shape):
+        n *= min(c, size - b * c)
+    return n * lv.dtype.itemsize
+
+
+def _brick_slices(lv: Any, brick: Brick) -> Tuple[slice, ...]:
+    return tuple(slice(b * c, min((b + 1) * c, n)) for b, c, n in zip(brick, lv.chunks, lv.shape))
+
+
+class FrameVolumes:
+    """The arrays a Multiscale's frames render: per (level, channel) a zero-filled array of the
+    level's shape holding the bricks in view, kept while the next frame needs the same bricks
+    (then its :class:`voxray.Volume`, with its skip grids, is reused as it is), and the brick
+    cache that spares re-reading a brick that left the view and came back."""
+
+    def __init__(self, ms: Any):
+        self.ms = ms
+        self.cache = BrickCache(ms.memory_limit // 2)
+        self._frames: Dict[Tuple[int, int], Tuple[frozenset, Any]] = {}
+        self.last_reads = 0  # bricks read from the store by the last frame
+
+    def volume(self, plan: FramePlan, channel: int) -> Any:
+        from .multiscale import _network_errors
+        from .volume import Volume
+
+        key = (plan.level, channel)
+        wanted = frozenset(plan.bricks)
+        kept = self._frames.get(key)
+        if kept is not None and kept[0] == wanted:
+            return kept[1]
+        self._frames.pop(key, None)  # the old frame's array goes before the new one is filled
+        lv = self.ms.levels[plan.level]
+        lazy = self.ms.array(plan.level, channel=channel)
+        voxels = np.zeros(lv.shape, dtype=lv.dtype)
+        missing = []
+        for brick in plan.bricks:
+            where = _brick_slices(lv, brick)
+            cached = self.cache.lookup((plan.level, channel, brick))
+            if cached is None:
+                missing.append((brick, where))
+            else:
+                voxels[where] = cached
+        if missing:
+            import dask
+
+            # One computation for all the bricks a frame lacks: the store's reads run in parallel
+            # (dask's threads), not one round trip per brick.
+            with _network_errors(f"{self.ms.source} level {plan.level}"):
+                read = dask.compute(*[lazy[where] for _, where in missing])
+            for (brick, where), block in zip(missing, read):
+                block = np.ascontiguousarray(block)
+                voxels[where] = block
+                self.cache.put((plan.level, channel, brick), block)
+            self.cache.misses += len(missing)
+            self.last_reads += len(missing)
+        name = self.ms.name if len(self.ms.channels) == 1 else f"{self.ms.name}:{self.ms.channels[channel]}"
+        vol = Volume(voxels, spacing=lv.spacing, origin=lv.origin, name=name)
+        self._frames[key] = (wanted, vol)
+        return vol
