@@ -23,7 +23,7 @@ import numpy as np
 
 from .errors import VoxrayError
 
-__all__ = ["Level", "Multiscale", "open", "is_zarr", "parse_bytes", "materialize"]
+__all__ = ["Level", "Multiscale", "open", "from_pyramid", "is_zarr", "parse_bytes", "materialize"]
 
 #: The memory budget of a drawn level when none is given.
 DEFAULT_MEMORY_LIMIT = "2GiB"
@@ -371,6 +371,8 @@ class Multiscale:
         self.last_frame = dict(level=plan.level, bricks=len(plan.bricks), bricks_total=math.prod(
             -(-n // c) for n, c in zip(lv.shape, lv.chunks)), bricks_read=self._frames.last_reads,
             bytes_in_view=plan.nbytes * len(channels), cache_bytes=self._frames.cache.nbytes)
+        # The frames of other levels are dropped: a level change keeps only the cache.
+        self._frames.keep_level(plan.level)
         return out
 
     @property
@@ -559,6 +561,47 @@ def open(
     if isinstance(node, zarr.Array):
         return _from_arrays(node, text, name=name, **choices)
     return _from_group(node, text, name, choices)
+
+
+def from_pyramid(
+    arrays: Sequence[Any],
+    *,
+    spacing: Sequence[float] = (1.0, 1.0, 1.0),
+    origin: Sequence[float] = (0.0, 0.0, 0.0),
+    name: str = "pyramid",
+    level: Optional[int] = None,
+    memory_limit: Union[int, str] = DEFAULT_MEMORY_LIMIT,
+    lod_bias: float = 0.0,
+) -> Multiscale:
+    """A multiscale volume of in-memory Dask or Zarr arrays ``(z, y, x)``, finest first, each
+    halving the one before (as :func:`voxray.convert.convert` writes them): level ``l`` has
+    ``2**l * spacing`` and its first voxel at ``origin + (2**l - 1) / 2 * spacing``.
+
+    Examples
+    --------
+    >>> import dask.array as da
+    >>> ms = from_pyramid([da.zeros((8, 8, 8), dtype="uint8"), da.zeros((4, 4, 4), dtype="uint8")], spacing=(1, 1, 2))
+    >>> ms.levels[1].spacing, ms.levels[1].origin
+    ((2.0, 2.0, 4.0), (0.5, 0.5, 1.0))
+    """
+    if not arrays:
+        raise VoxrayError("from_pyramid needs at least one array (the finest level first)")
+    base_s = [float(v) for v in spacing]
+    base_o = [float(v) for v in origin]
+    if len(base_s) != 3 or len(base_o) != 3:
+        raise VoxrayError(f"spacing {tuple(spacing)} and origin {tuple(origin)} must be 3 numbers (x, y, z)")
+    axes = _plain_axes(3, name)
+    levels = []
+    for n, array in enumerate(arrays):
+        if len(array.shape) != 3:
+            raise VoxrayError(f"{name} level {n} has shape {tuple(array.shape)}; from_pyramid takes 3-D (z, y, x) arrays")
+        f = 2.0**n
+        levels.append(_level(n, str(n), _lazy(array), axes, [s * f for s in base_s],
+                             [o + s * (f - 1) / 2 for o, s in zip(base_o, base_s)], name))
+    _check_levels(levels, axes, name)
+    return Multiscale(name=name, source=name, levels=levels, axes=axes, channels=["0"], channel_colors=[None],
+                      channel_windows=[None], time=None, channel=None, level=level, memory_limit=parse_bytes(memory_limit),
+                      lod_bias=lod_bias)
 
 
 def _plain_axes(ndim: int, source: str) -> List[Tuple[str, str, str]]:

@@ -71,6 +71,13 @@ class BrickCache:
             self._bricks.move_to_end(key)
         return brick
 
+    def take(self, key: Any) -> Optional[np.ndarray]:
+        """Removes and returns the brick under ``key`` (None if absent)."""
+        brick = self._bricks.pop(key, None)
+        if brick is not None:
+            self.nbytes -= brick.nbytes
+        return brick
+
     def put(self, key: Any, brick: np.ndarray) -> None:
         """Keeps ``brick``, dropping the least recently used ones beyond the budget (a brick
         larger than the whole budget is not kept)."""
@@ -221,13 +228,29 @@ class FrameVolumes:
     """The arrays a Multiscale's frames render: per (level, channel) a zero-filled array of the
     level's shape holding the bricks in view, kept while the next frame needs the same bricks
     (then its :class:`voxray.Volume`, with its skip grids, is reused as it is), and the brick
-    cache that spares re-reading a brick that left the view and came back."""
+    cache of bricks that left the view, which spares re-reading them when they come back.
+
+    A brick is held once: in the frame's array while in view (the next frame copies it from
+    there), in the cache once out of view. While one frame gives way to the next both arrays
+    exist, so memory peaks at the bricks of two consecutive views plus the cache."""
+
+    #: Bricks read from the store per Dask computation: enough to keep the threads busy, few
+    #: enough that the blocks waiting to be copied stay a small part of the frame.
+    BATCH = 32
 
     def __init__(self, ms: Any):
         self.ms = ms
         self.cache = BrickCache(ms.memory_limit // 2)
         self._frames: Dict[Tuple[int, int], Tuple[frozenset, Any]] = {}
         self.last_reads = 0  # bricks read from the store by the last frame
+
+    def keep_level(self, level: int) -> None:
+        """Moves the bricks of the frames of other levels into the cache and drops their arrays."""
+        for key in [k for k in self._frames if k[0] != level]:
+            held, vol = self._frames.pop(key)
+            lv = self.ms.levels[key[0]]
+            for brick in held:
+                self.cache.put(key + (brick,), vol.stored_array[_brick_slices(lv, brick)].copy())
 
     def volume(self, plan: FramePlan, channel: int) -> Any:
         from .multiscale import _network_errors
@@ -238,29 +261,35 @@ class FrameVolumes:
         kept = self._frames.get(key)
         if kept is not None and kept[0] == wanted:
             return kept[1]
-        self._frames.pop(key, None)  # the old frame's array goes before the new one is filled
+        old = self._frames.pop(key, None)
+        held, previous = (old[0], old[1].stored_array) if old is not None else (frozenset(), None)
         lv = self.ms.levels[plan.level]
         lazy = self.ms.array(plan.level, channel=channel)
         voxels = np.zeros(lv.shape, dtype=lv.dtype)
         missing = []
         for brick in plan.bricks:
             where = _brick_slices(lv, brick)
-            cached = self.cache.lookup((plan.level, channel, brick))
+            if brick in held:
+                voxels[where] = previous[where]
+                continue
+            cached = self.cache.take(key + (brick,))
             if cached is None:
-                missing.append((brick, where))
+                missing.append(where)
             else:
                 voxels[where] = cached
+        for brick in held - wanted:  # out of view now: into the cache
+            self.cache.put(key + (brick,), previous[_brick_slices(lv, brick)].copy())
+        del old, previous
         if missing:
             import dask
 
-            # One computation for all the bricks a frame lacks: the store's reads run in parallel
-            # (dask's threads), not one round trip per brick.
             with _network_errors(f"{self.ms.source} level {plan.level}"):
-                read = dask.compute(*[lazy[where] for _, where in missing])
-            for (brick, where), block in zip(missing, read):
-                block = np.ascontiguousarray(block)
-                voxels[where] = block
-                self.cache.put((plan.level, channel, brick), block)
+                for start in range(0, len(missing), self.BATCH):
+                    part = missing[start:start + self.BATCH]
+                    # One computation per batch: the store's reads (or the chunks' computations)
+                    # run in parallel on dask's threads, not one round trip per brick.
+                    for where, block in zip(part, dask.compute(*[lazy[w] for w in part])):
+                        voxels[where] = block
             self.cache.misses += len(missing)
             self.last_reads += len(missing)
         name = self.ms.name if len(self.ms.channels) == 1 else f"{self.ms.name}:{self.ms.channels[channel]}"

@@ -1,0 +1,126 @@
+"""Out-of-core rendering of a virtual multiscale volume: peak memory, time to the first image and
+bricks read per frame, against the volume size and the image size.
+
+Usage (from the repository root)::
+
+    .venv/bin/python bench/ooc.py                       # the tables of bench/RESULTS.md
+    .venv/bin/python bench/ooc.py --sides 512 2048 --images 1024
+    .venv/bin/python bench/ooc.py --one 16384 1024      # one configuration (what each row runs)
+
+The source is procedural: one Dask array per level built with ``map_blocks``, each chunk computed
+on demand from an analytic phantom (a shell and a ball, empty around them) evaluated at that
+level's own voxel centres (level ``l``'s voxel ``i`` at level 0's index ``2^l i + (2^l - 1) / 2``,
+as ``voxray convert`` places them), uint8, chunks of 128^3, levels down to 256^3 (7 levels for
+16384^3, a virtual 4 TiB). Each configuration runs in its own process, so that its peak RSS is
+its own: open, a first frame (the reset camera, ``lod_bias`` 0), a second frame 20 degrees
+further (what the orbit reads anew), and a coarse first frame (``lod_bias=2``) in a fresh
+Multiscale.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python"))
+
+CHUNK = 128
+COARSEST = 256
+
+
+def phantom(u: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The analytic volume at normalised positions in [0, 1]^3: a shell of radius 0.35 and a ball."""
+    r = np.sqrt((u - 0.5) ** 2 + (v - 0.5) ** 2 + (w - 0.5) ** 2)
+    shell = 230.0 * np.exp(-(((r - 0.35) / 0.03) ** 2))
+    ball = np.where((u - 0.62) ** 2 + (v - 0.45) ** 2 + (w - 0.5) ** 2 < 0.1**2, 180.0, 0.0)
+    value = np.maximum(shell, ball)
+    return np.where(value < 8, 0, value).astype(np.uint8)
+
+
+def level_array(n0: int, level: int):
+    """Level ``level`` of the virtual ``n0``^3 volume, a lazy Dask array."""
+    import dask.array as da
+
+    f = 2**level
+    n = -(-n0 // f)
+    chunks = tuple((CHUNK,) * (n // CHUNK) + ((n % CHUNK,) if n % CHUNK else ()) for _ in range(3))
+
+    def block(block_info=None):
+        (z0, z1), (y0, y1), (x0, x1) = block_info[None]["array-location"]
+        centre = lambda a, b: (f * np.arange(a, b, dtype=np.float32) + (f - 1) / 2) / n0  # noqa: E731
+        w, v, u = np.meshgrid(centre(z0, z1), centre(y0, y1), centre(x0, x1), indexing="ij", sparse=True)
+        return phantom(u, v, w)
+
+    return da.map_blocks(block, dtype=np.uint8, chunks=chunks, meta=np.empty((0, 0, 0), np.uint8))
+
+
+def pyramid(n0: int, memory_limit: str, lod_bias: float = 0.0):
+    from voxray.multiscale import from_pyramid
+
+    count = int(math.log2(n0 // COARSEST)) + 1 if n0 > COARSEST else 1
+    s = 1.0 / n0
+    return from_pyramid([level_array(n0, lv) for lv in range(count)], spacing=(s, s, s), name=f"phantom{n0}",
+                        memory_limit=memory_limit, lod_bias=lod_bias)
+
+
+def one(n0: int, side: int, memory_limit: str) -> dict:
+    import voxray
+
+    kw = dict(size=(side, side), cmap="bone", range=(0, 255), elevation=25, azimuth=30)
+    t0 = time.perf_counter()
+    ms = pyramid(n0, memory_limit)
+    img = voxray.render(ms, **kw)
+    first = time.perf_counter() - t0
+    frame1 = dict(ms.last_frame)
+    t1 = time.perf_counter()
+    voxray.render(ms, **dict(kw, azimuth=50))
+    second = time.perf_counter() - t1
+    frame2 = dict(ms.last_frame)
+    t2 = time.perf_counter()
+    coarse = pyramid(n0, memory_limit, lod_bias=2.0)
+    voxray.render(coarse, **kw)
+    coarse_time = time.perf_counter() - t2
+    assert np.asarray(img)[..., 3].any()
+    return dict(side=n0, image=side, levels=len(ms.levels), level=frame1["level"],
+                level_shape=ms.levels[frame1["level"]].shape[0], bricks=frame1["bricks"], total=frame1["bricks_total"],
+                read1=frame1["bricks_read"], read2=frame2["bricks_read"], first_s=first, second_s=second,
+                coarse_level=coarse.last_frame["level"], coarse_s=coarse_time,
+                peak_rss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--sides", nargs="*", type=int, default=[512, 2048, 8192, 16384])
+    parser.add_argument("--images", nargs="*", type=int, default=[512, 1024, 2048])
+    parser.add_argument("--memory-limit", default="2GiB")
+    parser.add_argument("--one", nargs=2, type=int, metavar=("SIDE", "IMAGE"))
+    args = parser.parse_args()
+    if args.one:
+        print(json.dumps(one(args.one[0], args.one[1], args.memory_limit)))
+        return
+    runs = [(n, 1024) for n in args.sides] + [(args.sides[-1], s) for s in args.images if s != 1024]
+    print(f"memory_limit {args.memory_limit}, chunks {CHUNK}^3, camera: reset, azimuth 30, elevation 25 "
+          "(second frame: azimuth 50)")
+    print(f"{'volume':>7} {'image':>6} {'levels':>6} {'drawn':>11} {'bricks':>11} {'read 1st':>8} {'read 2nd':>8} "
+          f"{'1st s':>6} {'2nd s':>6} {'coarse':>11} {'peak RSS':>9}")
+    for n, side in runs:
+        out = subprocess.run([sys.executable, __file__, "--one", str(n), str(side), "--memory-limit", args.memory_limit],
+                             capture_output=True, text=True, check=True)
+        r = json.loads(out.stdout.strip().splitlines()[-1])
+        drawn = f"L{r['level']} {r['level_shape']}^3"
+        bricks = f"{r['bricks']}/{r['total']}"
+        coarse = f"L{r['coarse_level']} {r['coarse_s']:.2f} s"
+        print(f"{r['side']:>6}^3 {r['image']:>5}^2 {r['levels']:>6} {drawn:>11} {bricks:>11} {r['read1']:>8} {r['read2']:>8} "
+              f"{r['first_s']:>6.2f} {r['second_s']:>6.2f} {coarse:>11} {r['peak_rss_mib']:>6.0f} MiB", flush=True)
+
+
+if __name__ == "__main__":
+    main()
