@@ -578,33 +578,9 @@ def _header_fields(path: str, sep: str) -> Optional[Dict[str, str]]:
 
 def _raw_data_file(path: str) -> Optional[Tuple[str, int]]:
     """(data file, bytes before the voxels) of a detached MetaImage/NRRD whose voxels are stored
-    uncompressed in one file; None for anything else (compressed, lists, patterns, attached)."""
-    low = path.lower()
-    folder = os.path.dirname(os.path.abspath(path))
-    if low.endswith(".mhd") or low.endswith(".mha"):
-        fields = _header_fields(path, "=")
-        if not fields or fields.get("compresseddata", "false").lower() == "true":
-            return None
-        name = fields.get("elementdatafile", "")
-        if not name or name.upper() in ("LOCAL", "LIST") or "%" in name or " " in name:
-            return None
-        try:
-            offset = max(int(fields.get("headersize", "0")), 0)
-        except ValueError:
-            return None
-    else:
-        fields = _header_fields(path, ":")
-        if not fields or fields.get("encoding", "raw").lower() != "raw":
-            return None
-        name = fields.get("data file", fields.get("datafile", ""))
-        if not name or name.upper().startswith("LIST") or "%" in name or " " in name:
-            return None
-        try:
-            offset = max(int(fields.get("byte skip", "0")), 0)
-        except ValueError:
-            return None
-    data = name if os.path.isabs(name) else os.path.join(folder, name)
-    return (data, offset) if os.path.exists(data) else None
+    uncompressed in one file (see :func:`_raw_layout`); None for anything else."""
+    layout = _raw_layout(path)
+    return None if layout is None else (layout[0], max(layout[1], 0))
 
 
 def _metaimage_with_true_compressed_size(path: str) -> Optional[str]:
@@ -846,11 +822,11 @@ def check_input_path(path: PathLike, what: str = "file", *, folder_ok: bool = Tr
 
 def _raw_layout(path: str) -> Optional[Tuple[str, int, bool]]:
     """(data file, byte offset of the voxels or -1 for "the last bytes", big-endian?) of a detached
-    MetaImage (``.mhd``) or NRRD (``.nhdr``) header whose voxels lie uncompressed in one file, or
-    None for any other layout (compressed, attached, file lists and patterns, NRRD line skips),
-    which SimpleITK reads instead."""
+    MetaImage (``.mhd``, ``.mha``) or NRRD (``.nhdr``) header whose voxels lie uncompressed in one
+    file, or None for any other layout (compressed, attached, file lists and patterns, NRRD line
+    skips), which SimpleITK reads instead."""
     low = path.lower()
-    if low.endswith(".mhd"):
+    if low.endswith(".mhd") or low.endswith(".mha"):
         fields = _header_fields(path, "=")
         if not fields or fields.get("compresseddata", "false").lower() == "true":
             return None
@@ -860,7 +836,7 @@ def _raw_layout(path: str) -> Optional[Tuple[str, int, bool]]:
         skip = fields.get("headersize", "0")
         msb = fields.get("binarydatabyteordermsb", fields.get("elementbyteordermsb", "false"))
         big = msb.lower() == "true"
-    elif low.endswith(".nhdr"):
+    else:  # NRRD (a detached .nhdr)
         fields = _header_fields(path, ":")
         if not fields or fields.get("encoding", "raw").lower() != "raw":
             return None
@@ -871,8 +847,6 @@ def _raw_layout(path: str) -> Optional[Tuple[str, int, bool]]:
             return None
         skip = fields.get("byte skip", fields.get("byteskip", "0"))
         big = fields.get("endian", "little").lower() == "big"
-    else:
-        return None
     try:
         offset = int(skip)
     except ValueError:
@@ -880,7 +854,7 @@ def _raw_layout(path: str) -> Optional[Tuple[str, int, bool]]:
     if offset < -1:
         return None
     data = name if os.path.isabs(name) else os.path.join(os.path.dirname(os.path.abspath(path)), name)
-    return (data, offset, big) if os.path.isfile(data) else None
+    return (data, offset, big) if os.path.exists(data) else None  # a FIFO too: check_input_path refuses it
 
 
 def _memmap_raw(path: str) -> Optional[ImageData]:
