@@ -46,20 +46,16 @@ def phantom(u: np.ndarray, v: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def level_array(n0: int, level: int):
-    """Level ``level`` of the virtual ``n0``^3 volume, a lazy Dask array."""
+    """Level ``level`` of the virtual ``n0``^3 volume, a lazy Dask array: the phantom mapped over
+    three 1-D arrays of the voxel centres (a blockwise graph that is never built block by block,
+    where ``block_info`` would build an entry per chunk: 2 million at 16384^3)."""
     import dask.array as da
 
     f = 2**level
     n = -(-n0 // f)
-    chunks = tuple((CHUNK,) * (n // CHUNK) + ((n % CHUNK,) if n % CHUNK else ()) for _ in range(3))
-
-    def block(block_info=None):
-        (z0, z1), (y0, y1), (x0, x1) = block_info[None]["array-location"]
-        centre = lambda a, b: (f * np.arange(a, b, dtype=np.float32) + (f - 1) / 2) / n0  # noqa: E731
-        w, v, u = np.meshgrid(centre(z0, z1), centre(y0, y1), centre(x0, x1), indexing="ij", sparse=True)
-        return phantom(u, v, w)
-
-    return da.map_blocks(block, dtype=np.uint8, chunks=chunks, meta=np.empty((0, 0, 0), np.uint8))
+    centres = da.arange(n, chunks=CHUNK, dtype=np.float32) * np.float32(f / n0) + np.float32((f - 1) / 2 / n0)
+    return da.map_blocks(phantom, centres[None, None, :], centres[None, :, None], centres[:, None, None],
+                         dtype=np.uint8, meta=np.empty((0, 0, 0), np.uint8))
 
 
 def pyramid(n0: int, memory_limit: str, lod_bias: float = 0.0):
