@@ -121,3 +121,15 @@ def test_only_bricks_in_view_are_read_from_a_lazy_source():
     img = voxray.render(ms, size=(40, 40), cmap="gray", range=(0, 255), zoom=4, azimuth=20)
     assert sorted(reads) == sorted(visible_bricks(ms.levels[0], img.camera, 40, 40))  # each once
     assert 0 < len(reads) < 64
+
+
+def test_gpu_frames_follow_the_bricks(store):
+    """On the GPU too (Mesa's software adapter), each frame is the in-memory image of the level
+    while the bricks in view change from frame to frame."""
+    path, vol = store
+    ms = voxray.open(path, level=0)
+    for view in (dict(zoom=3.0, azimuth=25), dict(zoom=3.0, azimuth=-115), dict(zoom=3.0, azimuth=115)):
+        kw = dict(size=(40, 32), cmap="magma", range=(0, 255), backend="gpu-software", **view)
+        got = voxray.render(ms, **kw)
+        assert got.backend.startswith("gpu")
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(voxray.render(vol, **kw)))

@@ -292,6 +292,12 @@ class FrameVolumes:
                         voxels[where] = block
             self.cache.misses += len(missing)
             self.last_reads += len(missing)
+        # The GPU keeps volumes by the voxels' address (with a sparse fingerprint): a new frame's
+        # array may take the freed address of the last one with other bricks filled in, so the
+        # GPU's copies are dropped (a no-op without a GPU in use).
+        from . import _core
+
+        _core.forget_gpu_volumes()
         name = self.ms.name if len(self.ms.channels) == 1 else f"{self.ms.name}:{self.ms.channels[channel]}"
         vol = Volume(voxels, spacing=lv.spacing, origin=lv.origin, name=name)
         self._frames[key] = (wanted, vol)
