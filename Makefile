@@ -22,7 +22,7 @@ system-deps: ## system packages (EGL/Mesa for the VTK reference renders, Mesa Vu
 $(VENV)/.deps: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg anywidget playwright hypothesis atheris ruff mypy
+	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista nibabel xarray trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg anywidget playwright hypothesis atheris ruff mypy
 	touch $@
 
 # The viewer's front end (TypeScript, frontend/) is built into python/voxray/viewer/static/, which is

@@ -52,7 +52,8 @@ def test_voxray_error_is_a_value_error():
 # --------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("dtype", ["int64", "uint64", "complex64", "complex128", "bool", "float16", "object", "U2"])
+# bool and 64-bit integers are accepted when they fit (tests/test_adopt.py).
+@pytest.mark.parametrize("dtype", ["complex64", "complex128", "float16", "object", "U2"])
 def test_unsupported_pixel_types(dtype):
     array = np.zeros((3, 4, 5), dtype=dtype)
     message = raises(lambda: Volume(array), "unsupported voxel type", str(np.dtype(dtype)), types=(VoxrayError, TypeError))
@@ -316,7 +317,8 @@ def test_labels_together_with_color(vol):
 
 
 def test_not_a_volume():
-    raises(lambda: render(ARRAY, **SMALL), "Volume", "ndarray")
+    raises(lambda: render("head.nii", **SMALL), "Volume", "numpy array", "str")
+    raises(lambda: render([ARRAY, None], **SMALL), "item 1", "NoneType")
 
 
 def test_reversed_range_is_an_error(vol):

@@ -53,7 +53,9 @@ def test_headmr_metaimage(shared_data):
     assert img.origin == (0.0, 0.0, 0.0)  # header has no Offset: default
     np.testing.assert_array_equal(img.direction, np.eye(3))
     assert img.dtype == np.uint8
-    assert img.array.flags.c_contiguous and img.array.flags.owndata
+    # ITK's own buffer, not a copy: the array holds the image alive and may be written.
+    assert img.array.flags.c_contiguous and img.array.flags.writeable
+    assert type(img.array.base).__name__ == "_ItkBuffer"
     assert (img.array.min(), img.array.max()) == (0, 255)
     assert np.unique(img.array).size == 255
     assert img.path == str(shared_data / "vtk-headmr" / "HeadMRVolume.mhd")
@@ -677,3 +679,16 @@ def test_from_vtk_errors():
     big.point_data["v"] = np.arange(24, dtype=np.int64) * 10**12
     with pytest.raises(VoxrayError, match="64-bit"):
         from_vtk_image(big)
+
+
+def test_read_array_outlives_the_itk_image(shared_data):
+    # The array is ITK's buffer (no second copy while reading): it must keep the image alive.
+    import gc
+
+    import SimpleITK as sitk
+
+    path = shared_data / "vtk-headmr" / "HeadMRVolume.mhd"
+    arr = read_image(path).array
+    gc.collect()
+    _ = [np.ones(arr.shape, arr.dtype) for _ in range(4)]  # reuse freed memory, if any was freed
+    np.testing.assert_array_equal(arr, sitk.GetArrayFromImage(sitk.ReadImage(str(path))))

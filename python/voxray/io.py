@@ -97,6 +97,9 @@ class ImageData:
         index axis ``c`` (SimpleITK's ``GetDirection()`` reshaped row-major).
     path : str or None
         The file or folder the volume was read from, if any.
+    anatomical : bool
+        The world is a patient's (LPS, as ITK reads DICOM, NIfTI with a qform or sform, and NRRD
+        with an anatomical ``space``): the file says how the image lies in the body.
 
     Notes
     -----
@@ -119,6 +122,7 @@ class ImageData:
     origin: Tuple[float, float, float] = (0.0, 0.0, 0.0)
     direction: np.ndarray = field(default_factory=lambda: np.eye(3))
     path: Optional[str] = None
+    anatomical: bool = False
 
     def __post_init__(self) -> None:
         arr = np.asarray(self.array)
@@ -758,6 +762,7 @@ def _read_dicom_folder(folder: str) -> "sitk.Image":
         folder, img.GetDimension(), img.GetSize(), img.GetNumberOfComponentsPerPixel(),
         img.GetPixelID(),
     )
+    img.SetMetaData(_DICOM_SERIES, "1")  # the series reader keeps no tags: what anatomical() reads
     return img
 
 
@@ -795,8 +800,47 @@ def _from_sitk(img: "sitk.Image", display: str) -> ImageData:
                 "the int32/uint32 range voxray supports",
             )
     else:
-        arr = sitk.GetArrayFromImage(img)  # the one copy out of the ITK buffer
+        arr = _view_keeping(img)
     return _with_geometry(img, arr, display)
+
+
+class _ItkBuffer:
+    """The voxels of a SimpleITK image as numpy's array interface, holding the image: an array made
+    from it references this object (its ``base``), so the image's buffer lives as long as the array."""
+
+    def __init__(self, img: "sitk.Image"):
+        import SimpleITK as sitk
+
+        self._image = img
+        view = sitk.GetArrayViewFromImage(img)
+        self.__array_interface__ = dict(view.__array_interface__)
+        self.__array_interface__["data"] = (view.__array_interface__["data"][0], False)  # writable, as a copy was
+
+
+def _view_keeping(img: "sitk.Image") -> np.ndarray:
+    """The voxels of ``img`` without a copy: reading a volume needs its size once, not twice."""
+    arr = np.asarray(_ItkBuffer(img))
+    return arr
+
+
+_DICOM_SERIES = "voxray|dicom-series"
+
+#: NRRD ``space`` values that name patient axes (the others, such as VTK's ``3D-left-handed``, do not).
+_NRRD_PATIENT_SPACES = {"right-anterior-superior", "ras", "left-anterior-superior", "las", "left-posterior-superior",
+                        "lps", "scanner-xyz"}
+
+
+def anatomical(img: "sitk.Image") -> bool:
+    """Whether a SimpleITK image's world is a patient's: read from DICOM (an image orientation
+    tag), from NIfTI with a qform or sform code other than 0 (unknown), or from NRRD with a
+    patient ``space``. An image made from an array has none of these."""
+    keys = set(img.GetMetaDataKeys())
+    if "0020|0037" in keys or _DICOM_SERIES in keys:
+        return True
+    for code in ("qform_code", "sform_code"):
+        if code in keys and img.GetMetaData(code).strip() not in ("", "0"):
+            return True
+    return "NRRD_space" in keys and img.GetMetaData("NRRD_space").strip().lower() in _NRRD_PATIENT_SPACES
 
 
 def _with_geometry(img: "sitk.Image", arr: np.ndarray, display: str) -> ImageData:
@@ -807,6 +851,7 @@ def _with_geometry(img: "sitk.Image", arr: np.ndarray, display: str) -> ImageDat
         origin=img.GetOrigin(),
         direction=np.asarray(img.GetDirection(), dtype=np.float64).reshape(3, 3),
         path=display,
+        anatomical=anatomical(img),
     )
 
 
@@ -878,9 +923,9 @@ def read_image(path: PathLike) -> ImageData:
 
     Notes
     -----
-    The voxels are copied once out of SimpleITK's buffer
-    (``GetArrayFromImage``); the returned array owns its memory.  Peak memory
-    is about twice the volume size while reading.
+    The array is SimpleITK's buffer itself (``GetArrayViewFromImage``, the
+    image kept alive by the array), not a copy: peak memory while reading is
+    about the volume's size (``bench/read_memory.py``).
 
     VTK's ``headsq/quarter.nhdr`` style NRRD headers, which combine
     ``spacings`` with a ``space`` field (rejected by ITK), are read by ignoring

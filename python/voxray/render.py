@@ -20,6 +20,17 @@ __all__ = ["render", "render_layers", "BLEND_MODES", "BACKENDS", "gpu_adapters",
 BLACK = (0.0, 0.0, 0.0)
 
 
+def _as_volume(item: Any, n: Optional[int]) -> Volume:
+    """A Volume of ``item``: itself, or the Volume of a numpy array or another library's image."""
+    if isinstance(item, Volume):
+        return item
+    where = "volume" if n is None else f"item {n} of the list"
+    if isinstance(item, (list, tuple, dict, str, bytes)) or item is None:
+        raise VoxrayError(f"{where} must be a voxray.Volume, a voxray.Layer, a list of them, a voxray.Scene, a numpy "
+                          f"array or an image of SimpleITK, nibabel, xarray, VTK or PyVista; got {type(item).__name__}")
+    return Volume(item)
+
+
 @_drawing_keywords
 def render(
     volume: Union[Volume, Layer, Sequence[Union[Volume, Layer]], Any],
@@ -48,8 +59,10 @@ def render(
 
     Parameters
     ----------
-    volume : Volume, Layer, list of Volume/Layer, or Scene
-        What to draw (see :func:`voxray.read`). Several volumes render as one scene, composited
+    volume : Volume, Layer, list of Volume/Layer, Scene, numpy array or another library's image
+        What to draw (see :func:`voxray.read`). An array or image is drawn as ``Volume(volume)``
+        (a numpy array with spacing 1 and origin 0; give other geometry with
+        ``Volume(array, spacing=..., origin=...)``). Several volumes render as one scene, composited
         sample by sample along each ray; a plain Volume in a list is drawn with the colouring
         keywords below, a :class:`voxray.Layer` with its own. A :class:`voxray.Scene` brings its
         own layers and view; keywords given here override its view.
@@ -122,24 +135,18 @@ def render(
             empty_space_skipping=empty_space_skipping, simd=simd, preview=preview,
             backend=None if backend == "auto" else backend,  # the scene's own, unless asked otherwise
         )
-    if isinstance(volume, (Volume, Layer)):
-        items: list = [volume]
-    elif isinstance(volume, (list, tuple)):
-        items = list(volume)
+    if isinstance(volume, (list, tuple)):
+        items: list = list(volume)
         if not items:
             raise VoxrayError("render needs at least one volume; got an empty list")
     else:
-        raise VoxrayError(
-            f"volume must be a voxray.Volume, a voxray.Layer, a list of them or a voxray.Scene, got {type(volume).__name__}"
-        )
+        items = [volume]
     layers = []
     for n, item in enumerate(items):
         if isinstance(item, Layer):
             layers.append(item)
-        elif isinstance(item, Volume):
-            layers.append(Layer(item, **drawing))
         else:
-            raise VoxrayError(f"item {n} of the list must be a voxray.Volume or voxray.Layer, got {type(item).__name__}")
+            layers.append(Layer(_as_volume(item, n if len(items) > 1 or item is not volume else None), **drawing))
     return render_layers(
         layers, camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
         parallel=parallel, size=(512, 512) if size is None else size, background=background, threads=threads,

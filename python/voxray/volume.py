@@ -8,6 +8,7 @@ from typing import Any, Optional, Sequence, Tuple, Union
 import numpy as np
 
 from . import _core
+from ._adopt import adopt, exact_voxels
 from .errors import VoxrayError
 
 __all__ = ["Volume", "read", "SUPPORTED_DTYPES"]
@@ -22,6 +23,13 @@ def _matrix(name: str, value: Any, n: int) -> np.ndarray:
     if not np.all(np.isfinite(m)):
         raise VoxrayError(f"{name} has NaN or infinite entries: {m.tolist()}")
     return m
+
+
+def _shown(value: Any) -> str:
+    try:
+        return repr(np.asarray(value, dtype=np.float64).tolist())
+    except (TypeError, ValueError):
+        return repr(value)
 
 
 def _vec3(name: str, value: Any) -> Tuple[float, float, float]:
@@ -40,14 +48,25 @@ class Volume:
 
     Parameters
     ----------
-    array : numpy.ndarray
-        3D array of uint8, int8, uint16, int16, uint32, int32, float32 or float64, shape
+    array : numpy.ndarray, or an image of SimpleITK, nibabel, xarray, VTK or PyVista
+        A 3D array of uint8, int8, uint16, int16, uint32, int32, float32 or float64, shape
         ``(nz, ny, nx)``. It is referenced, not copied (a non-contiguous array is made contiguous
-        once). Values must be finite.
-    spacing : (sx, sy, sz)
-        Distance between voxel centres along x, y, z.
-    origin : (ox, oy, oz)
-        World position of voxel (0, 0, 0).
+        once). Values must be finite. A bool mask is read as uint8 (no copy); int64/uint64 (what
+        ``skimage.measure.label`` returns) as int32/uint32 when every value fits, else an error
+        naming the values.
+
+        An image of another library brings its own geometry, in voxray's world (ITK's: LPS for
+        patient images): a ``SimpleITK.Image`` its origin, spacing and direction; a nibabel image
+        (``nib.load(path)``) its affine, turned from RAS+ into LPS as ITK reads the same file, and
+        its stored integers with their scaling (a bare ``img.dataobj`` is refused: it has no
+        affine and its axes are x, y, z); an ``xarray.DataArray`` dimensions named z, y, x (or
+        ``dims``) with evenly spaced coordinates for spacing and origin (1 and 0 where there are
+        none); a ``vtkImageData``/``pyvista.ImageData`` its origin, spacing, direction matrix and
+        point array (``scalars``). Its geometry cannot also be given as keywords.
+    spacing : (sx, sy, sz), optional
+        Distance between voxel centres along x, y, z (default 1).
+    origin : (ox, oy, oz), optional
+        World position of voxel (0, 0, 0) (default 0).
     direction : 3x3, optional
         Column ``c`` is the world direction of index axis ``c`` (identity by default).
     world_from_volume : 4x4, optional
@@ -60,6 +79,17 @@ class Volume:
         of the memory of its float32 values and renders the same image (up to float rounding of
         the table positions). The slope must be > 0. :func:`read` sets them for scaled NIfTI
         files.
+    dims : (z_name, y_name, x_name), optional
+        For an ``xarray.DataArray`` whose dimensions are not named z, y, x: which is which.
+    scalars : str, optional
+        For a VTK/PyVista image: the point array to render (default the active scalars).
+
+    Attributes
+    ----------
+    anatomical : bool
+        The world is a patient's (LPS): true for DICOM, NIfTI (qform/sform set), NRRD with a
+        patient ``space``, and nibabel images. :func:`voxray.render`'s default camera then shows
+        3D Slicer's default view (anterior, superior up).
 
     Examples
     --------
@@ -75,19 +105,47 @@ class Volume:
 
     def __init__(
         self,
-        array: np.ndarray,
+        array: Any,
         *,
-        spacing: Sequence[float] = (1.0, 1.0, 1.0),
-        origin: Sequence[float] = (0.0, 0.0, 0.0),
+        spacing: Optional[Sequence[float]] = None,
+        origin: Optional[Sequence[float]] = None,
         direction: Optional[Any] = None,
         world_from_volume: Optional[Any] = None,
         name: Optional[str] = None,
-        rescale_slope: float = 1.0,
-        rescale_intercept: float = 0.0,
+        rescale_slope: Optional[float] = None,
+        rescale_intercept: Optional[float] = None,
+        dims: Optional[Sequence[str]] = None,
+        scalars: Optional[str] = None,
     ):
-        arr = np.asarray(array)
+        source = adopt(array, dims=dims, scalars=scalars)
+        given = {"spacing": spacing, "origin": origin, "direction": direction}
+        carried = {"spacing": source.spacing, "origin": source.origin, "direction": source.direction}
+        for key, value in given.items():
+            if value is not None and carried[key] is not None:
+                raise VoxrayError(f"{source.what} brings its own {key}; {key}={_shown(value)} would replace it: "
+                                  "give the geometry to one of the two (world_from_volume= moves the volume)")
+        if source.rescale is not None and (rescale_slope is not None or rescale_intercept is not None):
+            raise VoxrayError(f"{source.what} brings its own scaling {source.rescale}; rescale_slope/rescale_intercept "
+                              "would replace it")
+        spacing = spacing if spacing is not None else (source.spacing or (1.0, 1.0, 1.0))
+        origin = origin if origin is not None else (source.origin or (0.0, 0.0, 0.0))
+        direction = direction if direction is not None else source.direction
+        if source.rescale is not None:
+            rescale_slope, rescale_intercept = source.rescale
+        rescale_slope = 1.0 if rescale_slope is None else rescale_slope
+        rescale_intercept = 0.0 if rescale_intercept is None else rescale_intercept
+        name = name if name is not None else source.name
+        #: Whether the world is a patient's (LPS), as a medical file or SimpleITK/nibabel image says:
+        #: the default camera then takes 3D Slicer's anterior view (see voxray.camera).
+        self.anatomical = source.anatomical
+        arr = np.asarray(source.array)
         if arr.ndim != 3:
-            raise VoxrayError(f"a volume needs a 3D array (nz, ny, nx); got shape {arr.shape}")
+            hint = ""
+            if arr.ndim == 0 and arr.dtype == object:
+                hint = (f" ({type(array).__name__} is not an array voxray knows: a numpy array, a SimpleITK, nibabel, "
+                        "VTK or PyVista image or an xarray.DataArray)")
+            raise VoxrayError(f"a volume needs a 3D array (nz, ny, nx); got shape {arr.shape}{hint}")
+        arr = exact_voxels(arr, source.what)
         if arr.dtype.newbyteorder("=") not in SUPPORTED_DTYPES:
             hint = ""
             if arr.dtype.kind in "iub":
@@ -249,9 +307,11 @@ class Volume:
 
     def with_transform(self, world_from_volume: Any) -> "Volume":
         """The same voxels (shared, not copied) with another ``world_from_volume``."""
-        return Volume(self._array, spacing=self.spacing, origin=self.origin, direction=self.direction,
-                      world_from_volume=world_from_volume, name=self.name, rescale_slope=self.rescale[0],
-                      rescale_intercept=self.rescale[1])
+        moved = Volume(self._array, spacing=self.spacing, origin=self.origin, direction=self.direction,
+                       world_from_volume=world_from_volume, name=self.name, rescale_slope=self.rescale[0],
+                       rescale_intercept=self.rescale[1])
+        moved.anatomical = self.anatomical
+        return moved
 
     @classmethod
     def from_vtk(cls, image: Any, *, scalars: Optional[str] = None) -> "Volume":
@@ -279,8 +339,12 @@ class Volume:
         return ImageData(array=self.array, spacing=self.spacing, origin=self.origin, direction=self.direction, path=self.name)
 
     @classmethod
-    def _from_image_data(cls, image: Any) -> "Volume":
-        return cls(image.array, spacing=image.spacing, origin=image.origin, direction=image.direction, name=image.path)
+    def _from_image_data(cls, image: Any, rescale: Optional[Tuple[float, float]] = None) -> "Volume":
+        slope, intercept = rescale if rescale is not None else (None, None)
+        vol = cls(image.array, spacing=image.spacing, origin=image.origin, direction=image.direction, name=image.path,
+                  rescale_slope=slope, rescale_intercept=intercept)
+        vol.anatomical = image.anatomical
+        return vol
 
     def __repr__(self) -> str:
         name = f" {self.name!r}" if self.name else ""
@@ -309,7 +373,4 @@ def read(path: Union[str, "os.PathLike[str]"]) -> Volume:
     from .io import _read_scaled
 
     image, rescale = _read_scaled(path)
-    if rescale is None:
-        return Volume._from_image_data(image)
-    return Volume(image.array, spacing=image.spacing, origin=image.origin, direction=image.direction, name=image.path,
-                  rescale_slope=rescale[0], rescale_intercept=rescale[1])
+    return Volume._from_image_data(image, rescale)
