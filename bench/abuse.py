@@ -88,7 +88,8 @@ API: List[Tuple[str, str]] = [
      "a = np.zeros((3, 3, 3), np.float32); v = voxray.Volume(a); a[1, 1, 1] = np.nan; v.modified()"),
     ("a 2-D array", "voxray.Volume(np.zeros((3, 3), np.uint8))"),
     ("a complex array", "voxray.Volume(np.zeros((3, 3, 3), np.complex64))"),
-    ("an int64 array", "voxray.Volume(np.zeros((3, 3, 3), np.int64))"),
+    # int64 that fits int32 is taken (skimage.measure.label's output); beyond it, an error naming the values.
+    ("an int64 array beyond int32", "voxray.Volume(np.full((3, 3, 3), 2**40, np.int64))"),
     ("a zero-sized axis", "voxray.Volume(np.zeros((0, 3, 3), np.uint8))"),
     ("singular direction", "voxray.Volume(np.zeros((3, 3, 3), np.uint8), direction=np.zeros((3, 3)))"),
     ("singular world_from_volume", "voxray.render(voxray.Layer(vol, transform=np.zeros((4, 4))), size=(8, 8))"),

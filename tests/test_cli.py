@@ -408,8 +408,12 @@ def test_info_geometry_matches_simpleitk(shared_data, rel):
         assert info["labels"] == []  # scaled values are not integers: no label listing
     elif rel.startswith("stroke"):
         assert abs(d[0, 1]) > 0.01 and abs(d[1, 2]) > 0.1  # oblique
+        # A uint8 MRI is not taken for a label field: counts only when asked.
+        assert info["labels"] == [] and info["labels_line"] is None
+        asked = run_cli(["info", path, "--counts"])
+        assert asked.returncode == 0, asked.stderr
         values, counts = np.unique(ref["array"], return_counts=True)
-        assert [(v, c) for v, c, _ in info["labels"]] == list(zip(values.tolist(), counts.tolist()))
+        assert [(v, c) for v, c, _ in parse_info(asked.stdout)["labels"]] == list(zip(values.tolist(), counts.tolist()))
 
 
 # --------------------------------------------------------------------------
@@ -479,3 +483,94 @@ def test_console_script_help():
     assert proc.returncode == 0
     assert "render" in proc.stdout and "info" in proc.stdout
     assert shutil.which("voxray", path=str(Path(sys.executable).parent)) is not None
+
+
+# --------------------------------------------------------------------------
+# One CLI: --version, help at 80 columns, turntable's options are render's, names-only tables
+# --------------------------------------------------------------------------
+
+
+def test_version():
+    proc = run_cli(["--version"])
+    assert proc.returncode == 0 and proc.stdout.strip() == f"voxray {voxray.__version__}"
+
+
+def _commands():
+    import typer.main
+
+    from voxray.cli import app
+
+    group = typer.main.get_command(app)
+    out = []
+    for name, cmd in group.commands.items():
+        subs = getattr(cmd, "commands", None)
+        out.extend(((name, sub), c) for sub, c in subs.items()) if subs else out.append(((name,), cmd))
+    return out
+
+
+def test_help_at_80_columns_shows_every_option_name_whole():
+    from typer.testing import CliRunner
+
+    from voxray.cli import app
+
+    commands = _commands()
+    assert {c[0] for c, _ in commands} >= {"render", "info", "turntable", "export", "view", "presets"}
+    for path, cmd in commands:
+        res = CliRunner(env={"COLUMNS": "80"}).invoke(app, [*path, "--help"])
+        assert res.exit_code == 0, res.output
+        lines = res.output.splitlines()
+        assert max(len(line) for line in lines) <= 80, (path, max(lines, key=len))
+        assert "\u2026" not in res.output
+        words = set(re.findall(r"--?[\w-]+", res.output))
+        for param in cmd.params:
+            if getattr(param, "hidden", False):
+                continue
+            for opt in (*param.opts, *param.secondary_opts):
+                if opt.startswith("-"):
+                    assert opt in words, (path, opt)
+
+
+def test_turntable_takes_render_options_through_the_same_code(shared_data, tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    import voxray.cli as cli
+
+    seen = {}
+    monkeypatch.setattr(voxray, "turntable", lambda vol, path, **kw: seen.setdefault("turntable", kw))
+
+    class _Img:
+        def save(self, path):
+            pass
+
+    monkeypatch.setattr(voxray, "render", lambda vol, **kw: (seen.setdefault("render", kw), _Img())[1])
+    ct = str(shared_data / CT)
+    common = ["--preset", "ct-bone", "--interp", "nearest", "--zoom", "1.7", "--clip-plane", "0,0,60,0,0,1",
+              "--size", "32x32"]
+    res = CliRunner().invoke(cli.app, ["render", ct, "-o", str(tmp_path / "a.png"), *common])
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(cli.app, ["turntable", ct, "-o", str(tmp_path / "a.gif"), "--frames", "2", "--no-progress",
+                                       *common])
+    assert res.exit_code == 0, res.output
+    r, t = seen["render"], seen["turntable"]
+    assert t["zoom"] == r["zoom"] == 1.7
+    assert t["interpolation"] == r["interpolation"] == "nearest"
+    assert t["clip_planes"] == r["clip_planes"] == [((0.0, 0.0, 60.0), (0.0, 0.0, 1.0))]
+    for key in ("color", "opacity", "gradient_opacity", "blend", "shade"):
+        assert repr(t.get(key)) == repr(r.get(key)), key
+    assert t["blend"] == voxray.preset("ct-bone").blend
+
+
+def test_names_only_label_table_gets_the_fallback_palette(shared_data, tmp_path):
+    atlas = shared_data / "d99-macaque-atlas" / "D99_atlas_v2.0_right.nii.gz"
+    names = shared_data / "d99-macaque-atlas" / "D99_v2.0_labels_semicolon.txt"
+    out = tmp_path / "d99.png"
+    proc = run_cli(["render", atlas, "--labels", names, "-o", out, "--size", "48x40"])
+    assert proc.returncode == 0, proc.stderr
+    table = voxray.LabelTable.from_file(names)
+    assert table.names[1] == "pu" and table.rgba(1)[:3] == pytest.approx(voxray.LabelTable.fallback_color(1))
+    expected = np.asarray(voxray.render(read_volume(atlas), labels=table, size=(48, 40)))
+    np.testing.assert_array_equal(load_png(out), expected)
+    info = run_cli(["info", atlas, "--labels", names, "--max-labels", "400"])
+    assert info.returncode == 0, info.stderr
+    rows = {v: n for v, _, n in parse_info(info.stdout)["labels"]}
+    assert rows[1] == "pu" and rows[2] == "cd"

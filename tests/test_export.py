@@ -502,17 +502,25 @@ def test_cli_export_points_and_mesh(tmp_path):
     frog = REPO / "examples" / "data" / "frogtissue.mhd"
     colors = REPO / "examples" / "data" / "colorfile.txt"
     res = run_cli("export", "points", frog, "-o", tmp_path / "out" / "heart.pcd", "--label", "heart",
-                  "--colors", colors, "--subsample", "10")
+                  "--labels", colors, "--subsample", "10")
     assert res.exit_code == 0, res.output
     n = int(res.output.split("(")[1].split()[0])
     assert n == math.ceil(int((voxray.read(frog).array == 6).sum()) / 10)
     assert (tmp_path / "out" / "heart.pcd").read_text().count("\n") == n + 11
 
-    res = run_cli("export", "mesh", frog, "-o", tmp_path / "frog_{name}.stl", "--labels", "2,6", "--colors", colors,
+    res = run_cli("export", "mesh", frog, "-o", tmp_path / "frog_{name}.stl", "--label", "2,6", "--labels", colors,
                   "--smooth", "5")
     assert res.exit_code == 0, res.output
     assert "label 6 (heart)" in res.output and "watertight" in res.output
+    assert "deprecated" not in res.output
     assert sorted(p.name for p in tmp_path.glob("*.stl")) == ["frog_brain.stl", "frog_heart.stl"]
+    # The old spellings (--labels IDS, --colors FILE) still work, and say what to write instead.
+    old = run_cli("export", "mesh", frog, "-o", tmp_path / "old" / "frog_{name}.stl", "--labels", "2,6", "--colors", colors,
+                  "--smooth", "5")
+    assert old.exit_code == 0, old.output
+    assert "use --label 2,6" in old.output and "--colors is deprecated" in old.output
+    for name in ("frog_brain.stl", "frog_heart.stl"):
+        assert (tmp_path / "old" / name).read_bytes() == (tmp_path / name).read_bytes()
 
 
 def test_cli_errors_leave_nothing(tmp_path):

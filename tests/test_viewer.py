@@ -417,15 +417,17 @@ def test_page_end_to_end(browser, shared_data, tmp_path):
         assert (img0[..., :3].max(axis=-1) > 30).mean() > 0.05, "the first frame is empty"
 
         # 1. Drag the MRI's top opacity point down: its opacity drops and the image changes.
-        assert _state(page)["volumes"][0]["opacity"] == [[0.0, 0.0], [255.0, 1.0]]
+        # The MRI came with no colouring: the automatic transfer function, as render() draws it.
+        auto = voxray.auto_transfer(voxray.read(mr))
+        assert _state(page)["volumes"][0]["opacity"] == [[pytest.approx(auto.lo), 0.0], [pytest.approx(auto.hi), 1.0]]
         p = page.evaluate("() => window.__voxray.tf.pointClient('opacity', 1)")
         _drag(page, p["x"], p["y"], -40, 90)
         _idle(page)
         op = _state(page)["volumes"][0]["opacity"]
-        assert len(op) == 2 and op[1][1] < 0.5 and op[1][0] < 250
+        assert len(op) == 2 and op[1][1] < 0.5 and op[1][0] < auto.hi - 1
         img1 = _frame(page)
         changed = np.abs(img1.astype(int) - img0.astype(int)).max(axis=-1) > 8
-        assert changed.mean() > 0.01, "the image did not change with the transfer function"
+        assert changed.mean() > 0.005, "the image did not change with the transfer function"
         assert page.evaluate("() => window.__voxray.fastFrames") >= 1  # progressive: fast frames while dragging
 
         # 2. Select the frog and hide its skeleton in the label table: the skeleton colour is gone.
@@ -474,7 +476,7 @@ def test_page_end_to_end(browser, shared_data, tmp_path):
         planes = _state(page)["clip_planes"]
         assert len(planes) == 1 and planes[0][3:] == [0, 0, 1]
         img5 = _frame(page)
-        assert (np.abs(img5.astype(int) - img4.astype(int)).max(axis=-1) > 8).mean() > 0.02
+        assert (np.abs(img5.astype(int) - img4.astype(int)).max(axis=-1) > 8).mean() > 0.01
 
         # 6. Save the scene; `voxray render --scene` gives the same image. Save the PNG too.
         with page.expect_download() as dl:

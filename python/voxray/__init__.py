@@ -13,6 +13,7 @@ Examples
 """
 
 from ._core import __version__
+from .auto import auto_transfer
 from .camera import Camera
 from .errors import ColorFileError, ImageReadError, VoxrayError, VoxrayWarning
 from .export import MeshReport, export_mesh, export_points
@@ -56,6 +57,7 @@ __all__ = [
     "VoxrayError",
     "VoxrayWarning",
     "__version__",
+    "auto_transfer",
     "preset",
     "export_mesh",
     "export_points",

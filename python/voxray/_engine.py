@@ -69,6 +69,13 @@ def scene_bounds(layers: Sequence[Layer]) -> Tuple[float, ...]:
     return (boxes[:, 0].min(), boxes[:, 1].max(), boxes[:, 2].min(), boxes[:, 3].max(), boxes[:, 4].min(), boxes[:, 5].max())
 
 
+def anatomical(layers: Sequence[Layer]) -> bool:
+    """Whether the default camera takes 3D Slicer's anterior view: every visible layer's volume
+    lies in a patient's world (:attr:`voxray.Volume.anatomical`)."""
+    visible = [layer for layer in layers if layer.visible]
+    return bool(visible) and all(getattr(layer.volume, "anatomical", False) for layer in visible)
+
+
 def render_layers(
     layers: Sequence[Layer],
     *,
@@ -101,7 +108,7 @@ def render_layers(
     width, height = _size(size)
     if camera is None:
         camera = Camera.looking_at(scene_bounds(layers), aspect=width / height, azimuth=azimuth, elevation=elevation,
-                                   roll=roll, zoom=zoom, dolly=dolly, parallel=parallel)
+                                   roll=roll, zoom=zoom, dolly=dolly, parallel=parallel, anatomical=anatomical(layers))
     else:
         camera = camera.copy().orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
     if background is not None:

@@ -35,17 +35,31 @@ class Camera(_core.Camera):
 
     @classmethod
     def looking_at(cls, bounds: Sequence[float], *, aspect: float = 1.0, azimuth: float = 0.0, elevation: float = 0.0,
-                   roll: float = 0.0, zoom: float = 1.0, dolly: float = 1.0, parallel: bool = False) -> "Camera":
+                   roll: float = 0.0, zoom: float = 1.0, dolly: float = 1.0, parallel: bool = False,
+                   anatomical: bool = False) -> "Camera":
         """VTK's default view of ``bounds``: ResetCamera, then azimuth, elevation (with the view
         up kept orthogonal), roll, zoom and dolly.
+
+        With ``anatomical`` (a patient's LPS world, :attr:`voxray.Volume.anatomical`), 3D Slicer's
+        default view instead of VTK's: Slicer's camera node starts at RAS ``(0, 500, 0)`` looking
+        at the origin with view up ``(0, 0, 1)`` (vtkMRMLCameraNode), that is from the patient's
+        anterior (the face) with superior up; in LPS the camera is on the ``-y`` side. ResetCamera
+        then centres it on the bounds, keeping that direction.
 
         Examples
         --------
         >>> cam = Camera.looking_at((0, 63, 0, 63, 0, 31))
         >>> [round(v, 3) for v in cam.position]
         [31.5, 31.5, 197.74]
+        >>> front = Camera.looking_at((0, 63, 0, 63, 0, 31), anatomical=True)
+        >>> [round(v, 3) for v in front.position], [round(v, 3) for v in front.view_up]
+        ([31.5, -150.74, 15.5], [0.0, 0.0, 1.0])
         """
-        cam = cls(parallel_projection=parallel)
+        if anatomical:
+            cam = cls(position=(0.0, -1.0, 0.0), focal_point=(0.0, 0.0, 0.0), view_up=(0.0, 0.0, 1.0),
+                      parallel_projection=parallel)
+        else:
+            cam = cls(parallel_projection=parallel)
         cam.reset(list(bounds), aspect)
         return cam.orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
 

@@ -13,8 +13,25 @@ import typer
 
 from .errors import VoxrayError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+# rich_markup_mode=None: click's own help layout, which wraps the help texts and never cuts an
+# option's name short on a narrow (80-column) terminal, as rich's tables do.
+app = typer.Typer(add_completion=False, no_args_is_help=True, rich_markup_mode=None,
                   help="Volume rendering of 3D images (CT, MRI, label fields), headless, on the CPU.")
+
+
+def _version(value: bool) -> None:
+    if value:
+        from . import __version__
+
+        typer.echo(f"voxray {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version and exit."),
+) -> None:
+    """Volume rendering of 3D images (CT, MRI, label fields), headless, on the CPU."""
 
 
 def _fail(message: object) -> "typer.Exit":
@@ -60,6 +77,65 @@ def _background(text: str) -> Optional[Tuple[float, ...]]:
     return rgb
 
 
+# Options that render and turntable share: one definition each, and one function that turns them
+# into render() keywords (_drawing), so the two commands cannot drift apart.
+_LABELS = typer.Option(None, "--labels", help="Label colour table: index,name,R,G,B colour file, Slicer .ctbl, ITK-SNAP label description, FreeSurfer LUT.txt, or id;name lines (fallback colours).")
+_LABEL_OPACITY = typer.Option(1.0, "--label-opacity", help="Opacity of every label (per unit distance).")
+_PRESET = typer.Option(None, "--preset", help="Named transfer function for intensity data (list: voxray presets); --range rescales it onto LO HI.")
+_CMAP = typer.Option(None, "--cmap", help="Matplotlib colormap name for continuous data (gray over --range; with no colour option, the automatic transfer function).")
+_RANGE = typer.Option(None, "--range", help="Value range LO HI for the colormap and opacity ramp (default the data range with --cmap/--opacity).")
+_OPACITY = typer.Option(None, "--opacity", help="Maximum of the opacity ramp (composite), default 1.")
+_BLEND = typer.Option(None, "--blend", help="composite|mip|minip|average|additive|iso (default composite, or the preset's)")
+_ISO = typer.Option([], "--iso", help="Iso value (repeatable) for --blend iso.")
+_INTERP = typer.Option("linear", "--interp", help="nearest|linear|smooth (smooth: label-aware, for --labels)")
+_SHADE = typer.Option(None, "--shade/--no-shade", help="Phong shading with a headlight (default off, or the preset's).")
+_ZOOM = typer.Option(1.0, "--zoom", help="Zoom factor (>1 magnifies).")
+_CLIP_PLANE = typer.Option([], "--clip-plane", help="OX,OY,OZ,NX,NY,NZ in world space; keeps the side the normal points to. Repeatable.")
+
+
+def _clip_planes(texts: List[str]) -> list:
+    planes = []
+    for text in texts:
+        v = _floats(text, 6, "--clip-plane")
+        planes.append((v[:3], v[3:]))
+    return planes
+
+
+def _check_colouring(labels: Optional[Path], preset: Optional[str], opacity: Optional[float]) -> None:
+    if labels is not None and preset is not None:
+        raise _fail("give --labels (a label field) or --preset (intensity data), not both")
+    if preset is not None and opacity is not None:
+        raise _fail("--opacity sets the opacity ramp of --cmap; it does not combine with --preset")
+
+
+def _drawing(vol: "object", *, labels: Optional[Path], label_opacity: float, preset: Optional[str], cmap: Optional[str],
+             value_range: Optional[Tuple[float, float]], opacity: Optional[float], blend: Optional[str],
+             iso: List[float], interp: str, shade: Optional[bool]) -> dict:
+    """The render() keywords of the colouring options; none of --labels, --preset, --cmap, --range
+    and --opacity leaves the colouring to voxray.render's automatic transfer function."""
+    import voxray
+
+    kwargs: dict = {}
+    if labels is not None:
+        kwargs["labels"] = _label_table(labels, label_opacity)
+    elif preset is not None:
+        named = voxray.preset(preset)
+        scale_to = value_range if value_range is not None else (vol.range if named.units == "normalized" else None)  # type: ignore[attr-defined]
+        given = named.render_kwargs(range=scale_to)
+        preset_blend, preset_shade = given.pop("blend"), given.pop("shade")
+        kwargs.update(given)
+        blend = preset_blend if blend is None else blend
+        shade = preset_shade if shade is None else shade
+    elif cmap is not None or value_range is not None or opacity is not None:
+        lo, hi = value_range if value_range is not None else vol.range  # type: ignore[attr-defined]
+        kwargs["cmap"] = cmap or "gray"
+        kwargs["range"] = (lo, hi)
+        if opacity is not None:
+            kwargs["opacity"] = voxray.OpacityTF.ramp(lo, hi, hi_opacity=opacity)
+    kwargs.update(blend=blend or "composite", iso=iso or None, interpolation=interp, shade=bool(shade))
+    return kwargs
+
+
 @app.command()
 def render(
     input: Optional[Path] = typer.Argument(None, help="Volume file (.mha/.mhd/.nrrd/.nii/.nii.gz/.vtk) or DICOM folder."),
@@ -69,21 +145,21 @@ def render(
     azimuth: float = typer.Option(0.0, "--azimuth", help="Degrees about the view up (after VTK's reset camera)."),
     elevation: float = typer.Option(0.0, "--elevation", help="Degrees about the camera's right axis."),
     roll: float = typer.Option(0.0, "--roll", help="Degrees about the view direction."),
-    zoom: float = typer.Option(1.0, "--zoom", help="Zoom factor (>1 magnifies)."),
+    zoom: float = _ZOOM,
     parallel: bool = typer.Option(False, "--parallel", help="Parallel (orthographic) projection."),
-    labels: Optional[Path] = typer.Option(None, "--labels", help="Label colour table: index,name,R,G,B colour file, Slicer .ctbl, ITK-SNAP label description or FreeSurfer LUT.txt."),
-    label_opacity: float = typer.Option(1.0, "--label-opacity", help="Opacity of every label (per unit distance)."),
-    preset: Optional[str] = typer.Option(None, "--preset", help="Named transfer function for intensity data (list: voxray presets); --range rescales it onto LO HI."),
-    cmap: str = typer.Option("gray", "--cmap", help="Matplotlib colormap name for continuous data."),
-    value_range: Optional[Tuple[float, float]] = typer.Option(None, "--range", help="Value range LO HI for the colormap and opacity ramp."),
-    opacity: Optional[float] = typer.Option(None, "--opacity", help="Maximum of the opacity ramp (composite), default 1."),
-    blend: Optional[str] = typer.Option(None, "--blend", help="composite|mip|minip|average|additive|iso (default composite, or the preset's)"),
-    iso: List[float] = typer.Option([], "--iso", help="Iso value (repeatable) for --blend iso."),
-    interp: str = typer.Option("linear", "--interp", help="nearest|linear|smooth (smooth: label-aware, for --labels)"),
+    labels: Optional[Path] = _LABELS,
+    label_opacity: float = _LABEL_OPACITY,
+    preset: Optional[str] = _PRESET,
+    cmap: Optional[str] = _CMAP,
+    value_range: Optional[Tuple[float, float]] = _RANGE,
+    opacity: Optional[float] = _OPACITY,
+    blend: Optional[str] = _BLEND,
+    iso: List[float] = _ISO,
+    interp: str = _INTERP,
     classify_first: Optional[bool] = typer.Option(None, "--classify-first/--interpolate-first",
                                                   help="Classify voxels before interpolating (default for --labels)."),
-    shade: Optional[bool] = typer.Option(None, "--shade/--no-shade", help="Phong shading with a headlight (default off, or the preset's)."),
-    clip_plane: List[str] = typer.Option([], "--clip-plane", help="OX,OY,OZ,NX,NY,NZ in world space; keeps the side the normal points to. Repeatable."),
+    shade: Optional[bool] = _SHADE,
+    clip_plane: List[str] = _CLIP_PLANE,
     sample_distance: Optional[float] = typer.Option(None, "--sample-distance", help="World distance between samples (default: smallest spacing)."),
     opacity_unit_distance: float = typer.Option(1.0, "--opacity-unit-distance", help="World distance over which opacity applies as given."),
     background: str = typer.Option("0,0,0", "--background", help="R,G,B in [0,1], #rrggbb, or 'none' for transparent."),
@@ -99,43 +175,20 @@ def render(
         return
     if input is None:
         raise _fail("give a volume file to render (or --scene FILE)")
-    if labels is not None and preset is not None:
-        raise _fail("give --labels (a label field) or --preset (intensity data), not both")
-    if preset is not None and opacity is not None:
-        raise _fail("--opacity sets the opacity ramp of --cmap; it does not combine with --preset")
+    _check_colouring(labels, preset, opacity)
     import voxray
 
     w, h = _size(size or "512x512")
-    planes = []
-    for text in clip_plane:
-        v = _floats(text, 6, "--clip-plane")
-        planes.append((v[:3], v[3:]))
+    planes = _clip_planes(clip_plane)
     bg = _background(background)
     try:
         vol = voxray.read(input)
-        kwargs: dict = {}
-        if labels is not None:
-            kwargs["labels"] = _label_table(labels, label_opacity)
-        elif preset is not None:
-            named = voxray.preset(preset)
-            scale_to = value_range if value_range is not None else (vol.range if named.units == "normalized" else None)
-            given = named.render_kwargs(range=scale_to)
-            preset_blend, preset_shade = given.pop("blend"), given.pop("shade")
-            kwargs.update(given)
-            blend = preset_blend if blend is None else blend
-            shade = preset_shade if shade is None else shade
-        else:
-            lo, hi = value_range if value_range is not None else vol.range
-            kwargs["cmap"] = cmap
-            kwargs["range"] = (lo, hi)
-            if opacity is not None:
-                kwargs["opacity"] = voxray.OpacityTF.ramp(lo, hi, hi_opacity=opacity)
+        kwargs = _drawing(vol, labels=labels, label_opacity=label_opacity, preset=preset, cmap=cmap,
+                          value_range=value_range, opacity=opacity, blend=blend, iso=iso, interp=interp, shade=shade)
         img = voxray.render(
             vol, size=(w, h), azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, parallel=parallel,
-            blend=blend or "composite", iso=iso or None, interpolation=interp, classify_first=classify_first,
-            shade=bool(shade),
-            clip_planes=planes, sample_distance=sample_distance, opacity_unit_distance=opacity_unit_distance,
-            background=bg, threads=threads, backend=backend, **kwargs,
+            classify_first=classify_first, clip_planes=planes, sample_distance=sample_distance,
+            opacity_unit_distance=opacity_unit_distance, background=bg, threads=threads, backend=backend, **kwargs,
         )
         with _NewFolders(output):
             img.save(output)
@@ -164,11 +217,13 @@ def _render_scene(path: Path, output: Path, *, size: Optional[str], azimuth: flo
 @app.command()
 def info(
     input: Optional[Path] = typer.Argument(None, help="Volume file or DICOM folder."),
-    labels: Optional[Path] = typer.Option(None, "--labels", help="Colour file to name the labels."),
-    max_labels: int = typer.Option(256, "--max-labels", help="List per-value counts when there are at most this many distinct integer values."),
+    labels: Optional[Path] = typer.Option(None, "--labels", help="Label colour table: count the voxels of each label and name them."),
+    counts: bool = typer.Option(False, "--counts", help="Count the voxels of each distinct integer value (a label field)."),
+    max_labels: int = typer.Option(256, "--max-labels", help="List the counts when there are at most this many distinct values."),
     gpu: bool = typer.Option(False, "--gpu", help="List the GPU adapters and which one --backend auto uses."),
 ) -> None:
-    """Print dims, spacing, origin, direction, type, value range and label counts of INPUT (--gpu: the GPUs)."""
+    """Print dims, spacing, origin, direction, type and value range of INPUT; the voxels per label with
+    --labels or --counts (--gpu: the GPUs)."""
     import voxray
 
     from .render import gpu_adapters
@@ -195,10 +250,10 @@ def info(
             names = _label_table(labels, 1.0).names
     except (VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
-    a = vol.array
     fmt = lambda v: "(" + ", ".join(f"{x:g}" for x in v) + ")"  # noqa: E731
+    nx, ny, nz = vol.dims
     typer.echo(f"file:      {input}")
-    typer.echo(f"dims:      {vol.dims[0]} x {vol.dims[1]} x {vol.dims[2]}  ({a.size} voxels)")
+    typer.echo(f"dims:      {nx} x {ny} x {nz}  ({nx * ny * nz} voxels)")
     typer.echo(f"type:      {vol.dtype}")
     if vol.is_rescaled:
         typer.echo(f"stored:    {vol.stored_dtype}, value = stored * {vol.rescale[0]:.9g} + {vol.rescale[1]:.9g}")
@@ -208,21 +263,65 @@ def info(
     b = vol.bounds
     typer.echo(f"bounds:    x [{b[0]:g}, {b[1]:g}]  y [{b[2]:g}, {b[3]:g}]  z [{b[4]:g}, {b[5]:g}]")
     typer.echo(f"range:     [{vol.range[0]:g}, {vol.range[1]:g}]")
-    integral = a.dtype.kind in "iu" or bool(np.all(np.mod(a, 1) == 0))
-    if integral:
-        values, counts = np.unique(a, return_counts=True)
-        if len(values) <= max_labels:
-            typer.echo(f"labels:    {len(values)} distinct values")
-            for v, c in zip(values, counts):
-                name = names.get(int(v), "")
-                typer.echo(f"  {int(v):>6}  {c:>10}  {name}".rstrip())
-        else:
-            typer.echo(f"labels:    {len(values)} distinct integer values (more than --max-labels {max_labels}; not listed)")
+    if not (counts or labels is not None):
+        return  # an image is not taken for a label field unless asked: a uint8 MRI has <= 256 values too
+    try:
+        values, voxels = value_counts(vol)
+    except VoxrayError as exc:
+        raise _fail(exc) from None
+    if len(values) <= max_labels:
+        typer.echo(f"labels:    {len(values)} distinct values")
+        for v, c in zip(values.tolist(), voxels.tolist()):
+            name = names.get(int(v), "")
+            typer.echo(f"  {int(v):>6}  {c:>10}  {name}".rstrip())
+    else:
+        typer.echo(f"labels:    {len(values)} distinct integer values (more than --max-labels {max_labels}; not listed)")
+
+
+#: Integer volumes whose values span at most this many ids are counted with one np.bincount pass.
+_BINCOUNT_SPAN = 1 << 24
+#: Voxels per pass of the streaming count: bounds its temporaries (int64 copies) whatever the volume's size.
+_COUNT_CHUNK = 1 << 22
+
+
+def value_counts(vol: "object") -> Tuple[np.ndarray, np.ndarray]:
+    """(distinct values, voxels of each) of a label volume, streaming over the stored voxels (so a
+    memory-mapped volume is read once, never copied whole); an error for non-integer values."""
+    a = vol.stored_array  # type: ignore[attr-defined]
+    slope, intercept = vol.rescale  # type: ignore[attr-defined]
+    flat = a.reshape(-1)
+    lo, hi = float(flat.min()), float(flat.max())
+    if hi - lo < _BINCOUNT_SPAN and lo == int(lo) and hi == int(hi):
+        lo_i = int(lo)
+        total = np.zeros(int(hi) - lo_i + 1, dtype=np.int64)
+        for start in range(0, flat.size, _COUNT_CHUNK):
+            part = flat[start:start + _COUNT_CHUNK]
+            if part.dtype.kind == "f" and not np.all(np.mod(part, 1) == 0):
+                bad = part[np.mod(part, 1) != 0][0]
+                raise VoxrayError(f"{input_name(vol)} holds non-integer values (e.g. {bad:g}): not a label field; "
+                                  "--counts and --labels count integer labels")
+            total += np.bincount(part.astype(np.int64) - lo_i, minlength=total.size)
+        present = np.flatnonzero(total)
+        stored, voxels = present + lo_i, total[present]
+    else:
+        stored, voxels = np.unique(flat, return_counts=True)
+    values = stored.astype(np.float64) * slope + intercept if (slope, intercept) != (1.0, 0.0) else stored
+    if np.asarray(values).dtype.kind == "f":
+        if not np.all(np.mod(values, 1) == 0):
+            bad = values[np.mod(values, 1) != 0][0]
+            raise VoxrayError(f"{input_name(vol)} holds non-integer values (e.g. {bad:g}): not a label field; "
+                              "--counts and --labels count integer labels")
+        values = values.astype(np.int64)
+    return np.asarray(values), voxels
+
+
+def input_name(vol: "object") -> str:
+    return str(getattr(vol, "name", None) or "the volume")
 
 
 # --- voxray export points|mesh, voxray turntable (python/voxray/export.py, turntable.py) -------
 
-export_app = typer.Typer(no_args_is_help=True,
+export_app = typer.Typer(no_args_is_help=True, rich_markup_mode=None,
                          help="Point clouds and surface meshes from a volume, in world coordinates.")
 app.add_typer(export_app, name="export")
 
@@ -278,13 +377,38 @@ class _NewFolders:
                     break
 
 
+_EXPORT_LABELS = typer.Option(None, "--labels", help="Label colour table (as for render) for names and colours.")
+_COLORS = typer.Option(None, "--colors", hidden=True, help="Deprecated spelling of --labels (the colour table).")
+
+
+def _export_labels(labels: Optional[str], colors: Optional[Path], label: List[str]) -> Optional[Path]:
+    """The colour table of an export command (appending old-style ids to ``label``). --labels was
+    once the ids (now --label) and --colors the table (now --labels): both old spellings still
+    work, with a message on stderr."""
+    table: Optional[Path] = None
+    if labels is not None:
+        if not Path(labels).exists() and re.fullmatch(r"[\w ,+-]+", labels):
+            typer.echo(f"voxray: --labels {labels} as label ids is deprecated; use --label {labels} "
+                       "(--labels is the colour table, as in render and info)", err=True)
+            label.append(labels)
+        else:
+            table = Path(labels)
+    if colors is not None:
+        if table is not None:
+            raise _fail("give the colour table once: --labels FILE (--colors is its old name)")
+        typer.echo("voxray: --colors is deprecated; the colour table is --labels FILE, as in render and info", err=True)
+        table = colors
+    return table
+
+
 @export_app.command("points")
 def export_points_cmd(
     input: Path = typer.Argument(..., help="Volume file (.mha/.mhd/.nrrd/.nii/.nii.gz/.vtk) or DICOM folder."),
     output: Path = typer.Option(..., "-o", "--output", help="Output .xyz, .csv, .pts, .ply, .las or .pcd."),
     value_range: Optional[Tuple[float, float]] = typer.Option(None, "--range", help="Select voxels with LO <= value <= HI."),
-    label: List[str] = typer.Option([], "--label", "--labels", help="Select these label ids or names (repeatable, or comma-separated)."),
-    colors: Optional[Path] = typer.Option(None, "--colors", help="Label colour file (index,name,R,G,B) for names and point colours."),
+    label: List[str] = typer.Option([], "--label", help="Select these label ids or names (repeatable, or comma-separated)."),
+    labels: Optional[str] = _EXPORT_LABELS,
+    colors: Optional[Path] = _COLORS,
     cmap: Optional[str] = typer.Option(None, "--cmap", help="Colour value exports with this matplotlib colormap over --range."),
     subsample: Optional[str] = typer.Option(None, "--subsample", help="A fraction in (0, 1] (random, --seed) or an integer N (every N-th voxel)."),
     jitter: str = typer.Option("center", "--jitter", help="center: points on the voxel centres; random: anywhere in the voxel."),
@@ -293,16 +417,17 @@ def export_points_cmd(
     """Write the voxels selected by --range or --label as a point cloud in world coordinates.
 
     With neither, every non-zero voxel is written. The attribute is the voxel value (or the label
-    with --label/--colors) and the colour the label's (docs/export.md lists the columns per format).
+    with --label/--labels) and the colour the label's (docs/export.md lists the columns per format).
     """
     import voxray
 
+    colors = _export_labels(labels, colors, label)
     if value_range is not None and label:
         raise _fail("give either --range or --label, not both")
     step = _subsample_arg(subsample)
     try:
         vol = voxray.read(input)
-        table = voxray.LabelTable.from_colorfile(colors) if colors is not None else None
+        table = _label_table(colors, 1.0) if colors is not None else None
         with _NewFolders(output):
             n = voxray.export_points(vol, output, range=value_range, labels=_label_list(label) or None,
                                      label_table=table, cmap=cmap, subsample=step, jitter=jitter, seed=seed)
@@ -316,14 +441,16 @@ def export_mesh_cmd(
     input: Path = typer.Argument(..., help="Volume file or DICOM folder."),
     output: Path = typer.Option(..., "-o", "--output", help="Output .stl, .ply or .obj; {label} or {name} in it writes one file per label."),
     iso: List[float] = typer.Option([], "--iso", help="Iso value: the surface around the voxels above it (repeatable)."),
-    label: List[str] = typer.Option([], "--label", "--labels", help="Label ids or names, or 'all' (repeatable, or comma-separated)."),
-    colors: Optional[Path] = typer.Option(None, "--colors", help="Label colour file for names and vertex colours."),
+    label: List[str] = typer.Option([], "--label", help="Label ids or names, or 'all' (repeatable, or comma-separated)."),
+    labels: Optional[str] = _EXPORT_LABELS,
+    colors: Optional[Path] = _COLORS,
     smooth: int = typer.Option(0, "--smooth", help="Taubin smoothing iterations (10-30 suit label fields)."),
     decimate: Optional[float] = typer.Option(None, "--decimate", help="Fraction of the faces to remove, in [0, 1)."),
 ) -> None:
     """Extract iso-value (--iso) or per-label (--label) surfaces with marching cubes, in world coordinates."""
     import voxray
 
+    colors = _export_labels(labels, colors, label)
     if bool(iso) == bool(label):
         raise _fail("give --iso VALUE or --label ID (or --label all), one of the two")
     labels_arg: Optional[object] = None
@@ -332,7 +459,7 @@ def export_mesh_cmd(
         labels_arg = "all" if items == ["all"] else items
     try:
         vol = voxray.read(input)
-        table = voxray.LabelTable.from_colorfile(colors) if colors is not None else None
+        table = _label_table(colors, 1.0) if colors is not None else None
         with _NewFolders(output):
             report = voxray.export_mesh(vol, output, iso=iso or None, labels=labels_arg, label_table=table,
                                         smooth=smooth, decimate=decimate)
@@ -356,13 +483,18 @@ def turntable(
     size: str = typer.Option("256x256", "--size", help="Frame size WxH (even numbers for MP4)."),
     elevation: Optional[float] = typer.Option(None, "--elevation", help="Camera tilt, degrees (default 20, or the scene's)."),
     fps: float = typer.Option(12.0, "--fps", help="Frames per second."),
-    labels: Optional[Path] = typer.Option(None, "--labels", help="Label colour file: index,name,R,G,B lines."),
-    label_opacity: float = typer.Option(1.0, "--label-opacity", help="Opacity of every label (per unit distance)."),
-    cmap: str = typer.Option("gray", "--cmap", help="Matplotlib colormap name for continuous data."),
-    value_range: Optional[Tuple[float, float]] = typer.Option(None, "--range", help="Value range LO HI for the colormap and opacity ramp."),
-    blend: str = typer.Option("composite", "--blend", help="composite|mip|minip|average|additive|iso"),
-    iso: List[float] = typer.Option([], "--iso", help="Iso value (repeatable) for --blend iso."),
-    shade: bool = typer.Option(False, "--shade/--no-shade", help="Phong shading with a headlight."),
+    zoom: float = _ZOOM,
+    labels: Optional[Path] = _LABELS,
+    label_opacity: float = _LABEL_OPACITY,
+    preset: Optional[str] = _PRESET,
+    cmap: Optional[str] = _CMAP,
+    value_range: Optional[Tuple[float, float]] = _RANGE,
+    opacity: Optional[float] = _OPACITY,
+    blend: Optional[str] = _BLEND,
+    iso: List[float] = _ISO,
+    interp: str = _INTERP,
+    shade: Optional[bool] = _SHADE,
+    clip_plane: List[str] = _CLIP_PLANE,
     background: str = typer.Option("0,0,0", "--background", help="R,G,B in [0,1] or #rrggbb."),
     progress: Optional[bool] = typer.Option(None, "--progress/--no-progress", help="Progress bar (default: on a terminal)."),
 ) -> None:
@@ -385,18 +517,16 @@ def turntable(
             raise _fail(exc) from None
         typer.echo(f"wrote {output} ({frames} frames, {w}x{h}, {len(loaded.layers)} volumes)")
         return
+    _check_colouring(labels, preset, opacity)
     elevation = 20.0 if elevation is None else elevation
+    planes = _clip_planes(clip_plane)
     try:
         vol = voxray.read(input)
-        kwargs: dict = {}
-        if labels is not None:
-            kwargs["labels"] = _label_table(labels, label_opacity)
-        else:
-            kwargs["cmap"] = cmap
-            kwargs["range"] = value_range if value_range is not None else vol.range
+        kwargs = _drawing(vol, labels=labels, label_opacity=label_opacity, preset=preset, cmap=cmap,
+                          value_range=value_range, opacity=opacity, blend=blend, iso=iso, interp=interp, shade=shade)
         with _NewFolders(output):
-            voxray.turntable(vol, output, frames=frames, size=(w, h), elevation=elevation, fps=fps,
-                             progress=progress, blend=blend, iso=iso or None, shade=shade, background=bg, **kwargs)
+            voxray.turntable(vol, output, frames=frames, size=(w, h), elevation=elevation, fps=fps, progress=progress,
+                             zoom=zoom, clip_planes=planes, background=bg, **kwargs)
     except (VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
     typer.echo(f"wrote {output} ({frames} frames, {w}x{h})")

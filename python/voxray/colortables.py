@@ -507,6 +507,45 @@ def read_colortable(path: PathLike, *, format: Optional[str] = None) -> List[Col
     return entries
 
 
+def read_names(path: PathLike) -> Optional[Dict[int, str]]:
+    """The ``{id: name}`` of a label table that names its labels and gives no colours, such as
+    the D99 atlas's ``id;abbreviation;full name;...`` lines, or None when the file is not one.
+
+    Every entry line must be ``id<delimiter>name[<delimiter>...]`` (comma, semicolon or tab)
+    with an integer id, a name that is not a number and no colour among the next three fields;
+    the name is the second field. :meth:`voxray.LabelTable.from_file` (and so the CLI's
+    ``--labels``) gives such a table the fallback palette.
+
+    Examples
+    --------
+    >>> import os, pathlib, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "atlas.txt")
+    >>> _ = pathlib.Path(path).write_text("1;pu;putamen\\n2;cd;caudate nucleus\\n")
+    >>> read_names(path)
+    {1: 'pu', 2: 'cd'}
+    """
+    p = os.fspath(path)
+    lines = _content_lines(_read_text(p))
+    if not lines:
+        return None
+    delimiter = _detect_delimiter(lines[0][1])
+    if delimiter is None:
+        return None
+    names: Dict[int, str] = {}
+    for _, line in lines:
+        try:
+            fields = _split_fields(line, delimiter)
+        except csv.Error:
+            return None
+        label = _as_int(fields[0]) if fields else None
+        if label is None or len(fields) < 2 or not fields[1] or _is_number(fields[1]) or label in names:
+            return None
+        if len(fields) >= 5 and all(_as_int(f) is not None for f in fields[2:5]):
+            return None  # R, G, B: a colour file
+        names[label] = fields[1]
+    return names
+
+
 def read_colorfile(path: PathLike) -> List[ColorTableEntry]:
     """Reads a colour file (``index,name,R,G,B``, RGB 0..255): :func:`read_colortable` with
     ``format="colorfile"``.

@@ -42,7 +42,10 @@ DRAWING_KEYWORDS: Tuple[_Keyword, ...] = (
     _Keyword("cmap", "Optional[str]", None, "str, optional",
              "Quick colouring of continuous data: a matplotlib colormap (default ``\"gray\"``) over "
              "``range``, with an opacity ramp from 0 to 1 over the same range for composite blending "
-             "(constant 1 for the other modes) unless ``opacity`` is given."),
+             "(constant 1 for the other modes) unless ``opacity`` is given. With none of ``labels``, "
+             "``cmap``, ``range``, ``color`` and ``opacity``, composite blending takes the automatic "
+             "transfer function of :func:`voxray.auto_transfer` (transparent background, a grey ramp "
+             "over the object's values)."),
     _Keyword("range", "Optional[Sequence[float]]", None, "(lo, hi), optional",
              "The value range of ``cmap`` and of its opacity ramp; default the data range."),
     _Keyword("color", "Optional[ColorTF]", None, "ColorTF, optional",
@@ -332,6 +335,13 @@ class Layer:
             kwargs["label_gradient_opacity"] = labels._gradient_entries()
             if classify_first is None:
                 classify_first = True
+        elif cmap is None and range is None and color is None and opacity is None and blend == "composite":
+            # Nothing says how to colour it: the automatic rule (voxray.auto), as everywhere.
+            from .auto import auto_transfer
+
+            auto = auto_transfer(volume)
+            kwargs["color"] = [list(p) for p in auto.color.points]
+            kwargs["opacity"] = [list(p) for p in auto.opacity.points]
         else:
             if range is not None:
                 lo, hi = _check_range(range)

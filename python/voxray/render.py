@@ -74,6 +74,9 @@ def render(
     camera : Camera, optional
         Used as given. Otherwise VTK's reset camera on the volume's bounds (looking down -z,
         +y up), then ``azimuth``, ``elevation``, ``roll``, ``zoom``, ``dolly`` (degrees, factors).
+        For volumes in a patient's world (:attr:`Volume.anatomical`: DICOM, NIfTI, ...) the
+        reset camera is 3D Slicer's default view instead: from the anterior, superior up
+        (:meth:`Camera.looking_at`).
     parallel : bool
         Parallel projection for the default camera.
     size : (width, height)

@@ -20,7 +20,7 @@ from typing import Any, Dict, Iterable, Mapping, Optional, Sequence, Tuple, Unio
 import numpy as np
 
 from ._numbers import exact_int
-from .errors import VoxrayError
+from .errors import ColorFileError, VoxrayError
 
 __all__ = ["ColorTF", "OpacityTF", "LabelTable"]
 
@@ -462,6 +462,8 @@ class LabelTable:
                   background: Optional[int] = 0, missing: str = "color") -> "LabelTable":
         """Reads a label colour table: the ``index,name,R,G,B`` colour file, 3D Slicer ``.ctbl``,
         an ITK-SNAP label description or a FreeSurfer ``LUT.txt`` (see :mod:`voxray.colortables`).
+        A file that names its labels and gives no colours (``id;name;...`` lines, as the D99
+        atlas's; :func:`voxray.colortables.read_names`) gets the fallback palette.
 
         Parameters
         ----------
@@ -483,10 +485,18 @@ class LabelTable:
         >>> t.names[17], t.rgba(17)
         ('Left-Hippocampus', (0.8627..., 0.8470..., 0.0784..., 0.5))
         """
-        from .colortables import read_colortable, table_from_entries
+        from .colortables import read_colortable, read_names, table_from_entries
 
-        return table_from_entries(read_colortable(path, format=format), opacity=opacity, background=background,
-                                  missing=missing)
+        try:
+            entries = read_colortable(path, format=format)
+        except ColorFileError:
+            names = read_names(path) if format is None else None
+            if not names:
+                raise
+            # Names and no colours: every label in the fallback palette, named.
+            return cls({label: cls.fallback_color(label) for label in names}, names=names, opacity=opacity,
+                       background=background, missing=missing)
+        return table_from_entries(entries, opacity=opacity, background=background, missing=missing)
 
     def to_file(self, path: Union[str, "os.PathLike[str]"], *, format: Optional[str] = None) -> None:
         """Writes the table in one of the formats of :meth:`from_file`, atomically.

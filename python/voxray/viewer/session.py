@@ -33,7 +33,7 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .._engine import scene_bounds
+from .._engine import anatomical, scene_bounds
 from ..camera import Camera
 from ..errors import VoxrayError
 from ..scene import Scene, SceneError, _SceneReader, parse_scene_text
@@ -356,7 +356,8 @@ class ViewerSession:
         view = dict(scene.view)
         parallel = view.pop("parallel")
         if scene.camera is None:
-            cam = Camera.looking_at(scene_bounds(scene.layers), aspect=width / height, parallel=parallel, **view)
+            cam = Camera.looking_at(scene_bounds(scene.layers), aspect=width / height, parallel=parallel,
+                                    anatomical=anatomical(scene.layers), **view)
         else:
             cam = scene.camera.copy().orbit(**view)
         out["camera"] = camera_dict(cam)
