@@ -1038,27 +1038,79 @@ def stored_form(
     return out.reshape(values.shape), a, b
 
 
+def _nifti_scaling(reader: Any) -> Optional[Tuple[float, float, int]]:
+    """(slope, intercept, datatype) of a NIfTI header ITK decodes to float32 from 8/16-bit integers."""
+    import SimpleITK as sitk
+
+    keys = set(reader.GetMetaDataKeys()) if reader.GetDimension() == 3 else set()
+    if reader.GetPixelID() != sitk.sitkFloat32 or not {"scl_slope", "scl_inter", "datatype"} <= keys:
+        return None
+    try:
+        slope, intercept = float(reader.GetMetaData("scl_slope")), float(reader.GetMetaData("scl_inter"))
+        code = int(reader.GetMetaData("datatype"))
+    except ValueError:
+        return None
+    return (slope, intercept, code) if code in _NIFTI_STORED else None
+
+
+def _nifti_stored(p: str) -> Optional[Tuple[ImageData, Tuple[float, float]]]:
+    """A scaled NIfTI of 8- or 16-bit integers read with nibabel: its stored integers (memory-mapped
+    from an uncompressed file) and the header's slope and intercept exactly, with ITK's geometry
+    (a header read); None when the file is not one, nibabel is missing or cannot read it (the ITK
+    path then reads it, or says what is wrong). ITK alone would hold the float32 values (4 bytes a
+    voxel) while the integers are recovered from them."""
+    import SimpleITK as sitk
+
+    if not p.lower().endswith((".nii", ".nii.gz")) or not os.path.isfile(p) or input_problem(p, "image") is not None:
+        return None
+    try:
+        import nibabel
+    except ImportError:
+        return None
+    reader = sitk.ImageFileReader()
+    reader.SetFileName(p)
+    try:
+        reader.ReadImageInformation()
+    except RuntimeError:
+        return None
+    scaling = _nifti_scaling(reader)
+    if scaling is None or reader.GetNumberOfComponents() != 1:
+        return None
+    try:
+        proxy = nibabel.load(p).dataobj
+        raw = np.asarray(proxy.get_unscaled())
+        slope, intercept = float(proxy.slope), float(proxy.inter)
+    except Exception:  # nibabel's reasons (truncated, odd header): ITK's path reports them
+        return None
+    size = tuple(reader.GetSize())
+    if raw.dtype.newbyteorder("=") != np.dtype(_NIFTI_STORED[scaling[2]]) or raw.shape[:3] != size:
+        return None
+    if any(n != 1 for n in raw.shape[3:]) or not (math.isfinite(slope) and slope > 0 and math.isfinite(intercept)):
+        return None
+    # nibabel's (x, y, z) array is Fortran-ordered: its transpose is voxray's (z, y, x), C-ordered, no copy.
+    return _with_geometry(reader, raw.reshape(size, order="F").T, p), (slope, intercept)
+
+
 def _read_scaled(path: PathLike) -> Tuple[ImageData, Optional[Tuple[float, float]]]:
     """:func:`read_image`, but a scaled NIfTI of 8- or 16-bit integers comes back as its stored
-    integers with their ``(slope, intercept)`` when they reproduce SimpleITK's float32 values
-    exactly (see :func:`stored_form`); otherwise ``(read_image(path), None)``."""
+    integers with their ``(slope, intercept)``: read by nibabel when it is installed (the integers
+    and the header's scaling as they are, :func:`_nifti_stored`), else recovered from SimpleITK's
+    float32 values when they reproduce every one exactly (see :func:`stored_form`); otherwise
+    ``(read_image(path), None)``."""
     import SimpleITK as sitk
 
     p = os.fspath(path)
+    stored = _nifti_stored(p)
+    if stored is not None:
+        return stored
     img = _read_sitk(p)
-    keys = set(img.GetMetaDataKeys()) if img.GetDimension() == 3 else set()
-    if img.GetPixelID() == sitk.sitkFloat32 and {"scl_slope", "scl_inter", "datatype"} <= keys:
-        try:
-            slope = float(img.GetMetaData("scl_slope"))
-            intercept = float(img.GetMetaData("scl_inter"))
-            code = int(img.GetMetaData("datatype"))
-        except ValueError:
-            code = None
-        if code in _NIFTI_STORED:
-            found = stored_form(sitk.GetArrayViewFromImage(img), slope, intercept, _NIFTI_STORED[code])
-            if found is not None:
-                stored, a, b = found
-                return _with_geometry(img, stored, p), (a, b)
+    scaling = _nifti_scaling(img)
+    if scaling is not None:
+        slope, intercept, code = scaling
+        found = stored_form(sitk.GetArrayViewFromImage(img), slope, intercept, _NIFTI_STORED[code])
+        if found is not None:
+            ints, a, b = found
+            return _with_geometry(img, ints, p), (a, b)
     return _from_sitk(img, p), None
 
 
