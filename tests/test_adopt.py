@@ -54,6 +54,12 @@ def test_simpleitk_image_keeps_origin_spacing_and_direction(shared_data):
     np.testing.assert_allclose(vol.bounds, voxray.read(path).bounds)
     assert vol.anatomical and voxray.read(path).anatomical
     np.testing.assert_array_equal(vol.array, sitk.GetArrayViewFromImage(img))
+    # ITK's buffer, shared (no copy), and an edit of the caller's image after does not reach it.
+    view = sitk.GetArrayViewFromImage(img)
+    assert vol.stored_array.__array_interface__["data"][0] == view.__array_interface__["data"][0]
+    before = vol.array[0, 0, 0]
+    img.SetPixel(0, 0, 0, int(before) + 1)
+    assert vol.array[0, 0, 0] == before and img.GetPixel(0, 0, 0) == before + 1
     with pytest.raises(VoxrayError, match="brings its own spacing"):
         voxray.Volume(img, spacing=(1, 1, 1))
 

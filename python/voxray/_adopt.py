@@ -93,9 +93,14 @@ def _is_sitk(obj: Any) -> bool:
 
 
 def _from_sitk(obj: Any, **_: Any) -> Source:
+    import SimpleITK as sitk
+
     from .io import _from_sitk as image_data
 
-    image = image_data(obj, "the SimpleITK image")
+    # A shallow copy shares the buffer (no copy) and is ours: an edit of the caller's image later
+    # (SetPixel, ...) copies on their side (ITK's copy-on-write) instead of changing our voxels
+    # under the volume's cached range and skipping grids.
+    image = image_data(sitk.Image(obj), "the SimpleITK image")
     return Source(image.array, image.spacing, image.origin, image.direction, what="the SimpleITK image",
                   anatomical=image.anatomical)
 
