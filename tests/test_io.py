@@ -692,3 +692,13 @@ def test_read_array_outlives_the_itk_image(shared_data):
     gc.collect()
     _ = [np.ones(arr.shape, arr.dtype) for _ in range(4)]  # reuse freed memory, if any was freed
     np.testing.assert_array_equal(arr, sitk.GetArrayFromImage(sitk.ReadImage(str(path))))
+
+
+def test_reading_a_legacy_vtk_file_leaves_the_locale_as_it_was(shared_data):
+    # ITK's VTK reader sets the C locale to "C" and leaves it: Python's open() would then decode
+    # every text file as ASCII.
+    import locale
+
+    before = locale.setlocale(locale.LC_ALL)
+    read_image(shared_data / "vtk-ironprot" / "ironProt.vtk")
+    assert locale.setlocale(locale.LC_ALL) == before

@@ -25,15 +25,17 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import gzip
+import locale
 import math
 import os
 import re
 import tempfile
 import zlib
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -855,12 +857,25 @@ def _with_geometry(img: "sitk.Image", arr: np.ndarray, display: str) -> ImageDat
     )
 
 
+@contextlib.contextmanager
+def _locale_kept() -> Iterator[None]:
+    """Restores the process's C locale after an ITK read: ITK's legacy VTK reader sets it to "C"
+    and leaves it so, after which Python's open() decodes text files as ASCII."""
+    saved = locale.setlocale(locale.LC_ALL)
+    try:
+        yield
+    finally:
+        if locale.setlocale(locale.LC_ALL) != saved:
+            locale.setlocale(locale.LC_ALL, saved)
+
+
 def _read_sitk(p: str) -> "sitk.Image":
     """The SimpleITK image of a file, or of a folder read as a DICOM series."""
     if not os.path.exists(p):
         raise _not_found(p)
     check_input_path(p, "image")
-    return _read_dicom_folder(p) if os.path.isdir(p) else _read_file(p, p)
+    with _locale_kept():
+        return _read_dicom_folder(p) if os.path.isdir(p) else _read_file(p, p)
 
 
 def check_input_path(path: PathLike, what: str = "file", *, folder_ok: bool = True) -> str:
