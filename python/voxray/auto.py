@@ -8,7 +8,7 @@ See ``docs/defaults.md``.
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Tuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -126,9 +126,3 @@ def auto_transfer(volume: Any, *, cmap: str = "gray") -> AutoTransfer:
     color = ColorTF.from_cmap(cmap, (lo, hi))
     opacity = OpacityTF.ramp(lo, hi)
     return AutoTransfer(lo, hi, color, opacity)
-
-
-def auto_range(volume: Any) -> Tuple[float, float]:
-    """``(lo, hi)`` of :func:`auto_transfer` (for the CLI's and the viewer's messages)."""
-    auto = auto_transfer(volume)
-    return auto.lo, auto.hi
