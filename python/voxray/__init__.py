@@ -14,6 +14,7 @@ Examples
 
 from ._core import __version__
 from ._engine import CancelToken
+from .auto import auto_transfer
 from .camera import Camera
 from .errors import ColorFileError, ImageReadError, RenderCancelled, VoxrayError, VoxrayWarning
 from .export import MeshReport, export_mesh, export_points
@@ -61,6 +62,7 @@ __all__ = [
     "VoxrayError",
     "VoxrayWarning",
     "__version__",
+    "auto_transfer",
     "preset",
     "export_mesh",
     "export_points",

@@ -25,15 +25,17 @@ Examples
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import gzip
+import locale
 import math
 import os
 import re
 import tempfile
 import zlib
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -97,6 +99,9 @@ class ImageData:
         index axis ``c`` (SimpleITK's ``GetDirection()`` reshaped row-major).
     path : str or None
         The file or folder the volume was read from, if any.
+    anatomical : bool
+        The world is a patient's (LPS, as ITK reads DICOM, NIfTI with a qform or sform, and NRRD
+        with an anatomical ``space``): the file says how the image lies in the body.
 
     Notes
     -----
@@ -119,6 +124,7 @@ class ImageData:
     origin: Tuple[float, float, float] = (0.0, 0.0, 0.0)
     direction: np.ndarray = field(default_factory=lambda: np.eye(3))
     path: Optional[str] = None
+    anatomical: bool = False
 
     def __post_init__(self) -> None:
         arr = np.asarray(self.array)
@@ -734,6 +740,7 @@ def _read_dicom_folder(folder: str) -> "sitk.Image":
         folder, img.GetDimension(), img.GetSize(), img.GetNumberOfComponentsPerPixel(),
         img.GetPixelID(),
     )
+    img.SetMetaData(_DICOM_SERIES, "1")  # the series reader keeps no tags: what anatomical() reads
     return img
 
 
@@ -771,8 +778,47 @@ def _from_sitk(img: "sitk.Image", display: str) -> ImageData:
                 "the int32/uint32 range voxray supports",
             )
     else:
-        arr = sitk.GetArrayFromImage(img)  # the one copy out of the ITK buffer
+        arr = _view_keeping(img)
     return _with_geometry(img, arr, display)
+
+
+class _ItkBuffer:
+    """The voxels of a SimpleITK image as numpy's array interface, holding the image: an array made
+    from it references this object (its ``base``), so the image's buffer lives as long as the array."""
+
+    def __init__(self, img: "sitk.Image"):
+        import SimpleITK as sitk
+
+        self._image = img
+        view = sitk.GetArrayViewFromImage(img)
+        self.__array_interface__ = dict(view.__array_interface__)
+        self.__array_interface__["data"] = (view.__array_interface__["data"][0], False)  # writable, as a copy was
+
+
+def _view_keeping(img: "sitk.Image") -> np.ndarray:
+    """The voxels of ``img`` without a copy: reading a volume needs its size once, not twice."""
+    arr = np.asarray(_ItkBuffer(img))
+    return arr
+
+
+_DICOM_SERIES = "voxray|dicom-series"
+
+#: NRRD ``space`` values that name patient axes (the others, such as VTK's ``3D-left-handed``, do not).
+_NRRD_PATIENT_SPACES = {"right-anterior-superior", "ras", "left-anterior-superior", "las", "left-posterior-superior",
+                        "lps", "scanner-xyz"}
+
+
+def anatomical(img: "sitk.Image") -> bool:
+    """Whether a SimpleITK image's world is a patient's: read from DICOM (an image orientation
+    tag), from NIfTI with a qform or sform code other than 0 (unknown), or from NRRD with a
+    patient ``space``. An image made from an array has none of these."""
+    keys = set(img.GetMetaDataKeys())
+    if "0020|0037" in keys or _DICOM_SERIES in keys:
+        return True
+    for code in ("qform_code", "sform_code"):
+        if code in keys and img.GetMetaData(code).strip() not in ("", "0"):
+            return True
+    return "NRRD_space" in keys and img.GetMetaData("NRRD_space").strip().lower() in _NRRD_PATIENT_SPACES
 
 
 def _with_geometry(img: "sitk.Image", arr: np.ndarray, display: str) -> ImageData:
@@ -783,7 +829,20 @@ def _with_geometry(img: "sitk.Image", arr: np.ndarray, display: str) -> ImageDat
         origin=img.GetOrigin(),
         direction=np.asarray(img.GetDirection(), dtype=np.float64).reshape(3, 3),
         path=display,
+        anatomical=anatomical(img),
     )
+
+
+@contextlib.contextmanager
+def _locale_kept() -> Iterator[None]:
+    """Restores the process's C locale after an ITK read: ITK's legacy VTK reader sets it to "C"
+    and leaves it so, after which Python's open() decodes text files as ASCII."""
+    saved = locale.setlocale(locale.LC_ALL)
+    try:
+        yield
+    finally:
+        if locale.setlocale(locale.LC_ALL) != saved:
+            locale.setlocale(locale.LC_ALL, saved)
 
 
 def _read_sitk(p: str) -> "sitk.Image":
@@ -791,7 +850,8 @@ def _read_sitk(p: str) -> "sitk.Image":
     if not os.path.exists(p):
         raise _not_found(p)
     check_input_path(p, "image")
-    return _read_dicom_folder(p) if os.path.isdir(p) else _read_file(p, p)
+    with _locale_kept():
+        return _read_dicom_folder(p) if os.path.isdir(p) else _read_file(p, p)
 
 
 def check_input_path(path: PathLike, what: str = "file", *, folder_ok: bool = True) -> str:
@@ -935,9 +995,9 @@ def read_image(path: PathLike) -> ImageData:
     + raw data file) is memory-mapped, not read: the array is a read-only
     ``numpy.memmap`` of the data file (byte-swapped into memory only when the
     file's byte order is not the machine's), whose pages are read when the
-    renderer touches them. Everything else is copied once out of SimpleITK's
-    buffer (``GetArrayFromImage``) into an array that owns its memory; peak
-    memory is then about twice the volume size while reading.
+    renderer touches them. Everything else is SimpleITK's buffer itself
+    (``GetArrayViewFromImage``, the image kept alive by the array), not a copy:
+    peak memory while reading is about the volume's size (``bench/memory.py``).
 
     VTK's ``headsq/quarter.nhdr`` style NRRD headers, which combine
     ``spacings`` with a ``space`` field (rejected by ITK), are read by ignoring
@@ -1058,30 +1118,82 @@ def stored_form(
     return out.reshape(values.shape), a, b
 
 
+def _nifti_scaling(reader: Any) -> Optional[Tuple[float, float, int]]:
+    """(slope, intercept, datatype) of a NIfTI header ITK decodes to float32 from 8/16-bit integers."""
+    import SimpleITK as sitk
+
+    keys = set(reader.GetMetaDataKeys()) if reader.GetDimension() == 3 else set()
+    if reader.GetPixelID() != sitk.sitkFloat32 or not {"scl_slope", "scl_inter", "datatype"} <= keys:
+        return None
+    try:
+        slope, intercept = float(reader.GetMetaData("scl_slope")), float(reader.GetMetaData("scl_inter"))
+        code = int(reader.GetMetaData("datatype"))
+    except ValueError:
+        return None
+    return (slope, intercept, code) if code in _NIFTI_STORED else None
+
+
+def _nifti_stored(p: str) -> Optional[Tuple[ImageData, Tuple[float, float]]]:
+    """A scaled NIfTI of 8- or 16-bit integers read with nibabel: its stored integers (memory-mapped
+    from an uncompressed file) and the header's slope and intercept exactly, with ITK's geometry
+    (a header read); None when the file is not one, nibabel is missing or cannot read it (the ITK
+    path then reads it, or says what is wrong). ITK alone would hold the float32 values (4 bytes a
+    voxel) while the integers are recovered from them."""
+    import SimpleITK as sitk
+
+    if not p.lower().endswith((".nii", ".nii.gz")) or not os.path.isfile(p) or input_problem(p, "image") is not None:
+        return None
+    try:
+        import nibabel
+    except ImportError:
+        return None
+    reader = sitk.ImageFileReader()
+    reader.SetFileName(p)
+    try:
+        reader.ReadImageInformation()
+    except RuntimeError:
+        return None
+    scaling = _nifti_scaling(reader)
+    if scaling is None or reader.GetNumberOfComponents() != 1:
+        return None
+    try:
+        proxy = nibabel.load(p).dataobj
+        raw = np.asarray(proxy.get_unscaled())
+        slope, intercept = float(proxy.slope), float(proxy.inter)
+    except Exception:  # nibabel's reasons (truncated, odd header): ITK's path reports them
+        return None
+    size = tuple(reader.GetSize())
+    if raw.dtype.newbyteorder("=") != np.dtype(_NIFTI_STORED[scaling[2]]) or raw.shape[:3] != size:
+        return None
+    if any(n != 1 for n in raw.shape[3:]) or not (math.isfinite(slope) and slope > 0 and math.isfinite(intercept)):
+        return None
+    # nibabel's (x, y, z) array is Fortran-ordered: its transpose is voxray's (z, y, x), C-ordered, no copy.
+    return _with_geometry(reader, raw.reshape(size, order="F").T, p), (slope, intercept)
+
+
 def _read_scaled(path: PathLike) -> Tuple[ImageData, Optional[Tuple[float, float]]]:
     """:func:`read_image`, but a scaled NIfTI of 8- or 16-bit integers comes back as its stored
-    integers with their ``(slope, intercept)`` when they reproduce SimpleITK's float32 values
-    exactly (see :func:`stored_form`); otherwise ``(read_image(path), None)``."""
+    integers with their ``(slope, intercept)``: read by nibabel when it is installed (the integers
+    and the header's scaling as they are, :func:`_nifti_stored`), else recovered from SimpleITK's
+    float32 values when they reproduce every one exactly (see :func:`stored_form`); otherwise
+    ``(read_image(path), None)``."""
     import SimpleITK as sitk
 
     p = os.fspath(path)
     mapped = _memmapped(p)
     if mapped is not None:
         return mapped, None
+    stored = _nifti_stored(p)
+    if stored is not None:
+        return stored
     img = _read_sitk(p)
-    keys = set(img.GetMetaDataKeys()) if img.GetDimension() == 3 else set()
-    if img.GetPixelID() == sitk.sitkFloat32 and {"scl_slope", "scl_inter", "datatype"} <= keys:
-        try:
-            slope = float(img.GetMetaData("scl_slope"))
-            intercept = float(img.GetMetaData("scl_inter"))
-            code = int(img.GetMetaData("datatype"))
-        except ValueError:
-            code = None
-        if code in _NIFTI_STORED:
-            found = stored_form(sitk.GetArrayViewFromImage(img), slope, intercept, _NIFTI_STORED[code])
-            if found is not None:
-                stored, a, b = found
-                return _with_geometry(img, stored, p), (a, b)
+    scaling = _nifti_scaling(img)
+    if scaling is not None:
+        slope, intercept, code = scaling
+        found = stored_form(sitk.GetArrayViewFromImage(img), slope, intercept, _NIFTI_STORED[code])
+        if found is not None:
+            ints, a, b = found
+            return _with_geometry(img, ints, p), (a, b)
     return _from_sitk(img, p), None
 
 

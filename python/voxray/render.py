@@ -32,6 +32,18 @@ class _Box:
 BLACK = (0.0, 0.0, 0.0)
 
 
+def _as_volume(item: Any, n: Optional[int]) -> Volume:
+    """A Volume of ``item``: itself, or the Volume of a numpy array or another library's image."""
+    if isinstance(item, Volume):
+        return item
+    where = "volume" if n is None else f"item {n} of the list"
+    if isinstance(item, (list, tuple, dict, str, bytes)) or item is None:
+        raise VoxrayError(f"{where} must be a voxray.Volume, a voxray.Layer, a voxray.open(...) volume, a list of them, "
+                          "a voxray.Scene, a numpy array or an image of SimpleITK, nibabel, xarray, VTK or PyVista; "
+                          f"got {type(item).__name__}")
+    return Volume(item)
+
+
 @_drawing_keywords
 def render(
     volume: Union[Volume, Layer, Sequence[Union[Volume, Layer]], Any],
@@ -61,11 +73,13 @@ def render(
 
     Parameters
     ----------
-    volume : Volume, Layer, Multiscale, list of them, or Scene
+    volume : Volume, Layer, Multiscale, list of them, Scene, numpy array or another library's image
         What to draw (see :func:`voxray.read`; :func:`voxray.open` gives a Multiscale, drawn at
         its chosen level with a layer per channel: :meth:`voxray.multiscale.Multiscale.layers`).
-        Several volumes render as one scene, composited sample by sample along each ray; a plain
-        Volume in a list is drawn with the colouring
+        An array or image is drawn as ``Volume(volume)`` (a numpy array with spacing 1 and origin
+        0; give other geometry with ``Volume(array, spacing=..., origin=...)``). Several volumes
+        render as one scene, composited sample by sample along each ray; a plain Volume in a list
+        is drawn with the colouring
         keywords below, a :class:`voxray.Layer` with its own. A :class:`voxray.Scene` brings its
         own layers and view; keywords given here override its view.
     <drawing keywords>
@@ -76,6 +90,9 @@ def render(
     camera : Camera, optional
         Used as given. Otherwise VTK's reset camera on the volume's bounds (looking down -z,
         +y up), then ``azimuth``, ``elevation``, ``roll``, ``zoom``, ``dolly`` (degrees, factors).
+        For volumes in a patient's world (:attr:`Volume.anatomical`: DICOM, NIfTI, ...) the
+        reset camera is 3D Slicer's default view instead: from the anterior, superior up
+        (:meth:`Camera.looking_at`).
     parallel : bool
         Parallel projection for the default camera.
     size : (width, height)
@@ -141,17 +158,12 @@ def render(
             backend=None if backend == "auto" else backend,  # the scene's own, unless asked otherwise
             cancel=cancel,
         )
-    if isinstance(volume, (Volume, Layer, Multiscale)):
-        items: list = [volume]
-    elif isinstance(volume, (list, tuple)):
-        items = list(volume)
+    if isinstance(volume, (list, tuple)):
+        items: list = list(volume)
         if not items:
             raise VoxrayError("render needs at least one volume; got an empty list")
     else:
-        raise VoxrayError(
-            f"volume must be a voxray.Volume, a voxray.Layer, a voxray.open(...) volume, a list of them or a voxray.Scene, "
-            f"got {type(volume).__name__}"
-        )
+        items = [volume]
     if any(isinstance(item, Multiscale) for item in items):
         # A frame of a multiscale volume reads the level and the bricks its camera sees, so the
         # camera comes first: VTK's reset camera on the finest levels' bounds (stable when the
@@ -171,13 +183,10 @@ def render(
     for n, item in enumerate(items):
         if isinstance(item, Layer):
             layers.append(item)
-        elif isinstance(item, Volume):
-            layers.append(Layer(item, **drawing))
         elif isinstance(item, Multiscale):
             layers.extend(item.frame_layers(camera, width, height, **drawing))
         else:
-            raise VoxrayError(f"item {n} of the list must be a voxray.Volume, voxray.Layer or voxray.open(...) volume, "
-                              f"got {type(item).__name__}")
+            layers.append(Layer(_as_volume(item, n if len(items) > 1 or item is not volume else None), **drawing))
     return render_layers(
         layers, camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
         parallel=parallel, size=(512, 512) if size is None else size, background=background, threads=threads,
