@@ -9,6 +9,9 @@
 # - mesa-vulkan-drivers: Vulkan ICDs (lavapipe on CPU) for later GPU work.
 # - chromium: headless browser for the viewer's end-to-end tests (tests/test_viewer.py drives
 #   /usr/bin/chromium with Playwright; Playwright's own browser downloads are not used).
+# - xvfb and the X client libraries of Qt's xcb platform: the napari plugin's tests
+#   (tests/test_napari.py) start an Xvfb, since napari's canvas needs OpenGL, which Qt's
+#   offscreen platform does not give.
 #
 # Idempotent: does nothing when every package is already installed.
 set -euo pipefail
@@ -24,6 +27,16 @@ PACKAGES=(
   libosmesa6
   mesa-vulkan-drivers
   chromium
+  xvfb
+  libxkbcommon-x11-0
+  libxcb-cursor0
+  libxcb-icccm4
+  libxcb-keysyms1
+  libxcb-xinerama0
+  libxcb-image0
+  libxcb-render-util0
+  libxcb-randr0
+  libxcb-shape0
 )
 
 missing=()
@@ -46,4 +59,4 @@ if [[ "$(id -u)" -ne 0 ]]; then
 fi
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends libegl1 libegl-mesa0 libgl1 libglx-mesa0 libgl1-mesa-dri libglapi-mesa libgbm1 libosmesa6 mesa-vulkan-drivers chromium
+$SUDO apt-get install -y -qq --no-install-recommends "${PACKAGES[@]}"

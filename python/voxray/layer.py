@@ -40,7 +40,9 @@ DRAWING_KEYWORDS: Tuple[_Keyword, ...] = (
     _Keyword("labels", "Optional[LabelTable]", None, "LabelTable, optional",
              "Draw the volume as a label field with these colours (classify-first by default)."),
     _Keyword("cmap", "Optional[str]", None, "str, optional",
-             "Quick colouring of continuous data: a matplotlib colormap (default ``\"gray\"``) over "
+             "Quick colouring of continuous data: a colour-map name (default ``\"gray\"``; viridis, magma, "
+             "bone and the other maps of the viewer's menu are bundled, any matplotlib name works with "
+             "matplotlib installed) over "
              "``range``, with an opacity ramp from 0 to 1 over the same range for composite blending "
              "(constant 1 for the other modes) unless ``opacity`` is given."),
     _Keyword("range", "Optional[Sequence[float]]", None, "(lo, hi), optional",

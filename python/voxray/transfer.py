@@ -19,6 +19,7 @@ from typing import Any, Dict, Iterable, Mapping, Optional, Sequence, Tuple, Unio
 
 import numpy as np
 
+from . import _colormaps
 from ._numbers import exact_int
 from .errors import VoxrayError
 
@@ -160,7 +161,12 @@ class ColorTF:
 
     @classmethod
     def from_cmap(cls, name: str, range: Sequence[float], *, n: int = 256) -> "ColorTF":
-        """Samples a matplotlib colormap at ``n`` points spread over ``range``.
+        """Samples a colour map at ``n`` points spread over ``range``.
+
+        The maps of ``voxray._colormaps.BUNDLED`` (gray, bone, viridis, magma, inferno, plasma, cividis,
+        turbo, hot, copper, coolwarm, RdBu_r, jet, Greens, Reds, Blues and their ``_r`` reverses) ship
+        with voxray, with matplotlib's colours; any other matplotlib name works where matplotlib is
+        installed.
 
         Examples
         --------
@@ -168,15 +174,9 @@ class ColorTF:
         0.0
         """
         lo, hi = _check_range(range)
-        import matplotlib
-
-        try:
-            cmap = matplotlib.colormaps[name]
-        except KeyError:
-            raise VoxrayError(f"unknown colormap {name!r}; see matplotlib.colormaps for names") from None
         xs = np.linspace(0.0, 1.0, n)
-        rgba = cmap(xs)
-        return cls([(lo + x * (hi - lo), *map(float, c[:3])) for x, c in zip(xs, rgba)])
+        rgb = _colormaps.sample(name, xs)
+        return cls([(lo + x * (hi - lo), *map(float, c)) for x, c in zip(xs, rgb)])
 
     @classmethod
     def from_window_level(cls, window: float, level: float, *, cmap: str = "gray") -> "ColorTF":

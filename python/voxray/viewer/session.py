@@ -33,6 +33,8 @@ from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .._colormaps import BUNDLED
+from .._colormaps import sample as sample_colormap
 from .._engine import scene_bounds
 from ..camera import Camera
 from ..errors import VoxrayError
@@ -46,9 +48,8 @@ PathLike = Union[str, "os.PathLike[str]"]
 
 #: Largest image side the viewer renders (the page's size inputs are clamped to it).
 MAX_SIDE = 2048
-#: Colour maps offered by the page's colormap menu (sampled from matplotlib).
-COLORMAPS = ("gray", "bone", "viridis", "magma", "inferno", "plasma", "cividis", "turbo", "hot", "copper",
-             "coolwarm", "RdBu_r", "jet", "Greens", "Reds", "Blues")
+#: Colour maps offered by the page's colormap menu: the ones bundled with voxray.
+COLORMAPS = BUNDLED
 #: Pixels of a fast (while-moving) frame at most; its sample distance is doubled.
 FAST_PIXELS = 160 * 160
 MEMORY = "memory:"
@@ -552,12 +553,9 @@ _COLORMAP_CACHE: Dict[str, List[List[float]]] = {}
 
 def _colormaps() -> Dict[str, List[List[float]]]:
     if not _COLORMAP_CACHE:
-        import matplotlib
-
         for name in COLORMAPS:
-            if name in matplotlib.colormaps:
-                rgba = matplotlib.colormaps[name](np.linspace(0.0, 1.0, 33))
-                _COLORMAP_CACHE[name] = [[round(float(c), 6) for c in row[:3]] for row in rgba]
+            rgb = sample_colormap(name, np.linspace(0.0, 1.0, 33))
+            _COLORMAP_CACHE[name] = [[round(float(c), 6) for c in row] for row in rgb]
     return _COLORMAP_CACHE
 
 
