@@ -11,7 +11,7 @@ export VOXRAY_DATA := $(DATA)
 # them (x86-64-v3) and its portable loops elsewhere, with the same image either way
 # (crates/voxray-core/src/simd.rs detects them; the kernels sit in sample/, transfer/ and skip/avx2.rs). No target-cpu flag is needed for speed.
 
-.PHONY: help install system-deps frontend demo test test-rust test-python bench lint fmt clean
+.PHONY: help install system-deps frontend demo wheel test test-rust test-python bench lint docs fmt clean
 
 help: ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | awk 'BEGIN {FS = ":.*## "}; {printf "  make %-12s %s\n", $$1, $$2}'
@@ -57,31 +57,42 @@ demo: install ## install, then render the bundled examples to PNGs under example
 # suite: 928 s, against 340 s with nopt (27 s with a warm cache either way); all pass both ways.
 # It only touches Mesa's software drivers, not a real GPU.
 GPU_TEST_ENV := GALLIVM_PERF=nopt
-test: install ## install, then run every Rust and Python test
+# The wheel tests/test_packaging.py installs into a clean venv: built once here, on the target/ that
+# `make install` compiled (the same cargo build, so only the packing runs).
+WHEEL_DIR := $(abspath target/wheels)
+wheel: install ## the wheel (maturin build --release) into target/wheels/
+	$(VENV)/bin/maturin build --release --quiet -o $(WHEEL_DIR)
+
+test: install wheel ## install, then run every Rust and Python test
 	cargo test --workspace --release --exclude voxray-gpu
 	$(GPU_TEST_ENV) cargo test -p voxray-gpu --release -- --test-threads=1
-	$(PY) -m pytest tests --doctest-modules python/voxray
+	VOXRAY_WHEEL_DIR=$(WHEEL_DIR) $(PY) -m pytest tests --doctest-modules python/voxray
 
 test-rust: ## Rust tests only
 	cargo test --workspace --release --exclude voxray-gpu
 	$(GPU_TEST_ENV) cargo test -p voxray-gpu --release -- --test-threads=1
 
-test-python: install ## Python tests only
-	$(PY) -m pytest tests --doctest-modules python/voxray
+test-python: install wheel ## Python tests only
+	VOXRAY_WHEEL_DIR=$(WHEEL_DIR) $(PY) -m pytest tests --doctest-modules python/voxray
 
 bench: install ## CPU benchmark against VTK (prints ms/frame and ratios)
 	$(PIP) install --quiet nilearn
 	$(PY) bench/run.py --rounds 3
 
-lint: $(VENV)/.deps ## clippy with warnings as errors, rustfmt check, no import cycle in the core, ruff
+lint: $(VENV)/.deps ## clippy with warnings as errors, rustfmt check, no import cycle in the core, ruff, the docs build
 	cargo clippy --workspace --all-targets -- -D warnings
 	cargo fmt --all -- --check
 	python3 scripts/check_core_cycles.py crates/voxray-core/src --lines-root crates
 	$(VENV)/bin/ruff check python tests bench examples scripts
+	$(MAKE) docs
+
+# The user docs (docs/*.md) and the API reference from the docstrings (mkdocs.yml), warnings as errors.
+docs: install ## build the docs and the API reference into site/ (mkdocs build --strict)
+	$(VENV)/bin/mkdocs build --strict
 
 fmt: ## format the Rust code
 	cargo fmt --all
 
 clean: ## remove build outputs and the venv
 	cargo clean
-	rm -rf $(VENV) examples/out
+	rm -rf $(VENV) examples/out site

@@ -1,7 +1,7 @@
 """What a new transfer function costs on its first frame.
 
 The CPU engine classifies a volume's blocks (and builds its drawn-group bits, see
-docs/performance.md, "Session 7") on the first render with each table, and reuses both while
+bench/HISTORY.md, "Session 7") on the first render with each table, and reuses both while
 the table draws the same values. This renders tiny 8x8 frames of the bench volumes, so that
 the rays cost next to nothing: five tables whose first visible value moves (each one new),
 each rendered twice, and prints the median of both.
