@@ -131,6 +131,13 @@ def test_reader_opens_labels_with_their_table(make_napari_viewer) -> None:
 def test_reader_declines_other_files(tmp_path: Path) -> None:
     assert vnapari.get_reader(str(tmp_path / "photo.png")) is None
     assert vnapari.get_reader(str(EXAMPLES / "T1.nii.gz")) is not None
+    (tmp_path / "store.zarr").mkdir()
+    (tmp_path / "store.zarr" / "zarr.json").write_text("{}")
+    assert vnapari.get_reader(str(tmp_path / "store.zarr")) is None  # a folder, but no DICOM in it
+    dicom = tmp_path / "series"
+    dicom.mkdir()
+    (dicom / "IM0001").write_bytes(b"\0" * 128 + b"DICM" + b"\0" * 16)
+    assert vnapari.get_reader(str(dicom)) is not None
 
 
 def test_label_table_round_trip_and_fallback_colours() -> None:

@@ -64,12 +64,26 @@ def _read_paths(paths: Union[PathLike, Sequence[PathLike]]) -> List[LayerData]:
     return layers
 
 
+def _is_dicom_folder(folder: Path, *, probe: int = 8) -> bool:
+    """Whether the folder holds DICOM files: a ``.dcm`` name, or the ``DICM`` marker at byte 128 of one of
+    its first files (DICOM files often have no extension). Other folders (Zarr stores, say) are left to
+    other readers."""
+    files = sorted(p for p in folder.iterdir() if p.is_file())
+    if any(p.suffix.lower() == ".dcm" for p in files):
+        return True
+    for p in files[:probe]:
+        with open(p, "rb") as f:
+            if f.read(132)[128:132] == b"DICM":
+                return True
+    return False
+
+
 def get_reader(path: Union[PathLike, Sequence[PathLike]]) -> Optional[Callable[..., List[LayerData]]]:
     """npe2's reader command: the reading function for the paths voxray reads, None for the others."""
     paths = [path] if isinstance(path, (str, os.PathLike)) else list(path)
     for p in paths:
         p = Path(p)
-        if not (p.is_dir() or p.name.lower().endswith(_SUFFIXES)):
+        if not (p.name.lower().endswith(_SUFFIXES) or (p.is_dir() and _is_dicom_folder(p))):
             return None
     return _read_paths
 
