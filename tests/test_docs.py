@@ -33,7 +33,7 @@ NOT_CODE = {"text", "glsl"}
 #: Blocks that are not run, by (document, first line of the block), and why. Keep it short.
 NOT_RUN: Dict[Tuple[str, str], str] = {
     ("README.md", "pip install voxray"): "installs packages; tests/test_packaging.py installs the wheel in a clean venv",
-    ("README.md", "git clone https://github.com/voxray/voxray && cd voxray"): "the clone, make demo and make test: "
+    ("README.md", "cd voxray"): "the clone, make demo and make test: "
     "what CI (.ci/run) runs",
     ("export.md", "pip install 'voxray[export]'"): "installs packages (the test environment has them)",
     ("viewer.md", "voxray view examples/data/CT_AVM.nii.gz"): "starts a server and waits for the browser "
