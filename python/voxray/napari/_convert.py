@@ -175,6 +175,16 @@ def volume_from_layer(layer: Any) -> Tuple[Volume, Optional[LabelTable]]:
 
     Returns the volume and, for a Labels layer, its label table: the one it was read with
     (``metadata["voxray_labels"]``) or one made from its colormap (:func:`from_napari_colormap`).
+    napari's int64 label arrays become the smallest integer type that holds their ids.
+
+    Examples
+    --------
+    >>> import numpy as np, napari
+    >>> from voxray.napari import volume_from_layer
+    >>> layer = napari.layers.Labels(np.eye(4, dtype=np.int64)[None].repeat(3, 0), scale=(2, 1, 1))
+    >>> volume, table = volume_from_layer(layer)
+    >>> volume.dtype, volume.spacing, table.labels()
+    (dtype('uint8'), (1.0, 1.0, 2.0), (0, 1))
     """
     from napari.layers import Labels
 

@@ -45,6 +45,12 @@ def read(path: PathLike) -> List[LayerData]:
 
     An integer volume with a colour table beside it (:func:`label_table_beside`) becomes a Labels layer
     in the table's colours; anything else an Image layer. Both are placed by the file's geometry.
+
+    Examples
+    --------
+    >>> from voxray.napari import read
+    >>> [(kind, kwargs["name"]) for _, kwargs, kind in read("examples/data/CT_AVM_labels.nii.gz")]
+    [('labels', 'CT_AVM_labels')]
     """
     volume = read_volume(path)
     table_path = label_table_beside(path)
@@ -79,7 +85,14 @@ def _is_dicom_folder(folder: Path, *, probe: int = 8) -> bool:
 
 
 def get_reader(path: Union[PathLike, Sequence[PathLike]]) -> Optional[Callable[..., List[LayerData]]]:
-    """npe2's reader command: the reading function for the paths voxray reads, None for the others."""
+    """npe2's reader command: the reading function for the paths voxray reads, None for the others.
+
+    Examples
+    --------
+    >>> from voxray.napari import get_reader
+    >>> get_reader("photo.png") is None, callable(get_reader("examples/data/T1.nii.gz"))
+    (True, True)
+    """
     paths = [path] if isinstance(path, (str, os.PathLike)) else list(path)
     for p in paths:
         p = Path(p)

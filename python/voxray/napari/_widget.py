@@ -50,6 +50,15 @@ def render_layers(layers: Iterable[Any], *, preset: Optional[str] = None, smooth
     Returns
     -------
     voxray.Image
+
+    Examples
+    --------
+    >>> import numpy as np, napari
+    >>> from voxray.napari import render_layers
+    >>> ball = np.fromfunction(lambda z, y, x: 100.0 * ((z - 8) ** 2 + (y - 8) ** 2 + (x - 8) ** 2 < 36), (17, 17, 17))
+    >>> layers = [napari.layers.Image(ball.astype(np.float32), colormap="viridis", contrast_limits=(0, 100))]
+    >>> np.asarray(render_layers(layers, size=(32, 32), backend="cpu")).shape
+    (32, 32, 4)
     """
     if preset is not None and preset not in PRESETS:
         raise VoxrayError(f"preset {preset!r} is not one of {', '.join(PRESETS)}")
