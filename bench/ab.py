@@ -2,8 +2,9 @@
 
 This 2-core machine is too noisy for one run against another: the two builds run here in
 alternating subprocesses, round after round, each rendering the bench camera's first frames of a
-scene at 512² on one thread, and the best round of each counts. Every frame of both builds is
-hashed: different hashes mean the change altered the image.
+scene (512² unless ``--size``) on one thread, with the scene's interpolation, opacity unit
+distance and direction as ``bench/run.py`` gives them, and the best round of each counts. Every
+frame of both builds is hashed: different hashes mean the change altered the image.
 
 Usage (each DIR holds a ``voxray`` package with its built ``_core.abi3.so``, e.g. a copy of
 ``python/voxray`` with ``target/release/lib_core.so`` copied in as ``voxray/_core.abi3.so``)::
@@ -31,15 +32,16 @@ import numpy as np, run as B, voxray
 scene = B.SCENES[sys.argv[3]]
 arr, spacing, origin = B.load_data(scene["data"])
 _, xk = B.scene_tf(scene)
-vol = voxray.Volume(arr, spacing=spacing, origin=origin)
+vol = voxray.Volume(arr, spacing=spacing, origin=origin, direction=B.data_direction(scene["data"]))
 cam = voxray.Camera.looking_at(vol.bounds, aspect=1.0, azimuth=30, elevation=20)
 times, h = [], hashlib.md5()
 for i in range(int(sys.argv[4])):
     if i:
         cam.azimuth(36)
     t = time.process_time()
-    img = voxray.render(vol, camera=cam, sample_distance=min(spacing), blend=scene["blend"], interpolation="linear",
-                        shade=scene["shade"], size=(512, 512), threads=1, backend="cpu", **xk)
+    img = voxray.render(vol, camera=cam, sample_distance=min(spacing), blend=scene["blend"],
+                        interpolation=B.scene_interpolation(scene), opacity_unit_distance=B.opacity_unit_distance(spacing),
+                        shade=scene["shade"], size=(int(sys.argv[5]), int(sys.argv[5])), threads=1, backend="cpu", **xk)
     times.append(time.process_time() - t)
     h.update(np.ascontiguousarray(img.to_float()).tobytes())
 best = sorted(times)[:3]
@@ -56,6 +58,7 @@ def main() -> None:
     ap.add_argument("--scenes", nargs="+", default=run.DEFAULT_SCENES, choices=run.DEFAULT_SCENES, metavar="SCENE")
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds per scene (default 3)")
     ap.add_argument("--frames", type=int, default=5, help="frames per round; the best 3 count (default 5)")
+    ap.add_argument("--size", type=int, default=512, help="image width = height (default 512)")
     args = ap.parse_args()
     a, b = (str(Path(d).resolve()) for d in args.builds)
     print(f"A = {a}\nB = {b}\nms: mean of the best 3 of {args.frames} frames, best of {args.rounds} rounds, one thread")
@@ -65,7 +68,7 @@ def main() -> None:
         hashes: dict[str, set[str]] = {a: set(), b: set()}
         for _ in range(args.rounds):
             for build in (a, b):
-                out = subprocess.run([sys.executable, "-c", WORKER, build, str(BENCH), scene, str(args.frames)],
+                out = subprocess.run([sys.executable, "-c", WORKER, build, str(BENCH), scene, str(args.frames), str(args.size)],
                                      capture_output=True, text=True)
                 if out.returncode != 0:
                     sys.exit(f"{scene} with {build} failed:\n{out.stderr[-2000:]}")

@@ -111,11 +111,103 @@ def _read(path, stored=False):
     import voxray
 
     v = voxray.read(path)
-    # Direction deliberately dropped: the fixed-point mapper ignores it, so both renderers get
-    # the raw array with spacing and origin only.
+    # Direction dropped (see `data_direction`): the fixed-point mapper ignores it, so both
+    # renderers get the raw array with spacing and origin only.
     if stored:
         return np.ascontiguousarray(v.stored_array), tuple(v.spacing), tuple(v.origin), v.rescale
     return np.ascontiguousarray(v.array), tuple(v.spacing), tuple(v.origin)
+
+
+def data_direction(key: str):
+    """The direction matrix of an oriented data key (None: identity). The fixed-point mapper
+    ignores an image's direction, so VTK gets it, with the origin, as the vtkVolume's user matrix
+    (``vtk_render(direction_as_user_matrix=True)``), which places the same world scene."""
+    if key != "stroke-oriented":
+        return None
+    import voxray
+
+    return np.asarray(voxray.read(os.path.join(DATA, DATA_FILES[key])).direction, float)
+
+
+def _cache_path(name: str) -> str:
+    """Where a generated field is kept between the subprocesses of a run (and between runs)."""
+    d = os.path.join(tempfile.gettempdir(), "voxray-bench-cache")
+    os.makedirs(d, exist_ok=True)
+    return os.path.join(d, name + ".npy")
+
+
+def _voronoi_labels(shape, ids, fill, seed, coarse=2):
+    """A label field like a segmented atlas: Voronoi regions of ``len(ids)`` seeds, the seed
+    regions numbered with ``ids``, inside an ellipsoid holding ``fill`` of the box (0 outside).
+
+    Deterministic (seeded numpy). The regions are built on a grid ``coarse`` times coarser (scipy's
+    exact Euclidean distance transform gives each cell its nearest seed) and upsampled by
+    repetition, so a region boundary is a staircase of ``coarse`` voxels, like a resampled atlas.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    rng = np.random.default_rng(seed)
+    nz, ny, nx = shape
+    small = tuple(-(-n // coarse) for n in shape)
+    # Semi-axes (as fractions of the half-sizes) that give the ellipsoid `fill` of the box.
+    f = (fill * 6.0 / np.pi) ** (1.0 / 3.0)
+    marks = np.zeros(small, np.int32)
+    seeds = []
+    while len(seeds) < len(ids):
+        u = rng.uniform(-1.0, 1.0, 3)
+        if (u * u).sum() <= 1.0:
+            seeds.append(tuple(int((u[a] * f * 0.5 + 0.5) * (small[a] - 1)) for a in range(3)))
+    for n, (z, y, x) in enumerate(seeds):
+        marks[z, y, x] = n + 1
+    _, (iz, iy, ix) = distance_transform_edt(marks == 0, return_indices=True)
+    region = marks[iz, iy, ix] - 1
+    del iz, iy, ix
+    region = np.repeat(np.repeat(np.repeat(region, coarse, 0), coarse, 1), coarse, 2)[:nz, :ny, :nx]
+    lut = np.asarray(ids)
+    out = lut[region].astype(np.uint8 if lut.max() < 256 else np.uint16)
+    zz, yy, xx = np.meshgrid(*((np.arange(n) - (n - 1) / 2.0) / ((n - 1) / 2.0 * f) for n in shape),
+                             indexing="ij", sparse=True)
+    out[(zz * zz + yy * yy + xx * xx) > 1.0] = 0
+    return np.ascontiguousarray(out)
+
+
+def _generated(name, build):
+    path = _cache_path(name)
+    if os.path.exists(path):
+        return np.load(path)
+    arr = build()
+    tmp = path + f".{os.getpid()}.npy"
+    np.save(tmp, arr)
+    os.replace(tmp, path)
+    return arr
+
+
+def atlas142():
+    """The issue's brain-atlas stand-in: 318x388x310 uint8, 142 labels (ids 1..142), 0.5 mm,
+    36% of the voxels non-zero."""
+    arr = _generated("atlas142-v1", lambda: _voronoi_labels((310, 388, 318), np.arange(1, 143), 0.36, 142))
+    return arr, (0.5, 0.5, 0.5), (0.0, 0.0, 0.0)
+
+
+def sparse_labels():
+    """1200 sparse label ids (drawn from 1..60000 without repeats) as Voronoi regions filling a
+    third of a 256^3 uint16 field, unit spacing: a table that spans 60000 ids, 2% of them used."""
+    def build():
+        ids = np.sort(np.random.default_rng(1200).choice(np.arange(1, 60001), 1200, replace=False))
+        return _voronoi_labels((256, 256, 256), ids, 0.33, 1201)
+
+    return _generated("sparse1200-v1", build), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
+
+
+DATA_FILES = {
+    "ct": "ct-avm/CT_AVM.nii.gz",
+    "frog": "vtk-frogtissue-labels/frogtissue.mhd",
+    "headsq": "vtk-headsq-ct/quarter.nhdr",
+    "headmr": "vtk-headmr/HeadMRVolume.mhd",
+    "ironprot": "vtk-ironprot/ironProt.vtk",
+    "stroke": "stroke-mri/T1.nii.gz",
+    "stroke-oriented": "stroke-mri/T1.nii.gz",
+}
 
 
 def load_stored(key: str):
@@ -123,31 +215,59 @@ def load_stored(key: str):
     file holds bytes with ``scl_slope`` = 2.2086, which voxray keeps as bytes with a rescale; its
     values (``load_data``) are what SimpleITK decodes, float32."""
     if key == "ct":
-        return _read(os.path.join(DATA, "ct-avm", "CT_AVM.nii.gz"), stored=True)
+        return _read(os.path.join(DATA, DATA_FILES[key]), stored=True)
     return (*load_data(key), (1.0, 0.0))
 
 
 def load_data(key: str):
-    """(array (nz, ny, nx), spacing, origin) for a data key."""
+    """(array (nz, ny, nx), spacing, origin) for a data key (see `data_direction`)."""
     if key == "synth":
         return _synthetic_blobs(), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
     if key == "mni":
         return _mni152()
-    if key == "ct":
-        return _read(os.path.join(DATA, "ct-avm", "CT_AVM.nii.gz"))
-    if key == "frog":
-        return _read(os.path.join(DATA, "vtk-frogtissue-labels", "frogtissue.mhd"))
+    if key == "ct16":
+        # A 16-bit CT: the CT's decoded values x 100 as uint16 (0..56320).
+        arr, spacing, origin = _read(os.path.join(DATA, DATA_FILES["ct"]))
+        return np.ascontiguousarray(np.round(arr * 100.0).astype(np.uint16)), spacing, origin
+    if key == "d99":
+        # Integer ids stored as float32 in the file; atlases like it are usually uint16.
+        arr, spacing, origin = _read(os.path.join(DATA, "d99-macaque-atlas", "D99_atlas_v2.0_right.nii.gz"))
+        return np.ascontiguousarray(arr.astype(np.uint16)), spacing, origin
+    if key == "atlas142":
+        return atlas142()
+    if key == "sparse1200":
+        return sparse_labels()
+    if key in DATA_FILES:
+        return _read(os.path.join(DATA, DATA_FILES[key]))
     raise KeyError(key)
 
 
 def frog_labels():
     """The frog LabelTable (colorfile.txt, opacity 0.25, stray ids hidden) and its VTK label dict."""
+    return label_table("frog")
+
+
+def label_table(key: str):
+    """(voxray LabelTable, VTK label dict {id: rgba}) of a label data key: the frog's colour file
+    (stray ids hidden); every other atlas from the fallback palette (no colour file: each id
+    present gets the table's golden-angle hue). Opacity 0.25, label 0 transparent."""
     import voxray
 
-    table = voxray.LabelTable.from_colorfile(
-        os.path.join(DATA, "vtk-frogtissue-labels", "colorfile.txt"), opacity=0.25, missing="hide"
-    )
-    labels = {lab: table.rgba(lab) for lab in table.labels() if table.rgba(lab)[3] > 0}
+    if key == "frog":
+        table = voxray.LabelTable.from_colorfile(
+            os.path.join(DATA, "vtk-frogtissue-labels", "colorfile.txt"), opacity=0.25, missing="hide"
+        )
+        ids = table.labels()
+    else:
+        table = voxray.LabelTable({}, opacity=0.25, missing="color")
+        arr = load_data(key)[0]
+        ids = [int(i) for i in np.flatnonzero(np.bincount(arr.ravel()))]
+    labels = {}
+    for lab in ids:
+        # An id the table lacks is drawn with its fallback colour at the table's opacity.
+        rgba = table.rgba(lab) if lab in table.labels() else (*table.fallback_color(lab), table.default_opacity)
+        if rgba[3] > 0:
+            labels[lab] = rgba
     return table, labels
 
 
@@ -165,21 +285,65 @@ CT_TF = dict(
     color_points=[(0, 0, 0, 0), (90, 0.6, 0.3, 0.2), (300, 1.0, 0.85, 0.7), (563.2, 1, 1, 1)],
     opacity_points=[(70, 0.0), (120, 0.02), (300, 0.1), (450, 0.6), (563.2, 0.8)],
 )
+CT16_TF = {k: [(x * 100.0, *rest) for x, *rest in v] for k, v in CT_TF.items()}
+HEADSQ_TF = dict(  # headsq: air 0, skin ~500-1000, bone 1150+ (the VTK examples' ramps)
+    color_points=[(0, 0, 0, 0), (500, 0.55, 0.25, 0.15), (1150, 1.0, 0.9, 0.8), (3926, 1, 1, 1)],
+    opacity_points=[(500, 0.0), (1000, 0.05), (1150, 0.3), (3926, 0.85)],
+)
+MR_TF = dict(  # HeadMR and ironProt (uint8 0..255)
+    color_points=[(0, 0, 0, 0), (64, 0.8, 0.5, 0.3), (128, 0.9, 0.8, 0.6), (255, 1, 1, 1)],
+    opacity_points=[(40, 0.0), (90, 0.05), (160, 0.2), (255, 0.4)],
+)
 
 SCENES = {}
 for _key, _tf, _title in (("synth", SYNTH_TF, "synthetic blobs 256^3 f32"),
                           ("mni", MNI_TF, "MNI152 T1 197x233x189 u8"),
-                          ("ct", CT_TF, "CT_AVM 256x242x154 f32")):
+                          ("ct", CT_TF, "CT_AVM 256x242x154 u8 + rescale")):
     SCENES[f"{_key}-composite"] = dict(data=_key, title=_title, blend="composite", shade=False, tf=_tf)
     SCENES[f"{_key}-mip"] = dict(data=_key, title=_title, blend="mip", shade=False, tf=_tf)
     SCENES[f"{_key}-shaded"] = dict(data=_key, title=_title, blend="composite", shade=True, tf=_tf)
+SCENES["ct-composite-nearest"] = dict(SCENES["ct-composite"], interpolation="nearest")
 # Frog: VTK gets the label plateaus of vtk_reference._label_points (interpolate-first, linear);
 # "frog" gives voxray exactly those TF nodes (identical work), "frog-labeltable" gives voxray the
 # LabelTable (its label path, classify-first) against the same VTK render.
 SCENES["frog"] = dict(data="frog", title="frog labels 500x470x136 u8", blend="composite", shade=False, tf="labels")
 SCENES["frog-labeltable"] = dict(data="frog", title="frog labels, voxray LabelTable", blend="composite",
                                  shade=False, tf="labeltable")
+# The widened matrix (issue 27). Every label scene in both interpolations, each renderer with its
+# label path: voxray the LabelTable (nearest: one voxel per sample; linear: classify-first),
+# VTK the label plateaus with the same interpolation (nearest: the same picture; linear: VTK
+# interpolates the ids first, so its picture differs at region boundaries).
+for _key, _title in (("frog", "frog labels 500x470x136 u8, 16 labels"),
+                     ("d99", "D99 atlas 275x347x245 u16, 365 labels, 0.25 mm"),
+                     ("atlas142", "atlas stand-in 318x388x310 u8, 142 labels, 0.5 mm, 36% non-zero"),
+                     ("sparse1200", "label field 256^3 u16, 1200 sparse ids in 1..60000")):
+    for _interp in ("nearest", "linear"):
+        SCENES[f"{_key}-{_interp}"] = dict(data=_key, title=_title, blend="composite", shade=False, tf="labeltable",
+                                            interpolation=_interp)
+for _key, _tf, _title in (("headsq", HEADSQ_TF, "headsq CT 64x64x93 i16, 3.2x3.2x1.5"),
+                          ("ct16", CT16_TF, "CT_AVM as u16 (values x 100)"),
+                          ("headmr", MR_TF, "HeadMR 48x62x42 u8 (.mhd), 4 mm"),
+                          ("ironprot", MR_TF, "ironProt 68^3 u8"),
+                          ("stroke", MNI_TF, "stroke T1 124x160x140 u8"),
+                          ("stroke-oriented", MNI_TF, "stroke T1 with its oblique direction")):
+    SCENES[f"{_key}-composite"] = dict(data=_key, title=_title, blend="composite", shade=False, tf=_tf)
+SCENES["headsq-mip"] = dict(SCENES["headsq-composite"], blend="mip")
+SCENES["headsq-shaded"] = dict(SCENES["headsq-composite"], shade=True)
 DEFAULT_SCENES = list(SCENES)
+# The cells of the matrix: every scene at the default size, and these also at 256^2 and 1024^2.
+SIZE_SWEEP = ["ct-composite", "ct-mip", "frog-nearest", "d99-nearest", "d99-linear"]
+QUICK_SCENES = ["ct-composite", "ct-composite-nearest", "frog-nearest", "frog-linear", "d99-nearest",
+                "headsq-composite", "stroke-oriented-composite", "sparse1200-nearest"]
+
+
+def scene_interpolation(scene) -> str:
+    return scene.get("interpolation", "linear")
+
+
+def opacity_unit_distance(spacing) -> float:
+    """The opacity unit distance both renderers get: the mean voxel spacing (as VTK's harness
+    sets it), so that a label's opacity is per voxel whatever the spacing."""
+    return float(sum(spacing) / 3.0)
 
 
 def scene_tf(scene):
@@ -193,10 +357,10 @@ def scene_tf(scene):
         return vk, xk
     from vtk_reference import _label_points
 
-    table, labels = frog_labels()
-    cpts, opts = _label_points(labels)
+    table, labels = label_table(scene["data"])
     vk = dict(labels=labels)
     if tf == "labels":
+        cpts, opts = _label_points(labels)
         xk = dict(color=voxray.ColorTF(cpts), opacity=voxray.OpacityTF(opts))
     else:
         xk = dict(labels=table)
@@ -258,14 +422,18 @@ def worker(name: str, renderer: str, frames: int, size: int, out_npy: str) -> di
         arr, spacing, origin, rescale = load_stored(scene["data"])
     else:
         (arr, spacing, origin), rescale = load_data(scene["data"]), (1.0, 0.0)
+    direction = data_direction(scene["data"])
     load_s = time.perf_counter() - t0
     sd = float(min(spacing))
+    unit = opacity_unit_distance(spacing)
+    interpolation = scene_interpolation(scene)
     vk, xk = scene_tf(scene)
     if renderer == "vtk" and rescale != (1.0, 0.0):
         slope, intercept = rescale
         vk = {k: [((p[0] - intercept) / slope, *p[1:]) for p in v] for k, v in vk.items()}
     res = dict(scene=name, renderer=renderer, sample_distance=sd, load_s=load_s, dims=list(arr.shape[::-1]),
-               dtype=str(arr.dtype), rescale=list(rescale))
+               dtype=str(arr.dtype), rescale=list(rescale), opacity_unit_distance=unit, interpolation=interpolation,
+               oriented=direction is not None)
     rss_before = _reset_peak()
     if renderer == "vtk":
         import vtk_reference
@@ -283,8 +451,9 @@ def worker(name: str, renderer: str, frames: int, size: int, out_npy: str) -> di
                 return w
 
         vtk_reference.time = _Clock
-        out = vtk_render(arr, spacing=spacing, origin=origin, direction=None, blend=scene["blend"],
-                         interpolation="linear", shade=scene["shade"], sample_distance=sd,
+        out = vtk_render(arr, spacing=spacing, origin=origin, direction=direction, blend=scene["blend"],
+                         interpolation=interpolation, shade=scene["shade"], sample_distance=sd,
+                         opacity_unit_distance=unit, direction_as_user_matrix=direction is not None,
                          azimuth=AZIMUTH0, elevation=ELEVATION0, size=(size, size), mapper="fixed",
                          frames=frames, orbit_step_deg=ORBIT_STEP, **vk)
         seconds = list(out["seconds"])
@@ -295,11 +464,13 @@ def worker(name: str, renderer: str, frames: int, size: int, out_npy: str) -> di
                if k in ("position", "focal_point", "view_up", "view_angle")}
         res.update(window=out["window"], gl_renderer=out["gl_renderer"])
     else:
-        vol = voxray.Volume(arr, spacing=spacing, origin=origin, rescale_slope=rescale[0], rescale_intercept=rescale[1])
+        vol = voxray.Volume(arr, spacing=spacing, origin=origin, direction=direction, rescale_slope=rescale[0],
+                            rescale_intercept=rescale[1])
         cam = voxray.Camera.looking_at(vol.bounds, aspect=1.0, azimuth=AZIMUTH0, elevation=ELEVATION0)
         # backend="cpu": this is the CPU engine's benchmark. ("auto" would also probe for a GPU on
         # the first frame, which loads the Vulkan drivers: ~50 MiB of RSS and a slower first frame.)
-        common = dict(blend=scene["blend"], interpolation="linear", shade=scene["shade"], size=(size, size),
+        common = dict(blend=scene["blend"], interpolation=interpolation, shade=scene["shade"], size=(size, size),
+                      opacity_unit_distance=unit,
                       background=(0.0, 0.0, 0.0), backend="cpu", **xk)
         if renderer == "voxray":
             seconds, cpu = [], []
@@ -330,7 +501,7 @@ def worker(name: str, renderer: str, frames: int, size: int, out_npy: str) -> di
 
 # ============================================================================ driver
 def run_worker(name, renderer, frames, size, tmp, timeout):
-    npy = os.path.join(tmp, f"{name}.{renderer}.npy")
+    npy = os.path.join(tmp, f"{name}.{size}.{renderer}.npy")
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", name, renderer, str(frames), str(size), npy]
     try:
         # One BLAS thread: numpy's OpenBLAS threads otherwise keep spinning after the data is
@@ -344,6 +515,31 @@ def run_worker(name, renderer, frames, size, tmp, timeout):
         tail = (p.stderr or p.stdout or "").strip().splitlines()[-3:]
         return dict(error=f"exit {p.returncode}: " + " | ".join(tail)), None
     return json.loads(lines[-1]), np.load(npy)
+
+
+def expects_same_picture(scene) -> bool:
+    """Whether voxray and VTK classify alike in this scene, so their pictures must agree: not for
+    a LabelTable drawn linearly (voxray classifies the 8 corners first; VTK interpolates the ids
+    and classifies the blend, which gives other colours at region boundaries: only the covered
+    pixels must agree there)."""
+    return not (scene["tf"] == "labeltable" and scene_interpolation(scene) == "linear")
+
+
+def picture_check(a, b, same: bool, vtk_vs_ref=None):
+    """(verdict, foreground IoU, fg error) of voxray's last frame `a` against VTK's `b`.
+
+    Coverage: the IoU of the pixels each draws (any RGB channel above 8/255, so that faint edge
+    pixels do not decide it) must be at least 0.9. Colour (only where the classifications agree,
+    `same`): the mean |RGB diff| over the pixels either draws must be at most 8/255, or at most
+    VTK's own error against the converged reference (`vtk_vs_ref`, fg) plus 2/255: then the two
+    pictures differ by what VTK's fixed-point sampling changes, not by voxray's."""
+    fa, fb = a[..., :3].max(axis=-1) > 8, b[..., :3].max(axis=-1) > 8
+    union = (fa | fb).sum()
+    iou = float((fa & fb).sum() / union) if union else 1.0
+    _, fg = img_err(a, b)
+    colour_ok = not same or fg <= 8.0 or (vtk_vs_ref is not None and fg <= vtk_vs_ref + 2.0)
+    ok = iou >= 0.9 and colour_ok
+    return ("same picture" if ok else "DIFFERENT PICTURE") + ("" if same else " (coverage only)"), iou, fg
 
 
 def img_err(a, ref):
@@ -417,9 +613,13 @@ def _pool(a: dict, b: dict) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="smoke run: 3 frames, 256x256 (unless given)")
+    ap.add_argument("--quick", action="store_true",
+                    help="smoke run: a subset of the scenes (" + " ".join(QUICK_SCENES) + "), 3 frames, 256x256")
     ap.add_argument("--frames", type=int, default=None, help="frames per scene (default 10, --quick 3)")
     ap.add_argument("--size", type=int, default=None, help="image width = height (default 512, --quick 256)")
+    ap.add_argument("--no-sweep", action="store_true",
+                    help="leave out the size sweep (" + " ".join(SIZE_SWEEP) + " also at 256^2 and 1024^2), "
+                         "which a full run (no --scenes, no --quick) adds")
     ap.add_argument("--scenes", nargs="+", default=None, choices=DEFAULT_SCENES, metavar="SCENE",
                     help="subset of: " + " ".join(DEFAULT_SCENES))
     ap.add_argument("--no-vtk", action="store_true", help="voxray only")
@@ -447,7 +647,10 @@ def main(argv=None):
 
     frames = args.frames or (3 if args.quick else 10)
     size = args.size or (256 if args.quick else 512)
-    names = args.scenes or DEFAULT_SCENES
+    names = args.scenes or (QUICK_SCENES if args.quick else DEFAULT_SCENES)
+    cells = [(n, size) for n in names]
+    if not (args.scenes or args.quick or args.no_sweep):
+        cells += [(n, s) for s in (256, 1024) for n in SIZE_SWEEP if s != size]
 
     import voxray
 
@@ -458,12 +661,15 @@ def main(argv=None):
     print(f"date {datetime.datetime.now().astimezone().isoformat(timespec='seconds')}")
     print(f"command: {' '.join([sys.executable] + sys.argv)}")
     rounds = f" x {args.rounds} rounds (voxray and VTK alternating, frames pooled)" if args.rounds > 1 else ""
-    print(f"settings: {frames} frames{rounds}, {size}x{size}, orbit ResetCamera+Az{AZIMUTH0:g}+El{ELEVATION0:g} then "
-          f"+{ORBIT_STEP:g} deg azimuth/frame, sample distance 1 voxel (min spacing), linear interpolation; "
+    print(f"settings: {frames} frames{rounds}, {len(cells)} cells, orbit ResetCamera+Az{AZIMUTH0:g}+El{ELEVATION0:g} "
+          f"then +{ORBIT_STEP:g} deg azimuth/frame; both renderers: sample distance 1 voxel (the smallest spacing, "
+          f"AutoAdjustSampleDistances off), opacity unit distance = the mean voxel spacing, the scene's "
+          f"interpolation (printed per cell; label scenes: VTK the label plateaus, voxray the LabelTable); "
           f"reference: voxray at {REF_FACTOR:g} voxel; threads: each renderer's default (all cores)")
     print("data: voxray renders each file as voxray.read keeps it (the CT: uint8 bytes with rescale slope 2.2086); "
           + ("VTK the same stored integers, transfer-function nodes moved into stored units (--vtk-stored)"
-             if args.vtk_stored else "VTK the decoded values, float32 for the CT (as SimpleITK gives them)"))
+             if args.vtk_stored else "VTK the decoded values, float32 for the CT (as SimpleITK gives them)")
+          + "; oriented scenes: voxray the direction, VTK the direction and origin as the vtkVolume user matrix")
     if vtk_ok:
         import vtk
 
@@ -488,14 +694,16 @@ def main(argv=None):
         print()
     rows, raw = [], {}
     renderers = ["voxray"] + (["vtk"] if vtk_ok else []) + ([] if args.no_ref else ["ref"])
-    for name in names:
+    for name, cell_size in cells:
         sc = SCENES[name]
-        print(f"== {name}: {sc['title']}, blend {sc['blend']}{', shaded' if sc['shade'] else ''}", flush=True)
+        cell = f"{name}@{cell_size}"
+        print(f"== {cell}: {sc['title']}, {cell_size}x{cell_size}, blend {sc['blend']}"
+              f"{', shaded' if sc['shade'] else ''}, {scene_interpolation(sc)}", flush=True)
         results, images = {}, {}
         timed = [r for r in renderers if r != "ref"]
         order = timed * max(args.rounds, 1) + [r for r in renderers if r == "ref"]
         for i, r in enumerate(order):
-            res, img = run_worker(name, r, frames, size, tmp, args.timeout)
+            res, img = run_worker(name, r, frames, cell_size, tmp, args.timeout)
             prev = results.get(r)
             if prev is not None:
                 # Pool the rounds; a round that failed makes the renderer's result that error.
@@ -517,13 +725,21 @@ def main(argv=None):
                       f"peak RSS {res['rss_peak_mib']:.0f} MiB "
                       f"(data loaded: {res['rss_before_mib']:.0f}), frames ms "
                       + " ".join(f"{s * 1000:.0f}" for s in res["seconds"]), flush=True)
+        xv, vt = results.get("voxray", {}), results.get("vtk", {})
+        if "sample_distance" in xv:
+            print(f"   settings: {xv['dims'][0]}x{xv['dims'][1]}x{xv['dims'][2]} {xv['dtype']}, sample distance "
+                  f"{xv['sample_distance']:g}, opacity unit distance {xv['opacity_unit_distance']:g}, interpolation "
+                  f"{xv['interpolation']}{', oriented' if xv['oriented'] else ''}")
+        row = dict(scene=name, size=cell_size, interpolation=scene_interpolation(sc), vox=xv.get("seconds"),
+                   vtk=vt.get("seconds"), vox_cpu=xv.get("cpu_seconds"), vtk_cpu=vt.get("cpu_seconds"))
         if images.get("voxray") is not None and images.get("vtk") is not None:
             a, f = img_err(images["voxray"], images["vtk"])
-            print(f"   voxray vs VTK (last frame): mean |RGB diff| {a:.2f} all / {f:.2f} fg (1/255)")
-        raw[name] = results
-        xv, vt = results.get("voxray", {}), results.get("vtk", {})
-        row = dict(scene=name, vox=xv.get("seconds"), vtk=vt.get("seconds"),
-                   vox_cpu=xv.get("cpu_seconds"), vtk_cpu=vt.get("cpu_seconds"))
+            vtk_vs_ref = img_err(images["vtk"], images["ref"])[1] if images.get("ref") is not None else None
+            verdict, iou, _ = picture_check(images["voxray"], images["vtk"], expects_same_picture(sc), vtk_vs_ref)
+            row["picture"] = (verdict, iou, f)
+            print(f"   voxray vs VTK (last frame): mean |RGB diff| {a:.2f} all / {f:.2f} fg (1/255), "
+                  f"foreground IoU {iou:.3f}: {verdict}")
+        raw[cell] = results
         if "camera" in xv and "camera" in vt:
             d = _cam_diff(xv["camera"], vt["camera"])
             d_alt = _cam_diff(xv["camera_looking_at_summed"], vt["camera"])
@@ -547,7 +763,7 @@ def main(argv=None):
 
                 for r, im in images.items():
                     if im is not None:
-                        PILImage.fromarray(im).save(os.path.join(tmp, f"{name}.{r}.png"))
+                        PILImage.fromarray(im).save(os.path.join(tmp, f"{name}.{cell_size}.{r}.png"))
             except ImportError:
                 pass
         print(flush=True)
@@ -557,11 +773,12 @@ def main(argv=None):
         v = row.get(key)
         return "n/a" if v is None else f"{v[0]:.2f} / {v[1]:.2f}"
 
-    hdr = ("| scene | voxray ms/frame median (min, max) | VTK FP ms/frame median (min, max) | VTK/voxray "
-           "| voxray CPU ms/frame | VTK CPU ms/frame | VTK/voxray CPU "
-           "| err voxray vs ref (all / fg) | err VTK vs ref (all / fg) | voxray peak RSS MiB (data loaded) |")
+    hdr = ("| scene | size | interp | voxray ms/frame median (min, max) | VTK FP ms/frame median (min, max) "
+           "| VTK/voxray | voxray CPU ms/frame | VTK CPU ms/frame | VTK/voxray CPU "
+           "| err voxray vs ref (all / fg) | err VTK vs ref (all / fg) | voxray vs VTK: fg IoU, fg err "
+           "| voxray peak RSS MiB (data loaded) |")
     print(hdr)
-    print("|---" * 10 + "|")
+    print("|---" * 13 + "|")
 
     def ratio(a, b):
         return f"{_ms(a)[0] / _ms(b)[0]:.2f}" if a and b else "n/a"
@@ -572,21 +789,25 @@ def main(argv=None):
     for row in rows:
         rss = row["rss"]
         rss_s = "n/a" if rss[0] is None else f"{rss[0]:.0f} ({rss[1]:.0f})"
-        print(f"| {row['scene']} | {_fmt_ms(row.get('vox') or [])} | "
+        pic = row.get("picture")
+        pic_s = "n/a" if pic is None else f"{pic[1]:.3f}, {pic[2]:.2f}{'' if pic[0].startswith('same') else ' DIFFERENT'}"
+        print(f"| {row['scene']} | {row['size']} | {row['interpolation']} | {_fmt_ms(row.get('vox') or [])} | "
               f"{_fmt_ms(row.get('vtk') or []) if vtk_ok else 'VTK n/a'} | {ratio(row.get('vtk'), row.get('vox'))} | "
               f"{med(row.get('vox_cpu'))} | {med(row.get('vtk_cpu'))} | "
               f"{ratio(row.get('vtk_cpu'), row.get('vox_cpu'))} | "
-              f"{e(row, 'err_voxray')} | {e(row, 'err_vtk')} | {rss_s} |")
+              f"{e(row, 'err_voxray')} | {e(row, 'err_vtk')} | {pic_s} | {rss_s} |")
     print()
     print("ratio > 1: voxray faster (wall: median ms/frame; CPU: median process CPU time per frame, all "
           "threads, less sensitive to other load on the machine). err: mean |RGB diff| in 1/255 of the last "
           "frame against voxray at "
-          f"sample distance {REF_FACTOR:g} voxel; all pixels / foreground pixels (either image non-black).")
+          f"sample distance {REF_FACTOR:g} voxel; all pixels / foreground pixels (either image non-black). "
+          "voxray vs VTK: IoU of the pixels each draws and the mean |RGB diff| over them (see picture_check; "
+          "DIFFERENT: the two renderers did not draw the same picture).")
     if not vtk_ok:
         print(f"VTK was not available ({vtk_why}); only voxray was timed.")
     if args.json:
         with open(args.json, "w") as f:
-            json.dump(dict(machine=info, frames=frames, size=size, results=raw,
+            json.dump(dict(machine=info, frames=frames, size=size, cells=[f"{n}@{s}" for n, s in cells], results=raw,
                            rows=[{k: v for k, v in r.items()} for r in rows]), f, indent=1)
     if not args.save_images:
         for fn in os.listdir(tmp):
