@@ -62,7 +62,7 @@ impl<T: Voxel> RayCaster<'_, T> {
         acc: &mut [f32; 4],
         mask: Option<&MaskRay<'_>>,
     ) -> bool {
-        if (MODE == INTERPOLATE_FIRST || MODE == CLASSIFY_FIRST) && self.simd && mask.is_none() {
+        if (MODE == INTERPOLATE_FIRST || MODE == CLASSIFY_FIRST || MODE == NEAREST) && self.simd && mask.is_none() {
             return self.composite_run_batched::<MODE>(grid, from, to, to_eye, acc);
         }
         for k in from..=to {
@@ -77,8 +77,8 @@ impl<T: Voxel> RayCaster<'_, T> {
         true
     }
 
-    /// [`RayCaster::composite_run`] for the linear modes, [`BATCH`] samples at a time (see
-    /// [`RayCaster::composite_some`]).
+    /// [`RayCaster::composite_run`] for nearest and the linear modes, [`BATCH`] samples at a time
+    /// (see [`RayCaster::composite_some`]).
     #[inline(always)]
     pub(crate) fn composite_run_batched<const MODE: u8>(
         &self,
@@ -98,8 +98,9 @@ impl<T: Voxel> RayCaster<'_, T> {
     }
 
     /// Composites the next few samples `k..` of a run ending at `to` and moves `k` past them;
-    /// false once the ray is opaque. In the linear modes up to [`BATCH`] samples at a time: the
-    /// positions, cells, blends and table lookups of a batch are computed lane-parallel, then the
+    /// false once the ray is opaque. In the nearest and linear modes up to [`BATCH`] samples at a
+    /// time: the positions, cells (nearest: voxels), blends and table lookups of a batch are
+    /// computed lane-parallel, then the
     /// samples are finished (gradient, shading; classify-first cells that straddle labels) and
     /// composited one by one in order, so the result is the same bits as the per-sample loop. A
     /// batch may compute a few samples past early termination; they are not used. The interval's
@@ -150,6 +151,9 @@ impl<T: Voxel> RayCaster<'_, T> {
                 }
             }
         };
+        if MODE == NEAREST {
+            return self.composite_nearest(&positions, n, lanes, grid.step_f32, to_eye, acc);
+        }
         let cells = self.sampler.cells(&positions);
         // Interpolate-first: the blended scalar's entry. Classify-first: the first corner's,
         // which is the sample's when all 8 corners agree (the others are done one by one).
@@ -217,6 +221,45 @@ impl<T: Voxel> RayCaster<'_, T> {
                 }
             } else {
                 None
+            };
+            if let Some((color, alpha)) = sample {
+                over(acc, color, alpha);
+                if acc[3] >= EARLY_TERMINATION_ALPHA {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// The nearest mode's part of [`RayCaster::composite_some`]: the batch's voxels (one gather)
+    /// and their table entries (opacities first: an all-transparent batch stops there), then the
+    /// drawn lanes of `lanes` composited in order. Without gradients a lane's entry is its sample,
+    /// as [`RayCaster::classify`] makes it from the same entry (a label's entry is not blended;
+    /// a continuous table's is, with the same arithmetic); with them each visible lane is
+    /// classified on its own. A lane outside `lanes` lies in a hidden cell group, and its voxel is
+    /// a corner of its cell: transparent.
+    #[inline(always)]
+    pub(crate) fn composite_nearest(
+        &self,
+        positions: &[[f32; BATCH]; 3],
+        n: usize,
+        lanes: u32,
+        seg: f32,
+        to_eye: [f32; 3],
+        acc: &mut [f32; 4],
+    ) -> bool {
+        let values = self.sampler.nearest_batch(positions);
+        let Some(rgba) = self.lut.lookup_step_batch_if_visible(&values, n, self.avx2) else { return true };
+        let needs_gradient = self.property.shading.enabled || self.gradient_opacity.is_some();
+        for l in 0..n {
+            if lanes & (1 << l) == 0 || rgba[3][l] <= 0.0 {
+                continue;
+            }
+            let sample = if needs_gradient {
+                self.classify::<NEAREST>([positions[0][l], positions[1][l], positions[2][l]], seg, true, to_eye)
+            } else {
+                Some(([rgba[0][l], rgba[1][l], rgba[2][l]], rgba[3][l]))
             };
             if let Some((color, alpha)) = sample {
                 over(acc, color, alpha);

@@ -196,10 +196,12 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         // Which blocks the table may draw, kept with the grid for the next render.
         let visible_blocks =
             matches!(property.blend, BlendMode::Composite | BlendMode::Additive).then(|| minmax.visibility(&lut));
-        // The composite block loop's linear modes test their batches against the drawn cell
-        // groups (built on the first render with this table, then kept with its visibility).
+        // The composite block loop's nearest and linear modes test their batches against the
+        // drawn cell groups (built on the first render with this table, then kept with its
+        // visibility).
         if let Some(v) = visible_blocks.as_deref() {
-            let batched = property.interpolation == Interpolation::Linear && property.blend == BlendMode::Composite;
+            let batched = matches!(property.interpolation, Interpolation::Linear | Interpolation::Nearest)
+                && property.blend == BlendMode::Composite;
             if batched && settings.simd && settings.empty_space_skipping {
                 v.drawn_groups(&minmax, &lut, data, dims);
             }
@@ -318,7 +320,7 @@ impl<T: Voxel> RayCaster<'_, T> {
     }
 
     /// The pixels of a block into `out` (rows from the top): with `simd`, MIP and MinIP rays
-    /// start from their neighbours' values and linear composite rays are interleaved; every
+    /// start from their neighbours' values and nearest and linear composite rays are interleaved; every
     /// other case renders pixel by pixel.
     #[inline(always)]
     fn render_block_any(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
@@ -327,6 +329,7 @@ impl<T: Voxel> RayCaster<'_, T> {
             (true, BlendMode::MinimumIntensity, _) => self.extreme_block(x0, y0, x1, y1, out, false),
             (true, BlendMode::Composite, INTERPOLATE_FIRST) => self.composite_block::<INTERPOLATE_FIRST>(x0, y0, x1, y1, out),
             (true, BlendMode::Composite, CLASSIFY_FIRST) => self.composite_block::<CLASSIFY_FIRST>(x0, y0, x1, y1, out),
+            (true, BlendMode::Composite, NEAREST) => self.composite_block::<NEAREST>(x0, y0, x1, y1, out),
             _ => {
                 let width = x1 - x0;
                 for y in y0..y1 {

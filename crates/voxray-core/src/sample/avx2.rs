@@ -100,6 +100,37 @@ pub unsafe fn cells<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3
     CellBatch { values, frac, base }
 }
 
+/// The voxels nearest to 8 samples, as [`crate::sample::Sampler::nearest`] reads them lane by
+/// lane: per axis the position clamped onto the grid, plus one half, truncated (round half up),
+/// at most the last voxel; then one gather.
+///
+/// # Safety
+/// As for [`cells`] (this is checked: an index out of bounds panics).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn nearest<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3]) -> [f32; BATCH] {
+    use std::arch::x86_64::*;
+    let mut index = _mm256_setzero_si256();
+    for a in 0..3 {
+        let max = _mm256_set1_ps(g.max_index[a]);
+        // clamp_index as in `cells` (a NaN becomes 0); x + 0.5 >= 0, so truncation is floor.
+        let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), max);
+        // `max_index` is `dims - 1`, an integer below 2^24: exact as i32.
+        let i = _mm256_min_epi32(_mm256_cvttps_epi32(_mm256_add_ps(x, _mm256_set1_ps(0.5))), _mm256_cvttps_epi32(max));
+        index = _mm256_add_epi32(index, _mm256_mullo_epi32(i, _mm256_set1_epi32(g.strides[a])));
+    }
+    let outside = _mm256_or_si256(
+        _mm256_cmpgt_epi32(index, _mm256_set1_epi32(data.len() as i32 - 1)),
+        _mm256_cmpgt_epi32(_mm256_setzero_si256(), index),
+    );
+    assert!(_mm256_testz_si256(outside, outside) == 1, "voxel index out of bounds");
+    let mut out = [0f32; BATCH];
+    _mm256_storeu_ps(out.as_mut_ptr(), gather::<T>(data.as_ptr().cast(), index));
+    out
+}
+
 /// Whether [`gather_pair`] reads the i-neighbour corners of this geometry's cells: 1- and 2-byte
 /// voxels on an axis of more than one voxel (on a one-voxel axis both "corners" are the same).
 #[cfg(target_arch = "x86_64")]

@@ -264,6 +264,21 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         CellBatch { values, frac, base }
     }
 
+    /// [`Sampler::nearest`] of [`BATCH`] samples at once (`p[axis][lane]`): the same values,
+    /// with one AVX2 gather where [`Sampler::cells`] gathers.
+    #[inline(always)]
+    pub fn nearest_batch(&self, p: &[[f32; BATCH]; 3]) -> [f32; BATCH] {
+        #[cfg(target_arch = "x86_64")]
+        if self.gather {
+            // SAFETY: as in cells(): `gather` is set only with AVX2, a gathering type and at most
+            // i32::MAX voxels; the geometry is this sampler's own, and the kernel checks its
+            // indices.
+            #[allow(unsafe_code)]
+            return unsafe { avx2::nearest(self.data, &self.geometry, p) };
+        }
+        std::array::from_fn(|l| self.nearest([p[0][l], p[1][l], p[2][l]]))
+    }
+
     /// The base (lowest corner) of lane `l`'s cell, as [`Sampler::cells`] finds it.
     #[inline(always)]
     pub(crate) fn cell_base(&self, p: &[[f32; BATCH]; 3], l: usize) -> [usize; 3] {
@@ -480,6 +495,42 @@ pub fn trilinear_gradient(c: &[f32; 8], f: [f32; 3]) -> [f32; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    /// The batched nearest read (AVX2 gathers and the portable loop) gives `Sampler::nearest`'s
+    /// voxel lane by lane, for positions in, on and around the grid (and NaN), with narrow and
+    /// wide voxels and one-voxel axes.
+    #[test]
+    fn nearest_batch_is_nearest_lane_by_lane() {
+        fn check<T: Voxel>(data: &[T], dims: [usize; 3], next: &mut impl FnMut() -> f32) {
+            for gathers in [false, true] {
+                let mut s = Sampler::new(data, dims);
+                s.use_gathers(gathers);
+                for round in 0..500 {
+                    let mut p: [[f32; BATCH]; 3] =
+                        std::array::from_fn(|a| std::array::from_fn(|_| next() * (dims[a] as f32 + 3.0) - 1.5));
+                    if round % 7 == 0 {
+                        // Half-way between voxels (round half up), the far face, NaN.
+                        p[0] = [0.5, 1.5, dims[0] as f32 - 1.0, dims[0] as f32 - 0.5, f32::NAN, -0.5, 0.49999997, 2.5];
+                    }
+                    let batch = s.nearest_batch(&p);
+                    for l in 0..BATCH {
+                        let one = s.nearest([p[0][l], p[1][l], p[2][l]]);
+                        assert_eq!(batch[l].to_bits(), one.to_bits(), "{dims:?} gathers={gathers} lane {l} at {p:?}");
+                    }
+                }
+            }
+        }
+        let mut next = crate::test_rng::units_f32(31);
+        for dims in [[7, 5, 3], [1, 6, 4], [9, 1, 1], [2, 2, 2]] {
+            let n: usize = dims.iter().product();
+            let bytes: Vec<u8> = (0..n).map(|i| (i * 37 % 251) as u8).collect();
+            let shorts: Vec<i16> = (0..n).map(|i| (i as i16 * 911) - 3000).collect();
+            let floats: Vec<f32> = (0..n).map(|i| i as f32 * 0.25 - 3.0).collect();
+            check(&bytes, dims, &mut next);
+            check(&shorts, dims, &mut next);
+            check(&floats, dims, &mut next);
+        }
+    }
+
     #[test]
     fn trilinear_reproduces_linear_functions_and_gradient() {
         let dims = [3, 4, 5];
