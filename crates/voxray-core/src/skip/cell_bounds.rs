@@ -100,39 +100,65 @@ pub fn near_window(b: usize, n: usize, backward: bool) -> std::ops::Range<usize>
 impl NearGrid {
     /// The grids of the 8 octants over a grid of `groups` groups of cells (octant bit `a` set:
     /// going down along axis `a`), each block folding (`fold`) `group(n)` of the groups in its
-    /// window (group `n`, i fastest). Separable passes of a window of 8 groups along each axis;
-    /// octants that go the same way along the first axes share those passes.
+    /// window (group `n`, i fastest). Separable passes of a window of 8 groups along each axis,
+    /// layer by layer of groups along k: each layer is folded along i and j (the 4 ways of
+    /// going along them) as the blocks along k need it, and kept only while a window along k
+    /// holds it, so that besides the grids themselves the build holds a few layers, not a copy
+    /// of the groups (which, for a volume of a GiB, was more than the volume itself).
     pub fn build_octants(groups: [usize; 3], group: impl Fn(usize) -> f32, fold: impl Fn(f32, f32) -> f32) -> [Self; 8] {
         let blocks = groups.map(|g| (g - 1) / 4 + 1);
-        // One axis's pass: `values` over `dims`, folded over the windows along `axis`.
-        let pass = |dims: [usize; 3], values: &[f32], axis: usize, backward: bool| -> ([usize; 3], Vec<f32>) {
-            let mut next_dims = dims;
-            next_dims[axis] = blocks[axis];
-            let stride: usize = dims[..axis].iter().product();
-            let mut next = Vec::with_capacity(next_dims.iter().product());
-            for outer in 0..dims[axis + 1..].iter().product() {
-                for b in 0..blocks[axis] {
-                    for inner in 0..stride {
-                        let at = |g: usize| values[(outer * dims[axis] + g) * stride + inner];
-                        let mut w = near_window(b, dims[axis], backward);
-                        let first = at(w.next().expect("a window holds a group"));
-                        next.push(w.fold(first, |acc, g| fold(acc, at(g))));
-                    }
+        let [gx, gy, gz] = groups;
+        let [bx, by, bz] = blocks;
+        // One axis's pass over a line of `n` groups (`at(g)`): the fold of each block's window.
+        let line = |n: usize, b: usize, backward: bool, at: &dyn Fn(usize) -> f32| -> f32 {
+            let mut w = near_window(b, n, backward);
+            let first = at(w.next().expect("a window holds a group"));
+            w.fold(first, |acc, g| fold(acc, at(g)))
+        };
+        // Layer `gk` folded along i, then j, for the 4 ways (octant & 3): [way][bj * bx + bi].
+        let layer = |gk: usize| -> [Vec<f32>; 4] {
+            let along_i = [false, true].map(|down| {
+                let mut out = Vec::with_capacity(bx * gy);
+                for gj in 0..gy {
+                    let row = (gk * gy + gj) * gx;
+                    out.extend((0..bx).map(|bi| line(gx, bi, down, &|gi| group(row + gi))));
+                }
+                out
+            });
+            std::array::from_fn(|way| {
+                let v = &along_i[way & 1];
+                let mut out = Vec::with_capacity(bx * by);
+                for bj in 0..by {
+                    out.extend((0..bx).map(|bi| line(gy, bj, way & 2 != 0, &|gj| v[gj * bx + bi])));
+                }
+                out
+            })
+        };
+        let mut values: [Vec<f32>; 8] = std::array::from_fn(|_| Vec::with_capacity(bx * by * bz));
+        // The folded layers `first..first + kept.len()`.
+        let mut kept: std::collections::VecDeque<[Vec<f32>; 4]> = std::collections::VecDeque::new();
+        let mut first = 0;
+        for b in 0..bz {
+            // Both windows of block b (down and up along k) lie in layers 4b - 4 .. 4b + 8.
+            let (lo, hi) = ((4 * b).saturating_sub(4), (4 * b + 8).min(gz));
+            while first < lo {
+                if kept.pop_front().is_none() {
+                    first = lo;
+                    break;
+                }
+                first += 1;
+            }
+            while first + kept.len() < hi {
+                kept.push_back(layer(first + kept.len()));
+            }
+            for (octant, out) in values.iter_mut().enumerate() {
+                let way = octant & 3;
+                for n in 0..bx * by {
+                    out.push(line(gz, b, octant & 4 != 0, &|gk| kept[gk - first][way][n]));
                 }
             }
-            (next_dims, next)
-        };
-        let values: Vec<f32> = (0..groups.iter().product()).map(&group).collect();
-        let along_i = [false, true].map(|down| pass(groups, &values, 0, down));
-        let along_ij: [_; 4] = std::array::from_fn(|o| {
-            let (dims, v) = &along_i[o & 1];
-            pass(*dims, v, 1, o & 2 != 0)
-        });
-        std::array::from_fn(|o| {
-            let (dims, v) = &along_ij[o & 3];
-            let (_, values) = pass(*dims, v, 2, o & 4 != 0);
-            NearGrid { blocks, values }
-        })
+        }
+        values.map(|values| NearGrid { blocks, values })
     }
 
     /// The entry of the block that holds cell `base`.
