@@ -11,7 +11,9 @@ sample distance and image size. Camera path: VTK's ResetCamera on the volume bou
 Elevation(20), OrthogonalizeViewUp, then Azimuth(36) before every further frame. voxray gets the
 same camera (Camera.looking_at(bounds, azimuth=30, elevation=20), then .azimuth(36) per frame),
 checked against the camera VTK returns. Sample distance: 1 voxel (the smallest spacing, in world
-units), VTK's AutoAdjustSampleDistances off; linear interpolation.
+units), VTK's AutoAdjustSampleDistances off; opacity unit distance: the mean voxel spacing; the
+scene's interpolation (nearest or linear) on both. A full run is the matrix of issue 27: every
+scene at 512x512 and a few also at 256x256 and 1024x1024 (``SIZE_SWEEP``), one row per cell.
 
 Every (scene, renderer) runs in its own subprocess, one after the other (never in parallel: timings),
 so that peak RSS (``resource.getrusage``) is per renderer. A third subprocess renders the converged
