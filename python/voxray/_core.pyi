@@ -6,7 +6,8 @@ import numpy as np
 import numpy.typing as npt
 from typing_extensions import Self
 
-__all__ = ["Volume", "Camera", "Layer", "render_scene", "NoAdapterError", "gpu_adapters", "forget_gpu_volumes", "__version__"]
+__all__ = ["Volume", "Camera", "Layer", "render_scene", "NoAdapterError", "gpu_adapters", "forget_gpu_volumes", "_gpu_testing",
+           "__version__"]
 
 __version__: str
 
@@ -118,7 +119,8 @@ def render_scene(
     engine: str = "cpu",
 ) -> Tuple[npt.NDArray[np.float32], str]:
     """Renders with one engine: "cpu", "gpu" (any adapter, hardware first), "gpu-software" or
-    "gpu-hardware". A GPU engine without such an adapter raises :class:`NoAdapterError`."""
+    "gpu-hardware". A GPU engine without such an adapter raises :class:`NoAdapterError`; one
+    that has it but refuses the frame (its limits, a lost device) raises VoxrayError."""
     ...
 
 class NoAdapterError(RuntimeError):
@@ -127,4 +129,8 @@ class NoAdapterError(RuntimeError):
 def gpu_adapters() -> Tuple[List[Dict[str, str]], Optional[int]]: ...
 def forget_gpu_volumes() -> None:
     """Drops the GPU renderers' copies of every volume (``Volume.modified()``)."""
+    ...
+def _gpu_testing(engine: str, *, limits: Optional[Dict[str, int]] = None, lose_device: bool = False) -> None:
+    """For the tests of the CPU fallback: a new renderer for a GPU engine on a device with the
+    adapter's limits changed by ``limits``, or, with ``lose_device``, its device destroyed."""
     ...

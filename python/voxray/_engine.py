@@ -12,6 +12,7 @@ import atexit
 import os
 import shutil
 import tempfile
+import warnings
 from typing import Any, Iterable, Optional, Sequence, Tuple
 
 import numpy as np
@@ -19,7 +20,7 @@ import numpy as np
 from . import _core
 from ._numbers import exact_int
 from .camera import Camera
-from .errors import VoxrayError
+from .errors import VoxrayError, VoxrayWarning
 from .image import Image
 from .layer import Layer, _box, _planes
 
@@ -131,21 +132,45 @@ def render_layers(
         empty_space_skipping=bool(empty_space_skipping),
         simd=bool(simd),
     )
-    # The backend policy: the engines each backend tries, in order.
-    engines = _ENGINES[backend]
-    for n, engine in enumerate(engines):
-        try:
-            premultiplied, used = _core.render_scene(core_layers, engine=engine, **options)
-            break
-        except _core.NoAdapterError as e:
-            if n + 1 == len(engines):
-                raise VoxrayError(f"backend: {e}") from None
+    premultiplied, used = _render_with_policy(core_layers, _ENGINES[backend], options)
     if preview > 1:
         premultiplied = _upsample(premultiplied, width, height)
     img = Image(premultiplied, background=background)
     img.camera = camera
     img.backend = used
     return img
+
+
+# The GPU refusals already warned about (by their message): each is said once per process.
+_WARNED: set = set()
+
+
+def _render_with_policy(core_layers: list, engines: Sequence[str], options: dict) -> Tuple[np.ndarray, str]:
+    """The backend policy: the engines of one backend, tried in order. A missing adapter moves on
+    silently (that is what ``auto`` expects on a machine without a GPU). A GPU engine that refuses
+    the frame (more layers or textures than it binds, a volume past its texture limit, an image or
+    table past its buffer limits, a device that is lost or does not open) moves on to the next
+    engine, the CPU, which either draws it, with a VoxrayWarning that names why (once per reason),
+    or raises its own error: a frame the CPU refuses too is the caller's mistake, not the GPU's."""
+    refused = None
+    for n, engine in enumerate(engines):
+        last = n + 1 == len(engines)
+        try:
+            premultiplied, used = _core.render_scene(core_layers, engine=engine, **options)
+        except _core.NoAdapterError as e:
+            if last:
+                raise VoxrayError(f"backend: {e}") from None
+            continue
+        except (VoxrayError, RuntimeError) as e:
+            if last or engine == "cpu":
+                raise
+            refused = f"{type(e).__name__}: {e}" if not isinstance(e, VoxrayError) else str(e)
+            continue
+        if refused is not None and refused not in _WARNED:
+            _WARNED.add(refused)
+            warnings.warn(f"the GPU refused this frame, so the CPU engine drew it: {refused}", VoxrayWarning, stacklevel=4)
+        return premultiplied, used
+    raise VoxrayError(f"backend: none of {', '.join(engines)} could render")
 
 
 def _quiet_headless_vulkan() -> None:

@@ -84,7 +84,10 @@ def render(
         A world-space box that crops every layer.
     backend : {"auto", "cpu", "gpu", "gpu-software"}
         Which engine renders. ``"auto"`` (default) takes a hardware GPU when there is one, else the
-        CPU engine (never a software GPU, which the CPU engine beats); ``"gpu"`` a hardware GPU,
+        CPU engine (never a software GPU, which the CPU engine beats), and when the GPU refuses a
+        frame (more layers or textures than it binds, a volume or image past its limits, a lost
+        device) the CPU draws it with a :class:`VoxrayWarning` naming why (once per reason), so
+        ``"auto"`` fails only where the CPU would; ``"gpu"`` a hardware GPU,
         else a software one (Mesa's lavapipe), else an error; ``"gpu-software"`` only a software
         adapter (tests). The GPU gives the same image within 1/255 on average. ``img.backend``
         says which one drew it.

@@ -159,6 +159,13 @@ pub(crate) const NATIVE_INTEGER_FORMATS: [wgpu::TextureFormat; 4] =
 impl GpuContext {
     /// Opens the adapter `choice` picks and a device with that adapter's full limits.
     pub fn new(choice: AdapterChoice) -> Result<Self> {
+        Self::with_limits(choice, |_| {})
+    }
+
+    /// Like [`GpuContext::new`], with the device's limits adjusted from the adapter's by `adjust`
+    /// (lower limits make the renderer refuse what the adapter could do, and limits beyond the
+    /// adapter's fail to open a device: how the CPU fallback is tested without a huge volume).
+    pub fn with_limits(choice: AdapterChoice, adjust: impl FnOnce(&mut wgpu::Limits)) -> Result<Self> {
         let instance = new_instance();
         let adapters = enumerate(&instance);
         let summaries: Vec<AdapterSummary> = adapters.iter().map(summarize).collect();
@@ -177,7 +184,8 @@ impl GpuContext {
         };
         let adapter = adapters.into_iter().nth(index).ok_or_else(|| gpu_error("adapter list changed"))?;
         let summary = summaries[index].clone();
-        let limits = adapter.limits();
+        let mut limits = adapter.limits();
+        adjust(&mut limits);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("voxray"),
             required_features: wgpu::Features::empty(),
@@ -225,6 +233,8 @@ impl GpuContext {
     pub fn shared(choice: AdapterChoice) -> Result<Arc<GpuContext>> {
         static SHARED: Mutex<Vec<(AdapterChoice, Arc<GpuContext>)>> = Mutex::new(Vec::new());
         let mut shared = SHARED.lock().map_err(|_| gpu_error("the shared GPU context lock is poisoned"))?;
+        // A lost device is replaced by a new one.
+        shared.retain(|(_, ctx)| !ctx.is_lost());
         if let Some((_, ctx)) = shared.iter().find(|(c, _)| *c == choice) {
             return Ok(ctx.clone());
         }
@@ -241,6 +251,23 @@ impl GpuContext {
     /// The device's limits (the adapter's best).
     pub fn limits(&self) -> &wgpu::Limits {
         &self.limits
+    }
+
+    /// Whether the device was lost (a driver reset, or [`GpuContext::destroy_device`]): every
+    /// later frame on this context fails, so a new one must be opened.
+    pub fn is_lost(&self) -> bool {
+        self.lost.lock().map(|l| l.is_some()).unwrap_or(true)
+    }
+
+    /// Destroys the device, as a driver reset would lose it (for tests of what follows a lost
+    /// device); returns once the loss is recorded.
+    pub fn destroy_device(&self) {
+        self.device.destroy();
+        // wgpu reports the loss from a poll once the queue is empty.
+        let _ = self.device.poll(wgpu::PollType::wait_indefinitely());
+        if let Ok(mut l) = self.lost.lock() {
+            l.get_or_insert_with(|| "Destroyed: destroy_device".to_string());
+        }
     }
 
     /// An error if the device was lost or reported an error nobody captured since the last call.

@@ -549,7 +549,8 @@ fn render_scene<'py>(
                         let image = result?;
                         Ok(Ok((image.rgba, image.width, image.height, format!("gpu: {}", gpu_name(choice)))))
                     }
-                    Err(why) => Ok(Err(why)),
+                    Err(GpuMissing::NoAdapter(why)) => Ok(Err(why)),
+                    Err(GpuMissing::CannotOpen(e)) => Err(e),
                 }
             })
         })?
@@ -568,26 +569,114 @@ pyo3::create_exception!(
     "No GPU adapter of the kind the engine asks for (the message says what was found); the caller decides whether to fall back to the CPU engine."
 );
 
+/// Why there is no GPU renderer for a choice.
+#[derive(Clone, Debug)]
+enum GpuMissing {
+    /// The system has no adapter of that kind (`NoAdapterError`: the caller picks another engine).
+    NoAdapter(String),
+    /// It has one, but its device did not open (a `VoxrayError`, like any other GPU refusal).
+    CannotOpen(voxray_core::Error),
+}
+
 /// One GPU renderer per adapter choice, created on first use and kept for the process: the
-/// device, pipelines and uploaded volumes are reused from frame to frame. A failed creation (no
-/// adapter) is remembered too, so the system is asked only once per choice.
-type GpuSlot = std::result::Result<GpuRenderer, String>;
+/// device, pipelines and uploaded volumes are reused from frame to frame. A failed creation is
+/// remembered too, so the system is asked only once per choice; a renderer whose device was lost
+/// is dropped after its failed frame, so the next frame opens a new device.
+type GpuSlot = std::result::Result<GpuRenderer, GpuMissing>;
 static GPUS: Mutex<Vec<(AdapterChoice, GpuSlot)>> = Mutex::new(Vec::new());
 
-fn with_gpu<R>(choice: AdapterChoice, f: impl FnOnce(&mut GpuRenderer) -> R) -> std::result::Result<R, String> {
+fn open_gpu(choice: AdapterChoice, context: voxray_core::Result<GpuContext>) -> GpuSlot {
+    match context {
+        Ok(ctx) => Ok(GpuRenderer::new(std::sync::Arc::new(ctx))),
+        Err(e) if choice.pick(&voxray_gpu::adapters()).is_none() => Err(GpuMissing::NoAdapter(e.to_string())),
+        Err(e) => Err(GpuMissing::CannotOpen(e)),
+    }
+}
+
+fn with_gpu<R>(choice: AdapterChoice, f: impl FnOnce(&mut GpuRenderer) -> R) -> std::result::Result<R, GpuMissing> {
     // A panic while rendering poisons the lock; the next frame re-validates everything it
     // uploads, so the renderer is still usable.
     let mut gpus = GPUS.lock().unwrap_or_else(|p| p.into_inner());
     if !gpus.iter().any(|(c, _)| *c == choice) {
-        let slot = GpuContext::shared(choice).map(GpuRenderer::new).map_err(|e| e.to_string());
+        let slot = match GpuContext::shared(choice) {
+            Ok(ctx) => Ok(GpuRenderer::new(ctx)),
+            Err(e) => open_gpu(choice, Err(e)),
+        };
         gpus.push((choice, slot));
     }
-    match gpus.iter_mut().find(|(c, _)| *c == choice).map(|(_, s)| s) {
-        Some(Ok(renderer)) => Ok(f(renderer)),
-        Some(Err(why)) => Err(why.clone()),
-        None => Err("no GPU renderer".into()),
+    let Some(at) = gpus.iter().position(|(c, _)| *c == choice) else {
+        return Err(GpuMissing::NoAdapter("no GPU renderer".into()));
+    };
+    match &mut gpus[at].1 {
+        Ok(renderer) => {
+            let out = f(renderer);
+            if renderer.context().is_lost() {
+                drop(gpus.remove(at));
+            }
+            Ok(out)
+        }
+        Err(why) => Err(why.clone()),
     }
 }
+
+/// For the tests of the CPU fallback (`tests/test_gpu_fallback.py`): replaces the renderer of a
+/// GPU `engine` by one on a new device whose limits are the adapter's with `limits` applied
+/// (lower ones make it refuse what the adapter could do; higher ones make the device fail to
+/// open), or, with `lose_device`, destroys the current renderer's device as a driver reset
+/// would. No options: a new renderer with the adapter's own limits.
+#[pyfunction]
+#[pyo3(name = "_gpu_testing", signature = (engine, *, limits=None, lose_device=false))]
+fn gpu_testing(
+    py: Python<'_>,
+    engine: &str,
+    limits: Option<std::collections::HashMap<String, u64>>,
+    lose_device: bool,
+) -> PyResult<()> {
+    let choice = parse_enum(
+        py,
+        "engine",
+        engine,
+        &[("gpu", AdapterChoice::Any), ("gpu-software", AdapterChoice::Software), ("gpu-hardware", AdapterChoice::Hardware)],
+    )?;
+    let limits = limits.unwrap_or_default();
+    for name in limits.keys() {
+        if !TESTING_LIMITS.contains(&name.as_str()) {
+            return Err(to_py_err(
+                py,
+                voxray_core::Error::setting("limits", format!("{name:?} is not one of {}", TESTING_LIMITS.join(", "))),
+            ));
+        }
+    }
+    py.detach(|| {
+        no_panic(|| {
+            let mut gpus = GPUS.lock().unwrap_or_else(|p| p.into_inner());
+            if lose_device {
+                if let Some((_, Ok(renderer))) = gpus.iter().find(|(c, _)| *c == choice) {
+                    renderer.context().destroy_device();
+                }
+                return;
+            }
+            let context = GpuContext::with_limits(choice, |l| {
+                for (name, &value) in &limits {
+                    let clamp = |v: u64| u32::try_from(v).unwrap_or(u32::MAX);
+                    match name.as_str() {
+                        "max_texture_dimension_3d" => l.max_texture_dimension_3d = clamp(value),
+                        "max_storage_buffer_binding_size" => l.max_storage_buffer_binding_size = value,
+                        "max_buffer_size" => l.max_buffer_size = value,
+                        _ => l.max_sampled_textures_per_shader_stage = clamp(value),
+                    }
+                }
+            });
+            let slot = open_gpu(choice, context);
+            gpus.retain(|(c, _)| *c != choice);
+            gpus.push((choice, slot));
+        })
+    })
+}
+
+/// The limits `_gpu_testing` may set.
+const TESTING_LIMITS: [&str; 4] =
+    ["max_texture_dimension_3d", "max_storage_buffer_binding_size", "max_buffer_size", "max_sampled_textures_per_shader_stage"];
 
 fn gpu_name(choice: AdapterChoice) -> String {
     let gpus = GPUS.lock().unwrap_or_else(|p| p.into_inner());
@@ -650,6 +739,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(render_scene, m)?)?;
     m.add_function(wrap_pyfunction!(gpu_adapters, m)?)?;
     m.add_function(wrap_pyfunction!(forget_gpu_volumes, m)?)?;
+    m.add_function(wrap_pyfunction!(gpu_testing, m)?)?;
     m.add("NoAdapterError", m.py().get_type::<NoAdapterError>())?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
