@@ -558,3 +558,29 @@ _FAKE_WIDGET_HOST = """async () => {
   document.body.append(el);
   mod.default.render({model, el});
 }"""
+
+
+def test_frames_say_which_engine_drew_them_and_a_fast_gpu_draws_fast_frames_in_full(monkeypatch):
+    """Each frame's metadata names its engine (the page shows it); after a full frame that a GPU
+    drew within INTERACTIVE_MS, fast frames are full frames too."""
+    from voxray import _engine
+    from voxray.viewer import session as viewer_session
+
+    vol = voxray.Volume(np.arange(12 ** 3, dtype=np.float32).reshape(12, 12, 12), name="ramp")
+    s = ViewerSession.from_volumes([vol], size=(240, 200))
+    _, _, meta = s.render(s.initial, quality="full")
+    assert meta["backend"] == voxray.render(vol, size=(4, 4)).backend
+    if not meta["backend"].startswith("gpu"):
+        assert not s.gpu_keeps_up((240, 200))
+    # A GPU as fast as a hardware one (lavapipe, with the budget raised so that it qualifies).
+    monkeypatch.setitem(_engine._ENGINES, "auto", ("gpu-software", "cpu"))
+    monkeypatch.setattr(viewer_session, "INTERACTIVE_MS", 1e9)
+    _, _, meta = s.render(s.initial, quality="full")
+    assert meta["backend"].startswith("gpu: ")
+    assert s.gpu_keeps_up((240, 200)) and not s.gpu_keeps_up((120, 100))
+    data, _, fast = s.render(s.initial, quality="fast")
+    assert fast["size"] == [240, 200] and fast["quality"] == "fast" and fast["backend"].startswith("gpu: ")
+    monkeypatch.setattr(viewer_session, "INTERACTIVE_MS", 0.0)
+    s.render(s.initial, quality="full")
+    _, _, fast = s.render(s.initial, quality="fast")
+    assert fast["size"][0] * fast["size"][1] <= viewer_session.FAST_PIXELS + 400

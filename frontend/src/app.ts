@@ -231,7 +231,9 @@ export class App {
     this.root.dataset.frames = String(this.fullFrames);
     this.root.dataset.quality = quality;
     this.setStatus(`${quality === "full" ? "full" : "fast"} ${fw}\u00d7${fh} \u00b7 ${fmt(frame.meta.render_ms)} ms` +
-      ` \u00b7 ${this.state.volumes.length} volume${this.state.volumes.length > 1 ? "s" : ""}`);
+      ` \u00b7 ${this.state.volumes.length} volume${this.state.volumes.length > 1 ? "s" : ""}` +
+      (frame.meta.backend ? ` \u00b7 ${frame.meta.backend}` : ""));
+    if (frame.meta.backend) this.root.dataset.backend = frame.meta.backend;
     this.drawOverlay();
   }
 

@@ -100,6 +100,8 @@ export interface SessionInfo {
 export interface FrameMeta {
   size: [number, number];
   render_ms: number;
+  /** The engine that drew the frame: "cpu" or "gpu: <adapter>" (`Image.backend`). */
+  backend?: string;
   quality: "full" | "fast";
   seq: number | null;
 }

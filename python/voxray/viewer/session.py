@@ -51,6 +51,9 @@ COLORMAPS = ("gray", "bone", "viridis", "magma", "inferno", "plasma", "cividis",
              "coolwarm", "RdBu_r", "jet", "Greens", "Reds", "Blues")
 #: Pixels of a fast (while-moving) frame at most; its sample distance is doubled.
 FAST_PIXELS = 160 * 160
+#: A fast frame is drawn like a full one (full size, the scene's sample distance) when the last full
+#: frame of that size came from a GPU within this many milliseconds: such a GPU keeps up anyway.
+INTERACTIVE_MS = 40.0
 MEMORY = "memory:"
 
 
@@ -182,6 +185,8 @@ class ViewerSession:
         self._tables: Dict[Any, LabelTable] = {}
         self._info: Dict[str, Dict[str, Any]] = {}
         self._latest: Dict[str, int] = {}
+        # The engine, size and milliseconds of the last full frame (see INTERACTIVE_MS).
+        self._last_full: Optional[Tuple[str, Tuple[int, int], float]] = None
         self.source = source
         self.initial = self.normalize(spec, source=source)
 
@@ -460,7 +465,7 @@ class ViewerSession:
         if width > MAX_SIDE or height > MAX_SIDE:
             raise ViewerError(f"size {width}x{height}: the viewer renders at most {MAX_SIDE} pixels per side")
         kwargs: Dict[str, Any] = {}
-        if quality == "fast":
+        if quality == "fast" and not self.gpu_keeps_up((width, height)):
             k = min(1.0, math.sqrt(FAST_PIXELS / float(width * height)))
             kwargs["size"] = (max(1, round(width * k)), max(1, round(height * k)))
             step = scene.sample_distance
@@ -477,6 +482,8 @@ class ViewerSession:
             except VoxrayError as exc:
                 raise ViewerError(str(exc)) from None
             ms = (time.perf_counter() - t0) * 1000.0
+            if quality == "full":
+                self._last_full = (img.backend, (width, height), ms)
         from PIL import Image as PILImage
 
         buf = io.BytesIO()
@@ -487,7 +494,13 @@ class ViewerSession:
             PILImage.fromarray(img.rgba, mode="RGBA").save(buf, format="PNG", compress_level=1)
             mime = "image/png"
         return buf.getvalue(), mime, {"size": [img.width, img.height], "render_ms": round(ms, 2), "quality": quality,
-                                      "seq": seq}
+                                      "seq": seq, "backend": img.backend}
+
+    def gpu_keeps_up(self, size: Tuple[int, int]) -> bool:
+        """Whether the last full frame of this size came from a GPU within :data:`INTERACTIVE_MS`:
+        then fast frames are drawn at full quality too."""
+        last = self._last_full
+        return last is not None and last[0].startswith("gpu") and last[1] == tuple(size) and last[2] <= INTERACTIVE_MS
 
 
 def camera_dict(cam: Camera) -> Dict[str, Any]:

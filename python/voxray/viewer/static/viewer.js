@@ -960,7 +960,8 @@
       }
       this.root.dataset.frames = String(this.fullFrames);
       this.root.dataset.quality = quality;
-      this.setStatus(`${quality === "full" ? "full" : "fast"} ${fw}\xD7${fh} \xB7 ${fmt(frame.meta.render_ms)} ms \xB7 ${this.state.volumes.length} volume${this.state.volumes.length > 1 ? "s" : ""}`);
+      this.setStatus(`${quality === "full" ? "full" : "fast"} ${fw}\xD7${fh} \xB7 ${fmt(frame.meta.render_ms)} ms \xB7 ${this.state.volumes.length} volume${this.state.volumes.length > 1 ? "s" : ""}` + (frame.meta.backend ? ` \xB7 ${frame.meta.backend}` : ""));
+      if (frame.meta.backend) this.root.dataset.backend = frame.meta.backend;
       this.drawOverlay();
     }
     /** The image is shown at its own size, or smaller where the page is narrower. */
