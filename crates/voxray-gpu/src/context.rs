@@ -350,6 +350,7 @@ impl GpuContext {
             storage(5, true),
             storage(6, false),
             storage(7, true),
+            storage(8, true),
         ];
         match kind {
             PipelineKind::Volume(k) => entries.push(texture(0, k)),

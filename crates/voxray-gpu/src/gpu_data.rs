@@ -87,12 +87,19 @@ pub struct Layer {
     /// `RayCaster::mean_spacing`: the gradient-opacity scale of the smooth label mode's label
     /// indicators (`gradient_magnitude_scale` is the scalar's).
     pub mean_spacing: f32,
-    pub _pad: [u32; 2],
+    /// Empty-space skipping (`SKIP_*`, host side in `renderer/skip.rs`): the mode, where the
+    /// layer's per-block entries start in `skip_data`, the blocks along each axis and the voxels
+    /// per block edge.
+    pub skip_mode: u32,
+    pub skip_offset: u32,
+    pub skip_blocks: [u32; 3],
+    pub skip_block: u32,
 }
 
 const _: () = assert!(std::mem::size_of::<Frame>() == 112);
 const _: () = assert!(std::mem::offset_of!(Frame, visible) == 80);
-const _: () = assert!(std::mem::size_of::<Layer>() == 352);
+const _: () = assert!(std::mem::size_of::<Layer>() == 368);
+const _: () = assert!(std::mem::offset_of!(Layer, skip_blocks) == 352);
 const _: () = assert!(std::mem::offset_of!(Layer, blocks) == 320);
 const _: () = assert!(std::mem::offset_of!(Layer, origin_index) == 96);
 const _: () = assert!(std::mem::offset_of!(Layer, dims) == 192);
@@ -129,3 +136,11 @@ pub const INTERPOLATION_LINEAR: u32 = 1;
 pub const INTERPOLATION_SMOOTH_LABELS: u32 = 2;
 /// `Layer::label_go_offset` of a table without per-label gradient opacity.
 pub const NO_LABEL_GO: u32 = u32::MAX;
+/// `Layer::skip_mode` values: no skipping; leave out the samples in blocks the table draws
+/// nothing of (composite, additive; `skip_data` holds 1 per drawn block); leave out those in
+/// blocks whose maximum (MIP) or minimum (MinIP) cannot beat the running extreme (`skip_data`
+/// holds the bound's f32 bits).
+pub const SKIP_NONE: u32 = 0;
+pub const SKIP_TRANSPARENT: u32 = 1;
+pub const SKIP_MAXIMUM: u32 = 2;
+pub const SKIP_MINIMUM: u32 = 3;

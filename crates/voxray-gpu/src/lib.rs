@@ -21,8 +21,10 @@
 //! # Ok(()) }
 //! ```
 //!
-//! Not yet on the GPU: empty-space skipping (the image is the same without it, by design),
-//! bricking of volumes beyond the 3D texture limit (refused with an error that names the limit).
+//! Empty-space skipping runs as on the CPU, from the same min/max blocks and table visibility, and
+//! gives the same bits as marching every sample (`renderer/skip.rs`, `shaders/skip.wgsl`). Not yet
+//! on the GPU: bricking of volumes beyond the 3D texture limit (refused with an error that names
+//! the limit), hardware-filtered sampling.
 
 mod context;
 pub mod gpu_data;

@@ -150,7 +150,11 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
         blocks_offset: 0,
         label_go_offset: gpu_data::NO_LABEL_GO,
         mean_spacing: plan.mean_spacing,
-        _pad: [0; 2],
+        // Set by the renderer (renderer/skip.rs).
+        skip_mode: gpu_data::SKIP_NONE,
+        skip_offset: 0,
+        skip_blocks: [1; 3],
+        skip_block: 1,
     };
     Ok(PreparedFrame { frame, layer, lut_key: plan.table, aux })
 }

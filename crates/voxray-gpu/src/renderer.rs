@@ -7,17 +7,20 @@
 //! N renders, and never waits on more than the frame before.
 
 mod scene;
+mod skip;
 
 use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind};
 use crate::gpu_data::{self, Frame, Layer};
 use crate::prepare::prepare;
 use crate::upload::{self, GpuVolume, VolumeKey};
 use crate::Image;
+use skip::{skip_mode, SkipData, SkipInput};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use voxray_core::plan::{in_layer, TableSpec};
 use voxray_core::skip::MinMaxGrid;
-use voxray_core::{with_voxels, Classifier, Error, RenderSettings, Result, Volume, VolumeProperty};
+use voxray_core::transfer::ScalarLut;
+use voxray_core::{Classifier, Error, RenderSettings, Result, Volume, VolumeProperty};
 
 /// What the renderer has sent to the GPU so far (tests check that a camera change re-uploads no
 /// volume and no table).
@@ -32,6 +35,11 @@ pub struct UploadStats {
     pub table_bytes: u64,
     /// Bytes of the per-frame records (frame, layers, aux), every frame.
     pub frame_bytes: u64,
+    /// Empty-space-skipping flags uploaded (when a volume, table or mode changed), their bytes,
+    /// and how many blocks the last upload marks as transparent (composite, additive).
+    pub skip_uploads: u64,
+    pub skip_bytes: u64,
+    pub skip_hidden_blocks: u64,
 }
 
 /// The lookup tables of a frame on the GPU, one per layer, end to end in one pair of buffers.
@@ -41,6 +49,8 @@ struct GpuLut {
     alpha: wgpu::Buffer,
     /// Per table: where it starts and its index maths (`ScalarLut::domain`).
     placed: Vec<PlacedLut>,
+    /// The tables themselves (empty-space skipping asks them which blocks they draw).
+    tables: Vec<Arc<ScalarLut>>,
 }
 
 #[derive(Clone, Copy)]
@@ -150,6 +160,10 @@ pub struct GpuRenderer {
     smooth_key: Option<(SmoothKey, Vec<SmoothPlacement>)>,
     /// Per volume: its blocks and a "holds one value" flag per block (`MinMaxGrid`).
     block_flags: HashMap<VolumeKey, Arc<BlockFlags>>,
+    /// Per volume without a caller's `SkipCache`: its min/max grid.
+    grids: HashMap<VolumeKey, Arc<MinMaxGrid>>,
+    /// Empty-space skipping's flags on the GPU (`skip_data`).
+    skip: SkipData,
     slots: [Option<OutputSlot>; 2],
     next_slot: usize,
     frame: u64,
@@ -185,6 +199,7 @@ impl GpuRenderer {
         });
         let aux = GrowBuffer::new(device, "voxray aux", storage, 256);
         let smooth = GrowBuffer::new(device, "voxray smooth labels", storage, 16);
+        let skip = SkipData::new(device);
         let dummy = |format: wgpu::TextureFormat| {
             device
                 .create_texture(&wgpu::TextureDescriptor {
@@ -214,6 +229,8 @@ impl GpuRenderer {
             smooth,
             smooth_key: None,
             block_flags: HashMap::new(),
+            grids: HashMap::new(),
+            skip,
             slots: [None, None],
             next_slot: 0,
             frame: 0,
@@ -240,6 +257,8 @@ impl GpuRenderer {
         self.volumes.clear();
         self.masks.clear();
         self.block_flags.clear();
+        self.grids.clear();
+        self.skip.forget();
         self.smooth_key = None;
     }
 
@@ -321,6 +340,8 @@ impl GpuRenderer {
                 Some((&k, _)) => {
                     self.volumes.remove(&k);
                     self.block_flags.remove(&k);
+                    self.grids.remove(&k);
+                    self.skip.forget();
                 }
                 None => return,
             }
@@ -337,6 +358,7 @@ impl GpuRenderer {
         let mut rgba: Vec<[f32; 4]> = Vec::new();
         let mut alpha: Vec<f32> = Vec::new();
         let mut placed = Vec::with_capacity(keys.len());
+        let mut tables = Vec::with_capacity(keys.len());
         for (n, key) in keys.iter().enumerate() {
             let in_layer = |e: Error| match layer_of(n) {
                 Some(l) => in_layer(l, e),
@@ -360,6 +382,7 @@ impl GpuRenderer {
             placed.push(PlacedLut { offset: rgba.len() as u32, entries: entries.len(), lo, scale, labels });
             rgba.extend(entries.iter().map(|e| [e.rgb[0], e.rgb[1], e.rgb[2], e.alpha_step]));
             alpha.extend(entries.iter().map(|e| e.alpha));
+            tables.push(Arc::new(lut));
         }
         let usage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
         let make = |label: &'static str, bytes: &[u8]| {
@@ -376,7 +399,7 @@ impl GpuRenderer {
         let alpha_buffer = make("voxray lut alpha", bytemuck::cast_slice(&alpha));
         self.stats.table_uploads += keys.len() as u64;
         self.stats.table_bytes += rgba.len() as u64 * 16 + alpha.len() as u64 * 4;
-        self.lut = Some(GpuLut { keys: keys.to_vec(), rgba: rgba_buffer, alpha: alpha_buffer, placed });
+        self.lut = Some(GpuLut { keys: keys.to_vec(), rgba: rgba_buffer, alpha: alpha_buffer, placed, tables });
         Ok(())
     }
 
@@ -403,7 +426,11 @@ impl GpuRenderer {
         for (r, (volume, vkey, lkey)) in records.iter_mut().zip(inputs) {
             let mut p = SmoothPlacement { blocks: [1; 3], blocks_offset: 0, label_go_offset: gpu_data::NO_LABEL_GO };
             if smooth(r) {
-                let flags = self.block_flags.entry(*vkey).or_insert_with(|| Arc::new(block_flags(volume))).clone();
+                if !self.block_flags.contains_key(vkey) {
+                    let grid = self.minmax(volume, *vkey, None);
+                    self.block_flags.insert(*vkey, Arc::new(block_flags(&grid)));
+                }
+                let Some(flags) = self.block_flags.get(vkey).cloned() else { continue };
                 p.blocks = flags.blocks;
                 p.blocks_offset = data.len() as u32;
                 data.extend_from_slice(&flags.flags);
@@ -465,6 +492,17 @@ impl GpuRenderer {
 
     /// Prepares and submits one frame into an output slot; returns the slot.
     fn submit(&mut self, volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSettings) -> Result<usize> {
+        self.submit_with_skip(volume, property, settings, None)
+    }
+
+    /// [`GpuRenderer::submit`] with the caller's skip data of the volume, if it keeps one.
+    fn submit_with_skip(
+        &mut self,
+        volume: &Volume<'_>,
+        property: &VolumeProperty,
+        settings: &RenderSettings,
+        cache: Option<&voxray_core::skip::SkipCache>,
+    ) -> Result<usize> {
         self.ctx.check_health()?;
         let mut prepared = prepare(volume, property, settings)?;
         self.frame += 1;
@@ -477,6 +515,8 @@ impl GpuRenderer {
         let Some(lut) = &self.lut else { return Err(gpu_error("no lookup table")) };
         lut.placed[0].apply(&mut prepared.layer);
         self.smooth_labels(std::slice::from_mut(&mut prepared.layer), &[(volume, key, &prepared.lut_key)]);
+        let skip = SkipInput { volume, key, cache, mode: skip_mode(property, settings) };
+        self.skip_flags(std::slice::from_mut(&mut prepared.layer), &[skip]);
         let pipeline = self.ctx.pipeline(PipelineKind::Volume(kind))?;
         self.dispatch(&pipeline, &[(0, view)], &prepared.frame, &[prepared.layer], &prepared.aux, settings.width, settings.height)
     }
@@ -518,6 +558,7 @@ impl GpuRenderer {
             wgpu::BindGroupEntry { binding: 5, resource: self.aux.buffer.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 6, resource: out.output.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 7, resource: self.smooth.buffer.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 8, resource: self.skip.buffer.buffer.as_entire_binding() },
         ]);
         let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("voxray ray caster"),
@@ -594,8 +635,7 @@ impl SmoothPlacement {
 
 /// The blocks of `RayCaster::new`'s `MinMaxGrid`, as one flag per block: does its range hold one
 /// value? (Built once per volume: the caller keeps the flags by volume key.)
-fn block_flags(volume: &Volume<'_>) -> BlockFlags {
-    let grid = with_voxels!(volume.data, d => MinMaxGrid::build(d, volume.grid.dims));
+fn block_flags(grid: &MinMaxGrid) -> BlockFlags {
     BlockFlags {
         blocks: [grid.blocks[0] as u32, grid.blocks[1] as u32, grid.blocks[2] as u32],
         flags: grid.ranges.iter().map(|r| [u32::from(r[0] == r[1]), 0, 0, 0]).collect(),

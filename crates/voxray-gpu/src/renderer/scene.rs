@@ -3,6 +3,7 @@
 //! shared sample step, each layer's settings) packed into one record, texture and table per
 //! layer, and the masks.
 
+use super::skip::{skip_mode, SkipInput};
 use super::{GpuRenderer, MaskKey};
 use crate::context::{gpu_error, scene_texture_binding, PipelineKind};
 use crate::gpu_data::{self, Layer, MAX_LAYERS, NO_MASK, SLOTS_PER_KIND};
@@ -65,7 +66,9 @@ impl GpuRenderer {
         let plan = ScenePlan::new(layers, settings, options, false)?;
         if let Some(only) = plan.single {
             let layer = &layers[only];
-            return self.submit(&layer.volume, &layer.property, &plan.settings[only]).map_err(|e| in_layer(only, e));
+            return self
+                .submit_with_skip(&layer.volume, &layer.property, &plan.settings[only], layer.skip)
+                .map_err(|e| in_layer(only, e));
         }
         let visible = &plan.visible;
         if layers.len() > MAX_LAYERS {
@@ -152,6 +155,18 @@ impl GpuRenderer {
         let inputs: Vec<(&Volume<'_>, VolumeKey, &TableSpec)> =
             layers.iter().zip(&prepared).map(|(l, p)| (&l.volume, VolumeKey::of(&l.volume), &p.lut_key)).collect();
         self.smooth_labels(&mut records, &inputs);
+        let skips: Vec<SkipInput<'_, '_>> = layers
+            .iter()
+            .enumerate()
+            .map(|(n, l)| SkipInput {
+                volume: &l.volume,
+                key: inputs[n].1,
+                cache: l.skip,
+                // Hidden layers (masks) are not drawn.
+                mode: if visible.contains(&n) { skip_mode(&l.property, &plan.settings[n]) } else { gpu_data::SKIP_NONE },
+            })
+            .collect();
+        self.skip_flags(&mut records, &skips);
         let first = visible[0];
         let mut frame = prepared[first].frame;
         frame.layer_count = layers.len() as u32;

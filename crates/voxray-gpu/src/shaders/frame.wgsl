@@ -19,6 +19,8 @@
 //   7 label_data: smooth label data: per table entry (offset, count) of the label's own
 //     gradient-opacity nodes, the nodes as f32 bits, and one "block holds one value" flag per
 //     empty-space-skipping block
+//   8 skip_data: empty-space skipping, per block of each layer's skip grid: 1 where its table
+//     draws something (composite, additive), or the block's max (MIP) / min (MinIP) as f32 bits
 //   10-21 scene texture slots (voxel_scene.wgsl)
 //
 // Per-volume data is an array of `Layer` records, each with its own table (`lut_offset`), aux
@@ -113,8 +115,12 @@ struct Layer {
     label_go_offset: u32,
     // The gradient-opacity scale of label indicators (the smooth label mode).
     mean_spacing: f32,
-    _pad_0: u32,
-    _pad_1: u32,
+    // Empty-space skipping (skip.wgsl): the mode (SKIP_*), where this layer's per-block entries
+    // start in `skip_data`, the blocks along each axis and the voxels per block edge.
+    skip_mode: u32,
+    skip_offset: u32,
+    skip_blocks: vec3<u32>,
+    skip_block: u32,
 }
 
 @group(0) @binding(1) var<uniform> frame: Frame;
@@ -124,6 +130,7 @@ struct Layer {
 @group(0) @binding(5) var<storage, read> aux: array<vec4<f32>>;
 @group(0) @binding(6) var<storage, read_write> out_rgba: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read> label_data: array<vec4<u32>>;
+@group(0) @binding(8) var<storage, read> skip_data: array<u32>;
 
 // Layer records: a uniform array, so that the per-sample reads of a layer's fields go through the
 // constant cache rather than a private copy of the whole record (`gpu_data::MAX_LAYERS`).
@@ -145,6 +152,11 @@ const INTERPOLATION_LINEAR: u32 = 1u;
 const INTERPOLATION_SMOOTH_LABELS: u32 = 2u;
 // `Layer::label_go_offset` of a table without per-label gradient opacity.
 const NO_LABEL_GO: u32 = 0xffffffffu;
+// Empty-space skipping (`gpu_data::SKIP_*`).
+const SKIP_NONE: u32 = 0u;
+const SKIP_TRANSPARENT: u32 = 1u;
+const SKIP_MAXIMUM: u32 = 2u;
+const SKIP_MINIMUM: u32 = 3u;
 
 // Stands in for f32::INFINITY: WGSL lets implementations assume that no value is infinite.
 const BIG: f32 = 3.0e38;

@@ -33,6 +33,11 @@ fn composite(span: Span, to_eye: vec3<f32>) -> vec4<f32> {
     let last = last_sample(g);
     for (var k = g.k0; k <= last; k++) {
         let s = grid_sample(g, k);
+        if (skip_transparent(s.p)) {
+            // This block draws nothing: on after its last sample.
+            k = skip_block_end(g, s.p, k);
+            continue;
+        }
         if (!composite_step(s.p, s.seg, s.full, to_eye, &acc)) {
             break;
         }

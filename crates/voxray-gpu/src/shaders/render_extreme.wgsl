@@ -21,6 +21,11 @@ fn extreme(span: Span, maximum: bool, mask: MaskRay) -> MaybePixel {
             continue;
         }
         let p = smp.p;
+        if (any_sample && skip_cannot_beat(p, best, maximum)) {
+            // Nothing in this block beats the running extreme: on after its last sample.
+            k = skip_block_end(g, p, k);
+            continue;
+        }
         var s: f32;
         if (linear) {
             // The interpolant lies between the cell's corner values: when none of them can

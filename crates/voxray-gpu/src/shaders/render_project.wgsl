@@ -15,6 +15,11 @@ fn accumulate_parts(span: Span, additive: bool, mask: MaskRay) -> Accumulated {
     let last = last_sample(g);
     for (var k = g.k0; k <= last; k++) {
         let smp = grid_sample(g, k);
+        if (additive && skip_transparent(smp.p)) {
+            // Adds 0 (the count is the average's alone): on after the block's last sample.
+            k = skip_block_end(g, smp.p, k);
+            continue;
+        }
         if (mask_hidden(mask, smp.t)) {
             continue;
         }

@@ -27,6 +27,29 @@ fn last_sample(g: SampleGrid) -> i32 {
     return max(g.k0, g.k1);
 }
 
+// Mirrors the run search of `next_visible_run` / `next_extreme_run` over one block: the last
+// sample of `g` before the ray leaves the skip block holding `p` (where `BlockWalk` finds it
+// leaves), and at least `k`, the sample at `p`. The samples after `k` up to it lie in the same
+// block (up to rounding, which the block's border voxel covers), so a caller that leaves out
+// sample `k` for its block leaves them out too and goes on after the one returned.
+fn skip_block_end(g: SampleGrid, p: vec3<f32>, k: i32) -> i32 {
+    let size = f32(layers[li].skip_block);
+    let lo = vec3<f32>(skip_block_of(p)) * size;
+    let hi = lo + vec3<f32>(size);
+    var t_exit = BIG;
+    for (var a = 0u; a < 3u; a++) {
+        let d = g.span.di[a];
+        if (d > 0.0) {
+            t_exit = min(t_exit, (hi[a] - g.span.oi[a]) / d);
+        } else if (d < 0.0) {
+            t_exit = min(t_exit, (lo[a] - g.span.oi[a]) / d);
+        }
+    }
+    // The last grid point before the exit, clamped into the grid before the conversion.
+    let before = ceil((t_exit - g.span.anchor) / layers[li].step) - 1.0;
+    return i32(clamp(before, f32(k), f32(last_sample(g))));
+}
+
 // Mirrors the tuple `(position, t, segment length, is a full step)` of `SampleGrid::sample`.
 struct Sample {
     p: vec3<f32>,

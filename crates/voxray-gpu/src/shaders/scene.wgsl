@@ -150,7 +150,7 @@ fn overlapping_sample(k: i32, to_eye: vec3<f32>, acc: ptr<function, vec4<f32>>) 
         let sp = tracks[i].span;
         li = span_layer[sp];
         let smp = grid_sample(tracks[i].grid, k);
-        if (mask_hidden(masks[sp], smp.t)) {
+        if (skip_transparent(smp.p) || mask_hidden(masks[sp], smp.t)) {
             continue;
         }
         let c = classify(smp.p, smp.seg, smp.full, to_eye);
@@ -233,7 +233,7 @@ fn scene_depth(to_eye: vec3<f32>, anchor: f32) -> vec4<f32> {
             let sp = tracks[only].span;
             li = span_layer[sp];
             let smp = grid_sample(tracks[only].grid, k);
-            if (!mask_hidden(masks[sp], smp.t) && !composite_step(smp.p, smp.seg, smp.full, to_eye, &acc)) {
+            if (!skip_transparent(smp.p) && !mask_hidden(masks[sp], smp.t) && !composite_step(smp.p, smp.seg, smp.full, to_eye, &acc)) {
                 done = true;
             }
         } else if (active_count > 1u) {

@@ -98,7 +98,10 @@ fn rust_records() -> Vec<RustRecord> {
                 blocks_offset,
                 label_go_offset,
                 mean_spacing,
-                _pad,
+                skip_mode,
+                skip_offset,
+                skip_blocks,
+                skip_block,
             }),
         },
     ]
@@ -120,6 +123,10 @@ fn shared_constants() -> Vec<(&'static str, Literal, bool)> {
         ("INTERPOLATION_LINEAR", u(gpu_data::INTERPOLATION_LINEAR), true),
         ("INTERPOLATION_SMOOTH_LABELS", u(gpu_data::INTERPOLATION_SMOOTH_LABELS), true),
         ("NO_LABEL_GO", u(gpu_data::NO_LABEL_GO), true),
+        ("SKIP_NONE", u(gpu_data::SKIP_NONE), true),
+        ("SKIP_TRANSPARENT", u(gpu_data::SKIP_TRANSPARENT), true),
+        ("SKIP_MAXIMUM", u(gpu_data::SKIP_MAXIMUM), true),
+        ("SKIP_MINIMUM", u(gpu_data::SKIP_MINIMUM), true),
         // The smooth label mode reads the volume's min/max grid, built with the core's block size.
         ("BLOCK", u(u32::try_from(voxray_core::skip::BLOCK).expect("BLOCK")), true),
         ("SCENE_DEPTH", u(gpu_data::SCENE_DEPTH), false),

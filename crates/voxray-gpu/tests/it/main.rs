@@ -10,3 +10,4 @@ mod layout;
 mod parity;
 mod scenes;
 mod shaders;
+mod skipping;

@@ -12,7 +12,7 @@ use voxray_core::{
 const SIZE: usize = 64;
 
 /// Two overlapping volumes of different types and grids, and a label field aligned with the first.
-struct Data {
+pub(crate) struct Data {
     a: Vec<u16>,
     b: Vec<f32>,
     labels: Vec<u8>,
@@ -21,7 +21,7 @@ struct Data {
 const DIMS_A: [usize; 3] = [36, 34, 30];
 const DIMS_B: [usize; 3] = [26, 30, 24];
 
-fn data() -> Data {
+pub(crate) fn data() -> Data {
     let b = field(DIMS_B, 1.0).iter().map(|v| (v * 80.0) as f32).collect();
     let mut labels = Vec::with_capacity(DIMS_A.iter().product());
     for k in 0..DIMS_A[2] {
@@ -64,7 +64,11 @@ fn property_b() -> VolumeProperty {
     })
 }
 
-fn layers<'a>(d: &'a Data, edit_a: impl FnOnce(&mut VolumeProperty), edit_b: impl FnOnce(&mut VolumeProperty)) -> Vec<Layer<'a>> {
+pub(crate) fn layers<'a>(
+    d: &'a Data,
+    edit_a: impl FnOnce(&mut VolumeProperty),
+    edit_b: impl FnOnce(&mut VolumeProperty),
+) -> Vec<Layer<'a>> {
     let a = Volume::new(Grid::new(DIMS_A), VoxelSlice::U16(&d.a)).expect("a");
     let b = Volume::new(grid_b(), VoxelSlice::F32(&d.b)).expect("b");
     let mut pa = property(1000.0);
@@ -74,7 +78,7 @@ fn layers<'a>(d: &'a Data, edit_a: impl FnOnce(&mut VolumeProperty), edit_b: imp
     vec![Layer::new(a, pa), Layer::new(b, pb)]
 }
 
-fn scene_settings(layers: &[Layer<'_>], azimuth: f64) -> RenderSettings {
+pub(crate) fn scene_settings(layers: &[Layer<'_>], azimuth: f64) -> RenderSettings {
     let mut camera = Camera::default();
     camera.reset(scene_bounds(layers).expect("bounds"), 1.0).expect("reset");
     camera.azimuth(azimuth).expect("azimuth");
