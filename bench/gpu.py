@@ -1,25 +1,36 @@
-"""voxray's GPU path against VTK's vtkGPUVolumeRayCastMapper (EGL), same scene, same run.
+"""voxray's GPU path against VTK's vtkGPUVolumeRayCastMapper (EGL) and pygfx, same scenes, one run.
 
-Usage (from the repository root; meant for a machine with a real GPU, e.g. an H100)::
+Usage (from the repository root)::
 
-    .venv/bin/python bench/gpu.py                          # 256^3 and 512^3 at 1024^2, 10 frames
-    .venv/bin/python bench/gpu.py --n 64 --size 128 --frames 3 --backend gpu   # smoke run anywhere
+    .venv/bin/python bench/gpu.py                                  # every scene, 1024^2 and 512^2
+    .venv/bin/python bench/gpu.py --scenes synth-composite synth-mip --sizes 256 --frames 3   # smoke run
+    .venv/bin/python bench/gpu.py --n 256,512 --size 1024          # the synthetic volume at given sides
 
-The volume is bench/run.py's synthetic blob shell (float32) with its composite transfer functions
-and camera path (reset, azimuth 30, elevation 20, then +36 degrees a frame), sample distance one
-voxel, linear interpolation. For each renderer it prints the first frame (which includes the
-volume upload) and the median (min, max) ms of the following frames, and the ratio VTK/voxray.
-``--backend gpu`` takes a hardware GPU, else a software one (Mesa lavapipe: a correctness run, not
-a speed figure); VTK renders through whatever OpenGL EGL gives it (the script prints both).
+The scenes are bench/run.py's (synthetic 256^3 blobs, MNI152, CT_AVM, the frog labels; composite,
+MIP, shaded) with its transfer functions and camera path (reset, azimuth 30, elevation 20, then
++36 degrees a frame), sample distance the smallest spacing, linear interpolation. Renderers:
+
+- ``voxray``: voxray's GPU ray caster (``--backend``, "gpu" by default: a hardware GPU, else
+  lavapipe); ``voxray-noskip``: the same without empty-space skipping (the same image);
+- ``vtk``: VTK's vtkGPUVolumeRayCastMapper through EGL (tests/vtk_reference.py);
+- ``pygfx``: pygfx's volume ray casting (wgpu, offscreen, on the adapter wgpu-py picks: the same
+  lavapipe here). pygfx 0.17 has MIP, MinIP and isosurface modes but no composite with an opacity
+  transfer function, so it runs the MIP scenes only.
+
+For each it prints the first frame (the upload and pipeline set-up included) and the median
+(min-max) ms of the following frames, and the ratio to voxray. The adapter each used is printed.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import sys
 import time
+
+import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
@@ -28,13 +39,23 @@ import run  # noqa: E402
 
 import voxray  # noqa: E402
 
+RENDERERS = ("voxray", "voxray-noskip", "vtk", "pygfx")
 
-def voxray_frames(arr, frames, size, backend):
-    vol = voxray.Volume(arr)
-    tf = run.SYNTH_TF
-    kw = dict(color=voxray.ColorTF(tf["color_points"]), opacity=voxray.OpacityTF(tf["opacity_points"]),
-              size=(size, size), sample_distance=1.0, backend=backend)
-    cam = voxray.Camera.looking_at(vol.bounds, azimuth=run.AZIMUTH0, elevation=run.ELEVATION0)
+
+def load(scene, n):
+    """(array, spacing, origin, rescale) of a scene; ``n`` replaces the synthetic volume's side."""
+    if scene["data"] == "synth" and n is not None:
+        return run._synthetic_blobs(n), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), (1.0, 0.0)
+    return run.load_stored(scene["data"])
+
+
+def voxray_frames(scene, data, frames, size, backend, skipping):
+    arr, spacing, origin, rescale = data
+    vol = voxray.Volume(arr, spacing=spacing, origin=origin, rescale_slope=rescale[0], rescale_intercept=rescale[1])
+    _, xk = run.scene_tf(scene)
+    kw = dict(xk, size=(size, size), sample_distance=float(min(spacing)), blend=scene["blend"], shade=scene["shade"],
+              backend=backend, empty_space_skipping=skipping)
+    cam = voxray.Camera.looking_at(vol.bounds, aspect=1.0, azimuth=run.AZIMUTH0, elevation=run.ELEVATION0)
     seconds = []
     for k in range(frames + 1):
         if k > 1:
@@ -45,44 +66,110 @@ def voxray_frames(arr, frames, size, backend):
     return seconds, img.backend
 
 
-def vtk_frames(arr, frames, size):
+def vtk_frames(scene, data, frames, size):
     from vtk_reference import vtk_available, vtk_render
 
     ok, why = vtk_available()
     if not ok:
         return None, f"VTK unavailable: {why}"
-    tf = run.SYNTH_TF
-    out = vtk_render(arr, spacing=(1.0, 1.0, 1.0), origin=(0.0, 0.0, 0.0), direction=None, blend="composite",
-                     interpolation="linear", shade=False, sample_distance=1.0, azimuth=run.AZIMUTH0,
+    arr, spacing, origin, rescale = data
+    vk, _ = run.scene_tf(scene)
+    if rescale != (1.0, 0.0):
+        slope, intercept = rescale
+        vk = {k: [((p[0] - intercept) / slope, *p[1:]) for p in v] for k, v in vk.items()}
+    out = vtk_render(arr, spacing=spacing, origin=origin, direction=None, blend=scene["blend"], interpolation="linear",
+                     shade=scene["shade"], sample_distance=float(min(spacing)), azimuth=run.AZIMUTH0,
                      elevation=run.ELEVATION0, size=(size, size), mapper="gpu", frames=frames + 1,
-                     orbit_step_deg=run.ORBIT_STEP, color_points=tf["color_points"], opacity_points=tf["opacity_points"])
+                     orbit_step_deg=run.ORBIT_STEP, **vk)
     return list(out["seconds"]), out["gl_renderer"]
 
 
+def pygfx_frames(scene, data, frames, size):
+    if scene["blend"] != "mip":
+        return None, "pygfx 0.17 has no composite volume mode (MIP, MinIP and iso only)"
+    try:
+        import pygfx as gfx
+        from rendercanvas.offscreen import RenderCanvas
+    except ImportError as e:
+        return None, f"pygfx unavailable: {e}"
+    arr, spacing, origin, _ = data
+    canvas = RenderCanvas(size=(size, size), pixel_ratio=1)
+    renderer = gfx.renderers.WgpuRenderer(canvas)
+    world = gfx.Scene()
+    lo, hi = float(arr.min()), float(arr.max())
+    tex = gfx.Texture(np.ascontiguousarray(arr, dtype=np.float32), dim=3)
+    vol = gfx.Volume(gfx.Geometry(grid=tex), gfx.VolumeMipMaterial(clim=(lo, hi), map=gfx.cm.viridis))
+    vol.local.scale = tuple(float(s) for s in spacing)
+    world.add(vol)
+    camera = gfx.PerspectiveCamera(30, 1)
+    # The bench's path: azimuth 30 and elevation 20 from the front, then +36 degrees about the
+    # volume's vertical axis a frame.
+    nz, ny, nx = arr.shape
+    centre = np.array([(nx - 1) * spacing[0], (ny - 1) * spacing[1], (nz - 1) * spacing[2]]) / 2
+    radius = 0.5 * float(np.linalg.norm(2 * centre)) / math.sin(math.radians(15.0))
+    seconds = []
+    for k in range(frames + 1):
+        az = math.radians(run.AZIMUTH0 + run.ORBIT_STEP * max(0, k - 1))
+        el = math.radians(run.ELEVATION0)
+        offset = radius * np.array([math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)])
+        camera.local.position = tuple(centre + offset)
+        camera.look_at(tuple(centre))
+        start = time.perf_counter()
+        canvas.request_draw(lambda: renderer.render(world, camera))
+        np.asarray(canvas.draw())
+        seconds.append(time.perf_counter() - start)
+    info = gfx.renderers.wgpu.get_shared().adapter.info
+    return seconds, f"{info.get('device', '?')} ({info.get('backend_type', '?')})"
+
+
 def fmt(seconds):
-    rest = [s * 1000 for s in seconds[1:]]
-    return f"first {seconds[0] * 1000:8.1f}  then {statistics.median(rest):8.2f} ({min(rest):.2f}-{max(rest):.2f})"
+    rest = [s * 1000 for s in seconds[1:]] or [seconds[0] * 1000]
+    return f"first {seconds[0] * 1000:9.1f}  then {statistics.median(rest):9.2f} ({min(rest):.2f}-{max(rest):.2f})"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--n", nargs="*", type=int, default=[256, 512], help="volume sides")
-    parser.add_argument("--size", type=int, default=1024)
-    parser.add_argument("--frames", type=int, default=10)
+    parser.add_argument("--scenes", nargs="*", default=None, help=f"of {', '.join(run.SCENES)} (default: all)")
+    parser.add_argument("--n", default=None, help="synthetic volume sides, comma-separated (synthetic scenes only)")
+    parser.add_argument("--sizes", default="1024,512", help="image sides, comma-separated")
+    parser.add_argument("--size", type=int, default=None, help="one image side (overrides --sizes)")
+    parser.add_argument("--frames", type=int, default=8, help="frames after the first")
     parser.add_argument("--backend", default="gpu", choices=["gpu", "gpu-software", "auto", "cpu"])
+    parser.add_argument("--renderers", default=",".join(RENDERERS), help=f"comma-separated, of {', '.join(RENDERERS)}")
     args = parser.parse_args()
-    for n in args.n:
-        arr = run._synthetic_blobs(n)
-        ours, adapter = voxray_frames(arr, args.frames, args.size, args.backend)
-        theirs, gl = vtk_frames(arr, args.frames, args.size)
-        print(f"{n}^3 float32 at {args.size}^2, ms per frame")
-        print(f"  voxray ({adapter}): {fmt(ours)}")
-        if theirs is None:
-            print(f"  vtk: {gl}")
-            continue
-        print(f"  vtk GPU mapper ({gl}): {fmt(theirs)}")
-        ratio = statistics.median(theirs[1:]) / statistics.median(ours[1:])
-        print(f"  VTK/voxray (frames after the first): {ratio:.2f}")
+    renderers = [r for r in args.renderers.split(",") if r]
+    unknown = set(renderers) - set(RENDERERS)
+    if unknown:
+        parser.error(f"unknown renderers {sorted(unknown)}; choose from {', '.join(RENDERERS)}")
+    sizes = [args.size] if args.size else [int(s) for s in args.sizes.split(",")]
+    names = args.scenes or (["synth-composite", "synth-mip"] if args.n else list(run.SCENES))
+    sides = [int(s) for s in args.n.split(",")] if args.n else [None]
+    print(f"voxray {voxray.__version__}, revision {run.code_state()}")
+    for name in names:
+        scene = run.SCENES[name]
+        for n in sides if scene["data"] == "synth" else [None]:
+            data = load(scene, n)
+            title = f"{name} ({'x'.join(map(str, data[0].shape[::-1]))} {data[0].dtype})"
+            for size in sizes:
+                print(f"{title} at {size}^2, ms per frame")
+                times = {}
+                for r in renderers:
+                    if r in ("voxray", "voxray-noskip"):
+                        got, who = voxray_frames(scene, data, args.frames, size, args.backend, r == "voxray")
+                    elif r == "vtk":
+                        got, who = vtk_frames(scene, data, args.frames, size)
+                    else:
+                        got, who = pygfx_frames(scene, data, args.frames, size)
+                    if got is None:
+                        print(f"  {r:<14} {who}")
+                        continue
+                    times[r] = statistics.median(got[1:] or got)
+                    print(f"  {r:<14} {fmt(got)}   [{who}]")
+                if "voxray" in times:
+                    ratios = [f"{r}/voxray {t / times['voxray']:.2f}" for r, t in times.items() if r != "voxray"]
+                    if ratios:
+                        print("  " + ", ".join(ratios))
+                sys.stdout.flush()
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@
 //! cargo run -p voxray-gpu --release --example gpu_bench                    # hardware GPU (Auto)
 //! cargo run -p voxray-gpu --release --example gpu_bench -- --adapter software --sizes 64 --image 256
 //! cargo run -p voxray-gpu --release --example gpu_bench -- --cpu           # also time voxray-cpu
+//! cargo run -p voxray-gpu --release --example gpu_bench -- --skip-both     # with and without skipping
 //! ```
 
 use std::time::Instant;
@@ -19,10 +20,13 @@ struct Args {
     image: usize,
     frames: usize,
     cpu: bool,
+    /// Also time each mode without empty-space skipping.
+    skip_both: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
-    let mut args = Args { adapter: AdapterChoice::Auto, sizes: vec![256, 512], image: 1024, frames: 10, cpu: false };
+    let mut args =
+        Args { adapter: AdapterChoice::Auto, sizes: vec![256, 512], image: 1024, frames: 10, cpu: false, skip_both: false };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{a} needs a value"));
@@ -43,6 +47,7 @@ fn parse_args() -> Result<Args, String> {
             "--image" => args.image = value()?.parse().map_err(|e| format!("--image: {e}"))?,
             "--frames" => args.frames = value()?.parse().map_err(|e| format!("--frames: {e}"))?,
             "--cpu" => args.cpu = true,
+            "--skip-both" => args.skip_both = true,
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -118,7 +123,10 @@ fn main() {
             continue;
         }
         println!("  upload: {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
-        for blend in [BlendMode::Composite, BlendMode::MaximumIntensity] {
+        let skipping: &[bool] = if args.skip_both { &[true, false] } else { &[true] };
+        for (blend, skip) in
+            [BlendMode::Composite, BlendMode::MaximumIntensity].into_iter().flat_map(|b| skipping.iter().map(move |&s| (b, s)))
+        {
             let property = property(blend);
             let mut camera = Camera::default();
             camera.reset(volume.grid.world_bounds(), 1.0).expect("reset");
@@ -126,7 +134,9 @@ fn main() {
                 let mut c = camera.clone();
                 c.azimuth(30.0 + 7.0 * frame as f64).expect("azimuth");
                 c.elevation_orthogonal(20.0).expect("elevation");
-                RenderSettings::new(args.image, args.image, c)
+                let mut s = RenderSettings::new(args.image, args.image, c);
+                s.empty_space_skipping = skip;
+                s
             };
             let t = Instant::now();
             if let Err(e) = renderer.render(&volume, &property, &view(0)) {
@@ -146,7 +156,12 @@ fn main() {
             }
             received += usize::from(renderer.finish().expect("finish").is_some());
             let pipelined = t.elapsed().as_secs_f64() * 1e3 / received as f64;
-            let label = if blend == BlendMode::Composite { "composite+shading" } else { "MIP" };
+            let label = match (blend == BlendMode::Composite, skip) {
+                (true, true) => "composite+shading",
+                (true, false) => "  without skipping",
+                (false, true) => "MIP",
+                (false, false) => "  without skipping",
+            };
             print!("  {label:<18} first frame {first:7.1} ms   {sync:7.2} ms/frame (sync readback)   {pipelined:7.2} ms/frame (pipelined)");
             if args.cpu {
                 let t = Instant::now();
