@@ -8,7 +8,7 @@ from typing_extensions import Self
 
 __all__ = [
     "Volume", "Camera", "Layer", "CancelToken", "render_scene", "NoAdapterError", "gpu_adapters", "forget_gpu_volumes",
-    "__version__",
+    "_gpu_testing", "__version__",
 ]
 
 __version__: str
@@ -132,7 +132,8 @@ def render_scene(
     cancel: Optional[CancelToken] = None,
 ) -> Tuple[npt.NDArray[np.float32], str]:
     """Renders with one engine: "cpu", "gpu" (any adapter, hardware first), "gpu-software" or
-    "gpu-hardware". A GPU engine without such an adapter raises :class:`NoAdapterError`."""
+    "gpu-hardware". A GPU engine without such an adapter raises :class:`NoAdapterError`; one
+    that has it but refuses the frame (its limits, a lost device) raises VoxrayError."""
     ...
 
 class NoAdapterError(RuntimeError):
@@ -141,4 +142,8 @@ class NoAdapterError(RuntimeError):
 def gpu_adapters() -> Tuple[List[Dict[str, str]], Optional[int]]: ...
 def forget_gpu_volumes() -> None:
     """Drops the GPU renderers' copies of every volume (``Volume.modified()``)."""
+    ...
+def _gpu_testing(engine: str, *, limits: Optional[Dict[str, int]] = None, lose_device: bool = False) -> None:
+    """For the tests of the CPU fallback: a new renderer for a GPU engine on a device with the
+    adapter's limits changed by ``limits``, or, with ``lose_device``, its device destroyed."""
     ...
