@@ -10,6 +10,9 @@ one document share one namespace, in order, as a reader pasting them into one se
 - ```json blocks must parse; ```text and ```glsl blocks are not code (synopses, formulas, shaders).
 
 A fence without a language fails the test: say what the block is.
+
+Every picture a document shows exists (and is small), and every script or module it names exists:
+the pictures' scripts (``scripts/make_*.py``) run by hand, not here.
 """
 
 from __future__ import annotations
@@ -118,3 +121,66 @@ def test_gallery_shows_every_preset_and_blend_mode() -> None:
     assert expected <= pictures, f"run python scripts/make_gallery.py: missing {sorted(expected - pictures)}"
     missing = [p for p in pictures if not (ROOT / "docs" / p).is_file()]
     assert not missing, f"run python scripts/make_gallery.py: pictures missing {missing}"
+
+
+#: A picture's link in Markdown (``![alt](path)``, optionally with a title) or HTML (``<img src="path">``).
+PICTURE = re.compile(r"!\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)|<img\s[^>]*\bsrc=[\"']([^\"']+)[\"']")
+#: A repository file a document names: a top-level folder of the repository, then a path ending .py or .sh.
+SCRIPT = re.compile(r"(?<![\w./-])((?:scripts|examples|bench|tests|python|crates|frontend)/[\w./-]*\.(?:py|sh))\b")
+#: Pictures over the size limit, and why they may be.
+LARGE_PICTURES: Dict[str, str] = {
+    "docs/images/labels-smooth-frog.png": "three noisy RGBA panels, made by hand (no script); 446 KiB",
+}
+PICTURE_LIMIT = 300 * 1024
+
+
+def _pictures(doc: Path) -> List[Tuple[str, Path]]:
+    """The local pictures a document shows: (link as written, path in the repository)."""
+    text = doc.read_text(encoding="utf-8")
+    links = [m.group(1) or m.group(2) for m in PICTURE.finditer(text)]
+    return [(link, (doc.parent / link.split("#")[0]).resolve()) for link in links
+            if not re.match(r"[a-z]+:", link)]
+
+
+def test_picture_and_script_patterns() -> None:
+    """The patterns find the forms of link and script name the docs use, and nothing else."""
+    sample = '![a](images/a.png) ![t](images/t.png "title") <img src="images/h.png" width=9> [not](images/n.png)'
+    assert [m.group(1) or m.group(2) for m in PICTURE.finditer(sample)] == ["images/a.png", "images/t.png", "images/h.png"]
+    assert (ROOT / "docs" / "images" / "viewer.png") in [path for _, path in _pictures(ROOT / "README.md")]
+    assert SCRIPT.findall("run `python scripts/make_gallery.py` or bench/probes/first_frame.py, "
+                          "not ../shared/scripts/x.py") == ["scripts/make_gallery.py", "bench/probes/first_frame.py"]
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=[d.name for d in DOCS])
+def test_every_picture_shown_exists_and_is_small(doc: Path) -> None:
+    missing, large = [], []
+    for link, path in _pictures(doc):
+        if not path.is_file():
+            missing.append(link)
+            continue
+        rel = path.relative_to(ROOT).as_posix()
+        if path.stat().st_size > PICTURE_LIMIT and rel not in LARGE_PICTURES:
+            large.append(f"{rel}: {path.stat().st_size // 1024} KiB")
+    assert not missing, f"{doc.name} shows pictures that do not exist (run the script that makes them): {missing}"
+    assert not large, f"{doc.name}: pictures over {PICTURE_LIMIT // 1024} KiB (save them smaller): {large}"
+
+
+def test_large_picture_list_is_current() -> None:
+    stale = [p for p in LARGE_PICTURES if not (ROOT / p).is_file() or (ROOT / p).stat().st_size <= PICTURE_LIMIT]
+    assert not stale, f"LARGE_PICTURES lists pictures that are gone or small now: {stale}"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=[d.name for d in DOCS])
+def test_every_script_named_exists(doc: Path) -> None:
+    named = sorted(set(SCRIPT.findall(doc.read_text(encoding="utf-8"))))
+    missing = [p for p in named if not (ROOT / p).is_file()]
+    assert not missing, f"{doc.name} names scripts that do not exist: {missing}"
+
+
+def test_picture_scripts_named_in_the_docs() -> None:
+    """Each script that writes a picture of the docs is named by a document (with its command)."""
+    text = "\n".join(doc.read_text(encoding="utf-8") for doc in DOCS)
+    makers = [p for p in sorted((ROOT / "scripts").glob("*.py")) if "docs/images" in p.read_text(encoding="utf-8")]
+    assert len(makers) >= 5, makers  # gallery, napari, viewer, exports, montage
+    unnamed = [p.name for p in makers if f"scripts/{p.name}" not in text]
+    assert not unnamed, f"scripts writing docs/images that no document names: {unnamed}"
