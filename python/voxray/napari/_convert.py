@@ -19,6 +19,10 @@ from ..volume import Volume
 
 #: Where a layer from voxray keeps its label table (names and opacities napari has no place for).
 LABELS_KEY = "voxray_labels"
+#: (the values shown, the stored voxels, (slope, intercept)) of a rescaled volume (see layer_data).
+RESCALE_KEY = "voxray_rescale"
+#: Set on the layer of a patient image (``Volume.anatomical``: the default camera is Slicer's view).
+ANATOMICAL_KEY = "voxray_anatomical"
 _REVERSE3 = np.eye(3)[::-1]
 _REVERSE4 = np.block([[_REVERSE3, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]])
 
@@ -140,10 +144,18 @@ def layer_data(volume: Volume, *, labels: Optional[LabelTable] = None, name: Opt
     if not np.array_equal(volume.world_from_volume, np.eye(4)):
         kwargs["affine"] = _REVERSE4 @ volume.world_from_volume @ _REVERSE4
     data = volume.stored_array if labels is not None else volume.array
+    if getattr(volume, "anatomical", False):
+        # A patient image: voxray's default camera is then 3D Slicer's anterior view; the volume
+        # made back from the layer keeps it.
+        kwargs["metadata"][ANATOMICAL_KEY] = True
     if labels is not None:
         kwargs["colormap"] = to_napari_colormap(labels, ids=volume._label_values())
         kwargs["metadata"][LABELS_KEY] = labels
         return data, kwargs, "labels"
+    if volume.is_rescaled:
+        # napari shows the values; voxray renders the stored integers with their scaling (its
+        # classification differs from one of float values by rounding), so the layer keeps both.
+        kwargs["metadata"][RESCALE_KEY] = (data, volume.stored_array, volume.rescale)
     lo, hi = volume.range
     kwargs["contrast_limits"] = (lo, hi if hi > lo else lo + 1)
     kwargs["colormap"] = "gray"
@@ -199,10 +211,17 @@ def volume_from_layer(layer: Any) -> Tuple[Volume, Optional[LabelTable]]:
     elif data.dtype.kind == "b" or data.dtype in (np.int64, np.uint64):
         data = data.astype(np.float32 if data.dtype.kind == "b" else np.float64)
     affine = _REVERSE4 @ np.asarray(layer.affine.affine_matrix, dtype=np.float64) @ _REVERSE4
-    volume = Volume(data, spacing=np.asarray(layer.scale, dtype=np.float64)[::-1],
+    scaling: dict = {}
+    kept = layer.metadata.get(RESCALE_KEY)
+    if not is_labels and kept is not None and kept[0] is layer.data:
+        # The values voxray read and the layer still shows: render its stored integers as voxray does.
+        data, (slope, intercept) = kept[1], kept[2]
+        scaling = {"rescale_slope": slope, "rescale_intercept": intercept}
+    volume = Volume(data, **scaling, spacing=np.asarray(layer.scale, dtype=np.float64)[::-1],
                     origin=np.asarray(layer.translate, dtype=np.float64)[::-1],
                     direction=_REVERSE3 @ np.asarray(layer.rotate, dtype=np.float64) @ _REVERSE3,
                     world_from_volume=affine, name=name)
+    volume.anatomical = bool(layer.metadata.get(ANATOMICAL_KEY, False))
     if not is_labels:
         return volume, None
     table = layer.metadata.get(LABELS_KEY)
