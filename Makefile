@@ -55,7 +55,8 @@ demo: install ## install, then render the bundled examples to PNGs under example
 # GALLIVM_PERF=nopt: lavapipe compiles the compute shaders without LLVM's optimisation passes. On a
 # machine whose Mesa shader cache is empty (a fresh CI machine) compiling them was most of the
 # suite: 928 s, against 340 s with nopt (27 s with a warm cache either way); all pass both ways.
-# It only touches Mesa's software drivers, not a real GPU.
+# It only touches Mesa's software drivers, not a real GPU. The Python suite's GPU tests (lavapipe in
+# CI) compile the same shaders, so it runs with it too.
 GPU_TEST_ENV := GALLIVM_PERF=nopt
 # The wheel tests/test_packaging.py installs into a clean venv: built once here, on the target/ that
 # `make install` compiled (the same cargo build, so only the packing runs).
@@ -66,14 +67,14 @@ wheel: install ## the wheel (maturin build --release) into target/wheels/
 test: install wheel ## install, then run every Rust and Python test
 	cargo test --workspace --release --exclude voxray-gpu
 	$(GPU_TEST_ENV) cargo test -p voxray-gpu --release -- --test-threads=1
-	VOXRAY_WHEEL_DIR=$(WHEEL_DIR) $(PY) -m pytest tests --doctest-modules python/voxray
+	$(GPU_TEST_ENV) VOXRAY_WHEEL_DIR=$(WHEEL_DIR) $(PY) -m pytest tests --doctest-modules python/voxray
 
 test-rust: ## Rust tests only
 	cargo test --workspace --release --exclude voxray-gpu
 	$(GPU_TEST_ENV) cargo test -p voxray-gpu --release -- --test-threads=1
 
 test-python: install wheel ## Python tests only
-	VOXRAY_WHEEL_DIR=$(WHEEL_DIR) $(PY) -m pytest tests --doctest-modules python/voxray
+	$(GPU_TEST_ENV) VOXRAY_WHEEL_DIR=$(WHEEL_DIR) $(PY) -m pytest tests --doctest-modules python/voxray
 
 bench: install ## CPU benchmark against VTK (prints ms/frame and ratios)
 	$(PIP) install --quiet nilearn

@@ -114,7 +114,10 @@ def _interrupt_after_start(proc, marker: bytes, *, settle: float = 0.5):
 
 def test_ctrl_c_stops_a_python_render_within_a_fraction_of_a_second():
     script = textwrap.dedent("""
-        import sys, numpy as np, voxray
+        import signal, sys, numpy as np, voxray
+        # Python's own Ctrl-C handling, whatever the parent left (a process started with SIGINT
+        # ignored keeps it ignored: some test runners' children are).
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         vol = voxray.Volume(np.ones((48, 48, 48), np.float32))
         print("rendering", flush=True)
         try:
