@@ -917,6 +917,20 @@ def _raw_layout(path: str) -> Optional[Tuple[str, int, bool]]:
     return (data, offset, big) if os.path.exists(data) else None  # a FIFO too: check_input_path refuses it
 
 
+def _header(path: str) -> "Optional[sitk.ImageFileReader]":
+    """SimpleITK's reader of ``path`` with its header read (no voxels), or None where ITK cannot
+    read the header (the full read then says why)."""
+    import SimpleITK as sitk
+
+    reader = sitk.ImageFileReader()
+    reader.SetFileName(path)
+    try:
+        reader.ReadImageInformation()
+    except RuntimeError:
+        return None
+    return reader
+
+
 def _memmap_raw(path: str) -> Optional[ImageData]:
     """A detached raw ``.mhd``/``.nhdr`` volume with its voxels memory-mapped from the data file
     (read-only; pages are read when the renderer touches them) instead of copied into memory,
@@ -924,16 +938,11 @@ def _memmap_raw(path: str) -> Optional[ImageData]:
     components, 64-bit integers, which are narrowed, or a negative spacing, which ITK resolves).
     The geometry and the voxel type are SimpleITK's reading of the header, so the volume is the
     one :func:`read_image` would give through ITK, bit for bit (tested)."""
-    import SimpleITK as sitk
-
     layout = _raw_layout(path)
     if layout is None:
         return None
-    reader = sitk.ImageFileReader()
-    reader.SetFileName(path)
-    try:
-        reader.ReadImageInformation()
-    except RuntimeError:
+    reader = _header(path)
+    if reader is None:
         return None  # the ITK path gives the error
     size = reader.GetSize()
     dtype = _pixel_info()[0].get(reader.GetPixelID())
@@ -1139,19 +1148,14 @@ def _nifti_stored(p: str) -> Optional[Tuple[ImageData, Tuple[float, float]]]:
     (a header read); None when the file is not one, nibabel is missing or cannot read it (the ITK
     path then reads it, or says what is wrong). ITK alone would hold the float32 values (4 bytes a
     voxel) while the integers are recovered from them."""
-    import SimpleITK as sitk
-
     if not p.lower().endswith((".nii", ".nii.gz")) or not os.path.isfile(p) or input_problem(p, "image") is not None:
         return None
     try:
         import nibabel
     except ImportError:
         return None
-    reader = sitk.ImageFileReader()
-    reader.SetFileName(p)
-    try:
-        reader.ReadImageInformation()
-    except RuntimeError:
+    reader = _header(p)
+    if reader is None:
         return None
     scaling = _nifti_scaling(reader)
     if scaling is None or reader.GetNumberOfComponents() != 1:

@@ -361,6 +361,7 @@ class Layer:
             kwargs["color"] = [list(p) for p in color.points]
             kwargs["opacity"] = [list(p) for p in opacity.points]
         if gradient_opacity is not None:
+            gradient_opacity = _as_function(gradient_opacity, OpacityTF, "gradient_opacity")
             kwargs["gradient_opacity"] = [list(p) for p in gradient_opacity.points]
         kwargs.update(
             blend=blend,

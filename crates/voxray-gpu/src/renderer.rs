@@ -591,7 +591,6 @@ impl GpuRenderer {
         };
         let mut frame = *frame;
         let mut previous: Option<wgpu::SubmissionIndex> = None;
-        let mut index = None;
         for y0 in (0..height).step_by(rows_per_band) {
             if cancel.is_some_and(Cancel::is_cancelled) {
                 if let Some(p) = previous {
@@ -616,12 +615,12 @@ impl GpuRenderer {
                 encoder.copy_buffer_to_buffer(&out.output, 0, &out.staging, 0, out.output.size());
             }
             let submitted = ctx.queue.submit([encoder.finish()]);
-            if let Some(p) = previous.replace(submitted.clone()) {
+            if let Some(p) = previous.replace(submitted) {
                 wait_for(&ctx, p)?;
             }
-            index = Some(submitted);
         }
-        let Some(index) = index else { return Err(gpu_error("an image with no rows")) };
+        // The last band's submission, which also copies the image out.
+        let Some(index) = previous else { return Err(gpu_error("an image with no rows")) };
         let result: MapResult = Arc::new(Mutex::new(None));
         let sink = result.clone();
         out.staging.slice(..).map_async(wgpu::MapMode::Read, move |r| {
