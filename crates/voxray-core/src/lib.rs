@@ -14,8 +14,11 @@
 
 pub mod camera;
 pub mod error;
+pub mod light;
+pub mod lightrays;
 pub mod mask;
 pub mod math;
+pub mod path;
 pub mod plan;
 pub mod property;
 pub mod render;
@@ -29,6 +32,7 @@ pub mod voxel;
 
 pub use camera::Camera;
 pub use error::{Error, Result};
+pub use light::{AoSettings, EnvironmentMap, Light, Lighting, PathSettings, ShadowSettings, ToneMap};
 pub use property::{
     BlendMode, ClassifyOrder, ClipPlane, Interpolation, Layer, Mask, Overlap, RenderSettings, SceneOptions, Shading,
     VolumeProperty,

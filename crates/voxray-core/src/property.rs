@@ -3,6 +3,7 @@
 
 use crate::camera::Camera;
 use crate::error::{Error, Result};
+use crate::light::{Light, Lighting};
 use crate::math::{self, Vec3};
 use crate::skip::SkipCache;
 use crate::transfer::{Classifier, PiecewiseFunction};
@@ -167,6 +168,10 @@ pub struct RenderSettings {
     /// the CPU has it). On by default; off gives the plain per-sample loops, with the same bits
     /// (tests compare both).
     pub simd: bool,
+    /// The frame's lighting model (default: VTK's headlight, as before lighting could be chosen).
+    pub lighting: Lighting,
+    /// The frame's light rig, used by every model but the headlight (one rig per scene).
+    pub lights: Vec<Light>,
 }
 
 impl RenderSettings {
@@ -181,6 +186,8 @@ impl RenderSettings {
             step_factor: 1.0,
             empty_space_skipping: true,
             simd: true,
+            lighting: Lighting::Headlight,
+            lights: Vec::new(),
         }
     }
 
@@ -221,7 +228,7 @@ impl RenderSettings {
         if !(f.is_finite() && f >= 1.0) {
             return Err(Error::setting("step_factor", format!("{f} must be finite and at least 1")));
         }
-        Ok(())
+        self.lighting.validate(&self.lights)
     }
 }
 

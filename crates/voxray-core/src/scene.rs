@@ -35,6 +35,7 @@
 
 use crate::camera::RayGenerator;
 use crate::error::Result;
+use crate::lightrays::scene_context;
 use crate::mask::{MaskGrid, MaskRay};
 use crate::plan::{family, in_layer, Family, ScenePlan};
 use crate::property::{BlendMode, RenderSettings};
@@ -43,6 +44,7 @@ use crate::render::layer::LayerCaster;
 use crate::render::ray::{Entry, Span};
 use crate::render::samples::{RunCursor, SampleGrid};
 use crate::render::{serial_pixels, PixelRenderer, RayCaster, EARLY_TERMINATION_ALPHA};
+use crate::skip::SkipCache;
 use crate::with_voxels;
 use smallvec::SmallVec;
 
@@ -125,10 +127,18 @@ const INLINE_LAYERS: usize = 8;
 impl<'a> SceneCaster<'a> {
     fn new(layers: &'a [Layer<'a>], settings: &RenderSettings, plan: &ScenePlan, options: &SceneOptions) -> Result<Self> {
         let mut casters: Vec<Box<dyn LayerCaster + 'a>> = Vec::with_capacity(layers.len());
+        // Shadow and AO rays read every drawn layer: one lighting context for all.
+        let lit = scene_context(layers, settings, plan)?;
         for (n, layer) in layers.iter().enumerate() {
             let s = &plan.settings[n];
+            let built = lit.as_ref().and_then(|(_, grids)| grids[n].clone()).map(SkipCache::with_grid);
             let caster: Box<dyn LayerCaster + 'a> = with_voxels!(layer.volume.data, data => {
-                Box::new(RayCaster::with_skip(&layer.volume, data, &layer.property, s, layer.skip).map_err(|e| in_layer(n, e))?)
+                let mut caster = RayCaster::with_skip(&layer.volume, data, &layer.property, s, layer.skip.or(built.as_ref()))
+                    .map_err(|e| in_layer(n, e))?;
+                if let Some((ctx, _)) = &lit {
+                    caster.share_lighting(ctx.clone());
+                }
+                Box::new(caster)
             });
             casters.push(caster);
         }

@@ -4,6 +4,8 @@
 //! function of the scene, so the image is the same bytes for any thread count. A [`Cancel`] flag
 //! is checked before every tile, so a render stops within one tile's time of being cancelled.
 
+pub mod path;
+
 use rayon::prelude::*;
 use voxray_core::render::{with_pixel_renderer, Cancel, PixelRenderer};
 use voxray_core::scene::with_scene_renderer;
@@ -69,7 +71,7 @@ pub fn render_scene_cancellable(
 }
 
 /// Runs `run` on rayon's global pool (`None`) or on a pool of `n` threads.
-fn on_threads(threads: Option<usize>, run: impl FnOnce() -> Result<Image> + Send) -> Result<Image> {
+fn on_threads<R: Send>(threads: Option<usize>, run: impl FnOnce() -> Result<R> + Send) -> Result<R> {
     match threads {
         None => run(),
         Some(n) if n == 0 || n > MAX_THREADS => {

@@ -47,7 +47,7 @@ impl<T: Voxel> RayCaster<'_, T> {
                 if let Some(go) = self.label_gradient_opacity(v[0]) {
                     a *= go.eval(0.0)[0] as f32;
                 }
-                let color = if shade { self.shade(e.rgb, [0.0; 3], to_eye) } else { e.rgb };
+                let color = if shade { self.shade(e.rgb, [0.0; 3], to_eye, p) } else { e.rgb };
                 return (a > 0.0).then_some((color, a));
             }
         }
@@ -86,7 +86,7 @@ impl<T: Voxel> RayCaster<'_, T> {
         if alpha <= 0.0 {
             return None;
         }
-        let color = if shade { self.shade(e.rgb, gradient.unwrap_or([0.0; 3]), to_eye) } else { e.rgb };
+        let color = if shade { self.shade(e.rgb, gradient.unwrap_or([0.0; 3]), to_eye, p) } else { e.rgb };
         Some((color, alpha))
     }
 
@@ -224,7 +224,7 @@ impl<T: Voxel> RayCaster<'_, T> {
         if alpha <= 0.0 {
             return None;
         }
-        Some((if shade { self.shade(e.rgb, gradient.unwrap_or([0.0; 3]), to_eye) } else { e.rgb }, alpha))
+        Some((if shade { self.shade(e.rgb, gradient.unwrap_or([0.0; 3]), to_eye, p) } else { e.rgb }, alpha))
     }
 
     /// [`RayCaster::classify`] for the linear modes (interpolate- or classify-first), given the
@@ -282,7 +282,8 @@ impl<T: Voxel> RayCaster<'_, T> {
             ([e[0], e[1], e[2]], a, None)
         };
         let scalar_grad = needs_gradient.then(|| self.world_gradient(self.sampler.cell_gradient(cell)));
-        self.finish_sample(rgb, alpha, opacity_gradient, scalar_grad, to_eye)
+        let p = std::array::from_fn(|a| cell.base[a] as f32 + cell.frac[a]);
+        self.finish_sample(rgb, alpha, opacity_gradient, scalar_grad, to_eye, p)
     }
 
     /// The end of a linear-mode sample's classification: gradient opacity (from the scalar's
@@ -296,6 +297,7 @@ impl<T: Voxel> RayCaster<'_, T> {
         opacity_gradient: Option<[f32; 3]>,
         scalar_grad: Option<[f32; 3]>,
         to_eye: [f32; 3],
+        p: [f32; 3],
     ) -> Option<([f32; 3], f32)> {
         if let (Some(go), Some(g)) = (&self.gradient_opacity, scalar_grad) {
             alpha *= self.gradient_opacity_factor(go, g, self.gradient_magnitude_scale);
@@ -308,7 +310,7 @@ impl<T: Voxel> RayCaster<'_, T> {
                 Some(g_index) => self.world_gradient(g_index),
                 None => scalar_grad.unwrap_or([0.0; 3]),
             };
-            self.shade(rgb, g, to_eye)
+            self.shade(rgb, g, to_eye, p)
         } else {
             rgb
         };

@@ -88,9 +88,9 @@ impl<T: Voxel> RayCaster<'_, T> {
         to_eye: [f32; 3],
         acc: &mut [f32; 4],
     ) -> bool {
-        let mut k = from;
+        let (mut k, mut dense) = (from, false);
         while k <= to {
-            if !self.composite_some::<MODE>(grid, &mut k, to, to_eye, acc, None) {
+            if !self.composite_some::<MODE>(grid, &mut k, to, to_eye, acc, None, &mut dense) {
                 return false;
             }
         }
@@ -105,6 +105,12 @@ impl<T: Voxel> RayCaster<'_, T> {
     /// composited one by one in order, so the result is the same bits as the per-sample loop. A
     /// batch may compute a few samples past early termination; they are not used. The interval's
     /// end samples have their own positions and segments and take the per-sample step.
+    ///
+    /// `drawn`: the cell groups each batch's samples are tested against first (`None`: every
+    /// sample is taken; a sample of a hidden group is transparent either way, so the image is
+    /// the same bits). `dense` is set to whether this was a batch of [`BATCH`]-or-fewer samples
+    /// whose table entries were all visible.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     pub(crate) fn composite_some<const MODE: u8>(
         &self,
@@ -114,7 +120,9 @@ impl<T: Voxel> RayCaster<'_, T> {
         to_eye: [f32; 3],
         acc: &mut [f32; 4],
         drawn: Option<&DrawnGroups>,
+        dense: &mut bool,
     ) -> bool {
+        *dense = false;
         let needs_gradient = self.property.shading.enabled || self.gradient_opacity.is_some();
         // `lanes`: the batch's samples that may be drawn (bit l: lane l).
         let (n, positions, lanes) = loop {
@@ -152,7 +160,7 @@ impl<T: Voxel> RayCaster<'_, T> {
             }
         };
         if MODE == NEAREST {
-            return self.composite_nearest(&positions, n, lanes, grid.step_f32, to_eye, acc);
+            return self.composite_nearest(&positions, n, lanes, grid.step_f32, to_eye, acc, dense);
         }
         let cells = self.sampler.cells(&positions);
         // Interpolate-first: the blended scalar's entry. Classify-first: the first corner's,
@@ -175,6 +183,7 @@ impl<T: Voxel> RayCaster<'_, T> {
         } else {
             self.lut.lookup_step_batch(&scalars, self.avx2)
         };
+        *dense = all_visible(&rgba[3], n);
         // Interpolate-first gradients, for the whole batch at once where any sample is visible.
         let gradients = (MODE == INTERPOLATE_FIRST && needs_gradient && rgba[3][..n].iter().any(|&a| a > 0.0))
             .then(|| self.sampler.cell_gradients(&cells));
@@ -215,7 +224,14 @@ impl<T: Voxel> RayCaster<'_, T> {
                 let rgb = [rgba[0][l], rgba[1][l], rgba[2][l]];
                 if let Some(g) = &gradients {
                     let g = self.world_gradient([g[0][l], g[1][l], g[2][l]]);
-                    self.finish_sample(rgb, rgba[3][l], None, Some(g), to_eye)
+                    self.finish_sample(
+                        rgb,
+                        rgba[3][l],
+                        None,
+                        Some(g),
+                        to_eye,
+                        [positions[0][l], positions[1][l], positions[2][l]],
+                    )
                 } else {
                     Some((rgb, rgba[3][l]))
                 }
@@ -239,6 +255,7 @@ impl<T: Voxel> RayCaster<'_, T> {
     /// a continuous table's is, with the same arithmetic); with them each visible lane is
     /// classified on its own. A lane outside `lanes` lies in a hidden cell group, and its voxel is
     /// a corner of its cell: transparent.
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     pub(crate) fn composite_nearest(
         &self,
@@ -248,9 +265,11 @@ impl<T: Voxel> RayCaster<'_, T> {
         seg: f32,
         to_eye: [f32; 3],
         acc: &mut [f32; 4],
+        dense: &mut bool,
     ) -> bool {
         let values = self.sampler.nearest_batch(positions);
         let Some(rgba) = self.lut.lookup_step_batch_if_visible(&values, n, self.avx2) else { return true };
+        *dense = all_visible(&rgba[3], n);
         let needs_gradient = self.property.shading.enabled || self.gradient_opacity.is_some();
         for l in 0..n {
             if lanes & (1 << l) == 0 || rgba[3][l] <= 0.0 {
@@ -276,6 +295,12 @@ impl<T: Voxel> RayCaster<'_, T> {
     /// brings into the cache are read by its neighbours before they are evicted. Every ray does
     /// exactly the work it does alone, in the same order, so each pixel is the same bits as
     /// [`PixelRenderer::render_pixel`]'s.
+    ///
+    /// A ray tests its next batch against the drawn cell groups unless its last batch was dense
+    /// (every sample visible): inside a drawn region the test finds every group drawn, and the
+    /// rays of the small volumes spend most of their batches there (the skip tests' share in
+    /// `bench/probes/profile.py`). The first batch past the region is then read in full and found
+    /// transparent, and the ray tests again from the next.
     #[inline(always)]
     pub(crate) fn composite_block<const MODE: u8>(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
         struct Ray {
@@ -286,6 +311,8 @@ impl<T: Voxel> RayCaster<'_, T> {
             acc: [f32; 4],
             to_eye: [f32; 3],
             slot: usize,
+            /// The last batch was dense: take the next one without the group test.
+            dense: bool,
         }
         let width = x1 - x0;
         let skip = self.composite_skip();
@@ -316,14 +343,16 @@ impl<T: Voxel> RayCaster<'_, T> {
                             (cursor, range)
                         };
                         let to_eye = [-dir[0] as f32, -dir[1] as f32, -dir[2] as f32];
-                        rays.push(Ray { grid, cursor, k, to, acc: [0.0; 4], to_eye, slot });
+                        rays.push(Ray { grid, cursor, k, to, acc: [0.0; 4], to_eye, slot, dense: false });
                     }
                 }
                 while !rays.is_empty() {
                     let mut i = 0;
                     while i < rays.len() {
                         let r = &mut rays[i];
-                        let mut alive = self.composite_some::<MODE>(&r.grid, &mut r.k, r.to, r.to_eye, &mut r.acc, drawn);
+                        let groups = if r.dense { None } else { drawn };
+                        let mut alive =
+                            self.composite_some::<MODE>(&r.grid, &mut r.k, r.to, r.to_eye, &mut r.acc, groups, &mut r.dense);
                         if alive && r.k > r.to {
                             match self.next_run(&r.grid, &mut r.cursor, skip) {
                                 Some((k, to)) => (r.k, r.to) = (k, to),
@@ -405,6 +434,16 @@ pub(crate) fn finish_opaque(acc: &mut [f32; 4]) {
             *c = (*c * inv).min(1.0);
         }
     }
+}
+
+/// Whether the first `n` of a batch's opacities are all above 0.
+#[inline(always)]
+fn all_visible(alphas: &[f32; BATCH], n: usize) -> bool {
+    let mut visible = 0u32;
+    for (l, &a) in alphas.iter().enumerate() {
+        visible |= u32::from(a > 0.0) << l;
+    }
+    visible & ((1u32 << n) - 1) == (1u32 << n) - 1
 }
 
 /// Composites the lanes in `lanes` (a bit mask) of a batch finished in lanes, in order, into

@@ -17,6 +17,7 @@ pub mod classify;
 pub mod composite;
 pub mod extreme;
 pub mod layer;
+pub mod lit;
 pub mod project;
 pub mod ray;
 pub mod samples;
@@ -26,7 +27,8 @@ pub use cancel::Cancel;
 
 use crate::camera::RayGenerator;
 use crate::error::Result;
-use crate::math::{Mat4, Vec3};
+use crate::lightrays::{LayerField, LitContext};
+use crate::math::{self, Mat4, Vec3};
 use crate::plan::LayerPlan;
 use crate::property::{BlendMode, Interpolation, RenderSettings, VolumeProperty};
 use crate::sample::Sampler;
@@ -152,6 +154,9 @@ pub struct RayCaster<'a, T: Voxel> {
     /// classification is constant (the transfer functions clamp outside their nodes) or no voxel
     /// goes further (the volume's range), so the pixel is already final.
     extreme_saturation: [f32; 2],
+    /// The frame's lighting rays (shadows, AO), when its lighting has them: shading takes
+    /// [`RayCaster::shade_lit`], every sample is shaded, and the per-sample loops run.
+    lit: Option<lit::LitHook<'a>>,
 }
 
 /// Which blocks a march may jump over.
@@ -232,6 +237,19 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             _ => (Vec::new(), Vec::new()),
         };
         let rays = RayGenerator::new(&settings.camera, settings.width, settings.height)?;
+        let lit = match settings.lighting.uses_lighting_rays() {
+            true => {
+                let field = LayerField::new(data, &plan, property, settings, lut.clone(), minmax.clone());
+                let span = math::transform_vector(&plan.world_from_index, dims.map(|d| (d - 1) as f64));
+                let ctx = LitContext::new(settings, vec![Box::new(field)], math::norm(span), plan.step)?;
+                Some(lit::LitHook { ctx: Arc::new(ctx), world_from_index: plan.world_from_index })
+            }
+            false => None,
+        };
+        // Lighting rays shade every layer (the property's coefficients), on the per-sample loops.
+        let mut property = property.clone();
+        property.shading.enabled |= lit.is_some();
+        let simd = settings.simd && lit.is_none();
         let start_depth = visible_blocks
             .as_deref()
             .filter(|_| settings.empty_space_skipping && settings.crop.is_none() && settings.clip_planes.is_empty())
@@ -252,7 +270,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             },
             lut,
             gradient_opacity: property.gradient_opacity.clone(),
-            property: property.clone(),
+            property,
             rays,
             width: settings.width,
             height: settings.height,
@@ -274,10 +292,11 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             cell_bounds,
             visible_blocks,
             skipping: settings.empty_space_skipping,
-            simd: settings.simd,
-            avx2: settings.simd && crate::simd::has_avx2(),
+            simd,
+            avx2: simd && crate::simd::has_avx2(),
             extreme_saturation: plan.extreme_saturation,
             specular_power_int: plan.specular_power_int,
+            lit,
         })
     }
 }

@@ -79,7 +79,7 @@ impl<T: Voxel> RayCaster<'_, T> {
                 let t_hit = t_prev + frac * (t - t_prev);
                 let e = self.lut.lookup(v);
                 if e.alpha > 0.0 && !mask.is_some_and(|m| m.hidden(t_hit)) {
-                    let color = if shade { self.shade(e.rgb, self.scalar_gradient(at(t_hit)), to_eye) } else { e.rgb };
+                    let color = if shade { self.shade(e.rgb, self.scalar_gradient(at(t_hit)), to_eye, at(t_hit)) } else { e.rgb };
                     go_on = hit(t_hit, color, e.alpha);
                 }
             }

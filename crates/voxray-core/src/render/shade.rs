@@ -75,12 +75,26 @@ impl<T: Voxel> RayCaster<'_, T> {
 
     /// Phong shading with VTK's GPU default light: a headlight (light and view direction both
     /// `to_eye`), two-sided, white. `gradient` is any vector along the surface normal (its sign
-    /// does not matter with two-sided lighting); zero leaves the ambient term only.
+    /// does not matter with two-sided lighting); zero leaves the ambient term only. `p`: the
+    /// index-space sample, which the frame's lighting rays (shadows, AO) start from.
     #[inline]
-    pub(crate) fn shade(&self, rgb: [f32; 3], gradient: [f32; 3], to_eye: [f32; 3]) -> [f32; 3] {
+    pub(crate) fn shade(&self, rgb: [f32; 3], gradient: [f32; 3], to_eye: [f32; 3], p: [f32; 3]) -> [f32; 3] {
+        if let Some(hook) = &self.lit {
+            return self.shade_lit(hook, rgb, gradient, to_eye, p);
+        }
+        let s = &self.property.shading;
+        let (diffuse, specular) = self.headlight_terms(gradient, to_eye);
+        let k = s.ambient + s.diffuse * diffuse;
+        let add = s.specular * specular;
+        [(k * rgb[0] + add).clamp(0.0, 1.0), (k * rgb[1] + add).clamp(0.0, 1.0), (k * rgb[2] + add).clamp(0.0, 1.0)]
+    }
+
+    /// The headlight's diffuse `|n·v|` and specular `cos(2θ)^p` factors (0 for a zero gradient).
+    #[inline]
+    pub(crate) fn headlight_terms(&self, gradient: [f32; 3], to_eye: [f32; 3]) -> (f32, f32) {
         let s = &self.property.shading;
         let len = (gradient[0] * gradient[0] + gradient[1] * gradient[1] + gradient[2] * gradient[2]).sqrt();
-        let (diffuse, specular) = if len > 0.0 {
+        if len > 0.0 {
             let ndl = ((gradient[0] * to_eye[0] + gradient[1] * to_eye[1] + gradient[2] * to_eye[2]) / len).abs();
             // The reflected headlight against the view direction: cos(2θ) = 2 cos²θ - 1.
             let cos_2theta = 2.0 * ndl * ndl - 1.0;
@@ -95,10 +109,7 @@ impl<T: Voxel> RayCaster<'_, T> {
             (ndl, spec)
         } else {
             (0.0, 0.0)
-        };
-        let k = s.ambient + s.diffuse * diffuse;
-        let add = s.specular * specular;
-        [(k * rgb[0] + add).clamp(0.0, 1.0), (k * rgb[1] + add).clamp(0.0, 1.0), (k * rgb[2] + add).clamp(0.0, 1.0)]
+        }
     }
 }
 

@@ -106,5 +106,7 @@ fn zero_threads_is_an_error() {
 }
 
 mod cancel;
+mod dense;
+mod path;
 mod scene;
 mod simd;

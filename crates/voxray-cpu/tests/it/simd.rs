@@ -16,7 +16,7 @@ use voxray_core::{
     RenderSettings, SceneOptions, Volume, VolumeProperty, VoxelSlice,
 };
 
-type Pixels = Vec<[f32; 4]>;
+pub(crate) type Pixels = Vec<[f32; 4]>;
 
 const KINDS: [VoxelKind; 8] = [
     VoxelKind::U8,
@@ -315,7 +315,7 @@ const FLOOR: [(f64, f64); 2] = [(0.0, 0.25), (1.0, 0.9)];
 
 /// A continuous property: a blue-yellow-red colour ramp over `span`, and `opacity` nodes
 /// `(x, alpha)` given over the unit interval and stretched to `span` as the voxels are.
-fn ramp_property(span: (f64, f64), opacity: &[(f64, f64)]) -> VolumeProperty {
+pub(crate) fn ramp_property(span: (f64, f64), opacity: &[(f64, f64)]) -> VolumeProperty {
     let x = |u: f64| span.0 + u * (span.1 - span.0);
     let color = Piecewise::new(
         "color",
@@ -379,7 +379,7 @@ fn matrix_properties(span: (f64, f64)) -> Vec<(String, VolumeProperty)> {
 }
 
 /// A perspective camera looking obliquely at `bounds` from the (+x, +y, +z) side.
-fn oblique_camera(bounds: [f64; 6], aspect: f64) -> Camera {
+pub(crate) fn oblique_camera(bounds: [f64; 6], aspect: f64) -> Camera {
     let mut camera = Camera::default();
     camera.reset(bounds, aspect).expect("reset");
     camera.azimuth(35.0).expect("azimuth");
@@ -392,7 +392,7 @@ fn centre(bounds: [f64; 6]) -> [f64; 3] {
 }
 
 /// A parallel camera looking down -z at `bounds` with a margin: rays along an index axis.
-fn down_camera(bounds: [f64; 6]) -> Camera {
+pub(crate) fn down_camera(bounds: [f64; 6]) -> Camera {
     let c = centre(bounds);
     Camera {
         position: [c[0], c[1], bounds[5] + 50.0],
@@ -404,7 +404,7 @@ fn down_camera(bounds: [f64; 6]) -> Camera {
     }
 }
 
-fn settings(camera: &Camera, (width, height): (usize, usize), sample_distance: Option<f64>) -> RenderSettings {
+pub(crate) fn settings(camera: &Camera, (width, height): (usize, usize), sample_distance: Option<f64>) -> RenderSettings {
     RenderSettings { sample_distance, ..RenderSettings::new(width, height, camera.clone()) }
 }
 
@@ -428,7 +428,7 @@ fn cpu2(volume: &Volume<'_>, property: &VolumeProperty, settings: &RenderSetting
 /// Collects differences, so that a failing test lists every combination that differs (with its
 /// first differing pixel) rather than stopping at the first.
 #[derive(Default)]
-struct Diffs {
+pub(crate) struct Diffs {
     cases: usize,
     comparisons: usize,
     failures: Vec<String>,
@@ -456,13 +456,13 @@ impl Diffs {
 
     /// Records an image in which nothing is drawn (no pixel with alpha and some colour above 0):
     /// comparing it would show nothing.
-    fn expect_drawn(&mut self, case: &str, image: &[[f32; 4]]) {
+    pub(crate) fn expect_drawn(&mut self, case: &str, image: &[[f32; 4]]) {
         if !image.iter().any(|p| p[3] > 0.0 && p[..3].iter().any(|&c| c > 0.0)) {
             self.failures.push(format!("{case}: nothing is drawn, so the comparison shows nothing"));
         }
     }
 
-    fn finish(self) {
+    pub(crate) fn finish(self) {
         let n = self.failures.len();
         assert!(n == 0, "{n} of {} checks failed:\n{}", self.comparisons, self.failures.join("\n"));
     }
@@ -473,7 +473,7 @@ impl Diffs {
 /// both off, `voxray_cpu::render` with 1, 2, 3 or all threads (in turn from case to case: tiles do
 /// not depend on the thread count), and the serial scheduler (one `render_pixel` per pixel, no
 /// interleaved rays). Returns the reference.
-fn render_every_way(
+pub(crate) fn render_every_way(
     diffs: &mut Diffs,
     case: &str,
     volume: &Volume<'_>,
