@@ -149,6 +149,7 @@ fn main() {
                 renderer.render(&volume, &property, &view(f)).expect("render");
             }
             let sync = t.elapsed().as_secs_f64() * 1e3 / args.frames as f64;
+            let st = renderer.frame_times();
             let t = Instant::now();
             let mut received = 0;
             for f in 1..=args.frames {
@@ -169,6 +170,10 @@ fn main() {
                 print!("   cpu {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
             }
             println!();
+            println!(
+                "  {:<18} last sync frame: prepare {:.2} ms, submit {:.2} ms, wait (GPU) {:.2} ms, readback {:.2} ms",
+                "", st.prepare_ms, st.submit_ms, st.wait_ms, st.readback_ms
+            );
         }
         renderer.forget_volumes();
     }

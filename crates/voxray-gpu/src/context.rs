@@ -149,7 +149,7 @@ impl std::fmt::Debug for GpuContext {
     }
 }
 
-/// Bytes of the uniform array of layer records.
+/// Bytes of the array of layer records.
 pub(crate) const LAYERS_BYTES: u64 = (crate::gpu_data::MAX_LAYERS * std::mem::size_of::<crate::gpu_data::Layer>()) as u64;
 
 /// The integer formats voxray stores voxels in natively (`upload.rs`).
@@ -321,11 +321,11 @@ impl GpuContext {
             },
             count: None,
         };
-        let uniform = |binding: u32, size: u64| wgpu::BindGroupLayoutEntry {
+        let record = |binding: u32, size: u64| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,
             ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Uniform,
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
                 has_dynamic_offset: false,
                 min_binding_size: NonZeroU64::new(size),
             },
@@ -343,8 +343,10 @@ impl GpuContext {
         };
         // Keep in sync with the bindings listed at the top of shaders/frame.wgsl and voxel_scene.wgsl.
         let mut entries = vec![
-            uniform(1, std::mem::size_of::<crate::gpu_data::Frame>() as u64),
-            uniform(2, LAYERS_BYTES),
+            // Storage, not uniform: see the bindings in shaders/frame.wgsl (lavapipe recompiles a
+            // shader whose uniform values change).
+            record(1, std::mem::size_of::<crate::gpu_data::Frame>() as u64),
+            record(2, LAYERS_BYTES),
             storage(3, true),
             storage(4, true),
             storage(5, true),

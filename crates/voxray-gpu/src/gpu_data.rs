@@ -7,7 +7,7 @@
 
 use bytemuck::{Pod, Zeroable};
 
-/// Per-frame uniform: the camera frame (world space) and the image.
+/// The per-frame record: the camera frame (world space) and the image.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct Frame {
@@ -110,7 +110,7 @@ const _: () = assert!(std::mem::offset_of!(Layer, dims) == 192);
 const _: () = assert!(std::mem::offset_of!(Layer, lut_lo) == 224);
 const _: () = assert!(std::mem::offset_of!(Layer, clip_count) == 300);
 
-/// Layer records the shader's uniform array holds (`MAX_LAYERS` in shaders/frame.wgsl).
+/// Layer records the shader's array holds (`MAX_LAYERS` in shaders/frame.wgsl).
 pub const MAX_LAYERS: usize = 8;
 
 /// Textures of each sample type a scene can bind (`shaders/voxel_scene.wgsl`).

@@ -34,7 +34,7 @@ pub mod shaders;
 mod upload;
 
 pub use context::{adapters, AdapterChoice, AdapterSummary, GpuContext};
-pub use renderer::{GpuRenderer, UploadStats, DEFAULT_CACHE_BUDGET_BYTES};
+pub use renderer::{FrameTimes, GpuRenderer, UploadStats, DEFAULT_CACHE_BUDGET_BYTES};
 
 /// A rendered image: premultiplied RGBA, `width * height` pixels, rows from the top (the layout
 /// of `voxray_cpu::Image`).

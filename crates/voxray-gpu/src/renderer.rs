@@ -8,6 +8,7 @@
 
 mod scene;
 mod skip;
+mod timing;
 
 use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind};
 use crate::gpu_data::{self, Frame, Layer};
@@ -17,6 +18,9 @@ use crate::Image;
 use skip::{skip_mode, SkipData, SkipInput};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
+use std::time::Instant;
+use timing::ms_since;
+pub use timing::FrameTimes;
 use voxray_core::plan::{in_layer, TableSpec};
 use voxray_core::render::Cancel;
 use voxray_core::skip::MinMaxGrid;
@@ -170,6 +174,9 @@ pub struct GpuRenderer {
     frame: u64,
     stats: UploadStats,
     cache_budget_bytes: u64,
+    /// When the frame being submitted started, and the stage times of the last frame.
+    started: Instant,
+    times: FrameTimes,
 }
 
 impl std::fmt::Debug for GpuRenderer {
@@ -189,13 +196,13 @@ impl GpuRenderer {
         let frame_buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("voxray frame"),
             size: std::mem::size_of::<Frame>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         let layers = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("voxray layers"),
             size: crate::context::LAYERS_BYTES,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         let aux = GrowBuffer::new(device, "voxray aux", storage, 256);
@@ -237,6 +244,8 @@ impl GpuRenderer {
             frame: 0,
             stats: UploadStats::default(),
             cache_budget_bytes: DEFAULT_CACHE_BUDGET_BYTES,
+            started: Instant::now(),
+            times: FrameTimes::default(),
         }
     }
 
@@ -246,6 +255,11 @@ impl GpuRenderer {
 
     pub fn stats(&self) -> UploadStats {
         self.stats
+    }
+
+    /// The stage times of the last frame received.
+    pub fn frame_times(&self) -> FrameTimes {
+        self.times
     }
 
     /// The volumes on the GPU: `(dims, texture format, bytes)`, in no particular order.
@@ -511,6 +525,7 @@ impl GpuRenderer {
         cache: Option<&voxray_core::skip::SkipCache>,
         cancel: Option<&Cancel>,
     ) -> Result<usize> {
+        self.started = Instant::now();
         self.ctx.check_health()?;
         let mut prepared = prepare(volume, property, settings)?;
         self.frame += 1;
@@ -551,6 +566,8 @@ impl GpuRenderer {
         height: usize,
         cancel: Option<&Cancel>,
     ) -> Result<usize> {
+        self.times.prepare_ms = ms_since(self.started);
+        let submitting = Instant::now();
         let slot = self.slot(width, height)?;
         let Some(lut) = &self.lut else { return Err(gpu_error("no lookup table")) };
         let (lut_rgba, lut_alpha) = (lut.rgba.clone(), lut.alpha.clone());
@@ -634,6 +651,7 @@ impl GpuRenderer {
             self.slots[slot] = None;
             return Err(gpu_error(format!("the frame was rejected on {}: {e}", ctx.adapter().name)));
         }
+        self.times.submit_ms = ms_since(submitting);
         Ok(slot)
     }
 
@@ -642,6 +660,7 @@ impl GpuRenderer {
         let ctx = self.ctx.clone();
         let Some(out) = self.slots[slot].as_mut() else { return Err(gpu_error("output slot missing")) };
         let Some((index, result)) = out.pending.take() else { return Err(gpu_error("no frame in flight")) };
+        let waiting = Instant::now();
         ctx.device
             .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
             .map_err(|e| gpu_error(format!("waiting for the frame failed on {}: {e}", ctx.adapter().name)))?;
@@ -660,12 +679,15 @@ impl GpuRenderer {
             std::thread::yield_now();
         };
         mapped.map_err(|e| gpu_error(format!("reading the image back failed: {e}")))?;
+        self.times.wait_ms = ms_since(waiting);
+        let reading = Instant::now();
         let rgba = {
             let view =
                 out.staging.slice(..).get_mapped_range().map_err(|e| gpu_error(format!("mapping the image failed: {e}")))?;
             bytemuck::pod_collect_to_vec::<u8, [f32; 4]>(&view)
         };
         out.staging.unmap();
+        self.times.readback_ms = ms_since(reading);
         ctx.check_health()?;
         Ok(Image { width: out.width, height: out.height, rgba })
     }

@@ -98,6 +98,7 @@ impl GpuRenderer {
                 format!("{} layers: a scene on the GPU holds at most {MAX_LAYERS} (hidden mask layers included)", layers.len()),
             ));
         }
+        self.started = std::time::Instant::now();
         self.ctx.check_health()?;
         let mut prepared = Vec::with_capacity(layers.len());
         for (n, layer) in layers.iter().enumerate() {

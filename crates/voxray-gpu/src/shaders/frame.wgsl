@@ -13,8 +13,8 @@
 //
 // Bindings (group 0; keep in sync with `context.rs` and `renderer.rs`):
 //   0 volume texels (single-volume preludes)   3 lut_rgba: (r, g, b, alpha_step) per table entry
-//   1 frame: per-frame uniform                 4 lut_alpha: raw alpha per table entry
-//   2 layers: one record per volume (uniform)  5 aux: gradient-opacity nodes, iso values, clip planes
+//   1 frame: the per-frame record              4 lut_alpha: raw alpha per table entry
+//   2 layers: one record per volume            5 aux: gradient-opacity nodes, iso values, clip planes
 //   6 out_rgba: premultiplied RGBA per pixel, rows from the top
 //   7 label_data: smooth label data: per table entry (offset, count) of the label's own
 //     gradient-opacity nodes, the nodes as f32 bits, and one "block holds one value" flag per
@@ -128,8 +128,11 @@ struct Layer {
     skip_block: u32,
 }
 
-@group(0) @binding(1) var<uniform> frame: Frame;
-@group(0) @binding(2) var<uniform> layers: array<Layer, MAX_LAYERS>;
+// Read-only storage rather than uniform buffers: Mesa's lavapipe inlines uniform-buffer values
+// that reach a branch into the shader and recompiles it (seconds to minutes of LLVM) whenever they
+// change, which the camera terms do every frame; storage buffers are never inlined.
+@group(0) @binding(1) var<storage, read> frame: Frame;
+@group(0) @binding(2) var<storage, read> layers: array<Layer, MAX_LAYERS>;
 @group(0) @binding(3) var<storage, read> lut_rgba: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> lut_alpha: array<f32>;
 @group(0) @binding(5) var<storage, read> aux: array<vec4<f32>>;
@@ -137,8 +140,8 @@ struct Layer {
 @group(0) @binding(7) var<storage, read> label_data: array<vec4<u32>>;
 @group(0) @binding(8) var<storage, read> skip_data: array<u32>;
 
-// Layer records: a uniform array, so that the per-sample reads of a layer's fields go through the
-// constant cache rather than a private copy of the whole record (`gpu_data::MAX_LAYERS`).
+// Layer records: a fixed array read in place, not a private copy of the whole record
+// (`gpu_data::MAX_LAYERS`).
 const MAX_LAYERS: u32 = 8u;
 
 // The layer being rendered by this invocation: every integrator reads `layers[li]`.
