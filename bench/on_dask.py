@@ -1,0 +1,203 @@
+"""Batch throughput and sort-last rendering on dask.distributed (issue 25), and a model of both
+for larger clusters. Writes its inputs into a temporary folder; prints a Markdown report.
+
+Usage::
+
+    PYTHONPATH=python .venv/bin/python bench/on_dask.py [--volumes 24] [--n 256] [--size 256]
+
+1. **Batch:** ``--volumes`` small volumes (32³, a still and a montage of 64² each) rendered by a
+   plain loop in this process (``workers=0``), then by ``voxray.batch`` on LocalClusters of 1
+   and 2 worker processes (cluster start-up timed apart): volumes per minute, and the overhead per
+   task (the 1-worker batch against the loop, per row).
+2. **Sort-last:** an ``--n``³ uint16 Zarr store (64³ chunks) rendered at ``--size``² by
+   ``render_on_cluster`` on 1 and 2 workers in one run (the same frame: the images are checked
+   equal), its time split into brick reads, rendering, compositing and the rest (scheduling,
+   transfers of partials, the value-range pass), the workers' peak RSS, and the inter-worker
+   bandwidth of one partial-sized array.
+3. **Model:** frame time for 8, 64 and 256 workers from those parts: rendering and reads divide by
+   the workers; compositing up a binary tree (what voxray does: log2 P rounds of one image
+   transfer and one ``over`` each) against binary-swap / direct-send (IceT: about one image's
+   bytes and pixels per worker in all, plus log2 P latencies), at the measured bandwidth and
+   ``over`` rate; plus each worker's scan of the full-shape array (this design's floor).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+# Run as a script, this file's folder comes first on sys.path, where its own name would shadow
+# the dask.distributed package.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import numpy as np  # noqa: E402
+
+import voxray  # noqa: E402
+import voxray.io  # noqa: E402
+from voxray.distributed import render_on_cluster  # noqa: E402
+
+
+def _blob(n: int, size: int = 32) -> np.ndarray:
+    z, y, x = np.mgrid[:size, :size, :size].astype(np.float32)
+    c = size / 2 + (n % 5) - 2
+    r = np.sqrt((x - c) ** 2 + (y - size / 2) ** 2 + (z - size / 2) ** 2)
+    return np.clip(220 - 14 * r + n, 0, 255).astype(np.uint8)
+
+
+def bench_batch(folder: Path, volumes: int) -> dict:
+    from distributed import Client, LocalCluster
+
+    rows = ["volume,cmap,views,size"]
+    for n in range(volumes):
+        voxray.io.write_image(folder / f"v{n:03d}.mha", _blob(n))
+        rows.append(f"v{n:03d}.mha,viridis,still;montage,64x64")
+    manifest = folder / "manifest.csv"
+    manifest.write_text("\n".join(rows) + "\n")
+    out: dict = {}
+    t = time.perf_counter()
+    r = voxray.batch(manifest, folder / "loop", workers=0, progress=False)
+    out["loop"] = time.perf_counter() - t
+    assert len(r.done) == volumes
+    for workers in (1, 2):
+        t = time.perf_counter()
+        with LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0") as cluster, \
+                Client(cluster) as client:
+            client.run(lambda: __import__("voxray.batch"))  # imports, as a long-lived cluster has them
+            out[f"start{workers}"] = time.perf_counter() - t
+            t = time.perf_counter()
+            r = voxray.batch(manifest, folder / f"dask{workers}", scheduler=client, progress=False)
+            out[f"dask{workers}"] = time.perf_counter() - t
+        assert len(r.done) == volumes
+        for p in (folder / "loop").glob("*.png"):
+            assert p.read_bytes() == (folder / f"dask{workers}" / p.name).read_bytes(), p.name
+    return out
+
+
+def _peak_rss_mib() -> float:
+    """This process's peak resident memory since it started (VmHWM; ``ru_maxrss`` would carry the
+    forking parent's peak across the exec of a spawned worker)."""
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmHWM")) / 1024.0
+
+
+def bench_sort_last(folder: Path, n: int, size: int) -> dict:
+    import zarr
+    from distributed import Client, LocalCluster
+
+    z, y, x = np.mgrid[:n, :n, :n].astype(np.float32) / n
+    a = (30000 * (np.sin(9 * x) * np.cos(7 * y) * np.sin(5 * z) + 1)).astype(np.uint16)
+    del z, y, x
+    store = str(folder / "big.zarr")
+    zarr.open_array(store, mode="w", shape=a.shape, chunks=(64, 64, 64), dtype=a.dtype)[...] = a
+    kw = dict(size=(size, size), azimuth=30, elevation=20, cmap="viridis", range=(0, 60000),
+              opacity=voxray.OpacityTF.ramp(20000, 60000, hi_opacity=0.05))
+    results: dict = {"bytes": a.nbytes}
+    vol = voxray.Volume(a)
+    voxray.render(vol, backend="cpu", threads=1, **{**kw, "size": (32, 32)})
+    t = time.perf_counter()
+    single = voxray.render(vol, backend="cpu", threads=1, **kw)
+    results["single_s"] = time.perf_counter() - t
+    del vol
+    images = {}
+    for workers in (1, 2):
+        with LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0") as cluster, \
+                Client(cluster) as client:
+            ms = voxray.open(store)
+            render_on_cluster(ms, client, groups=2 * workers, **{**kw, "size": (32, 32)})  # warm: imports, opens
+            best = None
+            for _ in range(2):
+                img, st = render_on_cluster(ms, client, groups=2 * workers, stats=True, **kw)
+                if best is None or st["total"] < best["total"]:
+                    best = st
+            best["rss_mib"] = max(client.run(_peak_rss_mib).values())
+            if workers == 2:
+                # Moving arrays from one worker to the other, as the tree moves partials: a
+                # 16-byte one (the latency of a task that needs a transfer) and a 64 MiB one.
+                w = list(client.scheduler_info()["workers"])
+                for name, shape in (("latency_s", (1, 1, 4)), ("big_s", (2048, 2048, 4))):
+                    array = client.submit(np.ones, shape, np.float32, workers=[w[0]], pure=False)
+                    array.result()
+                    t = time.perf_counter()
+                    client.submit(lambda p: p.shape, array, workers=[w[1]], pure=False).result()
+                    best[name] = time.perf_counter() - t
+                best["bandwidth"] = 2048 * 2048 * 16 / max(best["big_s"] - best["latency_s"], 1e-6)
+                best["transfer_s"] = best["latency_s"] + size * size * 16 / best["bandwidth"]
+            results[workers] = best
+            images[workers] = img.premultiplied
+    results["vs_single"] = float(np.abs(images[2] - single.premultiplied).max())
+    results["same_image"] = bool(np.array_equal(images[1], images[2]) or np.abs(images[1] - images[2]).max() <= 1 / 255)
+    results["max_diff"] = float(np.abs(images[1] - images[2]).max())
+    t = time.perf_counter()
+    full = np.zeros(a.shape, a.dtype)
+    voxray.Volume(full)  # the value range: one pass over the full shape, as each worker makes
+    results["scan_s"] = time.perf_counter() - t
+    return results
+
+
+def model(sl: dict, size: int) -> list:
+    two = sl[2]
+    pixels = size * size
+    image_bytes = pixels * 16
+    over_per_pixel = two["combine"] / max(1, two["groups"] - 1) / pixels
+    bandwidth = two["bandwidth"]
+    latency = two["latency_s"]  # a task that needs one small transfer: the per-round latency
+    work = sl[1]["read"] + sl[1]["render"]  # one worker's reads and renders of the whole volume
+    rows = []
+    for p in (8, 64, 256):
+        rounds = math.log2(p)
+        tree = rounds * (image_bytes / bandwidth + pixels * over_per_pixel + latency)
+        swap = 2 * image_bytes / bandwidth + pixels * over_per_pixel + rounds * latency
+        rows.append((p, work / p, sl["scan_s"], tree, swap))
+    return rows, bandwidth, over_per_pixel
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--volumes", type=int, default=24)
+    ap.add_argument("--n", type=int, default=256)
+    ap.add_argument("--size", type=int, default=256)
+    args = ap.parse_args()
+    folder = Path(tempfile.mkdtemp(prefix="voxray-dist-"))
+    try:
+        b = bench_batch(folder, args.volumes)
+        print(f"## Batch: {args.volumes} volumes of 32³, a still and a montage (4 renders of 64²) each\n")
+        print("| run | seconds | volumes/min | cluster start s |\n|---|---|---|---|")
+        print(f"| plain loop (workers=0) | {b['loop']:.2f} | {60 * args.volumes / b['loop']:.0f} | - |")
+        for w in (1, 2):
+            print(f"| batch, {w} worker(s) | {b[f'dask{w}']:.2f} | {60 * args.volumes / b[f'dask{w}']:.0f} | "
+                  f"{b[f'start{w}']:.2f} |")
+        print(f"\nOverhead per task (1 worker against the loop): {(b['dask1'] - b['loop']) / args.volumes * 1000:.0f} ms\n")
+        sl = bench_sort_last(folder, args.n, args.size)
+        print(f"## Sort-last: {args.n}³ uint16 ({sl['bytes'] / 2**20:.0f} MiB), 64³ chunks, {args.size}² image\n")
+        print("| workers | groups | frame s | range pass s | reads s (sum) | render s (sum) | combine s (sum) | "
+              "rest s | worker peak RSS MiB |\n|---|---|---|---|---|---|---|---|---|")
+        for w in (1, 2):
+            s = sl[w]
+            rest = s["total"] - s["range_pass"] - (s["read"] + s["render"]) / w - s["combine"]
+            print(f"| {w} | {s['groups']} | {s['total']:.2f} | {s['range_pass']:.2f} | {s['read']:.2f} | "
+                  f"{s['render']:.2f} | {s['combine']:.3f} | {rest:.2f} | {s['rss_mib']:.0f} |")
+        print(f"\nThe whole volume in this process, one thread, no Dask: {sl['single_s']:.2f} s (max difference "
+              f"of the 2-worker image from it: {sl['vs_single']:.2g}).")
+        print(f"\n1-worker / 2-worker frame time: {sl[1]['total'] / sl[2]['total']:.2f}; images equal within 1/255: "
+              f"{sl['same_image']} (max {sl['max_diff']:.2g}); one {args.size}² float32 RGBA partial between the "
+              f"workers: {sl[2]['transfer_s'] * 1000:.1f} ms; one full-shape scan: {sl['scan_s']:.2f} s\n")
+        rows, bandwidth, over = model(sl, args.size)
+        print(f"## Model ({args.size}² image, {bandwidth / 2**20:.0f} MiB/s between workers, "
+              f"{sl[2]['latency_s'] * 1000:.1f} ms per round, {over * 1e9:.1f} ns per pixel and over)\n")
+        print("| workers | reads+render s | full-shape scan s (per worker) | tree compositing s | "
+              "binary-swap / direct-send s |\n|---|---|---|---|---|")
+        for p, work, scan, tree, swap in rows:
+            print(f"| {p} | {work:.3f} | {scan:.2f} | {tree:.3f} | {swap:.3f} |")
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    main()

@@ -1,0 +1,182 @@
+"""Tests of sort-last rendering across Dask workers (``voxray.render(..., cluster=client)``):
+the image against the single-process render (composite within 1/255 and bit for bit where no ray
+reaches the early-termination opacity; MIP/MinIP bit for bit), a label layer, crops and clip
+planes, a worker killed mid-frame, a store a worker cannot read."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import voxray
+from voxray.distributed import APRON, Chunked, partition, render_on_cluster
+
+distributed = pytest.importorskip("distributed")
+zarr = pytest.importorskip("zarr")
+da = pytest.importorskip("dask.array")
+
+SIZE = (40, 36)
+
+
+def _field(shape, seed=1):
+    rng = np.random.default_rng(seed)
+    z, y, x = np.mgrid[:shape[0], :shape[1], :shape[2]].astype(np.float32)
+    a = np.sin(x / 5) * np.cos(y / 7) * np.sin(z / 4) * 100 + 120 + rng.normal(0, 5, shape)
+    return np.clip(a, 0, 255).astype(np.uint8)
+
+
+def _store(path, array, chunks=(16, 16, 16)):
+    zarr.open_array(str(path), mode="w", shape=array.shape, chunks=chunks, dtype=array.dtype)[...] = array
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("distributed")
+    a = _field((40, 40, 36))
+    labels = ((a > 150).astype(np.uint8) + (a > 185).astype(np.uint8))
+    (folder / "colors.txt").write_text("0,background,0,0,0\n1,core,250,128,114\n2,rim,90,200,90\n")
+    return {"a": a, "labels": labels, "store": _store(folder / "a.zarr", a), "labels_store": _store(folder / "l.zarr", labels),
+            "table": voxray.LabelTable.from_file(folder / "colors.txt", opacity=0.4), "folder": folder}
+
+
+@pytest.fixture(scope="module")
+def client():
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0",
+                                  host="127.0.0.1") as cluster, distributed.Client(cluster) as c:
+        yield c
+
+
+COMPOSITE = dict(cmap="viridis", range=(0, 255))
+
+
+def _compare(img, ref, *, exact_below=0.99):
+    """The distributed image against the single-process one: within 1/255 everywhere, and the
+    same within float rounding on every ray that stays below the early-termination opacity."""
+    got, want = img.premultiplied, ref.premultiplied
+    diff = np.abs(got - want).max(axis=-1)
+    assert diff.max() <= 1 / 255, diff.max() * 255
+    below = want[..., 3] < exact_below
+    assert below.sum() > 0.2 * below.size  # the comparison below means something
+    assert diff[below].max() <= 2e-6, diff[below].max()
+    assert np.abs(np.asarray(img).astype(int) - np.asarray(ref).astype(int)).max() <= 1
+
+
+@pytest.mark.parametrize("view, extra", [
+    ((0, 0), dict(opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.3))),  # samples on the brick borders
+    ((30, 20), dict(opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.3), shade=True)),
+])
+def test_composite_equals_the_single_process_render(data, client, view, extra):
+    ms = voxray.open(data["store"])
+    img = voxray.render(ms, cluster=client, size=SIZE, azimuth=view[0], elevation=view[1], **COMPOSITE, **extra)
+    ref = voxray.render(voxray.Volume(data["a"]), size=SIZE, azimuth=view[0], elevation=view[1], backend="cpu",
+                        **COMPOSITE, **extra)
+    _compare(img, ref)
+
+
+@pytest.mark.parametrize("blend", ["mip", "minip", "additive"])
+def test_projections_equal_the_single_process_render(data, client, blend):
+    kw = dict(cmap="gray", range=(0, 255), blend=blend, size=SIZE, azimuth=40, elevation=-15)
+    if blend == "additive":
+        kw["opacity"] = voxray.OpacityTF.ramp(0, 255, hi_opacity=0.01)
+    # MIP reads through a Dask array's graph, the others from the store's path.
+    source = da.from_zarr(data["store"]) if blend == "mip" else voxray.open(data["store"])
+    img = voxray.render(source, cluster=client, **kw)
+    ref = voxray.render(voxray.Volume(data["a"]), backend="cpu", **kw)
+    if blend == "additive":  # sums regrouped: float rounding only
+        assert np.abs(img.premultiplied - ref.premultiplied).max() <= 1e-5
+    else:
+        assert np.array_equal(img.premultiplied, ref.premultiplied)
+
+
+def test_a_label_layer_crop_and_clip_plane(data, client):
+    kw = dict(size=SIZE, azimuth=-35, elevation=25, world_crop=(2, 33, 0, 39, 3, 39),
+              clip_planes=[((0, 0, 20), (0.3, 0.2, 1.0))])
+    layers = [Chunked(voxray.open(data["store"]), **COMPOSITE, opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.2)),
+              Chunked(voxray.open(data["labels_store"]), labels=data["table"])]
+    img = voxray.render(layers, cluster=client, **kw)
+    ref = voxray.render([voxray.Layer(voxray.Volume(data["a"]), **COMPOSITE,
+                                      opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.2)),
+                         voxray.Layer(voxray.Volume(data["labels"]), labels=data["table"])], backend="cpu", **kw)
+    _compare(img, ref)
+
+
+def test_partition_follows_the_chunks():
+    leaves = [leaf.box for leaf in partition((40, 40, 36), (8, 8, 8), 4).leaves()]
+    assert len(leaves) == 4
+    cover = np.zeros((40, 40, 36), int)
+    for box in leaves:
+        assert all(lo % 8 == 0 and (hi % 8 == 0 or hi == n) for (lo, hi), n in zip(box, (40, 40, 36)))
+        cover[tuple(slice(lo, hi) for lo, hi in box)] += 1
+    assert (cover == 1).all()
+    assert len(partition((16, 16, 16), (16, 16, 16), 8).leaves()) == 1  # one chunk: one group
+    assert APRON >= 2
+
+
+def test_a_worker_lost_mid_frame_gives_the_same_bytes(data, client):
+    ms = voxray.open(data["store"])
+    kw = dict(size=SIZE, azimuth=30, elevation=20, opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.3), **COMPOSITE)
+    want = render_on_cluster(ms, client, groups=8, **kw)
+    pids = client.run(os.getpid)
+    result: dict = {}
+    runner = threading.Thread(target=lambda: result.update(img=render_on_cluster(ms, client, groups=8, **kw)))
+    runner.start()
+    killed = None
+    deadline = time.monotonic() + 30
+    while killed is None and runner.is_alive() and time.monotonic() < deadline:
+        busy = [w for w, keys in client.processing().items() if w in pids and any("_render_group" in str(k) for k in keys)]
+        if busy:
+            killed = busy[0]
+            os.kill(pids[killed], signal.SIGKILL)
+        time.sleep(0.002)
+    runner.join(timeout=60)
+    assert not runner.is_alive()
+    assert killed is not None, "the frame ended before a worker could be killed"
+    assert np.array_equal(result["img"].premultiplied, want.premultiplied)
+    client.wait_for_workers(2, timeout=30)  # the nanny restarts it, for the tests after this one
+
+
+def test_an_unreadable_store_names_the_worker_brick_and_path(data, client, tmp_path):
+    bad = tmp_path / "bad.zarr"
+    shutil.copytree(data["store"], bad)
+    chunk = next(p for p in sorted((bad / "c").rglob("*")) if p.is_file())
+    chunk.write_bytes(b"not a compressed chunk")
+    with pytest.raises(voxray.VoxrayError) as info:
+        voxray.render(voxray.open(str(bad)), cluster=client, size=SIZE, **COMPOSITE)
+    message = str(info.value)
+    assert "worker tcp://127.0.0.1:" in message and "brick group 0 (voxels z 0:" in message
+    assert str(bad) in message and "cannot read it" in message
+
+
+def test_bad_requests(data, client):
+    ms = voxray.open(data["store"])
+    with pytest.raises(voxray.VoxrayError, match="blend='average' has no sort-last compositing"):
+        voxray.render(ms, cluster=client, blend="average", size=SIZE)
+    with pytest.raises(voxray.VoxrayError, match="is not on layer 0's grid"):
+        voxray.render([ms, da.zeros((8, 8, 8), chunks=4, dtype="uint8")], cluster=client, size=SIZE)
+    with pytest.raises(voxray.VoxrayError, match="partials render on the CPU engine"):
+        voxray.render(ms, cluster=client, backend="gpu", size=SIZE)
+    with pytest.raises(voxray.VoxrayError, match="a distributed render reads a Zarr/OME-Zarr store"):
+        Chunked(str(data["folder"] / "colors.txt"))
+
+
+def test_cli_render_on_a_scheduler(data, client, tmp_path):
+    from PIL import Image as PILImage
+    from typer.testing import CliRunner
+
+    from voxray.cli import app
+
+    out = tmp_path / "out.png"
+    result = CliRunner().invoke(app, ["render", data["store"], "-o", str(out), "--scheduler", client.scheduler.address,
+                                      "--size", "40x36", "--cmap", "gray", "--range", "0", "255", "--blend", "mip"])
+    assert result.exit_code == 0, result.output
+    ref = voxray.render(voxray.Volume(data["a"]), size=SIZE, cmap="gray", range=(0, 255), blend="mip", backend="cpu")
+    assert np.array_equal(np.asarray(PILImage.open(out)), np.asarray(ref))
+    result = CliRunner().invoke(app, ["render", str(data["folder"] / "colors.txt"), "-o", str(out), "--workers", "2"])
+    assert result.exit_code == 2 and "this input is not one" in result.output
