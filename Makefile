@@ -22,7 +22,7 @@ system-deps: ## system packages (EGL/Mesa for the VTK reference renders, Mesa Vu
 $(VENV)/.deps: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista nibabel xarray trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg anywidget playwright hypothesis atheris ruff mypy "zarr>=3,<4" "ome-zarr>=0.18" fsspec aiohttp "dask[array]"
+	$(PIP) install --quiet "maturin>=1.5,<2" numpy SimpleITK matplotlib pillow typer pytest "vtk>=9.3" scikit-image pyvista nibabel xarray trimesh fast-simplification plyfile laspy imageio imageio-ffmpeg anywidget playwright hypothesis atheris ruff mypy "zarr>=3,<4" "ome-zarr>=0.18" fsspec aiohttp "dask[array]" distributed
 	# The napari plugin's tests (napari with PyQt5; pytest-qt for make_napari_viewer), NIfTI, the API reference.
 	$(PIP) install --quiet "napari[pyqt5]>=0.5" "npe2>=0.7" "pytest-qt>=4.4" "nibabel>=5" "mkdocs>=1.6" "mkdocstrings[python]>=0.26"
 	touch $@

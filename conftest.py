@@ -47,3 +47,15 @@ def pytest_make_collect_report(collector: pytest.Collector) -> object:
     report = outcome.get_result()
     if IN_CI and report.skipped and not _allowed(report.nodeid):
         _fail_skip(report, report.nodeid)
+
+
+@pytest.fixture(autouse=True)
+def _environment_restored() -> object:
+    """Each test leaves ``os.environ`` as it found it. dask.distributed's LocalCluster sets
+    PYTHONHASHSEED, OMP_NUM_THREADS and others in the parent process when it starts workers, and
+    every later subprocess (the fuzz runs, the next cluster's workers) would inherit them."""
+    saved = dict(os.environ)
+    yield
+    if dict(os.environ) != saved:
+        os.environ.clear()
+        os.environ.update(saved)

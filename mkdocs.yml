@@ -17,6 +17,7 @@ nav:
       - The viewer: viewer.md
       - napari: napari.md
       - GPU: gpu.md
+      - Beyond one machine (Dask): distributed.md
       - Performance: performance.md
       - Gallery: gallery.md
   - VTK:
@@ -33,6 +34,10 @@ plugins:
           paths: [python]
           options:
             docstring_style: numpy
+            # Layer's and render's drawing keywords are documented from one table (layer.py) and
+            # reach them through **drawing, which griffe cannot match to a parameter by name.
+            docstring_options:
+              warn_unknown_params: false
             show_source: false
             show_root_heading: true
             members_order: source

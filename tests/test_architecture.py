@@ -84,3 +84,15 @@ def test_a_long_file_needs_a_reason(tmp_path: Path) -> None:
     assert "long.rs: 801 lines" in result.stderr
     (crates / "x" / "src" / "long.rs").write_text("//! Long because: one table.\n" + "fn f() {}\n" * 801)
     assert run(src, "--lines-root", str(crates)).returncode == 0
+
+
+def test_no_bench_script_shadows_an_installed_module():
+    """bench/ goes on sys.path (the probes insert it), and a spawned Dask worker inherits that
+    path: a bench/distributed.py once made every worker import it as the `distributed` package."""
+    import importlib.util
+
+    bench = Path(__file__).resolve().parents[1] / "bench"
+    shadowing = [p.name for p in sorted(bench.glob("*.py"))
+                 if importlib.util.find_spec(p.stem) is not None
+                 and bench not in Path(importlib.util.find_spec(p.stem).origin or "/").resolve().parents]
+    assert not shadowing, f"bench scripts named like installed modules: {shadowing}"

@@ -574,3 +574,29 @@ def test_names_only_label_table_gets_the_fallback_palette(shared_data, tmp_path)
     assert info.returncode == 0, info.stderr
     rows = {v: n for v, _, n in parse_info(info.stdout)["labels"]}
     assert rows[1] == "pu" and rows[2] == "cd"
+
+
+def test_render_lighting_options_reach_the_renderer(tmp_path):
+    """``--lighting path --spp N --light KIND:X,Y,Z`` draw what voxray.render draws with the same
+    lighting; a bad light or spp is a one-line error (exit 2)."""
+    from typer.testing import CliRunner
+
+    import voxray.cli as cli
+    from voxray.io import write_image
+    from voxray.lighting import PathTracing
+
+    z, y, x = np.mgrid[-1:1:12j, -1:1:12j, -1:1:12j]
+    vol = voxray.Volume(np.clip(1 - np.sqrt(x**2 + y**2 + z**2), 0, 1).astype(np.float32))
+    src = tmp_path / "ball.nrrd"
+    write_image(src, vol.array)
+    out = tmp_path / "a.png"
+    args = ["render", str(src), "-o", str(out), "--size", "12x12", "--cmap", "gray", "--lighting", "path",
+            "--spp", "2", "--light", "directional:1,1,-1"]
+    res = CliRunner().invoke(cli.app, args)
+    assert res.exit_code == 0, res.output
+    want = voxray.render(voxray.read(src), size=(12, 12), cmap="gray", lighting=PathTracing(spp=2),
+                         lights=[voxray.Light.directional((1, 1, -1))])
+    assert np.array_equal(load_png(out), want.rgba)
+    for bad, message in ((["--spp", "0"], "--spp 0"), (["--light", "spot:1,2,3"], "spot")):
+        res = CliRunner().invoke(cli.app, [*args, *bad])
+        assert res.exit_code == 2 and message in res.output, res.output

@@ -126,6 +126,7 @@ def test_cli_convert_info_render(tmp_path, shared_data):
     assert info.exit_code == 0, info.output
     assert "levels:    3" in info.output
     assert "0: 64 x 64 x 93" in info.output and "chunks 32 x 32 x 32" in info.output
+    assert "(12 bricks, ranges)" in info.output and "(1 bricks, ranges)" in info.output
     assert "1: 32 x 32 x 47" in info.output and "2: 16 x 16 x 24" in info.output
     assert "spacing (6.4, 6.4, 3)  origin (1.6, 1.6, 0.75)" in info.output
     again = run("convert", src, "-o", out)
@@ -136,6 +137,7 @@ def test_cli_convert_info_render(tmp_path, shared_data):
     png = tmp_path / "ct.png"
     drawn = run("render", out, "-o", png, "--size", "48x40", "--level", "0", "--azimuth", "30", "--zoom", "2")
     assert drawn.exit_code == 0, drawn.output
+    assert "level 0 of 3: 12 bricks in view, " in drawn.output
     want = voxray.render(voxray.read(src), cmap="gray", range=voxray.open(out).range, size=(48, 40), azimuth=30, zoom=2)
     from PIL import Image as PILImage
 

@@ -47,6 +47,9 @@ def test_the_oracle_catches_a_stray_exception(monkeypatch):
 def test_short_fuzz_run(name, tmp_path):
     pytest.importorskip("atheris")
     env = dict(os.environ, PYTHONPATH=str(ROOT / "python"))
+    if env.get("VOXRAY_DATA"):
+        # The run starts in tmp_path: a relative data folder would point nowhere there.
+        env["VOXRAY_DATA"] = str(Path(env["VOXRAY_DATA"]).resolve())
     proc = subprocess.run([sys.executable, str(ROOT / "bench" / "fuzz" / "run.py"), name, "-runs=100",
                            "-max_total_time=6", "-timeout=20"], capture_output=True, text=True, cwd=tmp_path,
                           env=env, timeout=180)

@@ -48,9 +48,12 @@ import run as B, voxray
 scene = B.SCENES[sys.argv[3]]
 arr, spacing, origin, (slope, intercept) = B.load_stored(scene["data"])
 _, xk = B.scene_tf(scene)
-vol = voxray.Volume(arr, spacing=spacing, origin=origin, rescale_slope=slope, rescale_intercept=intercept)
-kw = dict(sample_distance=float(min(spacing)), blend=scene["blend"], interpolation="linear", shade=scene["shade"],
-          size=(512, 512), threads=1, backend="cpu", **xk)
+vol = voxray.Volume(arr, spacing=spacing, origin=origin, direction=B.data_direction(scene["data"]),
+                    rescale_slope=slope, rescale_intercept=intercept)
+# The settings bench/run.py gives voxray (opacity unit distance, interpolation, background).
+kw = dict(sample_distance=float(min(spacing)), blend=scene["blend"], interpolation=B.scene_interpolation(scene),
+          shade=scene["shade"], opacity_unit_distance=B.opacity_unit_distance(spacing), background=(0.0, 0.0, 0.0),
+          size=(int(sys.argv[5]), int(sys.argv[5])), threads=1, backend="cpu", **xk)
 cam = voxray.Camera.looking_at(vol.bounds, aspect=1.0, azimuth=B.AZIMUTH0, elevation=B.ELEVATION0)
 voxray.render(vol, camera=cam, **kw)  # the per-volume skip data and bounds, built once
 print("ready", flush=True)
@@ -76,12 +79,12 @@ PARTS = {
     "positions": {"positions", "positions_every", "sample"},
     "voxel reads": {"cells", "gather_pair", "gather", "gather_ends_u8", "pairs_along_i", "gathers", "lane",
                     "uniform", "differing", "cell"},
-    "blend": {"blend", "trilinear_blend_batch", "trilinear"},
+    "blend": {"blend", "trilinear_blend_batch", "trilinear", "trilinear_weights"},
     "table lookups": {"lookup_step_if_visible", "lookup_step_batch_if_visible", "lookup_step_batch", "locate",
                       "lookup_step_lanes", "lookup_step", "classify_first_sums", "label_entry"},
     "gradients, shading": {"interior_gradients", "cell_gradients", "world_gradient", "finish_batch",
                            "shade_batch", "powi_batch", "powi_inline", "shade", "finish_sample",
-                           "gradient_opacity_factor", "scalar_gradient"},
+                           "gradient_opacity_factor", "scalar_gradient", "cell_gradient", "interior_cell_gradient"},
     "compositing": {"over", "composite_lanes", "composite_some", "composite_step", "finish_opaque",
                     "classify", "classify_cell", "classify_first_lanes", "composite_run_batched"},
     "MIP bounds, folds": {"extreme_packet", "fold_packet", "extreme_guessed", "extreme_batched", "extreme_from",
@@ -159,11 +162,11 @@ def attribute(lib: Path, addresses: list[int], fn_lines) -> dict[int, tuple[str,
     return parts
 
 
-def profile(scene: str, pkg: Path, orbits: int, tmp: Path, fn_lines, lib: Path):
+def profile(scene: str, pkg: Path, orbits: int, tmp: Path, fn_lines, lib: Path, size: int = 512):
     data = tmp / f"{scene}.data"
     # perf attaches once the data is loaded and the first frame has built the per-volume data, so
     # the profile holds the orbit's frames only.
-    worker = subprocess.Popen([sys.executable, "-c", WORKER, str(pkg), str(BENCH), scene, str(orbits)],
+    worker = subprocess.Popen([sys.executable, "-c", WORKER, str(pkg), str(BENCH), scene, str(orbits), str(size)],
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     if worker.stdout.readline().strip() != "ready":
         raise SystemExit(f"{scene}: the worker failed before rendering")
@@ -199,6 +202,7 @@ def main() -> None:
     ap.add_argument("--lib", required=True, type=Path, help="lib_core.so built with line tables (see above)")
     ap.add_argument("--scenes", nargs="+", default=B.DEFAULT_SCENES, choices=B.DEFAULT_SCENES, metavar="SCENE")
     ap.add_argument("--orbits", type=int, default=3, help="times round the 10-frame camera path (default 3)")
+    ap.add_argument("--size", type=int, default=512, help="image width and height (default 512)")
     ap.add_argument("--functions", type=int, default=0, metavar="N",
                     help="also print each scene's N largest engine functions (innermost frames)")
     args = ap.parse_args()
@@ -216,7 +220,7 @@ def main() -> None:
                         ignore=shutil.ignore_patterns("_core*.so", "__pycache__"))
         shutil.copy(args.lib, pkg / "voxray" / "_core.abi3.so")
         for scene in args.scenes:
-            ms, shares, functions = profile(scene, pkg, args.orbits, tmp, fn_lines, args.lib)
+            ms, shares, functions = profile(scene, pkg, args.orbits, tmp, fn_lines, args.lib, args.size)
             cells = " | ".join(f"{shares.get(c, 0.0):.0f}%" for c in columns)
             print(f"| {scene} | {ms:.1f} | {cells} |", flush=True)
             for name, share in sorted(functions.items(), key=lambda kv: -kv[1])[:args.functions]:

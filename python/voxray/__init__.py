@@ -15,11 +15,13 @@ Examples
 from ._core import __version__
 from ._engine import CancelToken
 from .auto import auto_transfer
+from .batch import batch
 from .camera import Camera
 from .errors import ColorFileError, ImageReadError, RenderCancelled, VoxrayError, VoxrayWarning
 from .export import MeshReport, export_mesh, export_points
 from .image import Image
 from .layer import Layer, Mask
+from .lighting import Light
 from .multiscale import Multiscale, open
 from .presets import PRESETS, Preset, preset
 from .render import BLEND_MODES, render
@@ -50,6 +52,7 @@ __all__ = [
     "MeshReport",
     "LabelTable",
     "Layer",
+    "Light",
     "Mask",
     "Multiscale",
     "OpacityTF",
@@ -63,6 +66,7 @@ __all__ = [
     "VoxrayWarning",
     "__version__",
     "auto_transfer",
+    "batch",
     "preset",
     "export_mesh",
     "export_points",

@@ -1,14 +1,14 @@
 """Type stub of the private native module ``voxray._core`` (PyO3). Use the public ``voxray`` API."""
 
-from typing import Dict, List, Optional, Sequence, Tuple, final
+from typing import Any, Dict, List, Optional, Sequence, Tuple, final
 
 import numpy as np
 import numpy.typing as npt
 from typing_extensions import Self
 
 __all__ = [
-    "Volume", "Camera", "Layer", "CancelToken", "render_scene", "NoAdapterError", "gpu_adapters", "forget_gpu_volumes",
-    "_gpu_testing", "__version__",
+    "Volume", "Camera", "Layer", "CancelToken", "render_scene", "path_pass", "path_tone_map", "NoAdapterError", "gpu_adapters",
+    "forget_gpu_volumes", "_gpu_testing", "__version__",
 ]
 
 __version__: str
@@ -103,6 +103,7 @@ class Layer:
     def world_bounds(self) -> List[float]: ...
     @property
     def world_spacing(self) -> List[float]: ...
+    def any_visible(self, ranges: Sequence[Tuple[float, float]]) -> List[bool]: ...
 
 @final
 class CancelToken:
@@ -130,10 +131,46 @@ def render_scene(
     simd: bool = True,
     engine: str = "cpu",
     cancel: Optional[CancelToken] = None,
+    lighting: str = "headlight",
+    lighting_options: Optional[Dict[str, Any]] = None,
+    lights: Sequence[Tuple[str, Optional[Sequence[float]], Optional[Sequence[float]], Optional[Sequence[float]],
+                           Sequence[float], float, Optional[npt.NDArray[np.float32]]]] = ...,
 ) -> Tuple[npt.NDArray[np.float32], str]:
     """Renders with one engine: "cpu", "gpu" (any adapter, hardware first), "gpu-software" or
     "gpu-hardware". A GPU engine without such an adapter raises :class:`NoAdapterError`; one
-    that has it but refuses the frame (its limits, a lost device) raises VoxrayError."""
+    that has it but refuses the frame (its limits, a lost device, lighting other than the
+    headlight) raises VoxrayError. ``lighting``: "headlight", "shadows", "ao" or "path" with its
+    options (voxray.lighting's names); ``lights``: (kind, position or direction, u, v, color,
+    intensity, image) each."""
+    ...
+
+def path_pass(
+    layers: Sequence[Layer],
+    *,
+    width: int,
+    height: int,
+    camera: Camera,
+    lights: Sequence[Any],
+    spp: int,
+    first_sample: int = 0,
+    seed: int = 0,
+    max_bounces: int = 4,
+    anisotropy: float = 0.0,
+    gradient_blend: float = 0.5,
+    aperture: float = 0.0,
+    focus_distance: Optional[float] = None,
+    overlap: str = "mix",
+    clip_planes: Sequence[Sequence[float]] = ...,
+    world_crop: Optional[Sequence[float]] = None,
+    threads: Optional[int] = None,
+    cancel: Optional[CancelToken] = None,
+) -> npt.NDArray[np.float64]:
+    """The linear premultiplied RGBA mean of samples ``first_sample .. first_sample + spp`` per
+    pixel (path tracing on the CPU); ``lights`` are ``voxray.Light`` objects."""
+    ...
+
+def path_tone_map(mean: npt.NDArray[np.float64], *, exposure: float = 0.0, tone_map: str = "filmic") -> npt.NDArray[np.float32]:
+    """Exposure (stops) and the tone curve ("filmic" or "linear") on a linear premultiplied mean."""
     ...
 
 class NoAdapterError(RuntimeError):

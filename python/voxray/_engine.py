@@ -104,6 +104,8 @@ def render_layers(
     preview: int = 1,
     backend: str = "auto",
     cancel: Optional["CancelToken"] = None,
+    lighting: Any = "headlight",
+    lights: Any = None,
 ) -> Image:
     """Renders prepared layers: the one path behind :func:`render` and :meth:`Scene.render`.
 
@@ -131,6 +133,23 @@ def render_layers(
             raise VoxrayError(f"background {background!r} must be (r, g, b) in [0, 1], or None for transparent")
     if threads is not None:
         threads = whole_number(threads, "threads", 1, 4096)
+    from .lighting import parse_lighting, parse_lights
+
+    if parse_lighting(lighting)[0] == "path":
+        # Path tracing is its own progressive estimator (delta tracking needs no sample distance),
+        # drawn to its samples per pixel here; the viewer drives voxray.pathtrace.PathTracer itself.
+        from .pathtrace import render_path
+
+        if preview != 1:
+            raise VoxrayError(f"preview={preview!r}: a path-traced frame converges by samples, not by preview")
+        return render_path(layers, settings=parse_lighting(lighting)[1], lights=parse_lights(lights), camera=camera,
+                           size=(width, height), background=background, clip_planes=clip_planes,
+                           world_crop=world_crop, overlap=overlap, threads=threads, backend=backend, cancel=cancel)
+    light_mode, light_options, core_lights = _core_lighting(lighting, lights)
+    if light_mode != "headlight" and backend == "auto":
+        # The GPU engines have the headlight only so far: straight to the CPU, without the
+        # policy's refusal warning.
+        backend = "cpu"
     core_layers = [layer._core_layer(layers, n) for n, layer in enumerate(layers)]
     # A preview frame: `preview` times fewer pixels per axis and `preview` times longer steps
     # (opacity is corrected for the step, so the look is kept), upsampled afterwards. The core
@@ -152,6 +171,9 @@ def render_layers(
         empty_space_skipping=bool(empty_space_skipping),
         simd=bool(simd),
         cancel=cancel,
+        lighting=light_mode,
+        lighting_options=light_options,
+        lights=core_lights,
     )
     premultiplied, used = _render_with_policy(core_layers, _ENGINES[backend], options)
     if preview > 1:
@@ -160,6 +182,19 @@ def render_layers(
     img.camera = camera
     img.backend = used
     return img
+
+
+def _core_lighting(lighting: Any, lights: Any) -> Tuple[str, Optional[dict], list]:
+    """``render_scene``'s lighting arguments of ``lighting=`` and ``lights=``."""
+    import dataclasses
+
+    from .lighting import parse_lighting, parse_lights
+
+    mode, options = parse_lighting(lighting)
+    rig = parse_lights(lights)
+    core = [(light.kind, light.direction if light.kind == "directional" else light.position, light.u, light.v,
+             light.color, light.intensity, light.image) for light in rig]
+    return mode, None if options is None else dataclasses.asdict(options), core
 
 
 # The GPU refusals already warned about (by their message): each is said once per process.

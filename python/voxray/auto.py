@@ -61,7 +61,9 @@ def background_threshold(values: np.ndarray) -> float:
     if hi <= lo:
         return lo
     counts, edges = np.histogram(v, bins=BINS, range=(lo, hi))
-    centres = (edges[:-1] + edges[1:]) / 2
+    # Otsu's split depends on the bins' positions only up to an affine map: bin indices, not
+    # value centres, so a range near the float64 limit cannot overflow.
+    centres = np.arange(BINS, dtype=np.float64) + 0.5
     w0 = np.cumsum(counts).astype(np.float64)
     m0 = np.cumsum(counts * centres)
     total, mean = w0[-1], m0[-1]

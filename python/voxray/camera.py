@@ -22,6 +22,8 @@ class Camera(_core.Camera):
     parallel_projection : bool
         Orthographic projection; ``parallel_scale`` is then half the view height in world units.
 
+    Notes
+    -----
     Methods ``reset(bounds, aspect)``, ``azimuth``, ``elevation``, ``roll``, ``zoom``, ``dolly`` and
     ``orthogonalize_view_up`` do what vtkCamera's and vtkRenderer.ResetCamera do.
 

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 import re
 import signal
 import sys
 from pathlib import Path
-from typing import List, Optional, Tuple
+from typing import Any, List, Optional, Tuple
 
 import numpy as np
 import typer
@@ -167,6 +168,11 @@ def render(
     backend: str = typer.Option("auto", "--backend", help="auto (a hardware GPU, else the CPU) | cpu | gpu | gpu-software"),
     level: Optional[int] = typer.Option(None, "--level", help="Zarr/OME-Zarr input: draw this level (0 = finest) instead of the one whose voxels are about a pixel."),
     memory_limit: str = typer.Option("2GiB", "--memory-limit", help="Zarr/OME-Zarr input: bytes for the bricks in view and their cache."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Zarr/OME-Zarr input: render across N worker processes of a local Dask cluster (sort-last, docs/distributed.md)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Zarr/OME-Zarr input: render across the workers of a running Dask scheduler (tcp://host:8786)."),
+    lighting: str = typer.Option("headlight", "--lighting", help="headlight | shadows | ao | path (docs/lighting.md, docs/pathtrace.md)."),
+    spp: int = typer.Option(64, "--spp", help="--lighting path: samples per pixel."),
+    light: List[str] = typer.Option([], "--light", help="A light for --lighting shadows, repeatable: directional:X,Y,Z (direction of travel) or point:X,Y,Z (world position)."),
 ) -> None:
     """Render INPUT (or a --scene file of several volumes) to a PNG."""
     if scene is not None:
@@ -187,21 +193,68 @@ def render(
 
     if level is not None and not is_zarr(input):
         raise _fail("--level picks a level of a Zarr/OME-Zarr store; this input has one")
+    if workers is not None or scheduler is not None:
+        if workers is not None and scheduler is not None:
+            raise _fail("give --workers N (a local cluster) or --scheduler ADDRESS (a running one), not both")
+        if not is_zarr(input):
+            raise _fail("--workers/--scheduler render a Zarr/OME-Zarr store across a cluster; this input is not one")
+        if workers is not None and workers < 1:
+            raise _fail(f"--workers {workers}: give at least 1")
     try:
         # A Zarr store is opened lazily: the frame reads its level's bricks in view.
         vol = voxray.open(input, level=level, memory_limit=memory_limit) if is_zarr(input) else voxray.read(input)
         kwargs = _drawing(vol, labels=labels, label_opacity=label_opacity, preset=preset, cmap=cmap,
                           value_range=value_range, opacity=opacity, blend=blend, iso=iso, interp=interp, shade=shade)
-        img = voxray.render(
-            vol, size=(w, h), azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, parallel=parallel,
-            classify_first=classify_first, clip_planes=planes, sample_distance=sample_distance,
-            opacity_unit_distance=opacity_unit_distance, background=bg, threads=threads, backend=backend, **kwargs,
-        )
+        common = dict(size=(w, h), azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, parallel=parallel,
+                      classify_first=classify_first, clip_planes=planes, sample_distance=sample_distance,
+                      opacity_unit_distance=opacity_unit_distance, background=bg, threads=threads, backend=backend,
+                      lighting=_lighting(lighting, spp), lights=[_light(text) for text in light], **kwargs)
+        if workers is not None or scheduler is not None:
+            from .distributed import connect
+
+            client, to_close = connect(workers, scheduler)
+            try:
+                img = voxray.render(vol, cluster=client, **common)
+            finally:
+                for thing in to_close:
+                    thing.close()
+        else:
+            img = voxray.render(vol, **common)
         with _NewFolders(output):
             img.save(output)
     except (VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
     typer.echo(f"wrote {output} ({w}x{h})")
+    frame = getattr(vol, "last_frame", None)
+    if frame is not None:
+        typer.echo(f"level {frame['level']} of {len(vol.levels)}: {frame['bricks']} bricks in view, "
+                   f"{frame['bricks_read']} read, {frame['bricks_skipped']} left unread (transparent)")
+
+
+def _lighting(name: str, spp: int) -> Any:
+    """``--lighting`` with ``--spp`` for the path tracer."""
+    if name != "path":
+        return name
+    from .lighting import PathTracing
+
+    if spp < 1:
+        raise _fail(f"--spp {spp}: give at least 1 sample per pixel")
+    return PathTracing(spp=spp)
+
+
+def _light(text: str) -> Any:
+    """The light of a ``--light KIND:X,Y,Z`` option."""
+    from .lighting import Light
+
+    kind, _, xyz = text.partition(":")
+    makers = {"directional": Light.directional, "point": Light.point}
+    try:
+        values = tuple(float(v) for v in xyz.split(","))
+    except ValueError:
+        values = ()
+    if kind not in makers or len(values) != 3:
+        raise _fail(f"--light {text!r}: give directional:X,Y,Z or point:X,Y,Z")
+    return makers[kind](values)
 
 
 def _render_scene(path: Path, output: Path, *, size: Optional[str], azimuth: float, elevation: float, roll: float,
@@ -352,8 +405,10 @@ def _pyramid_info(source: str) -> None:
     for lv in ms.levels:
         dims = " x ".join(map(str, lv.shape[::-1]))
         chunks = " x ".join(map(str, lv.chunks[::-1]))
-        typer.echo(f"  {lv.index}: {dims:<22} chunks {chunks:<16} {lv.nbytes / 2**20:>10.2f} MiB per channel  "
-                   f"spacing {fmt(lv.spacing)}  origin {fmt(lv.origin)}")
+        bricks = math.prod(-(-n // c) for n, c in zip(lv.shape, lv.chunks))
+        ranged = ", ranges" if ms.has_brick_ranges(lv.index) else ""
+        typer.echo(f"  {lv.index}: {dims:<22} chunks {chunks:<16} ({bricks} bricks{ranged}) {lv.nbytes / 2**20:>10.2f} "
+                   f"MiB per channel  spacing {fmt(lv.spacing)}  origin {fmt(lv.origin)}")
     for name, labels in ms.labels.items():
         typer.echo(f"labels:    {name}: {len(labels.levels)} levels, finest "
                    f"{' x '.join(map(str, labels.levels[0].shape[::-1]))} {labels.levels[0].dtype}")
@@ -598,6 +653,31 @@ def turntable(
     except (VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
     typer.echo(f"wrote {output} ({frames} frames, {w}x{h})")
+
+
+@app.command("batch")
+def batch_cmd(
+    manifest: Path = typer.Argument(..., help="CSV/TSV (a header of column names) or JSON manifest: one row per input (docs/distributed.md)."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output folder (created): the rows' images, index.html, index.csv."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Worker processes of a local Dask cluster (default one per core; 0: in this process, without Dask)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Address of a running Dask scheduler (tcp://host:8786) instead of a local cluster."),
+    backend: str = typer.Option("cpu", "--backend", help="Engine of every row: cpu (default: the same bytes on every worker) | auto | gpu | gpu-software."),
+    progress: Optional[bool] = typer.Option(None, "--progress/--no-progress", help="Dask's progress bar (default: on a terminal)."),
+) -> None:
+    """Render every row of MANIFEST on dask.distributed; a rerun skips the rows already complete.
+    Exits 1 when a row failed (the summary names each with its reason)."""
+    from .batch import batch
+
+    if workers is not None and scheduler is not None:
+        raise _fail("give --workers N (a local cluster) or --scheduler ADDRESS (a running one), not both")
+    try:
+        result = batch(manifest, output, workers=workers, scheduler=scheduler, backend=backend, progress=progress)
+    except (VoxrayError, FileNotFoundError) as exc:
+        raise _fail(exc) from None
+    typer.echo(str(result))
+    typer.echo(f"wrote {result.index}")
+    if result.failed:
+        raise typer.Exit(code=1)
 
 
 def _label_table(path: Path, opacity: float) -> "object":

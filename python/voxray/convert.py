@@ -185,10 +185,12 @@ def convert(
     try:
         root = zarr.open_group(str(tmp), mode="w-", zarr_format=2)
         written: List[Any] = []
+        ranges: List[np.ndarray] = []
         for lv, shape in enumerate(shapes):
             lv_chunks = tuple(min(c, n) for c, n in zip(grid, shape))
             out = root.create_array(str(lv), shape=shape, chunks=lv_chunks, dtype=np.dtype(array.dtype),
                                     fill_value=0, chunk_key_encoding={"name": "v2", "separator": "/"})
+            lv_ranges = np.empty(tuple(-(-n // c) for n, c in zip(shape, lv_chunks)) + (2,), dtype=np.float64)
             for where in _blocks(shape, lv_chunks):
                 if lv == 0:
                     block = np.asarray(array[where])
@@ -197,11 +199,14 @@ def convert(
                     src = tuple(slice(2 * s.start, min(2 * s.stop, n)) for s, n in zip(where, finer.shape))
                     block = reduce(np.asarray(finer[src]))
                 out[where] = block
+                lv_ranges[tuple(s.start // c for s, c in zip(where, lv_chunks))] = _value_range(block)
                 done += 1
                 if progress is not None:
                     progress(done, total)
             written.append(out)
+            ranges.append(lv_ranges)
         _write_metadata(root, shapes, spacing, origin, name, labels)
+        _write_brick_ranges(root, ranges)
         if path.exists():  # overwrite: the old store goes only now that the new one is whole
             old = path.with_name(f".{path.name}.{secrets.token_hex(4)}.old")
             os.replace(path, old)
@@ -212,6 +217,28 @@ def convert(
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return path
+
+
+def _value_range(block: np.ndarray) -> Tuple[float, float]:
+    """(min, max) of a block; NaN for both where a value is not finite (no bound then)."""
+    lo, hi = float(block.min()), float(block.max())
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        return (np.nan, np.nan)
+    return (lo, hi)
+
+
+def _write_brick_ranges(root: Any, ranges: List[np.ndarray]) -> None:
+    """Each level's chunk (min, max) as a small array ``voxray/brick_ranges/<level>`` (bricks
+    along z, y, x, 2), named by the group attribute ``voxray.brick_ranges`` (level path -> array
+    path): a frame then leaves unread the bricks its colouring shows nothing of. An array, not
+    the attribute itself, because a large level has millions of bricks."""
+    group = root.create_group("voxray").create_group("brick_ranges")
+    table = {}
+    for lv, r in enumerate(ranges):
+        arr = group.create_array(str(lv), shape=r.shape, chunks=r.shape, dtype=np.float64, fill_value=np.nan)
+        arr[...] = r
+        table[str(lv)] = f"voxray/brick_ranges/{lv}"
+    root.attrs["voxray"] = {"version": 1, "brick_ranges": table}
 
 
 def _write_metadata(root: Any, shapes: List[Tuple[int, ...]], spacing: Tuple[float, float, float],

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import sys
 from dataclasses import dataclass
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
@@ -84,8 +85,23 @@ def materialize(array: Any, what: str = "the array") -> np.ndarray:
 
     out = np.empty(array.shape, dtype=array.dtype)
     with _network_errors(what):
-        da.store(array, out, lock=False)
+        da.store(array, out, lock=False, **dask_scheduler())
     return out
+
+
+def dask_scheduler() -> Dict[str, Any]:
+    """The ``scheduler=`` keyword for a Dask computation of bricks: Dask's own choice when a
+    distributed client may be active (``distributed`` imported) or a scheduler is configured,
+    else the threaded scheduler given as a function. Dask looks for a distributed client by
+    importing ``distributed`` whenever no function is given, which costs more than reading the
+    few bricks of a coarse first frame."""
+    import dask
+
+    if "distributed" in sys.modules or dask.config.get("scheduler", None) is not None:
+        return {}
+    import dask.threaded
+
+    return {"scheduler": dask.threaded.get}
 
 
 def _check_fits(nbytes: int, what: str) -> None:
@@ -183,7 +199,8 @@ class Multiscale:
                  channels: Sequence[str], channel_colors: Sequence[Optional[Tuple[float, float, float]]],
                  channel_windows: Sequence[Optional[Tuple[float, float]]], time: Optional[int],
                  channel: Union[int, str, None], level: Optional[int], memory_limit: int, lod_bias: float = 0.0,
-                 labels: Optional[Dict[str, "Multiscale"]] = None, label_table: Any = None):
+                 labels: Optional[Dict[str, "Multiscale"]] = None, label_table: Any = None,
+                 brick_ranges: Optional[Sequence[Any]] = None):
         self.name = name
         self.source = source
         self.levels = tuple(levels)
@@ -200,6 +217,12 @@ class Multiscale:
             raise VoxrayError(f"lod_bias={lod_bias!r} must be a finite number (levels of 2x)")
         self._frames: Any = None  # outofcore.FrameVolumes, made by the first frame
         self._ranges: Dict[int, Tuple[float, float]] = {}
+        # Per level: where its bricks' (min, max) come from (an array read once), or None.
+        self._brick_range_sources: List[Any] = list(brick_ranges or [None] * len(self.levels))
+        if len(self._brick_range_sources) != len(self.levels):
+            raise VoxrayError(f"{source}: brick_ranges has {len(self._brick_range_sources)} entries for "
+                              f"{len(self.levels)} level(s); give one per level (None where unknown)")
+        self._brick_ranges: Dict[int, Optional[np.ndarray]] = {}
         self.last_frame: Optional[Dict[str, Any]] = None
         self.labels: Dict[str, Multiscale] = dict(labels or {})
         self.label_table = label_table
@@ -283,6 +306,41 @@ class Multiscale:
                               f"memory_limit={self.memory_limit} bytes; pick a coarser level or raise memory_limit")
         return chosen
 
+    def brick_ranges(self, level: int) -> Optional[np.ndarray]:
+        """The (min, max) of every brick (chunk) of ``level`` at the drawn time point, shape
+        ``(bricks along z, y, x, 2)``, float64, or None where the store does not say (written by
+        :func:`voxray.convert.convert`; given to :func:`from_pyramid`). Read once.
+
+        Examples
+        --------
+        >>> import dask.array as da, numpy as np
+        >>> ranges = np.array([[[[0, 0], [3, 9]]]])  # one brick along z and y, two along x
+        >>> ms = from_pyramid([da.zeros((4, 4, 8), dtype="uint8", chunks=4)], brick_ranges=[ranges])
+        >>> ms.brick_ranges(0)[0, 0, 1]
+        array([3., 9.])
+        """
+        n = self._level(level)
+        if n not in self._brick_ranges:
+            self._brick_ranges[n] = self._read_brick_ranges(n)
+        return self._brick_ranges[n]
+
+    def has_brick_ranges(self, level: int) -> bool:
+        """Whether the store gives ``level``'s brick ranges (nothing is read)."""
+        return self._brick_range_sources[self._level(level)] is not None
+
+    def _read_brick_ranges(self, n: int) -> Optional[np.ndarray]:
+        src = self._brick_range_sources[n]
+        if src is None:
+            return None
+        lv = self.levels[n]
+        counts = tuple(-(-size // c) for size, c in zip(lv.shape, lv.chunks))
+        with _network_errors(f"{self.source} level {n} brick ranges"):
+            ranges = np.asarray(src() if callable(src) else src[...], dtype=np.float64)
+        if ranges.shape != counts + (2,):
+            raise VoxrayError(f"{self.source} level {n}: brick_ranges has shape {ranges.shape}; the level's "
+                              f"{'x'.join(map(str, counts))} bricks (z, y, x) need {counts + (2,)} (min, max each)")
+        return ranges
+
     # -- voxels ------------------------------------------------------------
 
     def array(self, level: Optional[int] = None, *, channel: Union[int, str, None] = None) -> Any:
@@ -356,21 +414,28 @@ class Multiscale:
         ``omero`` window, else over the value range of the coarsest level (read once), so that the
         colours do not change with the bricks in view.
         """
-        from .outofcore import FrameVolumes, plan_frame
+        from .layer import Layer
+        from .outofcore import FrameVolumes, plan_frame, transparent_bricks
 
         channels = self._drawn_channels(None)
         plan = plan_frame(self, camera, width, height, lod_bias=self.lod_bias, channels=len(channels))
         if self._frames is None:
             self._frames = FrameVolumes(self)
         self._frames.last_reads = 0
+        self._frames.last_skipped = 0
         out = []
         for c in channels:
-            vol = self._frames.volume(plan, c)
-            out.append(self._layer(vol, c, len(channels), drawing, lambda c=c: self._value_range(c)))
+            # The colouring first: bricks it draws nothing of (by their value ranges) are not read.
+            fixed = lambda c=c: self._value_range(c)  # noqa: E731
+            kwargs = self._layer_kwargs(c, len(channels), drawing, fixed, fixed)
+            skip = transparent_bricks(self, plan, kwargs)
+            vol = self._frames.volume(plan, c, skip=skip)
+            out.append(Layer(vol, **kwargs))
         lv = self.levels[plan.level]
         self.last_frame = dict(level=plan.level, bricks=len(plan.bricks), bricks_total=math.prod(
             -(-n // c) for n, c in zip(lv.shape, lv.chunks)), bricks_read=self._frames.last_reads,
-            bytes_in_view=plan.nbytes * len(channels), cache_bytes=self._frames.cache.nbytes)
+            bricks_skipped=self._frames.last_skipped, bytes_in_view=plan.nbytes * len(channels),
+            cache_bytes=self._frames.cache.nbytes)
         # The frames of other levels are dropped: a level change keeps only the cache.
         self._frames.keep_level(plan.level)
         return out
@@ -401,6 +466,13 @@ class Multiscale:
         """The layer of channel ``c`` read into ``vol``; ``default_range()`` gives the colour range
         when the drawing keywords give none (None: the volume's range)."""
         from .layer import Layer
+
+        return Layer(vol, **self._layer_kwargs(c, nchannels, drawing, default_range, lambda: vol.range))
+
+    def _layer_kwargs(self, c: int, nchannels: int, drawing: Dict[str, Any],
+                      default_range: Callable[[], Optional[Tuple[float, float]]],
+                      volume_range: Callable[[], Tuple[float, float]]) -> Dict[str, Any]:
+        """The :class:`voxray.Layer` keywords of channel ``c`` (see :meth:`_layer`)."""
         from .transfer import ColorTF, OpacityTF
 
         kwargs = dict(drawing)
@@ -408,7 +480,7 @@ class Multiscale:
         if not colouring and self.label_table is not None:
             kwargs["labels"] = self.label_table
         elif not colouring and (nchannels > 1 or self._channel_colors[c] is not None):
-            lo, hi = self._channel_windows[c] or default_range() or vol.range
+            lo, hi = self._channel_windows[c] or default_range() or volume_range()
             if not hi > lo:
                 hi = lo + 1.0
             rgb = self._channel_colors[c] or (1.0, 1.0, 1.0)
@@ -419,7 +491,7 @@ class Multiscale:
             if fixed is not None:
                 lo, hi = fixed
                 kwargs["range"] = (lo, hi if hi > lo else lo + 1.0)
-        return Layer(vol, **kwargs)
+        return kwargs
 
     def __repr__(self) -> str:
         lv = self.levels[0]
@@ -572,10 +644,15 @@ def from_pyramid(
     level: Optional[int] = None,
     memory_limit: Union[int, str] = DEFAULT_MEMORY_LIMIT,
     lod_bias: float = 0.0,
+    brick_ranges: Optional[Sequence[Any]] = None,
 ) -> Multiscale:
     """A multiscale volume of in-memory Dask or Zarr arrays ``(z, y, x)``, finest first, each
     halving the one before (as :func:`voxray.convert.convert` writes them): level ``l`` has
     ``2**l * spacing`` and its first voxel at ``origin + (2**l - 1) / 2 * spacing``.
+
+    ``brick_ranges`` gives, per level, the (min, max) of each chunk (an array of shape ``(chunks
+    along z, y, x, 2)``, a function returning one, or None where unknown): bricks in view that
+    the colouring shows nothing of are then not read (:meth:`Multiscale.brick_ranges`).
 
     Examples
     --------
@@ -601,7 +678,7 @@ def from_pyramid(
     _check_levels(levels, axes, name)
     return Multiscale(name=name, source=name, levels=levels, axes=axes, channels=["0"], channel_colors=[None],
                       channel_windows=[None], time=None, channel=None, level=level, memory_limit=parse_bytes(memory_limit),
-                      lod_bias=lod_bias)
+                      lod_bias=lod_bias, brick_ranges=brick_ranges)
 
 
 def _plain_axes(ndim: int, source: str) -> List[Tuple[str, str, str]]:
@@ -776,7 +853,32 @@ def _multiscale(group: Any, ome: Mapping[str, Any], version: str, source: str, n
     title = ms.get("name")  # ome-zarr's writer names the root image "/"
     title = title if isinstance(title, str) and title.strip("/") else name
     return Multiscale(name=title, source=source, levels=levels, axes=axes, channels=names,
-                      channel_colors=colors, channel_windows=windows, labels=labels, label_table=label_table, **choices)
+                      channel_colors=colors, channel_windows=windows, labels=labels, label_table=label_table,
+                      brick_ranges=_stored_brick_ranges(group, datasets, axes, source), **choices)
+
+
+def _stored_brick_ranges(group: Any, datasets: Sequence[Any], axes: Sequence[Tuple[str, str, str]],
+                         source: str) -> Optional[List[Any]]:
+    """The brick ranges ``voxray convert`` wrote (attribute ``voxray.brick_ranges``: per dataset
+    path, the path of a ``(bricks along z, y, x, 2)`` array in the group), opened lazily; None
+    for other stores and for stores with time or channel axes (3-D ranges cannot bound those)."""
+    import zarr
+
+    info = dict(group.attrs).get("voxray")
+    table = info.get("brick_ranges") if isinstance(info, dict) else None
+    if not isinstance(table, dict) or len(axes) != 3:
+        return None
+    out: List[Any] = []
+    for d in datasets:
+        where = table.get(str(d.get("path", "")))
+        if not isinstance(where, str):
+            out.append(None)
+            continue
+        node = _zarr_node(group.store, source, _join(group.path, where))
+        if not isinstance(node, zarr.Array):
+            raise VoxrayError(f"{source}: voxray.brick_ranges names {where!r}, which is not an array")
+        out.append(node)
+    return out
 
 
 def _join(base: str, path: str) -> str:

@@ -24,7 +24,7 @@ import numpy as np
 
 from .errors import VoxrayError
 
-__all__ = ["BrickCache", "FramePlan", "plan_frame", "choose_level", "visible_bricks"]
+__all__ = ["BrickCache", "FramePlan", "plan_frame", "choose_level", "visible_bricks", "transparent_bricks"]
 
 #: Voxels around a brick that a ray inside the frustum may read for a sample outside it.
 APRON = 2
@@ -213,6 +213,70 @@ def plan_frame(ms: Any, camera: Any, width: int, height: int, *, level: Optional
     return FramePlan(level=chosen, bricks=bricks, nbytes=nbytes)
 
 
+def _neighbourhood_ranges(ranges: np.ndarray) -> np.ndarray:
+    """Per brick, the (min, max) over the brick and its 26 neighbours (those inside the level)."""
+    lo = np.pad(ranges[..., 0], 1, constant_values=np.inf)
+    hi = np.pad(ranges[..., 1], 1, constant_values=-np.inf)
+    out = np.empty_like(ranges)
+    out[..., 0], out[..., 1] = np.inf, -np.inf
+    nz, ny, nx = ranges.shape[:3]
+    for dz, dy, dx in itertools.product(range(3), repeat=3):
+        np.minimum(out[..., 0], lo[dz:dz + nz, dy:dy + ny, dx:dx + nx], out=out[..., 0])
+        np.maximum(out[..., 1], hi[dz:dz + nz, dy:dy + ny, dx:dx + nx], out=out[..., 1])
+    return out
+
+
+def transparent_bricks(ms: Any, plan: FramePlan, drawing: Dict[str, Any]) -> Dict[Brick, float]:
+    """The bricks in view that need not be read: per brick, the value to fill it with instead.
+
+    A brick is left unread when its store gives value ranges (``ms.brick_ranges``) and the
+    colouring gives no opacity to any value between the smallest and the largest of the brick
+    and its 26 neighbours (as the renderer's lookup table decides). Every sample that reads one
+    of its voxels, by trilinear interpolation or a gradient's differences, lies within two
+    voxels of it, so all the voxels it reads lie in those bricks: its value, the same blend of
+    values in that span with the brick's voxels or with the fill (the brick's own minimum),
+    draws nothing either way, and the image is the one with the brick read, bit for bit
+    (tested). Only ``blend="composite"`` is skipped so (the other modes read transparent values
+    too), with a colouring fixed before the voxels are read (``labels``, ``opacity`` or
+    ``range``), no mask, and bricks at least 4 voxels wide (so that two voxels from a brick lie
+    in its neighbours)."""
+    ranges = ms.brick_ranges(plan.level)
+    if ranges is None or drawing.get("blend", "composite") != "composite" or drawing.get("mask") is not None:
+        return {}
+    if all(drawing.get(k) is None for k in ("labels", "opacity", "range")):
+        return {}
+    lv = ms.levels[plan.level]
+    if any(c < 4 and c < n for c, n in zip(lv.chunks, lv.shape)):
+        return {}
+    frames = ms._frames
+    hull = frames.neighbourhoods.get(plan.level) if frames is not None else None
+    if hull is None:
+        hull = _neighbourhood_ranges(ranges)
+        if frames is not None:
+            frames.neighbourhoods[plan.level] = hull
+    wanted = [b for b in plan.bricks if np.isfinite(hull[b]).all()]
+    if not wanted:
+        return {}
+    from .layer import Layer
+    from .volume import Volume
+
+    # The colouring on a stand-in volume: the table is built from the colouring alone (and, for
+    # labels, the ids' span, which any_visible is given); the stand-in holds one of the table's
+    # ids, as a label layer's volume must.
+    keywords = {k: v for k, v in drawing.items() if k != "mask"}
+    fill = 0
+    if drawing.get("labels") is not None:
+        table = drawing["labels"]
+        info = np.iinfo(lv.dtype) if lv.dtype.kind in "iu" else None
+        ids = [i for i in table.labels() if i != table._background and (info is None or info.min <= i <= info.max)]
+        if not ids:
+            return {}
+        fill = ids[0]
+    probe = Layer(Volume(np.full((2, 2, 2), fill, dtype=lv.dtype)), **keywords)
+    visible = probe._layer.any_visible([tuple(hull[b]) for b in wanted])
+    return {b: float(ranges[b][0]) for b, seen in zip(wanted, visible) if not seen}
+
+
 def _brick_bytes(lv: Any, brick: Brick) -> int:
     n = 1
     for b, c, size in zip(brick, lv.chunks, lv.shape):
@@ -241,45 +305,64 @@ class FrameVolumes:
     def __init__(self, ms: Any):
         self.ms = ms
         self.cache = BrickCache(ms.memory_limit // 2)
-        self._frames: Dict[Tuple[int, int], Tuple[frozenset, Any]] = {}
+        # Per (level, channel): the bricks read into the frame's array, the bricks filled instead
+        # (brick -> fill value), the Volume.
+        self._frames: Dict[Tuple[int, int], Tuple[frozenset, Dict[Brick, float], Any]] = {}
+        self.neighbourhoods: Dict[int, np.ndarray] = {}  # per level: _neighbourhood_ranges
         self.last_reads = 0  # bricks read from the store by the last frame
+        self.last_skipped = 0  # bricks in view the last frame filled instead of reading
 
     def keep_level(self, level: int) -> None:
         """Moves the bricks of the frames of other levels into the cache and drops their arrays."""
         for key in [k for k in self._frames if k[0] != level]:
-            held, vol = self._frames.pop(key)
+            held, _, vol = self._frames.pop(key)
             lv = self.ms.levels[key[0]]
             for brick in held:
                 self.cache.put(key + (brick,), vol.stored_array[_brick_slices(lv, brick)].copy())
 
-    def volume(self, plan: FramePlan, channel: int) -> Any:
-        from .multiscale import _network_errors
+    def volume(self, plan: FramePlan, channel: int, *, skip: Optional[Dict[Brick, float]] = None) -> Any:
+        """The frame's Volume of one channel: the bricks in view read (from the last frame's
+        array, the cache, else the store), but those in ``skip`` (see
+        :func:`transparent_bricks`) that would need a read, which are filled with their value."""
+        from .multiscale import _network_errors, dask_scheduler
         from .volume import Volume
 
+        skip = skip or {}
         key = (plan.level, channel)
-        wanted = frozenset(plan.bricks)
         kept = self._frames.get(key)
-        if kept is not None and kept[0] == wanted:
-            return kept[1]
+        if kept is not None and set(kept[0]) | set(kept[1]) == set(plan.bricks) and \
+                all(skip.get(b) == v for b, v in kept[1].items()):
+            self.last_skipped += len(kept[1])
+            return kept[2]
         old = self._frames.pop(key, None)
-        held, previous = (old[0], old[1].stored_array) if old is not None else (frozenset(), None)
+        held, previous = (old[0], old[2].stored_array) if old is not None else (frozenset(), None)
         lv = self.ms.levels[plan.level]
         lazy = self.ms.array(plan.level, channel=channel)
         voxels = np.zeros(lv.shape, dtype=lv.dtype)
         missing = []
+        read = set()
+        filled: Dict[Brick, float] = {}
         for brick in plan.bricks:
             where = _brick_slices(lv, brick)
             if brick in held:
                 voxels[where] = previous[where]
+                read.add(brick)
                 continue
             cached = self.cache.take(key + (brick,))
-            if cached is None:
-                missing.append(where)
-            else:
+            if cached is not None:
                 voxels[where] = cached
-        for brick in held - wanted:  # out of view now: into the cache
+                read.add(brick)
+            elif brick in skip:
+                filled[brick] = skip[brick]
+                if skip[brick] != 0:
+                    voxels[where] = skip[brick]
+            else:
+                missing.append(where)
+                read.add(brick)
+        for brick in held - read:  # out of view now (or no longer needed): into the cache
             self.cache.put(key + (brick,), previous[_brick_slices(lv, brick)].copy())
         del old, previous
+        self.last_skipped += len(filled)
         if missing:
             import dask
 
@@ -288,7 +371,7 @@ class FrameVolumes:
                     part = missing[start:start + self.BATCH]
                     # One computation per batch: the store's reads (or the chunks' computations)
                     # run in parallel on dask's threads, not one round trip per brick.
-                    for where, block in zip(part, dask.compute(*[lazy[w] for w in part])):
+                    for where, block in zip(part, dask.compute(*[lazy[w] for w in part], **dask_scheduler())):
                         voxels[where] = block
             self.cache.misses += len(missing)
             self.last_reads += len(missing)
@@ -300,5 +383,5 @@ class FrameVolumes:
         _core.forget_gpu_volumes()
         name = self.ms.name if len(self.ms.channels) == 1 else f"{self.ms.name}:{self.ms.channels[channel]}"
         vol = Volume(voxels, spacing=lv.spacing, origin=lv.origin, name=name)
-        self._frames[key] = (wanted, vol)
+        self._frames[key] = (frozenset(read), filled, vol)
         return vol

@@ -67,6 +67,9 @@ def render(
     preview: int = 1,
     backend: str = "auto",
     cancel: Optional[CancelToken] = None,
+    cluster: Any = None,
+    lighting: Any = "headlight",
+    lights: Any = None,
     **drawing: Any,
 ) -> Image:
     """Ray-casts one volume or a scene of several on the CPU (no GPU, no OpenGL); returns the image.
@@ -126,10 +129,27 @@ def render(
     cancel : voxray.CancelToken, optional
         Another thread's ``cancel.cancel()`` stops this render, which then raises
         :class:`voxray.RenderCancelled`. Ctrl-C stops any render without one (KeyboardInterrupt).
+    lighting : str, dict or options object
+        The lighting model: ``"headlight"`` (the default, VTK's headlight), ``"shadows"`` (each
+        light of ``lights`` shadowed by the volume), ``"ao"`` (the headlight with ambient
+        occlusion) or ``"path"`` (path tracing); options as :class:`voxray.lighting.Shadows`,
+        :class:`voxray.lighting.AmbientOcclusion` or :class:`voxray.lighting.PathTracing`, or a
+        dict ``{"mode": ..., **options}``. Any model but the headlight shades every composite and
+        isosurface layer (with its ambient, diffuse and specular) and draws on the CPU. See
+        docs/lighting.md.
+    lights : voxray.Light, dict or list of them, optional
+        The scene's lights (world coordinates), for ``"shadows"`` (directional and point lights)
+        and ``"path"``.
     preview : int
         Progressive rendering: a factor ``n > 1`` renders ``n`` times fewer pixels per axis with
         ``n`` times longer steps and upsamples the result (about ``n**3`` times faster), for frames
         while the camera moves; 1 (the default) is full quality.
+    cluster : distributed.Client, optional
+        Render a chunked volume (a :func:`voxray.open` store, a Dask array, or a list of
+        :class:`voxray.distributed.Chunked` layers on one grid) across the cluster's workers,
+        sort-last: each worker reads its own bricks from the store and the partial images are
+        composited on the workers (:func:`voxray.distributed.render_on_cluster`,
+        docs/distributed.md).
 
     Returns
     -------
@@ -149,6 +169,21 @@ def render(
     >>> shift = [[1, 0, 0, 16], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]
     >>> img = voxray.render([vol, voxray.Layer(vol, cmap="magma", transform=shift)], size=(32, 32))
     """
+    if cluster is not None:
+        from .distributed import render_on_cluster
+
+        if backend not in ("auto", "cpu"):
+            raise VoxrayError(f"backend={backend!r}: a distributed render's partials render on the CPU engine")
+        if cancel is not None:
+            raise VoxrayError("cancel= does not reach a distributed render; cancel its Dask futures instead")
+        if lighting != "headlight" or lights:
+            raise VoxrayError(f"lighting={lighting!r}: a distributed render draws the headlight only (its "
+                              "partials cannot see each other's shadows)")
+        return render_on_cluster(
+            volume, cluster, camera=camera, azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly,
+            parallel=parallel, size=size, background=background, threads=1 if threads is None else threads,
+            sample_distance=sample_distance, clip_planes=clip_planes, world_crop=world_crop, preview=preview,
+            empty_space_skipping=empty_space_skipping, simd=simd, overlap=overlap, **drawing)
     if isinstance(volume, Scene):
         # The scene's own view, with the orbit keywords applied on top and size/background only
         # when given.
@@ -195,4 +230,5 @@ def render(
         parallel=parallel, size=(512, 512) if size is None else size, background=background, threads=threads,
         empty_space_skipping=empty_space_skipping, simd=simd, overlap=overlap, world_crop=world_crop,
         sample_distance=sample_distance, clip_planes=clip_planes, preview=preview, backend=backend, cancel=cancel,
+        lighting=lighting, lights=lights,
     )

@@ -41,6 +41,8 @@ TOP_KEYS = {
     "crop": "world box [x0, x1, y0, y1, z0, z1] for every volume",
     "description": "free text",
     "backend": '"auto" (default: a hardware GPU, else the CPU), "cpu", "gpu" or "gpu-software"',
+    "lighting": '"headlight" (default), "shadows", "ao", "path", or {"mode": ..., options} (docs/lighting.md)',
+    "lights": 'list of lights: {"kind": "directional", "direction": [x, y, z]} or "point" with "position", ...',
 }
 VOLUME_KEYS = {
     "path": "image file or DICOM folder, relative to the scene file",
@@ -171,6 +173,8 @@ class Scene:
         clip_planes: Sequence[Any] = (),
         world_crop: Any = None,
         backend: str = "auto",
+        lighting: Any = "headlight",
+        lights: Any = None,
     ):
         if isinstance(layers, (Layer, Volume)):
             layers = [layers]
@@ -192,6 +196,14 @@ class Scene:
         if backend not in BACKENDS:
             raise SceneError(f"backend={backend!r}; choose one of {', '.join(BACKENDS)}")
         self.backend = backend
+        from .lighting import parse_lighting, parse_lights
+
+        try:
+            parse_lighting(lighting)
+            self.lights = parse_lights(lights)
+        except VoxrayError as exc:
+            raise SceneError(str(exc)) from None
+        self.lighting = lighting
         # The dict this scene was read from, kept for saving it back (see Scene.to_dict).
         self._spec: Optional[Dict[str, Any]] = None
         self._base: Optional[Path] = None
@@ -224,7 +236,8 @@ class Scene:
             background=self.background if isinstance(background, str) and background == "scene" else background,
             threads=threads, empty_space_skipping=empty_space_skipping, simd=simd, overlap=self.overlap,
             world_crop=self.world_crop, sample_distance=self.sample_distance, clip_planes=self.clip_planes,
-            preview=preview, backend=backend or self.backend, cancel=cancel, **view,
+            preview=preview, backend=backend or self.backend, cancel=cancel, lighting=self.lighting,
+            lights=self.lights, **view,
         )
 
     @property
@@ -441,6 +454,9 @@ class _SceneReader:
             if any(box[2 * a] > box[2 * a + 1] for a in range(3)):
                 raise self.fail("crop", f"{spec['crop']!r} must be [x0, x1, y0, y1, z0, z1] with each min <= max")
             kwargs["world_crop"] = box
+        for key in ("lighting", "lights"):
+            if key in spec:
+                kwargs[key] = spec[key]
         if "backend" in spec:
             if spec["backend"] not in BACKENDS:
                 raise self.fail("backend", f"{spec['backend']!r}; choose one of {', '.join(BACKENDS)}")

@@ -9,7 +9,7 @@ use std::time::Duration;
 use numpy::{PyArray3, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyTypeError};
 use pyo3::prelude::*;
-use pyo3::types::PyType;
+use pyo3::types::{PyDict, PyType};
 
 use voxray_core::render::Cancel;
 use voxray_core::skip::SkipCache;
@@ -22,6 +22,8 @@ use voxray_core::{
 use voxray_gpu::AdapterChoice;
 
 mod gpu;
+mod light;
+mod path;
 use gpu::{gpu_name, with_gpu, GpuMissing};
 
 /// Maps a core error to `voxray.errors.VoxrayError` (a ValueError): the one place errors cross.
@@ -471,70 +473,52 @@ impl Layer {
     fn world_spacing(&self) -> [f64; 3] {
         self.grid.world_spacing()
     }
+
+    /// Per `(lo, hi)` range of stored values: whether any value in it has a non-zero opacity under
+    /// this layer's colouring, as the renderer's lookup table decides (with the entry next to a
+    /// range that linear interpolation between entries reads). A brick whose neighbourhood
+    /// answers false draws nothing, so voxray.outofcore need not read it.
+    fn any_visible(&self, py: Python<'_>, ranges: Vec<(f64, f64)>) -> PyResult<Vec<bool>> {
+        if ranges.is_empty() {
+            return Ok(Vec::new());
+        }
+        let rescale = self.volume.get().rescale;
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &(a, b) in &ranges {
+            for v in [rescale.value(a), rescale.value(b)] {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+        // A label table is dense over the data range: the ranges' hull gives every id its entry.
+        let spec = voxray_core::plan::TableSpec {
+            classifier: self.property.classifier.clone(),
+            data_range: (lo, hi),
+            rescale,
+            step_over_unit: 1.0,
+        };
+        let lut = spec.build().map_err(|e| to_py_err(py, e))?;
+        Ok(ranges.iter().map(|&(a, b)| lut.any_visible(a.min(b) as f32, a.max(b) as f32)).collect())
+    }
 }
 
-/// Renders a scene of layers with one engine ("cpu", or a GPU adapter: "gpu" any, hardware first;
-/// "gpu-software"; "gpu-hardware"); returns premultiplied RGBA float32 of shape (height, width, 4),
-/// rows from the top, and the engine used. One layer is the single-volume renderer. A GPU engine
-/// with no such adapter raises `NoAdapterError`: which engine to try instead is the caller's call.
-#[pyfunction]
-#[pyo3(signature = (
-    layers, *, width, height, camera, overlap="mix", sample_distance=None, step_factor=1.0, clip_planes=Vec::new(),
-    world_crop=None, threads=None, empty_space_skipping=true, simd=true, engine="cpu", cancel=None
-))]
-#[allow(clippy::too_many_arguments)]
-fn render_scene<'py>(
-    py: Python<'py>,
-    layers: Vec<PyRef<'py, Layer>>,
-    width: usize,
-    height: usize,
-    camera: PyRef<'py, Camera>,
-    overlap: &str,
-    sample_distance: Option<f64>,
-    step_factor: f64,
-    clip_planes: Vec<[f64; 6]>,
-    world_crop: Option<[f64; 6]>,
-    threads: Option<usize>,
-    empty_space_skipping: bool,
-    simd: bool,
-    engine: &str,
-    cancel: Option<PyRef<'py, CancelToken>>,
-) -> PyResult<(Bound<'py, PyArray3<f32>>, String)> {
-    let err = |e| to_py_err(py, e);
-    let adapter = parse_enum(
-        py,
-        "engine",
-        engine,
-        &[
-            ("cpu", None),
-            ("gpu", Some(AdapterChoice::Any)),
-            ("gpu-software", Some(AdapterChoice::Software)),
-            ("gpu-hardware", Some(AdapterChoice::Hardware)),
-        ],
-    )?;
-    let settings = RenderSettings {
-        width,
-        height,
-        camera: camera.inner.clone(),
-        clip_planes: planes(&clip_planes),
-        crop: None,
-        sample_distance,
-        step_factor,
-        empty_space_skipping,
-        simd,
-    };
-    let options = SceneOptions {
-        overlap: parse_enum(py, "overlap", overlap, &[("mix", Overlap::Mix), ("over", Overlap::Over)])?,
-        world_crop,
-    };
-    let volumes: Vec<&Volume> = layers.iter().map(|l| l.volume.get()).collect();
-    let borrowed: Vec<Borrowed<'py>> =
-        volumes.iter().map(|v| Borrowed::new(v.array.bind(py), v.dtype)).collect::<PyResult<_>>()?;
+/// The voxels of `layers`' volumes, borrowed from numpy for one render.
+fn borrow_voxels<'py>(py: Python<'py>, layers: &[PyRef<'py, Layer>]) -> PyResult<Vec<Borrowed<'py>>> {
+    layers.iter().map(|l| l.volume.get()).map(|v| Borrowed::new(v.array.bind(py), v.dtype)).collect()
+}
+
+/// The core's layers over `borrowed` (from [`borrow_voxels`] of the same `layers`).
+fn core_layers<'b>(
+    py: Python<'_>,
+    layers: &'b [PyRef<'_, Layer>],
+    borrowed: &'b [Borrowed<'_>],
+) -> PyResult<Vec<voxray_core::Layer<'b>>> {
     let mut core_layers = Vec::with_capacity(layers.len());
-    for ((layer, volume), voxels) in layers.iter().zip(&volumes).zip(&borrowed) {
+    for (layer, voxels) in layers.iter().zip(borrowed) {
+        let volume = layer.volume.get();
         let core_volume = voxray_core::Volume::with_range(layer.grid.clone(), voxels.slice()?, volume.range)
             .and_then(|v| v.with_rescale(volume.rescale))
-            .map_err(err)?;
+            .map_err(|e| to_py_err(py, e))?;
         core_layers.push(voxray_core::Layer {
             volume: core_volume,
             property: layer.property.clone(),
@@ -546,25 +530,12 @@ fn render_scene<'py>(
             skip: Some(&volume.skip),
         });
     }
-    type Rendered = (Vec<[f32; 4]>, usize, usize, String);
-    let token: Arc<Cancel> = cancel.map(|c| c.inner.clone()).unwrap_or_default();
-    let (layers_ref, settings_ref, options_ref, token_ref) = (&core_layers, &settings, &options, &*token);
-    let render = move || {
-        no_panic(|| -> voxray_core::Result<std::result::Result<Rendered, String>> {
-            let Some(choice) = adapter else {
-                let image = voxray_cpu::render_scene_cancellable(layers_ref, settings_ref, options_ref, threads, token_ref)?;
-                return Ok(Ok((image.rgba, image.width, image.height, "cpu".to_string())));
-            };
-            match with_gpu(choice, |gpu| gpu.render_scene_cancellable(layers_ref, settings_ref, options_ref, token_ref)) {
-                Ok(result) => {
-                    let image = result?;
-                    Ok(Ok((image.rgba, image.width, image.height, format!("gpu: {}", gpu_name(choice)))))
-                }
-                Err(GpuMissing::NoAdapter(why)) => Ok(Err(why)),
-                Err(GpuMissing::CannotOpen(e)) => Err(e),
-            }
-        })
-    };
+    Ok(core_layers)
+}
+
+/// Runs `render` with the GIL released, cancelling `token` when a Python signal handler raises
+/// (that exception is then what the caller gets).
+fn run_interruptible<T: Send>(py: Python<'_>, token: &Arc<Cancel>, render: impl FnOnce() -> PyResult<T> + Send) -> PyResult<T> {
     let (rendered, interrupted) = py.detach(|| {
         std::thread::scope(|s| {
             // Python runs signal handlers on the main thread between bytecodes, so a frame rendered
@@ -596,7 +567,92 @@ fn render_scene<'py>(
     if let Some(e) = interrupted {
         return Err(e);
     }
-    let rendered = rendered?.map_err(err)?;
+    rendered
+}
+
+/// Renders a scene of layers with one engine ("cpu", or a GPU adapter: "gpu" any, hardware first;
+/// "gpu-software"; "gpu-hardware"); returns premultiplied RGBA float32 of shape (height, width, 4),
+/// rows from the top, and the engine used. One layer is the single-volume renderer. A GPU engine
+/// with no such adapter raises `NoAdapterError`: which engine to try instead is the caller's call.
+#[pyfunction]
+#[pyo3(signature = (
+    layers, *, width, height, camera, overlap="mix", sample_distance=None, step_factor=1.0, clip_planes=Vec::new(),
+    world_crop=None, threads=None, empty_space_skipping=true, simd=true, engine="cpu", cancel=None,
+    lighting="headlight", lighting_options=None, lights=Vec::new()
+))]
+#[allow(clippy::too_many_arguments)]
+fn render_scene<'py>(
+    py: Python<'py>,
+    layers: Vec<PyRef<'py, Layer>>,
+    width: usize,
+    height: usize,
+    camera: PyRef<'py, Camera>,
+    overlap: &str,
+    sample_distance: Option<f64>,
+    step_factor: f64,
+    clip_planes: Vec<[f64; 6]>,
+    world_crop: Option<[f64; 6]>,
+    threads: Option<usize>,
+    empty_space_skipping: bool,
+    simd: bool,
+    engine: &str,
+    cancel: Option<PyRef<'py, CancelToken>>,
+    lighting: &str,
+    lighting_options: Option<Bound<'py, PyDict>>,
+    lights: Vec<light::LightTuple<'py>>,
+) -> PyResult<(Bound<'py, PyArray3<f32>>, String)> {
+    let err = |e| to_py_err(py, e);
+    let adapter = parse_enum(
+        py,
+        "engine",
+        engine,
+        &[
+            ("cpu", None),
+            ("gpu", Some(AdapterChoice::Any)),
+            ("gpu-software", Some(AdapterChoice::Software)),
+            ("gpu-hardware", Some(AdapterChoice::Hardware)),
+        ],
+    )?;
+    let settings = RenderSettings {
+        width,
+        height,
+        camera: camera.inner.clone(),
+        clip_planes: planes(&clip_planes),
+        crop: None,
+        sample_distance,
+        step_factor,
+        empty_space_skipping,
+        simd,
+        lighting: light::lighting(py, lighting, lighting_options.as_ref())?,
+        lights: light::lights(py, lights)?,
+    };
+    let options = SceneOptions {
+        overlap: parse_enum(py, "overlap", overlap, &[("mix", Overlap::Mix), ("over", Overlap::Over)])?,
+        world_crop,
+    };
+    let borrowed = borrow_voxels(py, &layers)?;
+    let core_layers = core_layers(py, &layers, &borrowed)?;
+    type Rendered = (Vec<[f32; 4]>, usize, usize, String);
+    let token: Arc<Cancel> = cancel.map(|c| c.inner.clone()).unwrap_or_default();
+    let (layers_ref, settings_ref, options_ref, token_ref) = (&core_layers, &settings, &options, &*token);
+    let render = move || {
+        no_panic(|| -> voxray_core::Result<std::result::Result<Rendered, String>> {
+            let Some(choice) = adapter else {
+                let image = voxray_cpu::render_scene_cancellable(layers_ref, settings_ref, options_ref, threads, token_ref)?;
+                return Ok(Ok((image.rgba, image.width, image.height, "cpu".to_string())));
+            };
+            light::gpu_draws(&settings_ref.lighting)?;
+            match with_gpu(choice, |gpu| gpu.render_scene_cancellable(layers_ref, settings_ref, options_ref, token_ref)) {
+                Ok(result) => {
+                    let image = result?;
+                    Ok(Ok((image.rgba, image.width, image.height, format!("gpu: {}", gpu_name(choice)))))
+                }
+                Err(GpuMissing::NoAdapter(why)) => Ok(Err(why)),
+                Err(GpuMissing::CannotOpen(e)) => Err(e),
+            }
+        })
+    };
+    let rendered = run_interruptible(py, &token, render)?.map_err(err)?;
     let (rgba, width, height, used) = rendered.map_err(NoAdapterError::new_err)?;
     // The same allocation as f32s (same alignment, same bytes): numpy takes it over, no copy.
     let flat: Vec<f32> = bytemuck::allocation::cast_vec(rgba);
@@ -643,6 +699,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Layer>()?;
     m.add_class::<CancelToken>()?;
     m.add_function(wrap_pyfunction!(render_scene, m)?)?;
+    m.add_function(wrap_pyfunction!(path::path_pass, m)?)?;
+    m.add_function(wrap_pyfunction!(path::path_tone_map, m)?)?;
     m.add_function(wrap_pyfunction!(gpu::gpu_adapters, m)?)?;
     m.add_function(wrap_pyfunction!(gpu::forget_gpu_volumes, m)?)?;
     m.add_function(wrap_pyfunction!(gpu::gpu_testing, m)?)?;

@@ -1,0 +1,139 @@
+//! Bindings of the path tracer: one pass of samples per call (the Python `PathTracer` adds the
+//! passes up), the lights taken from `voxray.Light` objects, and the tone map.
+
+use std::sync::Arc;
+
+use numpy::{PyArray3, PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+
+use voxray_core::path::tone_map as core_tone_map;
+use voxray_core::render::Cancel;
+use voxray_core::{EnvironmentMap, Light, Lighting, PathSettings, RenderSettings, SceneOptions, ToneMap};
+
+use crate::{borrow_voxels, core_layers, no_panic, parse_enum, planes, run_interruptible, to_py_err, Camera, CancelToken, Layer};
+
+fn tone_curve(py: Python<'_>, name: &str) -> PyResult<ToneMap> {
+    parse_enum(py, "tone_map", name, &[("filmic", ToneMap::Filmic), ("linear", ToneMap::Linear)])
+}
+
+/// A `voxray.Light` (read by its attributes: kind, color, intensity, direction, position, u, v,
+/// image) as the core's light.
+fn light(light: &Bound<'_, PyAny>) -> PyResult<Light> {
+    let kind: String = light.getattr("kind")?.extract()?;
+    let color = || -> PyResult<[f32; 3]> { light.getattr("color")?.extract() };
+    let intensity: f32 = light.getattr("intensity")?.extract()?;
+    let vec = |name: &str| -> PyResult<[f64; 3]> { light.getattr(name)?.extract() };
+    Ok(match kind.as_str() {
+        "directional" => Light::Directional { direction_world: vec("direction")?, color: color()?, intensity },
+        "point" => Light::Point { position_world: vec("position")?, color: color()?, intensity },
+        "area" => {
+            Light::Area { position_world: vec("position")?, u_world: vec("u")?, v_world: vec("v")?, color: color()?, intensity }
+        }
+        "environment" => {
+            let image: PyReadonlyArray3<'_, f32> = light.getattr("image")?.extract()?;
+            let shape = image.shape();
+            if shape[2] != 3 {
+                return Err(PyTypeError::new_err(format!("an environment image has shape (h, w, 3), not {shape:?}")));
+            }
+            let texels =
+                image.as_array().as_standard_layout().as_slice().unwrap_or(&[]).chunks(3).map(|t| [t[0], t[1], t[2]]).collect();
+            Light::Environment { map: Arc::new(EnvironmentMap { width: shape[1], height: shape[0], texels }), intensity }
+        }
+        other => {
+            return Err(PyTypeError::new_err(format!("light kind {other:?} is not directional, point, area or environment")))
+        }
+    })
+}
+
+/// Path traces samples `first_sample .. first_sample + spp` of every pixel of a scene on the CPU
+/// and returns their linear mean, premultiplied RGBA float64 of shape (height, width, 4).
+#[pyfunction]
+#[pyo3(signature = (
+    layers, *, width, height, camera, lights, spp, first_sample=0, seed=0, max_bounces=4, anisotropy=0.0,
+    gradient_blend=0.5, aperture=0.0, focus_distance=None, overlap="mix", clip_planes=Vec::new(), world_crop=None,
+    threads=None, cancel=None
+))]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn path_pass<'py>(
+    py: Python<'py>,
+    layers: Vec<PyRef<'py, Layer>>,
+    width: usize,
+    height: usize,
+    camera: PyRef<'py, Camera>,
+    lights: Vec<Bound<'py, PyAny>>,
+    spp: u32,
+    first_sample: u32,
+    seed: u64,
+    max_bounces: u32,
+    anisotropy: f32,
+    gradient_blend: f32,
+    aperture: f64,
+    focus_distance: Option<f64>,
+    overlap: &str,
+    clip_planes: Vec<[f64; 6]>,
+    world_crop: Option<[f64; 6]>,
+    threads: Option<usize>,
+    cancel: Option<PyRef<'py, CancelToken>>,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    let err = |e| to_py_err(py, e);
+    let path = PathSettings {
+        spp,
+        seed,
+        max_bounces,
+        g: anisotropy,
+        gradient_blend,
+        aperture,
+        focus_distance,
+        ..PathSettings::default()
+    };
+    let settings = RenderSettings {
+        clip_planes: planes(&clip_planes),
+        lighting: Lighting::Path(path),
+        lights: lights.iter().map(light).collect::<PyResult<_>>()?,
+        ..RenderSettings::new(width, height, camera.inner.clone())
+    };
+    let options = SceneOptions {
+        overlap: parse_enum(py, "overlap", overlap, &[("mix", voxray_core::Overlap::Mix), ("over", voxray_core::Overlap::Over)])?,
+        world_crop,
+    };
+    let borrowed = borrow_voxels(py, &layers)?;
+    let core_layers = core_layers(py, &layers, &borrowed)?;
+    let token: Arc<Cancel> = cancel.map(|c| c.inner.clone()).unwrap_or_default();
+    let (layers_ref, settings_ref, options_ref, token_ref) = (&core_layers, &settings, &options, &*token);
+    let render = move || {
+        no_panic(|| -> voxray_core::Result<Vec<[f64; 4]>> {
+            let mut p = voxray_cpu::path::Progressive::starting_at(layers_ref, settings_ref, options_ref, first_sample)?;
+            p.pass(spp, threads, token_ref)?;
+            Ok(p.mean())
+        })
+    };
+    let mean = run_interruptible(py, &token, render)?.map_err(err)?;
+    let flat: Vec<f64> = mean.into_iter().flatten().collect();
+    numpy::PyArray1::from_vec(py, flat).reshape([height, width, 4])
+}
+
+/// The exposure (stops) and tone curve ("filmic" or "linear") applied to a linear premultiplied
+/// RGBA mean of shape (height, width, 4): display values, float32.
+#[pyfunction]
+#[pyo3(signature = (mean, *, exposure=0.0, tone_map="filmic"))]
+pub(crate) fn path_tone_map<'py>(
+    py: Python<'py>,
+    mean: PyReadonlyArray3<'py, f64>,
+    exposure: f64,
+    tone_map: &str,
+) -> PyResult<Bound<'py, PyArray3<f32>>> {
+    let curve = tone_curve(py, tone_map)?;
+    let shape = mean.shape().to_vec();
+    if shape[2] != 4 {
+        return Err(PyTypeError::new_err(format!("the mean has shape (h, w, 4), not {shape:?}")));
+    }
+    let a = mean.as_array();
+    let mut out = Vec::with_capacity(shape[0] * shape[1] * 4);
+    for row in a.outer_iter() {
+        for px in row.outer_iter() {
+            out.extend(core_tone_map([px[0], px[1], px[2], px[3]], exposure, curve));
+        }
+    }
+    numpy::PyArray1::from_vec(py, out).reshape([shape[0], shape[1], 4])
+}
