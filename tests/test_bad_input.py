@@ -434,8 +434,15 @@ def test_concurrent_renders_give_identical_images(heavy):
 
 def test_render_releases_the_gil(heavy):
     vol, kw = heavy
-    # A render long enough (well over 0.05 s even on a fast machine) to watch this thread tick.
+    # A render long enough to watch this thread tick: the step shrinks until one render takes
+    # 0.2 s on this machine (a fixed size was too quick on a fast one).
     kw = dict(kw, size=(320, 256), sample_distance=0.1)
+    for _ in range(6):
+        t0 = time.perf_counter()
+        render(vol, **kw)
+        if time.perf_counter() - t0 > 0.2:
+            break
+        kw["sample_distance"] /= 2
     span = {}
 
     def work():

@@ -156,3 +156,39 @@ mod tests {
         assert!((v[0] - 1.0).abs() < 1e-12 && v[1].abs() < 1e-12 && v[2].abs() < 1e-12);
     }
 }
+
+/// `1 / d`, computed once per ray for the slab tests and the block walk (divisions are slow).
+#[inline(always)]
+pub(crate) fn inverse(d: f64) -> f64 {
+    1.0 / d
+}
+
+/// Ray/box intersection (slab method): the `t` interval where `o + t·d` lies in `[lo, hi]`
+/// (`inv_d = 1 / d` per axis).
+#[inline(always)]
+pub(crate) fn slab(o: [f64; 3], d: [f64; 3], inv_d: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> Option<(f64, f64)> {
+    let mut t0 = f64::NEG_INFINITY;
+    let mut t1 = f64::INFINITY;
+    for a in 0..3 {
+        if d[a].abs() < 1e-300 {
+            // Parallel to this pair of faces: inside or never. A small tolerance keeps rays that
+            // run exactly along a face (a flat, one-voxel-thick volume).
+            if o[a] < lo[a] - 1e-9 || o[a] > hi[a] + 1e-9 {
+                return None;
+            }
+            continue;
+        }
+        let inv = inv_d[a];
+        let (mut ta, mut tb) = ((lo[a] - o[a]) * inv, (hi[a] - o[a]) * inv);
+        if ta > tb {
+            std::mem::swap(&mut ta, &mut tb);
+        }
+        t0 = t0.max(ta);
+        t1 = t1.min(tb);
+    }
+    if t1 < t0.max(0.0) {
+        None
+    } else {
+        Some((t0, t1))
+    }
+}

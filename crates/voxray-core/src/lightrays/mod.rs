@@ -11,10 +11,9 @@
 
 use crate::error::Result;
 use crate::light::{AoSettings, Light, Lighting, ShadowSettings};
-use crate::math::{self, Mat4, Vec3};
+use crate::math::{self, inverse, slab, Mat4, Vec3};
 use crate::plan::{in_layer, LayerPlan, ScenePlan};
 use crate::property::{Interpolation, Layer, RenderSettings, VolumeProperty};
-use crate::render::ray::{inverse, slab};
 use crate::sample::Sampler;
 use crate::skip::{MinMaxGrid, Visibility};
 use crate::transfer::{Classifier, ScalarLut};

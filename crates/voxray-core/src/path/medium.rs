@@ -15,10 +15,9 @@
 //! transparent has majorant 0, and free-path sampling crosses it at the cost of one DDA step.
 
 use crate::error::Result;
-use crate::math::{self, Mat4, Vec3};
+use crate::math::{self, inverse, slab, Mat4, Vec3};
 use crate::plan::LayerPlan;
 use crate::property::{Interpolation, Layer, RenderSettings};
-use crate::render::ray::{inverse, slab};
 use crate::sample::labels::label_weights;
 use crate::sample::{trilinear_gradient, Sampler};
 use crate::skip::MinMaxGrid;

@@ -1,7 +1,7 @@
 //! Ray geometry in index space: a ray's entry into the volume box, its clipped span
-//! ([`Span`]), and the slab test.
+//! ([`Span`]); the slab test is [`math::slab`].
 
-use crate::math::{self, Vec3};
+use crate::math::{self, inverse, slab, Vec3};
 use crate::render::RayCaster;
 use crate::voxel::Voxel;
 
@@ -60,7 +60,7 @@ impl<T: Voxel> RayCaster<'_, T> {
 pub(crate) struct Entry {
     pub(crate) oi: [f64; 3],
     pub(crate) di: [f64; 3],
-    /// `1 / di` per axis (see [`inverse`]).
+    /// `1 / di` per axis (see [`math::inverse`]).
     pub(crate) inv_di: [f64; 3],
     pub(crate) t0: f64,
     pub(crate) t1: f64,
@@ -72,45 +72,9 @@ pub(crate) struct Entry {
 pub(crate) struct Span {
     pub(crate) oi: [f64; 3],
     pub(crate) di: [f64; 3],
-    /// `1 / di` per axis (see [`inverse`]).
+    /// `1 / di` per axis (see [`math::inverse`]).
     pub(crate) inv_di: [f64; 3],
     pub(crate) anchor: f64,
     pub(crate) ta: f64,
     pub(crate) tb: f64,
-}
-
-/// `1 / d`, computed once per ray for the slab tests and the block walk (divisions are slow).
-#[inline(always)]
-pub(crate) fn inverse(d: f64) -> f64 {
-    1.0 / d
-}
-
-/// Ray/box intersection (slab method): the `t` interval where `o + t·d` lies in `[lo, hi]`
-/// (`inv_d = 1 / d` per axis).
-#[inline(always)]
-pub(crate) fn slab(o: [f64; 3], d: [f64; 3], inv_d: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> Option<(f64, f64)> {
-    let mut t0 = f64::NEG_INFINITY;
-    let mut t1 = f64::INFINITY;
-    for a in 0..3 {
-        if d[a].abs() < 1e-300 {
-            // Parallel to this pair of faces: inside or never. A small tolerance keeps rays that
-            // run exactly along a face (a flat, one-voxel-thick volume).
-            if o[a] < lo[a] - 1e-9 || o[a] > hi[a] + 1e-9 {
-                return None;
-            }
-            continue;
-        }
-        let inv = inv_d[a];
-        let (mut ta, mut tb) = ((lo[a] - o[a]) * inv, (hi[a] - o[a]) * inv);
-        if ta > tb {
-            std::mem::swap(&mut ta, &mut tb);
-        }
-        t0 = t0.max(ta);
-        t1 = t1.min(tb);
-    }
-    if t1 < t0.max(0.0) {
-        None
-    } else {
-        Some((t0, t1))
-    }
 }

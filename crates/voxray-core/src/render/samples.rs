@@ -1,7 +1,8 @@
 //! The samples of a ray: its sample grid ([`SampleGrid`]), the march over it, and the runs of
 //! samples that empty-space skipping leaves (cursors over the block walk).
 
-use crate::render::ray::{slab, Span};
+use crate::math::slab;
+use crate::render::ray::Span;
 use crate::render::{RayCaster, Skip};
 use crate::skip::cell_bounds::{NEAR_MAX_STEP, SEGMENT};
 use crate::skip::BlockWalk;
