@@ -8,7 +8,7 @@ import {
   rotationAbout, scale, sub, tidy4, translation4,
 } from "./math";
 import { TFEditor } from "./tfeditor";
-import type { CameraSpec, Frame, Loaded, SceneSpec, SessionInfo, Transport, VolumeSpec } from "./types";
+import type { CameraSpec, Frame, Loaded, MultiscaleFrame, SceneSpec, SessionInfo, Transport, VolumeSpec } from "./types";
 
 type Mode = "orbit" | "move" | "rotate" | "clip";
 type Quality = "full" | "fast";
@@ -232,8 +232,10 @@ export class App {
     this.root.dataset.quality = quality;
     this.setStatus(`${quality === "full" ? "full" : "fast"} ${fw}\u00d7${fh} \u00b7 ${fmt(frame.meta.render_ms)} ms` +
       ` \u00b7 ${this.state.volumes.length} volume${this.state.volumes.length > 1 ? "s" : ""}` +
-      (frame.meta.backend ? ` \u00b7 ${frame.meta.backend}` : ""));
+      (frame.meta.backend ? ` \u00b7 ${frame.meta.backend}` : "") + multiscaleStatus(frame.meta.multiscale));
     if (frame.meta.backend) this.root.dataset.backend = frame.meta.backend;
+    const ms = frame.meta.multiscale?.[0];
+    if (ms) this.root.dataset.level = String(ms.level);
     this.drawOverlay();
   }
 
@@ -804,4 +806,11 @@ export class App {
       this.setStatus(`error: ${(err as Error).message}`, true);
     }
   }
+}
+
+/** "level 2 of 5, 40 of 512 bricks (12 read)" per multiscale layer, for the status line. */
+export function multiscaleStatus(frames: MultiscaleFrame[] | undefined): string {
+  if (!frames || frames.length === 0) return "";
+  return frames.map((f) => ` \u00b7 level ${f.level} of ${f.levels}, ${f.bricks} of ${f.bricks_total} bricks` +
+    ` (${f.bricks_read} read${f.bricks_skipped ? `, ${f.bricks_skipped} empty` : ""})`).join("");
 }

@@ -104,6 +104,18 @@ export interface FrameMeta {
   backend?: string;
   quality: "full" | "fast";
   seq: number | null;
+  /** Per multiscale (OME-Zarr) layer: the level drawn and its bricks (`Multiscale.last_frame`). */
+  multiscale?: MultiscaleFrame[];
+}
+
+export interface MultiscaleFrame {
+  layer: number;
+  level: number;
+  levels: number;
+  bricks: number;
+  bricks_total: number;
+  bricks_read: number;
+  bricks_skipped: number;
 }
 
 export interface Frame {

@@ -13,7 +13,7 @@ import os
 import shutil
 import tempfile
 import warnings
-from typing import Any, Iterable, Optional, Sequence, Tuple
+from typing import Any, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -82,6 +82,23 @@ def anatomical(layers: Sequence[Layer]) -> bool:
     return bool(visible) and all(getattr(layer.volume, "anatomical", False) for layer in visible)
 
 
+def frame_layers(layers: Sequence[Layer], camera: Camera, width: int, height: int) -> List[Layer]:
+    """``layers`` with each layer of a multiscale proxy (:meth:`voxray.multiscale.Multiscale.proxy`)
+    replaced by its frame's layer: the level and the bricks that ``camera`` needs at ``width`` x
+    ``height`` pixels. A mask naming a replaced layer finds its replacement (``_stands_for``)."""
+    out: List[Layer] = []
+    for layer in layers:
+        source = getattr(layer, "_frame_source", None)
+        if source is None:
+            out.append(layer)
+            continue
+        ms, drawing, options = source
+        (new,) = ms.frame_layers(camera, width, height, layer_options=dict(options, mask=layer.mask), **drawing)
+        new._stands_for = layer
+        out.append(new)
+    return out
+
+
 def render_layers(
     layers: Sequence[Layer],
     *,
@@ -127,6 +144,9 @@ def render_layers(
                                    roll=roll, zoom=zoom, dolly=dolly, parallel=parallel, anatomical=anatomical(layers))
     else:
         camera = camera.copy().orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
+    if any(getattr(layer, "_frame_source", None) is not None for layer in layers):
+        f = int(preview) if isinstance(preview, (int, np.integer)) else 1
+        layers = frame_layers(layers, camera, max(1, -(-width // f)), max(1, -(-height // f)))
     if background is not None:
         bg = tuple(float(c) for c in background)
         if len(bg) != 3 or any(not 0.0 <= c <= 1.0 for c in bg):

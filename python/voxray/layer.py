@@ -246,7 +246,9 @@ class Mask:
 
     def _resolve(self, layers: Sequence["Layer"], own: int) -> Tuple[int, list, bool]:
         if isinstance(self.source, Layer):
-            matches = [n for n, layer in enumerate(layers) if layer is self.source]
+            # A frame's layer of a multiscale proxy stands for the proxy's layer (voxray._engine).
+            matches = [n for n, layer in enumerate(layers)
+                       if layer is self.source or getattr(layer, "_stands_for", None) is self.source]
             if not matches:
                 raise VoxrayError(
                     f"layer {own}: its mask's source layer is not part of the scene; add it (visible=False to only mask)"
@@ -307,6 +309,16 @@ class Layer:
         name: Optional[str] = None,
         **drawing: Any,
     ):
+        # A multiscale volume's proxy: the layer is checked and coloured as the frames of its
+        # Multiscale are (`frame_layers`), which draw it in its place (voxray._engine).
+        ms = getattr(volume, "_multiscale", None)
+        self._frame_source: Optional[Tuple[Any, dict, dict]] = None
+        if ms is not None:
+            self._frame_source = (ms, dict(drawing), dict(clip_planes=clip_planes, transform=transform,
+                                                          visible=visible, name=name))
+            c = ms._drawn_channels(None)[0]
+            fixed = lambda: ms._value_range(c)  # noqa: E731
+            drawing = ms._layer_kwargs(c, 1, drawing, fixed, fixed)
         labels, cmap, range, color, opacity = (drawing[k] for k in ("labels", "cmap", "range", "color", "opacity"))
         blend, iso, interpolation, classify_first = (drawing[k] for k in ("blend", "iso", "interpolation",
                                                                           "classify_first"))
@@ -384,6 +396,7 @@ class Layer:
         self.blend = blend
         self.mask = mask
         self.visible = bool(visible)
+        self._stands_for: Optional["Layer"] = None  # the proxy layer a frame's layer replaces (voxray._engine)
         self.name = name if name is not None else volume.name
         self._kwargs = kwargs
         # Built now so that bad inputs fail here, naming the field; rebuilt with the mask's index
@@ -393,6 +406,17 @@ class Layer:
     @property
     def bounds(self) -> Tuple[float, ...]:
         """World bounds (xmin, xmax, ymin, ymax, zmin, zmax), the layer's transform applied."""
+        if self._frame_source is not None:
+            # A proxy's layer: the finest level's box (the coarsest level's voxel centres differ).
+            from .outofcore import _level_bounds
+
+            box = _level_bounds(self._frame_source[0].levels[0])
+            corners = np.array([[x, y, z, 1.0] for x in box[0:2] for y in box[2:4] for z in box[4:6]])
+            transform = self._kwargs["transform"]
+            if transform is not None:
+                corners = corners @ np.asarray(transform, dtype=np.float64).reshape(4, 4).T
+            lo, hi = corners[:, :3].min(axis=0), corners[:, :3].max(axis=0)
+            return (lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])
         return tuple(self._layer.world_bounds)
 
     def _core_layer(self, layers: Sequence["Layer"], own: int) -> Any:

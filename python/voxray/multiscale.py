@@ -404,7 +404,8 @@ class Multiscale:
         chosen = self.pick_level(level, channels=len(channels))
         return [self._layer(self.volume(chosen, channel=c), c, len(channels), drawing, lambda: None) for c in channels]
 
-    def frame_layers(self, camera: Any, width: int, height: int, **drawing: Any) -> List[Any]:
+    def frame_layers(self, camera: Any, width: int, height: int, *, layer_options: Optional[Dict[str, Any]] = None,
+                     **drawing: Any) -> List[Any]:
         """The layers of one frame seen by ``camera`` at ``width`` x ``height`` pixels: the level
         whose voxel projects to about one pixel (:attr:`lod_bias`; :attr:`level` pins one), only
         the bricks in view read (through the brick cache), one layer per drawn channel; see
@@ -412,13 +413,17 @@ class Multiscale:
 
         Without ``range`` or a colour function, a continuous channel is coloured over its
         ``omero`` window, else over the value range of the coarsest level (read once), so that the
-        colours do not change with the bricks in view.
+        colours do not change with the bricks in view. ``layer_options``: the
+        :class:`voxray.Layer` keywords that are not drawing keywords (``clip_planes``,
+        ``transform``, ``mask``, ``visible``, ``name``), given to every layer.
         """
         from .layer import Layer
         from .outofcore import FrameVolumes, plan_frame, transparent_bricks
 
         channels = self._drawn_channels(None)
         plan = plan_frame(self, camera, width, height, lod_bias=self.lod_bias, channels=len(channels))
+        if drawing.get("crop") is not None:
+            drawing = dict(drawing, crop=self._level_crop(drawing["crop"], plan.level))
         if self._frames is None:
             self._frames = FrameVolumes(self)
         self._frames.last_reads = 0
@@ -430,7 +435,7 @@ class Multiscale:
             kwargs = self._layer_kwargs(c, len(channels), drawing, fixed, fixed)
             skip = transparent_bricks(self, plan, kwargs)
             vol = self._frames.volume(plan, c, skip=skip)
-            out.append(Layer(vol, **kwargs))
+            out.append(Layer(vol, **kwargs, **(layer_options or {})))
         lv = self.levels[plan.level]
         self.last_frame = dict(level=plan.level, bricks=len(plan.bricks), bricks_total=math.prod(
             -(-n // c) for n, c in zip(lv.shape, lv.chunks)), bricks_read=self._frames.last_reads,
@@ -439,6 +444,40 @@ class Multiscale:
         # The frames of other levels are dropped: a level change keeps only the cache.
         self._frames.keep_level(plan.level)
         return out
+
+    def _level_crop(self, crop: Any, level: int) -> List[float]:
+        """A ``crop`` box in the finest level's voxel indices, in level ``level``'s (the same
+        world box: levels differ in spacing and in where their voxel centres lie)."""
+        from .layer import _box
+
+        box = _box(crop, "crop", "((i0, i1), (j0, j1), (k0, k1)) in the finest level's voxel indices")
+        fine, lv = self.levels[0], self.levels[level]
+        return [(fine.origin[a // 2] + box[a] * fine.spacing[a // 2] - lv.origin[a // 2]) / lv.spacing[a // 2]
+                for a in range(6)]
+
+    def proxy(self) -> Any:
+        """A small :class:`voxray.Volume` that stands for this volume in a :class:`voxray.Scene`
+        (scene files and the viewer use it for an OME-Zarr path): the coarsest level, read whole.
+        A :class:`voxray.Layer` of it is checked and coloured as :meth:`frame_layers` colours the
+        frames, has the finest level's bounds, and is drawn, frame by frame, from the level and
+        the bricks that frame's camera needs, never from the proxy's voxels. One channel only.
+
+        Examples
+        --------
+        >>> import dask.array as da, voxray
+        >>> ms = voxray.open(da.ones((32, 32, 32), dtype="uint8", chunks=8))
+        >>> scene = voxray.Scene([voxray.Layer(ms.proxy(), cmap="gray")], size=(16, 16))
+        >>> img = scene.render()
+        >>> ms.last_frame["level"], ms.last_frame["bricks_read"] > 0
+        (0, True)
+        """
+        channels = self._drawn_channels(None)
+        if len(channels) != 1:
+            raise VoxrayError(f"{self.source} has {len(channels)} channels ({', '.join(map(repr, self.channels))}): a "
+                              "layer of a scene draws one; open it with voxray.open(path, channel=...)")
+        proxy = self.volume(len(self.levels) - 1)
+        proxy._multiscale = self
+        return proxy
 
     @property
     def range(self) -> Tuple[float, float]:

@@ -331,6 +331,19 @@ def load_scene(path: PathLike) -> Scene:
     return Scene.load(path)
 
 
+def scene_volume(path: PathLike) -> Volume:
+    """The volume a scene file's ``path`` names: :func:`voxray.read` of a file, or, for a Zarr /
+    OME-Zarr store, the proxy of :func:`voxray.open` (the store is drawn frame by frame from the
+    level and the bricks in view, never read whole: :meth:`voxray.multiscale.Multiscale.proxy`)."""
+    from .multiscale import is_zarr
+    from .multiscale import open as open_lazy
+    from .volume import read
+
+    if is_zarr(path):
+        return open_lazy(path).proxy()
+    return read(path)
+
+
 class _SceneReader:
     """Validates a scene dict key by key, naming ``source: volumes[n].key`` in every error."""
 
@@ -519,13 +532,11 @@ class _SceneReader:
         return out
 
     def volume(self, where: str, value: Any) -> Volume:
-        from .volume import read
-
         path = self.path(where, value).resolve()
         # Layers that name the same file share one volume (voxels are read once, never copied).
         if path not in self._volumes:
             try:
-                self._volumes[path] = read(path)
+                self._volumes[path] = scene_volume(path)
             except VoxrayError as exc:
                 raise self.fail(where, str(exc)) from None
         return self._volumes[path]

@@ -105,6 +105,9 @@ class Volume:
     ((-10.0, 47.5), dtype('uint8'), dtype('float32'))
     """
 
+
+    #: The Multiscale this volume stands for (:meth:`voxray.multiscale.Multiscale.proxy`), or None.
+    _multiscale: Any = None
     def __init__(
         self,
         array: Any,

@@ -309,9 +309,9 @@ class ViewerSession:
         with self._lock:
             vol = self._volumes.get(key)
         if vol is None:
-            from ..volume import read
+            from ..scene import scene_volume
 
-            vol = read(key)
+            vol = scene_volume(key)  # an OME-Zarr store: its proxy, drawn from the bricks in view
             with self._lock:
                 vol = self._volumes.setdefault(key, vol)
         return vol
@@ -406,6 +406,19 @@ class ViewerSession:
             "world_from_index": np.asarray(vol.world_from_index).tolist(),
             "histogram": _histogram(a, lo, hi), "values": None,
         }
+        ms = vol._multiscale
+        if ms is not None:
+            # The histogram and values above are the coarsest level's (the proxy's voxels).
+            # Geometry of the finest level (crop boxes are in its voxel indices), the rest the proxy's.
+            from ..outofcore import _level_bounds
+
+            fine = ms.levels[0]
+            info.update(dims=list(fine.shape[::-1]), spacing=list(fine.spacing), bounds=list(_level_bounds(fine)),
+                        world_from_index=[[fine.spacing[0], 0, 0, fine.origin[0]], [0, fine.spacing[1], 0, fine.origin[1]],
+                                          [0, 0, fine.spacing[2], fine.origin[2]], [0, 0, 0, 1]])
+            info["multiscale"] = {"levels": [{"shape": list(lv.shape[::-1]), "chunks": list(lv.chunks[::-1]),
+                                              "spacing": list(lv.spacing)} for lv in ms.levels],
+                                  "histogram_level": len(ms.levels) - 1}
         if a.dtype.kind in "iu" and hi - lo <= 65535:
             counts = _bincount(a, int(lo), int(hi))
             ids = np.nonzero(counts)[0]
@@ -496,8 +509,15 @@ class ViewerSession:
         else:
             PILImage.fromarray(img.rgba, mode="RGBA").save(buf, format="PNG", compress_level=1)
             mime = "image/png"
-        return buf.getvalue(), mime, {"size": [img.width, img.height], "render_ms": round(ms, 2), "quality": quality,
-                                      "seq": seq, "backend": img.backend}
+        meta = {"size": [img.width, img.height], "render_ms": round(ms, 2), "quality": quality, "seq": seq,
+                "backend": img.backend}
+        # Per multiscale layer: the level this frame drew and its bricks (in view, read, skipped).
+        frames = [dict(layer=n, levels=len(layer.volume._multiscale.levels), **layer.volume._multiscale.last_frame)
+                  for n, layer in enumerate(scene.layers)
+                  if layer.volume._multiscale is not None and layer.volume._multiscale.last_frame is not None]
+        if frames:
+            meta["multiscale"] = frames
+        return buf.getvalue(), mime, meta
 
     def gpu_keeps_up(self, size: Tuple[int, int]) -> bool:
         """Whether the last full frame of this size came from a GPU within :data:`INTERACTIVE_MS`:

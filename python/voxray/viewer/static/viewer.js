@@ -960,8 +960,10 @@
       }
       this.root.dataset.frames = String(this.fullFrames);
       this.root.dataset.quality = quality;
-      this.setStatus(`${quality === "full" ? "full" : "fast"} ${fw}\xD7${fh} \xB7 ${fmt(frame.meta.render_ms)} ms \xB7 ${this.state.volumes.length} volume${this.state.volumes.length > 1 ? "s" : ""}` + (frame.meta.backend ? ` \xB7 ${frame.meta.backend}` : ""));
+      this.setStatus(`${quality === "full" ? "full" : "fast"} ${fw}\xD7${fh} \xB7 ${fmt(frame.meta.render_ms)} ms \xB7 ${this.state.volumes.length} volume${this.state.volumes.length > 1 ? "s" : ""}` + (frame.meta.backend ? ` \xB7 ${frame.meta.backend}` : "") + multiscaleStatus(frame.meta.multiscale));
       if (frame.meta.backend) this.root.dataset.backend = frame.meta.backend;
+      const ms = frame.meta.multiscale?.[0];
+      if (ms) this.root.dataset.level = String(ms.level);
       this.drawOverlay();
     }
     /** The image is shown at its own size, or smaller where the page is narrower. */
@@ -1529,6 +1531,10 @@
       }
     }
   };
+  function multiscaleStatus(frames) {
+    if (!frames || frames.length === 0) return "";
+    return frames.map((f) => ` \xB7 level ${f.level} of ${f.levels}, ${f.bricks} of ${f.bricks_total} bricks (${f.bricks_read} read${f.bricks_skipped ? `, ${f.bricks_skipped} empty` : ""})`).join("");
+  }
 
   // src/transport.ts
   async function errorOf(res) {

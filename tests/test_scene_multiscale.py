@@ -1,0 +1,99 @@
+"""An OME-Zarr store in a scene file, a Scene and the viewer: a layer of the store's proxy is drawn
+frame by frame from the level and the bricks in view (as ``voxray.render(voxray.open(...))``
+draws it), never read whole; its masks, crops and bounds follow the finest level."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import voxray
+from voxray.convert import convert
+from voxray.outofcore import choose_level
+from voxray.viewer import ViewerSession
+
+
+def phantom(n: int) -> np.ndarray:
+    """A smooth blob with a bright off-centre ball, uint8 (z, y, x)."""
+    z, y, x = np.mgrid[0:n, 0:n, 0:n] / (n - 1) - 0.5
+    r = np.sqrt(x**2 + y**2 + z**2)
+    ball = np.sqrt((x - 0.2) ** 2 + (y + 0.1) ** 2 + z**2) < 0.12
+    return np.clip(200 * np.exp(-(r / 0.3) ** 2) + 55 * ball, 0, 255).astype(np.uint8)
+
+
+@pytest.fixture(scope="module")
+def stores(tmp_path_factory):
+    a = phantom(48)
+    root = tmp_path_factory.mktemp("scene-ms")
+    vol = voxray.Volume(a, spacing=(0.5, 0.75, 1.0), origin=(-3.0, 2.0, 1.0))
+    seg = voxray.Volume((a > 120).astype(np.uint8) + (a > 200), spacing=vol.spacing, origin=vol.origin)
+    return (convert(vol, root / "img.ome.zarr", chunks=8), convert(seg, root / "seg.ome.zarr", chunks=8, labels=True),
+            vol)
+
+
+def test_a_scene_file_draws_a_store_as_render_of_open_does(stores, tmp_path):
+    path, _, vol = stores
+    spec = {"volumes": [{"path": str(path), "cmap": "viridis", "opacity": 0.6}], "size": [40, 32], "camera": {"azimuth": 30}}
+    scene_file = tmp_path / "s.json"
+    scene_file.write_text(json.dumps(spec))
+    scene = voxray.Scene.load(scene_file)
+    img = scene.render()
+    ms = scene.layers[0].volume._multiscale
+    ms_ref = voxray.open(path)
+    ref = voxray.render(ms_ref, size=(40, 32), azimuth=30, cmap="viridis",
+                        opacity=voxray.OpacityTF.ramp(*ms_ref.range, hi_opacity=0.6))
+    assert np.array_equal(np.asarray(img), np.asarray(ref))
+    # The level is the one whose voxel projects to about a pixel: at 40x32 not the finest.
+    level = choose_level(ms, img.camera, 40, 32)
+    assert level > 0 and ms.last_frame["level"] == level == ms_ref.last_frame["level"]
+    # The camera framed the finest level's box, not the proxy's (coarsest) voxel centres.
+    assert scene.layers[0].bounds == pytest.approx(vol.bounds)
+    assert scene.layers[0].volume.dims != vol.dims
+
+
+def test_proxy_layers_at_level_0_mask_and_crop_as_the_in_memory_layers(stores):
+    path, seg_path, vol = stores
+    img_ms, seg_ms = voxray.open(path, level=0), voxray.open(seg_path, level=0)
+    crop = ((4, 40), (0, 47), (6, 30))
+    seg = voxray.Layer(seg_ms.proxy(), labels=voxray.LabelTable({1: (1, 0, 0), 2: (0, 1, 0)}), visible=False)
+    data = voxray.Layer(img_ms.proxy(), cmap="magma", mask=voxray.Mask(seg, hide=[1]), crop=crop)
+    got = voxray.Scene([data, seg], size=(36, 36), azimuth=40, elevation=20).render()
+    seg_mem = voxray.Layer(seg_ms.volume(0), labels=voxray.LabelTable({1: (1, 0, 0), 2: (0, 1, 0)}), visible=False)
+    data_mem = voxray.Layer(img_ms.volume(0), cmap="magma", range=img_ms.range, mask=voxray.Mask(seg_mem, hide=[1]),
+                            crop=crop)
+    want = voxray.Scene([data_mem, seg_mem], size=(36, 36), azimuth=40, elevation=20).render()
+    assert np.array_equal(np.asarray(got), np.asarray(want))
+    # The mask removed something: without it the core (label 1) is drawn.
+    unmasked = voxray.Scene([voxray.Layer(img_ms.volume(0), cmap="magma", range=img_ms.range, crop=crop)],
+                            size=(36, 36), azimuth=40, elevation=20).render()
+    assert not np.array_equal(np.asarray(unmasked), np.asarray(want))
+
+
+def test_a_crop_in_finest_indices_keeps_the_same_world_box_at_a_coarser_level(stores):
+    path, _, _ = stores
+    ms = voxray.open(path, level=1)
+    lv0, lv1 = ms.levels[0], ms.levels[1]
+    crop = ms._level_crop(((8, 40), (0, 47), (10, 20)), 1)
+    for a in range(6):
+        world0 = lv0.origin[a // 2] + [8, 40, 0, 47, 10, 20][a] * lv0.spacing[a // 2]
+        assert lv1.origin[a // 2] + crop[a] * lv1.spacing[a // 2] == pytest.approx(world0)
+    img = voxray.render(ms, size=(24, 24), crop=((8, 40), (0, 47), (10, 20)), cmap="gray")
+    want = voxray.render(ms.volume(1), size=(24, 24), crop=crop, cmap="gray", range=ms.range, camera=img.camera)
+    assert np.array_equal(np.asarray(img), np.asarray(want))
+
+
+def test_the_viewer_opens_a_store_and_says_which_level_it_drew(stores):
+    path, _, vol = stores
+    session = ViewerSession.from_files([path], size=(40, 40))
+    info = session.info()
+    (vinfo,) = info["volumes"].values()
+    levels = vinfo["multiscale"]["levels"]
+    assert vinfo["dims"] == list(vol.dims) == levels[0]["shape"] and len(levels) >= 2
+    assert vinfo["bounds"] == pytest.approx(vol.bounds)
+    png, mime, meta = session.render(session.initial)
+    assert mime == "image/png"
+    (frame,) = meta["multiscale"]
+    assert frame["layer"] == 0 and frame["levels"] == len(levels)
+    assert 0 < frame["bricks"] <= frame["bricks_total"] and frame["level"] > 0
