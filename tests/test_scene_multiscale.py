@@ -97,3 +97,41 @@ def test_the_viewer_opens_a_store_and_says_which_level_it_drew(stores):
     (frame,) = meta["multiscale"]
     assert frame["layer"] == 0 and frame["levels"] == len(levels)
     assert 0 < frame["bricks"] <= frame["bricks_total"] and frame["level"] > 0
+
+
+def _orbit_reads(path, azimuths, *, prefetch: bool) -> int:
+    """Bricks the last frame of a viewer orbit read from the store."""
+    session = ViewerSession.from_files([path], size=(48, 48))
+    spec = dict(session.initial)
+    for az in azimuths:
+        spec["camera"] = {"azimuth": az, "elevation": 10, "zoom": 3.0}
+        _, _, meta = session.render(spec)
+        if prefetch:
+            session.wait_prefetch(30)
+        else:
+            session._last_camera.clear()  # no motion seen: no read-ahead
+    assert session.prefetch_error is None
+    return meta["multiscale"][0]["bricks_read"]
+
+
+def test_the_viewer_reads_ahead_along_the_orbit(stores):
+    path, _, _ = stores
+    # Without the read-ahead the third step of the orbit reads new bricks from the store...
+    assert _orbit_reads(path, [0, 25, 50], prefetch=False) > 0
+    # ...with it, the bricks of the step were read while the second frame was shown.
+    assert _orbit_reads(path, [0, 25, 50], prefetch=True) == 0
+
+
+def test_next_camera_continues_an_orbit_and_a_pan():
+    a = voxray.Camera(position=(0, -10, 0), focal_point=(0, 0, 0), view_up=(0, 0, 1))
+    b = a.copy()
+    b.azimuth(8)
+    c = b.copy()
+    c.azimuth(8)
+    from voxray.outofcore import next_camera
+
+    n = next_camera(a, b)
+    assert np.allclose(n.focal_point, (0, 0, 0)) and np.linalg.norm(np.subtract(n.position, c.position)) < 0.05
+    pan = voxray.Camera(position=(1, -10, 0), focal_point=(1, 0, 0), view_up=(0, 0, 1))
+    n = next_camera(a, pan)
+    assert np.allclose(n.position, (2, -10, 0)) and np.allclose(n.focal_point, (2, 0, 0))

@@ -445,6 +445,38 @@ class Multiscale:
         self._frames.keep_level(plan.level)
         return out
 
+    def prefetch(self, camera: Any, width: int, height: int, **drawing: Any) -> int:
+        """Reads ahead into the brick cache the bricks a frame of ``camera`` at ``width`` x
+        ``height`` would read from the store (by :meth:`frame_layers`' rules: its level, the
+        bricks in view, not those the colouring draws nothing of), at most half the cache; returns
+        how many bricks it read. The viewer calls it from a thread for the camera one step ahead
+        (:func:`voxray.outofcore.next_camera`) while the user moves the view.
+
+        Examples
+        --------
+        >>> import dask.array as da, voxray
+        >>> ms = voxray.open(da.ones((32, 32, 32), dtype="uint8", chunks=8))
+        >>> cam = voxray.Camera.looking_at((0, 31, 0, 31, 0, 31))
+        >>> ms.prefetch(cam, 16, 16), voxray.render(ms, camera=cam, size=(16, 16)) is not None
+        (64, True)
+        >>> ms.last_frame["bricks_read"]  # all from the cache
+        0
+        """
+        from .outofcore import FrameVolumes, plan_frame, transparent_bricks
+
+        channels = self._drawn_channels(None)
+        plan = plan_frame(self, camera, width, height, lod_bias=self.lod_bias, channels=len(channels))
+        if drawing.get("crop") is not None:
+            drawing = dict(drawing, crop=self._level_crop(drawing["crop"], plan.level))
+        if self._frames is None:
+            self._frames = FrameVolumes(self)
+        read = 0
+        for c in channels:
+            fixed = lambda c=c: self._value_range(c)  # noqa: E731
+            kwargs = self._layer_kwargs(c, len(channels), drawing, fixed, fixed)
+            read += self._frames.prefetch(plan, c, skip=transparent_bricks(self, plan, kwargs))
+        return read
+
     def _level_crop(self, crop: Any, level: int) -> List[float]:
         """A ``crop`` box in the finest level's voxel indices, in level ``level``'s (the same
         world box: levels differ in spacing and in where their voxel centres lie)."""

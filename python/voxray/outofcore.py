@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any, Dict, List, Optional, Sequence, Tuple
@@ -24,7 +25,7 @@ import numpy as np
 
 from .errors import VoxrayError
 
-__all__ = ["BrickCache", "FramePlan", "plan_frame", "choose_level", "visible_bricks", "transparent_bricks"]
+__all__ = ["BrickCache", "FramePlan", "plan_frame", "choose_level", "visible_bricks", "transparent_bricks", "next_camera"]
 
 #: Voxels around a brick that a ray inside the frustum may read for a sample outside it.
 APRON = 2
@@ -51,6 +52,8 @@ class BrickCache:
         self._bricks: "OrderedDict[Any, np.ndarray]" = OrderedDict()
         self.nbytes = 0
         self.misses = 0
+        # A prefetch (FrameVolumes.prefetch) fills the cache from another thread.
+        self._lock = threading.RLock()
 
     def __contains__(self, key: Any) -> bool:
         return key in self._bricks
@@ -66,29 +69,32 @@ class BrickCache:
 
     def lookup(self, key: Any) -> Optional[np.ndarray]:
         """The brick under ``key`` (now the most recently used), or None."""
-        brick = self._bricks.get(key)
-        if brick is not None:
-            self._bricks.move_to_end(key)
-        return brick
+        with self._lock:
+            brick = self._bricks.get(key)
+            if brick is not None:
+                self._bricks.move_to_end(key)
+            return brick
 
     def take(self, key: Any) -> Optional[np.ndarray]:
         """Removes and returns the brick under ``key`` (None if absent)."""
-        brick = self._bricks.pop(key, None)
-        if brick is not None:
-            self.nbytes -= brick.nbytes
-        return brick
+        with self._lock:
+            brick = self._bricks.pop(key, None)
+            if brick is not None:
+                self.nbytes -= brick.nbytes
+            return brick
 
     def put(self, key: Any, brick: np.ndarray) -> None:
         """Keeps ``brick``, dropping the least recently used ones beyond the budget (a brick
         larger than the whole budget is not kept)."""
-        if key in self._bricks:
-            self.nbytes -= self._bricks.pop(key).nbytes
-        while self._bricks and self.nbytes + brick.nbytes > self.budget:
-            _, old = self._bricks.popitem(last=False)
-            self.nbytes -= old.nbytes
-        if brick.nbytes <= self.budget:
-            self._bricks[key] = brick
-            self.nbytes += brick.nbytes
+        with self._lock:
+            if key in self._bricks:
+                self.nbytes -= self._bricks.pop(key).nbytes
+            while self._bricks and self.nbytes + brick.nbytes > self.budget:
+                _, old = self._bricks.popitem(last=False)
+                self.nbytes -= old.nbytes
+            if brick.nbytes <= self.budget:
+                self._bricks[key] = brick
+                self.nbytes += brick.nbytes
 
 
 def _frame_axes(camera: Any) -> Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -179,6 +185,43 @@ def visible_bricks(lv: Any, camera: Any, width: int, height: int) -> List[Brick]
     for side in planes:
         inside &= (side >= 0).any(axis=1)
     return [b for b, keep in zip(bricks, inside) if keep]
+
+
+def next_camera(previous: Any, current: Any) -> Any:
+    """The camera one more step along the motion from ``previous`` to ``current``: the focal
+    point moved on by the same offset, the eye turned about it by the same rotation and its
+    distance scaled by the same ratio (a dolly), the view up turned alike. The rotation is the
+    one taking ``previous``'s camera frame (view direction, view up) to ``current``'s, so an
+    orbit (azimuth, elevation, roll, in any mix) stays the same orbit. What a prefetch reads the
+    bricks of while the user moves the camera.
+
+    Examples
+    --------
+    >>> from voxray import Camera
+    >>> a, b, c = Camera(), Camera(), Camera()
+    >>> for cam, step in ((a, 0), (b, 1), (c, 2)):
+    ...     cam.elevation(10); cam.orthogonalize_view_up(); cam.azimuth(25 * step)
+    >>> bool(np.allclose(next_camera(a, b).position, c.position))
+    True
+    """
+    def frame(cam: Any) -> Tuple[np.ndarray, float]:
+        back = np.asarray(cam.position, float) - np.asarray(cam.focal_point, float)
+        distance = float(np.linalg.norm(back))
+        w = back / distance
+        up = np.asarray(cam.view_up, float)
+        u = up - w * float(np.dot(up, w))
+        u /= np.linalg.norm(u)
+        return np.stack([w, u, np.cross(w, u)], axis=1), distance
+
+    (b0, d0), (b1, d1) = frame(previous), frame(current)
+    turn = b1 @ b0.T  # the rotation taking the previous frame to the current one
+    f0, f1 = np.asarray(previous.focal_point, float), np.asarray(current.focal_point, float)
+    focal = f1 + (f1 - f0)
+    eye = focal + turn @ (np.asarray(current.position, float) - f1) * (d1 / d0)
+    nxt = current.copy()
+    nxt.position, nxt.focal_point = tuple(map(float, eye)), tuple(map(float, focal))
+    nxt.view_up = tuple(map(float, turn @ np.asarray(current.view_up, float)))
+    return nxt
 
 
 @dataclass
@@ -311,19 +354,63 @@ class FrameVolumes:
         self.neighbourhoods: Dict[int, np.ndarray] = {}  # per level: _neighbourhood_ranges
         self.last_reads = 0  # bricks read from the store by the last frame
         self.last_skipped = 0  # bricks in view the last frame filled instead of reading
+        self.prefetched = 0  # bricks read ahead of a frame into the cache (prefetch), in all
+        # A frame holds it throughout; a prefetch only while it looks at or fills the cache, so it
+        # never delays a frame by its reads.
+        self._lock = threading.RLock()
 
     def keep_level(self, level: int) -> None:
         """Moves the bricks of the frames of other levels into the cache and drops their arrays."""
+        with self._lock:
+            self._keep_level(level)
+
+    def _keep_level(self, level: int) -> None:
         for key in [k for k in self._frames if k[0] != level]:
             held, _, vol = self._frames.pop(key)
             lv = self.ms.levels[key[0]]
             for brick in held:
                 self.cache.put(key + (brick,), vol.stored_array[_brick_slices(lv, brick)].copy())
 
+    def prefetch(self, plan: FramePlan, channel: int, *, skip: Optional[Dict[Brick, float]] = None) -> int:
+        """Reads into the cache the bricks of ``plan`` that neither the frame's array nor the cache
+        holds (but those in ``skip``), at most half the cache's budget; returns how many it read.
+        A later frame of that plan then reads nothing from the store."""
+        import dask
+
+        from .multiscale import _network_errors, dask_scheduler
+
+        key = (plan.level, channel)
+        lv = self.ms.levels[plan.level]
+        with self._lock:
+            kept = self._frames.get(key)
+            held = kept[0] if kept is not None else frozenset()
+            wanted = [b for b in plan.bricks if b not in held and b not in (skip or {}) and key + (b,) not in self.cache]
+        budget, chosen = self.cache.budget // 2, []
+        for brick in wanted:
+            budget -= _brick_bytes(lv, brick)
+            if budget < 0:
+                break
+            chosen.append(brick)
+        lazy = self.ms.array(plan.level, channel=channel)
+        with _network_errors(f"{self.ms.source} level {plan.level}"):
+            for start in range(0, len(chosen), self.BATCH):
+                part = chosen[start:start + self.BATCH]
+                blocks = dask.compute(*[lazy[_brick_slices(lv, b)] for b in part], **dask_scheduler())
+                with self._lock:
+                    for brick, block in zip(part, blocks):
+                        self.cache.put(key + (brick,), np.ascontiguousarray(block))
+        with self._lock:
+            self.prefetched += len(chosen)
+        return len(chosen)
+
     def volume(self, plan: FramePlan, channel: int, *, skip: Optional[Dict[Brick, float]] = None) -> Any:
         """The frame's Volume of one channel: the bricks in view read (from the last frame's
         array, the cache, else the store), but those in ``skip`` (see
         :func:`transparent_bricks`) that would need a read, which are filled with their value."""
+        with self._lock:
+            return self._volume(plan, channel, skip=skip)
+
+    def _volume(self, plan: FramePlan, channel: int, *, skip: Optional[Dict[Brick, float]] = None) -> Any:
         from .multiscale import _network_errors, dask_scheduler
         from .volume import Volume
 

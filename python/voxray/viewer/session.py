@@ -188,6 +188,11 @@ class ViewerSession:
         self._latest: Dict[str, int] = {}
         # The engine, size and milliseconds of the last full frame (see INTERACTIVE_MS).
         self._last_full: Optional[Tuple[str, Tuple[int, int], float]] = None
+        # Multiscale stores: the last frame's camera per client, and the read-ahead of the bricks
+        # one camera step further (prefetch_ahead).
+        self._last_camera: Dict[Optional[str], Any] = {}
+        self._prefetch: Optional[threading.Thread] = None
+        self.prefetch_error: Optional[BaseException] = None
         self.source = source
         self.initial = self.normalize(spec, source=source)
 
@@ -517,7 +522,42 @@ class ViewerSession:
                   if layer.volume._multiscale is not None and layer.volume._multiscale.last_frame is not None]
         if frames:
             meta["multiscale"] = frames
+            self.prefetch_ahead(scene, img.camera, (img.width, img.height), client)
         return buf.getvalue(), mime, meta
+
+    def prefetch_ahead(self, scene: Scene, camera: Any, size: Tuple[int, int], client: Optional[str] = None) -> None:
+        """After a frame of a scene with multiscale stores: read ahead, in a thread, the bricks of
+        the camera one step further along the client's motion (:func:`voxray.outofcore.next_camera`),
+        so that the next frame of a steady orbit or pan reads from the cache. One read-ahead at a
+        time (a frame that finds one running starts none); its errors do not reach a frame (the
+        frame's own reads report them) and are kept in :attr:`prefetch_error`."""
+        from ..outofcore import next_camera
+
+        with self._lock:
+            previous = self._last_camera.get(client)
+            self._last_camera[client] = camera.copy()
+            busy = self._prefetch is not None and self._prefetch.is_alive()
+        if previous is None or busy or (tuple(previous.position) == tuple(camera.position)
+                                        and tuple(previous.focal_point) == tuple(camera.focal_point)):
+            return
+        ahead = next_camera(previous, camera)
+        sources = [layer._frame_source for layer in scene.layers if layer._frame_source is not None]
+
+        def run() -> None:
+            try:
+                for ms, drawing, _ in sources:
+                    ms.prefetch(ahead, size[0], size[1], **drawing)
+            except Exception as exc:  # noqa: BLE001 - a read-ahead only; the next frame reads for itself
+                self.prefetch_error = exc
+
+        self._prefetch = threading.Thread(target=run, name="voxray-prefetch", daemon=True)
+        self._prefetch.start()
+
+    def wait_prefetch(self, timeout: Optional[float] = None) -> None:
+        """Waits for the running read-ahead (:meth:`prefetch_ahead`), if any."""
+        thread = self._prefetch
+        if thread is not None:
+            thread.join(timeout)
 
     def gpu_keeps_up(self, size: Tuple[int, int]) -> bool:
         """Whether the last full frame of this size came from a GPU within :data:`INTERACTIVE_MS`:
