@@ -4,10 +4,12 @@ draws it), never read whole; its masks, crops and bounds follow the finest level
 
 from __future__ import annotations
 
+import io
 import json
 
 import numpy as np
 import pytest
+from PIL import Image as PILImage
 
 import voxray
 from voxray.convert import convert
@@ -135,3 +137,38 @@ def test_next_camera_continues_an_orbit_and_a_pan():
     pan = voxray.Camera(position=(1, -10, 0), focal_point=(1, 0, 0), view_up=(0, 0, 1))
     n = next_camera(a, pan)
     assert np.allclose(n.position, (2, -10, 0)) and np.allclose(n.focal_point, (2, 0, 0))
+
+
+def test_the_viewer_renders_on_a_cluster(stores):
+    distributed = pytest.importorskip("distributed")
+    path, _, _ = stores
+    session = ViewerSession.from_files([path], size=(40, 32))
+    spec = dict(session.initial, camera={"azimuth": 35, "elevation": 15})
+    png_local, _, meta_local = session.render(spec)
+    level = meta_local["multiscale"][0]["level"]
+    # Threads, not processes: the same sort-last tasks and compositing, without a process start-up.
+    with distributed.LocalCluster(n_workers=2, processes=False, threads_per_worker=1, dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        session.cluster = client
+        png, mime, meta = session.render(spec)
+        assert mime == "image/png" and meta["backend"] == f"dask: 2 workers, level {level}"
+        fast, _, fast_meta = session.render(spec, quality="fast")
+        assert fast_meta["backend"].startswith("dask: 2 workers") and fast_meta["size"][0] * fast_meta["size"][1] <= 40 * 32
+    got = np.asarray(PILImage.open(io.BytesIO(png)), dtype=float)
+    want = np.asarray(PILImage.open(io.BytesIO(png_local)), dtype=float)
+    # The sort-last image is the single-process one within 1/255 (docs/distributed.md).
+    assert got.shape == want.shape and np.abs(got - want).max() <= 1.0 and want[..., :3].max() > 50
+
+
+def test_view_on_a_cluster_refuses_a_file_that_is_not_a_store(tmp_path):
+    import subprocess
+    import sys
+
+    import SimpleITK as sitk
+
+    vol = tmp_path / "v.mha"
+    sitk.WriteImage(sitk.GetImageFromArray(phantom(8)), str(vol))
+    proc = subprocess.run([sys.executable, "-m", "voxray.cli", "view", str(vol), "--workers", "2", "--no-browser"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert "not a Zarr/OME-Zarr store" in proc.stderr and "voxray convert" in proc.stderr

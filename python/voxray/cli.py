@@ -698,6 +698,8 @@ def view(
     host: str = typer.Option("127.0.0.1", "--host", help="Address to listen on; any other than loopback requires the random access token printed in the URL."),
     no_browser: bool = typer.Option(False, "--no-browser", help="Print the URL only; do not open a browser."),
     render_budget: float = typer.Option(4e9, "--render-budget", help="Samples per frame at most (pixels x samples along the longest ray); dearer frames are refused with a message saying what to lower."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Render on a local Dask cluster of N worker processes (OME-Zarr/Zarr stores; docs/distributed.md)."),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help="Render on the Dask cluster of this scheduler (tcp://host:8786); its workers read the stores themselves."),
 ) -> None:
     """Open the interactive viewer in the browser (docs/viewer.md): orbit, edit transfer functions and
     labels, move volumes, save PNGs and scene files."""
@@ -720,12 +722,39 @@ def view(
                                                size=wh or (512, 512))
     except (ViewerError, VoxrayError, FileNotFoundError) as exc:
         raise _fail(exc) from None
+    closers: list = []
+    if workers is not None or scheduler is not None:
+        from .distributed import connect
+
+        if workers is not None and scheduler is not None:
+            raise _fail("give --workers N (a local cluster) or --scheduler ADDRESS, not both")
+        if workers is not None and workers < 1:
+            raise _fail(f"--workers {workers}: give at least 1")
+        try:
+            _check_cluster_scene(session)
+            session.cluster, closers = connect(workers, scheduler, what="voxray view --workers/--scheduler")
+        except (ViewerError, VoxrayError) as exc:
+            raise _fail(exc) from None
     try:
         serve(session, host=host, port=port, open_browser=not no_browser, limits=Limits(render_budget=render_budget))
     except ViewerError as exc:  # a bad --port or --render-budget
         raise _fail(exc) from None
     except OSError as exc:  # the port is taken, the address is not this machine's, ...
         raise _fail(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    finally:
+        for closer in closers:
+            closer.close()
+
+
+def _check_cluster_scene(session: Any) -> None:
+    """Refuses, before a cluster starts, a viewer scene that a cluster cannot draw."""
+    from .viewer import ViewerError
+
+    scene = session.build(session.initial)
+    for n, layer in enumerate(scene.layers):
+        if layer._frame_source is None:
+            raise ViewerError(f"volume {n} ({layer.name}) is not a Zarr/OME-Zarr store: a cluster renders stores, whose "
+                              "bricks its workers read themselves (voxray convert FILE -o OUT.ome.zarr)")
 
 
 @app.command("presets")

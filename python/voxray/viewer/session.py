@@ -193,6 +193,9 @@ class ViewerSession:
         self._last_camera: Dict[Optional[str], Any] = {}
         self._prefetch: Optional[threading.Thread] = None
         self.prefetch_error: Optional[BaseException] = None
+        #: A ``distributed.Client``: frames render on its cluster, sort-last (``voxray view
+        #: --scheduler``/``--workers``; :meth:`render_on_cluster`), else None (this process).
+        self.cluster: Any = None
         self.source = source
         self.initial = self.normalize(spec, source=source)
 
@@ -499,7 +502,10 @@ class ViewerSession:
                 raise Superseded(f"frame {seq} was superseded by frame {self._latest[client]}")
             t0 = time.perf_counter()
             try:
-                img = scene.render(cancel=cancel, **kwargs)
+                if self.cluster is not None:
+                    img = self.render_on_cluster(scene, kwargs.get("size", scene.size))
+                else:
+                    img = scene.render(cancel=cancel, **kwargs)
             except VoxrayError as exc:
                 raise ViewerError(str(exc)) from None
             ms = (time.perf_counter() - t0) * 1000.0
@@ -520,10 +526,55 @@ class ViewerSession:
         frames = [dict(layer=n, levels=len(layer.volume._multiscale.levels), **layer.volume._multiscale.last_frame)
                   for n, layer in enumerate(scene.layers)
                   if layer.volume._multiscale is not None and layer.volume._multiscale.last_frame is not None]
-        if frames:
+        if frames and self.cluster is None:
             meta["multiscale"] = frames
             self.prefetch_ahead(scene, img.camera, (img.width, img.height), client)
         return buf.getvalue(), mime, meta
+
+    def render_on_cluster(self, scene: Scene, size: Tuple[int, int]) -> Any:
+        """A frame of ``scene`` rendered on :attr:`cluster`, sort-last
+        (:func:`voxray.distributed.render_on_cluster`): each store at the level whose voxel
+        projects to about one pixel at ``size`` (a fast frame's smaller size picks a coarser
+        one), its bricks read by the workers themselves. The scene's layers must be multiscale
+        stores on one grid, without masks, transforms or per-layer clip planes (what a
+        distributed render draws)."""
+        from .._engine import scene_bounds
+        from ..camera import Camera
+        from ..distributed import Chunked, render_on_cluster
+        from ..outofcore import choose_level
+
+        width, height = size
+        view = dict(scene.view)
+        parallel = view.pop("parallel")
+        if scene.camera is None:
+            camera = Camera.looking_at(scene_bounds(scene.layers), aspect=width / height, parallel=parallel, **view)
+        else:
+            camera = scene.camera.copy().orbit(**view)
+        layers, levels = [], []
+        for n, layer in enumerate(scene.layers):
+            source = layer._frame_source
+            if source is None:
+                raise ViewerError(f"volume {n} ({layer.name}) is not a Zarr/OME-Zarr store: a cluster renders stores, "
+                                  "whose bricks its workers read themselves (voxray convert FILE -o OUT.ome.zarr)")
+            ms, drawing, options = source
+            for key in ("transform", "clip_planes"):
+                if options.get(key) not in (None, (), []):
+                    raise ViewerError(f"volume {n} ({layer.name}): a cluster render takes no per-volume {key}")
+            if layer.mask is not None:
+                raise ViewerError(f"volume {n} ({layer.name}): a cluster render takes no masks")
+            if layer.visible:
+                level = ms.level if ms.level is not None else choose_level(ms, camera, width, height, lod_bias=ms.lod_bias)
+                layers.append(Chunked(ms, level=level, **drawing))
+                levels.append(level)
+        if not layers:
+            raise ViewerError("every volume is hidden; nothing to draw")
+        img = render_on_cluster(layers, self.cluster, camera=camera, size=(width, height), background=scene.background,
+                                sample_distance=scene.sample_distance, clip_planes=scene.clip_planes,
+                                world_crop=scene.world_crop, overlap=scene.overlap)
+        img.camera = camera
+        workers = len(self.cluster.scheduler_info().get("workers", {}))
+        img.backend = f"dask: {workers} worker{'s' if workers != 1 else ''}, level {', '.join(map(str, levels))}"
+        return img
 
     def prefetch_ahead(self, scene: Scene, camera: Any, size: Tuple[int, int], client: Optional[str] = None) -> None:
         """After a frame of a scene with multiscale stores: read ahead, in a thread, the bricks of
