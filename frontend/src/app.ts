@@ -808,9 +808,13 @@ export class App {
   }
 }
 
-/** "level 2 of 5, 40 of 512 bricks (12 read)" per multiscale layer, for the status line. */
+/** "level 2 of 5, 40 bricks (12 read)" (or "levels 0-2 of 5, ...") per multiscale layer, for the status line. */
 export function multiscaleStatus(frames: MultiscaleFrame[] | undefined): string {
   if (!frames || frames.length === 0) return "";
-  return frames.map((f) => ` \u00b7 level ${f.level} of ${f.levels}, ${f.bricks} of ${f.bricks_total} bricks` +
-    ` (${f.bricks_read} read${f.bricks_skipped ? `, ${f.bricks_skipped} empty` : ""})`).join("");
+  return frames.map((f) => {
+    const drawn = Object.keys(f.levels_drawn ?? {}).map(Number).sort((a, b) => a - b);
+    const which = drawn.length > 1 ? `levels ${drawn[0]}\u2013${drawn[drawn.length - 1]}` : `level ${f.level}`;
+    return ` \u00b7 ${which} of ${f.levels}, ${f.bricks} bricks` +
+      ` (${f.bricks_read} read${f.bricks_skipped ? `, ${f.bricks_skipped} empty` : ""})`;
+  }).join("");
 }

@@ -116,6 +116,8 @@ export interface MultiscaleFrame {
   bricks_total: number;
   bricks_read: number;
   bricks_skipped: number;
+  /** Bricks read per level where the view spans several levels (near fine, far coarse). */
+  levels_drawn?: Record<string, number>;
 }
 
 export interface Frame {

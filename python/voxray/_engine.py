@@ -86,6 +86,11 @@ def frame_layers(layers: Sequence[Layer], camera: Camera, width: int, height: in
     """``layers`` with each layer of a multiscale proxy (:meth:`voxray.multiscale.Multiscale.proxy`)
     replaced by its frame's layer: the level and the bricks that ``camera`` needs at ``width`` x
     ``height`` pixels. A mask naming a replaced layer finds its replacement (``_stands_for``)."""
+    sources = {id(layer.mask.source) for layer in layers if layer.mask is not None and isinstance(layer.mask.source, Layer)}
+    if any(isinstance(layer.mask.source, int) for layer in layers if layer.mask is not None) and \
+            any(getattr(layer, "_frame_source", None) is not None for layer in layers):
+        raise VoxrayError("a scene with a multiscale store names its mask sources by layer, not by index (a store's "
+                          "frame may be drawn as several layers)")
     out: List[Layer] = []
     for layer in layers:
         source = getattr(layer, "_frame_source", None)
@@ -93,9 +98,12 @@ def frame_layers(layers: Sequence[Layer], camera: Camera, width: int, height: in
             out.append(layer)
             continue
         ms, drawing, options = source
-        (new,) = ms.frame_layers(camera, width, height, layer_options=dict(options, mask=layer.mask), **drawing)
-        new._stands_for = layer
-        out.append(new)
+        # A mask source must stay one layer: drawn from one level.
+        drawn = ms.frame_layers(camera, width, height, layer_options=dict(options, mask=layer.mask),
+                                single_level=id(layer) in sources, **drawing)
+        for new in drawn:
+            new._stands_for = layer
+        out.extend(drawn)
     return out
 
 

@@ -405,45 +405,101 @@ class Multiscale:
         return [self._layer(self.volume(chosen, channel=c), c, len(channels), drawing, lambda: None) for c in channels]
 
     def frame_layers(self, camera: Any, width: int, height: int, *, layer_options: Optional[Dict[str, Any]] = None,
-                     **drawing: Any) -> List[Any]:
-        """The layers of one frame seen by ``camera`` at ``width`` x ``height`` pixels: the level
-        whose voxel projects to about one pixel (:attr:`lod_bias`; :attr:`level` pins one), only
-        the bricks in view read (through the brick cache), one layer per drawn channel; see
-        :mod:`voxray.outofcore`. :attr:`last_frame` says what was drawn and read.
+                     single_level: bool = False, **drawing: Any) -> List[Any]:
+        """The layers of one frame seen by ``camera`` at ``width`` x ``height`` pixels, with only
+        the bricks in view read (through the brick cache); see :mod:`voxray.outofcore`.
+        :attr:`last_frame` says what was drawn and read.
+
+        Each part of the view is drawn from the level whose voxel, at its nearest point, projects
+        to about one pixel (:attr:`lod_bias`; :func:`voxray.outofcore.plan_bricks`). Where that is
+        one level for the whole view (always with :attr:`level` pinned, ``single_level=True``, a
+        ``mask`` in ``layer_options`` or a blend other than composite, MIP and MinIP), the frame
+        is one layer per drawn channel: that level's render, bit for bit. Where the view spans
+        several levels, it is one layer per level and channel, each masked to the level-0 bricks
+        its level draws by a hidden owner layer (one voxel per level-0 brick, last in the list),
+        mixed sample by sample on one sample grid, so each sample is drawn by exactly one level.
 
         Without ``range`` or a colour function, a continuous channel is coloured over its
         ``omero`` window, else over the value range of the coarsest level (read once), so that the
         colours do not change with the bricks in view. ``layer_options``: the
         :class:`voxray.Layer` keywords that are not drawing keywords (``clip_planes``,
-        ``transform``, ``mask``, ``visible``, ``name``), given to every layer.
+        ``transform``, ``mask``, ``visible``, ``name``), given to every drawn layer.
         """
-        from .layer import Layer
-        from .outofcore import FrameVolumes, plan_frame, transparent_bricks
+        from .layer import Layer, Mask
+        from .outofcore import FrameVolumes, transparent_bricks
+        from .volume import Volume
 
+        options = dict(layer_options or {})
         channels = self._drawn_channels(None)
-        plan = plan_frame(self, camera, width, height, lod_bias=self.lod_bias, channels=len(channels))
-        if drawing.get("crop") is not None:
-            drawing = dict(drawing, crop=self._level_crop(drawing["crop"], plan.level))
         if self._frames is None:
             self._frames = FrameVolumes(self)
         self._frames.last_reads = 0
         self._frames.last_skipped = 0
-        out = []
-        for c in channels:
-            # The colouring first: bricks it draws nothing of (by their value ranges) are not read.
-            fixed = lambda c=c: self._value_range(c)  # noqa: E731
-            kwargs = self._layer_kwargs(c, len(channels), drawing, fixed, fixed)
-            skip = transparent_bricks(self, plan, kwargs)
-            vol = self._frames.volume(plan, c, skip=skip)
-            out.append(Layer(vol, **kwargs, **(layer_options or {})))
-        lv = self.levels[plan.level]
-        self.last_frame = dict(level=plan.level, bricks=len(plan.bricks), bricks_total=math.prod(
-            -(-n // c) for n, c in zip(lv.shape, lv.chunks)), bricks_read=self._frames.last_reads,
-            bricks_skipped=self._frames.last_skipped, bytes_in_view=plan.nbytes * len(channels),
-            cache_bytes=self._frames.cache.nbytes)
-        # The frames of other levels are dropped: a level change keeps only the cache.
-        self._frames.keep_level(plan.level)
+        per_level, owner_grid = self._frame_plans(camera, width, height, len(channels), mixed=not (
+            single_level or options.get("mask") is not None
+            or drawing.get("blend", "composite") not in ("composite", "mip", "minip")))
+        out, owner_layer = [], None
+        if owner_grid is not None:
+            fine = self.levels[0]
+            # One voxel per level-0 brick, at the brick's centre: the nearest voxel of a point is
+            # the brick that holds it (the mask rule), and the voxels reach half a brick beyond.
+            chunks_xyz, spacing = np.asarray(fine.chunks)[::-1], np.asarray(fine.spacing)
+            owner = Volume(owner_grid, spacing=tuple(chunks_xyz * spacing),
+                           origin=tuple(np.asarray(fine.origin) + (chunks_xyz - 1) / 2 * spacing), name=f"{self.name}:levels")
+            owner_layer = Layer(owner, cmap="gray", range=(0, 255), visible=False, name=f"{self.name}:levels")
+        for level, plan in sorted(per_level.items()):
+            level_drawing = drawing
+            if drawing.get("crop") is not None:
+                level_drawing = dict(drawing, crop=self._level_crop(drawing["crop"], level))
+            for c in channels:
+                # The colouring first: bricks it draws nothing of (by their value ranges) are not read.
+                fixed = lambda c=c: self._value_range(c)  # noqa: E731
+                kwargs = self._layer_kwargs(c, len(channels), level_drawing, fixed, fixed)
+                skip = transparent_bricks(self, plan, kwargs)
+                vol = self._frames.volume(plan, c, skip=skip)
+                extra = dict(options)
+                if owner_layer is not None:
+                    extra["mask"] = Mask(owner_layer, show=[level + 1])
+                out.append(Layer(vol, **kwargs, **extra))
+        if owner_layer is not None:
+            out.append(owner_layer)
+        finest = min(per_level)
+        lv = self.levels[finest]
+        self.last_frame = dict(
+            level=finest, bricks=sum(len(p.bricks) for p in per_level.values()),
+            bricks_total=math.prod(-(-n // c) for n, c in zip(lv.shape, lv.chunks)),
+            bricks_read=self._frames.last_reads, bricks_skipped=self._frames.last_skipped,
+            bytes_in_view=sum(p.nbytes for p in per_level.values()) * len(channels), cache_bytes=self._frames.cache.nbytes,
+            levels_drawn={level: len(p.bricks) for level, p in sorted(per_level.items())})
+        # The frames of levels not drawn are dropped: a level change keeps only the cache.
+        self._frames.keep_levels(set(per_level))
         return out
+
+    def _frame_plans(self, camera: Any, width: int, height: int, nchannels: int, *,
+                     mixed: bool = True) -> Tuple[Dict[int, Any], Optional[np.ndarray]]:
+        """A frame's levels: per level its :class:`~voxray.outofcore.FramePlan`, and the owner
+        grid of :func:`~voxray.outofcore.plan_bricks` where several levels are drawn (None: one
+        level). ``mixed=False`` (or a pinned :attr:`level`) draws one level, as does a view
+        whose parts all want the same one."""
+        from .outofcore import plan_bricks, plan_frame
+
+        budget = self.memory_limit // 2  # the other half holds the brick cache
+        if mixed and self.level is None:
+            bias = self.lod_bias
+            for _ in range(4):  # coarser until the bricks in view fit
+                plan = plan_bricks(self, camera, width, height, lod_bias=bias)
+                if plan.nbytes * nchannels <= budget:
+                    break
+                bias += 1.0
+            fits = plan.nbytes * nchannels <= budget
+            if len(plan.plans) > 1 and fits:
+                return plan.plans, plan.owner
+            if len(plan.plans) == 1 and fits:
+                (level,) = plan.levels
+                single = plan_frame(self, camera, width, height, level=level, channels=nchannels)
+                return {level: single}, None
+        single = plan_frame(self, camera, width, height, lod_bias=self.lod_bias, channels=nchannels)
+        return {single.level: single}, None
 
     def prefetch(self, camera: Any, width: int, height: int, **drawing: Any) -> int:
         """Reads ahead into the brick cache the bricks a frame of ``camera`` at ``width`` x
@@ -462,19 +518,22 @@ class Multiscale:
         >>> ms.last_frame["bricks_read"]  # all from the cache
         0
         """
-        from .outofcore import FrameVolumes, plan_frame, transparent_bricks
+        from .outofcore import FrameVolumes, transparent_bricks
 
         channels = self._drawn_channels(None)
-        plan = plan_frame(self, camera, width, height, lod_bias=self.lod_bias, channels=len(channels))
-        if drawing.get("crop") is not None:
-            drawing = dict(drawing, crop=self._level_crop(drawing["crop"], plan.level))
+        per_level, _ = self._frame_plans(camera, width, height, len(channels), mixed=drawing.get(
+            "blend", "composite") in ("composite", "mip", "minip"))
         if self._frames is None:
             self._frames = FrameVolumes(self)
         read = 0
-        for c in channels:
-            fixed = lambda c=c: self._value_range(c)  # noqa: E731
-            kwargs = self._layer_kwargs(c, len(channels), drawing, fixed, fixed)
-            read += self._frames.prefetch(plan, c, skip=transparent_bricks(self, plan, kwargs))
+        for level, plan in sorted(per_level.items()):
+            level_drawing = drawing
+            if drawing.get("crop") is not None:
+                level_drawing = dict(drawing, crop=self._level_crop(drawing["crop"], level))
+            for c in channels:
+                fixed = lambda c=c: self._value_range(c)  # noqa: E731
+                kwargs = self._layer_kwargs(c, len(channels), level_drawing, fixed, fixed)
+                read += self._frames.prefetch(plan, c, skip=transparent_bricks(self, plan, kwargs))
         return read
 
     def _level_crop(self, crop: Any, level: int) -> List[float]:

@@ -1,17 +1,30 @@
-"""Output-sensitive rendering of a :class:`~voxray.multiscale.Multiscale`: per frame, the level
-whose voxel projects to about one pixel, and only the chunk-aligned bricks the view can reach,
-through an LRU brick cache with a byte budget; then the existing engine, on its own sample grid.
+"""Output-sensitive rendering of a :class:`~voxray.multiscale.Multiscale`: per frame, each part
+of the view from the level whose voxel projects to about one pixel there, and only the
+chunk-aligned bricks the view can reach, through an LRU brick cache with a byte budget; then the
+existing engine, on its own sample grid.
 
-A frame draws **one level for the whole volume** (per-brick levels are not done). The bricks it
-needs are those whose box, grown by an apron of two voxels (a trilinear sample reads the voxel
-after its cell; a gradient one more), meets the view frustum: a ray stays inside the frustum, so
-every voxel any ray of the image reads lies in those bricks. They are copied into a zero-filled
-array of the level's full shape, whose untouched pages the operating system never allocates
-(they read as its shared zero page), and the engine renders that array as it renders any volume:
-the samples are anchored on the level's own box, so the image is the in-memory render of that
-level, bit for bit (tested), while memory holds only the bricks in view.
+The bricks a level needs are those whose box, grown by an apron of :data:`APRON` voxels (a
+trilinear sample reads the voxel after its cell; a gradient one more), meets the view frustum: a
+ray stays inside the frustum, so every voxel any ray of the image reads lies in those bricks.
+They are copied into a zero-filled array of the level's full shape, whose untouched pages the
+operating system never allocates (they read as its shared zero page), and the engine renders
+that array as it renders any volume.
+
+**One level in view** (the common case; always with a pinned level): the samples are anchored
+on the level's own box, so the image is the in-memory render of that level, bit for bit
+(tested), while memory holds only the bricks in view.
+
+**Several levels in view** (:func:`plan_bricks`: a perspective view whose depth spans levels):
+the level-0 bricks in view are grouped in octree blocks, each block drawn from the level its
+nearest point asks for. The frame is then a scene of one layer per level, each masked, by the
+core's one mask rule (the nearest voxel's label), by a hidden owner layer that holds one voxel
+per level-0 brick (the level drawing it), all sampled on the scene's one sample grid and mixed:
+each sample is drawn by exactly one level, from that level's voxels (its apron bricks read, so
+its interpolation is the level's own). Where two levels meet, the image changes from one
+level's render to the other's, with no gap and no overlap: the seam is bounded by the levels'
+own difference (tested: no pixel further from the level-0 image than the coarsest level drawn
+alone is).
 """
-
 from __future__ import annotations
 
 import itertools
@@ -25,7 +38,8 @@ import numpy as np
 
 from .errors import VoxrayError
 
-__all__ = ["BrickCache", "FramePlan", "plan_frame", "choose_level", "visible_bricks", "transparent_bricks", "next_camera"]
+__all__ = ["BrickCache", "FramePlan", "BrickPlan", "plan_frame", "plan_bricks", "choose_level", "visible_bricks",
+           "transparent_bricks", "next_camera"]
 
 #: Voxels around a brick that a ray inside the frustum may read for a sample outside it.
 APRON = 2
@@ -169,6 +183,13 @@ def visible_bricks(lv: Any, camera: Any, width: int, height: int) -> List[Brick]
     corners = np.stack([np.stack([np.where(c[2], hi[:, 2], lo[:, 2]), np.where(c[1], hi[:, 1], lo[:, 1]),
                                   np.where(c[0], hi[:, 0], lo[:, 0])], axis=1)
                         for c in itertools.product((0, 1), repeat=3)], axis=1)  # (bricks, 8, 3)
+    inside = _in_frustum(corners, camera, width, height)
+    return [b for b, keep in zip(bricks, inside) if keep]
+
+
+def _in_frustum(corners: np.ndarray, camera: Any, width: int, height: int) -> np.ndarray:
+    """Per box (its 8 world corners, shape (boxes, 8, 3)): whether it may meet the view frustum.
+    A box is outside when all its corners lie outside one plane (conservative: never misses one)."""
     eye, forward, right, up = _frame_axes(camera)
     rel = corners - eye
     depth, x, y = rel @ forward, rel @ right, rel @ up
@@ -180,11 +201,115 @@ def visible_bricks(lv: Any, camera: Any, width: int, height: int) -> List[Brick]
         th = math.tan(math.radians(camera.view_angle) / 2.0)
         tw = th * width / height
         planes = [depth, tw * depth + x, tw * depth - x, th * depth + y, th * depth - y]
-    # A box is outside when all its corners lie outside one plane (conservative: never misses one).
-    inside = np.ones(len(bricks), dtype=bool)
+    inside = np.ones(len(corners), dtype=bool)
     for side in planes:
         inside &= (side >= 0).any(axis=1)
-    return [b for b, keep in zip(bricks, inside) if keep]
+    return inside
+
+
+def _box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The 8 corners (boxes, 8, 3) of world boxes given by their (boxes, 3) lower and upper
+    corners (x, y, z)."""
+    return np.stack([np.where(np.array(c, dtype=bool), hi, lo) for c in itertools.product((0, 1), repeat=3)], axis=1)
+
+
+@dataclass
+class BrickPlan:
+    """A frame whose bricks come from several levels (:func:`plan_bricks`): per level its
+    :class:`FramePlan` (the bricks it reads), and the owner grid, one voxel per level-0 brick
+    (z, y, x), holding ``level + 1`` of the level that draws it (0: out of view)."""
+
+    plans: Dict[int, FramePlan]
+    owner: np.ndarray
+
+    @property
+    def levels(self) -> List[int]:
+        return sorted(self.plans)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(p.nbytes for p in self.plans.values())
+
+
+def _wanted_levels(ms: Any, camera: Any, height: int, lo: np.ndarray, hi: np.ndarray, lod_bias: float) -> np.ndarray:
+    """Per world box (x, y, z corners ``lo``, ``hi``): the coarsest level whose smallest voxel
+    spacing, at the box's nearest point in front of the camera, is at most ``2**lod_bias`` pixels
+    (:func:`choose_level`'s rule, box by box)."""
+    eye, forward, _, _ = _frame_axes(camera)
+    if camera.parallel_projection:
+        depth = np.zeros(len(lo))
+    else:
+        depth = np.maximum((_box_corners(lo, hi) - eye) @ forward, 0.0).min(axis=1)
+        depth[np.all((eye >= lo) & (eye <= hi), axis=1)] = 0.0
+    pixel = np.array([_pixel_size(camera, height, float(d)) for d in depth]) * 2.0 ** float(lod_bias)
+    wanted = np.zeros(len(lo), dtype=np.int64)
+    for lv in ms.levels:
+        wanted[min(lv.spacing) <= pixel * (1 + 1e-9)] = lv.index
+    return wanted
+
+
+def plan_bricks(ms: Any, camera: Any, width: int, height: int, *, lod_bias: float = 0.0) -> BrickPlan:
+    """Each part of the view at its own level: the level-0 bricks in view, in blocks of an
+    octree over them, each block at the level :func:`choose_level`'s rule gives its nearest
+    point (so near bricks are drawn fine and far ones coarse), and per level the bricks of that
+    level the blocks it draws need (their boxes grown by :data:`APRON` voxels of that level).
+
+    A block is split (in halves along every axis longer than one brick) until it is one brick
+    or no larger than one brick of its level, so the work follows the bricks in view, not the
+    volume's size."""
+    fine = ms.levels[0]
+    counts = np.array([-(-n // c) for n, c in zip(fine.shape, fine.chunks)])  # z, y, x
+    owner = np.zeros(tuple(counts), dtype=np.uint8)
+    chunk0 = np.asarray(fine.chunks)[::-1] * np.asarray(fine.spacing)  # world size of a level-0 brick, x, y, z
+    # How many level-0 bricks a brick of each level spans (its smallest extent).
+    span = [float(np.min(np.asarray(lv.chunks)[::-1] * np.asarray(lv.spacing) / chunk0)) for lv in ms.levels]
+    origin0, spacing0 = np.asarray(fine.origin), np.asarray(fine.spacing)
+    last0 = (np.asarray(fine.shape)[::-1] - 1)  # x, y, z index of the last voxel
+    blocks = np.array([[0, counts[0], 0, counts[1], 0, counts[2]]], dtype=np.int64)  # z0, z1, y0, y1, x0, x1
+    leaves: List[Tuple[np.ndarray, int]] = []
+    while len(blocks):
+        b_lo = blocks[:, [4, 2, 0]] * np.asarray(fine.chunks)[::-1]  # first voxel, x, y, z
+        b_hi = np.minimum(blocks[:, [5, 3, 1]] * np.asarray(fine.chunks)[::-1] - 1, last0)
+        lo, hi = origin0 + (b_lo - APRON).clip(0) * spacing0, origin0 + np.minimum(b_hi + APRON, last0) * spacing0
+        keep = _in_frustum(_box_corners(lo, hi), camera, width, height)
+        blocks, lo, hi = blocks[keep], lo[keep], hi[keep]
+        if not len(blocks):
+            break
+        wanted = _wanted_levels(ms, camera, height, lo, hi, lod_bias)
+        extent = np.stack([blocks[:, 1] - blocks[:, 0], blocks[:, 3] - blocks[:, 2], blocks[:, 5] - blocks[:, 4]], axis=1)
+        done = (extent.max(axis=1) <= 1) | (extent.max(axis=1) <= np.maximum(1.0, np.asarray(span)[wanted]))
+        for block, level in zip(blocks[done], wanted[done]):
+            leaves.append((block, int(level)))
+        children = []
+        for block, ext in zip(blocks[~done], extent[~done]):
+            cuts = [[(block[2 * a], block[2 * a + 1])] if ext[a] <= 1 else
+                    [(block[2 * a], block[2 * a] + ext[a] // 2), (block[2 * a] + ext[a] // 2, block[2 * a + 1])]
+                    for a in range(3)]
+            children += [[z[0], z[1], y[0], y[1], x[0], x[1]] for z in cuts[0] for y in cuts[1] for x in cuts[2]]
+        blocks = np.array(children, dtype=np.int64).reshape(-1, 6)
+    needed: Dict[int, set] = {}
+    for block, level in leaves:
+        owner[block[0]:block[1], block[2]:block[3], block[4]:block[5]] = level + 1
+        lv = ms.levels[level]
+        # The block's world box, grown by the level's apron, in the level's bricks.
+        first = origin0 + block[[4, 2, 0]] * np.asarray(fine.chunks)[::-1] * spacing0 - 0.5 * spacing0
+        end = origin0 + (np.minimum(block[[5, 3, 1]] * np.asarray(fine.chunks)[::-1], last0 + 1) - 0.5) * spacing0
+        i0 = np.floor((first - np.asarray(lv.origin)) / np.asarray(lv.spacing)) - APRON
+        i1 = np.ceil((end - np.asarray(lv.origin)) / np.asarray(lv.spacing)) + APRON
+        shape_xyz, chunks_xyz = np.asarray(lv.shape)[::-1], np.asarray(lv.chunks)[::-1]
+        b0 = (np.clip(i0, 0, shape_xyz - 1) // chunks_xyz).astype(int)
+        b1 = (np.clip(i1, 0, shape_xyz - 1) // chunks_xyz).astype(int)
+        bricks = needed.setdefault(level, set())
+        for z in range(b0[2], b1[2] + 1):
+            for y in range(b0[1], b1[1] + 1):
+                for x in range(b0[0], b1[0] + 1):
+                    bricks.add((z, y, x))
+    plans = {}
+    for level, bricks in needed.items():
+        lv = ms.levels[level]
+        ordered = sorted(bricks)
+        plans[level] = FramePlan(level=level, bricks=ordered, nbytes=sum(_brick_bytes(lv, b) for b in ordered))
+    return BrickPlan(plans=plans, owner=owner)
 
 
 def next_camera(previous: Any, current: Any) -> Any:
@@ -359,13 +484,13 @@ class FrameVolumes:
         # never delays a frame by its reads.
         self._lock = threading.RLock()
 
-    def keep_level(self, level: int) -> None:
+    def keep_levels(self, levels: set) -> None:
         """Moves the bricks of the frames of other levels into the cache and drops their arrays."""
         with self._lock:
-            self._keep_level(level)
+            self._keep_levels(levels)
 
-    def _keep_level(self, level: int) -> None:
-        for key in [k for k in self._frames if k[0] != level]:
+    def _keep_levels(self, levels: set) -> None:
+        for key in [k for k in self._frames if k[0] not in levels]:
             held, _, vol = self._frames.pop(key)
             lv = self.ms.levels[key[0]]
             for brick in held:

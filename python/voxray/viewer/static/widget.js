@@ -1531,7 +1531,11 @@ var App = class {
 };
 function multiscaleStatus(frames) {
   if (!frames || frames.length === 0) return "";
-  return frames.map((f) => ` \xB7 level ${f.level} of ${f.levels}, ${f.bricks} of ${f.bricks_total} bricks (${f.bricks_read} read${f.bricks_skipped ? `, ${f.bricks_skipped} empty` : ""})`).join("");
+  return frames.map((f) => {
+    const drawn = Object.keys(f.levels_drawn ?? {}).map(Number).sort((a, b) => a - b);
+    const which = drawn.length > 1 ? `levels ${drawn[0]}\u2013${drawn[drawn.length - 1]}` : `level ${f.level}`;
+    return ` \xB7 ${which} of ${f.levels}, ${f.bricks} bricks (${f.bricks_read} read${f.bricks_skipped ? `, ${f.bricks_skipped} empty` : ""})`;
+  }).join("");
 }
 
 // src/transport.ts

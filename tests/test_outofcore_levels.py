@@ -1,0 +1,77 @@
+"""Per-brick levels: a frame whose view spans depths draws its near bricks from fine levels and
+its far ones from coarse levels (outofcore.plan_bricks), each sample from exactly one level."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import voxray
+from voxray.convert import convert
+from voxray.outofcore import plan_bricks
+
+# Looking down the long (z) axis of a 32x32x256 volume from just before its first slice: at 32x32
+# pixels a voxel of level 0 projects to a pixel 60 voxels in, one of level 1 at 120, of level 2 at 240.
+CAMERA = dict(position=(15.5, 15.5, -20.0), focal_point=(15.5, 15.5, 128.0), view_up=(0, 1, 0))
+FAINT = dict(cmap="viridis", range=(0, 255), opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.01))
+
+
+@pytest.fixture(scope="module")
+def long_store(tmp_path_factory):
+    z, y, x = np.mgrid[0:256, 0:32, 0:32]
+    a = np.clip(128 + 100 * np.sin(z / 9.0) * np.cos(x / 5.0) * np.cos(y / 4.0), 0, 255).astype(np.uint8)
+    vol = voxray.Volume(a)
+    return convert(vol, tmp_path_factory.mktemp("levels") / "long.ome.zarr", chunks=8), vol
+
+
+def _err(a, b):
+    d = np.abs(np.asarray(a, float) - np.asarray(b, float))
+    return d.mean(), d.max()
+
+
+def test_near_bricks_fine_far_bricks_coarse(long_store):
+    path, _ = long_store
+    ms = voxray.open(path)
+    plan = plan_bricks(ms, voxray.Camera(**CAMERA), 32, 32)
+    along_z = plan.owner[:, 1, 1].astype(int) - 1  # the level drawing each level-0 brick along the axis
+    assert along_z[0] == 0 and along_z[-1] >= 2 and np.all(np.diff(along_z) >= 0)
+    # Each brick from the coarsest level whose voxel projects to at most a pixel at the brick's
+    # nearest point (its box grown by the apron of 3 voxels, 8b + 20 - 3 away; level 0 where
+    # even its voxels are larger), as choose_level's rule says for the whole view.
+    pixel = 2 * np.tan(np.radians(30 / 2)) * (8 * np.arange(32) - 3 + 20) / 32
+    assert np.all(2.0 ** along_z <= np.maximum(pixel, 1.0) + 1e-9) and np.all(2.0 ** (along_z + 1) > pixel)
+    # Fewer bytes than drawing the whole view from level 0.
+    level0 = voxray.open(path, level=0)
+    voxray.render(level0, camera=voxray.Camera(**CAMERA), size=(32, 32), **FAINT)
+    assert plan.nbytes < level0.last_frame["bytes_in_view"] / 1.5
+
+
+@pytest.mark.parametrize("drawing", [FAINT, dict(cmap="viridis", range=(0, 255), blend="mip")], ids=["composite", "mip"])
+def test_a_mixed_frame_lies_within_its_levels_errors(long_store, drawing):
+    path, vol = long_store
+    cam = voxray.Camera(**CAMERA)
+    ms = voxray.open(path)
+    img = voxray.render(ms, camera=cam, size=(32, 32), **drawing)
+    assert sorted(ms.last_frame["levels_drawn"]) == [0, 1, 2]
+    # A hidden owner layer masks each level to the bricks it draws: each sample from one level.
+    layers = ms.frame_layers(cam, 32, 32, **drawing)
+    assert [layer.visible for layer in layers] == [True, True, True, False]
+    truth = voxray.render(vol, camera=cam, size=(32, 32), **drawing)
+    mean, top = _err(img, truth)
+    mean1, _ = _err(voxray.render(voxray.open(path, level=1), camera=cam, size=(32, 32), **drawing), truth)
+    _, top2 = _err(voxray.render(voxray.open(path, level=2), camera=cam, size=(32, 32), **drawing), truth)
+    # The seam bound: no pixel further from the level-0 image than the coarsest level drawn is,
+    # and on the whole closer than level 1 alone.
+    assert top <= top2 and mean < 0.5 * mean1
+
+
+def test_one_level_in_view_is_that_levels_render_bit_for_bit(long_store):
+    path, vol = long_store
+    # From the side, 400 away: every brick at 384-416, level 2 throughout.
+    cam = voxray.Camera(position=(415.5, 15.5, 128.0), focal_point=(15.5, 15.5, 128.0), view_up=(0, 1, 0))
+    ms = voxray.open(path)
+    img = voxray.render(ms, camera=cam, size=(32, 32), **FAINT)
+    (level,) = ms.last_frame["levels_drawn"]
+    assert level > 0
+    same = voxray.render(ms.volume(level), camera=cam, size=(32, 32), **FAINT)
+    assert np.array_equal(np.asarray(img), np.asarray(same))
