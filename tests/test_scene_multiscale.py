@@ -13,7 +13,7 @@ from PIL import Image as PILImage
 
 import voxray
 from voxray.convert import convert
-from voxray.outofcore import choose_level
+from voxray.outofcore import FramePlan, choose_level
 from voxray.viewer import ViewerSession
 
 
@@ -101,27 +101,62 @@ def test_the_viewer_opens_a_store_and_says_which_level_it_drew(stores):
     assert 0 < frame["bricks"] <= frame["bricks_total"] and frame["level"] > 0
 
 
-def _orbit_reads(path, azimuths, *, prefetch: bool) -> int:
-    """Bricks the last frame of a viewer orbit read from the store."""
+def _orbit_missing(path, azimuths, *, read_ahead: bool) -> int:
+    """Bricks the first frame of the last step of a viewer orbit lacked. The viewer draws what is
+    in memory (its stores are progressive) and reads the rest, which the page asks for again:
+    each step is drawn again until nothing is missing, as the page does."""
     session = ViewerSession.from_files([path], size=(48, 48))
     spec = dict(session.initial)
     for az in azimuths:
         spec["camera"] = {"azimuth": az, "elevation": 10, "zoom": 3.0}
+        if not read_ahead:
+            session._last_camera.clear()  # no motion seen: no read-ahead of the next step
         _, _, meta = session.render(spec)
-        if prefetch:
+        first = meta["multiscale"][0]["missing"]
+        for _ in range(5):
             session.wait_prefetch(30)
-        else:
-            session._last_camera.clear()  # no motion seen: no read-ahead
+            if meta["multiscale"][0]["missing"] == 0:
+                break
+            _, _, meta = session.render(spec)
+        assert meta["multiscale"][0]["missing"] == 0
+        session.wait_prefetch(30)
     assert session.prefetch_error is None
-    return meta["multiscale"][0]["bricks_read"]
+    return first
 
 
 def test_the_viewer_reads_ahead_along_the_orbit(stores):
     path, _, _ = stores
-    # Without the read-ahead the third step of the orbit reads new bricks from the store...
-    assert _orbit_reads(path, [0, 25, 50], prefetch=False) > 0
-    # ...with it, the bricks of the step were read while the second frame was shown.
-    assert _orbit_reads(path, [0, 25, 50], prefetch=True) == 0
+    # Without the read-ahead the third step of the orbit lacks bricks at first...
+    assert _orbit_missing(path, [0, 25, 50], read_ahead=False) > 0
+    # ...with it, they were read while the second step was shown.
+    assert _orbit_missing(path, [0, 25, 50], read_ahead=True) == 0
+
+
+def test_a_progressive_frame_draws_coarser_levels_for_what_is_missing_never_a_hole(stores):
+    path, _, _ = stores
+    cam = voxray.Camera(position=(9.0, 40.0, -40.0), focal_point=(9.0, 19.0, 24.0), view_up=(0, 1, 0))
+    drawing = dict(cmap="viridis", range=(0, 255), size=(48, 48), background=None)
+    final = voxray.render(voxray.open(path), camera=cam, **drawing)
+    ms = voxray.open(path)
+    ms.progressive = True
+    first = voxray.render(ms, camera=cam, **drawing)
+    coarsest = len(ms.levels) - 1
+    assert ms.last_frame["missing"] > 0 and list(ms.last_frame["levels_drawn"]) == [coarsest]
+    # Nothing resident yet: the whole view from the coarsest level, no brick left out.
+    assert np.array_equal(np.asarray(first), np.asarray(voxray.render(ms.volume(coarsest), camera=cam, **drawing)))
+    # Half the bricks the view wants read: those parts fine, the rest still coarse.
+    (plan,) = ms._frame_plans(cam, 48, 48, 1, full_plan=True)[0].values()
+    half = sorted(plan.bricks)[: len(plan.bricks) // 2]
+    ms._frames.prefetch(FramePlan(level=plan.level, bricks=half, nbytes=0), 0)
+    mixed = voxray.render(ms, camera=cam, **drawing)
+    assert 0 < ms.last_frame["missing"] and 0 in ms.last_frame["levels_drawn"] and len(ms.last_frame["levels_drawn"]) > 1
+    err = lambda img: np.abs(np.asarray(img, float) - np.asarray(final, float))  # noqa: E731
+    assert err(mixed).max() <= err(first).max() and err(mixed).mean() < err(first).mean()
+    # Everything read: the full frame, bit for bit.
+    ms.prefetch(cam, 48, 48, cmap="viridis", range=(0, 255))
+    again = voxray.render(ms, camera=cam, **drawing)
+    assert ms.last_frame["missing"] == 0 and ms.last_frame["bricks_read"] == 0
+    assert np.array_equal(np.asarray(again), np.asarray(final))
 
 
 def test_next_camera_continues_an_orbit_and_a_pan():
@@ -144,6 +179,7 @@ def test_the_viewer_renders_on_a_cluster(stores):
     path, _, _ = stores
     session = ViewerSession.from_files([path], size=(40, 32))
     spec = dict(session.initial, camera={"azimuth": 35, "elevation": 15})
+    session.volume(str(path))._multiscale.progressive = False  # the reference waits for its bricks
     png_local, _, meta_local = session.render(spec)
     level = meta_local["multiscale"][0]["level"]
     # Threads, not processes: the same sort-last tasks and compositing, without a process start-up.

@@ -400,6 +400,31 @@ def _drag(page, x0, y0, dx, dy, steps=8):
     page.mouse.up()
 
 
+def test_page_refines_a_store_as_its_bricks_arrive(browser, tmp_path):
+    """`voxray view STORE`: the page shows the store at once from what is in memory (coarser
+    where bricks are missing), asks again while bricks are read, and ends on the full frame."""
+    from voxray.convert import convert
+
+    z, y, x = np.mgrid[0:40, 0:40, 0:40] / 39.0 - 0.5
+    a = np.clip(230 * np.exp(-((x**2 + y**2 + z**2) / 0.08)), 0, 255).astype(np.uint8)
+    store = convert(voxray.Volume(a), tmp_path / "blob.ome.zarr", chunks=8)
+    with _cli_viewer(str(store), "--size", "96x96") as (url, _):
+        page = browser.new_page(viewport={"width": 1100, "height": 900})
+        errors = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.goto(url)
+        page.wait_for_function("() => document.querySelector('.vx-app').dataset.missing === '0'",
+                               timeout=30_000)
+        _idle(page)
+        status = page.inner_text(".vx-status")
+        assert "of 4" in status and "bricks" in status, status
+        shown = _frame(page)
+        want = np.asarray(voxray.Scene.from_dict(_state(page)).render())
+        assert shown.shape == want.shape and np.abs(shown.astype(int) - want.astype(int)).max() <= 1
+        assert not errors, errors
+        page.close()
+
+
 def test_page_end_to_end(browser, shared_data, tmp_path):
     """Open `voxray view` on an MRI and the frog label field, drag a transfer-function point, hide a
     label, orbit, move a volume, clip, save the scene and the PNG, render the saved scene with the

@@ -53,6 +53,8 @@ export class App {
   private shownQuality: Quality | null = null;
   private failedVersion = -1;
   private inflight: { version: number; quality: Quality; ctrl: AbortController } | null = null;
+  /** The state version whose full frame lacked store bricks, and how many (it is asked for again). */
+  private refining = { version: -1, missing: Infinity };
   private seq = 0;
   private interactUntil = 0;
   private idleTimer = 0;
@@ -236,6 +238,18 @@ export class App {
     if (frame.meta.backend) this.root.dataset.backend = frame.meta.backend;
     const ms = frame.meta.multiscale?.[0];
     if (ms) this.root.dataset.level = String(ms.level);
+    // A store's frame drawn in part from coarser levels while its bricks are read: ask for the
+    // same view again shortly, while each answer lacks fewer bricks than the last.
+    const missing = (frame.meta.multiscale ?? []).reduce((n, f) => n + (f.missing ?? 0), 0);
+    this.root.dataset.missing = String(missing);
+    if (quality === "full" && missing > 0 && (this.refining.version !== version || missing < this.refining.missing)) {
+      this.refining = { version, missing };
+      window.setTimeout(() => {
+        if (this.version !== version || this.shownVersion !== version) return;
+        this.shownQuality = "fast"; // so schedule() asks for the full frame again
+        this.schedule();
+      }, 150);
+    }
     this.drawOverlay();
   }
 
@@ -815,6 +829,7 @@ export function multiscaleStatus(frames: MultiscaleFrame[] | undefined): string 
     const drawn = Object.keys(f.levels_drawn ?? {}).map(Number).sort((a, b) => a - b);
     const which = drawn.length > 1 ? `levels ${drawn[0]}\u2013${drawn[drawn.length - 1]}` : `level ${f.level}`;
     return ` \u00b7 ${which} of ${f.levels}, ${f.bricks} bricks` +
-      ` (${f.bricks_read} read${f.bricks_skipped ? `, ${f.bricks_skipped} empty` : ""})`;
+      ` (${f.bricks_read} read${f.bricks_skipped ? `, ${f.bricks_skipped} empty` : ""}` +
+      `${f.missing ? `, ${f.missing} loading` : ""})`;
   }).join("");
 }

@@ -118,6 +118,8 @@ export interface MultiscaleFrame {
   bricks_skipped: number;
   /** Bricks read per level where the view spans several levels (near fine, far coarse). */
   levels_drawn?: Record<string, number>;
+  /** Bricks the frame wanted that are not in memory yet: drawn coarser, being read. */
+  missing?: number;
 }
 
 export interface Frame {

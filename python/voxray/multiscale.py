@@ -216,6 +216,12 @@ class Multiscale:
         if not math.isfinite(self.lod_bias):
             raise VoxrayError(f"lod_bias={lod_bias!r} must be a finite number (levels of 2x)")
         self._frames: Any = None  # outofcore.FrameVolumes, made by the first frame
+        #: Frames draw what is in memory now, each part of the view from its own level where its
+        #: bricks are resident and from the finest resident coarser level where not (never a
+        #: hole); ``last_frame["missing"]`` counts the bricks still to read. The viewer's mode
+        #: (it reads them ahead and draws again); False (the default): a frame reads what it needs.
+        self.progressive = False
+        self._missing = 0
         self._ranges: Dict[int, Tuple[float, float]] = {}
         # Per level: where its bricks' (min, max) come from (an array read once), or None.
         self._brick_range_sources: List[Any] = list(brick_ranges or [None] * len(self.levels))
@@ -437,7 +443,7 @@ class Multiscale:
         self._frames.last_skipped = 0
         per_level, owner_grid = self._frame_plans(camera, width, height, len(channels), mixed=not (
             single_level or options.get("mask") is not None
-            or drawing.get("blend", "composite") not in ("composite", "mip", "minip")))
+            or drawing.get("blend", "composite") not in ("composite", "mip", "minip")), progressive=self.progressive)
         out, owner_layer = [], None
         if owner_grid is not None:
             fine = self.levels[0]
@@ -470,20 +476,23 @@ class Multiscale:
             bricks_total=math.prod(-(-n // c) for n, c in zip(lv.shape, lv.chunks)),
             bricks_read=self._frames.last_reads, bricks_skipped=self._frames.last_skipped,
             bytes_in_view=sum(p.nbytes for p in per_level.values()) * len(channels), cache_bytes=self._frames.cache.nbytes,
-            levels_drawn={level: len(p.bricks) for level, p in sorted(per_level.items())})
+            levels_drawn={level: len(p.bricks) for level, p in sorted(per_level.items())}, missing=self._missing)
         # The frames of levels not drawn are dropped: a level change keeps only the cache.
         self._frames.keep_levels(set(per_level))
         return out
 
-    def _frame_plans(self, camera: Any, width: int, height: int, nchannels: int, *,
-                     mixed: bool = True) -> Tuple[Dict[int, Any], Optional[np.ndarray]]:
+    def _frame_plans(self, camera: Any, width: int, height: int, nchannels: int, *, mixed: bool = True,
+                     progressive: bool = False, full_plan: bool = False) -> Tuple[Dict[int, Any], Optional[np.ndarray]]:
         """A frame's levels: per level its :class:`~voxray.outofcore.FramePlan`, and the owner
         grid of :func:`~voxray.outofcore.plan_bricks` where several levels are drawn (None: one
         level). ``mixed=False`` (or a pinned :attr:`level`) draws one level, as does a view
-        whose parts all want the same one."""
-        from .outofcore import plan_bricks, plan_frame
+        whose parts all want the same one. ``progressive``: from the bricks in memory
+        (:func:`~voxray.outofcore.resident_plan`), the count of those missing in ``_missing``;
+        ``full_plan``: the bricks a progressive frame wants (plan_bricks', whatever the levels)."""
+        from .outofcore import plan_bricks, plan_frame, resident_plan
 
         budget = self.memory_limit // 2  # the other half holds the brick cache
+        self._missing = 0
         if mixed and self.level is None:
             bias = self.lod_bias
             for _ in range(4):  # coarser until the bricks in view fit
@@ -492,6 +501,15 @@ class Multiscale:
                     break
                 bias += 1.0
             fits = plan.nbytes * nchannels <= budget
+            if full_plan and fits:
+                return plan.plans, plan.owner
+            if progressive and fits and self._frames is not None:
+                channels = self._drawn_channels(None)
+                drawn, self._missing = resident_plan(
+                    self, plan, lambda level, brick: self._frames.resident(level, brick, channels))
+                if len(drawn.plans) > 1:
+                    return drawn.plans, drawn.owner
+                return dict(drawn.plans), None
             if len(plan.plans) > 1 and fits:
                 return plan.plans, plan.owner
             if len(plan.plans) == 1 and fits:
@@ -521,8 +539,9 @@ class Multiscale:
         from .outofcore import FrameVolumes, transparent_bricks
 
         channels = self._drawn_channels(None)
-        per_level, _ = self._frame_plans(camera, width, height, len(channels), mixed=drawing.get(
-            "blend", "composite") in ("composite", "mip", "minip"))
+        mixed = drawing.get("blend", "composite") in ("composite", "mip", "minip")
+        # A progressive frame counts as missing what its full plan reads: that plan's bricks.
+        per_level, _ = self._frame_plans(camera, width, height, len(channels), mixed=mixed, full_plan=self.progressive)
         if self._frames is None:
             self._frames = FrameVolumes(self)
         read = 0

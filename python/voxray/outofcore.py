@@ -38,7 +38,7 @@ import numpy as np
 
 from .errors import VoxrayError
 
-__all__ = ["BrickCache", "FramePlan", "BrickPlan", "plan_frame", "plan_bricks", "choose_level", "visible_bricks",
+__all__ = ["BrickCache", "FramePlan", "BrickPlan", "plan_frame", "plan_bricks", "resident_plan", "choose_level", "visible_bricks",
            "transparent_bricks", "next_camera"]
 
 #: Voxels around a brick that a ray inside the frustum may read for a sample outside it.
@@ -221,6 +221,9 @@ class BrickPlan:
 
     plans: Dict[int, FramePlan]
     owner: np.ndarray
+    #: The octree's leaves: a block of level-0 bricks (z0, z1, y0, y1, x0, x1) and its level.
+    leaves: List[Tuple[np.ndarray, int]]
+    view: Tuple[Any, int, int]  # camera, width, height
 
     @property
     def levels(self) -> List[int]:
@@ -259,7 +262,6 @@ def plan_bricks(ms: Any, camera: Any, width: int, height: int, *, lod_bias: floa
     volume's size."""
     fine = ms.levels[0]
     counts = np.array([-(-n // c) for n, c in zip(fine.shape, fine.chunks)])  # z, y, x
-    owner = np.zeros(tuple(counts), dtype=np.uint8)
     chunk0 = np.asarray(fine.chunks)[::-1] * np.asarray(fine.spacing)  # world size of a level-0 brick, x, y, z
     # How many level-0 bricks a brick of each level spans (its smallest extent).
     span = [float(np.min(np.asarray(lv.chunks)[::-1] * np.asarray(lv.spacing) / chunk0)) for lv in ms.levels]
@@ -287,29 +289,67 @@ def plan_bricks(ms: Any, camera: Any, width: int, height: int, *, lod_bias: floa
                     for a in range(3)]
             children += [[z[0], z[1], y[0], y[1], x[0], x[1]] for z in cuts[0] for y in cuts[1] for x in cuts[2]]
         blocks = np.array(children, dtype=np.int64).reshape(-1, 6)
+    return _brick_plan(ms, leaves, (camera, width, height))
+
+
+def _leaf_bricks(ms: Any, block: np.ndarray, level: int, view: Tuple[Any, int, int]) -> List[Brick]:
+    """The bricks of ``level`` that drawing the level-0 block ``block`` in ``view`` (camera,
+    width, height) reads: those whose box, grown by the level's :data:`APRON`, meets both the
+    block's box (a sample in the block reads voxels within the apron of it) and the frustum (as
+    :func:`visible_bricks` asks)."""
+    fine, lv = ms.levels[0], ms.levels[level]
+    origin0, spacing0 = np.asarray(fine.origin), np.asarray(fine.spacing)
+    chunks0, last0 = np.asarray(fine.chunks)[::-1], np.asarray(fine.shape)[::-1] - 1
+    first = origin0 + (block[[4, 2, 0]] * chunks0 - 0.5) * spacing0
+    end = origin0 + (np.minimum(block[[5, 3, 1]] * chunks0, last0 + 1) - 0.5) * spacing0
+    i0 = np.floor((first - np.asarray(lv.origin)) / np.asarray(lv.spacing)) - APRON
+    i1 = np.ceil((end - np.asarray(lv.origin)) / np.asarray(lv.spacing)) + APRON
+    shape_xyz, chunks_xyz = np.asarray(lv.shape)[::-1], np.asarray(lv.chunks)[::-1]
+    b0 = (np.clip(i0, 0, shape_xyz - 1) // chunks_xyz).astype(int)
+    b1 = (np.clip(i1, 0, shape_xyz - 1) // chunks_xyz).astype(int)
+    bricks = [(z, y, x) for z in range(b0[2], b1[2] + 1) for y in range(b0[1], b1[1] + 1) for x in range(b0[0], b1[0] + 1)]
+    starts = np.array(bricks, dtype=np.int64).reshape(-1, 3) * np.asarray(lv.chunks)  # z, y, x
+    ends = np.minimum(starts + np.asarray(lv.chunks), np.asarray(lv.shape)) - 1
+    spacing, origin = np.asarray(lv.spacing), np.asarray(lv.origin)
+    lo = np.maximum(starts[:, ::-1] - APRON, 0) * spacing + origin
+    hi = np.minimum(ends[:, ::-1] + APRON, shape_xyz - 1) * spacing + origin
+    inside = _in_frustum(_box_corners(lo, hi), *view)
+    return [b for b, keep in zip(bricks, inside) if keep]
+
+
+def _brick_plan(ms: Any, leaves: Sequence[Tuple[np.ndarray, int]], view: Tuple[Any, int, int]) -> BrickPlan:
+    """The plan of octree leaves (a level-0 block and the level drawing it) in ``view``."""
+    fine = ms.levels[0]
+    owner = np.zeros(tuple(-(-n // c) for n, c in zip(fine.shape, fine.chunks)), dtype=np.uint8)
     needed: Dict[int, set] = {}
     for block, level in leaves:
         owner[block[0]:block[1], block[2]:block[3], block[4]:block[5]] = level + 1
-        lv = ms.levels[level]
-        # The block's world box, grown by the level's apron, in the level's bricks.
-        first = origin0 + block[[4, 2, 0]] * np.asarray(fine.chunks)[::-1] * spacing0 - 0.5 * spacing0
-        end = origin0 + (np.minimum(block[[5, 3, 1]] * np.asarray(fine.chunks)[::-1], last0 + 1) - 0.5) * spacing0
-        i0 = np.floor((first - np.asarray(lv.origin)) / np.asarray(lv.spacing)) - APRON
-        i1 = np.ceil((end - np.asarray(lv.origin)) / np.asarray(lv.spacing)) + APRON
-        shape_xyz, chunks_xyz = np.asarray(lv.shape)[::-1], np.asarray(lv.chunks)[::-1]
-        b0 = (np.clip(i0, 0, shape_xyz - 1) // chunks_xyz).astype(int)
-        b1 = (np.clip(i1, 0, shape_xyz - 1) // chunks_xyz).astype(int)
-        bricks = needed.setdefault(level, set())
-        for z in range(b0[2], b1[2] + 1):
-            for y in range(b0[1], b1[1] + 1):
-                for x in range(b0[0], b1[0] + 1):
-                    bricks.add((z, y, x))
+        needed.setdefault(level, set()).update(_leaf_bricks(ms, block, level, view))
     plans = {}
     for level, bricks in needed.items():
         lv = ms.levels[level]
         ordered = sorted(bricks)
         plans[level] = FramePlan(level=level, bricks=ordered, nbytes=sum(_brick_bytes(lv, b) for b in ordered))
-    return BrickPlan(plans=plans, owner=owner)
+    return BrickPlan(plans=plans, owner=owner, leaves=list(leaves), view=view)
+
+
+def resident_plan(ms: Any, plan: BrickPlan, resident: Any) -> Tuple[BrickPlan, int]:
+    """``plan`` drawn from what is in memory now: each leaf from its own level where all the
+    bricks it reads are ``resident(level, brick)``, else from the finest coarser level whose
+    bricks are (the coarsest level if none is: a store's coarsest level is one brick or a few),
+    never a hole. Returns that plan and how many of ``plan``'s bricks are not resident (what a
+    read-ahead fetches before the frame is drawn again at full quality)."""
+    missing = sum(1 for level, p in plan.plans.items() for b in p.bricks if not resident(level, b))
+    if not missing:
+        return plan, 0
+    coarsest = len(ms.levels) - 1
+    leaves = []
+    for block, level in plan.leaves:
+        for candidate in range(level, coarsest + 1):
+            if candidate == coarsest or all(resident(candidate, b) for b in _leaf_bricks(ms, block, candidate, plan.view)):
+                leaves.append((block, candidate))
+                break
+    return _brick_plan(ms, leaves, plan.view), missing
 
 
 def next_camera(previous: Any, current: Any) -> Any:
@@ -495,6 +535,16 @@ class FrameVolumes:
             lv = self.ms.levels[key[0]]
             for brick in held:
                 self.cache.put(key + (brick,), vol.stored_array[_brick_slices(lv, brick)].copy())
+
+    def resident(self, level: int, brick: Brick, channels: Sequence[int]) -> bool:
+        """Whether ``brick`` of ``level`` is in memory for every channel in ``channels``: in the
+        last frame's array of that level, or in the cache."""
+        with self._lock:
+            for c in channels:
+                kept = self._frames.get((level, c))
+                if not ((kept is not None and (brick in kept[0] or brick in kept[1])) or (level, c, brick) in self.cache):
+                    return False
+            return True
 
     def prefetch(self, plan: FramePlan, channel: int, *, skip: Optional[Dict[Brick, float]] = None) -> int:
         """Reads into the cache the bricks of ``plan`` that neither the frame's array nor the cache

@@ -188,9 +188,9 @@ class ViewerSession:
         self._latest: Dict[str, int] = {}
         # The engine, size and milliseconds of the last full frame (see INTERACTIVE_MS).
         self._last_full: Optional[Tuple[str, Tuple[int, int], float]] = None
-        # Multiscale stores: the last frame's camera per client, and the read-ahead of the bricks
+        # Multiscale stores: per client its last two cameras, and the read-ahead of the bricks
         # one camera step further (prefetch_ahead).
-        self._last_camera: Dict[Optional[str], Any] = {}
+        self._last_camera: Dict[Optional[str], Tuple[Any, Any]] = {}
         self._prefetch: Optional[threading.Thread] = None
         self.prefetch_error: Optional[BaseException] = None
         #: A ``distributed.Client``: frames render on its cluster, sort-last (``voxray view
@@ -320,6 +320,10 @@ class ViewerSession:
             from ..scene import scene_volume
 
             vol = scene_volume(key)  # an OME-Zarr store: its proxy, drawn from the bricks in view
+            if vol._multiscale is not None:
+                # Frames show what is in memory and the read-ahead fetches the rest (refined by
+                # the page's next request), so no frame waits for the store.
+                vol._multiscale.progressive = True
             with self._lock:
                 vol = self._volumes.setdefault(key, vol)
         return vol
@@ -577,22 +581,33 @@ class ViewerSession:
         return img
 
     def prefetch_ahead(self, scene: Scene, camera: Any, size: Tuple[int, int], client: Optional[str] = None) -> None:
-        """After a frame of a scene with multiscale stores: read ahead, in a thread, the bricks of
-        the camera one step further along the client's motion (:func:`voxray.outofcore.next_camera`),
-        so that the next frame of a steady orbit or pan reads from the cache. One read-ahead at a
-        time (a frame that finds one running starts none); its errors do not reach a frame (the
-        frame's own reads report them) and are kept in :attr:`prefetch_error`."""
+        """After a frame of a scene with multiscale stores: read, in a thread, the bricks the frame
+        lacked (its stores are progressive: a frame draws what is in memory, coarser where a
+        brick is missing, and says how many are in ``missing``), else those of the camera one
+        step further along the client's motion (:func:`voxray.outofcore.next_camera`), so that
+        the next frame of a steady orbit or pan reads from the cache. One read-ahead at a time (a
+        frame that finds one running starts none); its errors do not reach a frame (the frame's
+        own reads report them) and are kept in :attr:`prefetch_error`."""
         from ..outofcore import next_camera
 
         with self._lock:
-            previous = self._last_camera.get(client)
-            self._last_camera[client] = camera.copy()
+            # The camera before the client's current one: a frame drawn again at the same camera
+            # (a refinement) keeps the motion it continues.
+            previous, current = self._last_camera.get(client, (None, None))
+            if current is None or tuple(current.position) != tuple(camera.position) or \
+                    tuple(current.focal_point) != tuple(camera.focal_point):
+                previous, current = current, camera.copy()
+                self._last_camera[client] = (previous, current)
             busy = self._prefetch is not None and self._prefetch.is_alive()
-        if previous is None or busy or (tuple(previous.position) == tuple(camera.position)
-                                        and tuple(previous.focal_point) == tuple(camera.focal_point)):
-            return
-        ahead = next_camera(previous, camera)
         sources = [layer._frame_source for layer in scene.layers if layer._frame_source is not None]
+        if busy:
+            return
+        if any((ms.last_frame or {}).get("missing") for ms, _, _ in sources):
+            ahead = camera  # this view first: the page asks for it again once its bricks are in
+        elif previous is None:
+            return
+        else:
+            ahead = next_camera(previous, camera)
 
         def run() -> None:
             try:

@@ -803,6 +803,8 @@
       this.shownQuality = null;
       this.failedVersion = -1;
       this.inflight = null;
+      /** The state version whose full frame lacked store bricks, and how many (it is asked for again). */
+      this.refining = { version: -1, missing: Infinity };
       this.seq = 0;
       this.interactUntil = 0;
       this.idleTimer = 0;
@@ -964,6 +966,16 @@
       if (frame.meta.backend) this.root.dataset.backend = frame.meta.backend;
       const ms = frame.meta.multiscale?.[0];
       if (ms) this.root.dataset.level = String(ms.level);
+      const missing = (frame.meta.multiscale ?? []).reduce((n, f) => n + (f.missing ?? 0), 0);
+      this.root.dataset.missing = String(missing);
+      if (quality === "full" && missing > 0 && (this.refining.version !== version || missing < this.refining.missing)) {
+        this.refining = { version, missing };
+        window.setTimeout(() => {
+          if (this.version !== version || this.shownVersion !== version) return;
+          this.shownQuality = "fast";
+          this.schedule();
+        }, 150);
+      }
       this.drawOverlay();
     }
     /** The image is shown at its own size, or smaller where the page is narrower. */
@@ -1536,7 +1548,7 @@
     return frames.map((f) => {
       const drawn = Object.keys(f.levels_drawn ?? {}).map(Number).sort((a, b) => a - b);
       const which = drawn.length > 1 ? `levels ${drawn[0]}\u2013${drawn[drawn.length - 1]}` : `level ${f.level}`;
-      return ` \xB7 ${which} of ${f.levels}, ${f.bricks} bricks (${f.bricks_read} read${f.bricks_skipped ? `, ${f.bricks_skipped} empty` : ""})`;
+      return ` \xB7 ${which} of ${f.levels}, ${f.bricks} bricks (${f.bricks_read} read${f.bricks_skipped ? `, ${f.bricks_skipped} empty` : ""}${f.missing ? `, ${f.missing} loading` : ""})`;
     }).join("");
   }
 
