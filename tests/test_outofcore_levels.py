@@ -75,3 +75,22 @@ def test_one_level_in_view_is_that_levels_render_bit_for_bit(long_store):
     assert level > 0
     same = voxray.render(ms.volume(level), camera=cam, size=(32, 32), **FAINT)
     assert np.array_equal(np.asarray(img), np.asarray(same))
+
+
+def test_a_level_too_large_for_one_array_is_held_as_the_window_of_its_bricks(long_store, monkeypatch):
+    # A level larger than FULL_LEVEL_BYTES (a quarter of the machine's memory: 16384^3 uint8 is 4 TiB,
+    # which the OS refuses to reserve even untouched) is held as the bounding box of its bricks.
+    import voxray.outofcore as outofcore
+
+    path, _ = long_store
+    side = voxray.Camera(position=(15.5, 90.0, 100.0), focal_point=(15.5, 15.5, 100.0), view_up=(0, 0, 1))
+    for cam, level in ((voxray.Camera(**CAMERA), None), (side, 0)):
+        whole = voxray.render(voxray.open(path, level=level), camera=cam, size=(32, 32), **FAINT)
+        monkeypatch.setattr(outofcore, "FULL_LEVEL_BYTES", 1000)
+        ms = voxray.open(path, level=level)
+        img = voxray.render(ms, camera=cam, size=(32, 32), **FAINT)
+        drawn = [layer.volume for layer in ms.frame_layers(cam, 32, 32, **FAINT) if layer.visible]
+        assert any(v.dims[2] < 256 for v in drawn)  # windows, not the levels' shapes
+        # The rays enter these windows where they entered the whole level (the same sample grid).
+        assert np.array_equal(np.asarray(img), np.asarray(whole))
+        monkeypatch.undo()

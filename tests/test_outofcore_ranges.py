@@ -96,7 +96,7 @@ def test_the_rule_looks_at_the_neighbours(store):
     path, vol = store
     ms = voxray.open(path, level=0)
     voxray.render(ms, size=(48, 40), cmap="magma", range=(120, 255), zoom=1.5)
-    _, filled, _ = ms._frames._frames[(0, 0)]
+    _, filled, _, _ = ms._frames._frames[(0, 0)]
     own = ms.brick_ranges(0)
     hull = _neighbourhood_ranges(own)
     assert filled and all(hull[b][1] < 120 for b in filled)

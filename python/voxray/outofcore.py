@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -492,8 +493,36 @@ def _brick_bytes(lv: Any, brick: Brick) -> int:
     return n * lv.dtype.itemsize
 
 
-def _brick_slices(lv: Any, brick: Brick) -> Tuple[slice, ...]:
-    return tuple(slice(b * c, min((b + 1) * c, n)) for b, c, n in zip(brick, lv.chunks, lv.shape))
+def _brick_slices(lv: Any, brick: Brick, start: Sequence[int] = (0, 0, 0)) -> Tuple[slice, ...]:
+    """Where ``brick`` lies in an array of level ``lv`` whose first voxel is ``start`` (z, y, x)."""
+    return tuple(slice(b * c - s, min((b + 1) * c, n) - s) for b, c, n, s in zip(brick, lv.chunks, lv.shape, start))
+
+
+def _full_level_limit() -> int:
+    """The largest level a frame holds in an array of the level's full shape (its untouched pages
+    are never allocated, but the operating system refuses to reserve more than about its memory
+    at once): a quarter of the machine's memory."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") // 4
+    except (ValueError, OSError, AttributeError):
+        return 4 << 30
+
+
+#: See :func:`_full_level_limit` (a module attribute, so that tests can lower it).
+FULL_LEVEL_BYTES = _full_level_limit()
+
+
+def _window(lv: Any, bricks: Sequence[Brick]) -> Tuple[Tuple[int, ...], Tuple[int, ...]]:
+    """The (start, shape) in voxels (z, y, x) of a frame's array of level ``lv`` holding
+    ``bricks``: the level's full shape, else, for a level larger than :data:`FULL_LEVEL_BYTES`,
+    the bricks' bounding box."""
+    if lv.nbytes <= FULL_LEVEL_BYTES or not bricks:
+        return (0, 0, 0), tuple(lv.shape)
+    b = np.asarray(bricks, dtype=np.int64)
+    chunks, shape = np.asarray(lv.chunks), np.asarray(lv.shape)
+    start = b.min(axis=0) * chunks
+    stop = np.minimum((b.max(axis=0) + 1) * chunks, shape)
+    return tuple(int(v) for v in start), tuple(int(v) for v in stop - start)
 
 
 class FrameVolumes:
@@ -531,10 +560,10 @@ class FrameVolumes:
 
     def _keep_levels(self, levels: set) -> None:
         for key in [k for k in self._frames if k[0] not in levels]:
-            held, _, vol = self._frames.pop(key)
+            held, _, vol, start = self._frames.pop(key)
             lv = self.ms.levels[key[0]]
             for brick in held:
-                self.cache.put(key + (brick,), vol.stored_array[_brick_slices(lv, brick)].copy())
+                self.cache.put(key + (brick,), vol.stored_array[_brick_slices(lv, brick, start)].copy())
 
     def resident(self, level: int, brick: Brick, channels: Sequence[int]) -> bool:
         """Whether ``brick`` of ``level`` is in memory for every channel in ``channels``: in the
@@ -597,17 +626,18 @@ class FrameVolumes:
             self.last_skipped += len(kept[1])
             return kept[2]
         old = self._frames.pop(key, None)
-        held, previous = (old[0], old[2].stored_array) if old is not None else (frozenset(), None)
+        held, previous, before = (old[0], old[2].stored_array, old[3]) if old is not None else (frozenset(), None, None)
         lv = self.ms.levels[plan.level]
         lazy = self.ms.array(plan.level, channel=channel)
-        voxels = np.zeros(lv.shape, dtype=lv.dtype)
+        first, shape = _window(lv, plan.bricks)
+        voxels = np.zeros(shape, dtype=lv.dtype)
         missing = []
         read = set()
         filled: Dict[Brick, float] = {}
         for brick in plan.bricks:
-            where = _brick_slices(lv, brick)
+            where = _brick_slices(lv, brick, first)
             if brick in held:
-                voxels[where] = previous[where]
+                voxels[where] = previous[_brick_slices(lv, brick, before)]
                 read.add(brick)
                 continue
             cached = self.cache.take(key + (brick,))
@@ -619,10 +649,10 @@ class FrameVolumes:
                 if skip[brick] != 0:
                     voxels[where] = skip[brick]
             else:
-                missing.append(where)
+                missing.append((where, _brick_slices(lv, brick)))
                 read.add(brick)
         for brick in held - read:  # out of view now (or no longer needed): into the cache
-            self.cache.put(key + (brick,), previous[_brick_slices(lv, brick)].copy())
+            self.cache.put(key + (brick,), previous[_brick_slices(lv, brick, before)].copy())
         del old, previous
         self.last_skipped += len(filled)
         if missing:
@@ -633,7 +663,8 @@ class FrameVolumes:
                     part = missing[start:start + self.BATCH]
                     # One computation per batch: the store's reads (or the chunks' computations)
                     # run in parallel on dask's threads, not one round trip per brick.
-                    for where, block in zip(part, dask.compute(*[lazy[w] for w in part], **dask_scheduler())):
+                    for (where, _), block in zip(part, dask.compute(*[lazy[w] for _, w in part],
+                                                                         **dask_scheduler())):
                         voxels[where] = block
             self.cache.misses += len(missing)
             self.last_reads += len(missing)
@@ -644,6 +675,8 @@ class FrameVolumes:
 
         _core.forget_gpu_volumes()
         name = self.ms.name if len(self.ms.channels) == 1 else f"{self.ms.name}:{self.ms.channels[channel]}"
-        vol = Volume(voxels, spacing=lv.spacing, origin=lv.origin, name=name)
-        self._frames[key] = (frozenset(read), filled, vol)
+        # A window's array is placed at its first voxel (x, y, z in the world).
+        origin = tuple(o + s * d for o, s, d in zip(lv.origin, first[::-1], lv.spacing))
+        vol = Volume(voxels, spacing=lv.spacing, origin=origin, name=name)
+        self._frames[key] = (frozenset(read), filled, vol, first)
         return vol
