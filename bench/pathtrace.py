@@ -8,14 +8,19 @@ Usage (from the repository root)::
 For each scene it renders a reference at ``--reference`` spp (seed 1), then accumulates passes
 (seed 0, independent of the reference) and reports the samples per second (pixel samples over
 wall time) and the spp and time at which the RMSE of the tone-mapped RGB (0..1 units, over the
-pixels the volume covers in the reference) first drops below ``--threshold``. The reference's
-own noise sets a floor on that RMSE: about the RMSE at ``--reference`` spp, which the run prints.
-Engine: the CPU (the GPU port is not written yet).
+pixels the volume covers in the reference) first drops below ``--threshold``, and the RMSE and
+time at each power-of-4 spp up to ``--max-spp``. The reference's own noise sets a floor on that
+RMSE: about the RMSE at ``--reference`` spp, which the run prints.
+
+References are cached under ``bench/.cache/`` (git-ignored), keyed by the scene, size, spp, the
+settings, the lights and a hash of the core extension, so a rerun with the same build reuses them;
+``--no-cache`` recomputes. Engine: the CPU (the GPU port is not written yet).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import sys
 import time
@@ -41,8 +46,37 @@ def scenes():
     return {"ct": ct_layer, "frog": frog_layer}
 
 
+CACHE = os.path.join(os.path.dirname(os.path.abspath(__file__)), ".cache")
+
+
 def shown(img) -> np.ndarray:
     return img.premultiplied[..., :3].astype(np.float64)
+
+
+def _build_hash() -> str:
+    """A hash of the compiled core, so a cached reference goes stale when the estimator changes."""
+    with open(voxray._core.__file__, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()[:16]
+
+
+def reference_image(name: str, tracer: PathTracer, *, use_cache: bool) -> tuple:
+    """(reference RGB, covered mask, seconds spent or None when read from the cache)."""
+    key = repr((name, tracer.width, tracer.height, tracer.settings, [repr(light) for light in tracer.lights],
+                _build_hash()))
+    path = os.path.join(CACHE, f"{name}-{tracer.width}-{tracer.settings.spp}-"
+                               f"{hashlib.sha256(key.encode()).hexdigest()[:12]}.npz")
+    if use_cache and os.path.exists(path):
+        with np.load(path) as cached:
+            return cached["rgb"], cached["covered"], None
+    start = time.perf_counter()
+    img = tracer.render()
+    seconds = time.perf_counter() - start
+    rgb, covered = shown(img), img.linear[..., 3] > 0.01
+    os.makedirs(CACHE, exist_ok=True)
+    tmp = path + ".tmp.npz"
+    np.savez_compressed(tmp, rgb=rgb, covered=covered, seconds=seconds)
+    os.replace(tmp, path)
+    return rgb, covered, seconds
 
 
 def main() -> None:
@@ -54,39 +88,54 @@ def main() -> None:
     parser.add_argument("--max-spp", type=int, default=256)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--images", default=None, help="write <dir>/<scene>-path.png at the reference spp")
+    parser.add_argument("--no-cache", action="store_true", help="recompute the references")
     args = parser.parse_args()
     layers = scenes()
     sun = voxray.Light.directional((1.0, 1.0, -1.0), intensity=2.5)
     sky = voxray.Light.environment(np.full((8, 16, 3), 0.35, np.float32))
     size = (args.size, args.size)
     print(f"{args.size}x{args.size}, reference {args.reference} spp, RMSE threshold {args.threshold}")
-    print(f"{'scene':6} {'samples/s':>10} {'spp@thr':>8} {'s@thr':>8} {'floor':>7}")
+    rows = []
     for name in args.scenes:
         layer = layers[name]
         common = dict(lights=[sun, sky], camera=None, size=size, threads=args.threads)
         ref_tracer = PathTracer([layer], settings=PathTracing(spp=args.reference, seed=1, gradient_blend=0.6), **common)
-        reference = shown(ref_tracer.render())
+        reference, covered, ref_seconds = reference_image(name, ref_tracer, use_cache=not args.no_cache)
+        ref_note = "cached" if ref_seconds is None else f"{ref_seconds:.0f} s"
+        print(f"{name}: reference {args.reference} spp ({ref_note})", flush=True)
         if args.images:
             os.makedirs(args.images, exist_ok=True)
-            ref_tracer.image().save(os.path.join(args.images, f"{name}-path.png"))
-        covered = ref_tracer.image().linear[..., 3] > 0.01
+            from PIL import Image as PILImage  # the reference over black, as the viewer shows it
+            pixels = np.clip(np.rint(reference * 255.0), 0, 255).astype(np.uint8)
+            PILImage.fromarray(pixels).save(os.path.join(args.images, f"{name}-path.png"))
         tracer = PathTracer([layer], settings=PathTracing(spp=args.max_spp, seed=0, gradient_blend=0.6), **common)
         start = time.perf_counter()
         reached = None
         last = None
-        for img in tracer.passes(1 if args.max_spp <= 16 else 4):
+        marks = []
+        next_mark = 1
+        while tracer.samples < args.max_spp:
+            # Passes end on the powers of 4, so the RMSE-vs-spp table has exact rows.
+            tracer.add(next_mark - tracer.samples)
+            img = tracer.image()
             err = float(np.sqrt(np.mean((shown(img) - reference)[covered] ** 2)))
             last = (img.samples, err)
+            marks.append((img.samples, time.perf_counter() - start, err))
             if reached is None and err < args.threshold:
                 reached = (img.samples, time.perf_counter() - start)
-                break
+            next_mark = min(next_mark * 4, args.max_spp)
         elapsed = time.perf_counter() - start
         rate = args.size * args.size * tracer.samples / elapsed
-        # The reference's noise: the RMSE of a second reference-sized estimate would be about
-        # sqrt(2) times either's; at spp = reference the accumulation error is ~ that floor.
+        # The reference's noise: at spp = reference the accumulation error is about the floor
+        # (the RMSE of two independent estimates of that many samples is sqrt(2) times either's).
         floor = last[1] * np.sqrt(last[0] / args.reference)
         spp_at, s_at = (f"{reached[0]}", f"{reached[1]:.1f}") if reached else (f">{last[0]}", "-")
-        print(f"{name:6} {rate:10.0f} {spp_at:>8} {s_at:>8} {floor:7.4f}")
+        for spp, seconds, err in marks:
+            print(f"  {name:6} {spp:5d} spp {seconds:8.1f} s  RMSE {err:.4f}")
+        rows.append(f"{name:6} {rate:10.0f} {spp_at:>8} {s_at:>8} {floor:7.4f} {ref_note:>9}")
+    print(f"{'scene':6} {'samples/s':>10} {'spp@thr':>8} {'s@thr':>8} {'floor':>7} {'reference':>9}")
+    for row in rows:
+        print(row)
 
 
 if __name__ == "__main__":

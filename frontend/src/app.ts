@@ -1,6 +1,6 @@
 // The viewer: the page's state is a scene dict (docs/scene-file.md, explicit camera); every change
 // asks the engine for a frame (fast while the pointer moves, full quality when it is still).
-import { basis, dolly, orbit, pan, project, worldPerPixel } from "./camera";
+import { basis, dolly, keyLight, orbit, pan, project, worldPerPixel } from "./camera";
 import { download, field, fmt, fromHex, h, option, toHex } from "./dom";
 import { LabelPanel } from "./labels";
 import {
@@ -14,6 +14,10 @@ type Mode = "orbit" | "move" | "rotate" | "clip";
 type Quality = "full" | "fast";
 
 const BLENDS = ["composite", "mip", "minip", "average", "additive", "iso"];
+/** The scene's `lighting` modes (docs/lighting.md). */
+const LIGHTINGS = ["headlight", "shadows", "ao", "path"];
+/** Samples per pixel a path-traced view accumulates to when the scene names none. */
+const DEFAULT_SPP = 64;
 /** How long after the last interactive change a frame counts as "moving" (ms). */
 const SETTLE_MS = 180;
 
@@ -42,6 +46,9 @@ export class App {
   /** Full-quality frames shown so far, and the state version the last one showed. */
   fullFrames = 0;
   fastFrames = 0;
+  /** Path tracing: samples per pixel of the frame on screen, and accumulations started. */
+  samples = 0;
+  restarts = 0;
   lastPng: Blob | null = null;
   lastError = "";
   readonly tf: TFEditor;
@@ -52,6 +59,8 @@ export class App {
   private shownVersion = -1;
   private shownQuality: Quality | null = null;
   private failedVersion = -1;
+  /** The frame on screen is a path-traced accumulation short of its spp: ask for the next pass. */
+  private refining = false;
   private inflight: { version: number; quality: Quality; ctrl: AbortController } | null = null;
   private seq = 0;
   private interactUntil = 0;
@@ -155,7 +164,7 @@ export class App {
 
   /** True when the newest state is on screen at full quality and nothing is being rendered. */
   idle(): boolean {
-    return !this.inflight && this.shownVersion === this.version && this.shownQuality === "full";
+    return !this.inflight && this.shownVersion === this.version && this.shownQuality === "full" && !this.refining;
   }
 
   // --- frames --------------------------------------------------------------------------------
@@ -178,7 +187,10 @@ export class App {
     }
     if (this.version === this.failedVersion) return;
     const quality: Quality = moving ? "fast" : "full";
-    if (this.shownVersion === this.version && (this.shownQuality === "full" || quality === "fast")) return;
+    // While a path-traced view is still, each full frame of the same state is one more pass of
+    // the server's accumulation: keep asking until it reports all its samples.
+    const done = this.shownQuality === "full" && !this.refining;
+    if (this.shownVersion === this.version && (done || quality === "fast")) return;
     this.send(quality);
   }
 
@@ -223,6 +235,14 @@ export class App {
     bmp.close();
     this.shownVersion = version;
     this.shownQuality = quality;
+    const m = frame.meta;
+    const path = m.lighting === "path" && m.samples !== undefined && m.spp !== undefined;
+    this.refining = quality === "full" && path && m.samples! < m.spp!;
+    if (quality === "full") {
+      this.samples = path ? m.samples! : 0;
+      if (m.restarted) this.restarts++;
+      this.root.dataset.samples = String(this.samples);
+    }
     if (quality === "fast") this.fastFrames++;
     if (quality === "full") {
       this.fullFrames++;
@@ -232,7 +252,8 @@ export class App {
     this.root.dataset.quality = quality;
     this.setStatus(`${quality === "full" ? "full" : "fast"} ${fw}\u00d7${fh} \u00b7 ${fmt(frame.meta.render_ms)} ms` +
       ` \u00b7 ${this.state.volumes.length} volume${this.state.volumes.length > 1 ? "s" : ""}` +
-      (frame.meta.backend ? ` \u00b7 ${frame.meta.backend}` : ""));
+      (frame.meta.backend ? ` \u00b7 ${frame.meta.backend}` : "") +
+      (path && quality === "full" ? ` \u00b7 path ${m.samples}/${m.spp} spp` : ""));
     if (frame.meta.backend) this.root.dataset.backend = frame.meta.backend;
     this.drawOverlay();
   }
@@ -563,6 +584,35 @@ export class App {
     return el;
   }
 
+  /** The lighting mode of the state (`lighting` is a mode name or `{mode, ...options}`). */
+  private lightingMode(): string {
+    const l = this.state.lighting;
+    if (typeof l === "string") return l;
+    if (l && typeof l === "object" && typeof (l as Record<string, unknown>).mode === "string") {
+      return (l as Record<string, unknown>).mode as string;
+    }
+    return "headlight";
+  }
+
+  /** Sets the lighting mode (keeping the options of the same mode). Shadows and path tracing need
+   * a light: a scene without one gets a key light from the camera's upper left, fixed in the world. */
+  private setLighting(mode: string, spp?: number): void {
+    const old = this.state.lighting;
+    const same = this.lightingMode() === mode && old && typeof old === "object";
+    if (mode === "headlight") delete this.state.lighting;
+    else if (mode === "path") {
+      const options: Record<string, unknown> = same ? { ...(old as Record<string, unknown>) } : { mode };
+      if (spp !== undefined) options.spp = spp;
+      else if (options.spp === undefined) options.spp = DEFAULT_SPP;
+      this.state.lighting = options;
+    } else this.state.lighting = same ? old : mode;
+    if ((mode === "shadows" || mode === "path") && !(Array.isArray(this.state.lights) && this.state.lights.length)) {
+      this.state.lights = [{ kind: "directional", direction: keyLight(this.state.camera) }];
+    }
+    this.refreshScene();
+    this.changed(false);
+  }
+
   private get vol(): VolumeSpec {
     return this.state.volumes[this.selected];
   }
@@ -604,6 +654,13 @@ export class App {
           else delete this.state.sample_distance;
           this.changed(false);
         }), "world distance between samples (empty: the finest voxel spacing)")),
+      h("div", { class: "vx-row" },
+        field("Lighting", this.select("lighting", LIGHTINGS, (el) => this.setLighting(el.value)),
+          "headlight (VTK's), shadows (a key light's shadow rays), ao (ambient occlusion), path (path tracing, refined while the view is still)"),
+        field("spp", this.input("spp", { type: "number", min: 1, step: 1 }, (el) => {
+          const x = this.num(el);
+          if (x !== undefined && x >= 1) this.setLighting("path", Math.round(x));
+        }), "samples per pixel the path tracer accumulates to")),
     );
     const volume = this.section(
       "volume", "Volume", true,
@@ -744,6 +801,12 @@ export class App {
     (this.c.width as HTMLInputElement).value = String(s.size[0]);
     (this.c.height as HTMLInputElement).value = String(s.size[1]);
     (this.c["sample-distance"] as HTMLInputElement).value = s.sample_distance === undefined ? "" : String(s.sample_distance);
+    const mode = this.lightingMode();
+    (this.c.lighting as HTMLSelectElement).value = mode;
+    const spp = this.c.spp as HTMLInputElement;
+    const options = (typeof s.lighting === "object" && s.lighting ? s.lighting : {}) as Record<string, unknown>;
+    spp.value = String(options.spp ?? DEFAULT_SPP);
+    (spp.closest(".vx-field") as HTMLElement).hidden = mode !== "path";
     this.fitStage(s.size[0], s.size[1]);
   }
 

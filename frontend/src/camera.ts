@@ -18,6 +18,14 @@ export function basis(cam: CameraSpec): Basis {
   return { dir, right, up, dist };
 }
 
+/** The direction of travel of a key light from the camera's upper left (the view direction turned
+ * down and to the right, as bench/lighting.py's `key_light`), rounded for the scene file. */
+export function keyLight(cam: CameraSpec): V3 {
+  const b = basis(cam);
+  const d = add(b.dir, add(scale(b.up, -0.7), scale(b.right, 0.7)));
+  return d.map((v) => Math.round(v * 1e6) / 1e6) as V3;
+}
+
 function copy(cam: CameraSpec): CameraSpec {
   return {
     position: [...cam.position] as V3,

@@ -50,6 +50,9 @@ export interface SceneSpec {
   background?: V3 | null;
   sample_distance?: number;
   clip_planes?: number[][];
+  /** A mode name or `{mode, ...options}` (docs/lighting.md); absent: the headlight. */
+  lighting?: string | Record<string, unknown>;
+  lights?: Record<string, unknown>[];
   [key: string]: unknown;
 }
 
@@ -104,6 +107,12 @@ export interface FrameMeta {
   backend?: string;
   quality: "full" | "fast";
   seq: number | null;
+  /** Path-traced frames: "path", the samples per pixel so far and the total the accumulation
+   * reaches, and whether this frame began a new accumulation (the scene changed). */
+  lighting?: string;
+  samples?: number;
+  spp?: number;
+  restarted?: boolean;
 }
 
 export interface Frame {

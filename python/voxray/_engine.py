@@ -82,6 +82,20 @@ def anatomical(layers: Sequence[Layer]) -> bool:
     return bool(visible) and all(getattr(layer.volume, "anatomical", False) for layer in visible)
 
 
+def frame_camera(layers: Sequence[Layer], camera: Optional[Camera], size: Tuple[int, int], *, azimuth: float = 0.0,
+                 elevation: float = 0.0, roll: float = 0.0, zoom: float = 1.0, dolly: float = 1.0,
+                 parallel: bool = False) -> Camera:
+    """The camera a frame of ``layers`` is drawn with: ``camera`` (copied) orbited by the view
+    keywords, or VTK's reset camera of the scene's bounds when it is None. The one definition
+    behind :func:`render_layers` and :meth:`voxray.Scene.path_tracer` (the viewer's accumulation),
+    so both see the same rays."""
+    width, height = size
+    if camera is None:
+        return Camera.looking_at(scene_bounds(layers), aspect=width / height, azimuth=azimuth, elevation=elevation,
+                                 roll=roll, zoom=zoom, dolly=dolly, parallel=parallel, anatomical=anatomical(layers))
+    return camera.copy().orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
+
+
 def render_layers(
     layers: Sequence[Layer],
     *,
@@ -122,11 +136,8 @@ def render_layers(
     if overlap not in ("mix", "over"):
         raise VoxrayError(f"overlap={overlap!r}; choose 'mix' or 'over'")
     width, height = _size(size)
-    if camera is None:
-        camera = Camera.looking_at(scene_bounds(layers), aspect=width / height, azimuth=azimuth, elevation=elevation,
-                                   roll=roll, zoom=zoom, dolly=dolly, parallel=parallel, anatomical=anatomical(layers))
-    else:
-        camera = camera.copy().orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
+    camera = frame_camera(layers, camera, (width, height), azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom,
+                          dolly=dolly, parallel=parallel)
     if background is not None:
         bg = tuple(float(c) for c in background)
         if len(bg) != 3 or any(not 0.0 <= c <= 1.0 for c in bg):

@@ -13,10 +13,10 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 from ._atomic import write_text
-from ._engine import BACKENDS, MAX_IMAGE_SIDE, CancelToken, render_layers, scene_bounds
+from ._engine import BACKENDS, MAX_IMAGE_SIDE, CancelToken, _size, frame_camera, render_layers, scene_bounds
 from ._paths import input_problem
 from .camera import Camera
 from .errors import VoxrayError
@@ -24,6 +24,9 @@ from .image import Image
 from .layer import BLEND_MODES, Layer, Mask, _box, _planes, _transform, check_labels_fit
 from .transfer import ColorTF, LabelTable, OpacityTF
 from .volume import Volume
+
+if TYPE_CHECKING:
+    from .pathtrace import PathTracer
 
 __all__ = ["Scene", "SceneError", "load_scene", "parse_scene_text"]
 
@@ -239,6 +242,44 @@ class Scene:
             preview=preview, backend=backend or self.backend, cancel=cancel, lighting=self.lighting,
             lights=self.lights, **view,
         )
+
+    def path_tracer(self, *, size: Optional[Tuple[int, int]] = None, spp: Optional[int] = None,
+                    threads: Optional[int] = None) -> "PathTracer":
+        """A :class:`voxray.pathtrace.PathTracer` of this scene's view with its lights, to add
+        samples pass by pass (what the viewer accumulates while the camera is still).
+
+        The scene's ``lighting`` must be ``"path"``. After ``n`` samples its image is the same
+        pixels as :meth:`render` with ``spp=n`` (the samples depend on the pixel, the sample
+        index and the seed only). ``size`` overrides the scene's size, ``spp`` its
+        ``lighting.spp`` (the total that :meth:`PathTracer.passes` stops at).
+
+        Examples
+        --------
+        >>> import numpy as np, voxray
+        >>> vol = voxray.Volume(np.ones((8, 8, 8), np.float32))
+        >>> scene = voxray.Scene([voxray.Layer(vol, opacity=[(0, 0.5)])], size=(16, 16), lighting="path",
+        ...                      lights=[{"kind": "directional", "direction": [0, 0, -1]}])
+        >>> tracer = scene.path_tracer(spp=2)
+        >>> [img.samples for img in tracer.passes()]
+        [1, 2]
+        """
+        import dataclasses
+
+        from .lighting import parse_lighting
+        from .pathtrace import PathTracer
+
+        mode, options = parse_lighting(self.lighting)
+        if mode != "path":
+            raise SceneError(f"lighting={self.lighting!r}: a path tracer needs lighting 'path'")
+        if spp is not None:
+            options = dataclasses.replace(options, spp=spp)
+        width, height = _size(size or self.size)
+        view = dict(self.view)
+        parallel = view.pop("parallel")
+        camera = frame_camera(self.layers, self.camera, (width, height), parallel=parallel, **view)
+        return PathTracer(self.layers, settings=options, lights=self.lights, camera=camera, size=(width, height),
+                          background=self.background, clip_planes=self.clip_planes, world_crop=self.world_crop,
+                          overlap=self.overlap, threads=threads, backend=self.backend)
 
     @property
     def bounds(self) -> Tuple[float, ...]:

@@ -22,6 +22,7 @@ Examples
 
 from __future__ import annotations
 
+import collections
 import io
 import json
 import math
@@ -38,6 +39,7 @@ from .._colormaps import sample as sample_colormap
 from .._engine import CancelToken, anatomical, scene_bounds
 from ..camera import Camera
 from ..errors import VoxrayError
+from ..lighting import parse_lighting
 from ..scene import Scene, SceneError, _SceneReader, parse_scene_text
 from ..transfer import LabelTable
 from ..volume import Volume
@@ -56,6 +58,11 @@ FAST_PIXELS = 160 * 160
 #: frame of that size came from a GPU within this many milliseconds: such a GPU keeps up anyway.
 INTERACTIVE_MS = 40.0
 MEMORY = "memory:"
+#: Pixel samples one pass of a path-traced frame adds at most (a pass also at most doubles the
+#: samples so far): passes stay short at large sizes, so refined frames keep coming.
+PATH_PASS_SAMPLES = 1 << 19
+#: Path-traced accumulations kept at once (one per client, the least recently used dropped).
+MAX_ACCUMULATIONS = 2
 
 
 class ViewerError(VoxrayError):
@@ -188,6 +195,9 @@ class ViewerSession:
         self._latest: Dict[str, int] = {}
         # The engine, size and milliseconds of the last full frame (see INTERACTIVE_MS).
         self._last_full: Optional[Tuple[str, Tuple[int, int], float]] = None
+        # Path tracing: per client, the scene (canonical JSON) and its PathTracer, which each full
+        # frame of the same scene refines by one pass; another scene (a camera move) restarts it.
+        self._accumulations: "collections.OrderedDict[Any, Tuple[str, Any]]" = collections.OrderedDict()
         self.source = source
         self.initial = self.normalize(spec, source=source)
 
@@ -322,6 +332,8 @@ class ViewerSession:
         """The :class:`voxray.Scene` of a scene dict, checked as the scene file is."""
         if not isinstance(spec, Mapping):
             raise ViewerError(f"a scene is an object with a 'volumes' list, got {type(spec).__name__}")
+        for n, image in _light_images(spec):  # a light's image is a file the server would read
+            self.resolve(image, f"{source or 'scene'}: lights[{n}].image")
         try:
             return _SessionReader(self, source or "scene").scene(spec)
         except Forbidden:
@@ -467,6 +479,8 @@ class ViewerSession:
         width, height = scene.size
         if width > MAX_SIDE or height > MAX_SIDE:
             raise ViewerError(f"size {width}x{height}: the viewer renders at most {MAX_SIDE} pixels per side")
+        if parse_lighting(scene.lighting)[0] == "path":
+            return self._render_path(spec, scene, quality=quality, client=client, seq=seq, cancel=cancel)
         kwargs: Dict[str, Any] = {}
         if quality == "fast" and not self.gpu_keeps_up((width, height)):
             k = min(1.0, math.sqrt(FAST_PIXELS / float(width * height)))
@@ -487,23 +501,81 @@ class ViewerSession:
             ms = (time.perf_counter() - t0) * 1000.0
             if quality == "full":
                 self._last_full = (img.backend, (width, height), ms)
-        from PIL import Image as PILImage
+        data, mime = _encode(img, quality)
+        return data, mime, {"size": [img.width, img.height], "render_ms": round(ms, 2), "quality": quality,
+                            "seq": seq, "backend": img.backend}
 
-        buf = io.BytesIO()
-        if quality == "fast" and img.background is not None:
-            PILImage.fromarray(img.rgba[..., :3], mode="RGB").save(buf, format="JPEG", quality=85)
-            mime = "image/jpeg"
-        else:
-            PILImage.fromarray(img.rgba, mode="RGBA").save(buf, format="PNG", compress_level=1)
-            mime = "image/png"
-        return buf.getvalue(), mime, {"size": [img.width, img.height], "render_ms": round(ms, 2), "quality": quality,
-                                      "seq": seq, "backend": img.backend}
+    def _render_path(self, spec: Mapping[str, Any], scene: Scene, *, quality: str, client: Optional[str],
+                     seq: Optional[int], cancel: Optional[CancelToken]) -> Tuple[bytes, str, Dict[str, Any]]:
+        """A path-traced frame. ``"full"``: one more pass of the client's accumulation of this scene
+        (a new accumulation when the scene differs from the last one, e.g. the camera moved);
+        the metadata's ``samples`` and ``spp`` say how far it is, ``restarted`` whether it began
+        anew. Once ``samples == spp`` the same image is sent again without rendering. ``"fast"``:
+        one sample per pixel at the fast size, not accumulated."""
+        with self._render_lock:
+            if client is not None and seq is not None and self._latest.get(client, -1) > int(seq):
+                raise Superseded(f"frame {seq} was superseded by frame {self._latest[client]}")
+            t0 = time.perf_counter()
+            restarted = False
+            try:
+                if quality == "fast":
+                    width, height = scene.size
+                    k = min(1.0, math.sqrt(FAST_PIXELS / float(width * height)))
+                    tracer = scene.path_tracer(size=(max(1, round(width * k)), max(1, round(height * k))), spp=1)
+                    tracer.add(1, cancel=cancel)
+                else:
+                    key = json.dumps(spec, sort_keys=True, separators=(",", ":"))
+                    held = self._accumulations.get(client)
+                    if held is None or held[0] != key:
+                        held = (key, scene.path_tracer())
+                        restarted = True
+                    self._accumulations[client] = held
+                    self._accumulations.move_to_end(client)
+                    while len(self._accumulations) > MAX_ACCUMULATIONS:
+                        self._accumulations.popitem(last=False)
+                    tracer = held[1]
+                    todo = tracer.settings.spp - tracer.samples
+                    if todo > 0:
+                        # A cancelled pass adds nothing, so the accumulation stays consistent.
+                        budget = max(1, PATH_PASS_SAMPLES // (tracer.width * tracer.height))
+                        tracer.add(min(todo, max(1, tracer.samples), budget), cancel=cancel)
+                img = tracer.image()
+            except VoxrayError as exc:
+                raise ViewerError(str(exc)) from None
+            ms = (time.perf_counter() - t0) * 1000.0
+        data, mime = _encode(img, quality)
+        return data, mime, {"size": [img.width, img.height], "render_ms": round(ms, 2), "quality": quality,
+                            "seq": seq, "backend": img.backend, "lighting": "path", "samples": img.samples,
+                            "spp": tracer.settings.spp, "restarted": restarted}
 
     def gpu_keeps_up(self, size: Tuple[int, int]) -> bool:
         """Whether the last full frame of this size came from a GPU within :data:`INTERACTIVE_MS`:
         then fast frames are drawn at full quality too."""
         last = self._last_full
         return last is not None and last[0].startswith("gpu") and last[1] == tuple(size) and last[2] <= INTERACTIVE_MS
+
+
+def _encode(img: Any, quality: str) -> Tuple[bytes, str]:
+    """A frame as the page gets it: JPEG for an opaque fast frame, else PNG."""
+    from PIL import Image as PILImage
+
+    buf = io.BytesIO()
+    if quality == "fast" and img.background is not None:
+        PILImage.fromarray(img.rgba[..., :3], mode="RGB").save(buf, format="JPEG", quality=85)
+        return buf.getvalue(), "image/jpeg"
+    PILImage.fromarray(img.rgba, mode="RGBA").save(buf, format="PNG", compress_level=1)
+    return buf.getvalue(), "image/png"
+
+
+def _light_images(spec: Mapping[str, Any]) -> List[Tuple[int, str]]:
+    """``(index, path)`` of each light of a scene dict that names an image file (environments)."""
+    lights = spec.get("lights")
+    if isinstance(lights, Mapping):
+        lights = [lights]
+    if not isinstance(lights, list):
+        return []
+    return [(n, light["image"]) for n, light in enumerate(lights)
+            if isinstance(light, Mapping) and isinstance(light.get("image"), str)]
 
 
 def camera_dict(cam: Camera) -> Dict[str, Any]:
@@ -537,6 +609,8 @@ def _scene_files(spec: Mapping[str, Any], base: Path) -> List[Path]:
                 if isinstance(v.get(key), str) and v[key]:
                     p = Path(v[key])
                     files.append(p if p.is_absolute() else base / p)
+    for _, image in _light_images(spec) if isinstance(spec, Mapping) else []:
+        files.append(Path(image) if Path(image).is_absolute() else base / image)
     return files
 
 

@@ -111,6 +111,11 @@ function basis(cam) {
   const up = cross(right, dir);
   return { dir, right, up, dist };
 }
+function keyLight(cam) {
+  const b = basis(cam);
+  const d = add(b.dir, add(scale(b.up, -0.7), scale(b.right, 0.7)));
+  return d.map((v) => Math.round(v * 1e6) / 1e6);
+}
 function copy(cam) {
   return {
     position: [...cam.position],
@@ -782,6 +787,8 @@ var TFEditor = class {
 
 // src/app.ts
 var BLENDS = ["composite", "mip", "minip", "average", "additive", "iso"];
+var LIGHTINGS = ["headlight", "shadows", "ao", "path"];
+var DEFAULT_SPP = 64;
 var SETTLE_MS = 180;
 var copyJSON = (v) => JSON.parse(JSON.stringify(v));
 var App = class {
@@ -794,12 +801,17 @@ var App = class {
     /** Full-quality frames shown so far, and the state version the last one showed. */
     this.fullFrames = 0;
     this.fastFrames = 0;
+    /** Path tracing: samples per pixel of the frame on screen, and accumulations started. */
+    this.samples = 0;
+    this.restarts = 0;
     this.lastPng = null;
     this.lastError = "";
     this.version = 0;
     this.shownVersion = -1;
     this.shownQuality = null;
     this.failedVersion = -1;
+    /** The frame on screen is a path-traced accumulation short of its spp: ask for the next pass. */
+    this.refining = false;
     this.inflight = null;
     this.seq = 0;
     this.interactUntil = 0;
@@ -893,7 +905,7 @@ var App = class {
   }
   /** True when the newest state is on screen at full quality and nothing is being rendered. */
   idle() {
-    return !this.inflight && this.shownVersion === this.version && this.shownQuality === "full";
+    return !this.inflight && this.shownVersion === this.version && this.shownQuality === "full" && !this.refining;
   }
   // --- frames --------------------------------------------------------------------------------
   moving() {
@@ -912,7 +924,8 @@ var App = class {
     }
     if (this.version === this.failedVersion) return;
     const quality = moving ? "fast" : "full";
-    if (this.shownVersion === this.version && (this.shownQuality === "full" || quality === "fast")) return;
+    const done = this.shownQuality === "full" && !this.refining;
+    if (this.shownVersion === this.version && (done || quality === "fast")) return;
     this.send(quality);
   }
   send(quality) {
@@ -951,6 +964,14 @@ var App = class {
     bmp.close();
     this.shownVersion = version;
     this.shownQuality = quality;
+    const m = frame.meta;
+    const path = m.lighting === "path" && m.samples !== void 0 && m.spp !== void 0;
+    this.refining = quality === "full" && path && m.samples < m.spp;
+    if (quality === "full") {
+      this.samples = path ? m.samples : 0;
+      if (m.restarted) this.restarts++;
+      this.root.dataset.samples = String(this.samples);
+    }
     if (quality === "fast") this.fastFrames++;
     if (quality === "full") {
       this.fullFrames++;
@@ -958,7 +979,7 @@ var App = class {
     }
     this.root.dataset.frames = String(this.fullFrames);
     this.root.dataset.quality = quality;
-    this.setStatus(`${quality === "full" ? "full" : "fast"} ${fw}\xD7${fh} \xB7 ${fmt(frame.meta.render_ms)} ms \xB7 ${this.state.volumes.length} volume${this.state.volumes.length > 1 ? "s" : ""}` + (frame.meta.backend ? ` \xB7 ${frame.meta.backend}` : ""));
+    this.setStatus(`${quality === "full" ? "full" : "fast"} ${fw}\xD7${fh} \xB7 ${fmt(frame.meta.render_ms)} ms \xB7 ${this.state.volumes.length} volume${this.state.volumes.length > 1 ? "s" : ""}` + (frame.meta.backend ? ` \xB7 ${frame.meta.backend}` : "") + (path && quality === "full" ? ` \xB7 path ${m.samples}/${m.spp} spp` : ""));
     if (frame.meta.backend) this.root.dataset.backend = frame.meta.backend;
     this.drawOverlay();
   }
@@ -1258,6 +1279,33 @@ var App = class {
     this.c[key] = el;
     return el;
   }
+  /** The lighting mode of the state (`lighting` is a mode name or `{mode, ...options}`). */
+  lightingMode() {
+    const l = this.state.lighting;
+    if (typeof l === "string") return l;
+    if (l && typeof l === "object" && typeof l.mode === "string") {
+      return l.mode;
+    }
+    return "headlight";
+  }
+  /** Sets the lighting mode (keeping the options of the same mode). Shadows and path tracing need
+   * a light: a scene without one gets a key light from the camera's upper left, fixed in the world. */
+  setLighting(mode, spp) {
+    const old = this.state.lighting;
+    const same = this.lightingMode() === mode && old && typeof old === "object";
+    if (mode === "headlight") delete this.state.lighting;
+    else if (mode === "path") {
+      const options = same ? { ...old } : { mode };
+      if (spp !== void 0) options.spp = spp;
+      else if (options.spp === void 0) options.spp = DEFAULT_SPP;
+      this.state.lighting = options;
+    } else this.state.lighting = same ? old : mode;
+    if ((mode === "shadows" || mode === "path") && !(Array.isArray(this.state.lights) && this.state.lights.length)) {
+      this.state.lights = [{ kind: "directional", direction: keyLight(this.state.camera) }];
+    }
+    this.refreshScene();
+    this.changed(false);
+  }
   get vol() {
     return this.state.volumes[this.selected];
   }
@@ -1303,6 +1351,19 @@ var App = class {
           else delete this.state.sample_distance;
           this.changed(false);
         }), "world distance between samples (empty: the finest voxel spacing)")
+      ),
+      h(
+        "div",
+        { class: "vx-row" },
+        field(
+          "Lighting",
+          this.select("lighting", LIGHTINGS, (el) => this.setLighting(el.value)),
+          "headlight (VTK's), shadows (a key light's shadow rays), ao (ambient occlusion), path (path tracing, refined while the view is still)"
+        ),
+        field("spp", this.input("spp", { type: "number", min: 1, step: 1 }, (el) => {
+          const x = this.num(el);
+          if (x !== void 0 && x >= 1) this.setLighting("path", Math.round(x));
+        }), "samples per pixel the path tracer accumulates to")
       )
     );
     const volume = this.section(
@@ -1474,6 +1535,12 @@ var App = class {
     this.c.width.value = String(s.size[0]);
     this.c.height.value = String(s.size[1]);
     this.c["sample-distance"].value = s.sample_distance === void 0 ? "" : String(s.sample_distance);
+    const mode = this.lightingMode();
+    this.c.lighting.value = mode;
+    const spp = this.c.spp;
+    const options = typeof s.lighting === "object" && s.lighting ? s.lighting : {};
+    spp.value = String(options.spp ?? DEFAULT_SPP);
+    spp.closest(".vx-field").hidden = mode !== "path";
     this.fitStage(s.size[0], s.size[1]);
   }
   refreshVolume() {
