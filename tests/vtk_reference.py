@@ -101,6 +101,7 @@ def _vtk():
     from vtkmodules.vtkCommonMath import vtkMatrix4x4
     from vtkmodules.vtkRenderingCore import (
         vtkColorTransferFunction,
+        vtkLight,
         vtkRenderer,
         vtkRenderWindow,
         vtkVolume,
@@ -121,6 +122,7 @@ def _vtk():
         vtkPlane=vtkPlane,
         vtkMatrix4x4=vtkMatrix4x4,
         vtkColorTransferFunction=vtkColorTransferFunction,
+        vtkLight=vtkLight,
         vtkRenderer=vtkRenderer,
         vtkRenderWindow=vtkRenderWindow,
         vtkVolume=vtkVolume,
@@ -407,6 +409,10 @@ def vtk_render(
     frames: int = 1,
     orbit_step_deg: float = 0.0,
     direction_as_user_matrix: bool = False,
+    lights: Optional[Sequence[Dict[str, Any]]] = None,
+    volumetric_scattering_blending: float = 0.0,
+    global_illumination_reach: float = 0.0,
+    scattering_anisotropy: float = 0.0,
     _window_class: Optional[str] = None,
 ) -> Dict[str, Any]:
     """Render a volume with VTK offscreen and return the picture and camera.
@@ -484,6 +490,17 @@ def vtk_render(
         becomes ``world_from_volume @ [[direction, origin], [0, 1]]``, which
         places the same world scene on both mappers. ``cropping`` planes are
         then in spacing * ijk units (no origin).
+    lights : list of dict, optional
+        Directional scene lights instead of the renderer's automatic headlight:
+        ``direction`` (of travel, world units: VTK's ``focal_point - position``),
+        ``intensity`` (1), ``color`` (white). None keeps the headlight.
+    volumetric_scattering_blending, global_illumination_reach : float
+        GPU mapper only (VTK >= 9.2): ``SetVolumetricScatteringBlending`` (0: no
+        volumetric shadows; in (0, 1] shadows blended with gradient shading by
+        the gradient magnitude; 2: scattering only) and
+        ``SetGlobalIlluminationReach`` (shadow-ray reach, 0..1 of the volume).
+    scattering_anisotropy : float
+        ``vtkVolumeProperty.SetScatteringAnisotropy`` (Henyey-Greenstein g).
 
     Returns
     -------
@@ -514,6 +531,8 @@ def vtk_render(
         raise ValueError(f"interpolation must be 'linear' or 'nearest', got {interpolation!r}")
     if labels is not None and (color_points is not None or opacity_points is not None):
         raise ValueError("give either labels or color_points/opacity_points, not both")
+    if mapper != "gpu" and (volumetric_scattering_blending or global_illumination_reach):
+        raise ValueError("volumetric scattering is vtkGPUVolumeRayCastMapper's only")
     frames = int(frames)
     if frames < 1:
         raise ValueError("frames must be >= 1")
@@ -585,6 +604,8 @@ def vtk_render(
         prop.SetSpecular(float(specular))
         prop.SetSpecularPower(float(specular_power))
         prop.SetScalarOpacityUnitDistance(float(opacity_unit_distance))
+        if scattering_anisotropy:
+            prop.SetScatteringAnisotropy(float(scattering_anisotropy))
         for i, iso in enumerate(iso_values):
             prop.GetIsoSurfaceValues().SetValue(i, float(iso))
 
@@ -594,6 +615,9 @@ def vtk_render(
         getattr(m, BLEND_MODES[blend])()
         if mapper == "gpu":
             m.SetUseJittering(0)  # deterministic samples at t = k * step (§3)
+            if volumetric_scattering_blending:
+                m.SetVolumetricScatteringBlending(float(volumetric_scattering_blending))
+                m.SetGlobalIlluminationReach(float(global_illumination_reach))
         if sample_distance is not None:
             m.SetAutoAdjustSampleDistances(0)
             m.SetSampleDistance(float(sample_distance))
@@ -619,6 +643,19 @@ def vtk_render(
         # ---- window, renderer, camera
         rw = _make_window(window_class)
         ren, cam = _stage(v, rw, vol, background, width, height, camera, azimuth, elevation, roll, zoom, dolly)
+        if lights is not None:
+            ren.AutomaticLightCreationOff()
+            ren.RemoveAllLights()
+            for spec in lights:
+                light = v["vtkLight"]()
+                light.SetLightTypeToSceneLight()  # fixed in the world, as voxray's lights
+                light.SetPositional(0)
+                d = [float(c) for c in spec["direction"]]
+                light.SetFocalPoint(0.0, 0.0, 0.0)
+                light.SetPosition(-d[0], -d[1], -d[2])
+                light.SetIntensity(float(spec.get("intensity", 1.0)))
+                light.SetColor(*[float(c) for c in spec.get("color", (1.0, 1.0, 1.0))])
+                ren.AddLight(light)
 
         # ---- frames: same pipeline, only the camera moves
         seconds = []
