@@ -8,6 +8,8 @@ those comparisons are exact; convergence is checked against an independent 256-s
 
 from __future__ import annotations
 
+import base64
+import http.client
 import io
 import json
 import os
@@ -113,7 +115,6 @@ def test_large_frames_refine_in_passes_of_bounded_cost(monkeypatch):
 def test_server_streams_refined_frames_and_refuses_light_images_it_was_not_given():
     s = ViewerSession.from_volumes([_ball()], size=(24, 24))
     spec = _path_scene(s, 4)
-    import http.client
 
     def post(obj):
         conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=30)
@@ -189,8 +190,6 @@ def test_page_lighting_selector_and_progressive_path_tracing(browser):
         assert page.evaluate("() => window.__voxray.samples") == 8
         assert "path 8/8 spp" in page.inner_text(".vx-status")
         url = page.evaluate("() => document.querySelector('.vx-main .vx-frame').toDataURL('image/png')")
-        import base64
-
         shown = _png(base64.b64decode(url.split(",", 1)[1]))
         assert np.array_equal(shown, np.asarray(s.build(state).render()))
         restarts = page.evaluate("() => window.__voxray.restarts")
