@@ -107,6 +107,20 @@ def frame_layers(layers: Sequence[Layer], camera: Camera, width: int, height: in
     return out
 
 
+def frame_camera(layers: Sequence[Layer], camera: Optional[Camera], size: Tuple[int, int], *, azimuth: float = 0.0,
+                 elevation: float = 0.0, roll: float = 0.0, zoom: float = 1.0, dolly: float = 1.0,
+                 parallel: bool = False) -> Camera:
+    """The camera a frame of ``layers`` is drawn with: ``camera`` (copied) orbited by the view
+    keywords, or VTK's reset camera of the scene's bounds when it is None. The one definition
+    behind :func:`render_layers` and :meth:`voxray.Scene.path_tracer` (the viewer's accumulation),
+    so both see the same rays."""
+    width, height = size
+    if camera is None:
+        return Camera.looking_at(scene_bounds(layers), aspect=width / height, azimuth=azimuth, elevation=elevation,
+                                 roll=roll, zoom=zoom, dolly=dolly, parallel=parallel, anatomical=anatomical(layers))
+    return camera.copy().orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
+
+
 def render_layers(
     layers: Sequence[Layer],
     *,
@@ -147,11 +161,8 @@ def render_layers(
     if overlap not in ("mix", "over"):
         raise VoxrayError(f"overlap={overlap!r}; choose 'mix' or 'over'")
     width, height = _size(size)
-    if camera is None:
-        camera = Camera.looking_at(scene_bounds(layers), aspect=width / height, azimuth=azimuth, elevation=elevation,
-                                   roll=roll, zoom=zoom, dolly=dolly, parallel=parallel, anatomical=anatomical(layers))
-    else:
-        camera = camera.copy().orbit(azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom, dolly=dolly)
+    camera = frame_camera(layers, camera, (width, height), azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom,
+                          dolly=dolly, parallel=parallel)
     if any(getattr(layer, "_frame_source", None) is not None for layer in layers):
         f = int(preview) if isinstance(preview, (int, np.integer)) else 1
         layers = frame_layers(layers, camera, max(1, -(-width // f)), max(1, -(-height // f)))
