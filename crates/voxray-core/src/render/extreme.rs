@@ -24,8 +24,17 @@ impl<T: Voxel> RayCaster<'_, T> {
         if !value.is_finite() {
             return None;
         }
+        if self.extreme_values {
+            return Some([value, 1.0, 0.0, 0.0]);
+        }
+        Some(self.classify_extreme(value))
+    }
+
+    /// The premultiplied pixel of an extreme value.
+    #[inline]
+    pub(crate) fn classify_extreme(&self, value: f32) -> [f32; 4] {
         let e = self.lut.lookup(value);
-        Some([e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha])
+        [e.rgb[0] * e.alpha, e.rgb[1] * e.alpha, e.rgb[2] * e.alpha, e.alpha]
     }
 
     /// The extreme of `init` and the ray's samples. Samples (and blocks) that cannot beat the
@@ -62,7 +71,9 @@ impl<T: Voxel> RayCaster<'_, T> {
         let mut above: Vec<Option<f32>> = vec![None; width];
         let batched = self.property.interpolation == Interpolation::Linear && self.simd;
         let bounds = self.cell_bounds.as_deref().filter(|b| batched && b.maximum == maximum);
-        let packets = bounds.filter(|_| self.avx2);
+        // Packets place their samples from the grid's base themselves; a partial ray's are moved
+        // into its box (SampleGrid::sample), so partials cast one ray at a time.
+        let packets = bounds.filter(|_| self.avx2 && self.partial.is_none());
         // The fold's start for the guesses of packet lanes: the other end of the range.
         let none_other = if maximum { f32::INFINITY } else { f32::NEG_INFINITY };
         let mut row: Vec<Option<SampleGrid>> = Vec::with_capacity(width);

@@ -18,6 +18,7 @@ pub mod composite;
 pub mod extreme;
 pub mod layer;
 pub mod lit;
+pub mod partial;
 pub mod project;
 pub mod ray;
 pub mod samples;
@@ -157,6 +158,10 @@ pub struct RayCaster<'a, T: Voxel> {
     /// The frame's lighting rays (shadows, AO), when its lighting has them: shading takes
     /// [`RayCaster::shade_lit`], every sample is shaded, and the per-sample loops run.
     lit: Option<lit::LitHook<'a>>,
+    /// A box's partial render ([`partial`]): the whole volume's rays, the owned region.
+    partial: Option<partial::PartialRays>,
+    /// MIP and MinIP pixels are `[value, 1, 0, 0]` (a partial's extreme, classified after).
+    extreme_values: bool,
 }
 
 /// Which blocks a march may jump over.
@@ -297,6 +302,8 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
             extreme_saturation: plan.extreme_saturation,
             specular_power_int: plan.specular_power_int,
             lit,
+            partial: None,
+            extreme_values: false,
         })
     }
 }

@@ -9,6 +9,9 @@ impl<T: Voxel> RayCaster<'_, T> {
     /// The ray's index-space origin and direction, anchor and clipped interval `[t_a, t_b]`.
     #[inline(always)]
     pub(crate) fn clip_ray(&self, origin: Vec3, dir: Vec3) -> Option<Span> {
+        if let Some(partial) = &self.partial {
+            return self.partial_span(partial, origin, dir);
+        }
         let entry = self.entry(origin, dir)?;
         self.span_from(&entry, origin, dir, entry.t0.max(0.0))
     }
@@ -50,7 +53,7 @@ impl<T: Voxel> RayCaster<'_, T> {
         if tb - ta <= 1e-9 * self.step.max(1.0) {
             return None;
         }
-        Some(Span { oi, di, inv_di, anchor, ta, tb })
+        Some(Span { oi, di, inv_di, anchor, ta, tb, sample_origin: oi, sample_offset: [0.0; 3], ends: [ta, tb] })
     }
 }
 
@@ -77,4 +80,14 @@ pub(crate) struct Span {
     pub(crate) anchor: f64,
     pub(crate) ta: f64,
     pub(crate) tb: f64,
+    /// Where the samples are placed from: sample `k` sits at `sample_origin + t_k·di`, less
+    /// `sample_offset` after the cast to f32. `oi` and no offset, except for a box's partial
+    /// ray ([`partial`](crate::render::partial)), whose samples are the whole volume's: placed in
+    /// the whole volume's index space, then moved by the box's whole-voxel offset, which is exact
+    /// in f32, so that they read the same cells with the same weights.
+    pub(crate) sample_origin: [f64; 3],
+    pub(crate) sample_offset: [f32; 3],
+    /// The interval whose ends the first and last samples' segments reach: `[ta, tb]`, except
+    /// for a partial ray, which owns a run of the whole ray's samples, with their segments.
+    pub(crate) ends: [f64; 2],
 }

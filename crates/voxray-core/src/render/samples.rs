@@ -43,11 +43,11 @@ impl<T: Voxel> RayCaster<'_, T> {
     /// The samples of an interval: `anchor + k·step` for `k0 <= k <= k1`.
     #[inline(always)]
     pub(crate) fn sample_grid(&self, ray: &Span) -> SampleGrid {
-        let Span { oi, di, anchor, ta, tb, .. } = *ray;
+        let Span { di, anchor, ta, tb, sample_origin: o, sample_offset, ends, .. } = *ray;
         let step = self.step;
         // A tolerance of 1e-4 steps keeps samples that lie on the interval's ends up to rounding.
-        let k0 = ceil_i64((ta - anchor) / step - 1e-4);
-        let k1 = ((tb - anchor) / step + 1e-4).floor() as i64;
+        let first = |t: f64| ceil_i64((t - anchor) / step - 1e-4);
+        let last = |t: f64| ((t - anchor) / step + 1e-4).floor() as i64;
         // Sample k sits at `base + k·dp`, a pure function of k, so skipping (which changes where
         // runs start) never moves a sample by a rounding error.
         SampleGrid {
@@ -55,9 +55,11 @@ impl<T: Voxel> RayCaster<'_, T> {
             step,
             step_f32: step as f32,
             inv_step: self.inv_step,
-            k0,
-            k1,
-            base: [oi[0] + anchor * di[0], oi[1] + anchor * di[1], oi[2] + anchor * di[2]],
+            k0: first(ta),
+            k1: last(tb),
+            end_k: [first(ends[0]), last(ends[1])],
+            shifted: sample_offset != [0.0; 3],
+            base: [o[0] + anchor * di[0], o[1] + anchor * di[1], o[2] + anchor * di[2]],
             dp: [di[0] * step, di[1] * step, di[2] * step],
             coarse_scan: di.iter().all(|d| (d * step).abs() <= NEAR_MAX_STEP),
         }
@@ -168,8 +170,14 @@ pub(crate) struct SampleGrid {
     pub(crate) step_f32: f32,
     /// `1 / step`, computed once per render (not per run: divisions are slow).
     pub(crate) inv_step: f64,
+    /// The first and last samples of the runs (of the whole ray, or of a partial ray's part).
     pub(crate) k0: i64,
     pub(crate) k1: i64,
+    /// The whole ray's first and last samples, whose segments reach the ends `ray.ends`: `[k0,
+    /// k1]` except for a partial ray.
+    pub(crate) end_k: [i64; 2],
+    /// Whether positions are moved by `ray.sample_offset` (a partial ray's box).
+    pub(crate) shifted: bool,
     pub(crate) base: [f64; 3],
     pub(crate) dp: [f64; 3],
     /// Whether the step is short enough for the coarse scans (see [`NearGrid`](crate::cell_bounds::NearGrid)).
@@ -224,12 +232,26 @@ impl SampleGrid {
             debug_assert!(crate::simd::has_avx2());
             // SAFETY: callers pass `avx2` only where the CPU has it.
             #[allow(unsafe_code)]
-            return unsafe { crate::sample::avx2::positions(&self.base, &self.dp, k, stride) };
+            let p = unsafe { crate::sample::avx2::positions(&self.base, &self.dp, k, stride) };
+            return self.shift(p);
         }
         let mut p = [[0f32; BATCH]; 3];
         for a in 0..3 {
             for l in 0..BATCH {
                 p[a][l] = (self.base[a] + (k + (stride * l) as i64) as f64 * self.dp[a]) as f32;
+            }
+        }
+        self.shift(p)
+    }
+
+    /// Positions moved into a partial ray's box (see [`Span::sample_offset`]); unchanged otherwise.
+    #[inline(always)]
+    fn shift(&self, mut p: [[f32; BATCH]; 3]) -> [[f32; BATCH]; 3] {
+        if self.shifted {
+            for (axis, offset) in p.iter_mut().zip(self.ray.sample_offset) {
+                for v in axis.iter_mut() {
+                    *v -= offset;
+                }
             }
         }
         p
@@ -264,24 +286,47 @@ impl SampleGrid {
     /// `(index-space position, t, segment length, is a full step)` of sample `k`.
     #[inline(always)]
     pub(crate) fn sample(&self, k: i64) -> ([f32; 3], f64, f32, bool) {
-        let Span { oi, di, anchor, ta, tb, .. } = self.ray;
+        let Span { di, sample_origin: o, sample_offset: off, .. } = self.ray;
         let kf = k as f64;
-        let t = anchor + kf * self.step;
-        if k != self.k0 && k != self.k1 {
+        if k != self.end_k[0] && k != self.end_k[1] {
             // The common case: a full step, position straight from k.
             let (b, d) = (&self.base, &self.dp);
-            return ([(b[0] + kf * d[0]) as f32, (b[1] + kf * d[1]) as f32, (b[2] + kf * d[2]) as f32], t, self.step_f32, true);
+            let t = self.ray.anchor + kf * self.step;
+            let p = [(b[0] + kf * d[0]) as f32, (b[1] + kf * d[1]) as f32, (b[2] + kf * d[2]) as f32];
+            let p = if self.shifted { [p[0] - off[0], p[1] - off[1], p[2] - off[2]] } else { p };
+            return (p, t, self.step_f32, true);
         }
-        let (t, seg) = if self.k1 < self.k0 {
+        let (t, seg) = self.end_sample(k);
+        let p = [(o[0] + t * di[0]) as f32, (o[1] + t * di[1]) as f32, (o[2] + t * di[2]) as f32];
+        let p = if self.shifted { [p[0] - off[0], p[1] - off[1], p[2] - off[2]] } else { p };
+        (p, t, seg as f32, false)
+    }
+
+    /// `(t, segment length)` of the whole ray's first or last sample `k`.
+    #[inline(always)]
+    pub(crate) fn end_sample(&self, k: i64) -> (f64, f64) {
+        let [ta, tb] = self.ray.ends;
+        let [k0, k1] = self.end_k;
+        if k1 < k0 {
             // No grid point in the interval: one sample in its middle for all of it.
             (0.5 * (ta + tb), tb - ta)
         } else {
-            let seg_start = if k == self.k0 { ta } else { t - 0.5 * self.step };
-            let seg_end = if k == self.k1 { tb } else { t + 0.5 * self.step };
+            let t = self.ray.anchor + k as f64 * self.step;
+            let seg_start = if k == k0 { ta } else { t - 0.5 * self.step };
+            let seg_end = if k == k1 { tb } else { t + 0.5 * self.step };
             // The ends may sit a rounding error outside the interval; clamp them onto it.
             (t.clamp(ta, tb), (seg_end - seg_start).max(0.0))
-        };
-        ([(oi[0] + t * di[0]) as f32, (oi[1] + t * di[1]) as f32, (oi[2] + t * di[2]) as f32], t, seg as f32, false)
+        }
+    }
+
+    /// Where sample `k` lies along the ray (`t`), as [`SampleGrid::sample`] places it.
+    #[inline(always)]
+    pub(crate) fn sample_t(&self, k: i64) -> f64 {
+        if k != self.end_k[0] && k != self.end_k[1] {
+            self.ray.anchor + k as f64 * self.step
+        } else {
+            self.end_sample(k).0
+        }
     }
 }
 
