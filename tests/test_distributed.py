@@ -130,7 +130,7 @@ def test_a_worker_lost_mid_frame_gives_the_same_bytes(data, client):
     killed = None
     deadline = time.monotonic() + 30
     while killed is None and runner.is_alive() and time.monotonic() < deadline:
-        busy = [w for w, keys in client.processing().items() if w in pids and any("_render_group" in str(k) for k in keys)]
+        busy = [w for w, keys in client.processing().items() if w in pids and any("_render_box" in str(k) for k in keys)]
         if busy:
             killed = busy[0]
             os.kill(pids[killed], signal.SIGKILL)

@@ -7,7 +7,7 @@ import numpy.typing as npt
 from typing_extensions import Self
 
 __all__ = [
-    "Volume", "Camera", "Layer", "CancelToken", "render_scene", "path_pass", "path_tone_map", "NoAdapterError", "gpu_adapters",
+    "Volume", "Camera", "Layer", "CancelToken", "render_scene", "render_partial", "path_pass", "path_tone_map", "NoAdapterError", "gpu_adapters",
     "forget_gpu_volumes", "_gpu_testing", "__version__",
 ]
 
@@ -142,6 +142,34 @@ def render_scene(
     headlight) raises VoxrayError. ``lighting``: "headlight", "shadows", "ao" or "path" with its
     options (voxray.lighting's names); ``lights``: (kind, position or direction, u, v, color,
     intensity, image) each."""
+    ...
+
+def render_partial(
+    layer: Layer,
+    *,
+    full_shape: Sequence[int],
+    offset: Sequence[int],
+    owned: Sequence[Sequence[int]],
+    value_range: Tuple[float, float],
+    width: int,
+    height: int,
+    camera: Camera,
+    sample_distance: Optional[float] = None,
+    step_factor: float = 1.0,
+    clip_planes: Sequence[Sequence[float]] = ...,
+    world_crop: Optional[Sequence[float]] = None,
+    threads: Optional[int] = None,
+    empty_space_skipping: bool = True,
+    simd: bool = True,
+    cancel: Optional[CancelToken] = None,
+) -> Tuple[npt.NDArray[np.float32], Optional[npt.NDArray[np.float32]]]:
+    """The part of a whole volume's frame one box owns (CPU engine, sort-last rendering).
+    ``layer``'s volume is the box's array (with the whole volume's origin and spacing);
+    ``full_shape`` and ``offset`` (z, y, x) place it; ``owned`` is its voxels ((z0, z1), (y0, y1),
+    (x0, x1)), ends exclusive, with an apron of 2 voxels around them in the array where the
+    volume has them; ``value_range`` the whole volume's (stored units). Returns the premultiplied
+    RGBA (height, width, 4) and, for MIP/MinIP, the extreme value per pixel (-inf/+inf where the
+    box drew nothing), by which partials combine."""
     ...
 
 def path_pass(

@@ -184,6 +184,55 @@ def render_layers(
     return img
 
 
+def render_partial(
+    layer: Layer,
+    *,
+    full_shape: Sequence[int],
+    offset: Sequence[int],
+    owned: Sequence[Sequence[int]],
+    value_range: Tuple[float, float],
+    camera: Camera,
+    size: Tuple[int, int],
+    threads: Optional[int] = None,
+    sample_distance: Optional[float] = None,
+    clip_planes: Iterable[Any] = (),
+    world_crop: Any = None,
+    empty_space_skipping: bool = True,
+    simd: bool = True,
+    preview: int = 1,
+) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """One box's partial image of a whole volume's frame (:func:`voxray._core.render_partial`,
+    what ``voxray.distributed`` renders on each worker), at ``size`` divided by ``preview``.
+
+    Examples
+    --------
+    >>> import numpy as np, voxray
+    >>> from voxray._engine import render_partial
+    >>> whole = np.arange(8 * 8 * 8, dtype=np.float32).reshape(8, 8, 8)
+    >>> low = voxray.Layer(voxray.Volume(np.ascontiguousarray(whole[:6])), cmap="gray", range=(0, 511), blend="mip")
+    >>> cam = voxray.Camera.looking_at((0, 7, 0, 7, 0, 7), aspect=1.0)
+    >>> rgba, extreme = render_partial(low, full_shape=(8, 8, 8), offset=(0, 0, 0), owned=((0, 4), (0, 8), (0, 8)),
+    ...                                value_range=(0.0, 511.0), camera=cam, size=(16, 16))
+    >>> rgba.shape, extreme.shape, bool(np.isfinite(extreme).any())
+    ((16, 16, 4), (16, 16), True)
+    """
+    if isinstance(preview, bool) or not isinstance(preview, (int, np.integer)) or not 1 <= preview <= 16:
+        raise VoxrayError(f"preview={preview!r} must be a whole factor from 1 (full quality) to 16")
+    width, height = _size(size)
+    render_w, render_h = (width, height) if preview == 1 else (max(1, -(-width // preview)), max(1, -(-height // preview)))
+    if threads is not None:
+        threads = whole_number(threads, "threads", 1, 4096)
+    core_layer = layer._core_layer([layer], 0)
+    rgba, extreme = _core.render_partial(
+        core_layer, full_shape=tuple(int(n) for n in full_shape), offset=tuple(int(n) for n in offset),
+        owned=tuple((int(a), int(b)) for a, b in owned), value_range=(float(value_range[0]), float(value_range[1])),
+        width=render_w, height=render_h, camera=camera, sample_distance=None if sample_distance is None else float(sample_distance),
+        step_factor=float(preview), clip_planes=_planes(clip_planes),
+        world_crop=_box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates"),
+        threads=threads, empty_space_skipping=bool(empty_space_skipping), simd=bool(simd))
+    return rgba, extreme
+
+
 def _core_lighting(lighting: Any, lights: Any) -> Tuple[str, Optional[dict], list]:
     """``render_scene``'s lighting arguments of ``lighting=`` and ``lights=``."""
     import dataclasses

@@ -318,6 +318,33 @@ def _render_group(layers: Sequence[Chunked], box: Box, n: int, ranges: Sequence[
             "groups": 1}
 
 
+def _render_box(layer: Chunked, box: Box, n: int, value_range: Tuple[float, float], camera: Tuple,
+                size: Tuple[int, int], options: Dict[str, Any]) -> Dict[str, Any]:
+    """A group's partial image from its own voxels and apron only: the core's partial render of
+    the box (the whole volume's sample grid, the samples in the box's half-open region)."""
+    import voxray
+
+    from ._engine import render_partial
+
+    t0 = time.perf_counter()
+    grown = _grow(box, layer.shape, APRON)
+    voxels = _read_box(layer, grown, n)
+    t1 = time.perf_counter()
+    drawing = dict(layer.drawing)
+    if "range" not in drawing and "cmap" in drawing:
+        # A colour map spans the whole volume's values, not the box's.
+        drawing["range"] = value_range
+    # The box's array carries the whole volume's placement; `offset` says where it sits.
+    part = voxray.Layer(voxray.Volume(voxels, spacing=layer.spacing, origin=layer.origin), **drawing)
+    position, focal, up, angle, parallel, scale = camera
+    cam = voxray.Camera(position=position, focal_point=focal, view_up=up, view_angle=angle,
+                        parallel_projection=parallel, parallel_scale=scale)
+    rgba, extreme = render_partial(part, full_shape=layer.shape, offset=[lo for lo, _ in grown], owned=box,
+                                   value_range=value_range, camera=cam, size=size, **options)
+    t2 = time.perf_counter()
+    return {"image": rgba, "extreme": extreme, "read_s": t1 - t0, "render_s": t2 - t1, "combine_s": 0.0, "groups": 1}
+
+
 def _luminance(p: np.ndarray) -> np.ndarray:
     return 0.2126 * p[..., 0] + 0.7152 * p[..., 1] + 0.0722 * p[..., 2]
 
@@ -326,12 +353,20 @@ def _combine(front: Dict[str, Any], back: Dict[str, Any], mode: str) -> Dict[str
     """Two partials into one: ``front`` is nearer the camera."""
     t0 = time.perf_counter()
     f, b = front["image"], back["image"]
+    extreme = None
     if mode == "over":
         out = f + (1.0 - f[..., 3:4]) * b
     elif mode == "sum":
         # Additive pixels are grey min(sum, 1) with alpha 1 on every ray that meets the volume;
         # the terms are never negative, so clamping the partial sums first changes nothing.
         out = np.concatenate([np.minimum(f[..., :3] + b[..., :3], 1.0), np.maximum(f[..., 3:], b[..., 3:])], axis=-1)
+    elif front.get("extreme") is not None and back.get("extreme") is not None:
+        # Partials of the core's box render: the pixel of the larger (smaller) extreme scalar,
+        # which is the single-process pixel bit for bit (±inf where a box drew nothing).
+        ef, eb = front["extreme"], back["extreme"]
+        take_back = (eb > ef) if mode == "max" else (eb < ef)
+        out = np.where(take_back[..., None], b, f)
+        extreme = np.where(take_back, eb, ef)
     else:
         lf, lb = _luminance(f), _luminance(b)
         empty_f, empty_b = f[..., 3] <= 0, b[..., 3] <= 0
@@ -339,7 +374,7 @@ def _combine(front: Dict[str, Any], back: Dict[str, Any], mode: str) -> Dict[str
         take_back = (take_back & ~empty_b) | (empty_f & ~empty_b)
         out = np.where(take_back[..., None], b, f)
     out = out.astype(np.float32)
-    return {"image": out, "read_s": front["read_s"] + back["read_s"], "render_s": front["render_s"] + back["render_s"],
+    return {"image": out, "extreme": extreme, "read_s": front["read_s"] + back["read_s"], "render_s": front["render_s"] + back["render_s"],
             "combine_s": front["combine_s"] + back["combine_s"] + time.perf_counter() - t0,
             "groups": front["groups"] + back["groups"]}
 
@@ -456,13 +491,25 @@ def render_on_cluster(
     eye = np.asarray(camera.position, float)
     look = np.asarray(camera.focal_point, float) - eye
 
+    # One layer: the core renders each box from its own voxels (the whole ray's samples in the
+    # box's half-open region, voxel `cut` the first of the high child's). Several layers on the
+    # grid, or isosurfaces, take the full-shape arrays and the ownership mask (module notes).
+    boxed = len(layers) == 1 and (first.drawing.get("blend") or "composite") != "iso"
+    preview = passthrough.get("preview", 1)
+    box_opts = {k: v for k, v in passthrough.items() if k != "overlap"}
+    box_opts["threads"] = threads
+
     def submit(node: _Node) -> Any:
         if node.low is None or node.high is None:
+            if boxed:
+                return client.submit(_render_box, first, node.box, numbers[id(node)], ranges[0], cam, (width, height),
+                                     box_opts, pure=False)
             return client.submit(_render_group, layers, node.box, numbers[id(node)], ranges, cam, (width, height),
                                  render_opts, pure=False)
         axis_xyz = 2 - node.axis  # the box's (z, y, x) axis as a world axis
-        # The ownership border: half a voxel below the first voxel of the high child.
-        plane = first.origin[axis_xyz] + (node.cut - 0.5) * first.spacing[axis_xyz]
+        # The ownership border: at the high child's first voxel (boxes), or half a voxel below it
+        # (the nearest-voxel mask).
+        plane = first.origin[axis_xyz] + (node.cut - (0.0 if boxed else 0.5)) * first.spacing[axis_xyz]
         if camera.parallel_projection:
             low_in_front = look[axis_xyz] > 0
         else:
@@ -472,7 +519,12 @@ def render_on_cluster(
         return client.submit(_combine, front, back, mode, pure=False)
 
     result = submit(tree).result()
-    img = Image(result["image"], background=background)
+    image = result["image"]
+    if boxed and preview != 1:
+        from ._engine import _upsample
+
+        image = _upsample(image, width, height)
+    img = Image(image, background=background)
     if not stats:
         return img
     return img, {"read": result["read_s"], "render": result["render_s"], "combine": result["combine_s"],

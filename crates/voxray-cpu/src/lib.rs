@@ -7,6 +7,7 @@
 pub mod path;
 
 use rayon::prelude::*;
+use voxray_core::render::partial::{with_partial_renderer, PartialImage, VolumeBox};
 use voxray_core::render::{with_pixel_renderer, Cancel, PixelRenderer};
 use voxray_core::scene::with_scene_renderer;
 use voxray_core::{Error, Layer, RenderSettings, Result, SceneOptions, Volume, VolumeProperty};
@@ -68,6 +69,19 @@ pub fn render_scene_cancellable(
     cancel: &Cancel,
 ) -> Result<Image> {
     on_threads(threads, || with_scene_renderer(layers, settings, options, |r| render_tiles(r, cancel))?)
+}
+
+/// Renders a box's partial image (see `voxray_core::render::partial`) with `threads` worker
+/// threads, tile by tile as a frame.
+pub fn render_partial(
+    layer: &Layer<'_>,
+    settings: &RenderSettings,
+    options: &SceneOptions,
+    region: &VolumeBox,
+    threads: Option<usize>,
+    cancel: &Cancel,
+) -> Result<PartialImage> {
+    on_threads(threads, || with_partial_renderer(layer, settings, options, region, |r| Ok(render_tiles(r, cancel)?.rgba)))
 }
 
 /// Runs `run` on rayon's global pool (`None`) or on a pool of `n` threads.

@@ -23,6 +23,7 @@ use voxray_gpu::AdapterChoice;
 
 mod gpu;
 mod light;
+mod partial;
 mod path;
 use gpu::{gpu_name, with_gpu, GpuMissing};
 
@@ -699,6 +700,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Layer>()?;
     m.add_class::<CancelToken>()?;
     m.add_function(wrap_pyfunction!(render_scene, m)?)?;
+    m.add_function(wrap_pyfunction!(partial::render_partial, m)?)?;
     m.add_function(wrap_pyfunction!(path::path_pass, m)?)?;
     m.add_function(wrap_pyfunction!(path::path_tone_map, m)?)?;
     m.add_function(wrap_pyfunction!(gpu::gpu_adapters, m)?)?;
