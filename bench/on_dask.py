@@ -18,7 +18,11 @@ Usage::
    the workers; compositing up a binary tree (what voxray does: log2 P rounds of one image
    transfer and one ``over`` each) against binary-swap / direct-send (IceT: about one image's
    bytes and pixels per worker in all, plus log2 P latencies), at the measured bandwidth and
-   ``over`` rate; plus each worker's scan of the full-shape array (this design's floor).
+   ``over`` rate. Each group reads and renders its own box (plus apron) only (Session 17: the
+   core's partial render; before it, each group scanned a full-shape array and an ownership mask).
+
+``--sort-last-only`` skips part 1. The partials' transfers between workers are read from each
+worker's own log of incoming transfers (``Worker.transfer_incoming_log``: durations and bytes).
 """
 
 from __future__ import annotations
@@ -86,6 +90,11 @@ def _peak_rss_mib() -> float:
         return next(int(line.split()[1]) for line in f if line.startswith("VmHWM")) / 1024.0
 
 
+def _incoming(dask_worker) -> list:
+    """A worker's log of incoming transfers so far: (seconds, bytes) each."""
+    return [(float(d.get("duration", 0.0)), int(d.get("total", 0))) for d in dask_worker.transfer_incoming_log]
+
+
 def bench_sort_last(folder: Path, n: int, size: int) -> dict:
     import zarr
     from distributed import Client, LocalCluster
@@ -111,8 +120,14 @@ def bench_sort_last(folder: Path, n: int, size: int) -> dict:
             ms = voxray.open(store)
             render_on_cluster(ms, client, groups=2 * workers, **{**kw, "size": (32, 32)})  # warm: imports, opens
             best = None
-            for _ in range(2):
+            for _ in range(3):
+                before = {w: len(log) for w, log in client.run(_incoming).items()}
                 img, st = render_on_cluster(ms, client, groups=2 * workers, stats=True, **kw)
+                after = client.run(_incoming)
+                new = [entry for w, log in after.items() for entry in log[before.get(w, 0):]]
+                st["transfer"] = sum(d for d, _ in new)
+                st["transfer_mib"] = sum(b for _, b in new) / 2**20
+                st["transfers"] = len(new)
                 if best is None or st["total"] < best["total"]:
                     best = st
             best["rss_mib"] = max(client.run(_peak_rss_mib).values())
@@ -133,10 +148,6 @@ def bench_sort_last(folder: Path, n: int, size: int) -> dict:
     results["vs_single"] = float(np.abs(images[2] - single.premultiplied).max())
     results["same_image"] = bool(np.array_equal(images[1], images[2]) or np.abs(images[1] - images[2]).max() <= 1 / 255)
     results["max_diff"] = float(np.abs(images[1] - images[2]).max())
-    t = time.perf_counter()
-    full = np.zeros(a.shape, a.dtype)
-    voxray.Volume(full)  # the value range: one pass over the full shape, as each worker makes
-    results["scan_s"] = time.perf_counter() - t
     return results
 
 
@@ -153,7 +164,7 @@ def model(sl: dict, size: int) -> list:
         rounds = math.log2(p)
         tree = rounds * (image_bytes / bandwidth + pixels * over_per_pixel + latency)
         swap = 2 * image_bytes / bandwidth + pixels * over_per_pixel + rounds * latency
-        rows.append((p, work / p, sl["scan_s"], tree, swap))
+        rows.append((p, work / p, tree, swap))
     return rows, bandwidth, over_per_pixel
 
 
@@ -162,38 +173,40 @@ def main() -> None:
     ap.add_argument("--volumes", type=int, default=24)
     ap.add_argument("--n", type=int, default=256)
     ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--sort-last-only", action="store_true", help="skip the batch part")
     args = ap.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="voxray-dist-"))
     try:
-        b = bench_batch(folder, args.volumes)
-        print(f"## Batch: {args.volumes} volumes of 32³, a still and a montage (4 renders of 64²) each\n")
-        print("| run | seconds | volumes/min | cluster start s |\n|---|---|---|---|")
-        print(f"| plain loop (workers=0) | {b['loop']:.2f} | {60 * args.volumes / b['loop']:.0f} | - |")
-        for w in (1, 2):
-            print(f"| batch, {w} worker(s) | {b[f'dask{w}']:.2f} | {60 * args.volumes / b[f'dask{w}']:.0f} | "
-                  f"{b[f'start{w}']:.2f} |")
-        print(f"\nOverhead per task (1 worker against the loop): {(b['dask1'] - b['loop']) / args.volumes * 1000:.0f} ms\n")
+        if not args.sort_last_only:
+            b = bench_batch(folder, args.volumes)
+            print(f"## Batch: {args.volumes} volumes of 32³, a still and a montage (4 renders of 64²) each\n")
+            print("| run | seconds | volumes/min | cluster start s |\n|---|---|---|---|")
+            print(f"| plain loop (workers=0) | {b['loop']:.2f} | {60 * args.volumes / b['loop']:.0f} | - |")
+            for w in (1, 2):
+                print(f"| batch, {w} worker(s) | {b[f'dask{w}']:.2f} | {60 * args.volumes / b[f'dask{w}']:.0f} | "
+                      f"{b[f'start{w}']:.2f} |")
+            print(f"\nOverhead per task (1 worker against the loop): {(b['dask1'] - b['loop']) / args.volumes * 1000:.0f} ms\n")
         sl = bench_sort_last(folder, args.n, args.size)
         print(f"## Sort-last: {args.n}³ uint16 ({sl['bytes'] / 2**20:.0f} MiB), 64³ chunks, {args.size}² image\n")
-        print("| workers | groups | frame s | range pass s | reads s (sum) | render s (sum) | combine s (sum) | "
-              "rest s | worker peak RSS MiB |\n|---|---|---|---|---|---|---|---|---|")
+        print("| workers | groups | frame s | range pass s | reads s (sum) | render s (sum) | transfers s (sum, n, MiB) | "
+              "combine s (sum) | rest s | worker peak RSS MiB |\n|---|---|---|---|---|---|---|---|---|---|")
         for w in (1, 2):
             s = sl[w]
             rest = s["total"] - s["range_pass"] - (s["read"] + s["render"]) / w - s["combine"]
             print(f"| {w} | {s['groups']} | {s['total']:.2f} | {s['range_pass']:.2f} | {s['read']:.2f} | "
-                  f"{s['render']:.2f} | {s['combine']:.3f} | {rest:.2f} | {s['rss_mib']:.0f} |")
+                  f"{s['render']:.2f} | {s['transfer']:.3f} ({s['transfers']}, {s['transfer_mib']:.1f}) | "
+                  f"{s['combine']:.3f} | {rest:.2f} | {s['rss_mib']:.0f} |")
         print(f"\nThe whole volume in this process, one thread, no Dask: {sl['single_s']:.2f} s (max difference "
               f"of the 2-worker image from it: {sl['vs_single']:.2g}).")
         print(f"\n1-worker / 2-worker frame time: {sl[1]['total'] / sl[2]['total']:.2f}; images equal within 1/255: "
               f"{sl['same_image']} (max {sl['max_diff']:.2g}); one {args.size}² float32 RGBA partial between the "
-              f"workers: {sl[2]['transfer_s'] * 1000:.1f} ms; one full-shape scan: {sl['scan_s']:.2f} s\n")
+              f"workers: {sl[2]['transfer_s'] * 1000:.1f} ms\n")
         rows, bandwidth, over = model(sl, args.size)
         print(f"## Model ({args.size}² image, {bandwidth / 2**20:.0f} MiB/s between workers, "
               f"{sl[2]['latency_s'] * 1000:.1f} ms per round, {over * 1e9:.1f} ns per pixel and over)\n")
-        print("| workers | reads+render s | full-shape scan s (per worker) | tree compositing s | "
-              "binary-swap / direct-send s |\n|---|---|---|---|---|")
-        for p, work, scan, tree, swap in rows:
-            print(f"| {p} | {work:.3f} | {scan:.2f} | {tree:.3f} | {swap:.3f} |")
+        print("| workers | reads+render s | tree compositing s | binary-swap / direct-send s |\n|---|---|---|---|")
+        for p, work, tree, swap in rows:
+            print(f"| {p} | {work:.3f} | {tree:.3f} | {swap:.3f} |")
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 

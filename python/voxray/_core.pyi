@@ -7,7 +7,8 @@ import numpy.typing as npt
 from typing_extensions import Self
 
 __all__ = [
-    "Volume", "Camera", "Layer", "CancelToken", "render_scene", "render_partial", "path_pass", "path_tone_map", "NoAdapterError", "gpu_adapters",
+    "Volume", "Camera", "Layer", "CancelToken", "render_scene", "render_partial",
+    "path_pass", "path_tone_map", "NoAdapterError", "gpu_adapters",
     "forget_gpu_volumes", "_gpu_testing", "__version__",
 ]
 

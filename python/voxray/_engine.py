@@ -226,8 +226,9 @@ def render_partial(
     rgba, extreme = _core.render_partial(
         core_layer, full_shape=tuple(int(n) for n in full_shape), offset=tuple(int(n) for n in offset),
         owned=tuple((int(a), int(b)) for a, b in owned), value_range=(float(value_range[0]), float(value_range[1])),
-        width=render_w, height=render_h, camera=camera, sample_distance=None if sample_distance is None else float(sample_distance),
-        step_factor=float(preview), clip_planes=_planes(clip_planes),
+        width=render_w, height=render_h, camera=camera,
+        sample_distance=None if sample_distance is None else float(sample_distance), step_factor=float(preview),
+        clip_planes=_planes(clip_planes),
         world_crop=_box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates"),
         threads=threads, empty_space_skipping=bool(empty_space_skipping), simd=bool(simd))
     return rgba, extreme

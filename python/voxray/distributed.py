@@ -6,18 +6,20 @@ faces lie on chunk borders. Each group is one Dask task that reads its own brick
 of :data:`APRON` voxels, from the store on its worker (the client sends the store's path and the
 box, never voxels), and renders a partial premultiplied RGBA image of the samples it owns. The
 partials are composited pairwise up the k-d tree, as Dask tasks on the workers, in visibility
-order (the child on the camera's side of a split in front): ``over`` for composite, the
-brighter (darker) pixel for MIP (MinIP), clamped sums for additive. Only the final image reaches the
-client.
+order (the child on the camera's side of a split in front): ``over`` for composite, the larger
+(smaller) extreme scalar for MIP (MinIP), clamped sums for additive. Only the final image
+reaches the client.
 
-**Why the image is the single-process one.** Every worker renders a volume with the full
-volume's geometry (a zero-filled array of the full shape, whose untouched pages take no memory,
-holding its bricks and apron), so every ray has the single-process render's anchor, step, sample
-positions and segment lengths, bit for bit. A sample is owned by the group whose voxels hold its
-nearest voxel (a hidden label layer masks the others' samples, by the core's one mask rule), so
-each sample is drawn by exactly one group. The apron gives the owned samples their true
-neighbours for interpolation and gradients. Each worker's volume carries the whole volume's
-value range (found by a first pass over the groups), so the lookup tables are the same.
+**Why the image is the single-process one.** A single-layer group renders its box alone with the
+core's partial render (``_core.render_partial``, ``crates/voxray-core/src/render/partial.rs``):
+every ray keeps the whole volume's anchor, interval, sample positions and segment lengths, and
+draws only the samples whose position lies in the box's half-open region (voxel ``cut`` is the
+first of a split's high child), so each sample is drawn by exactly one group and reads the same
+voxels with the same weights (the apron gives it its cell and gradient neighbours). Each group
+carries the whole volume's value range (found by a first pass over the groups), so the lookup
+tables are the same. Scenes of several layers on the grid and isosurfaces take the older path:
+full-shape arrays (zero pages outside the group's bricks) and a hidden ownership layer masking
+the samples whose nearest voxel another group owns.
 
 What may differ, and by how much (``tests/test_distributed.py`` checks it):
 
@@ -25,10 +27,11 @@ What may differ, and by how much (``tests/test_distributed.py`` checks it):
   that reaches the early-termination opacity (0.99) in a back group keeps the little light of the
   groups behind, where the single-process ray stops and fills the rest with its mean colour: at
   most 1/255 on the images tested, 1% of the light in the worst case;
-* MIP / MinIP: the partial pixels combine by premultiplied luminance, as a scene's MIP layers do:
-  the same pixel when the transfer function's luminance rises with the value (a grey ramp);
-* not supported: ``average`` (a partial mean lacks its sample count), masks (a layer's one mask is
-  the ownership mask), several channels at once, and the GPU engine's parity (partials render on
+* MIP / MinIP: the same bits (the partials carry the extreme scalar; in a several-layer scene
+  they combine by luminance, the same pixel when the luminance rises with the value);
+* not supported: ``average`` (a partial mean lacks its sample count), masks (the partial render
+  draws one unmasked layer; in a scene, a layer's one mask is the ownership mask), shadows and
+  ambient occlusion, several channels at once, and the GPU engine's parity (partials render on
   the CPU engine).
 """
 
@@ -374,7 +377,8 @@ def _combine(front: Dict[str, Any], back: Dict[str, Any], mode: str) -> Dict[str
         take_back = (take_back & ~empty_b) | (empty_f & ~empty_b)
         out = np.where(take_back[..., None], b, f)
     out = out.astype(np.float32)
-    return {"image": out, "extreme": extreme, "read_s": front["read_s"] + back["read_s"], "render_s": front["render_s"] + back["render_s"],
+    return {"image": out, "extreme": extreme, "read_s": front["read_s"] + back["read_s"],
+            "render_s": front["render_s"] + back["render_s"],
             "combine_s": front["combine_s"] + back["combine_s"] + time.perf_counter() - t0,
             "groups": front["groups"] + back["groups"]}
 

@@ -71,9 +71,8 @@ pub(crate) fn render_partial<'py>(
     core[0].volume.range = value_range;
     let token: Arc<Cancel> = cancel.map(|c| c.inner.clone()).unwrap_or_default();
     let (core_ref, settings_ref, options_ref, region_ref, token_ref) = (&core[0], &settings, &options, &region, &*token);
-    let render = move || {
-        no_panic(|| voxray_cpu::render_partial(core_ref, settings_ref, options_ref, region_ref, threads, token_ref))
-    };
+    let render =
+        move || no_panic(|| voxray_cpu::render_partial(core_ref, settings_ref, options_ref, region_ref, threads, token_ref));
     let image = run_interruptible(py, &token, render)?.map_err(err)?;
     let flat: Vec<f32> = bytemuck::allocation::cast_vec(image.rgba);
     let rgba = numpy::PyArray1::from_vec(py, flat).reshape([image.height, image.width, 4])?;

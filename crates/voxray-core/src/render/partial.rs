@@ -109,7 +109,10 @@ impl VolumeBox {
             if !(lo < hi && off <= lo && hi <= off + dims[a]) {
                 return Err(Error::setting(
                     field,
-                    format!("axis {axis}: owned voxels {lo}..{hi} must be non-empty and inside the array's {off}..{}", off + dims[a]),
+                    format!(
+                        "axis {axis}: owned voxels {lo}..{hi} must be non-empty and inside the array's {off}..{}",
+                        off + dims[a]
+                    ),
                 ));
             }
             let (below, above) = (lo - off, off + dims[a] - hi);

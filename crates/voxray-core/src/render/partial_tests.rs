@@ -6,8 +6,7 @@
 use super::*;
 use crate::camera::Camera;
 use crate::property::{BlendMode, Interpolation, Layer, RenderSettings, SceneOptions, VolumeProperty};
-use crate::render::serial_pixels;
-use crate::scene::render_scene_serial;
+use crate::render::{render_serial, serial_pixels};
 use crate::transfer::{Classifier, Node, Piecewise};
 use crate::volume::{Grid, Volume};
 use crate::voxel::VoxelSlice;
@@ -37,7 +36,8 @@ fn grid() -> Grid {
 
 fn property(blend: BlendMode, opacity_at_max: f64, shade: bool) -> VolumeProperty {
     let opacity = Piecewise::new("opacity", vec![Node::linear(40.0, [0.0]), Node::linear(255.0, [opacity_at_max])], (0.0, 1.0));
-    let color = Piecewise::new("color", vec![Node::linear(0.0, [0.1, 0.2, 0.9]), Node::linear(255.0, [1.0, 0.9, 0.3])], (0.0, 1.0));
+    let color =
+        Piecewise::new("color", vec![Node::linear(0.0, [0.1, 0.2, 0.9]), Node::linear(255.0, [1.0, 0.9, 0.3])], (0.0, 1.0));
     let mut p = VolumeProperty::new(Classifier::Continuous { color: color.expect("colour"), opacity: opacity.expect("opacity") });
     p.blend = blend;
     p.shading.enabled = shade;
@@ -98,11 +98,18 @@ fn cut(data: &[f32], b: &VolumeBox, apron: usize) -> (Vec<f32>, [usize; 3]) {
 }
 
 fn whole_render(data: &[f32], property: &VolumeProperty, settings: &RenderSettings) -> Vec<[f32; 4]> {
+    // The single-volume renderer: what a scene of this one layer draws.
     let volume = Volume::new(grid(), VoxelSlice::F32(data)).expect("volume");
-    render_scene_serial(&[Layer::new(volume, property.clone())], settings, &SceneOptions::default()).expect("whole")
+    render_serial(&volume, property, settings).expect("whole")
 }
 
-fn partials(data: &[f32], property: &VolumeProperty, settings: &RenderSettings, boxes: &[VolumeBox], apron: usize) -> Vec<PartialImage> {
+fn partials(
+    data: &[f32],
+    property: &VolumeProperty,
+    settings: &RenderSettings,
+    boxes: &[VolumeBox],
+    apron: usize,
+) -> Vec<PartialImage> {
     let range = Volume::new(grid(), VoxelSlice::F32(data)).expect("volume").range;
     boxes
         .iter()
@@ -274,7 +281,7 @@ fn a_constant_slab_counts_every_sample_once() {
 
 fn whole_render_dims(data: &[f32], dims: [usize; 3], p: &VolumeProperty, s: &RenderSettings) -> Vec<[f32; 4]> {
     let volume = Volume::new(Grid::new(dims), VoxelSlice::F32(data)).expect("volume");
-    render_scene_serial(&[Layer::new(volume, p.clone())], s, &SceneOptions::default()).expect("whole")
+    render_serial(&volume, p, s).expect("whole")
 }
 
 #[test]
