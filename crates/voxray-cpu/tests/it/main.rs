@@ -107,6 +107,7 @@ fn zero_threads_is_an_error() {
 
 mod cancel;
 mod dense;
+mod partial;
 mod path;
 mod scene;
 mod simd;
