@@ -121,7 +121,9 @@ def test_partition_follows_the_chunks():
 
 def test_a_worker_lost_mid_frame_gives_the_same_bytes(data, client):
     ms = voxray.open(data["store"])
-    kw = dict(size=SIZE, azimuth=30, elevation=20, opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.3), **COMPOSITE)
+    # A larger frame than the others: a group renders its own box only, in a few milliseconds at
+    # SIZE, and the loop below must find one still rendering.
+    kw = dict(size=(96, 88), azimuth=30, elevation=20, opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.3), **COMPOSITE)
     want = render_on_cluster(ms, client, groups=8, **kw)
     pids = client.run(os.getpid)
     result: dict = {}
