@@ -40,6 +40,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+import uuid
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -54,6 +55,10 @@ APRON = 3
 
 #: Stores opened on this (worker) process: (source, level, time) -> the level's lazy array.
 _OPENED: Dict[Tuple[Any, ...], Any] = {}
+
+#: The boxes (with apron) this worker read in a frame's range pass, kept for the same frame's
+#: partial render: (frame, group) -> voxels. Only the latest frame's are kept.
+_BOXES: Dict[Tuple[str, int], np.ndarray] = {}
 
 Box = Tuple[Tuple[int, int], Tuple[int, int], Tuple[int, int]]  # (z0, z1), (y0, y1), (x0, x1), ends exclusive
 
@@ -273,6 +278,19 @@ def _group_range(layers: Sequence[Chunked], box: Box, n: int) -> List[Tuple[floa
     return out
 
 
+def _box_range(layer: Chunked, box: Box, n: int, frame: str) -> Tuple[List[Tuple[float, float]], float]:
+    """The (min, max) of the group's own voxels and the seconds its read took. The box is read
+    with its apron and kept on this worker for the frame's partial (one read per frame)."""
+    t0 = time.perf_counter()
+    for key in [k for k in _BOXES if k[0] != frame]:
+        del _BOXES[key]
+    grown = _grow(box, layer.shape, APRON)
+    voxels = _read_box(layer, grown, n)
+    _BOXES[(frame, n)] = voxels
+    own = voxels[tuple(slice(lo - g0, hi - g0) for (lo, hi), (g0, _) in zip(box, grown))]
+    return [(float(own.min()), float(own.max()))], time.perf_counter() - t0
+
+
 def _full_array(layer: Chunked, box: Box, grown: Box, n: int, value_range: Tuple[float, float]) -> np.ndarray:
     """The layer's full-shape array holding the group's bricks and apron, and the whole volume's
     value range (two voxels outside them, which no owned sample reads)."""
@@ -322,7 +340,7 @@ def _render_group(layers: Sequence[Chunked], box: Box, n: int, ranges: Sequence[
 
 
 def _render_box(layer: Chunked, box: Box, n: int, value_range: Tuple[float, float], camera: Tuple,
-                size: Tuple[int, int], options: Dict[str, Any]) -> Dict[str, Any]:
+                size: Tuple[int, int], options: Dict[str, Any], frame: str) -> Dict[str, Any]:
     """A group's partial image from its own voxels and apron only: the core's partial render of
     the box (the whole volume's sample grid, the samples in the box's half-open region)."""
     import voxray
@@ -331,7 +349,9 @@ def _render_box(layer: Chunked, box: Box, n: int, value_range: Tuple[float, floa
 
     t0 = time.perf_counter()
     grown = _grow(box, layer.shape, APRON)
-    voxels = _read_box(layer, grown, n)
+    voxels = _BOXES.pop((frame, n), None)
+    if voxels is None:  # rendered on another worker than its range pass (one was lost, say)
+        voxels = _read_box(layer, grown, n)
     t1 = time.perf_counter()
     drawing = dict(layer.drawing)
     if "range" not in drawing and "cmap" in drawing:
@@ -485,8 +505,26 @@ def render_on_cluster(
     render_opts = dict(passthrough, threads=threads, backend="cpu")
 
     # Pass 1: the whole volume's value range per layer (a few numbers per group reach the client).
-    range_futures = [client.submit(_group_range, layers, leaf.box, n, pure=False) for n, leaf in enumerate(leaves)]
-    per_group = client.gather(range_futures)
+    # One layer: the pass reads each box with its apron and keeps it on its worker, where the
+    # group's partial is then asked to render (any other worker reads the box again).
+    boxed = len(layers) == 1 and (first.drawing.get("blend") or "composite") != "iso"
+    frame = uuid.uuid4().hex
+    if boxed:
+        from distributed import wait as distributed_wait
+
+        range_futures = [client.submit(_box_range, first, leaf.box, n, frame, pure=False) for n, leaf in enumerate(leaves)]
+        # Every read ends first, then the first group's error in order is raised: an apron reads
+        # its neighbours' bricks too, and a bad brick is named by its own group where it can be.
+        distributed_wait(range_futures)
+        gathered = [f.result() for f in range_futures]
+        per_group = [g for g, _ in gathered]
+        range_reads = sum(r for _, r in gathered)
+        where = client.who_has(range_futures)
+        homes = [list(where.get(f.key, ())) for f in range_futures]
+    else:
+        per_group = client.gather([client.submit(_group_range, layers, leaf.box, n, pure=False)
+                                   for n, leaf in enumerate(leaves)])
+        range_reads, homes = 0.0, [[] for _ in leaves]
     t_ranges = time.perf_counter() - t_start
     ranges = [(min(g[i][0] for g in per_group), max(g[i][1] for g in per_group)) for i in range(len(layers))]
 
@@ -498,7 +536,6 @@ def render_on_cluster(
     # One layer: the core renders each box from its own voxels (the whole ray's samples in the
     # box's half-open region, voxel `cut` the first of the high child's). Several layers on the
     # grid, or isosurfaces, take the full-shape arrays and the ownership mask (module notes).
-    boxed = len(layers) == 1 and (first.drawing.get("blend") or "composite") != "iso"
     preview = passthrough.get("preview", 1)
     box_opts = {k: v for k, v in passthrough.items() if k != "overlap"}
     box_opts["threads"] = threads
@@ -506,8 +543,9 @@ def render_on_cluster(
     def submit(node: _Node) -> Any:
         if node.low is None or node.high is None:
             if boxed:
-                return client.submit(_render_box, first, node.box, numbers[id(node)], ranges[0], cam, (width, height),
-                                     box_opts, pure=False)
+                n = numbers[id(node)]
+                return client.submit(_render_box, first, node.box, n, ranges[0], cam, (width, height), box_opts, frame,
+                                     workers=homes[n] or None, allow_other_workers=True, pure=False)
             return client.submit(_render_group, layers, node.box, numbers[id(node)], ranges, cam, (width, height),
                                  render_opts, pure=False)
         axis_xyz = 2 - node.axis  # the box's (z, y, x) axis as a world axis
@@ -531,6 +569,6 @@ def render_on_cluster(
     img = Image(image, background=background)
     if not stats:
         return img
-    return img, {"read": result["read_s"], "render": result["render_s"], "combine": result["combine_s"],
+    return img, {"read": result["read_s"] + range_reads, "render": result["render_s"], "combine": result["combine_s"],
                  "range_pass": t_ranges, "total": time.perf_counter() - t_start, "groups": result["groups"]}
 
