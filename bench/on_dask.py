@@ -192,7 +192,8 @@ def main() -> None:
               "combine s (sum) | rest s | worker peak RSS MiB |\n|---|---|---|---|---|---|---|---|---|---|")
         for w in (1, 2):
             s = sl[w]
-            rest = s["total"] - s["range_pass"] - (s["read"] + s["render"]) / w - s["combine"]
+            # Reads in the range pass are inside its wall time already.
+            rest = s["total"] - s["range_pass"] - (s["read"] - s.get("range_read", 0.0) + s["render"]) / w - s["combine"]
             print(f"| {w} | {s['groups']} | {s['total']:.2f} | {s['range_pass']:.2f} | {s['read']:.2f} | "
                   f"{s['render']:.2f} | {s['transfer']:.3f} ({s['transfers']}, {s['transfer_mib']:.1f}) | "
                   f"{s['combine']:.3f} | {rest:.2f} | {s['rss_mib']:.0f} |")

@@ -443,7 +443,8 @@ def render_on_cluster(
     threads : int, optional
         Threads per partial render (default 1: one per Dask worker thread).
     stats : bool
-        Also return a dict of seconds: ``read`` and ``render`` (summed over groups), ``combine``
+        Also return a dict of seconds: ``read`` and ``render`` (summed over groups; ``range_read``:
+        the part of ``read`` done in the range pass, which keeps the boxes for the partials), ``combine``
         (summed over the tree), ``range_pass`` and ``total`` (wall clock on the client, the first
         pass and the whole frame), and ``groups``.
     **options
@@ -569,6 +570,7 @@ def render_on_cluster(
     img = Image(image, background=background)
     if not stats:
         return img
-    return img, {"read": result["read_s"] + range_reads, "render": result["render_s"], "combine": result["combine_s"],
+    return img, {"read": result["read_s"] + range_reads, "range_read": range_reads, "render": result["render_s"],
+                 "combine": result["combine_s"],
                  "range_pass": t_ranges, "total": time.perf_counter() - t_start, "groups": result["groups"]}
 
