@@ -105,6 +105,11 @@ def test_a_label_layer_crop_and_clip_plane(data, client):
                                       opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.2)),
                          voxray.Layer(voxray.Volume(data["labels"]), labels=data["table"])], backend="cpu", **kw)
     _compare(img, ref)
+    # Each layer alone takes the box render (its own voxels only), crops and planes included.
+    for layer, volume in zip(layers, (data["a"], data["labels"])):
+        alone = voxray.render(layer, cluster=client, **kw)
+        ref = voxray.render(voxray.Layer(voxray.Volume(volume), **layer.drawing), backend="cpu", **kw)
+        _compare(alone, ref)
 
 
 def test_partition_follows_the_chunks():
