@@ -105,6 +105,11 @@ def test_a_label_layer_crop_and_clip_plane(data, client):
                                       opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.2)),
                          voxray.Layer(voxray.Volume(data["labels"]), labels=data["table"])], backend="cpu", **kw)
     _compare(img, ref)
+    # Each layer alone takes the box render (its own voxels only), crops and planes included.
+    for layer, volume in zip(layers, (data["a"], data["labels"])):
+        alone = voxray.render(layer, cluster=client, **kw)
+        ref = voxray.render(voxray.Layer(voxray.Volume(volume), **layer.drawing), backend="cpu", **kw)
+        _compare(alone, ref)
 
 
 def test_partition_follows_the_chunks():
@@ -121,7 +126,9 @@ def test_partition_follows_the_chunks():
 
 def test_a_worker_lost_mid_frame_gives_the_same_bytes(data, client):
     ms = voxray.open(data["store"])
-    kw = dict(size=SIZE, azimuth=30, elevation=20, opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.3), **COMPOSITE)
+    # A larger frame than the others: a group renders its own box only, in a few milliseconds at
+    # SIZE, and the loop below must find one still rendering.
+    kw = dict(size=(96, 88), azimuth=30, elevation=20, opacity=voxray.OpacityTF.ramp(0, 255, hi_opacity=0.3), **COMPOSITE)
     want = render_on_cluster(ms, client, groups=8, **kw)
     pids = client.run(os.getpid)
     result: dict = {}
@@ -130,7 +137,7 @@ def test_a_worker_lost_mid_frame_gives_the_same_bytes(data, client):
     killed = None
     deadline = time.monotonic() + 30
     while killed is None and runner.is_alive() and time.monotonic() < deadline:
-        busy = [w for w, keys in client.processing().items() if w in pids and any("_render_group" in str(k) for k in keys)]
+        busy = [w for w, keys in client.processing().items() if w in pids and any("_render_box" in str(k) for k in keys)]
         if busy:
             killed = busy[0]
             os.kill(pids[killed], signal.SIGKILL)

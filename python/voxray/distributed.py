@@ -6,18 +6,20 @@ faces lie on chunk borders. Each group is one Dask task that reads its own brick
 of :data:`APRON` voxels, from the store on its worker (the client sends the store's path and the
 box, never voxels), and renders a partial premultiplied RGBA image of the samples it owns. The
 partials are composited pairwise up the k-d tree, as Dask tasks on the workers, in visibility
-order (the child on the camera's side of a split in front): ``over`` for composite, the
-brighter (darker) pixel for MIP (MinIP), clamped sums for additive. Only the final image reaches the
-client.
+order (the child on the camera's side of a split in front): ``over`` for composite, the larger
+(smaller) extreme scalar for MIP (MinIP), clamped sums for additive. Only the final image
+reaches the client.
 
-**Why the image is the single-process one.** Every worker renders a volume with the full
-volume's geometry (a zero-filled array of the full shape, whose untouched pages take no memory,
-holding its bricks and apron), so every ray has the single-process render's anchor, step, sample
-positions and segment lengths, bit for bit. A sample is owned by the group whose voxels hold its
-nearest voxel (a hidden label layer masks the others' samples, by the core's one mask rule), so
-each sample is drawn by exactly one group. The apron gives the owned samples their true
-neighbours for interpolation and gradients. Each worker's volume carries the whole volume's
-value range (found by a first pass over the groups), so the lookup tables are the same.
+**Why the image is the single-process one.** A single-layer group renders its box alone with the
+core's partial render (``_core.render_partial``, ``crates/voxray-core/src/render/partial.rs``):
+every ray keeps the whole volume's anchor, interval, sample positions and segment lengths, and
+draws only the samples whose position lies in the box's half-open region (voxel ``cut`` is the
+first of a split's high child), so each sample is drawn by exactly one group and reads the same
+voxels with the same weights (the apron gives it its cell and gradient neighbours). Each group
+carries the whole volume's value range (found by a first pass over the groups), so the lookup
+tables are the same. Scenes of several layers on the grid and isosurfaces take the older path:
+full-shape arrays (zero pages outside the group's bricks) and a hidden ownership layer masking
+the samples whose nearest voxel another group owns.
 
 What may differ, and by how much (``tests/test_distributed.py`` checks it):
 
@@ -25,10 +27,11 @@ What may differ, and by how much (``tests/test_distributed.py`` checks it):
   that reaches the early-termination opacity (0.99) in a back group keeps the little light of the
   groups behind, where the single-process ray stops and fills the rest with its mean colour: at
   most 1/255 on the images tested, 1% of the light in the worst case;
-* MIP / MinIP: the partial pixels combine by premultiplied luminance, as a scene's MIP layers do:
-  the same pixel when the transfer function's luminance rises with the value (a grey ramp);
-* not supported: ``average`` (a partial mean lacks its sample count), masks (a layer's one mask is
-  the ownership mask), several channels at once, and the GPU engine's parity (partials render on
+* MIP / MinIP: the same bits (the partials carry the extreme scalar; in a several-layer scene
+  they combine by luminance, the same pixel when the luminance rises with the value);
+* not supported: ``average`` (a partial mean lacks its sample count), masks (the partial render
+  draws one unmasked layer; in a scene, a layer's one mask is the ownership mask), shadows and
+  ambient occlusion, several channels at once, and the GPU engine's parity (partials render on
   the CPU engine).
 """
 
@@ -37,6 +40,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+import uuid
 from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -51,6 +55,10 @@ APRON = 3
 
 #: Stores opened on this (worker) process: (source, level, time) -> the level's lazy array.
 _OPENED: Dict[Tuple[Any, ...], Any] = {}
+
+#: The boxes (with apron) this worker read in a frame's range pass, kept for the same frame's
+#: partial render: (frame, group) -> voxels. Only the latest frame's are kept.
+_BOXES: Dict[Tuple[str, int], np.ndarray] = {}
 
 Box = Tuple[Tuple[int, int], Tuple[int, int], Tuple[int, int]]  # (z0, z1), (y0, y1), (x0, x1), ends exclusive
 
@@ -270,6 +278,19 @@ def _group_range(layers: Sequence[Chunked], box: Box, n: int) -> List[Tuple[floa
     return out
 
 
+def _box_range(layer: Chunked, box: Box, n: int, frame: str) -> Tuple[List[Tuple[float, float]], float]:
+    """The (min, max) of the group's own voxels and the seconds its read took. The box is read
+    with its apron and kept on this worker for the frame's partial (one read per frame)."""
+    t0 = time.perf_counter()
+    for key in [k for k in _BOXES if k[0] != frame]:
+        del _BOXES[key]
+    grown = _grow(box, layer.shape, APRON)
+    voxels = _read_box(layer, grown, n)
+    _BOXES[(frame, n)] = voxels
+    own = voxels[tuple(slice(lo - g0, hi - g0) for (lo, hi), (g0, _) in zip(box, grown))]
+    return [(float(own.min()), float(own.max()))], time.perf_counter() - t0
+
+
 def _full_array(layer: Chunked, box: Box, grown: Box, n: int, value_range: Tuple[float, float]) -> np.ndarray:
     """The layer's full-shape array holding the group's bricks and apron, and the whole volume's
     value range (two voxels outside them, which no owned sample reads)."""
@@ -318,6 +339,35 @@ def _render_group(layers: Sequence[Chunked], box: Box, n: int, ranges: Sequence[
             "groups": 1}
 
 
+def _render_box(layer: Chunked, box: Box, n: int, value_range: Tuple[float, float], camera: Tuple,
+                size: Tuple[int, int], options: Dict[str, Any], frame: str) -> Dict[str, Any]:
+    """A group's partial image from its own voxels and apron only: the core's partial render of
+    the box (the whole volume's sample grid, the samples in the box's half-open region)."""
+    import voxray
+
+    from ._engine import render_partial
+
+    t0 = time.perf_counter()
+    grown = _grow(box, layer.shape, APRON)
+    voxels = _BOXES.pop((frame, n), None)
+    if voxels is None:  # rendered on another worker than its range pass (one was lost, say)
+        voxels = _read_box(layer, grown, n)
+    t1 = time.perf_counter()
+    drawing = dict(layer.drawing)
+    if "range" not in drawing and "cmap" in drawing:
+        # A colour map spans the whole volume's values, not the box's.
+        drawing["range"] = value_range
+    # The box's array carries the whole volume's placement; `offset` says where it sits.
+    part = voxray.Layer(voxray.Volume(voxels, spacing=layer.spacing, origin=layer.origin), **drawing)
+    position, focal, up, angle, parallel, scale = camera
+    cam = voxray.Camera(position=position, focal_point=focal, view_up=up, view_angle=angle,
+                        parallel_projection=parallel, parallel_scale=scale)
+    rgba, extreme = render_partial(part, full_shape=layer.shape, offset=[lo for lo, _ in grown], owned=box,
+                                   value_range=value_range, camera=cam, size=size, **options)
+    t2 = time.perf_counter()
+    return {"image": rgba, "extreme": extreme, "read_s": t1 - t0, "render_s": t2 - t1, "combine_s": 0.0, "groups": 1}
+
+
 def _luminance(p: np.ndarray) -> np.ndarray:
     return 0.2126 * p[..., 0] + 0.7152 * p[..., 1] + 0.0722 * p[..., 2]
 
@@ -326,12 +376,20 @@ def _combine(front: Dict[str, Any], back: Dict[str, Any], mode: str) -> Dict[str
     """Two partials into one: ``front`` is nearer the camera."""
     t0 = time.perf_counter()
     f, b = front["image"], back["image"]
+    extreme = None
     if mode == "over":
         out = f + (1.0 - f[..., 3:4]) * b
     elif mode == "sum":
         # Additive pixels are grey min(sum, 1) with alpha 1 on every ray that meets the volume;
         # the terms are never negative, so clamping the partial sums first changes nothing.
         out = np.concatenate([np.minimum(f[..., :3] + b[..., :3], 1.0), np.maximum(f[..., 3:], b[..., 3:])], axis=-1)
+    elif front.get("extreme") is not None and back.get("extreme") is not None:
+        # Partials of the core's box render: the pixel of the larger (smaller) extreme scalar,
+        # which is the single-process pixel bit for bit (±inf where a box drew nothing).
+        ef, eb = front["extreme"], back["extreme"]
+        take_back = (eb > ef) if mode == "max" else (eb < ef)
+        out = np.where(take_back[..., None], b, f)
+        extreme = np.where(take_back, eb, ef)
     else:
         lf, lb = _luminance(f), _luminance(b)
         empty_f, empty_b = f[..., 3] <= 0, b[..., 3] <= 0
@@ -339,7 +397,8 @@ def _combine(front: Dict[str, Any], back: Dict[str, Any], mode: str) -> Dict[str
         take_back = (take_back & ~empty_b) | (empty_f & ~empty_b)
         out = np.where(take_back[..., None], b, f)
     out = out.astype(np.float32)
-    return {"image": out, "read_s": front["read_s"] + back["read_s"], "render_s": front["render_s"] + back["render_s"],
+    return {"image": out, "extreme": extreme, "read_s": front["read_s"] + back["read_s"],
+            "render_s": front["render_s"] + back["render_s"],
             "combine_s": front["combine_s"] + back["combine_s"] + time.perf_counter() - t0,
             "groups": front["groups"] + back["groups"]}
 
@@ -384,7 +443,8 @@ def render_on_cluster(
     threads : int, optional
         Threads per partial render (default 1: one per Dask worker thread).
     stats : bool
-        Also return a dict of seconds: ``read`` and ``render`` (summed over groups), ``combine``
+        Also return a dict of seconds: ``read`` and ``render`` (summed over groups; ``range_read``:
+        the part of ``read`` done in the range pass, which keeps the boxes for the partials), ``combine``
         (summed over the tree), ``range_pass`` and ``total`` (wall clock on the client, the first
         pass and the whole frame), and ``groups``.
     **options
@@ -446,8 +506,26 @@ def render_on_cluster(
     render_opts = dict(passthrough, threads=threads, backend="cpu")
 
     # Pass 1: the whole volume's value range per layer (a few numbers per group reach the client).
-    range_futures = [client.submit(_group_range, layers, leaf.box, n, pure=False) for n, leaf in enumerate(leaves)]
-    per_group = client.gather(range_futures)
+    # One layer: the pass reads each box with its apron and keeps it on its worker, where the
+    # group's partial is then asked to render (any other worker reads the box again).
+    boxed = len(layers) == 1 and (first.drawing.get("blend") or "composite") != "iso"
+    frame = uuid.uuid4().hex
+    if boxed:
+        from distributed import wait as distributed_wait
+
+        range_futures = [client.submit(_box_range, first, leaf.box, n, frame, pure=False) for n, leaf in enumerate(leaves)]
+        # Every read ends first, then the first group's error in order is raised: an apron reads
+        # its neighbours' bricks too, and a bad brick is named by its own group where it can be.
+        distributed_wait(range_futures)
+        gathered = [f.result() for f in range_futures]
+        per_group = [g for g, _ in gathered]
+        range_reads = sum(r for _, r in gathered)
+        where = client.who_has(range_futures)
+        homes = [list(where.get(f.key, ())) for f in range_futures]
+    else:
+        per_group = client.gather([client.submit(_group_range, layers, leaf.box, n, pure=False)
+                                   for n, leaf in enumerate(leaves)])
+        range_reads, homes = 0.0, [[] for _ in leaves]
     t_ranges = time.perf_counter() - t_start
     ranges = [(min(g[i][0] for g in per_group), max(g[i][1] for g in per_group)) for i in range(len(layers))]
 
@@ -456,13 +534,25 @@ def render_on_cluster(
     eye = np.asarray(camera.position, float)
     look = np.asarray(camera.focal_point, float) - eye
 
+    # One layer: the core renders each box from its own voxels (the whole ray's samples in the
+    # box's half-open region, voxel `cut` the first of the high child's). Several layers on the
+    # grid, or isosurfaces, take the full-shape arrays and the ownership mask (module notes).
+    preview = passthrough.get("preview", 1)
+    box_opts = {k: v for k, v in passthrough.items() if k != "overlap"}
+    box_opts["threads"] = threads
+
     def submit(node: _Node) -> Any:
         if node.low is None or node.high is None:
+            if boxed:
+                n = numbers[id(node)]
+                return client.submit(_render_box, first, node.box, n, ranges[0], cam, (width, height), box_opts, frame,
+                                     workers=homes[n] or None, allow_other_workers=True, pure=False)
             return client.submit(_render_group, layers, node.box, numbers[id(node)], ranges, cam, (width, height),
                                  render_opts, pure=False)
         axis_xyz = 2 - node.axis  # the box's (z, y, x) axis as a world axis
-        # The ownership border: half a voxel below the first voxel of the high child.
-        plane = first.origin[axis_xyz] + (node.cut - 0.5) * first.spacing[axis_xyz]
+        # The ownership border: at the high child's first voxel (boxes), or half a voxel below it
+        # (the nearest-voxel mask).
+        plane = first.origin[axis_xyz] + (node.cut - (0.0 if boxed else 0.5)) * first.spacing[axis_xyz]
         if camera.parallel_projection:
             low_in_front = look[axis_xyz] > 0
         else:
@@ -472,9 +562,15 @@ def render_on_cluster(
         return client.submit(_combine, front, back, mode, pure=False)
 
     result = submit(tree).result()
-    img = Image(result["image"], background=background)
+    image = result["image"]
+    if boxed and preview != 1:
+        from ._engine import _upsample
+
+        image = _upsample(image, width, height)
+    img = Image(image, background=background)
     if not stats:
         return img
-    return img, {"read": result["read_s"], "render": result["render_s"], "combine": result["combine_s"],
+    return img, {"read": result["read_s"] + range_reads, "range_read": range_reads, "render": result["render_s"],
+                 "combine": result["combine_s"],
                  "range_pass": t_ranges, "total": time.perf_counter() - t_start, "groups": result["groups"]}
 
