@@ -113,6 +113,8 @@ pub(crate) fn gpu_error(message: impl Into<String>) -> Error {
 pub(crate) enum PipelineKind {
     Volume(TexelKind),
     Scene,
+    /// The path tracer (`path.rs`, `shaders/path_*.wgsl`).
+    Path,
 }
 
 /// The binding of scene texture slot `slot` (`shaders/voxel_scene.wgsl`: 10 onwards).
@@ -302,6 +304,7 @@ impl GpuContext {
         let (label, source, entry_point) = match kind {
             PipelineKind::Volume(k) => (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT),
             PipelineKind::Scene => ("scene", shaders::compose_scene(), shaders::SCENE_ENTRY_POINT),
+            PipelineKind::Path => ("path", shaders::compose_path(), shaders::PATH_ENTRY_POINT),
         };
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(label),
@@ -341,6 +344,14 @@ impl GpuContext {
             },
             count: None,
         };
+        // Keep in sync with the bindings listed at the top of shaders/path_frame.wgsl.
+        let path_entries = || {
+            let mut entries = vec![record(2, LAYERS_BYTES), storage(3, true), storage(4, true), storage(5, true)];
+            entries.push(record(22, std::mem::size_of::<crate::path::PathFrame>() as u64));
+            entries.extend((23..28).map(|b| storage(b, true)));
+            entries.push(storage(28, false));
+            entries
+        };
         // Keep in sync with the bindings listed at the top of shaders/frame.wgsl and voxel_scene.wgsl.
         let mut entries = vec![
             // Storage, not uniform: see the bindings in shaders/frame.wgsl (lavapipe recompiles a
@@ -363,6 +374,7 @@ impl GpuContext {
                     }
                 }
             }
+            PipelineKind::Path => entries = path_entries(),
         }
         let layout = device
             .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("voxray ray caster"), entries: &entries });

@@ -11,6 +11,8 @@
 //!   on the GPU between frames, so the next frame uploads only what changed; renders one volume
 //!   ([`GpuRenderer::render`], or pipelined one frame behind) or a scene of several
 //!   ([`GpuRenderer::render_scene`], the same image as `voxray_cpu::render_scene`).
+//! - [`path::Progressive`]: the path tracer (`lighting="path"`), the port of voxray-core's `path`
+//!   module, progressive like `voxray_cpu::path::Progressive`.
 //!
 //! ```no_run
 //! # fn main() -> voxray_core::Result<()> {
@@ -28,6 +30,7 @@
 
 mod context;
 pub mod gpu_data;
+pub mod path;
 mod prepare;
 mod renderer;
 pub mod shaders;

@@ -51,8 +51,9 @@ macro_rules! wgsl_files {
 
 /// Every `.wgsl` file of the crate, by file name (the shader test checks that this list matches
 /// the files in `src/shaders/`), in the order the modules join them: `frame.wgsl`, the preludes
-/// (a module takes one), the ray caster ([`caster_files`]), and `scene.wgsl` (scenes only).
-pub const WGSL_FILES: [(&str, &str); 19] = wgsl_files![
+/// (a module takes one), the ray caster ([`caster_files`]), `scene.wgsl` (scenes only), and the
+/// path tracer's prelude and files ([`path_files`]).
+pub const WGSL_FILES: [(&str, &str); 25] = wgsl_files![
     "frame.wgsl",
     "voxel_float.wgsl",
     "voxel_uint.wgsl",
@@ -72,12 +73,27 @@ pub const WGSL_FILES: [(&str, &str); 19] = wgsl_files![
     "render_project.wgsl",
     "render_layer.wgsl",
     "scene.wgsl",
+    "path_frame.wgsl",
+    "path_rng.wgsl",
+    "path_medium.wgsl",
+    "path_scatter.wgsl",
+    "path_lights.wgsl",
+    "path_trace.wgsl",
 ];
 
 /// The file every module starts with: the records, the bindings and the shared constants.
 pub const FRAME_FILE: &str = "frame.wgsl";
 /// The scene prelude: a scene's texture slots and `fetch` by slot.
 pub const SCENE_PRELUDE: &str = "voxel_scene.wgsl";
+/// The path tracer's prelude: its records, bindings and `fetch` from a storage buffer.
+pub const PATH_PRELUDE: &str = "path_frame.wgsl";
+/// The path tracer after its prelude and the sampling and table files it shares with the ray
+/// caster, in dependency order (`path_trace.wgsl` holds the entry point).
+const PATH_TRACER: [&str; 5] = ["path_rng.wgsl", "path_medium.wgsl", "path_scatter.wgsl", "path_lights.wgsl", "path_trace.wgsl"];
+/// The ray caster's files the path tracer reuses: sampling, label weights, the table lookup.
+const PATH_SHARED: [&str; 3] = ["sample.wgsl", "sample_labels.wgsl", "transfer.wgsl"];
+/// The entry point of the path tracer.
+pub const PATH_ENTRY_POINT: &str = "main_path";
 /// The scene integrator, after the ray caster.
 pub const SCENE_FILE: &str = "scene.wgsl";
 /// Where the ray caster's files sit in [`WGSL_FILES`]: after the preludes, before `scene.wgsl`.
@@ -120,6 +136,20 @@ pub fn scene_files() -> Vec<&'static str> {
     files
 }
 
+/// The files of the path tracer's module (`lighting="path"`), in the order they are joined: the
+/// records, its prelude, the sampling and table files of the ray caster, then its own.
+pub fn path_files() -> Vec<&'static str> {
+    let mut files = vec![FRAME_FILE, PATH_PRELUDE];
+    files.extend(PATH_SHARED);
+    files.extend(PATH_TRACER);
+    files
+}
+
+/// The path tracer's module ([`path_files`] joined).
+pub fn compose_path() -> String {
+    join(&path_files())
+}
+
 fn join(files: &[&str]) -> String {
     let sources: Vec<&str> = files.iter().map(|f| source(f)).collect();
     let mut joined = String::with_capacity(sources.iter().map(|s| s.len() + 1).sum());
@@ -145,5 +175,6 @@ pub fn modules() -> Vec<(String, Vec<&'static str>, String, &'static str)> {
     let mut out: Vec<_> =
         TexelKind::ALL.iter().map(|&k| (format!("{k:?} volume"), volume_files(k), compose(k), ENTRY_POINT)).collect();
     out.push(("scene".into(), scene_files(), compose_scene(), SCENE_ENTRY_POINT));
+    out.push(("path".into(), path_files(), compose_path(), PATH_ENTRY_POINT));
     out
 }

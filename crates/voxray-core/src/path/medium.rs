@@ -62,7 +62,11 @@ pub struct LayerRay {
 pub trait Field: Sync {
     /// The layer's ray for the world ray `origin + t dir`, clipped to its box; `None` if it misses.
     fn ray(&self, origin: Vec3, dir: Vec3) -> Option<LayerRay>;
-    fn majorants(&self) -> &Majorants;
+    fn majorants(&self) -> &Majorants {
+        &self.medium().majorants
+    }
+    /// The medium's numbers apart from the voxels (what the GPU port uploads).
+    fn medium(&self) -> &LayerMedium;
     /// The medium at the index-space point `p` (world point `world`).
     fn at(&self, p: [f64; 3], world: Vec3) -> Point;
     /// The world-space gradient of the opacity field at `p` and the magnitude of its change per
@@ -109,20 +113,34 @@ impl Majorants {
     }
 }
 
+/// A layer's medium apart from its voxels: the table, the placement, the clipping and the
+/// majorants. The CPU's [`LayerField`] samples its voxels with it; the GPU port packs the same
+/// numbers into its records, so both engines trace the same medium.
+#[derive(Clone, Debug)]
+pub struct LayerMedium {
+    pub lut: ScalarLut,
+    /// A label field (label weights per cell) rather than a scalar one.
+    pub labels: bool,
+    /// Nearest-neighbour sampling.
+    pub nearest: bool,
+    /// `1 / opacity_unit_distance`, per world unit.
+    pub inv_unit: f64,
+    pub index_from_world: Mat4,
+    pub world_grad_from_index_grad: [[f32; 3]; 3],
+    pub mean_spacing: f64,
+    pub dims: [usize; 3],
+    /// The crop box in index coordinates `[x0, x1, y0, y1, z0, z1]`.
+    pub crop: Option<[f64; 6]>,
+    /// World-space clipping planes as `(origin, normal)`: a point is kept where `n·(p − o) ≥ 0`.
+    pub clip_planes: Vec<(Vec3, Vec3)>,
+    pub majorants: Majorants,
+}
+
 /// One layer of a path-traced scene, over voxels of type `T`.
 pub struct LayerField<'a, T: Voxel> {
     sampler: Sampler<'a, T>,
-    lut: ScalarLut,
-    labels: bool,
-    nearest: bool,
-    inv_unit: f64,
-    index_from_world: Mat4,
-    world_grad_from_index_grad: [[f32; 3]; 3],
-    mean_spacing: f64,
+    medium: LayerMedium,
     hi: [f64; 3],
-    crop: Option<[f64; 6]>,
-    clip_planes: Vec<(Vec3, Vec3)>,
-    majorants: Majorants,
 }
 
 /// Builds the field of `layer` cast with `settings` (its planes and crop, see
@@ -138,51 +156,51 @@ pub fn layer_field<'a>(layer: &Layer<'a>, settings: &RenderSettings) -> Result<B
     Ok(with_voxels!(layer.volume.data, data => {
         let grid: Arc<MinMaxGrid> = skip.map_or_else(|| Arc::new(MinMaxGrid::build(data, dims)), |c| c.grid(data, dims));
         let majorants = Majorants::new(&grid, &lut, inv_unit);
-        Box::new(LayerField {
-            sampler: Sampler::new(data, dims),
+        let medium = LayerMedium {
             labels,
             nearest,
             inv_unit,
             index_from_world: plan.index_from_world,
             world_grad_from_index_grad: plan.world_grad_from_index_grad,
             mean_spacing: f64::from(plan.mean_spacing),
-            hi: dims.map(|n| (n - 1) as f64),
+            dims,
             crop: settings.crop,
             clip_planes: settings.clip_planes.iter().map(|p| (p.origin, p.normal)).collect(),
             majorants,
             lut,
-        }) as Box<dyn Field + 'a>
+        };
+        Box::new(LayerField { sampler: Sampler::new(data, dims), hi: dims.map(|n| (n - 1) as f64), medium }) as Box<dyn Field + 'a>
     }))
 }
 
 impl<T: Voxel> LayerField<'_, T> {
     /// Whether the crop box and the clipping planes keep the point.
     fn kept(&self, p: [f64; 3], world: Vec3) -> bool {
-        if let Some(c) = self.crop {
+        if let Some(c) = self.medium.crop {
             if (0..3).any(|a| p[a] < c[2 * a] || p[a] > c[2 * a + 1]) {
                 return false;
             }
         }
-        self.clip_planes.iter().all(|(o, n)| math::dot(*n, math::sub(world, *o)) >= 0.0)
+        self.medium.clip_planes.iter().all(|(o, n)| math::dot(*n, math::sub(world, *o)) >= 0.0)
     }
 
     fn entry(&self, v: f32) -> Point {
-        let e = self.lut.lookup(v);
-        Point { sigma: extinction(f64::from(e.alpha), self.inv_unit), albedo: e.rgb.map(f64::from) }
+        let e = self.medium.lut.lookup(v);
+        Point { sigma: extinction(f64::from(e.alpha), self.medium.inv_unit), albedo: e.rgb.map(f64::from) }
     }
 }
 
 impl<T: Voxel> Field for LayerField<'_, T> {
     fn ray(&self, origin: Vec3, dir: Vec3) -> Option<LayerRay> {
-        let o = math::transform_point(&self.index_from_world, origin);
-        let d = math::transform_vector(&self.index_from_world, dir);
+        let o = math::transform_point(&self.medium.index_from_world, origin);
+        let d = math::transform_vector(&self.medium.index_from_world, dir);
         let (t0, t1) = slab(o, d, d.map(inverse), [0.0; 3], self.hi)?;
         let t0 = t0.max(0.0);
         (t0 < t1).then_some(LayerRay { origin: o, dir: d, t0, t1 })
     }
 
-    fn majorants(&self) -> &Majorants {
-        &self.majorants
+    fn medium(&self) -> &LayerMedium {
+        &self.medium
     }
 
     fn at(&self, p: [f64; 3], world: Vec3) -> Point {
@@ -190,10 +208,10 @@ impl<T: Voxel> Field for LayerField<'_, T> {
             return Point::default();
         }
         let pf = p.map(|x| x as f32);
-        if self.nearest {
+        if self.medium.nearest {
             return self.entry(self.sampler.nearest(pf));
         }
-        if !self.labels {
+        if !self.medium.labels {
             return self.entry(self.sampler.trilinear(pf));
         }
         // Labels: the trilinear mix of the corner labels' media (smooth boundaries, no colour
@@ -217,11 +235,11 @@ impl<T: Voxel> Field for LayerField<'_, T> {
 
     fn opacity_gradient(&self, p: [f64; 3]) -> (Vec3, f64) {
         let cell = self.sampler.cell(p.map(|x| x as f32));
-        let alphas = cell.values.map(|v| self.lut.lookup_alpha(v));
+        let alphas = cell.values.map(|v| self.medium.lut.lookup_alpha(v));
         let g = trilinear_gradient(&alphas, cell.frac);
-        let m = &self.world_grad_from_index_grad;
+        let m = &self.medium.world_grad_from_index_grad;
         let world = [0, 1, 2].map(|j| f64::from(m[j][0] * g[0] + m[j][1] * g[1] + m[j][2] * g[2]));
-        (world, math::norm(world) * self.mean_spacing)
+        (world, math::norm(world) * self.medium.mean_spacing)
     }
 }
 

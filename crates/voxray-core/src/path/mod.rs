@@ -162,6 +162,17 @@ pub fn tone_map(rgba: [f64; 4], exposure: f64, curve: ToneMap) -> [f32; 4] {
     [map(rgba[0]), map(rgba[1]), map(rgba[2]), a as f32]
 }
 
+/// The camera of a path-traced frame: its frame, the half extents of the view (tangents, or world
+/// units for a parallel projection) and the distance in focus along the view direction.
+#[derive(Clone, Copy, Debug)]
+pub struct PathCamera {
+    pub frame: CameraFrame,
+    pub parallel: bool,
+    pub half_w: f64,
+    pub half_h: f64,
+    pub focus: f64,
+}
+
 /// Everything a frame's paths need, prepared once.
 pub struct PathTracer<'a> {
     fields: Vec<Box<dyn Field + 'a>>,
@@ -281,6 +292,29 @@ impl<'a> PathTracer<'a> {
 
     pub fn options(&self) -> &Options {
         &self.options
+    }
+
+    /// The drawn layers' media, in the order of the visible layers.
+    pub fn fields(&self) -> &[Box<dyn Field + 'a>] {
+        &self.fields
+    }
+
+    /// The lights reached by next-event estimation (every light but the environment).
+    pub fn lights(&self) -> &[Emitter] {
+        &self.lights
+    }
+
+    pub fn environment(&self) -> Option<&Environment> {
+        self.environment.as_ref()
+    }
+
+    pub fn surface(&self) -> Surface {
+        self.surface
+    }
+
+    /// The camera as the path tracer's rays use it (the GPU port packs the same numbers).
+    pub fn camera(&self) -> PathCamera {
+        PathCamera { frame: self.frame, parallel: self.parallel, half_w: self.half_w, half_h: self.half_h, focus: self.focus }
     }
 
     /// The largest majorant of any layer (a bound on `σ_t` everywhere).

@@ -249,3 +249,60 @@ fn ppm(width: usize, height: usize, rgba: &[[f32; 4]]) -> Vec<u8> {
     out.extend(rgba.iter().flat_map(|p| [p[0], p[1], p[2]].map(|c| (c.clamp(0.0, 1.0) * 255.0).round() as u8)));
     out
 }
+
+/// The VTK textbook frog's tissue labels (tests/data/vtk-frogtissue-labels), subsampled to
+/// 125x118x68 (every 4th voxel in x and y, every 2nd in z: labels are subsampled, never averaged),
+/// with its table's colours: skin (id 14) translucent, the organs more opaque, background hidden.
+pub struct FrogLabels {
+    pub data: Vec<u8>,
+    pub dims: [usize; 3],
+    pub spacing: [f64; 3],
+    pub entries: Vec<(i64, [f32; 4])>,
+}
+
+/// The MetaImage header's `key = value` lines.
+fn header(text: &str, key: &str) -> String {
+    text.lines().find_map(|l| l.split_once('=').filter(|(k, _)| k.trim() == key).map(|(_, v)| v.trim().to_string())).expect(key)
+}
+
+/// [`FrogLabels`], or `None` after [`skip`] when the data folder is not there.
+pub fn frog_labels() -> Option<FrogLabels> {
+    use std::io::Read;
+    let dir = data_dir("vtk-frogtissue-labels")?;
+    let mhd = std::fs::read_to_string(dir.join("frogtissue.mhd")).expect("frogtissue.mhd");
+    let dims: Vec<usize> = header(&mhd, "DimSize").split_whitespace().map(|v| v.parse().expect("dim")).collect();
+    let spacing: Vec<f64> = header(&mhd, "ElementSpacing").split_whitespace().map(|v| v.parse().expect("spacing")).collect();
+    assert_eq!(header(&mhd, "ElementType"), "MET_UCHAR");
+    let compressed = std::fs::read(dir.join(header(&mhd, "ElementDataFile"))).expect("zraw");
+    let mut full = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
+    // The header's CompressedDataSize is not exact (README): read the zlib stream to its end.
+    flate2::read::ZlibDecoder::new(&compressed[..]).read_to_end(&mut full).expect("zlib");
+    assert_eq!(full.len(), dims[0] * dims[1] * dims[2]);
+    let step = [4, 4, 2];
+    let small = [dims[0].div_ceil(step[0]), dims[1].div_ceil(step[1]), dims[2].div_ceil(step[2])];
+    let mut data = Vec::with_capacity(small[0] * small[1] * small[2]);
+    for k in 0..small[2] {
+        for j in 0..small[1] {
+            for i in 0..small[0] {
+                data.push(full[(i * step[0]) + (j * step[1]) * dims[0] + (k * step[2]) * dims[0] * dims[1]]);
+            }
+        }
+    }
+    let csv = std::fs::read_to_string(dir.join("frogtissue_labels.csv")).expect("csv");
+    let entries = csv
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let id: i64 = f[0].parse().expect("id");
+            let c = |n: usize| f[n].trim().parse::<f32>().expect("rgb") / 255.0;
+            let alpha = match id {
+                0 => 0.0,
+                14 => 0.05,
+                _ => 0.4,
+            };
+            (id, [c(3), c(4), c(5), alpha])
+        })
+        .collect();
+    Some(FrogLabels { data, dims: small, spacing: [0, 1, 2].map(|a| spacing[a] * step[a] as f64), entries })
+}

@@ -8,6 +8,7 @@ mod frames;
 mod frog;
 mod layout;
 mod parity;
+mod path;
 mod scenes;
 mod shaders;
 mod skipping;

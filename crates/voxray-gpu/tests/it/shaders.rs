@@ -60,6 +60,11 @@ fn code(source: &str) -> String {
 fn declared(source: &str) -> BTreeSet<String> {
     let mut out = BTreeSet::new();
     for line in code(source).lines().filter(|l| !l.starts_with(char::is_whitespace)) {
+        // `var<storage, read> name`: the address space is not a name.
+        let line = match (line.find("var<"), line.find('>')) {
+            (Some(open), Some(close)) if close > open => format!("{}var{}", &line[..open], &line[close + 1..]),
+            _ => line.to_string(),
+        };
         let mut words = line.split_whitespace().skip_while(|w| w.starts_with('@'));
         let (Some(kind), Some(name)) = (words.next(), words.next()) else { continue };
         let kind = kind.split('<').next().unwrap_or(kind);
