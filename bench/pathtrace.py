@@ -10,7 +10,8 @@ For each scene it renders a reference at ``--reference`` spp (seed 1), then accu
 wall time) and the spp and time at which the RMSE of the tone-mapped RGB (0..1 units, over the
 pixels the volume covers in the reference) first drops below ``--threshold``. The reference's
 own noise sets a floor on that RMSE: about the RMSE at ``--reference`` spp, which the run prints.
-Engine: the CPU (the GPU port is not written yet).
+``--backends cpu gpu-software`` measures each engine (a row per scene and engine; the reference
+is always the CPU's, so the GPU rows also show that the GPU converges to the CPU's image).
 """
 
 from __future__ import annotations
@@ -53,6 +54,7 @@ def main() -> None:
     parser.add_argument("--threshold", type=float, default=0.02)
     parser.add_argument("--max-spp", type=int, default=256)
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--backends", nargs="*", default=["cpu"], help="cpu, gpu, gpu-software, gpu-hardware")
     parser.add_argument("--images", default=None, help="write <dir>/<scene>-path.png at the reference spp")
     args = parser.parse_args()
     layers = scenes()
@@ -60,17 +62,22 @@ def main() -> None:
     sky = voxray.Light.environment(np.full((8, 16, 3), 0.35, np.float32))
     size = (args.size, args.size)
     print(f"{args.size}x{args.size}, reference {args.reference} spp, RMSE threshold {args.threshold}")
-    print(f"{'scene':6} {'samples/s':>10} {'spp@thr':>8} {'s@thr':>8} {'floor':>7}")
-    for name in args.scenes:
+    print(f"{'scene':6} {'backend':24} {'samples/s':>10} {'spp@thr':>8} {'s@thr':>8} {'floor':>7}")
+    references = {}
+    for name, backend in [(n, b) for n in args.scenes for b in args.backends]:
         layer = layers[name]
         common = dict(lights=[sun, sky], camera=None, size=size, threads=args.threads)
-        ref_tracer = PathTracer([layer], settings=PathTracing(spp=args.reference, seed=1, gradient_blend=0.6), **common)
-        reference = shown(ref_tracer.render())
-        if args.images:
-            os.makedirs(args.images, exist_ok=True)
-            ref_tracer.image().save(os.path.join(args.images, f"{name}-path.png"))
-        covered = ref_tracer.image().linear[..., 3] > 0.01
-        tracer = PathTracer([layer], settings=PathTracing(spp=args.max_spp, seed=0, gradient_blend=0.6), **common)
+        if name not in references:
+            ref_tracer = PathTracer([layer], settings=PathTracing(spp=args.reference, seed=1, gradient_blend=0.6),
+                                    **common, backend="cpu")
+            reference = shown(ref_tracer.render())
+            if args.images:
+                os.makedirs(args.images, exist_ok=True)
+                ref_tracer.image().save(os.path.join(args.images, f"{name}-path.png"))
+            references[name] = (reference, ref_tracer.image().linear[..., 3] > 0.01)
+        reference, covered = references[name]
+        tracer = PathTracer([layer], settings=PathTracing(spp=args.max_spp, seed=0, gradient_blend=0.6), **common,
+                            backend=backend)
         start = time.perf_counter()
         reached = None
         last = None
@@ -86,7 +93,7 @@ def main() -> None:
         # sqrt(2) times either's; at spp = reference the accumulation error is ~ that floor.
         floor = last[1] * np.sqrt(last[0] / args.reference)
         spp_at, s_at = (f"{reached[0]}", f"{reached[1]:.1f}") if reached else (f">{last[0]}", "-")
-        print(f"{name:6} {rate:10.0f} {spp_at:>8} {s_at:>8} {floor:7.4f}")
+        print(f"{name:6} {tracer.backend or backend:24.24} {rate:10.0f} {spp_at:>8} {s_at:>8} {floor:7.4f}")
 
 
 if __name__ == "__main__":

@@ -8,6 +8,10 @@ import voxray
 from voxray.errors import RenderCancelled, VoxrayError
 from voxray.lighting import PathTracing
 from voxray.pathtrace import PathTracer, render_path
+from voxray.render import gpu_adapters
+
+ADAPTERS, AUTO = gpu_adapters()
+needs_gpu = pytest.mark.skipif(not ADAPTERS, reason="no GPU adapter at all (install mesa-vulkan-drivers for lavapipe)")
 
 
 def ball_layer(n: int = 20, *, white: bool = False, peak: float = 0.99) -> voxray.Layer:
@@ -70,7 +74,7 @@ def test_progress_and_cancel():
 def test_bad_inputs_name_the_field():
     layer = ball_layer(8)
     with pytest.raises(VoxrayError, match="backend"):
-        PathTracer([layer], settings=PathTracing(), lights=[SUN], camera=None, size=(8, 8), backend="gpu")
+        PathTracer([layer], settings=PathTracing(), lights=[SUN], camera=None, size=(8, 8), backend="vulkan")
     with pytest.raises(VoxrayError, match="settings"):
         PathTracer([layer], settings={"spp": 4}, lights=[SUN], camera=None, size=(8, 8))
     mask = voxray.Layer(voxray.Volume(np.ones((8, 8, 8), np.uint8)), visible=False)
@@ -90,3 +94,23 @@ def test_render_with_lighting_path_is_the_path_tracer():
     assert np.array_equal(img.rgba, direct.rgba)
     assert np.array_equal(img.linear, direct.linear)
     assert img.rgba[6, 6, 3] > 0.5  # the ball is drawn, not an empty frame
+
+
+@needs_gpu
+def test_gpu_white_furnace_and_backend_choice():
+    """``backend="gpu"`` runs the GPU port of the estimator: under the white furnace (as above) its
+    linear colour equals its coverage up to f32 rounding of the path weights (1e-4; an absorbing
+    or energy-creating port misses by more than 1e-2), the same seed gives the same bytes, and
+    ``"auto"`` takes no software adapter for path tracing."""
+    sky = voxray.Light.environment(np.ones((4, 8, 3), np.float32))
+    settings = PathTracing(spp=8, max_bounces=1000, anisotropy=0.3, gradient_blend=0.0)
+    layer = ball_layer(12, white=True, peak=0.3)
+    kw = dict(settings=settings, lights=[sky], camera=None, size=(16, 16))
+    img = render_path([layer], backend="gpu", **kw)
+    assert img.backend.startswith("gpu: ")
+    lin = img.linear
+    assert lin[..., 3].max() > 0.9 and lin[..., 3].min() == 0.0
+    np.testing.assert_allclose(lin[..., :3], np.repeat(lin[..., 3:], 3, axis=2), atol=1e-4)
+    assert np.array_equal(render_path([layer], backend="gpu", **kw).rgba, img.rgba)
+    auto = render_path([layer], backend="auto", **kw).backend
+    assert auto == ("cpu" if AUTO is None else f"gpu: {ADAPTERS[AUTO]['name']}")

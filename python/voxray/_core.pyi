@@ -163,10 +163,12 @@ def path_pass(
     clip_planes: Sequence[Sequence[float]] = ...,
     world_crop: Optional[Sequence[float]] = None,
     threads: Optional[int] = None,
+    engine: str = "cpu",
     cancel: Optional[CancelToken] = None,
-) -> npt.NDArray[np.float64]:
+) -> Tuple[npt.NDArray[np.float64], str]:
     """The linear premultiplied RGBA mean of samples ``first_sample .. first_sample + spp`` per
-    pixel (path tracing on the CPU); ``lights`` are ``voxray.Light`` objects."""
+    pixel and the engine used ("cpu", "gpu", "gpu-software", "gpu-hardware"; a GPU engine with no
+    such adapter raises NoAdapterError); ``lights`` are ``voxray.Light`` objects."""
     ...
 
 def path_tone_map(mean: npt.NDArray[np.float64], *, exposure: float = 0.0, tone_map: str = "filmic") -> npt.NDArray[np.float32]:

@@ -21,6 +21,7 @@ Examples
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, Callable, Iterable, Iterator, Optional, Sequence, Tuple
 
 import numpy as np
@@ -28,15 +29,19 @@ import numpy as np
 from . import _core
 from ._engine import CancelToken, _size, anatomical, scene_bounds, whole_number
 from .camera import Camera
-from .errors import VoxrayError
+from .errors import RenderCancelled, VoxrayError, VoxrayWarning
 from .image import Image
 from .layer import Layer, _box, _planes
 from .lighting import Light, PathTracing, parse_lights
 
 __all__ = ["render_path", "PathTracer"]
 
-#: The backends the path tracer runs on (the GPU port is not there yet).
-PATH_BACKENDS = ("auto", "cpu")
+#: The backends the path tracer runs on, and the engines each tries in turn: ``"auto"`` takes a
+#: hardware GPU when there is one, else the CPU. A software GPU (Mesa's lavapipe) is never picked
+#: by ``"auto"``: it runs the same paths on the same cores as the CPU engine, in f32 through a JIT,
+#: and is slower than the CPU engine (bench/RESULTS.md, session 17); ask for it by name.
+PATH_BACKENDS = {"auto": ("gpu-hardware", "cpu"), "cpu": ("cpu",), "gpu": ("gpu",), "gpu-software": ("gpu-software",),
+                 "gpu-hardware": ("gpu-hardware",)}
 
 
 class PathTracer:
@@ -63,7 +68,10 @@ class PathTracer:
     threads : int or None
         CPU threads (None: one per core); the image does not depend on it.
     backend : str
-        ``"auto"`` or ``"cpu"`` (the path tracer runs on the CPU engine).
+        ``"auto"`` (a hardware GPU, else the CPU), ``"cpu"``, ``"gpu"`` (any adapter),
+        ``"gpu-software"`` or ``"gpu-hardware"``. The CPU (f64) and GPU (f32) run the same
+        estimator with the same random numbers: their images agree in expectation, within the
+        Monte Carlo error, not bit for bit. ``img.backend`` names the engine used.
 
     Examples
     --------
@@ -83,8 +91,9 @@ class PathTracer:
         if not isinstance(settings, PathTracing):
             raise VoxrayError(f"settings={settings!r} must be a voxray.lighting.PathTracing")
         if backend not in PATH_BACKENDS:
-            raise VoxrayError(f"backend={backend!r}: the path tracer runs on {' or '.join(map(repr, PATH_BACKENDS))} "
-                              "(no GPU port yet)")
+            raise VoxrayError(f"backend={backend!r}: the path tracer runs on {', '.join(map(repr, PATH_BACKENDS))}")
+        self._engines = PATH_BACKENDS[backend]
+        self.backend: Optional[str] = None
         layers = list(layers)
         if not layers or not all(isinstance(layer, Layer) for layer in layers):
             raise VoxrayError(f"layers={layers!r} must be a non-empty sequence of voxray.Layer")
@@ -113,7 +122,28 @@ class PathTracer:
         spp = whole_number(spp, "spp", 1, 1 << 20)
         if cancel is not None and not isinstance(cancel, CancelToken):
             raise VoxrayError(f"cancel={cancel!r} must be a voxray.CancelToken")
-        mean = _core.path_pass(self._core_layers, spp=spp, first_sample=self.samples, cancel=cancel, **self._options)
+        mean = None
+        for n, engine in enumerate(self._engines):
+            last = n + 1 == len(self._engines)
+            try:
+                mean, used = _core.path_pass(self._core_layers, spp=spp, first_sample=self.samples, cancel=cancel,
+                                             engine=engine, **self._options)
+            except _core.NoAdapterError as e:
+                # As the ray caster's policy (_engine._render_with_policy): a missing adapter
+                # moves on silently, a GPU's refusal moves on to the CPU with a warning.
+                if last:
+                    raise VoxrayError(f"backend: {e}") from None
+                continue
+            except (VoxrayError, RuntimeError) as e:
+                if last or engine == "cpu" or isinstance(e, RenderCancelled):
+                    raise
+                warnings.warn(f"the GPU refused this frame, so the CPU engine traced it: {e}", VoxrayWarning, stacklevel=2)
+                continue
+            # Later passes use the engine that worked, so the sum is one engine's samples.
+            self._engines = (engine,)
+            self.backend = used
+            break
+        assert mean is not None
         self._sum += mean * spp
         self.samples += spp
 
@@ -124,7 +154,7 @@ class PathTracer:
         shown = _core.path_tone_map(linear, exposure=float(self.settings.exposure), tone_map=self.settings.tone_map)
         img = Image(shown, background=self.background)
         img.camera = self.camera
-        img.backend = "cpu"
+        img.backend = self.backend or self._engines[0]
         img.samples = self.samples
         img.linear = linear
         return img

@@ -11,7 +11,13 @@ use voxray_core::path::tone_map as core_tone_map;
 use voxray_core::render::Cancel;
 use voxray_core::{EnvironmentMap, Light, Lighting, PathSettings, RenderSettings, SceneOptions, ToneMap};
 
-use crate::{borrow_voxels, core_layers, no_panic, parse_enum, planes, run_interruptible, to_py_err, Camera, CancelToken, Layer};
+use voxray_gpu::AdapterChoice;
+
+use crate::gpu::{gpu_name, with_gpu, GpuMissing};
+use crate::{
+    borrow_voxels, core_layers, no_panic, parse_enum, planes, run_interruptible, to_py_err, Camera, CancelToken, Layer,
+    NoAdapterError,
+};
 
 fn tone_curve(py: Python<'_>, name: &str) -> PyResult<ToneMap> {
     parse_enum(py, "tone_map", name, &[("filmic", ToneMap::Filmic), ("linear", ToneMap::Linear)])
@@ -46,13 +52,15 @@ fn light(light: &Bound<'_, PyAny>) -> PyResult<Light> {
     })
 }
 
-/// Path traces samples `first_sample .. first_sample + spp` of every pixel of a scene on the CPU
-/// and returns their linear mean, premultiplied RGBA float64 of shape (height, width, 4).
+/// Path traces samples `first_sample .. first_sample + spp` of every pixel of a scene with one
+/// engine ("cpu", or a GPU adapter: "gpu" any, "gpu-software", "gpu-hardware") and returns their
+/// linear mean, premultiplied RGBA float64 of shape (height, width, 4), and the engine used. A GPU
+/// engine with no such adapter raises `NoAdapterError` (the caller picks another engine).
 #[pyfunction]
 #[pyo3(signature = (
     layers, *, width, height, camera, lights, spp, first_sample=0, seed=0, max_bounces=4, anisotropy=0.0,
     gradient_blend=0.5, aperture=0.0, focus_distance=None, overlap="mix", clip_planes=Vec::new(), world_crop=None,
-    threads=None, cancel=None
+    threads=None, engine="cpu", cancel=None
 ))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn path_pass<'py>(
@@ -74,9 +82,21 @@ pub(crate) fn path_pass<'py>(
     clip_planes: Vec<[f64; 6]>,
     world_crop: Option<[f64; 6]>,
     threads: Option<usize>,
+    engine: &str,
     cancel: Option<PyRef<'py, CancelToken>>,
-) -> PyResult<Bound<'py, PyArray3<f64>>> {
+) -> PyResult<(Bound<'py, PyArray3<f64>>, String)> {
     let err = |e| to_py_err(py, e);
+    let adapter = parse_enum(
+        py,
+        "engine",
+        engine,
+        &[
+            ("cpu", None),
+            ("gpu", Some(AdapterChoice::Any)),
+            ("gpu-software", Some(AdapterChoice::Software)),
+            ("gpu-hardware", Some(AdapterChoice::Hardware)),
+        ],
+    )?;
     let path = PathSettings {
         spp,
         seed,
@@ -101,16 +121,30 @@ pub(crate) fn path_pass<'py>(
     let core_layers = core_layers(py, &layers, &borrowed)?;
     let token: Arc<Cancel> = cancel.map(|c| c.inner.clone()).unwrap_or_default();
     let (layers_ref, settings_ref, options_ref, token_ref) = (&core_layers, &settings, &options, &*token);
+    type Mean = (Vec<[f64; 4]>, String);
     let render = move || {
-        no_panic(|| -> voxray_core::Result<Vec<[f64; 4]>> {
-            let mut p = voxray_cpu::path::Progressive::starting_at(layers_ref, settings_ref, options_ref, first_sample)?;
-            p.pass(spp, threads, token_ref)?;
-            Ok(p.mean())
+        no_panic(|| -> voxray_core::Result<std::result::Result<Mean, String>> {
+            let Some(choice) = adapter else {
+                let mut p = voxray_cpu::path::Progressive::starting_at(layers_ref, settings_ref, options_ref, first_sample)?;
+                p.pass(spp, threads, token_ref)?;
+                return Ok(Ok((p.mean(), "cpu".to_string())));
+            };
+            // The GPU renderer's context (device and compiled pipelines, kept for the process).
+            match with_gpu(choice, |gpu| -> voxray_core::Result<Vec<[f64; 4]>> {
+                let ctx = gpu.context().clone();
+                let mut p = voxray_gpu::path::Progressive::starting_at(ctx, layers_ref, settings_ref, options_ref, first_sample)?;
+                p.pass(spp, token_ref)?;
+                p.mean()
+            }) {
+                Ok(mean) => Ok(Ok((mean?, format!("gpu: {}", gpu_name(choice))))),
+                Err(GpuMissing::NoAdapter(why)) => Ok(Err(why)),
+                Err(GpuMissing::CannotOpen(e)) => Err(e),
+            }
         })
     };
-    let mean = run_interruptible(py, &token, render)?.map_err(err)?;
+    let (mean, used) = run_interruptible(py, &token, render)?.map_err(err)?.map_err(NoAdapterError::new_err)?;
     let flat: Vec<f64> = mean.into_iter().flatten().collect();
-    numpy::PyArray1::from_vec(py, flat).reshape([height, width, 4])
+    Ok((numpy::PyArray1::from_vec(py, flat).reshape([height, width, 4])?, used))
 }
 
 /// The exposure (stops) and tone curve ("filmic" or "linear") applied to a linear premultiplied
