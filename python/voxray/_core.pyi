@@ -7,7 +7,8 @@ import numpy.typing as npt
 from typing_extensions import Self
 
 __all__ = [
-    "Volume", "Camera", "Layer", "CancelToken", "render_scene", "path_pass", "path_tone_map", "NoAdapterError", "gpu_adapters",
+    "Volume", "Camera", "Layer", "CancelToken", "GpuPathTracer", "render_scene", "path_pass", "path_tone_map",
+    "NoAdapterError", "gpu_adapters",
     "forget_gpu_volumes", "_gpu_testing", "__version__",
 ]
 
@@ -170,6 +171,41 @@ def path_pass(
     pixel and the engine used ("cpu", "gpu", "gpu-software", "gpu-hardware"; a GPU engine with no
     such adapter raises NoAdapterError); ``lights`` are ``voxray.Light`` objects."""
     ...
+
+@final
+class GpuPathTracer:
+    """A path tracer kept on a GPU between passes (volumes, tables and lights uploaded once)."""
+
+    def __new__(
+        cls,
+        layers: Sequence[Layer],
+        *,
+        width: int,
+        height: int,
+        camera: Camera,
+        lights: Sequence[Any],
+        first_sample: int = 0,
+        seed: int = 0,
+        max_bounces: int = 4,
+        anisotropy: float = 0.0,
+        gradient_blend: float = 0.5,
+        aperture: float = 0.0,
+        focus_distance: Optional[float] = None,
+        overlap: str = "mix",
+        clip_planes: Sequence[Sequence[float]] = ...,
+        world_crop: Optional[Sequence[float]] = None,
+        engine: str = "gpu",
+    ) -> GpuPathTracer: ...
+    def add(self, spp: int, *, cancel: Optional[CancelToken] = None) -> None:
+        """Adds ``spp`` samples per pixel; a cancelled pass adds nothing."""
+        ...
+    def mean(self) -> npt.NDArray[np.float64]:
+        """The linear premultiplied RGBA mean of the samples so far, (height, width, 4)."""
+        ...
+    @property
+    def samples(self) -> int: ...
+    @property
+    def engine(self) -> str: ...
 
 def path_tone_map(mean: npt.NDArray[np.float64], *, exposure: float = 0.0, tone_map: str = "filmic") -> npt.NDArray[np.float32]:
     """Exposure (stops) and the tone curve ("filmic" or "linear") on a linear premultiplied mean."""

@@ -114,6 +114,7 @@ class PathTracer:
             threads=None if threads is None else whole_number(threads, "threads", 1, 4096),
         )
         self._sum = np.zeros((self.height, self.width, 4), np.float64)
+        self._gpu: Optional[Any] = None
         self.samples = 0
 
     def add(self, spp: int = 1, *, cancel: Optional[CancelToken] = None) -> None:
@@ -122,12 +123,23 @@ class PathTracer:
         spp = whole_number(spp, "spp", 1, 1 << 20)
         if cancel is not None and not isinstance(cancel, CancelToken):
             raise VoxrayError(f"cancel={cancel!r} must be a voxray.CancelToken")
-        mean = None
+        total = None
         for n, engine in enumerate(self._engines):
             last = n + 1 == len(self._engines)
             try:
-                mean, used = _core.path_pass(self._core_layers, spp=spp, first_sample=self.samples, cancel=cancel,
-                                             engine=engine, **self._options)
+                if engine == "cpu":
+                    mean, used = _core.path_pass(self._core_layers, spp=spp, first_sample=self.samples, cancel=cancel,
+                                                 engine=engine, **self._options)
+                    total = self._sum + mean * spp
+                else:
+                    # A GPU keeps the volumes and the accumulation between passes.
+                    if self._gpu is None:
+                        options = {k: v for k, v in self._options.items() if k != "threads"}
+                        self._gpu = _core.GpuPathTracer(self._core_layers, first_sample=self.samples, engine=engine,
+                                                        **options)
+                    self._gpu.add(spp, cancel=cancel)
+                    used = self._gpu.engine
+                    total = self._gpu.mean() * self._gpu.samples
             except _core.NoAdapterError as e:
                 # As the ray caster's policy (_engine._render_with_policy): a missing adapter
                 # moves on silently, a GPU's refusal moves on to the CPU with a warning.
@@ -143,8 +155,8 @@ class PathTracer:
             self._engines = (engine,)
             self.backend = used
             break
-        assert mean is not None
-        self._sum += mean * spp
+        assert total is not None
+        self._sum = total
         self.samples += spp
 
     def image(self) -> Image:

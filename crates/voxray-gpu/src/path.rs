@@ -405,7 +405,15 @@ impl Progressive {
         first.checked_add(spp).ok_or_else(|| Error::setting("spp", "more than 2^32 samples per pixel"))?;
         let ctx = self.ctx.clone();
         ctx.check_health()?;
-        let per_dispatch = (SAMPLES_PER_SUBMISSION / (self.width * self.height).max(1)).clamp(1, 64) as u32;
+        // llvmpipe (lavapipe) bounds the loop iterations of one invocation in all, about 65535
+        // (its loop limiter): past that every loop exits at once and the pixel's remaining
+        // samples are lost. One sample per dispatch keeps each invocation's count to one path's
+        // (tests/it/path.rs's two-layer furnace needs it); hardware GPUs have no such limit.
+        let per_dispatch = if ctx.adapter().is_software {
+            1
+        } else {
+            (SAMPLES_PER_SUBMISSION / (self.width * self.height).max(1)).clamp(1, 64) as u32
+        };
         let scope = ctx.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut encoder =
             ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("voxray path backup") });

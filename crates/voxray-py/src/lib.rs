@@ -698,6 +698,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Camera>()?;
     m.add_class::<Layer>()?;
     m.add_class::<CancelToken>()?;
+    m.add_class::<path::GpuPathTracer>()?;
     m.add_function(wrap_pyfunction!(render_scene, m)?)?;
     m.add_function(wrap_pyfunction!(path::path_pass, m)?)?;
     m.add_function(wrap_pyfunction!(path::path_tone_map, m)?)?;

@@ -1,7 +1,7 @@
 //! Bindings of the path tracer: one pass of samples per call (the Python `PathTracer` adds the
 //! passes up), the lights taken from `voxray.Light` objects, and the tone map.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use numpy::{PyArray3, PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
@@ -145,6 +145,130 @@ pub(crate) fn path_pass<'py>(
     let (mean, used) = run_interruptible(py, &token, render)?.map_err(err)?.map_err(NoAdapterError::new_err)?;
     let flat: Vec<f64> = mean.into_iter().flatten().collect();
     Ok((numpy::PyArray1::from_vec(py, flat).reshape([height, width, 4])?, used))
+}
+
+/// A path tracer kept on a GPU between passes: the volumes, tables and lights are uploaded once
+/// (`voxray_gpu::path::Progressive`), and each `add` runs one pass into the GPU's accumulation.
+/// What `voxray.pathtrace.PathTracer` keeps for a GPU backend; `path_pass` is the CPU's.
+#[pyclass(frozen, module = "voxray._core")]
+pub(crate) struct GpuPathTracer {
+    inner: Mutex<voxray_gpu::path::Progressive>,
+    engine: String,
+}
+
+#[pymethods]
+impl GpuPathTracer {
+    /// The tracer of a scene on a GPU engine ("gpu", "gpu-software", "gpu-hardware"), its samples
+    /// starting at `first_sample`. A GPU engine with no such adapter raises `NoAdapterError`.
+    #[new]
+    #[pyo3(signature = (
+        layers, *, width, height, camera, lights, first_sample=0, seed=0, max_bounces=4, anisotropy=0.0,
+        gradient_blend=0.5, aperture=0.0, focus_distance=None, overlap="mix", clip_planes=Vec::new(), world_crop=None,
+        engine="gpu"
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new<'py>(
+        py: Python<'py>,
+        layers: Vec<PyRef<'py, Layer>>,
+        width: usize,
+        height: usize,
+        camera: PyRef<'py, Camera>,
+        lights: Vec<Bound<'py, PyAny>>,
+        first_sample: u32,
+        seed: u64,
+        max_bounces: u32,
+        anisotropy: f32,
+        gradient_blend: f32,
+        aperture: f64,
+        focus_distance: Option<f64>,
+        overlap: &str,
+        clip_planes: Vec<[f64; 6]>,
+        world_crop: Option<[f64; 6]>,
+        engine: &str,
+    ) -> PyResult<Self> {
+        let choice = parse_enum(
+            py,
+            "engine",
+            engine,
+            &[("gpu", AdapterChoice::Any), ("gpu-software", AdapterChoice::Software), ("gpu-hardware", AdapterChoice::Hardware)],
+        )?;
+        let path = PathSettings {
+            spp: 1,
+            seed,
+            max_bounces,
+            g: anisotropy,
+            gradient_blend,
+            aperture,
+            focus_distance,
+            ..PathSettings::default()
+        };
+        let settings = RenderSettings {
+            clip_planes: planes(&clip_planes),
+            lighting: Lighting::Path(path),
+            lights: lights.iter().map(light).collect::<PyResult<_>>()?,
+            ..RenderSettings::new(width, height, camera.inner.clone())
+        };
+        let options = SceneOptions {
+            overlap: parse_enum(
+                py,
+                "overlap",
+                overlap,
+                &[("mix", voxray_core::Overlap::Mix), ("over", voxray_core::Overlap::Over)],
+            )?,
+            world_crop,
+        };
+        let borrowed = borrow_voxels(py, &layers)?;
+        let core_layers = core_layers(py, &layers, &borrowed)?;
+        let made = no_panic(|| {
+            with_gpu(choice, |gpu| {
+                voxray_gpu::path::Progressive::starting_at(gpu.context().clone(), &core_layers, &settings, &options, first_sample)
+            })
+        })?;
+        match made {
+            Ok(p) => Ok(GpuPathTracer {
+                inner: Mutex::new(p.map_err(|e| to_py_err(py, e))?),
+                engine: format!("gpu: {}", gpu_name(choice)),
+            }),
+            Err(GpuMissing::NoAdapter(why)) => Err(NoAdapterError::new_err(why)),
+            Err(GpuMissing::CannotOpen(e)) => Err(to_py_err(py, e)),
+        }
+    }
+
+    /// Adds `spp` samples per pixel (the next sample indices); a cancelled pass adds nothing and
+    /// raises `RenderCancelled`.
+    #[pyo3(signature = (spp, *, cancel=None))]
+    fn add(&self, py: Python<'_>, spp: u32, cancel: Option<PyRef<'_, CancelToken>>) -> PyResult<()> {
+        let token: Arc<Cancel> = cancel.map(|c| c.inner.clone()).unwrap_or_default();
+        let (inner, token_ref) = (&self.inner, &*token);
+        let run = move || {
+            no_panic(|| -> voxray_core::Result<()> {
+                let mut p = inner.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+                p.pass(spp, token_ref)
+            })
+        };
+        run_interruptible(py, &token, run)?.map_err(|e| to_py_err(py, e))
+    }
+
+    /// The linear mean of the samples so far, premultiplied RGBA float64 of shape (height, width, 4).
+    fn mean<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let p = self.inner.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let (width, height) = p.size();
+        let mean = no_panic(|| p.mean())?.map_err(|e| to_py_err(py, e))?;
+        let flat: Vec<f64> = mean.into_iter().flatten().collect();
+        numpy::PyArray1::from_vec(py, flat).reshape([height, width, 4])
+    }
+
+    /// Samples per pixel so far.
+    #[getter]
+    fn samples(&self) -> u32 {
+        self.inner.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).samples()
+    }
+
+    /// The engine, as `render_scene` names it (`"gpu: <adapter>"`).
+    #[getter]
+    fn engine(&self) -> String {
+        self.engine.clone()
+    }
 }
 
 /// The exposure (stops) and tone curve ("filmic" or "linear") applied to a linear premultiplied

@@ -116,28 +116,32 @@ fn check_blocks(name: &str, width: usize, cpu: &[Vec<[f64; 4]>], gpu: &[Vec<[f64
 }
 
 /// White furnace on the GPU: a non-absorbing ball (albedo 1) with surfaces (Lambert) and
-/// anisotropic scattering under a uniform white environment: every path that enters leaves with
-/// weight 1, so each pixel's colour equals its alpha. In f32 each scattering event rounds the
-/// weight by about 1e-7, hence the bound of 1e-4 (an absorbing or energy-creating estimator
-/// moves it by more than 1e-2).
+/// anisotropic scattering under a uniform white environment, then two overlapping balls (the
+/// merged walk of two layers): every path that enters leaves with weight 1, so each pixel's
+/// colour equals its alpha. In f32 each scattering event rounds the weight by about 1e-7, hence
+/// the bound of 1e-4 (an absorbing or energy-creating estimator moves it by more than 1e-2).
 #[test]
 fn white_furnace_gives_radiance_one() {
     let Some(ctx) = context() else { return };
     let voxels = ball();
-    let volume = Volume::new(Grid::new([12, 12, 12]), VoxelSlice::F32(&voxels)).expect("volume");
-    let layers = [Layer::new(volume, white(&[(0.0, 0.0), (0.3, 0.95), (1.0, 0.95)]))];
-    let settings = RenderSettings::new(8, 8, camera_on([5.5; 3], 40.0));
+    let layer = |x0: f64| {
+        let grid = Grid { origin: [x0, 0.0, 0.0], ..Grid::new([12, 12, 12]) };
+        Layer::new(Volume::new(grid, VoxelSlice::F32(&voxels)).expect("volume"), white(&[(0.0, 0.0), (0.3, 0.95), (1.0, 0.95)]))
+    };
+    let settings = RenderSettings::new(8, 8, camera_on([7.5, 5.5, 5.5], 40.0));
     let options = Options { anisotropy: 0.6, gradient_factor: 8.0, specular: 0.0, max_bounces: 1024, ..Options::default() };
     let lights = [Emitter::Environment(Environment::uniform([1.0; 3]))];
-    let tracer = PathTracer::new(&layers, &settings, &SceneOptions::default(), &options, &lights).expect("tracer");
-    let mut gpu = Progressive::from_tracer(ctx, &tracer, &layers, 0).expect("gpu tracer");
-    gpu.pass(16, &Cancel::new()).expect("pass");
-    let image = gpu.mean().expect("mean");
-    assert!(image.iter().any(|p| p[3] > 0.9), "the ball covers pixels");
-    assert!(image.iter().any(|p| p[3] == 0.0), "some rays miss it");
-    for p in &image {
-        for c in 0..3 {
-            assert!((p[c] - p[3]).abs() < 1e-4, "{p:?}");
+    for layers in [vec![layer(2.0)], vec![layer(0.0), layer(4.0)]] {
+        let tracer = PathTracer::new(&layers, &settings, &SceneOptions::default(), &options, &lights).expect("tracer");
+        let mut gpu = Progressive::from_tracer(ctx.clone(), &tracer, &layers, 0).expect("gpu tracer");
+        gpu.pass(16, &Cancel::new()).expect("pass");
+        let image = gpu.mean().expect("mean");
+        assert!(image.iter().any(|p| p[3] > 0.9), "the balls cover pixels");
+        assert!(image.iter().any(|p| p[3] == 0.0), "some rays miss them");
+        for p in &image {
+            for c in 0..3 {
+                assert!((p[c] - p[3]).abs() < 1e-4, "{} layers: {p:?}", layers.len());
+            }
         }
     }
 }
