@@ -46,6 +46,18 @@ fn tinted() -> VolumeProperty {
     VolumeProperty::new(Classifier::Continuous { color: color.expect("colour"), opacity: opacity.expect("opacity") })
 }
 
+/// An 8x4 equirectangular sky: blue rising towards +z (row 0), red going round the azimuth.
+fn sky() -> Environment {
+    let (width, height) = (8, 4);
+    let texels = (0..width * height)
+        .map(|i| {
+            let (c, r) = ((i % width) as f32, (i / width) as f32);
+            [0.1 + 0.1 * c, 0.3, 0.9 - 0.2 * r]
+        })
+        .collect();
+    Environment { width, height, texels, scale: [0.8; 3] }
+}
+
 fn camera_on(center: Vec3, distance: f64) -> Camera {
     Camera {
         position: [center[0], center[1] - distance, center[2]],
@@ -175,7 +187,8 @@ fn same_seed_same_bytes() {
 }
 
 /// CPU and GPU run the same estimator: on a 24² image of the ball (scalar: surfaces and phase
-/// function, a directional light and an environment) the means of every 4x4 pixel block (16
+/// function, a thin lens, a directional light and an equirectangular environment image whose
+/// texels all differ, so a wrong texel lookup shows) the means of every 4x4 pixel block (16
 /// pixels x 64 samples) agree per channel within 4 standard errors. The two use different seeds,
 /// so their samples are independent and the bound is the statistics', with 36 blocks x 4
 /// channels a chance failure has probability below 1% for a random seed; the seeds are fixed.
@@ -186,12 +199,9 @@ fn cpu_and_gpu_means_agree_on_a_ball() {
     let volume = Volume::new(Grid::new([12, 12, 12]), VoxelSlice::F32(&voxels)).expect("volume");
     let layers = [Layer::new(volume, tinted())];
     let settings = RenderSettings::new(24, 24, camera_on([5.5; 3], 28.0));
-    let lights = [
-        Emitter::Directional { direction: [0.6, 0.8, -0.3], radiance: [2.0; 3] },
-        Emitter::Environment(Environment::uniform([0.4, 0.5, 0.6])),
-    ];
+    let lights = [Emitter::Directional { direction: [0.6, 0.8, -0.3], radiance: [2.0; 3] }, Emitter::Environment(sky())];
     let tracer = |seed: u32| {
-        let options = Options { seed, anisotropy: 0.3, ..Options::default() };
+        let options = Options { seed, anisotropy: 0.3, aperture: 0.8, ..Options::default() };
         PathTracer::new(&layers, &settings, &SceneOptions::default(), &options, &lights).expect("tracer")
     };
     let cpu = cpu_samples(&tracer(1), 64);
