@@ -14,7 +14,9 @@ RMSE: about the RMSE at ``--reference`` spp, which the run prints.
 
 References are cached under ``bench/.cache/`` (git-ignored), keyed by the scene, size, spp, the
 settings, the lights and a hash of the core extension, so a rerun with the same build reuses them;
-``--no-cache`` recomputes. Engine: the CPU (the GPU port is not written yet).
+``--no-cache`` recomputes. ``--backends cpu gpu-software`` measures each engine (a row per scene
+and engine; the reference is always the CPU's, so the GPU rows also show that the GPU converges
+to the CPU's image).
 """
 
 from __future__ import annotations
@@ -89,6 +91,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--images", default=None, help="write <dir>/<scene>-path.png at the reference spp")
     parser.add_argument("--no-cache", action="store_true", help="recompute the references")
+    parser.add_argument("--backends", nargs="*", default=["cpu"], help="cpu, gpu, gpu-software, gpu-hardware")
     args = parser.parse_args()
     layers = scenes()
     sun = voxray.Light.directional((1.0, 1.0, -1.0), intensity=2.5)
@@ -96,19 +99,25 @@ def main() -> None:
     size = (args.size, args.size)
     print(f"{args.size}x{args.size}, reference {args.reference} spp, RMSE threshold {args.threshold}")
     rows = []
-    for name in args.scenes:
+    references = {}
+    for name, backend in [(n, b) for n in args.scenes for b in args.backends]:
         layer = layers[name]
         common = dict(lights=[sun, sky], camera=None, size=size, threads=args.threads)
-        ref_tracer = PathTracer([layer], settings=PathTracing(spp=args.reference, seed=1, gradient_blend=0.6), **common)
-        reference, covered, ref_seconds = reference_image(name, ref_tracer, use_cache=not args.no_cache)
-        ref_note = "cached" if ref_seconds is None else f"{ref_seconds:.0f} s"
-        print(f"{name}: reference {args.reference} spp ({ref_note})", flush=True)
-        if args.images:
-            os.makedirs(args.images, exist_ok=True)
-            from PIL import Image as PILImage  # the reference over black, as the viewer shows it
-            pixels = np.clip(np.rint(reference * 255.0), 0, 255).astype(np.uint8)
-            PILImage.fromarray(pixels).save(os.path.join(args.images, f"{name}-path.png"))
-        tracer = PathTracer([layer], settings=PathTracing(spp=args.max_spp, seed=0, gradient_blend=0.6), **common)
+        if name not in references:  # the CPU's, for every engine
+            ref_tracer = PathTracer([layer], settings=PathTracing(spp=args.reference, seed=1, gradient_blend=0.6),
+                                    **common, backend="cpu")
+            reference, covered, ref_seconds = reference_image(name, ref_tracer, use_cache=not args.no_cache)
+            ref_note = "cached" if ref_seconds is None else f"{ref_seconds:.0f} s"
+            print(f"{name}: reference {args.reference} spp ({ref_note})", flush=True)
+            if args.images:
+                os.makedirs(args.images, exist_ok=True)
+                from PIL import Image as PILImage  # the reference over black, as the viewer shows it
+                pixels = np.clip(np.rint(reference * 255.0), 0, 255).astype(np.uint8)
+                PILImage.fromarray(pixels).save(os.path.join(args.images, f"{name}-path.png"))
+            references[name] = (reference, covered, ref_note)
+        reference, covered, ref_note = references[name]
+        tracer = PathTracer([layer], settings=PathTracing(spp=args.max_spp, seed=0, gradient_blend=0.6), **common,
+                            backend=backend)
         start = time.perf_counter()
         reached = None
         last = None
@@ -130,10 +139,11 @@ def main() -> None:
         # (the RMSE of two independent estimates of that many samples is sqrt(2) times either's).
         floor = last[1] * np.sqrt(last[0] / args.reference)
         spp_at, s_at = (f"{reached[0]}", f"{reached[1]:.1f}") if reached else (f">{last[0]}", "-")
+        engine = tracer.backend or backend
         for spp, seconds, err in marks:
-            print(f"  {name:6} {spp:5d} spp {seconds:8.1f} s  RMSE {err:.4f}")
-        rows.append(f"{name:6} {rate:10.0f} {spp_at:>8} {s_at:>8} {floor:7.4f} {ref_note:>9}")
-    print(f"{'scene':6} {'samples/s':>10} {'spp@thr':>8} {'s@thr':>8} {'floor':>7} {'reference':>9}")
+            print(f"  {name:6} {engine:.24} {spp:5d} spp {seconds:8.1f} s  RMSE {err:.4f}")
+        rows.append(f"{name:6} {engine:24.24} {rate:10.0f} {spp_at:>8} {s_at:>8} {floor:7.4f} {ref_note:>9}")
+    print(f"{'scene':6} {'backend':24} {'samples/s':>10} {'spp@thr':>8} {'s@thr':>8} {'floor':>7} {'reference':>9}")
     for row in rows:
         print(row)
 

@@ -1,7 +1,7 @@
 //! Bindings of the path tracer: one pass of samples per call (the Python `PathTracer` adds the
 //! passes up), the lights taken from `voxray.Light` objects, and the tone map.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use numpy::{PyArray3, PyArrayMethods, PyReadonlyArray3, PyUntypedArrayMethods};
 use pyo3::exceptions::PyTypeError;
@@ -11,7 +11,13 @@ use voxray_core::path::tone_map as core_tone_map;
 use voxray_core::render::Cancel;
 use voxray_core::{EnvironmentMap, Light, Lighting, PathSettings, RenderSettings, SceneOptions, ToneMap};
 
-use crate::{borrow_voxels, core_layers, no_panic, parse_enum, planes, run_interruptible, to_py_err, Camera, CancelToken, Layer};
+use voxray_gpu::AdapterChoice;
+
+use crate::gpu::{gpu_name, with_gpu, GpuMissing};
+use crate::{
+    borrow_voxels, core_layers, no_panic, parse_enum, planes, run_interruptible, to_py_err, Camera, CancelToken, Layer,
+    NoAdapterError,
+};
 
 fn tone_curve(py: Python<'_>, name: &str) -> PyResult<ToneMap> {
     parse_enum(py, "tone_map", name, &[("filmic", ToneMap::Filmic), ("linear", ToneMap::Linear)])
@@ -46,13 +52,15 @@ fn light(light: &Bound<'_, PyAny>) -> PyResult<Light> {
     })
 }
 
-/// Path traces samples `first_sample .. first_sample + spp` of every pixel of a scene on the CPU
-/// and returns their linear mean, premultiplied RGBA float64 of shape (height, width, 4).
+/// Path traces samples `first_sample .. first_sample + spp` of every pixel of a scene with one
+/// engine ("cpu", or a GPU adapter: "gpu" any, "gpu-software", "gpu-hardware") and returns their
+/// linear mean, premultiplied RGBA float64 of shape (height, width, 4), and the engine used. A GPU
+/// engine with no such adapter raises `NoAdapterError` (the caller picks another engine).
 #[pyfunction]
 #[pyo3(signature = (
     layers, *, width, height, camera, lights, spp, first_sample=0, seed=0, max_bounces=4, anisotropy=0.0,
     gradient_blend=0.5, aperture=0.0, focus_distance=None, overlap="mix", clip_planes=Vec::new(), world_crop=None,
-    threads=None, cancel=None
+    threads=None, engine="cpu", cancel=None
 ))]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn path_pass<'py>(
@@ -74,9 +82,21 @@ pub(crate) fn path_pass<'py>(
     clip_planes: Vec<[f64; 6]>,
     world_crop: Option<[f64; 6]>,
     threads: Option<usize>,
+    engine: &str,
     cancel: Option<PyRef<'py, CancelToken>>,
-) -> PyResult<Bound<'py, PyArray3<f64>>> {
+) -> PyResult<(Bound<'py, PyArray3<f64>>, String)> {
     let err = |e| to_py_err(py, e);
+    let adapter = parse_enum(
+        py,
+        "engine",
+        engine,
+        &[
+            ("cpu", None),
+            ("gpu", Some(AdapterChoice::Any)),
+            ("gpu-software", Some(AdapterChoice::Software)),
+            ("gpu-hardware", Some(AdapterChoice::Hardware)),
+        ],
+    )?;
     let path = PathSettings {
         spp,
         seed,
@@ -101,16 +121,154 @@ pub(crate) fn path_pass<'py>(
     let core_layers = core_layers(py, &layers, &borrowed)?;
     let token: Arc<Cancel> = cancel.map(|c| c.inner.clone()).unwrap_or_default();
     let (layers_ref, settings_ref, options_ref, token_ref) = (&core_layers, &settings, &options, &*token);
+    type Mean = (Vec<[f64; 4]>, String);
     let render = move || {
-        no_panic(|| -> voxray_core::Result<Vec<[f64; 4]>> {
-            let mut p = voxray_cpu::path::Progressive::starting_at(layers_ref, settings_ref, options_ref, first_sample)?;
-            p.pass(spp, threads, token_ref)?;
-            Ok(p.mean())
+        no_panic(|| -> voxray_core::Result<std::result::Result<Mean, String>> {
+            let Some(choice) = adapter else {
+                let mut p = voxray_cpu::path::Progressive::starting_at(layers_ref, settings_ref, options_ref, first_sample)?;
+                p.pass(spp, threads, token_ref)?;
+                return Ok(Ok((p.mean(), "cpu".to_string())));
+            };
+            // The GPU renderer's context (device and compiled pipelines, kept for the process).
+            match with_gpu(choice, |gpu| -> voxray_core::Result<Vec<[f64; 4]>> {
+                let ctx = gpu.context().clone();
+                let mut p = voxray_gpu::path::Progressive::starting_at(ctx, layers_ref, settings_ref, options_ref, first_sample)?;
+                p.pass(spp, token_ref)?;
+                p.mean()
+            }) {
+                Ok(mean) => Ok(Ok((mean?, format!("gpu: {}", gpu_name(choice))))),
+                Err(GpuMissing::NoAdapter(why)) => Ok(Err(why)),
+                Err(GpuMissing::CannotOpen(e)) => Err(e),
+            }
         })
     };
-    let mean = run_interruptible(py, &token, render)?.map_err(err)?;
+    let (mean, used) = run_interruptible(py, &token, render)?.map_err(err)?.map_err(NoAdapterError::new_err)?;
     let flat: Vec<f64> = mean.into_iter().flatten().collect();
-    numpy::PyArray1::from_vec(py, flat).reshape([height, width, 4])
+    Ok((numpy::PyArray1::from_vec(py, flat).reshape([height, width, 4])?, used))
+}
+
+/// A path tracer kept on a GPU between passes: the volumes, tables and lights are uploaded once
+/// (`voxray_gpu::path::Progressive`), and each `add` runs one pass into the GPU's accumulation.
+/// What `voxray.pathtrace.PathTracer` keeps for a GPU backend; `path_pass` is the CPU's.
+#[pyclass(frozen, module = "voxray._core")]
+pub(crate) struct GpuPathTracer {
+    inner: Mutex<voxray_gpu::path::Progressive>,
+    engine: String,
+}
+
+#[pymethods]
+impl GpuPathTracer {
+    /// The tracer of a scene on a GPU engine ("gpu", "gpu-software", "gpu-hardware"), its samples
+    /// starting at `first_sample`. A GPU engine with no such adapter raises `NoAdapterError`.
+    #[new]
+    #[pyo3(signature = (
+        layers, *, width, height, camera, lights, first_sample=0, seed=0, max_bounces=4, anisotropy=0.0,
+        gradient_blend=0.5, aperture=0.0, focus_distance=None, overlap="mix", clip_planes=Vec::new(), world_crop=None,
+        engine="gpu"
+    ))]
+    #[allow(clippy::too_many_arguments)]
+    fn new<'py>(
+        py: Python<'py>,
+        layers: Vec<PyRef<'py, Layer>>,
+        width: usize,
+        height: usize,
+        camera: PyRef<'py, Camera>,
+        lights: Vec<Bound<'py, PyAny>>,
+        first_sample: u32,
+        seed: u64,
+        max_bounces: u32,
+        anisotropy: f32,
+        gradient_blend: f32,
+        aperture: f64,
+        focus_distance: Option<f64>,
+        overlap: &str,
+        clip_planes: Vec<[f64; 6]>,
+        world_crop: Option<[f64; 6]>,
+        engine: &str,
+    ) -> PyResult<Self> {
+        let choice = parse_enum(
+            py,
+            "engine",
+            engine,
+            &[("gpu", AdapterChoice::Any), ("gpu-software", AdapterChoice::Software), ("gpu-hardware", AdapterChoice::Hardware)],
+        )?;
+        let path = PathSettings {
+            spp: 1,
+            seed,
+            max_bounces,
+            g: anisotropy,
+            gradient_blend,
+            aperture,
+            focus_distance,
+            ..PathSettings::default()
+        };
+        let settings = RenderSettings {
+            clip_planes: planes(&clip_planes),
+            lighting: Lighting::Path(path),
+            lights: lights.iter().map(light).collect::<PyResult<_>>()?,
+            ..RenderSettings::new(width, height, camera.inner.clone())
+        };
+        let options = SceneOptions {
+            overlap: parse_enum(
+                py,
+                "overlap",
+                overlap,
+                &[("mix", voxray_core::Overlap::Mix), ("over", voxray_core::Overlap::Over)],
+            )?,
+            world_crop,
+        };
+        let borrowed = borrow_voxels(py, &layers)?;
+        let core_layers = core_layers(py, &layers, &borrowed)?;
+        let made = no_panic(|| {
+            with_gpu(choice, |gpu| {
+                voxray_gpu::path::Progressive::starting_at(gpu.context().clone(), &core_layers, &settings, &options, first_sample)
+            })
+        })?;
+        match made {
+            Ok(p) => Ok(GpuPathTracer {
+                inner: Mutex::new(p.map_err(|e| to_py_err(py, e))?),
+                engine: format!("gpu: {}", gpu_name(choice)),
+            }),
+            Err(GpuMissing::NoAdapter(why)) => Err(NoAdapterError::new_err(why)),
+            Err(GpuMissing::CannotOpen(e)) => Err(to_py_err(py, e)),
+        }
+    }
+
+    /// Adds `spp` samples per pixel (the next sample indices); a cancelled pass adds nothing and
+    /// raises `RenderCancelled`.
+    #[pyo3(signature = (spp, *, cancel=None))]
+    fn add(&self, py: Python<'_>, spp: u32, cancel: Option<PyRef<'_, CancelToken>>) -> PyResult<()> {
+        let token: Arc<Cancel> = cancel.map(|c| c.inner.clone()).unwrap_or_default();
+        let (inner, token_ref) = (&self.inner, &*token);
+        let run = move || {
+            no_panic(|| -> voxray_core::Result<()> {
+                let mut p = inner.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+                p.pass(spp, token_ref)
+            })
+        };
+        run_interruptible(py, &token, run)?.map_err(|e| to_py_err(py, e))
+    }
+
+    /// The linear mean of the samples so far, premultiplied RGBA float64 of shape (height, width, 4).
+    fn mean<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let p = self.inner.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        let (width, height) = p.size();
+        let mean = no_panic(|| p.mean())?.map_err(|e| to_py_err(py, e))?;
+        let flat: Vec<f64> = mean.into_iter().flatten().collect();
+        numpy::PyArray1::from_vec(py, flat).reshape([height, width, 4])
+    }
+
+    /// Samples per pixel so far.
+    #[getter]
+    fn samples(&self) -> u32 {
+        self.inner.lock().unwrap_or_else(|poisoned| poisoned.into_inner()).samples()
+    }
+
+    /// The engine, as `render_scene` names it (`"gpu: <adapter>"`).
+    #[getter]
+    fn engine(&self) -> String {
+        self.engine.clone()
+    }
 }
 
 /// The exposure (stops) and tone curve ("filmic" or "linear") applied to a linear premultiplied
