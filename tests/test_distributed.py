@@ -95,6 +95,25 @@ def test_projections_equal_the_single_process_render(data, client, blend):
         assert np.array_equal(img.premultiplied, ref.premultiplied)
 
 
+def test_a_store_with_brick_ranges_needs_no_range_pass(data, client, tmp_path):
+    # voxray convert writes every chunk's range: the frame takes the volume's range from them, so
+    # each group's task reads its box once, renders and lets it go (no box held across passes).
+    from voxray.convert import convert
+
+    store = convert(voxray.Volume(data["a"]), tmp_path / "ranged.ome.zarr", chunks=16, levels=1)
+    ms = voxray.open(store, level=0)
+    assert ms.has_brick_ranges(0)
+    for blend in ("mip", "composite"):
+        kw = dict(cmap="viridis", blend=blend, size=SIZE, azimuth=-30, elevation=25)
+        img, stats = render_on_cluster(ms, client, stats=True, **kw)
+        ref = voxray.render(voxray.Volume(data["a"]), backend="cpu", **kw)
+        assert stats["range_read"] == 0 and stats["read"] > 0
+        if blend == "mip":
+            assert np.array_equal(img.premultiplied, ref.premultiplied)
+        else:
+            _compare(img, ref)
+
+
 def test_a_label_layer_crop_and_clip_plane(data, client):
     kw = dict(size=SIZE, azimuth=-35, elevation=25, world_crop=(2, 33, 0, 39, 3, 39),
               clip_planes=[((0, 0, 20), (0.3, 0.2, 1.0))])

@@ -95,6 +95,13 @@ class Chunked:
                 raise VoxrayError(f"{ms.source} has {len(ms.channels)} channels; a distributed render draws one "
                                   "(open it with channel=...)")
             lv = ms.levels[ms._level(chosen)]
+            # The level's value range from its bricks' ranges where the store gives them (voxray
+            # convert writes them): the frame then needs no range pass over the voxels.
+            self.value_range: Optional[Tuple[float, float]] = None
+            if ms.has_brick_ranges(chosen):
+                ranges = ms.brick_ranges(chosen)
+                if ranges is not None and np.isfinite(ranges).all():
+                    self.value_range = (float(ranges[..., 0].min()), float(ranges[..., 1].max()))
             self.shape = tuple(int(n) for n in lv.shape)
             self.chunks = tuple(int(c) for c in lv.chunks)
             self.dtype = np.dtype(lv.dtype)
@@ -110,6 +117,7 @@ class Chunked:
             else:
                 self._read = ("dask", ms.array(chosen))
         elif hasattr(source, "dask") and hasattr(source, "chunks") and getattr(source, "ndim", 0) == 3:
+            self.value_range = None
             self.shape = tuple(int(n) for n in source.shape)
             self.chunks = tuple(int(c[0]) for c in source.chunks)
             self.dtype = np.dtype(source.dtype)
@@ -510,7 +518,12 @@ def render_on_cluster(
     # group's partial is then asked to render (any other worker reads the box again).
     boxed = len(layers) == 1 and (first.drawing.get("blend") or "composite") != "iso"
     frame = uuid.uuid4().hex
-    if boxed:
+    if boxed and first.value_range is not None:
+        # The store gave the range (its bricks' ranges): no first pass, and each group's task
+        # reads its box, renders it and lets it go, so a worker holds one box at a time, however
+        # large the volume (its share of it is never held at once).
+        per_group, range_reads, homes = [[first.value_range]], 0.0, [[] for _ in leaves]
+    elif boxed:
         from distributed import wait as distributed_wait
 
         range_futures = [client.submit(_box_range, first, leaf.box, n, frame, pure=False) for n, leaf in enumerate(leaves)]
@@ -545,8 +558,10 @@ def render_on_cluster(
         if node.low is None or node.high is None:
             if boxed:
                 n = numbers[id(node)]
+                # Where the range pass left the box, if it did (any worker will do).
+                placed = dict(workers=homes[n], allow_other_workers=True) if homes[n] else {}
                 return client.submit(_render_box, first, node.box, n, ranges[0], cam, (width, height), box_opts, frame,
-                                     workers=homes[n] or None, allow_other_workers=True, pure=False)
+                                     pure=False, **placed)
             return client.submit(_render_group, layers, node.box, numbers[id(node)], ranges, cam, (width, height),
                                  render_opts, pure=False)
         axis_xyz = 2 - node.axis  # the box's (z, y, x) axis as a world axis
