@@ -112,6 +112,9 @@ pub unsafe fn classify_first_sums(
     use std::arch::x86_64::*;
     const FLOATS: i32 = (size_of::<super::LutEntry>() / 4) as i32;
     const { assert!(FLOATS == 5) };
+    if t.labels {
+        return classify_first_label_sums(t, values, w);
+    }
     let base = t.table.cast::<f32>();
     let mut a_sum = _mm256_setzero_ps();
     let mut c_sum = [_mm256_setzero_ps(); 3];
@@ -129,6 +132,76 @@ pub unsafe fn classify_first_sums(
         a_sum = _mm256_add_ps(a_sum, wa);
         for (ch, sum) in c_sum.iter_mut().enumerate() {
             *sum = _mm256_add_ps(*sum, _mm256_mul_ps(wa, field(ch as i32)));
+        }
+    }
+    let mut out = ([0f32; BATCH], [[0f32; BATCH]; 3]);
+    _mm256_storeu_ps(out.0.as_mut_ptr(), a_sum);
+    for ch in 0..3 {
+        _mm256_storeu_ps(out.1[ch].as_mut_ptr(), c_sum[ch]);
+    }
+    out
+}
+
+/// [`classify_first_sums`] for a label table, same bits: a cell that straddles labels mostly
+/// holds two ids (a boundary between two regions), so each lane's entries are gathered for two
+/// ids only, corner 0's and one that differs from it, and every corner holding one of them takes
+/// that entry (a lookup is a pure function of the id). A corner where some lane holds a third
+/// id gathers its own entries, as [`classify_first_sums`] does. The sums are taken over the
+/// corners in order with the same operations, and each field is the label lookup's lerp of the
+/// entry with itself at t = 0.
+///
+/// # Safety
+/// As [`classify_first_sums`], with `t.labels`.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn classify_first_label_sums(
+    t: &LutGeometry<super::LutEntry>,
+    values: &[[f32; BATCH]; 8],
+    w: &[[f32; BATCH]; 8],
+) -> ([f32; BATCH], [[f32; BATCH]; 3]) {
+    use std::arch::x86_64::*;
+    const FLOATS: i32 = (size_of::<super::LutEntry>() / 4) as i32;
+    // The fields a sum reads: the colour's three, then the raw opacity.
+    const FIELDS: [i32; 4] = [0, 1, 2, 4];
+    let base = t.table.cast::<f32>();
+    // The entry fields of each lane's id in `v` (its lerp with itself at t = 0, as `locate` gives
+    // labels).
+    let entry = |v: &[f32; BATCH]| -> [__m256; 4] {
+        let (below, _, tw) = locate(t, v);
+        let below = _mm256_mullo_epi32(below, _mm256_set1_epi32(FLOATS));
+        FIELDS.map(|f| {
+            let a = _mm256_i32gather_ps::<4>(base, _mm256_add_epi32(below, _mm256_set1_epi32(f)));
+            _mm256_add_ps(a, _mm256_mul_ps(_mm256_sub_ps(a, a), tw))
+        })
+    };
+    let v0 = _mm256_loadu_ps(values[0].as_ptr());
+    // The second id of each lane: the last corner's that differs from corner 0's (corner 0's
+    // own where all agree).
+    let mut v1 = v0;
+    for corner in &values[1..] {
+        let vc = _mm256_loadu_ps(corner.as_ptr());
+        v1 = _mm256_blendv_ps(v1, vc, _mm256_cmp_ps::<_CMP_NEQ_UQ>(vc, v0));
+    }
+    let mut second = [0f32; BATCH];
+    _mm256_storeu_ps(second.as_mut_ptr(), v1);
+    let (e0, e1) = (entry(&values[0]), entry(&second));
+    let mut a_sum = _mm256_setzero_ps();
+    let mut c_sum = [_mm256_setzero_ps(); 3];
+    for c in 0..8 {
+        let vc = _mm256_loadu_ps(values[c].as_ptr());
+        let is0 = _mm256_cmp_ps::<_CMP_EQ_OQ>(vc, v0);
+        let known = _mm256_or_ps(is0, _mm256_cmp_ps::<_CMP_EQ_OQ>(vc, v1));
+        let e = if _mm256_movemask_ps(known) == 0xff {
+            [0, 1, 2, 3].map(|f| _mm256_blendv_ps(e1[f], e0[f], is0))
+        } else {
+            entry(&values[c])
+        };
+        let wa = _mm256_mul_ps(_mm256_loadu_ps(w[c].as_ptr()), e[3]);
+        a_sum = _mm256_add_ps(a_sum, wa);
+        for (ch, sum) in c_sum.iter_mut().enumerate() {
+            *sum = _mm256_add_ps(*sum, _mm256_mul_ps(wa, e[ch]));
         }
     }
     let mut out = ([0f32; BATCH], [[0f32; BATCH]; 3]);

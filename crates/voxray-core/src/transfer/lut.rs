@@ -495,5 +495,25 @@ mod tests {
                 assert!(a.iter().any(|&v| v > 0.0), "the test draws visible corners");
             }
         }
+        // Label cells as a label field has them: one id, two (a boundary) or now and then a
+        // third, with ids outside the table and past its ends; the AVX2 kernel takes a path of
+        // its own for cells of at most two ids.
+        let ids = [0.0f32, 2.0, 5.0, 3.0, -4.0, 60.0];
+        for _ in 0..400 {
+            let pick = |u: f32| ids[((u * ids.len() as f32) as usize).min(ids.len() - 1)];
+            let (first, second, third) = (pick(next()), pick(next()), pick(next()));
+            let values: [[f32; BATCH]; 8] = std::array::from_fn(|_| {
+                std::array::from_fn(|_| match next() {
+                    u if u < 0.5 => first,
+                    u if u < 0.97 => second,
+                    _ => third,
+                })
+            });
+            let w: [[f32; BATCH]; 8] = std::array::from_fn(|_| std::array::from_fn(|_| next()));
+            let (a, c) = luts[0].classify_first_sums(&values, &w, false);
+            let (a2, c2) = luts[0].classify_first_sums(&values, &w, true);
+            assert_eq!(a.map(f32::to_bits), a2.map(f32::to_bits), "{values:?}");
+            assert_eq!(c.map(|ch| ch.map(f32::to_bits)), c2.map(|ch| ch.map(f32::to_bits)), "{values:?}");
+        }
     }
 }
