@@ -135,28 +135,6 @@ pub fn clamp_index(x: f32, max: f32) -> f32 {
     x.max(0.0).min(max)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn inverse_affine_round_trips() {
-        let m: Mat4 = [[0.0, -2.0, 0.0, 5.0], [1.5, 0.0, 0.0, -1.0], [0.0, 0.3, 3.0, 2.0], [0.0, 0.0, 0.0, 1.0]];
-        let inv = inverse_affine(&m).expect("invertible");
-        let p = [0.3, -7.0, 11.0];
-        let back = transform_point(&inv, transform_point(&m, p));
-        for i in 0..3 {
-            assert!((back[i] - p[i]).abs() < 1e-12);
-        }
-    }
-
-    #[test]
-    fn rotate_is_right_handed() {
-        let v = rotate([0.0, 0.0, 1.0], [0.0, 1.0, 0.0], 90.0);
-        assert!((v[0] - 1.0).abs() < 1e-12 && v[1].abs() < 1e-12 && v[2].abs() < 1e-12);
-    }
-}
-
 /// `1 / d`, computed once per ray for the slab tests and the block walk (divisions are slow).
 #[inline(always)]
 pub(crate) fn inverse(d: f64) -> f64 {
@@ -190,5 +168,27 @@ pub(crate) fn slab(o: [f64; 3], d: [f64; 3], inv_d: [f64; 3], lo: [f64; 3], hi: 
         None
     } else {
         Some((t0, t1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inverse_affine_round_trips() {
+        let m: Mat4 = [[0.0, -2.0, 0.0, 5.0], [1.5, 0.0, 0.0, -1.0], [0.0, 0.3, 3.0, 2.0], [0.0, 0.0, 0.0, 1.0]];
+        let inv = inverse_affine(&m).expect("invertible");
+        let p = [0.3, -7.0, 11.0];
+        let back = transform_point(&inv, transform_point(&m, p));
+        for i in 0..3 {
+            assert!((back[i] - p[i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn rotate_is_right_handed() {
+        let v = rotate([0.0, 0.0, 1.0], [0.0, 1.0, 0.0], 90.0);
+        assert!((v[0] - 1.0).abs() < 1e-12 && v[1].abs() < 1e-12 && v[2].abs() < 1e-12);
     }
 }
