@@ -95,15 +95,23 @@ def _incoming(dask_worker) -> list:
     return [(float(d.get("duration", 0.0)), int(d.get("total", 0))) for d in dask_worker.transfer_incoming_log]
 
 
-def bench_sort_last(folder: Path, n: int, size: int) -> dict:
+def bench_sort_last(folder: Path, n: int, size: int, *, worker_memory: str = "auto", ranged: bool = False,
+                    groups_per_worker: int = 2) -> dict:
     import zarr
     from distributed import Client, LocalCluster
 
     z, y, x = np.mgrid[:n, :n, :n].astype(np.float32) / n
     a = (30000 * (np.sin(9 * x) * np.cos(7 * y) * np.sin(5 * z) + 1)).astype(np.uint16)
     del z, y, x
-    store = str(folder / "big.zarr")
-    zarr.open_array(store, mode="w", shape=a.shape, chunks=(64, 64, 64), dtype=a.dtype)[...] = a
+    if ranged:
+        # voxray convert's store: every chunk's value range, so the frame needs no range pass and
+        # a worker holds one box at a time (what a volume larger than a worker's memory needs).
+        from voxray.convert import convert
+
+        store = str(convert(voxray.Volume(a), folder / "big.ome.zarr", chunks=64, levels=1))
+    else:
+        store = str(folder / "big.zarr")
+        zarr.open_array(store, mode="w", shape=a.shape, chunks=(64, 64, 64), dtype=a.dtype)[...] = a
     kw = dict(size=(size, size), azimuth=30, elevation=20, cmap="viridis", range=(0, 60000),
               opacity=voxray.OpacityTF.ramp(20000, 60000, hi_opacity=0.05))
     results: dict = {"bytes": a.nbytes}
@@ -114,15 +122,16 @@ def bench_sort_last(folder: Path, n: int, size: int) -> dict:
     results["single_s"] = time.perf_counter() - t
     del vol
     images = {}
+    results["worker_memory"] = worker_memory
     for workers in (1, 2):
-        with LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0") as cluster, \
-                Client(cluster) as client:
+        with LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0",
+                          memory_limit=worker_memory) as cluster, Client(cluster) as client:
             ms = voxray.open(store)
-            render_on_cluster(ms, client, groups=2 * workers, **{**kw, "size": (32, 32)})  # warm: imports, opens
+            render_on_cluster(ms, client, groups=groups_per_worker * workers, **{**kw, "size": (32, 32)})  # warm: imports, opens
             best = None
             for _ in range(3):
                 before = {w: len(log) for w, log in client.run(_incoming).items()}
-                img, st = render_on_cluster(ms, client, groups=2 * workers, stats=True, **kw)
+                img, st = render_on_cluster(ms, client, groups=groups_per_worker * workers, stats=True, **kw)
                 after = client.run(_incoming)
                 new = [entry for w, log in after.items() for entry in log[before.get(w, 0):]]
                 st["transfer"] = sum(d for d, _ in new)
@@ -174,6 +183,9 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=256)
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--sort-last-only", action="store_true", help="skip the batch part")
+    ap.add_argument("--worker-memory", default="auto", help="each worker's Dask memory_limit (e.g. 320MiB)")
+    ap.add_argument("--ranged", action="store_true", help="write the store with voxray convert (chunk ranges)")
+    ap.add_argument("--groups-per-worker", type=int, default=2)
     args = ap.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="voxray-dist-"))
     try:
@@ -186,8 +198,11 @@ def main() -> None:
                 print(f"| batch, {w} worker(s) | {b[f'dask{w}']:.2f} | {60 * args.volumes / b[f'dask{w}']:.0f} | "
                       f"{b[f'start{w}']:.2f} |")
             print(f"\nOverhead per task (1 worker against the loop): {(b['dask1'] - b['loop']) / args.volumes * 1000:.0f} ms\n")
-        sl = bench_sort_last(folder, args.n, args.size)
-        print(f"## Sort-last: {args.n}³ uint16 ({sl['bytes'] / 2**20:.0f} MiB), 64³ chunks, {args.size}² image\n")
+        sl = bench_sort_last(folder, args.n, args.size, worker_memory=args.worker_memory, ranged=args.ranged,
+                             groups_per_worker=args.groups_per_worker)
+        kind = "voxray convert store (chunk ranges)" if args.ranged else "plain Zarr"
+        print(f"## Sort-last: {args.n}³ uint16 ({sl['bytes'] / 2**20:.0f} MiB), 64³ chunks, {args.size}² image, "
+              f"worker memory_limit {sl['worker_memory']}, {kind}, {args.groups_per_worker} groups per worker\n")
         print("| workers | groups | frame s | range pass s | reads s (sum) | render s (sum) | transfers s (sum, n, MiB) | "
               "combine s (sum) | rest s | worker peak RSS MiB |\n|---|---|---|---|---|---|---|---|---|---|")
         for w in (1, 2):

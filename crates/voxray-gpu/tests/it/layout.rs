@@ -7,6 +7,7 @@ use naga::proc::Layouter;
 use naga::{AddressSpace, Literal, Module, TypeInner};
 use std::mem::{offset_of, size_of};
 use voxray_gpu::gpu_data::{self, Frame, Layer};
+use voxray_gpu::path::{self as gpu_path, PathFrame, PathLayer, PathLight};
 use voxray_gpu::shaders::modules;
 
 /// A Rust record's fields: (name, offset, size). The struct pattern (no `..`) makes the list
@@ -106,45 +107,111 @@ fn rust_records() -> Vec<RustRecord> {
                 skip_block,
             }),
         },
+        RustRecord {
+            name: "PathFrame",
+            size: size_of::<PathFrame>(),
+            fields: rust_fields!(PathFrame {
+                position,
+                aperture,
+                right,
+                half_w,
+                up,
+                half_h,
+                forward,
+                focus,
+                environment_scale,
+                anisotropy,
+                width,
+                height,
+                seed,
+                first_sample,
+                spp,
+                max_bounces,
+                layer_count,
+                light_count,
+                parallel,
+                show_environment,
+                has_environment,
+                row0,
+                environment_width,
+                environment_height,
+                gradient_factor,
+                specular,
+                shininess,
+                _pad,
+            }),
+        },
+        RustRecord {
+            name: "PathLayer",
+            size: size_of::<PathLayer>(),
+            fields: rust_fields!(PathLayer { blocks, block, majorant_offset, voxel_offset, nearest, labels }),
+        },
+        RustRecord {
+            name: "PathLight",
+            size: size_of::<PathLight>(),
+            fields: rust_fields!(PathLight { point, kind, edge_u, _pad_0, edge_v, _pad_1, radiance, _pad_2 }),
+        },
     ]
 }
 
-/// The WGSL constants with the Rust constant each must equal, and the modules they must be in
-/// (`true`: every module; `false`: the scene module only).
-fn shared_constants() -> Vec<(&'static str, Literal, bool)> {
+/// Which modules must hold a shared constant.
+#[derive(Clone, Copy, PartialEq)]
+enum In {
+    /// Every ray-caster module (the path module holds those of the files it shares, checked
+    /// where present).
+    All,
+    /// The scene ray caster's.
+    Scene,
+    /// The path tracer's.
+    Path,
+}
+
+/// The WGSL constants with the Rust constant each must equal, and the modules they must be in.
+fn shared_constants() -> Vec<(&'static str, Literal, In)> {
     let u = |v: u32| Literal::U32(v);
-    vec![
-        ("MAX_LAYERS", u(u32::try_from(gpu_data::MAX_LAYERS).expect("MAX_LAYERS")), true),
-        ("BLEND_COMPOSITE", u(gpu_data::BLEND_COMPOSITE), true),
-        ("BLEND_MAXIMUM", u(gpu_data::BLEND_MAXIMUM), true),
-        ("BLEND_MINIMUM", u(gpu_data::BLEND_MINIMUM), true),
-        ("BLEND_AVERAGE", u(gpu_data::BLEND_AVERAGE), true),
-        ("BLEND_ADDITIVE", u(gpu_data::BLEND_ADDITIVE), true),
-        ("BLEND_ISOSURFACE", u(gpu_data::BLEND_ISOSURFACE), true),
-        ("INTERPOLATION_NEAREST", u(gpu_data::INTERPOLATION_NEAREST), true),
-        ("INTERPOLATION_LINEAR", u(gpu_data::INTERPOLATION_LINEAR), true),
-        ("INTERPOLATION_SMOOTH_LABELS", u(gpu_data::INTERPOLATION_SMOOTH_LABELS), true),
-        ("NO_LABEL_GO", u(gpu_data::NO_LABEL_GO), true),
-        ("SKIP_NONE", u(gpu_data::SKIP_NONE), true),
-        ("SKIP_TRANSPARENT", u(gpu_data::SKIP_TRANSPARENT), true),
-        ("SKIP_MAXIMUM", u(gpu_data::SKIP_MAXIMUM), true),
-        ("SKIP_MINIMUM", u(gpu_data::SKIP_MINIMUM), true),
+    let (t, f) = (In::All, In::Scene);
+    let mut out = vec![
+        ("MAX_LAYERS", u(u32::try_from(gpu_data::MAX_LAYERS).expect("MAX_LAYERS")), t),
+        ("BLEND_COMPOSITE", u(gpu_data::BLEND_COMPOSITE), t),
+        ("BLEND_MAXIMUM", u(gpu_data::BLEND_MAXIMUM), t),
+        ("BLEND_MINIMUM", u(gpu_data::BLEND_MINIMUM), t),
+        ("BLEND_AVERAGE", u(gpu_data::BLEND_AVERAGE), t),
+        ("BLEND_ADDITIVE", u(gpu_data::BLEND_ADDITIVE), t),
+        ("BLEND_ISOSURFACE", u(gpu_data::BLEND_ISOSURFACE), t),
+        ("INTERPOLATION_NEAREST", u(gpu_data::INTERPOLATION_NEAREST), t),
+        ("INTERPOLATION_LINEAR", u(gpu_data::INTERPOLATION_LINEAR), t),
+        ("INTERPOLATION_SMOOTH_LABELS", u(gpu_data::INTERPOLATION_SMOOTH_LABELS), t),
+        ("NO_LABEL_GO", u(gpu_data::NO_LABEL_GO), t),
+        ("SKIP_NONE", u(gpu_data::SKIP_NONE), t),
+        ("SKIP_TRANSPARENT", u(gpu_data::SKIP_TRANSPARENT), t),
+        ("SKIP_MAXIMUM", u(gpu_data::SKIP_MAXIMUM), t),
+        ("SKIP_MINIMUM", u(gpu_data::SKIP_MINIMUM), t),
         // The smooth label mode reads the volume's min/max grid, built with the core's block size.
-        ("BLOCK", u(u32::try_from(voxray_core::skip::BLOCK).expect("BLOCK")), true),
-        ("SCENE_DEPTH", u(gpu_data::SCENE_DEPTH), false),
-        ("SCENE_MAXIMUM", u(gpu_data::SCENE_MAXIMUM), false),
-        ("SCENE_MINIMUM", u(gpu_data::SCENE_MINIMUM), false),
-        ("SCENE_AVERAGE", u(gpu_data::SCENE_AVERAGE), false),
-        ("SCENE_ADDITIVE", u(gpu_data::SCENE_ADDITIVE), false),
-        ("OVERLAP_MIX", u(gpu_data::OVERLAP_MIX), false),
-        ("NO_MASK", u(gpu_data::NO_MASK), false),
-    ]
+        ("BLOCK", u(u32::try_from(voxray_core::skip::BLOCK).expect("BLOCK")), t),
+        ("SCENE_DEPTH", u(gpu_data::SCENE_DEPTH), f),
+        ("SCENE_MAXIMUM", u(gpu_data::SCENE_MAXIMUM), f),
+        ("SCENE_MINIMUM", u(gpu_data::SCENE_MINIMUM), f),
+        ("SCENE_AVERAGE", u(gpu_data::SCENE_AVERAGE), f),
+        ("SCENE_ADDITIVE", u(gpu_data::SCENE_ADDITIVE), f),
+        ("OVERLAP_MIX", u(gpu_data::OVERLAP_MIX), f),
+        ("NO_MASK", u(gpu_data::NO_MASK), f),
+    ];
+    out.extend([
+        ("LIGHT_DIRECTIONAL", u(gpu_path::LIGHT_DIRECTIONAL), In::Path),
+        ("LIGHT_POINT", u(gpu_path::LIGHT_POINT), In::Path),
+        ("LIGHT_AREA", u(gpu_path::LIGHT_AREA), In::Path),
+        ("MAX_PATH_LAYERS", u(u32::try_from(gpu_path::MAX_PATH_LAYERS).expect("MAX_PATH_LAYERS")), In::Path),
+        // The core's clamp of a sample's opacity before its extinction, in f32.
+        ("MAX_OPACITY", Literal::F32(voxray_core::path::medium::MAX_OPACITY as f32), In::Path),
+    ]);
+    out
 }
 
 /// WGSL constants with no host twin, and why.
-const SHADER_ONLY: [&str; 1] = [
+const SHADER_ONLY: [&str; 2] = [
     // Stands in for f32::INFINITY inside the shader; the host never writes it.
-    "BIG",
+    "BIG", // π for the phase function and the lights' solid angles (the host uses std::f64::consts::PI).
+    "PI",
 ];
 
 fn parse(name: &str, source: &str) -> Module {
@@ -250,6 +317,7 @@ fn every_shared_constant_equals_the_hosts() {
     for (name, _, source, entry) in modules() {
         let module = parse(&name, &source);
         let scene = entry == voxray_gpu::shaders::SCENE_ENTRY_POINT;
+        let path = entry == voxray_gpu::shaders::PATH_ENTRY_POINT;
         let mut seen = Vec::new();
         for (_, c) in module.constants.iter() {
             let constant = c.name.clone().unwrap_or_default();
@@ -267,8 +335,8 @@ fn every_shared_constant_equals_the_hosts() {
             assert_eq!(wgsl, *rust, "{name}: WGSL constant {constant} differs from the Rust one");
             seen.push(constant);
         }
-        for (constant, _, everywhere) in &shared {
-            if *everywhere || scene {
+        for (constant, _, wanted) in &shared {
+            if (*wanted == In::All && !path) || (*wanted == In::Scene && scene) || (*wanted == In::Path && path) {
                 assert!(seen.iter().any(|s| s == constant), "{name}: no WGSL constant {constant}");
             }
         }
