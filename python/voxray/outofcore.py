@@ -130,28 +130,13 @@ def _pixel_size(camera: Any, height: int, depth: float) -> float:
     return 2.0 * math.tan(math.radians(camera.view_angle) / 2.0) * max(depth, 0.0) / height
 
 
-def _nearest_depth(camera: Any, bounds: Sequence[float]) -> float:
-    """Depth (along the view direction) of the nearest point of the box in front of the camera:
-    where the finest detail of the image is."""
-    eye, forward, _, _ = _frame_axes(camera)
-    corners = np.array(list(itertools.product(bounds[0:2], bounds[2:4], bounds[4:6])))
-    lo, hi = np.asarray(bounds[0::2]), np.asarray(bounds[1::2])
-    if np.all(eye >= lo) and np.all(eye <= hi):
-        return 0.0
-    return float(max(((corners - eye) @ forward).min(), 0.0))
-
-
 def choose_level(ms: Any, camera: Any, width: int, height: int, *, lod_bias: float = 0.0) -> int:
     """The coarsest level whose smallest voxel spacing, at the nearest point of the volume, is at
     most ``2**lod_bias`` pixels (0 when even level 0's voxels are bigger): a positive bias trades
     quality for speed, a negative one samples finer than the pixels."""
-    bounds = _level_bounds(ms.levels[0])
-    pixel = _pixel_size(camera, height, _nearest_depth(camera, bounds)) * 2.0 ** float(lod_bias)
-    chosen = 0
-    for lv in ms.levels:
-        if min(lv.spacing) <= pixel * (1 + 1e-9):
-            chosen = lv.index
-    return chosen
+    bounds = np.asarray(_level_bounds(ms.levels[0]))
+    # The finest level's box as one block of plan_bricks' rule.
+    return int(_wanted_levels(ms, camera, height, bounds[None, 0::2], bounds[None, 1::2], lod_bias)[0])
 
 
 def _level_bounds(lv: Any) -> Tuple[float, ...]:

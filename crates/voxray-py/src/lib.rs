@@ -285,6 +285,14 @@ impl Camera {
     }
 }
 
+/// The `engine=` names of the renderers (`render_scene`, `path_pass`): the CPU, or a GPU adapter.
+pub(crate) const ENGINES: &[(&str, Option<AdapterChoice>)] = &[
+    ("cpu", None),
+    ("gpu", Some(AdapterChoice::Any)),
+    ("gpu-software", Some(AdapterChoice::Software)),
+    ("gpu-hardware", Some(AdapterChoice::Hardware)),
+];
+
 fn parse_enum<T: Copy>(py: Python<'_>, field: &str, value: &str, options: &[(&str, T)]) -> PyResult<T> {
     options.iter().find(|(name, _)| *name == value).map(|(_, v)| *v).ok_or_else(|| {
         let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
@@ -603,17 +611,7 @@ fn render_scene<'py>(
     lights: Vec<light::LightTuple<'py>>,
 ) -> PyResult<(Bound<'py, PyArray3<f32>>, String)> {
     let err = |e| to_py_err(py, e);
-    let adapter = parse_enum(
-        py,
-        "engine",
-        engine,
-        &[
-            ("cpu", None),
-            ("gpu", Some(AdapterChoice::Any)),
-            ("gpu-software", Some(AdapterChoice::Software)),
-            ("gpu-hardware", Some(AdapterChoice::Hardware)),
-        ],
-    )?;
+    let adapter = parse_enum(py, "engine", engine, ENGINES)?;
     let settings = RenderSettings {
         width,
         height,

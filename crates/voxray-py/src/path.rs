@@ -16,7 +16,7 @@ use voxray_gpu::AdapterChoice;
 use crate::gpu::{gpu_name, with_gpu, GpuMissing};
 use crate::{
     borrow_voxels, core_layers, no_panic, parse_enum, planes, run_interruptible, to_py_err, Camera, CancelToken, Layer,
-    NoAdapterError,
+    NoAdapterError, ENGINES,
 };
 
 fn tone_curve(py: Python<'_>, name: &str) -> PyResult<ToneMap> {
@@ -86,17 +86,7 @@ pub(crate) fn path_pass<'py>(
     cancel: Option<PyRef<'py, CancelToken>>,
 ) -> PyResult<(Bound<'py, PyArray3<f64>>, String)> {
     let err = |e| to_py_err(py, e);
-    let adapter = parse_enum(
-        py,
-        "engine",
-        engine,
-        &[
-            ("cpu", None),
-            ("gpu", Some(AdapterChoice::Any)),
-            ("gpu-software", Some(AdapterChoice::Software)),
-            ("gpu-hardware", Some(AdapterChoice::Hardware)),
-        ],
-    )?;
+    let adapter = parse_enum(py, "engine", engine, ENGINES)?;
     let path = PathSettings {
         spp,
         seed,

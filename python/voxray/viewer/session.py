@@ -548,18 +548,13 @@ class ViewerSession:
         one), its bricks read by the workers themselves. The scene's layers must be multiscale
         stores on one grid, without masks, transforms or per-layer clip planes (what a
         distributed render draws)."""
-        from .._engine import scene_bounds
-        from ..camera import Camera
+        from .._engine import frame_camera
         from ..distributed import Chunked, render_on_cluster
         from ..outofcore import choose_level
 
         width, height = size
-        view = dict(scene.view)
-        parallel = view.pop("parallel")
-        if scene.camera is None:
-            camera = Camera.looking_at(scene_bounds(scene.layers), aspect=width / height, parallel=parallel, **view)
-        else:
-            camera = scene.camera.copy().orbit(**view)
+        # The camera Scene.render would draw with (anatomical default view included).
+        camera = frame_camera(scene.layers, scene.camera, (width, height), **scene.view)
         layers, levels = [], []
         for n, layer in enumerate(scene.layers):
             source = layer._frame_source
