@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -18,3 +19,28 @@ def shared_data() -> Path:
     if not DATA.is_dir():
         pytest.skip(f"voxray test data not found at {DATA} (set VOXRAY_DATA to its folder)")
     return DATA
+
+
+#: Debian's Chromium, which the viewer's page tests drive through Playwright.
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """One headless Chromium for every page test of the run (test_viewer*.py)."""
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        if os.environ.get("CI"):
+            raise
+        pytest.skip("playwright is not installed (pip install playwright)")
+    if CHROMIUM is None:
+        if os.environ.get("CI"):
+            raise AssertionError("Debian's chromium is missing: scripts/system-deps.sh installs it")
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-dev-shm-usage"])
+        try:
+            yield b
+        finally:
+            b.close()

@@ -33,7 +33,6 @@ from voxray.viewer.session import Superseded
 
 ROOT = Path(__file__).resolve().parents[1]
 STATIC = ROOT / "python" / "voxray" / "viewer" / "static"
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 SKELETON = (245, 222, 179)  # label 13 of the frog's colorfile.txt
 
 
@@ -358,26 +357,6 @@ def test_widget_renders_through_its_messages(shared_data, tmp_path):
 
 
 # --- the page in headless Chromium ----------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def browser():
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        if os.environ.get("CI"):
-            raise
-        pytest.skip("playwright is not installed (pip install playwright)")
-    if CHROMIUM is None:
-        if os.environ.get("CI"):
-            raise AssertionError("Debian's chromium is missing: scripts/system-deps.sh installs it")
-        pytest.skip("chromium is not installed (apt-get install chromium)")
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-dev-shm-usage"])
-        try:
-            yield b
-        finally:
-            b.close()
 
 
 def _frame(page, where: str = ".vx-main .vx-frame") -> np.ndarray:

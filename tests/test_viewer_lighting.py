@@ -12,8 +12,6 @@ import base64
 import http.client
 import io
 import json
-import os
-import shutil
 import time
 
 import numpy as np
@@ -24,7 +22,6 @@ import voxray
 from voxray.viewer import Forbidden, ViewerServer, ViewerSession
 from voxray.viewer import session as viewer_session
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 SUN = {"kind": "directional", "direction": [1.0, 1.0, -1.0], "intensity": 2.0}
 
 
@@ -143,26 +140,6 @@ def test_server_streams_refined_frames_and_refuses_light_images_it_was_not_given
 
 
 # --- the page in headless Chromium ----------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def browser():
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        if os.environ.get("CI"):
-            raise
-        pytest.skip("playwright is not installed (pip install playwright)")
-    if CHROMIUM is None:
-        if os.environ.get("CI"):
-            raise AssertionError("Debian's chromium is missing: scripts/system-deps.sh installs it")
-        pytest.skip("chromium is not installed (apt-get install chromium)")
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-dev-shm-usage"])
-        try:
-            yield b
-        finally:
-            b.close()
 
 
 def test_page_lighting_selector_and_progressive_path_tracing(browser):
