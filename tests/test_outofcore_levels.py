@@ -94,3 +94,37 @@ def test_a_level_too_large_for_one_array_is_held_as_the_window_of_its_bricks(lon
         # The rays enter these windows where they entered the whole level (the same sample grid).
         assert np.array_equal(np.asarray(img), np.asarray(whole))
         monkeypatch.undo()
+
+
+def test_each_level_reads_the_bricks_its_leaves_meet(long_store):
+    """plan_bricks (one vectorised pass per level) against the definition, leaf by leaf: a brick
+    of the leaf's level is read when its box grown by the apron meets the leaf's block (in the
+    level's voxel indices) and the frustum."""
+    from voxray.outofcore import APRON, visible_bricks
+
+    path, _ = long_store
+    ms = voxray.open(path)
+    cam = voxray.Camera(position=(40.0, 30.0, -20.0), focal_point=(15.5, 15.5, 128.0), view_up=(0, 1, 0))
+    plan = plan_bricks(ms, cam, 32, 32)
+    assert len(plan.levels) >= 2
+    fine = ms.levels[0]
+    for level, frame in plan.plans.items():
+        lv = ms.levels[level]
+        in_view = set(visible_bricks(lv, cam, 32, 32))
+        expected = set()
+        for block, leaf_level in plan.leaves:
+            if leaf_level != level:
+                continue
+            # The block's extent in world units (x, y, z), from its first voxel's lower face to
+            # its last voxel's upper face, in the level's voxel indices, grown by the apron.
+            first = [fine.origin[a] + (block[4 - 2 * a] * fine.chunks[2 - a] - 0.5) * fine.spacing[a] for a in range(3)]
+            end = [fine.origin[a] + (min(block[5 - 2 * a] * fine.chunks[2 - a], fine.shape[2 - a]) - 0.5) * fine.spacing[a]
+                   for a in range(3)]
+            lo = [np.floor((first[a] - lv.origin[a]) / lv.spacing[a]) - APRON for a in range(3)]
+            hi = [np.ceil((end[a] - lv.origin[a]) / lv.spacing[a]) + APRON for a in range(3)]
+            for brick in in_view:  # (z, y, x)
+                meets = all(brick[2 - a] * lv.chunks[2 - a] <= hi[a] and (brick[2 - a] + 1) * lv.chunks[2 - a] - 1 >= lo[a]
+                            for a in range(3))
+                if meets:
+                    expected.add(brick)
+        assert frame.bricks == sorted(expected), level

@@ -230,7 +230,11 @@ def _wanted_levels(ms: Any, camera: Any, height: int, lo: np.ndarray, hi: np.nda
     else:
         depth = np.maximum((_box_corners(lo, hi) - eye) @ forward, 0.0).min(axis=1)
         depth[np.all((eye >= lo) & (eye <= hi), axis=1)] = 0.0
-    pixel = np.array([_pixel_size(camera, height, float(d)) for d in depth]) * 2.0 ** float(lod_bias)
+    if camera.parallel_projection:
+        pixel = np.full(len(lo), _pixel_size(camera, height, 0.0))
+    else:  # _pixel_size for every depth at once
+        pixel = 2.0 * math.tan(math.radians(camera.view_angle) / 2.0) * np.maximum(depth, 0.0) / height
+    pixel = pixel * 2.0 ** float(lod_bias)
     wanted = np.zeros(len(lo), dtype=np.int64)
     for lv in ms.levels:
         wanted[min(lv.spacing) <= pixel * (1 + 1e-9)] = lv.index
@@ -278,43 +282,76 @@ def plan_bricks(ms: Any, camera: Any, width: int, height: int, *, lod_bias: floa
     return _brick_plan(ms, leaves, (camera, width, height))
 
 
-def _leaf_bricks(ms: Any, block: np.ndarray, level: int, view: Tuple[Any, int, int]) -> List[Brick]:
-    """The bricks of ``level`` that drawing the level-0 block ``block`` in ``view`` (camera,
-    width, height) reads: those whose box, grown by the level's :data:`APRON`, meets both the
-    block's box (a sample in the block reads voxels within the apron of it) and the frustum (as
-    :func:`visible_bricks` asks)."""
+def _leaves_bricks(ms: Any, blocks: np.ndarray, level: int, view: Tuple[Any, int, int]) -> Tuple[np.ndarray, np.ndarray]:
+    """The bricks of ``level`` that drawing each level-0 block of ``blocks`` (leaves, 6) in
+    ``view`` (camera, width, height) reads: those whose box, grown by the level's :data:`APRON`,
+    meets both the block's box (a sample in the block reads voxels within the apron of it) and
+    the frustum (as :func:`visible_bricks` asks).
+
+    Returns ``(leaf, bricks)``: for each (leaf, brick) pair the leaf's row in ``blocks`` and the
+    brick (z, y, x), so that one call serves every leaf of a level (the octree has ~10^4 leaves in
+    a close view; a call per leaf cost most of the plan)."""
     fine, lv = ms.levels[0], ms.levels[level]
+    blocks = np.asarray(blocks, dtype=np.int64).reshape(-1, 6)
     origin0, spacing0 = np.asarray(fine.origin), np.asarray(fine.spacing)
     chunks0, last0 = np.asarray(fine.chunks)[::-1], np.asarray(fine.shape)[::-1] - 1
-    first = origin0 + (block[[4, 2, 0]] * chunks0 - 0.5) * spacing0
-    end = origin0 + (np.minimum(block[[5, 3, 1]] * chunks0, last0 + 1) - 0.5) * spacing0
+    first = origin0 + (blocks[:, [4, 2, 0]] * chunks0 - 0.5) * spacing0  # world x, y, z
+    end = origin0 + (np.minimum(blocks[:, [5, 3, 1]] * chunks0, last0 + 1) - 0.5) * spacing0
     i0 = np.floor((first - np.asarray(lv.origin)) / np.asarray(lv.spacing)) - APRON
     i1 = np.ceil((end - np.asarray(lv.origin)) / np.asarray(lv.spacing)) + APRON
     shape_xyz, chunks_xyz = np.asarray(lv.shape)[::-1], np.asarray(lv.chunks)[::-1]
-    b0 = (np.clip(i0, 0, shape_xyz - 1) // chunks_xyz).astype(int)
-    b1 = (np.clip(i1, 0, shape_xyz - 1) // chunks_xyz).astype(int)
-    bricks = [(z, y, x) for z in range(b0[2], b1[2] + 1) for y in range(b0[1], b1[1] + 1) for x in range(b0[0], b1[0] + 1)]
-    starts = np.array(bricks, dtype=np.int64).reshape(-1, 3) * np.asarray(lv.chunks)  # z, y, x
+    b0 = (np.clip(i0, 0, shape_xyz - 1) // chunks_xyz).astype(np.int64)[:, ::-1]  # z, y, x
+    b1 = (np.clip(i1, 0, shape_xyz - 1) // chunks_xyz).astype(np.int64)[:, ::-1]
+    # Every leaf's brick range, enumerated by offsets within the largest range (ranges are a few
+    # bricks wide: a leaf is no larger than a brick of its level, plus the apron).
+    widths = b1 - b0 + 1
+    offsets = np.stack(np.meshgrid(*(np.arange(w) for w in widths.max(axis=0, initial=1)), indexing="ij"),
+                       axis=-1).reshape(-1, 3)
+    inside_range = np.all(offsets[None, :, :] < widths[:, None, :], axis=2)  # (leaves, offsets)
+    leaf, which = np.nonzero(inside_range)
+    bricks = b0[leaf] + offsets[which]
+    # The frustum test depends on the brick only: once per distinct brick.
+    unique, back = _unique_bricks(lv, bricks)
+    starts = unique * np.asarray(lv.chunks)  # z, y, x
     ends = np.minimum(starts + np.asarray(lv.chunks), np.asarray(lv.shape)) - 1
     spacing, origin = np.asarray(lv.spacing), np.asarray(lv.origin)
     lo = np.maximum(starts[:, ::-1] - APRON, 0) * spacing + origin
     hi = np.minimum(ends[:, ::-1] + APRON, shape_xyz - 1) * spacing + origin
     inside = _in_frustum(_box_corners(lo, hi), *view)
-    return [b for b, keep in zip(bricks, inside) if keep]
+    keep = inside[np.asarray(back).reshape(-1)]
+    return leaf[keep], bricks[keep]
+
+
+def _unique_bricks(lv: Any, bricks: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """The distinct bricks (z, y, x) of ``bricks`` in lexicographic order, and each row's index
+    into them (``np.unique(axis=0)``'s result, through one integer key per brick: the row sort
+    of ``axis=0`` is several times slower)."""
+    counts = np.array([-(-n // c) for n, c in zip(lv.shape, lv.chunks)], dtype=np.int64)
+    bricks = np.asarray(bricks, dtype=np.int64).reshape(-1, 3)
+    keys, back = np.unique(np.ravel_multi_index(bricks.T, counts), return_inverse=True)
+    return np.stack(np.unravel_index(keys, counts), axis=1).astype(np.int64), np.asarray(back).reshape(-1)
+
+
+def _leaf_bricks(ms: Any, block: np.ndarray, level: int, view: Tuple[Any, int, int]) -> List[Brick]:
+    """The bricks of ``level`` that drawing the one level-0 block ``block`` reads
+    (:func:`_leaves_bricks` for one leaf)."""
+    _, bricks = _leaves_bricks(ms, np.asarray(block)[None], level, view)
+    return [tuple(int(i) for i in b) for b in bricks]
 
 
 def _brick_plan(ms: Any, leaves: Sequence[Tuple[np.ndarray, int]], view: Tuple[Any, int, int]) -> BrickPlan:
     """The plan of octree leaves (a level-0 block and the level drawing it) in ``view``."""
     fine = ms.levels[0]
     owner = np.zeros(tuple(-(-n // c) for n, c in zip(fine.shape, fine.chunks)), dtype=np.uint8)
-    needed: Dict[int, set] = {}
+    by_level: Dict[int, List[np.ndarray]] = {}
     for block, level in leaves:
         owner[block[0]:block[1], block[2]:block[3], block[4]:block[5]] = level + 1
-        needed.setdefault(level, set()).update(_leaf_bricks(ms, block, level, view))
+        by_level.setdefault(int(level), []).append(block)
     plans = {}
-    for level, bricks in needed.items():
+    for level, blocks in by_level.items():
         lv = ms.levels[level]
-        ordered = sorted(bricks)
+        _, bricks = _leaves_bricks(ms, np.array(blocks), level, view)
+        ordered = [tuple(int(i) for i in b) for b in _unique_bricks(lv, bricks)[0]]  # sorted, distinct
         plans[level] = FramePlan(level=level, bricks=ordered, nbytes=sum(_brick_bytes(lv, b) for b in ordered))
     return BrickPlan(plans=plans, owner=owner, leaves=list(leaves), view=view)
 
@@ -329,12 +366,22 @@ def resident_plan(ms: Any, plan: BrickPlan, resident: Any) -> Tuple[BrickPlan, i
     if not missing:
         return plan, 0
     coarsest = len(ms.levels) - 1
-    leaves = []
-    for block, level in plan.leaves:
-        for candidate in range(level, coarsest + 1):
-            if candidate == coarsest or all(resident(candidate, b) for b in _leaf_bricks(ms, block, candidate, plan.view)):
-                leaves.append((block, candidate))
-                break
+    chosen = np.full(len(plan.leaves), -1, dtype=np.int64)
+    wanted = np.array([level for _, level in plan.leaves], dtype=np.int64)
+    blocks = np.array([block for block, _ in plan.leaves], dtype=np.int64).reshape(-1, 6)
+    for candidate in range(int(wanted.min(initial=coarsest)), coarsest + 1):
+        open_ = np.nonzero((chosen < 0) & (wanted <= candidate))[0]
+        if not len(open_):
+            continue
+        if candidate == coarsest:
+            chosen[open_] = candidate
+            break
+        leaf, bricks = _leaves_bricks(ms, blocks[open_], candidate, plan.view)
+        unique, back = _unique_bricks(ms.levels[candidate], bricks)
+        absent = np.array([not resident(candidate, tuple(int(i) for i in b)) for b in unique], dtype=bool)
+        lacking = np.bincount(leaf[absent[np.asarray(back).reshape(-1)]], minlength=len(open_)) > 0
+        chosen[open_[~lacking]] = candidate
+    leaves = [(block, int(level)) for (block, _), level in zip(plan.leaves, chosen)]
     return _brick_plan(ms, leaves, plan.view), missing
 
 
