@@ -7,6 +7,7 @@ Usage (from the repository root)::
     .venv/bin/python bench/ooc.py --sides 512 2048 --images 1024
     .venv/bin/python bench/ooc.py --one 16384 1024      # one configuration (what each row runs)
     .venv/bin/python bench/ooc.py --first-only          # only the first image of each row
+    .venv/bin/python bench/ooc.py --dolly 1 3 6         # mixed-level frames, closer and closer
 
 The source is procedural: one Dask array per level built with ``map_blocks``, each chunk computed
 on demand from an analytic phantom (a shell and a ball, empty around them) evaluated at that
@@ -140,6 +141,33 @@ def one(n0: int, side: int, memory_limit: str, first_only: bool = False) -> dict
                 peak_rss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
 
 
+def one_dolly(n0: int, side: int, dolly: float, memory_limit: str) -> dict:
+    """A frame of the camera ``dolly`` times closer than the reset one: the near bricks want fine
+    levels, the far ones coarse, so the frame mixes levels (outofcore.plan_bricks)."""
+    import voxray
+    from voxray import outofcore
+
+    ms = pyramid(n0, memory_limit)
+    cam = voxray.Camera.looking_at(outofcore._level_bounds(ms.levels[0]), elevation=25, azimuth=30, dolly=dolly)
+    t = time.perf_counter()
+    plan = outofcore.plan_bricks(ms, cam, side, side)
+    plan_s = time.perf_counter() - t
+    kw = dict(size=(side, side), cmap="bone", range=(0, 255), camera=cam)
+    t = time.perf_counter()
+    img = voxray.render(ms, **kw)
+    frame_s = time.perf_counter() - t
+    first = dict(ms.last_frame)
+    t = time.perf_counter()
+    voxray.render(ms, **dict(kw, camera=cam.copy().orbit(azimuth=5)))
+    second_s = time.perf_counter() - t
+    second = dict(ms.last_frame)
+    assert np.asarray(img)[..., 3].any()
+    return dict(side=n0, image=side, dolly=dolly, leaves=len(plan.leaves), wanted_gib=plan.nbytes / 2**30,
+                plan_s=plan_s, levels=first["levels_drawn"], read1=first["bricks_read"], skipped1=first["bricks_skipped"],
+                frame_s=frame_s, read2=second["bricks_read"], second_s=second_s,
+                peak_rss_mib=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sides", nargs="*", type=int, default=[512, 2048, 8192, 16384])
@@ -147,7 +175,29 @@ def main() -> None:
     parser.add_argument("--memory-limit", default="2GiB")
     parser.add_argument("--one", nargs=2, type=int, metavar=("SIDE", "IMAGE"))
     parser.add_argument("--first-only", action="store_true", help="only the first image (open + coarsest level)")
+    parser.add_argument("--dolly", nargs="*", type=float,
+                        help="mixed-level frames of the largest side at 1024^2, the camera this much closer")
+    parser.add_argument("--one-dolly", nargs=3, type=float, metavar=("SIDE", "IMAGE", "DOLLY"))
     args = parser.parse_args()
+    if args.one_dolly:
+        n, side, d = args.one_dolly
+        print(json.dumps(one_dolly(int(n), int(side), d, args.memory_limit)))
+        return
+    if args.dolly:
+        n = args.sides[-1]
+        print(f"{n}^3 at 1024^2, memory_limit {args.memory_limit}, chunks {CHUNK}^3, azimuth 30, elevation 25, "
+              "then dolly (second frame: 5 degrees further)")
+        print(f"{'dolly':>5} {'leaves':>6} {'wanted':>9} {'plan s':>6} {'levels drawn (bricks)':>34} {'read':>5} "
+              f"{'unread':>6} {'frame s':>7} {'read 2nd':>8} {'2nd s':>6} {'peak RSS':>9}")
+        for d in args.dolly:
+            out = subprocess.run([sys.executable, __file__, "--one-dolly", str(n), "1024", str(d),
+                                  "--memory-limit", args.memory_limit], capture_output=True, text=True, check=True)
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            levels = " ".join(f"L{k}:{v}" for k, v in r["levels"].items())
+            print(f"{r['dolly']:>5g} {r['leaves']:>6} {r['wanted_gib']:>5.1f} GiB {r['plan_s']:>6.2f} {levels:>34} "
+                  f"{r['read1']:>5} {r['skipped1']:>6} {r['frame_s']:>7.2f} {r['read2']:>8} {r['second_s']:>6.2f} "
+                  f"{r['peak_rss_mib']:>6.0f} MiB", flush=True)
+        return
     if args.one:
         print(json.dumps(one(args.one[0], args.one[1], args.memory_limit, args.first_only)))
         return
