@@ -64,18 +64,18 @@ WHEEL_DIR := $(abspath target/wheels)
 wheel: install ## the wheel (maturin build --release) into target/wheels/
 	$(VENV)/bin/maturin build --release --quiet -o $(WHEEL_DIR)
 
-# The VTK comparisons run in a process of their own: after the rest of the suite in one process,
-# VTK's offscreen (EGL/llvmpipe) renders came out wrong from test_vs_vtk's sixth test on (46
-# failures; each file alone, and each half of the suite before it, passes). Not understood yet:
-# see the session-17 note; until then the two files get a fresh process.
-VTK_TESTS := tests/test_vs_vtk.py tests/test_vtk_reference_selfcheck.py
-PYTEST_REST := tests --doctest-modules python/voxray $(addprefix --ignore=,$(VTK_TESTS))
+# napari's tests run in a process of their own: its viewer makes a Qt OpenGL (GLX) context, and
+# VTK's offscreen (EGL/llvmpipe) renders in the same process afterwards came out several times
+# too bright (46 comparisons failed after the rest of the suite). tests/vtk_reference.py refuses
+# to render after such a context, naming the cause.
+NAPARI_TESTS := tests/test_napari.py
+PYTEST_REST := tests --doctest-modules python/voxray $(addprefix --ignore=,$(NAPARI_TESTS))
 
 test: install wheel ## install, then run every Rust and Python test
 	cargo test --workspace --release --exclude voxray-gpu
 	$(GPU_TEST_ENV) cargo test -p voxray-gpu --release -- --test-threads=1
 	$(GPU_TEST_ENV) VOXRAY_WHEEL_DIR=$(WHEEL_DIR) $(PY) -m pytest $(PYTEST_REST)
-	$(GPU_TEST_ENV) $(PY) -m pytest $(VTK_TESTS)
+	$(GPU_TEST_ENV) $(PY) -m pytest $(NAPARI_TESTS)
 
 test-rust: ## Rust tests only
 	cargo test --workspace --release --exclude voxray-gpu
@@ -83,7 +83,7 @@ test-rust: ## Rust tests only
 
 test-python: install wheel ## Python tests only
 	$(GPU_TEST_ENV) VOXRAY_WHEEL_DIR=$(WHEEL_DIR) $(PY) -m pytest $(PYTEST_REST)
-	$(GPU_TEST_ENV) $(PY) -m pytest $(VTK_TESTS)
+	$(GPU_TEST_ENV) $(PY) -m pytest $(NAPARI_TESTS)
 
 bench: install ## CPU benchmark against VTK (prints ms/frame and ratios)
 	$(PIP) install --quiet nilearn

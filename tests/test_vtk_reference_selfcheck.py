@@ -277,3 +277,21 @@ def test_many_calls_in_one_process():
             np.testing.assert_array_equal(out["image"], ref)
     fds1 = len(os.listdir("/proc/self/fd")) if os.path.isdir("/proc/self/fd") else 0
     assert fds1 - fds0 < 10
+
+
+def test_no_vtk_render_after_a_qt_gl_context(monkeypatch):
+    """After napari's viewer ran in this process (a QApplication, vispy's OpenGL context), VTK's
+    EGL renders come out wrong: the harness refuses, naming the cause, instead of failing every
+    comparison."""
+    import sys
+    import types
+
+    class App:
+        @staticmethod
+        def instance():
+            return object()
+
+    monkeypatch.setitem(sys.modules, "PyQt5.QtWidgets", types.SimpleNamespace(QApplication=App))
+    with pytest.raises(RuntimeError, match="Qt application.*separate pytest processes"):
+        vtk_render(np.full((4, 4, 4), 100, np.uint8), color_points=[(0, 1, 1, 1), (255, 1, 1, 1)],
+                   opacity_points=[(0, 1.0), (255, 1.0)], size=(8, 8))

@@ -133,8 +133,23 @@ def _vtk():
     )
 
 
+def _refuse_after_qt_gl() -> None:
+    """VTK's offscreen (EGL) renders come out wrong in a process where napari's viewer ran first
+    (its Qt application and vispy's OpenGL context): the same scene's VTK image is several times
+    too bright, so every comparison after it fails for a reason that is not voxray's. The suite
+    runs tests/test_napari.py in a process of its own (Makefile); this says so where the two are
+    mixed by hand, instead of a wall of image differences. (napari's pytest plugin imports vispy
+    and PyQt5 in every pytest process; only a QApplication means a viewer ran.)"""
+    widgets = sys.modules.get("PyQt5.QtWidgets")
+    if widgets is not None and widgets.QApplication.instance() is not None:
+        raise RuntimeError("a Qt application (napari's viewer, with its OpenGL context) runs in this process: "
+                           "VTK's offscreen renders are not trustworthy after it; run the VTK comparisons and "
+                           "tests/test_napari.py in separate pytest processes (as `make test` does)")
+
+
 def _make_window(class_name: str):
     """Create an offscreen render window of the named class."""
+    _refuse_after_qt_gl()
     v = _vtk()
     if class_name == "vtkRenderWindow":
         rw = v["vtkRenderWindow"]()  # object factory: X11/EGL/OSMesa as VTK decides
