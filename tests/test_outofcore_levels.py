@@ -128,3 +128,62 @@ def test_each_level_reads_the_bricks_its_leaves_meet(long_store):
                 if meets:
                     expected.add(brick)
         assert frame.bricks == sorted(expected), level
+
+
+def test_the_budget_counts_the_pages_a_frames_bricks_touch():
+    """A level's frame array is z-y-x across its whole width, so a brick written into it touches
+    the pages of its rows across that width (and the bricks beside it along x share them): the
+    plan counts those bytes, not the bricks' own, against memory_limit."""
+    from types import SimpleNamespace
+
+    from voxray.outofcore import _held_bytes
+
+    lv = SimpleNamespace(shape=(64, 64, 64), chunks=(16, 16, 16), dtype=np.dtype(np.uint16), nbytes=64**3 * 2)
+    row_slab = 16 * 16 * 64 * 2  # one (z, y) row of bricks across the width
+    assert _held_bytes(lv, [(0, 0, 0)]) == row_slab
+    assert _held_bytes(lv, [(0, 0, 0), (0, 0, 3)]) == row_slab  # side by side along x: the same pages
+    assert _held_bytes(lv, [(0, 0, 0), (0, 1, 0), (2, 1, 1)]) == 3 * row_slab
+    every = [(z, y, x) for z in range(4) for y in range(4) for x in range(4)]
+    assert _held_bytes(lv, every) == 64**3 * 2  # at most the array
+
+
+
+def test_a_new_frame_is_built_after_the_last_ones_arrays_are_dropped(long_store, monkeypatch):
+    """Two frames' arrays never coexist: when the view moves, every last-frame array that is not
+    reused as it is gets dropped (its kept bricks copied out, the others cached) before any new one is made;
+    the new frame equals a fresh render bit for bit."""
+    import types
+    import weakref
+
+    from voxray import outofcore
+
+    path, _ = long_store
+    ms = voxray.open(path)
+    cam = voxray.Camera(**CAMERA)
+    voxray.render(ms, camera=cam, size=(32, 32), **FAINT)
+    def root(a):  # the array that owns the memory (stored_array may be a view of it)
+        while isinstance(a.base, np.ndarray):
+            a = a.base
+        return a
+
+    old = [weakref.ref(root(v[2].stored_array)) for v in ms._frames._frames.values()]
+    assert all(r() is not None for r in old)
+    assert len(old) >= 2
+    alive_at_alloc = []
+
+    def zeros(*args, **kwargs):
+        import sys
+
+        if sys._getframe(1).f_code.co_name == "_volume":  # a frame's array (not the plan's grids)
+            alive_at_alloc.append({id(r()) for r in old if r() is not None})
+        return np.zeros(*args, **kwargs)
+
+    monkeypatch.setattr(outofcore, "np", types.SimpleNamespace(**{**vars(np), "zeros": zeros}))
+    moved = voxray.Camera(position=(18.0, 12.0, -24.0), focal_point=(15.5, 15.5, 128.0), view_up=(0, 1, 0))
+    img = voxray.render(ms, camera=moved, size=(32, 32), **FAINT)
+    monkeypatch.undo()
+    # Alive while a new array is made: only the old arrays the new frame reuses as they are.
+    reused = {id(root(v[2].stored_array)) for v in ms._frames._frames.values()}
+    assert alive_at_alloc and all(alive <= reused for alive in alive_at_alloc), (alive_at_alloc, reused)
+    fresh = voxray.render(voxray.open(path), camera=moved, size=(32, 32), **FAINT)
+    assert np.array_equal(np.asarray(img), np.asarray(fresh))

@@ -453,6 +453,8 @@ class Multiscale:
             owner = Volume(owner_grid, spacing=tuple(chunks_xyz * spacing),
                            origin=tuple(np.asarray(fine.origin) + (chunks_xyz - 1) / 2 * spacing), name=f"{self.name}:levels")
             owner_layer = Layer(owner, cmap="gray", range=(0, 255), visible=False, name=f"{self.name}:levels")
+        # Every last-frame array not reused is dropped before the new ones are made.
+        self._frames.release(per_level, channels)
         for level, plan in sorted(per_level.items()):
             level_drawing = drawing
             if drawing.get("crop") is not None:
@@ -475,7 +477,8 @@ class Multiscale:
             level=finest, bricks=sum(len(p.bricks) for p in per_level.values()),
             bricks_total=math.prod(-(-n // c) for n, c in zip(lv.shape, lv.chunks)),
             bricks_read=self._frames.last_reads, bricks_skipped=self._frames.last_skipped,
-            bytes_in_view=sum(p.nbytes for p in per_level.values()) * len(channels), cache_bytes=self._frames.cache.nbytes,
+            bytes_in_view=sum(p.nbytes for p in per_level.values()) * len(channels),
+            bytes_held=sum(p.held_bytes for p in per_level.values()) * len(channels), cache_bytes=self._frames.cache.nbytes,
             levels_drawn={level: len(p.bricks) for level, p in sorted(per_level.items())}, missing=self._missing)
         # The frames of levels not drawn are dropped: a level change keeps only the cache.
         self._frames.keep_levels(set(per_level))
@@ -497,10 +500,10 @@ class Multiscale:
             bias = self.lod_bias
             for _ in range(4):  # coarser until the bricks in view fit
                 plan = plan_bricks(self, camera, width, height, lod_bias=bias)
-                if plan.nbytes * nchannels <= budget:
+                if plan.held_bytes * nchannels <= budget:
                     break
                 bias += 1.0
-            fits = plan.nbytes * nchannels <= budget
+            fits = plan.held_bytes * nchannels <= budget
             if full_plan and fits:
                 return plan.plans, plan.owner
             if progressive and fits and self._frames is not None:
@@ -545,6 +548,8 @@ class Multiscale:
         if self._frames is None:
             self._frames = FrameVolumes(self)
         read = 0
+        # Every last-frame array not reused is dropped before the new ones are made.
+        self._frames.release(per_level, channels)
         for level, plan in sorted(per_level.items()):
             level_drawing = drawing
             if drawing.get("crop") is not None:

@@ -219,6 +219,10 @@ class BrickPlan:
     def nbytes(self) -> int:
         return sum(p.nbytes for p in self.plans.values())
 
+    @property
+    def held_bytes(self) -> int:
+        return sum(p.held_bytes for p in self.plans.values())
+
 
 def _wanted_levels(ms: Any, camera: Any, height: int, lo: np.ndarray, hi: np.ndarray, lod_bias: float) -> np.ndarray:
     """Per world box (x, y, z corners ``lo``, ``hi``): the coarsest level whose smallest voxel
@@ -352,7 +356,8 @@ def _brick_plan(ms: Any, leaves: Sequence[Tuple[np.ndarray, int]], view: Tuple[A
         lv = ms.levels[level]
         _, bricks = _leaves_bricks(ms, np.array(blocks), level, view)
         ordered = [tuple(int(i) for i in b) for b in _unique_bricks(lv, bricks)[0]]  # sorted, distinct
-        plans[level] = FramePlan(level=level, bricks=ordered, nbytes=sum(_brick_bytes(lv, b) for b in ordered))
+        plans[level] = FramePlan(level=level, bricks=ordered, nbytes=sum(_brick_bytes(lv, b) for b in ordered),
+                                 held_bytes=_held_bytes(lv, ordered))
     return BrickPlan(plans=plans, owner=owner, leaves=list(leaves), view=view)
 
 
@@ -429,6 +434,9 @@ class FramePlan:
     level: int
     bricks: List[Brick]
     nbytes: int  # of the bricks in view, per channel
+    #: The memory the frame's array of the level holds for them, per channel
+    #: (:func:`_held_bytes`; at least ``nbytes``): what the budget counts.
+    held_bytes: int = 0
 
 
 def plan_frame(ms: Any, camera: Any, width: int, height: int, *, level: Optional[int] = None,
@@ -442,16 +450,18 @@ def plan_frame(ms: Any, camera: Any, width: int, height: int, *, level: Optional
         lv = ms.levels[chosen]
         bricks = visible_bricks(lv, camera, width, height)
         nbytes = sum(_brick_bytes(lv, b) for b in bricks)
-        if nbytes * channels <= budget or (pinned is None and chosen == len(ms.levels) - 1):
+        held = _held_bytes(lv, bricks)
+        if held * channels <= budget or (pinned is None and chosen == len(ms.levels) - 1):
             break
         if pinned is not None:
-            raise VoxrayError(f"{ms.source}: level {chosen} needs {nbytes * channels} bytes of bricks in view, more than "
-                              f"half of memory_limit={ms.memory_limit} bytes; pick a coarser level or raise memory_limit")
+            raise VoxrayError(f"{ms.source}: level {chosen} needs {held * channels} bytes of memory for its bricks in view, "
+                              f"more than half of memory_limit={ms.memory_limit} bytes; pick a coarser level or raise "
+                              "memory_limit")
         chosen += 1
-    if nbytes * channels > budget:
-        raise VoxrayError(f"{ms.source}: even level {chosen} needs {nbytes * channels} bytes of bricks in view, more "
-                          f"than half of memory_limit={ms.memory_limit} bytes; raise memory_limit")
-    return FramePlan(level=chosen, bricks=bricks, nbytes=nbytes)
+    if held * channels > budget:
+        raise VoxrayError(f"{ms.source}: even level {chosen} needs {held * channels} bytes of memory for its bricks in "
+                          f"view, more than half of memory_limit={ms.memory_limit} bytes; raise memory_limit")
+    return FramePlan(level=chosen, bricks=bricks, nbytes=nbytes, held_bytes=held)
 
 
 def _neighbourhood_ranges(ranges: np.ndarray) -> np.ndarray:
@@ -544,6 +554,25 @@ def _full_level_limit() -> int:
 FULL_LEVEL_BYTES = _full_level_limit()
 
 
+def _held_bytes(lv: Any, bricks: Sequence[Brick]) -> int:
+    """The memory a frame's array of level ``lv`` (:func:`_window`) holds once ``bricks`` are
+    written into it. The array is z-y-x in the window's full width, so a brick's rows are
+    strided: writing it touches every page of its rows across the whole width, and the bricks
+    side by side along x share those pages. Counted as the distinct (z, y) brick rows times the
+    bytes of their slab across the window, at most the window's size."""
+    if not len(bricks):
+        return 0
+    first, shape = _window(lv, bricks)
+    b = np.asarray(bricks, dtype=np.int64).reshape(-1, 3)
+    chunks, full = np.asarray(lv.chunks), np.asarray(lv.shape)
+    rows = np.unique(b[:, :2], axis=0)
+    dz = np.minimum((rows[:, 0] + 1) * chunks[0], full[0]) - rows[:, 0] * chunks[0]
+    dy = np.minimum((rows[:, 1] + 1) * chunks[1], full[1]) - rows[:, 1] * chunks[1]
+    row_bytes = int(shape[2]) * np.dtype(lv.dtype).itemsize
+    held = int((dz * dy).sum()) * row_bytes
+    return max(min(held, int(np.prod(shape)) * np.dtype(lv.dtype).itemsize), sum(_brick_bytes(lv, x) for x in bricks))
+
+
 def _window(lv: Any, bricks: Sequence[Brick]) -> Tuple[Tuple[int, ...], Tuple[int, ...]]:
     """The (start, shape) in voxels (z, y, x) of a frame's array of level ``lv`` holding
     ``bricks``: the level's full shape, else, for a level larger than :data:`FULL_LEVEL_BYTES`,
@@ -564,8 +593,10 @@ class FrameVolumes:
     cache of bricks that left the view, which spares re-reading them when they come back.
 
     A brick is held once: in the frame's array while in view (the next frame copies it from
-    there), in the cache once out of view. While one frame gives way to the next both arrays
-    exist, so memory peaks at the bricks of two consecutive views plus the cache."""
+    there), in the cache once out of view. While one frame gives way to the next, the bricks the
+    next keeps are copied out of the last frame's array and that array is dropped before the new
+    one is made, so memory peaks at the new frame's array, the bricks it keeps (compact) and the
+    cache, not at two frames' arrays."""
 
     #: Bricks read from the store per Dask computation: enough to keep the threads busy, few
     #: enough that the blocks waiting to be copied stay a small part of the frame.
@@ -577,6 +608,8 @@ class FrameVolumes:
         # Per (level, channel): the bricks read into the frame's array, the bricks filled instead
         # (brick -> fill value), the Volume.
         self._frames: Dict[Tuple[int, int], Tuple[frozenset, Dict[Brick, float], Any]] = {}
+        # Per (level, channel): bricks taken out of a dropped frame array for the next one.
+        self._carried: Dict[Tuple[int, int], Dict[Brick, np.ndarray]] = {}
         self.neighbourhoods: Dict[int, np.ndarray] = {}  # per level: _neighbourhood_ranges
         self.last_reads = 0  # bricks read from the store by the last frame
         self.last_skipped = 0  # bricks in view the last frame filled instead of reading
@@ -596,6 +629,36 @@ class FrameVolumes:
             lv = self.ms.levels[key[0]]
             for brick in held:
                 self.cache.put(key + (brick,), vol.stored_array[_brick_slices(lv, brick, start)].copy())
+
+    def release(self, plans: Dict[int, FramePlan], channels: Sequence[int]) -> None:
+        """Before a frame of ``plans`` (per level) is built: every last frame's array that it does
+        not reuse as it is gives up its bricks (those the new frame keeps copied out compactly,
+        the others into the cache) and is dropped, so that no old array is held while the new
+        ones are made."""
+        with self._lock:
+            for key, bricks in self._carried.items():  # left by a frame that failed: into the cache
+                for brick, block in bricks.items():
+                    self.cache.put(key + (brick,), block)
+            self._carried.clear()
+            self._keep_levels(set(plans))
+            for key in list(self._frames):
+                level, channel = key
+                held, filled, _, _ = self._frames[key]
+                if channel in channels and set(held) | set(filled) != set(plans[level].bricks):
+                    self._carry_out(key, set(plans[level].bricks))
+
+    def _carry_out(self, key: Tuple[int, int], wanted: set) -> None:
+        """Drops the frame's array of ``key``: its bricks in ``wanted`` go to ``_carried`` (for
+        the next :meth:`volume` of that key), the others into the cache."""
+        held, _, vol, before = self._frames.pop(key)
+        lv, previous = self.ms.levels[key[0]], vol.stored_array
+        carried = self._carried.setdefault(key, {})
+        for brick in held:
+            block = previous[_brick_slices(lv, brick, before)].copy()
+            if brick in wanted:
+                carried[brick] = block
+            else:  # out of view now: into the cache
+                self.cache.put(key + (brick,), block)
 
     def resident(self, level: int, brick: Brick, channels: Sequence[int]) -> bool:
         """Whether ``brick`` of ``level`` is in memory for every channel in ``channels``: in the
@@ -657,10 +720,15 @@ class FrameVolumes:
                 all(skip.get(b) == v for b, v in kept[1].items()):
             self.last_skipped += len(kept[1])
             return kept[2]
-        old = self._frames.pop(key, None)
-        held, previous, before = (old[0], old[2].stored_array, old[3]) if old is not None else (frozenset(), None, None)
         lv = self.ms.levels[plan.level]
         lazy = self.ms.array(plan.level, channel=channel)
+        # The last frame's bricks are taken out of its array (those still in view, compactly;
+        # the others into the cache) and the array dropped before the new one is made: the two
+        # arrays, each touching the pages of its bricks' rows across its width, never coexist.
+        # (A frame's release() has done this for every level already.)
+        if key in self._frames:
+            self._carry_out(key, set(plan.bricks))
+        carried = self._carried.pop(key, {})
         first, shape = _window(lv, plan.bricks)
         voxels = np.zeros(shape, dtype=lv.dtype)
         missing = []
@@ -668,8 +736,8 @@ class FrameVolumes:
         filled: Dict[Brick, float] = {}
         for brick in plan.bricks:
             where = _brick_slices(lv, brick, first)
-            if brick in held:
-                voxels[where] = previous[_brick_slices(lv, brick, before)]
+            if brick in carried:
+                voxels[where] = carried.pop(brick)
                 read.add(brick)
                 continue
             cached = self.cache.take(key + (brick,))
@@ -683,9 +751,6 @@ class FrameVolumes:
             else:
                 missing.append((where, _brick_slices(lv, brick)))
                 read.add(brick)
-        for brick in held - read:  # out of view now (or no longer needed): into the cache
-            self.cache.put(key + (brick,), previous[_brick_slices(lv, brick, before)].copy())
-        del old, previous
         self.last_skipped += len(filled)
         if missing:
             import dask
