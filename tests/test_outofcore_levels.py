@@ -187,3 +187,26 @@ def test_a_new_frame_is_built_after_the_last_ones_arrays_are_dropped(long_store,
     assert alive_at_alloc and all(alive <= reused for alive in alive_at_alloc), (alive_at_alloc, reused)
     fresh = voxray.render(voxray.open(path), camera=moved, size=(32, 32), **FAINT)
     assert np.array_equal(np.asarray(img), np.asarray(fresh))
+
+
+def test_an_orbit_keeps_the_seam_bound_in_every_frame(long_store):
+    """Popping: along an orbit the bricks change level from frame to frame; every frame stays
+    within the seam bound of a static one (no pixel further from level 0's image than level 2's
+    image is, the mean under half of level 1's), and consecutive frames differ from each other no
+    more than the level-0 renders of the same two views do plus that bound."""
+    path, vol = long_store
+    ms = voxray.open(path)
+    previous = None
+    for azimuth in (0.0, 6.0, 12.0, 18.0):
+        cam = voxray.Camera(**CAMERA).orbit(azimuth=azimuth)
+        img = np.asarray(voxray.render(ms, camera=cam, size=(32, 32), **FAINT), float)
+        assert len(ms.last_frame["levels_drawn"]) >= 2
+        truth = np.asarray(voxray.render(vol, camera=cam, size=(32, 32), **FAINT), float)
+        mean, top = _err(img, truth)
+        mean1, _ = _err(voxray.render(voxray.open(path, level=1), camera=cam, size=(32, 32), **FAINT), truth)
+        _, top2 = _err(voxray.render(voxray.open(path, level=2), camera=cam, size=(32, 32), **FAINT), truth)
+        assert top <= top2 and mean < 0.5 * mean1, azimuth
+        if previous is not None:
+            step, step_truth = np.abs(img - previous[0]).max(), np.abs(truth - previous[1]).max()
+            assert step <= step_truth + top2, azimuth
+        previous = (img, truth)
