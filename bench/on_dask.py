@@ -21,6 +21,11 @@ Usage::
    ``over`` rate. Each group reads and renders its own box (plus apron) only (Session 17: the
    core's partial render; before it, each group scanned a full-shape array and an ownership mask).
 
+4. **A masked scene** (``--masked-scene``, instead of 1-3): the same volume with a uint8 label
+   store on its grid, the volume hidden where the label is 2 and the label layer drawn over it
+   (Session 18: the core's partial scene render, every layer's box read by its group), against
+   the volume alone, on 1 and 2 workers, and the scene in this process.
+
 ``--sort-last-only`` skips part 1. The partials' transfers between workers are read from each
 worker's own log of incoming transfers (``Worker.transfer_incoming_log``: durations and bytes).
 """
@@ -160,6 +165,55 @@ def bench_sort_last(folder: Path, n: int, size: int, *, worker_memory: str = "au
     return results
 
 
+def bench_masked_scene(folder: Path, n: int, size: int, *, groups_per_worker: int = 2) -> dict:
+    """Frames of the volume alone and of the volume masked by, and drawn with, a label layer."""
+    import zarr
+    from distributed import Client, LocalCluster
+
+    from voxray.distributed import Chunked
+
+    z, y, x = np.mgrid[:n, :n, :n].astype(np.float32) / n
+    a = (30000 * (np.sin(9 * x) * np.cos(7 * y) * np.sin(5 * z) + 1)).astype(np.uint16)
+    r = np.sqrt((x - 0.5) ** 2 + (y - 0.45) ** 2 + (z - 0.55) ** 2)
+    labels = ((r < 0.42).astype(np.uint8) + (r < 0.25)).astype(np.uint8)
+    del z, y, x, r
+    stores = []
+    for name, array in (("big", a), ("labels", labels)):
+        stores.append(str(folder / f"{name}.zarr"))
+        zarr.open_array(stores[-1], mode="w", shape=array.shape, chunks=(64, 64, 64), dtype=array.dtype)[...] = array
+    drawing = dict(cmap="viridis", range=(0, 60000), opacity=voxray.OpacityTF.ramp(20000, 60000, hi_opacity=0.05))
+    table = voxray.LabelTable({1: (0.3, 0.8, 0.4, 0.02), 2: (1.0, 0.3, 0.2, 0.3)})
+    view = dict(size=(size, size), azimuth=30, elevation=20)
+    seg = voxray.Layer(voxray.Volume(labels), labels=table)
+    scene_layers = [voxray.Layer(voxray.Volume(a), **drawing, mask=voxray.Mask(seg, hide=[2])), seg]
+    voxray.render(scene_layers, backend="cpu", threads=1, **{**view, "size": (32, 32)})
+    t = time.perf_counter()
+    single = voxray.render(scene_layers, backend="cpu", threads=1, **view)
+    results: dict = {"bytes": a.nbytes + labels.nbytes, "single_s": time.perf_counter() - t}
+    del scene_layers, seg
+    for workers in (1, 2):
+        with LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0") \
+                as cluster, Client(cluster) as client:
+            cases = {
+                "volume alone": [Chunked(voxray.open(stores[0]), **drawing)],
+                "volume + label layer + mask": [Chunked(voxray.open(stores[0]), **drawing, mask=voxray.Mask(1, hide=[2])),
+                                                Chunked(voxray.open(stores[1]), labels=table)],
+            }
+            for name, layers in cases.items():
+                groups = groups_per_worker * workers
+                render_on_cluster(layers, client, groups=groups, **{**view, "size": (32, 32)})  # warm
+                best = None
+                for _ in range(3):
+                    img, st = render_on_cluster(layers, client, groups=groups, stats=True, **view)
+                    if best is None or st["total"] < best["total"]:
+                        best = st
+                best["rss_mib"] = max(client.run(_peak_rss_mib).values())
+                if name != "volume alone":
+                    best["vs_single"] = float(np.abs(img.premultiplied - single.premultiplied).max())
+                results[(name, workers)] = best
+    return results
+
+
 def model(sl: dict, size: int) -> list:
     two = sl[2]
     pixels = size * size
@@ -186,9 +240,22 @@ def main() -> None:
     ap.add_argument("--worker-memory", default="auto", help="each worker's Dask memory_limit (e.g. 320MiB)")
     ap.add_argument("--ranged", action="store_true", help="write the store with voxray convert (chunk ranges)")
     ap.add_argument("--groups-per-worker", type=int, default=2)
+    ap.add_argument("--masked-scene", action="store_true", help="only part 4: a volume masked by a label layer")
     args = ap.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="voxray-dist-"))
     try:
+        if args.masked_scene:
+            ms = bench_masked_scene(folder, args.n, args.size, groups_per_worker=args.groups_per_worker)
+            print(f"## Masked scene: {args.n}³ uint16 + uint8 labels ({ms['bytes'] / 2**20:.0f} MiB), 64³ chunks, "
+                  f"{args.size}² image, {args.groups_per_worker} groups per worker\n")
+            print("| scene | workers | frame s | range pass s | reads s (sum) | render s (sum) | combine s (sum) | "
+                  "worker peak RSS MiB | max diff from one process |\n|---|---|---|---|---|---|---|---|---|")
+            for (name, w), s in ((k, v) for k, v in ms.items() if isinstance(k, tuple)):
+                diff = f"{s['vs_single']:.2g}" if "vs_single" in s else "-"
+                print(f"| {name} | {w} | {s['total']:.2f} | {s['range_pass']:.2f} | {s['read']:.2f} | {s['render']:.2f} | "
+                      f"{s['combine']:.3f} | {s['rss_mib']:.0f} | {diff} |")
+            print(f"\nThe masked scene in this process, one thread, no Dask: {ms['single_s']:.2f} s\n")
+            return
         if not args.sort_last_only:
             b = bench_batch(folder, args.volumes)
             print(f"## Batch: {args.volumes} volumes of 32³, a still and a montage (4 renders of 64²) each\n")

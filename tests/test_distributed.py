@@ -206,3 +206,62 @@ def test_cli_render_on_a_scheduler(data, client, tmp_path):
     assert np.array_equal(np.asarray(PILImage.open(out)), np.asarray(ref))
     result = CliRunner().invoke(app, ["render", str(data["folder"] / "colors.txt"), "-o", str(out), "--workers", "2"])
     assert result.exit_code == 2 and "this input is not one" in result.output
+
+
+def test_a_scene_with_a_label_layer_and_a_mask_equals_the_serial_render(data, client):
+    # The box path (the core's partial scene): every group reads the data and label boxes only;
+    # the data layer hides the label-2 rim, the label layer draws both labels over it.
+    opacity = voxray.OpacityTF.ramp(0, 255, hi_opacity=0.25)
+    kw = dict(size=SIZE, azimuth=25, elevation=-20)
+    layers = [Chunked(voxray.open(data["store"]), **COMPOSITE, opacity=opacity, mask=voxray.Mask(1, hide=[2])),
+              Chunked(voxray.open(data["labels_store"]), labels=data["table"])]
+    img, stats = render_on_cluster(layers, client, stats=True, **kw)
+    seg = voxray.Layer(voxray.Volume(data["labels"]), labels=data["table"])
+    ref = voxray.render([voxray.Layer(voxray.Volume(data["a"]), **COMPOSITE, opacity=opacity,
+                                      mask=voxray.Mask(seg, hide=[2])), seg], backend="cpu", **kw)
+    _compare(img, ref)
+    assert stats["range_read"] > 0  # the boxes of both layers were read by the range pass and kept
+    unmasked = voxray.render([voxray.Layer(voxray.Volume(data["a"]), **COMPOSITE, opacity=opacity), seg],
+                             backend="cpu", **kw)
+    assert np.abs(unmasked.premultiplied - ref.premultiplied).max() > 0.05  # the mask shows
+
+
+def test_a_scene_masked_by_a_hidden_label_field(data, client):
+    # voxray.render(scene, cluster=...) of a Scene of stores: a MIP layer shown only inside
+    # labels 1 and 2 of a hidden label field; the same bits as one process.
+    seg_ms, a_ms = voxray.open(data["labels_store"]), voxray.open(data["store"])
+    seg = voxray.Layer(seg_ms.proxy(), visible=False)
+    scene = voxray.Scene([voxray.Layer(a_ms.proxy(), cmap="gray", range=(0, 255), blend="mip",
+                                       mask=voxray.Mask(seg, show=[1, 2])), seg], size=SIZE, azimuth=-40, elevation=30)
+    img = voxray.render(scene, cluster=client)
+    seg_ref = voxray.Layer(voxray.Volume(data["labels"]), visible=False)
+    ref = voxray.render([voxray.Layer(voxray.Volume(data["a"]), cmap="gray", range=(0, 255), blend="mip",
+                                      mask=voxray.Mask(seg_ref, show=[1, 2])), seg_ref],
+                        size=SIZE, azimuth=-40, elevation=30, backend="cpu")
+    assert np.array_equal(img.premultiplied, ref.premultiplied)
+    assert (ref.premultiplied[..., 3] > 0).mean() > 0.1
+
+
+def test_what_the_box_path_refuses_says_why(data, client):
+    from voxray._engine import render_partial
+
+    ms, seg = voxray.open(data["store"]), voxray.open(data["labels_store"])
+    iso = [Chunked(ms, blend="iso", iso=150, mask=voxray.Mask(1, hide=[2])), Chunked(seg, visible=False)]
+    with pytest.raises(voxray.VoxrayError, match="cannot take masks: .*an isosurface's hit lies between two samples"):
+        render_on_cluster(iso, client, size=SIZE)
+    with pytest.raises(voxray.VoxrayError, match=r"voxray.Mask\(index, show=... or hide=...\)"):
+        render_on_cluster([Chunked(ms, mask=voxray.Mask(voxray.Layer(voxray.Volume(data["labels"])), hide=[1]))],
+                          client, size=SIZE)
+    with pytest.raises(voxray.VoxrayError, match="its mask refers to layer 3; the scene has 2 layers"):
+        render_on_cluster([Chunked(ms, mask=voxray.Mask(3, hide=[1])), Chunked(seg)], client, size=SIZE)
+    # The core's refusal of an isosurface box, and of layers on different grids.
+    cam = voxray.Camera.looking_at((0, 35, 0, 39, 0, 39), aspect=1.0)
+    box = dict(full_shape=(40, 40, 36), offset=(0, 0, 0), owned=((0, 40), (0, 40), (0, 36)),
+               value_ranges=[(0, 255), (0, 2)], camera=cam, size=(8, 8))
+    seg_layer = voxray.Layer(voxray.Volume(data["labels"]), visible=False)
+    iso_layer = voxray.Layer(voxray.Volume(data["a"]), blend="iso", iso=150, mask=voxray.Mask(1, hide=[2]))
+    with pytest.raises(voxray.VoxrayError, match="Isosurface has no partial render .an isosurface hit lies between"):
+        render_partial([iso_layer, seg_layer], **box)
+    moved = voxray.Layer(voxray.Volume(data["labels"], origin=(0.5, 0, 0)), visible=False)
+    with pytest.raises(voxray.VoxrayError, match="layers.1.: is not on layer 0's grid"):
+        render_partial([voxray.Layer(voxray.Volume(data["a"]), cmap="gray", mask=voxray.Mask(1, hide=[2])), moved], **box)

@@ -146,15 +146,16 @@ def render_scene(
     ...
 
 def render_partial(
-    layer: Layer,
+    layers: Sequence[Layer],
     *,
     full_shape: Sequence[int],
     offset: Sequence[int],
     owned: Sequence[Sequence[int]],
-    value_range: Tuple[float, float],
+    value_ranges: Sequence[Tuple[float, float]],
     width: int,
     height: int,
     camera: Camera,
+    overlap: str = "mix",
     sample_distance: Optional[float] = None,
     step_factor: float = 1.0,
     clip_planes: Sequence[Sequence[float]] = ...,
@@ -164,13 +165,15 @@ def render_partial(
     simd: bool = True,
     cancel: Optional[CancelToken] = None,
 ) -> Tuple[npt.NDArray[np.float32], Optional[npt.NDArray[np.float32]]]:
-    """The part of a whole volume's frame one box owns (CPU engine, sort-last rendering).
-    ``layer``'s volume is the box's array (with the whole volume's origin and spacing);
-    ``full_shape`` and ``offset`` (z, y, x) place it; ``owned`` is its voxels ((z0, z1), (y0, y1),
-    (x0, x1)), ends exclusive, with an apron of 2 voxels around them in the array where the
-    volume has them; ``value_range`` the whole volume's (stored units). Returns the premultiplied
-    RGBA (height, width, 4) and, for MIP/MinIP, the extreme value per pixel (-inf/+inf where the
-    box drew nothing), by which partials combine."""
+    """The part of a scene's frame one box owns (CPU engine, sort-last rendering). Each layer's
+    volume is the same box's array of one grid (with the whole layer's origin and spacing; masks
+    name their label layer by index); ``full_shape`` and ``offset`` (z, y, x) place it; ``owned``
+    is its voxels ((z0, z1), (y0, y1), (x0, x1)), ends exclusive, with an apron of 2 voxels (3 for
+    smooth labels) around them in the array where the grid has them; ``value_ranges`` the whole
+    layers' (stored units), one per layer. Returns the premultiplied RGBA (height, width, 4) and,
+    for MIP/MinIP, the extreme value per pixel (-inf/+inf where the box drew nothing), by which
+    partials combine. Isosurfaces, average, MIP/MinIP of several visible layers and layers on
+    different grids are refused (crates/voxray-core/src/scene/partial.rs says why)."""
     ...
 
 def path_pass(

@@ -13,7 +13,7 @@ import os
 import shutil
 import tempfile
 import warnings
-from typing import Any, Iterable, List, Optional, Sequence, Tuple
+from typing import Any, Iterable, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -224,12 +224,12 @@ def render_layers(
 
 
 def render_partial(
-    layer: Layer,
+    layers: Union[Layer, Sequence[Layer]],
     *,
     full_shape: Sequence[int],
     offset: Sequence[int],
     owned: Sequence[Sequence[int]],
-    value_range: Tuple[float, float],
+    value_ranges: Sequence[Tuple[float, float]],
     camera: Camera,
     size: Tuple[int, int],
     threads: Optional[int] = None,
@@ -239,9 +239,13 @@ def render_partial(
     empty_space_skipping: bool = True,
     simd: bool = True,
     preview: int = 1,
+    overlap: str = "mix",
 ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
-    """One box's partial image of a whole volume's frame (:func:`voxray._core.render_partial`,
-    what ``voxray.distributed`` renders on each worker), at ``size`` divided by ``preview``.
+    """One box's partial image of a whole volume's (or a scene's) frame
+    (:func:`voxray._core.render_partial`, what ``voxray.distributed`` renders on each worker), at
+    ``size`` divided by ``preview``. ``layers``: one layer, or a scene's layers whose volumes are
+    the same box's arrays of one grid (masks name their label layer in the list);
+    ``value_ranges``: each whole layer's (min, max).
 
     Examples
     --------
@@ -251,7 +255,7 @@ def render_partial(
     >>> low = voxray.Layer(voxray.Volume(np.ascontiguousarray(whole[:6])), cmap="gray", range=(0, 511), blend="mip")
     >>> cam = voxray.Camera.looking_at((0, 7, 0, 7, 0, 7), aspect=1.0)
     >>> rgba, extreme = render_partial(low, full_shape=(8, 8, 8), offset=(0, 0, 0), owned=((0, 4), (0, 8), (0, 8)),
-    ...                                value_range=(0.0, 511.0), camera=cam, size=(16, 16))
+    ...                                value_ranges=[(0.0, 511.0)], camera=cam, size=(16, 16))
     >>> rgba.shape, extreme.shape, bool(np.isfinite(extreme).any())
     ((16, 16, 4), (16, 16), True)
     """
@@ -261,11 +265,13 @@ def render_partial(
     render_w, render_h = (width, height) if preview == 1 else (max(1, -(-width // preview)), max(1, -(-height // preview)))
     if threads is not None:
         threads = whole_number(threads, "threads", 1, 4096)
-    core_layer = layer._core_layer([layer], 0)
+    scene = [layers] if isinstance(layers, Layer) else list(layers)
+    core_layers = [layer._core_layer(scene, n) for n, layer in enumerate(scene)]
     rgba, extreme = _core.render_partial(
-        core_layer, full_shape=tuple(int(n) for n in full_shape), offset=tuple(int(n) for n in offset),
-        owned=tuple((int(a), int(b)) for a, b in owned), value_range=(float(value_range[0]), float(value_range[1])),
-        width=render_w, height=render_h, camera=camera,
+        core_layers, full_shape=tuple(int(n) for n in full_shape), offset=tuple(int(n) for n in offset),
+        owned=tuple((int(a), int(b)) for a, b in owned),
+        value_ranges=[(float(lo), float(hi)) for lo, hi in value_ranges],
+        width=render_w, height=render_h, camera=camera, overlap=overlap,
         sample_distance=None if sample_distance is None else float(sample_distance), step_factor=float(preview),
         clip_planes=_planes(clip_planes),
         world_crop=_box(world_crop, "world_crop", "(x0, x1, y0, y1, z0, z1) in world coordinates"),

@@ -10,29 +10,37 @@ order (the child on the camera's side of a split in front): ``over`` for composi
 (smaller) extreme scalar for MIP (MinIP), clamped sums for additive. Only the final image
 reaches the client.
 
-**Why the image is the single-process one.** A single-layer group renders its box alone with the
-core's partial render (``_core.render_partial``, ``crates/voxray-core/src/render/partial.rs``):
-every ray keeps the whole volume's anchor, interval, sample positions and segment lengths, and
-draws only the samples whose position lies in the box's half-open region (voxel ``cut`` is the
-first of a split's high child), so each sample is drawn by exactly one group and reads the same
-voxels with the same weights (the apron gives it its cell and gradient neighbours). Each group
-carries the whole volume's value range (found by a first pass over the groups), so the lookup
-tables are the same. Scenes of several layers on the grid and isosurfaces take the older path:
-full-shape arrays (zero pages outside the group's bricks) and a hidden ownership layer masking
-the samples whose nearest voxel another group owns.
+**Why the image is the single-process one.** A group renders its box alone with the core's
+partial render (``_core.render_partial``; ``crates/voxray-core/src/render/partial.rs`` for one
+layer, ``scene/partial.rs`` for a scene): every ray keeps the whole scene's anchor, interval,
+sample positions and segment lengths, and draws only the samples whose position lies in the box's
+half-open region (voxel ``cut`` is the first of a split's high child), so each sample is drawn by
+exactly one group and reads the same voxels with the same weights (the apron gives it its cell
+and gradient neighbours). A scene's layers (a data layer, a label layer, the label field a mask
+reads) are all cut to the same box of their one grid and read by the group's worker; a mask
+reads the nearest label of the same whole-grid position from the box's array. Each group carries
+every layer's whole value range (found by a first pass over the groups, or the store's brick
+ranges), so the lookup tables are the same. Isosurfaces and MIP/MinIP scenes of several visible
+layers take the older path: full-shape arrays (zero pages outside the group's bricks) and a
+hidden ownership layer masking the samples whose nearest voxel another group owns (no masks of
+their own there).
 
 What may differ, and by how much (``tests/test_distributed.py`` checks it):
 
-* composite: ``over`` of partials is the per-sample ``over`` regrouped (float rounding), and a ray
-  that reaches the early-termination opacity (0.99) in a back group keeps the little light of the
-  groups behind, where the single-process ray stops and fills the rest with its mean colour: at
-  most 1/255 on the images tested, 1% of the light in the worst case;
-* MIP / MinIP: the same bits (the partials carry the extreme scalar; in a several-layer scene
-  they combine by luminance, the same pixel when the luminance rises with the value);
-* not supported: ``average`` (a partial mean lacks its sample count), masks (the partial render
-  draws one unmasked layer; in a scene, a layer's one mask is the ownership mask), shadows and
-  ambient occlusion, several channels at once, and the GPU engine's parity (partials render on
-  the CPU engine).
+* composite (masked and label layers included): ``over`` of partials is the per-sample ``over``
+  regrouped (float rounding), and a ray that reaches the early-termination opacity (0.99) in a
+  front group keeps the little light of the groups behind, where the single-process ray stops and
+  fills the rest with its mean colour: at most 1/255 on the images tested, 1% of the light in
+  the worst case;
+* MIP / MinIP (one visible layer, masked or not): the same bits (the partials carry the extreme
+  scalar; on the full-shape path several layers combine by luminance, the same pixel when the
+  luminance rises with the value);
+* not supported: ``average`` (a partial mean lacks its sample count), masks in scenes with an
+  isosurface or several visible MIP/MinIP layers (an isosurface hit lies between two samples
+  that may be in different boxes; the scene picks among several layers' extreme pixels), layers
+  on different grids (a box is a range of one grid's voxels), per-layer transforms and clip
+  planes of a Scene, shadows and ambient occlusion, several channels at once, and the GPU
+  engine's parity (partials render on the CPU engine).
 """
 
 from __future__ import annotations
@@ -47,7 +55,7 @@ import numpy as np
 
 from .errors import VoxrayError
 
-__all__ = ["Chunked", "render_on_cluster", "partition", "connect", "APRON"]
+__all__ = ["Chunked", "render_on_cluster", "scene_layers", "partition", "connect", "APRON"]
 
 #: Voxels read beyond a group's own bricks on every side: trilinear cells and central-difference
 #: gradients need 2, label-aware smooth interpolation one more.
@@ -58,7 +66,7 @@ _OPENED: Dict[Tuple[Any, ...], Any] = {}
 
 #: The boxes (with apron) this worker read in a frame's range pass, kept for the same frame's
 #: partial render: (frame, group) -> voxels. Only the latest frame's are kept.
-_BOXES: Dict[Tuple[str, int], np.ndarray] = {}
+_BOXES: Dict[Tuple[str, int], List[np.ndarray]] = {}
 
 Box = Tuple[Tuple[int, int], Tuple[int, int], Tuple[int, int]]  # (z0, z1), (y0, y1), (x0, x1), ends exclusive
 
@@ -286,17 +294,18 @@ def _group_range(layers: Sequence[Chunked], box: Box, n: int) -> List[Tuple[floa
     return out
 
 
-def _box_range(layer: Chunked, box: Box, n: int, frame: str) -> Tuple[List[Tuple[float, float]], float]:
-    """The (min, max) of the group's own voxels and the seconds its read took. The box is read
-    with its apron and kept on this worker for the frame's partial (one read per frame)."""
+def _box_range(layers: Sequence[Chunked], box: Box, n: int, frame: str) -> Tuple[List[Tuple[float, float]], float]:
+    """Per layer, the (min, max) of the group's own voxels, and the seconds its reads took. Every
+    layer's box is read with its apron and kept on this worker for the frame's partial (one read
+    per layer and frame)."""
     t0 = time.perf_counter()
     for key in [k for k in _BOXES if k[0] != frame]:
         del _BOXES[key]
-    grown = _grow(box, layer.shape, APRON)
-    voxels = _read_box(layer, grown, n)
-    _BOXES[(frame, n)] = voxels
-    own = voxels[tuple(slice(lo - g0, hi - g0) for (lo, hi), (g0, _) in zip(box, grown))]
-    return [(float(own.min()), float(own.max()))], time.perf_counter() - t0
+    grown = _grow(box, layers[0].shape, APRON)
+    arrays = [_read_box(layer, grown, n) for layer in layers]
+    _BOXES[(frame, n)] = arrays
+    own = tuple(slice(lo - g0, hi - g0) for (lo, hi), (g0, _) in zip(box, grown))
+    return [(float(a[own].min()), float(a[own].max())) for a in arrays], time.perf_counter() - t0
 
 
 def _full_array(layer: Chunked, box: Box, grown: Box, n: int, value_range: Tuple[float, float]) -> np.ndarray:
@@ -347,31 +356,36 @@ def _render_group(layers: Sequence[Chunked], box: Box, n: int, ranges: Sequence[
             "groups": 1}
 
 
-def _render_box(layer: Chunked, box: Box, n: int, value_range: Tuple[float, float], camera: Tuple,
-                size: Tuple[int, int], options: Dict[str, Any], frame: str) -> Dict[str, Any]:
+def _render_box(layers: Sequence[Chunked], box: Box, n: int, value_ranges: Sequence[Tuple[float, float]],
+                camera: Tuple, size: Tuple[int, int], options: Dict[str, Any], frame: str) -> Dict[str, Any]:
     """A group's partial image from its own voxels and apron only: the core's partial render of
-    the box (the whole volume's sample grid, the samples in the box's half-open region)."""
+    the box (the scene's sample grid, the samples in the box's half-open region), every layer
+    (masks and the label fields they read included) cut to the same box."""
     import voxray
 
     from ._engine import render_partial
 
     t0 = time.perf_counter()
-    grown = _grow(box, layer.shape, APRON)
-    voxels = _BOXES.pop((frame, n), None)
-    if voxels is None:  # rendered on another worker than its range pass (one was lost, say)
-        voxels = _read_box(layer, grown, n)
+    first = layers[0]
+    grown = _grow(box, first.shape, APRON)
+    arrays = _BOXES.pop((frame, n), None)
+    if arrays is None:  # rendered on another worker than its range pass (one was lost, say)
+        arrays = [_read_box(layer, grown, n) for layer in layers]
     t1 = time.perf_counter()
-    drawing = dict(layer.drawing)
-    if "range" not in drawing and "cmap" in drawing:
-        # A colour map spans the whole volume's values, not the box's.
-        drawing["range"] = value_range
-    # The box's array carries the whole volume's placement; `offset` says where it sits.
-    part = voxray.Layer(voxray.Volume(voxels, spacing=layer.spacing, origin=layer.origin), **drawing)
+    parts = []
+    for layer, voxels, value_range in zip(layers, arrays, value_ranges):
+        drawing = dict(layer.drawing)
+        if drawing.get("range") is None and drawing.get("cmap") is not None:
+            # A colour map spans the whole volume's values, not the box's.
+            drawing["range"] = value_range
+        # The box's array carries the whole volume's placement; `offset` says where it sits. A
+        # mask names its label layer by index (render_on_cluster), which the box's list keeps.
+        parts.append(voxray.Layer(voxray.Volume(voxels, spacing=layer.spacing, origin=layer.origin), **drawing))
     position, focal, up, angle, parallel, scale = camera
     cam = voxray.Camera(position=position, focal_point=focal, view_up=up, view_angle=angle,
                         parallel_projection=parallel, parallel_scale=scale)
-    rgba, extreme = render_partial(part, full_shape=layer.shape, offset=[lo for lo, _ in grown], owned=box,
-                                   value_range=value_range, camera=cam, size=size, **options)
+    rgba, extreme = render_partial(parts, full_shape=first.shape, offset=[lo for lo, _ in grown], owned=box,
+                                   value_ranges=value_ranges, camera=cam, size=size, **options)
     t2 = time.perf_counter()
     return {"image": rgba, "extreme": extreme, "read_s": t1 - t0, "render_s": t2 - t1, "combine_s": 0.0, "groups": 1}
 
@@ -412,6 +426,60 @@ def _combine(front: Dict[str, Any], back: Dict[str, Any], mode: str) -> Dict[str
 
 
 _MODES = {"composite": "over", "iso": "over", "mip": "max", "minip": "min", "additive": "sum"}
+
+
+def _check_mask(mask: Any, n: int, count: int) -> None:
+    """A distributed layer's mask names its label layer by index in the list (what travels to the
+    workers, where each box's layers keep the list's order)."""
+    from .layer import Mask
+
+    if not isinstance(mask, Mask) or isinstance(mask.source, bool) or not isinstance(mask.source, int):
+        raise VoxrayError(f"layer {n}: a distributed layer's mask is voxray.Mask(index, show=... or hide=...), the "
+                          "index of its label layer in the list (a Scene's masks are translated so)")
+    if not 0 <= mask.source < count or mask.source == n:
+        raise VoxrayError(f"layer {n}: its mask refers to layer {mask.source}; the scene has {count} layers "
+                          "(and a layer cannot mask itself)")
+
+
+def scene_layers(scene: Any) -> List[Chunked]:
+    """A :class:`voxray.Scene`'s layers as distributed layers: each must be a Zarr/OME-Zarr store
+    (a scene file's store path, or a layer of ``voxray.open(...).proxy()``), drawn at its pinned
+    level (else the finest), hidden layers and masks kept (a mask names its label layer by index).
+
+    Examples
+    --------
+    >>> import dask.array as da, voxray
+    >>> from voxray.distributed import scene_layers
+    >>> seg = voxray.Layer(voxray.open(da.ones((8, 8, 8), dtype="uint8", chunks=4)).proxy(), visible=False)
+    >>> ct = voxray.Layer(voxray.open(da.ones((8, 8, 8), dtype="float32", chunks=4)).proxy(), cmap="gray",
+    ...                   mask=voxray.Mask(seg, hide=[1]))
+    >>> [(layer.drawing.get("visible", True), layer.drawing["mask"].source if "mask" in layer.drawing else None)
+    ...  for layer in scene_layers(voxray.Scene([ct, seg]))]
+    [(True, 0), (False, None)]
+    """
+    from .layer import DRAWING_KEYWORDS, Mask
+
+    defaults = {k.name: k.default for k in DRAWING_KEYWORDS}
+    out = []
+    for n, layer in enumerate(scene.layers):
+        source = layer._frame_source
+        if source is None:
+            raise VoxrayError(f"scene layer {n} ({layer.name or 'unnamed'}) is not a Zarr/OME-Zarr store: a cluster "
+                              "renders stores, whose bricks its workers read themselves (voxray convert FILE -o OUT.ome.zarr)")
+        ms, drawing, options = source
+        for key in ("transform", "clip_planes"):
+            if options.get(key) not in (None, (), []):
+                raise VoxrayError(f"scene layer {n} ({layer.name or 'unnamed'}): a distributed render takes no "
+                                  f"per-layer {key} (one grid is partitioned; give the scene's clip planes)")
+        # The keywords given (a layer fills in every default).
+        drawing = {k: v for k, v in drawing.items() if k not in defaults or v is not defaults[k]}
+        if not options.get("visible", True):
+            drawing["visible"] = False
+        if layer.mask is not None:
+            index, ids, show_inside = layer.mask._resolve(scene.layers, n)
+            drawing["mask"] = Mask(index, show=ids) if show_inside else Mask(index, hide=ids)
+        out.append(Chunked(ms, **drawing))
+    return out
 
 
 def render_on_cluster(
@@ -477,6 +545,21 @@ def render_on_cluster(
                 raise VoxrayError(f"backend={value!r}: a distributed render's partials render on the CPU engine")
             if key == "cancel" and value is not None:
                 raise VoxrayError("cancel= does not reach a distributed render; cancel its Dask futures instead")
+    from .scene import Scene
+
+    if isinstance(volume, Scene):
+        # The scene's own view and options, where the call gives none.
+        scene = volume
+        camera = camera if camera is not None else scene.camera
+        view = scene.view
+        azimuth, elevation, roll = view["azimuth"] + azimuth, view["elevation"] + elevation, view["roll"] + roll
+        zoom, dolly, parallel = view["zoom"] * zoom, view["dolly"] * dolly, parallel or view["parallel"]
+        size = scene.size if size is None else size
+        for key, value in (("sample_distance", scene.sample_distance), ("clip_planes", scene.clip_planes),
+                           ("world_crop", scene.world_crop), ("overlap", scene.overlap)):
+            if passthrough.get(key) in (None, (), [], "mix"):
+                passthrough[key] = value
+        volume = scene_layers(scene)
     items = list(volume) if isinstance(volume, (list, tuple)) else [volume]
     if not items:
         raise VoxrayError("render needs at least one volume; got an empty list")
@@ -485,20 +568,36 @@ def render_on_cluster(
     for n, layer in enumerate(layers[1:], 1):
         if (layer.shape, layer.spacing, layer.origin) != (first.shape, first.spacing, first.origin):
             raise VoxrayError(f"layer {n} ({layer.where}, shape {layer.shape}) is not on layer 0's grid "
-                              f"({first.where}, shape {first.shape}); a distributed render partitions one grid")
-    modes = set()
-    for layer in layers:
+                              f"({first.where}, shape {first.shape}); a distributed render partitions one grid "
+                              "(a box is a range of one grid's voxels, read with the same apron for every layer)")
+    modes, visible_blends, masked = set(), [], False
+    for n, layer in enumerate(layers):
+        mask = layer.drawing.get("mask")
+        if mask is not None:
+            _check_mask(mask, n, len(layers))
+            masked = True
+        if layer.drawing.get("visible", True) is False:
+            continue
         blend = layer.drawing.get("blend") or "composite"
         if blend not in _MODES:
             raise VoxrayError(f"blend={blend!r} has no sort-last compositing here (a partial mean lacks its sample "
                               f"count); use one of {', '.join(_MODES)}")
-        if layer.drawing.get("mask") is not None:
-            raise VoxrayError("a distributed render's layers take no mask: each layer's one mask is its brick "
-                              "group's ownership")
         modes.add(_MODES[blend])
+        visible_blends.append(blend)
+    if not visible_blends:
+        raise VoxrayError(f"all {len(layers)} layers are hidden; nothing to draw")
     if len(modes) > 1:
         raise VoxrayError("a distributed scene is either depth-composited or one projection mode")
     mode = modes.pop()
+    # The box path (the core's partial scene render: every layer's box and apron only) draws all
+    # but isosurfaces and MIP/MinIP of several visible layers; those take the full-shape path,
+    # whose one mask per layer is the group's ownership.
+    full_shape_only = "iso" in visible_blends or (mode in ("max", "min") and len(visible_blends) > 1)
+    if full_shape_only and masked:
+        why = ("an isosurface's hit lies between two samples that may belong to different boxes"
+               if "iso" in visible_blends else "the scene picks among several layers' extreme pixels by luminance")
+        raise VoxrayError(f"this distributed scene cannot take masks: its layers render on the full-shape path ({why}), "
+                          "where each layer's one mask is its brick group's ownership")
     width, height = _size((512, 512) if size is None else size)
     if camera is None:
         camera = Camera.looking_at(first.bounds, aspect=width / height, azimuth=azimuth, elevation=elevation, roll=roll,
@@ -514,19 +613,21 @@ def render_on_cluster(
     render_opts = dict(passthrough, threads=threads, backend="cpu")
 
     # Pass 1: the whole volume's value range per layer (a few numbers per group reach the client).
-    # One layer: the pass reads each box with its apron and keeps it on its worker, where the
-    # group's partial is then asked to render (any other worker reads the box again).
-    boxed = len(layers) == 1 and (first.drawing.get("blend") or "composite") != "iso"
+    # The box path: the pass reads each layer's box with its apron and keeps them on its worker,
+    # where the group's partial is then asked to render (any other worker reads the boxes again).
+    boxed = not full_shape_only
     frame = uuid.uuid4().hex
-    if boxed and first.value_range is not None:
+    known = [layer.value_range for layer in layers]
+    if boxed and all(r is not None for r in known):
         # The store gave the range (its bricks' ranges): no first pass, and each group's task
         # reads its box, renders it and lets it go, so a worker holds one box at a time, however
         # large the volume (its share of it is never held at once).
-        per_group, range_reads, homes = [[first.value_range]], 0.0, [[] for _ in leaves]
+        per_group, range_reads, homes = [list(known)], 0.0, [[] for _ in leaves]
     elif boxed:
         from distributed import wait as distributed_wait
 
-        range_futures = [client.submit(_box_range, first, leaf.box, n, frame, pure=False) for n, leaf in enumerate(leaves)]
+        range_futures = [client.submit(_box_range, layers, leaf.box, n, frame, pure=False)
+                         for n, leaf in enumerate(leaves)]
         # Every read ends first, then the first group's error in order is raised: an apron reads
         # its neighbours' bricks too, and a bad brick is named by its own group where it can be.
         distributed_wait(range_futures)
@@ -547,12 +648,12 @@ def render_on_cluster(
     eye = np.asarray(camera.position, float)
     look = np.asarray(camera.focal_point, float) - eye
 
-    # One layer: the core renders each box from its own voxels (the whole ray's samples in the
-    # box's half-open region, voxel `cut` the first of the high child's). Several layers on the
-    # grid, or isosurfaces, take the full-shape arrays and the ownership mask (module notes).
+    # The box path: the core renders each box from its layers' own voxels (the whole ray's samples
+    # in the box's half-open region, voxel `cut` the first of the high child's). Isosurfaces and
+    # MIP/MinIP of several visible layers take the full-shape arrays and the ownership mask
+    # (module notes).
     preview = passthrough.get("preview", 1)
-    box_opts = {k: v for k, v in passthrough.items() if k != "overlap"}
-    box_opts["threads"] = threads
+    box_opts = dict(passthrough, threads=threads)
 
     def submit(node: _Node) -> Any:
         if node.low is None or node.high is None:
@@ -560,7 +661,7 @@ def render_on_cluster(
                 n = numbers[id(node)]
                 # Where the range pass left the box, if it did (any worker will do).
                 placed = dict(workers=homes[n], allow_other_workers=True) if homes[n] else {}
-                return client.submit(_render_box, first, node.box, n, ranges[0], cam, (width, height), box_opts, frame,
+                return client.submit(_render_box, layers, node.box, n, ranges, cam, (width, height), box_opts, frame,
                                      pure=False, **placed)
             return client.submit(_render_group, layers, node.box, numbers[id(node)], ranges, cam, (width, height),
                                  render_opts, pure=False)

@@ -6,7 +6,13 @@ use crate::voxel::Voxel;
 
 /// Per-voxel "hidden" bits of a mask, built once per render from the label layer.
 pub struct MaskGrid {
+    /// The bits' voxels per axis (a box's array in a partial render, else the label layer's).
     dims: [usize; 3],
+    /// Where the bits' first voxel sits in the label layer, and the layer's voxels per axis: a
+    /// box's partial render ([`crate::render::partial`]) reads the labels its samples need from
+    /// the box's array, with the whole layer's nearest-voxel rule.
+    offset: [usize; 3],
+    full_dims: [usize; 3],
     hidden: Vec<u64>,
     /// Outside the label layer no label is in the set.
     outside_hidden: bool,
@@ -21,7 +27,13 @@ impl MaskGrid {
                 hidden[n / 64] |= 1 << (n % 64);
             }
         }
-        MaskGrid { dims, hidden, outside_hidden: show_inside }
+        MaskGrid { dims, offset: [0; 3], full_dims: dims, hidden, outside_hidden: show_inside }
+    }
+
+    /// The same bits as those of a box's array at `offset` in a label layer of `full_dims`
+    /// voxels: rays then give positions in the whole layer's index space.
+    pub(crate) fn in_box(self, offset: [usize; 3], full_dims: [usize; 3]) -> Self {
+        MaskGrid { offset, full_dims, ..self }
     }
 }
 
@@ -59,10 +71,17 @@ impl MaskRay<'_> {
         let mut stride = 1usize;
         for a in 0..3 {
             let x = (self.oi[a] + t * self.di[a] + 0.5).floor();
-            if !(x >= 0.0 && x < self.grid.dims[a] as f64) {
+            if !(x >= 0.0 && x < self.grid.full_dims[a] as f64) {
                 return self.grid.outside_hidden;
             }
-            index += x as usize * stride;
+            // In a box's array (offset 0 otherwise). A box's owned samples have their nearest
+            // voxels in its array (the apron); any other point is outside the bits, as outside
+            // the layer.
+            let local = (x as usize).wrapping_sub(self.grid.offset[a]);
+            if local >= self.grid.dims[a] {
+                return self.grid.outside_hidden;
+            }
+            index += local * stride;
             stride *= self.grid.dims[a];
         }
         self.grid.hidden[index / 64] >> (index % 64) & 1 == 1

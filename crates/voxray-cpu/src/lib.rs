@@ -9,6 +9,7 @@ pub mod path;
 use rayon::prelude::*;
 use voxray_core::render::partial::{with_partial_renderer, PartialImage, VolumeBox};
 use voxray_core::render::{with_pixel_renderer, Cancel, PixelRenderer};
+use voxray_core::scene::partial::with_partial_scene_renderer;
 use voxray_core::scene::with_scene_renderer;
 use voxray_core::{Error, Layer, RenderSettings, Result, SceneOptions, Volume, VolumeProperty};
 
@@ -82,6 +83,21 @@ pub fn render_partial(
     cancel: &Cancel,
 ) -> Result<PartialImage> {
     on_threads(threads, || with_partial_renderer(layer, settings, options, region, |r| Ok(render_tiles(r, cancel)?.rgba)))
+}
+
+/// Renders a box's partial image of a scene (see `voxray_core::scene::partial`: every layer's
+/// array is the same box of one grid) with `threads` worker threads, tile by tile as a frame.
+pub fn render_partial_scene(
+    layers: &[Layer<'_>],
+    settings: &RenderSettings,
+    options: &SceneOptions,
+    region: &VolumeBox,
+    threads: Option<usize>,
+    cancel: &Cancel,
+) -> Result<PartialImage> {
+    on_threads(threads, || {
+        with_partial_scene_renderer(layers, settings, options, region, |r| Ok(render_tiles(r, cancel)?.rgba))
+    })
 }
 
 /// Runs `run` on rayon's global pool (`None`) or on a pool of `n` threads.

@@ -40,7 +40,12 @@ pub(crate) trait LayerCaster: Sync {
         hit: &mut dyn FnMut(f64, [f32; 3], f32) -> bool,
     );
     fn mask_grid(&self, labels: &[i64], show_inside: bool, rescale: Rescale) -> MaskGrid;
+    /// The premultiplied pixel of a MIP/MinIP extreme value (a partial's, classified after).
+    fn classify_extreme(&self, value: f32) -> [f32; 4];
 }
+
+// A box's partial caster ([`crate::render::partial`]) answers with the whole volume's rays: its
+// entry into the whole volume, the owned part of the whole span, the whole index space for masks.
 
 impl<T: Voxel> LayerCaster for RayCaster<'_, T> {
     fn blend(&self) -> BlendMode {
@@ -48,15 +53,22 @@ impl<T: Voxel> LayerCaster for RayCaster<'_, T> {
     }
 
     fn entry(&self, origin: Vec3, dir: Vec3) -> Option<Entry> {
-        RayCaster::entry(self, origin, dir)
+        match &self.partial {
+            Some(p) => self.whole_entry(p, origin, dir),
+            None => RayCaster::entry(self, origin, dir),
+        }
     }
 
     fn span_from(&self, entry: &Entry, origin: Vec3, dir: Vec3, anchor: f64) -> Option<Span> {
-        RayCaster::span_from(self, entry, origin, dir, anchor)
+        match &self.partial {
+            Some(p) => self.owned_span(p, entry, origin, dir, anchor),
+            None => RayCaster::span_from(self, entry, origin, dir, anchor),
+        }
     }
 
     fn index_ray(&self, origin: Vec3, dir: Vec3) -> ([f64; 3], [f64; 3]) {
-        (math::transform_point(&self.index_from_world, origin), math::transform_vector(&self.index_from_world, dir))
+        let index_from_world = self.partial.as_ref().map_or(&self.index_from_world, |p| &p.index_from_world);
+        (math::transform_point(index_from_world, origin), math::transform_vector(index_from_world, dir))
     }
 
     fn sample_grid(&self, span: &Span) -> SampleGrid {
@@ -106,6 +118,14 @@ impl<T: Voxel> LayerCaster for RayCaster<'_, T> {
     }
 
     fn mask_grid(&self, labels: &[i64], show_inside: bool, rescale: Rescale) -> MaskGrid {
-        MaskGrid::build(self.data, self.dims, labels, show_inside, rescale)
+        let grid = MaskGrid::build(self.data, self.dims, labels, show_inside, rescale);
+        match &self.partial {
+            Some(p) => grid.in_box(p.offset_voxels, p.full_dims),
+            None => grid,
+        }
+    }
+
+    fn classify_extreme(&self, value: f32) -> [f32; 4] {
+        RayCaster::classify_extreme(self, value)
     }
 }

@@ -80,7 +80,10 @@ pub struct PartialImage {
 #[derive(Clone, Debug)]
 pub(crate) struct PartialRays {
     /// The whole volume's.
-    index_from_world: Mat4,
+    pub(crate) index_from_world: Mat4,
+    /// The box's whole-voxel offset and the whole volume's voxels per axis (for masks).
+    pub(crate) offset_voxels: [usize; 3],
+    pub(crate) full_dims: [usize; 3],
     /// The whole volume's point bounds' upper corner (the lower is 0).
     whole_hi: Vec3,
     offset: Vec3,
@@ -95,7 +98,7 @@ pub(crate) struct PartialRays {
 
 impl VolumeBox {
     /// Checks the box against the array's dims (`dims`) and the apron the mode needs.
-    fn validate(&self, dims: [usize; 3], apron: usize) -> Result<()> {
+    pub(crate) fn validate(&self, dims: [usize; 3], apron: usize) -> Result<()> {
         let field = "box";
         for a in 0..3 {
             let axis = ["x", "y", "z"][a];
@@ -129,13 +132,15 @@ impl VolumeBox {
         Ok(())
     }
 
-    fn rays(&self, index_from_world: Mat4) -> PartialRays {
+    pub(crate) fn rays(&self, index_from_world: Mat4) -> PartialRays {
         let whole_hi = self.full_dims.map(|n| (n - 1) as f64);
         let owned_lo = std::array::from_fn(|a| if self.owned_lo[a] == 0 { f64::NEG_INFINITY } else { self.owned_lo[a] as f64 });
         let owned_hi =
             std::array::from_fn(|a| if self.owned_hi[a] == self.full_dims[a] { f64::INFINITY } else { self.owned_hi[a] as f64 });
         PartialRays {
             index_from_world,
+            offset_voxels: self.offset,
+            full_dims: self.full_dims,
             whole_hi,
             offset: self.offset.map(|o| o as f64),
             offset_f32: self.offset.map(|o| o as f32),
@@ -193,17 +198,38 @@ pub fn with_partial_renderer(
     let scene = ScenePlan::new(std::slice::from_ref(&whole), settings, options, false)?;
     let cast_settings = &scene.settings[0];
     let whole_plan = LayerPlan::new(&whole.volume, property, cast_settings)?;
-    let mut plan = whole_plan.clone();
-    let offset = region.offset.map(|o| o as f64);
-    plan.dims = layer.volume.grid.dims;
-    plan.world_from_index = math::mat4_mul(&whole_plan.world_from_index, &translation(offset));
-    plan.index_from_world = math::mat4_mul(&translation(offset.map(|o| -o)), &whole_plan.index_from_world);
+    let plan = box_plan(&whole_plan, region, layer.volume.grid.dims);
     with_voxels!(layer.volume.data, data => {
         let mut caster = RayCaster::from_plan(plan, data, property, cast_settings, layer.skip)?;
         caster.make_partial(region.rays(whole_plan.index_from_world));
         let pixels = schedule(&caster)?;
         Ok(caster.finish_partial(pixels))
     })
+}
+
+/// The plan of a box's array of `dims` voxels from the whole volume's: the same step, tables and
+/// settings, the transforms moved by the box's offset.
+pub(crate) fn box_plan(whole_plan: &LayerPlan, region: &VolumeBox, dims: [usize; 3]) -> LayerPlan {
+    let mut plan = whole_plan.clone();
+    let offset = region.offset.map(|o| o as f64);
+    plan.dims = dims;
+    plan.world_from_index = math::mat4_mul(&whole_plan.world_from_index, &translation(offset));
+    plan.index_from_world = math::mat4_mul(&translation(offset.map(|o| -o)), &whole_plan.index_from_world);
+    plan
+}
+
+/// The partial image of MIP or MinIP pixels `[value, drawn, 0, 0]`, classified by `classify`.
+pub(crate) fn extreme_partial(
+    width: usize,
+    height: usize,
+    pixels: Vec<[f32; 4]>,
+    maximum: bool,
+    classify: impl Fn(f32) -> [f32; 4],
+) -> PartialImage {
+    let none = if maximum { f32::NEG_INFINITY } else { f32::INFINITY };
+    let extreme: Vec<f32> = pixels.iter().map(|p| if p[1] > 0.0 { p[0] } else { none }).collect();
+    let rgba = extreme.iter().map(|&v| if v.is_finite() { classify(v) } else { [0.0; 4] }).collect();
+    PartialImage { width, height, rgba, extreme: Some(extreme) }
 }
 
 /// The 4x4 that adds `t`.
@@ -213,7 +239,7 @@ fn translation(t: Vec3) -> Mat4 {
 
 impl<T: Voxel> RayCaster<'_, T> {
     /// Turns a caster of a box's array (made from the box's plan) into its partial caster.
-    fn make_partial(&mut self, rays: PartialRays) {
+    pub(crate) fn make_partial(&mut self, rays: PartialRays) {
         // The start depths are intervals of the box's own rays; a partial ray starts where the
         // box's samples do, which its block walk finds as quickly.
         self.start_depth = None;
@@ -224,26 +250,38 @@ impl<T: Voxel> RayCaster<'_, T> {
     /// The partial image of `pixels` (MIP and MinIP: `[value, drawn, 0, 0]` per pixel, see
     /// [`RayCaster::extreme_pixel`]).
     fn finish_partial(&self, pixels: Vec<[f32; 4]>) -> PartialImage {
-        let (width, height) = (self.width, self.height);
         if !self.extreme_values {
-            return PartialImage { width, height, rgba: pixels, extreme: None };
+            return PartialImage { width: self.width, height: self.height, rgba: pixels, extreme: None };
         }
-        let none = if self.property.blend == BlendMode::MaximumIntensity { f32::NEG_INFINITY } else { f32::INFINITY };
-        let extreme: Vec<f32> = pixels.iter().map(|p| if p[1] > 0.0 { p[0] } else { none }).collect();
-        let rgba = extreme.iter().map(|&v| if v.is_finite() { self.classify_extreme(v) } else { [0.0; 4] }).collect();
-        PartialImage { width, height, rgba, extreme: Some(extreme) }
+        let maximum = self.property.blend == BlendMode::MaximumIntensity;
+        extreme_partial(self.width, self.height, pixels, maximum, |v| self.classify_extreme(v))
     }
 
     /// The part of the whole volume's ray (through world `origin` along `dir`) that this box
     /// owns, in the box's index space with the whole ray's samples; `None` if it owns none.
     #[inline(always)]
     pub(crate) fn partial_span(&self, p: &PartialRays, origin: Vec3, dir: Vec3) -> Option<Span> {
-        // The whole render's entry, anchor and interval, from the same expressions.
+        let entry = self.whole_entry(p, origin, dir)?;
+        self.owned_span(p, &entry, origin, dir, entry.t0.max(0.0))
+    }
+
+    /// Where the ray meets the whole volume's point bounds, from the whole render's expressions
+    /// (in the whole volume's index space).
+    #[inline(always)]
+    pub(crate) fn whole_entry(&self, p: &PartialRays, origin: Vec3, dir: Vec3) -> Option<Entry> {
         let oi = math::transform_point(&p.index_from_world, origin);
         let di = math::transform_vector(&p.index_from_world, dir);
         let inv_di = di.map(inverse);
         let (t0, t1) = slab(oi, di, inv_di, [0.0; 3], p.whole_hi)?;
-        let whole = self.span_from(&Entry { oi, di, inv_di, t0, t1 }, origin, dir, t0.max(0.0))?;
+        Some(Entry { oi, di, inv_di, t0, t1 })
+    }
+
+    /// The owned part of the whole volume's span from `entry` (see [`RayCaster::whole_entry`])
+    /// on the sample grid of `anchor` (a scene's shared anchor, or the entry's own).
+    #[inline(always)]
+    pub(crate) fn owned_span(&self, p: &PartialRays, entry: &Entry, origin: Vec3, dir: Vec3, anchor: f64) -> Option<Span> {
+        let Entry { oi, di, inv_di, .. } = *entry;
+        let whole = self.span_from(entry, origin, dir, anchor)?;
         let grid = self.sample_grid(&whole);
         let owned = |k: i64| {
             let t = grid.sample_t(k);

@@ -32,6 +32,9 @@
 //!
 //! **Masks.** A layer may be masked by a label layer (visible or not): where the mask's nearest
 //! voxel label is (or is not) in a set, the layer's samples are left out.
+//!
+//! **Sort-last.** [`partial`] renders one box of a scene on one grid (every layer, masks and
+//! their label fields cut to the same box) with this integrator, for `voxray.distributed`.
 
 use crate::camera::RayGenerator;
 use crate::error::Result;
@@ -49,6 +52,8 @@ use crate::with_voxels;
 use smallvec::SmallVec;
 
 pub use crate::property::{Layer, Mask, Overlap, SceneOptions};
+
+pub mod partial;
 
 /// Validates the scene, prepares every layer once, and hands a [`PixelRenderer`] to `schedule`.
 /// A scene of one visible, unmasked layer is the single-volume renderer itself.
@@ -142,6 +147,17 @@ impl<'a> SceneCaster<'a> {
             });
             casters.push(caster);
         }
+        Self::from_casters(casters, layers, settings, plan, options)
+    }
+
+    /// The integrator over casters already built, one per layer of `layers` (in order).
+    fn from_casters(
+        casters: Vec<Box<dyn LayerCaster + 'a>>,
+        layers: &[Layer<'_>],
+        settings: &RenderSettings,
+        plan: &ScenePlan,
+        options: &SceneOptions,
+    ) -> Result<Self> {
         let masks = layers
             .iter()
             .map(|l| {
