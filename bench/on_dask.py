@@ -182,7 +182,7 @@ def bench_masked_scene(folder: Path, n: int, size: int, *, groups_per_worker: in
         stores.append(str(folder / f"{name}.zarr"))
         zarr.open_array(stores[-1], mode="w", shape=array.shape, chunks=(64, 64, 64), dtype=array.dtype)[...] = array
     drawing = dict(cmap="viridis", range=(0, 60000), opacity=voxray.OpacityTF.ramp(20000, 60000, hi_opacity=0.05))
-    table = voxray.LabelTable({1: (0.3, 0.8, 0.4, 0.02), 2: (1.0, 0.3, 0.2, 0.3)})
+    table = voxray.LabelTable({2: (1.0, 0.3, 0.2)}, opacity=0.05, missing="hide")
     view = dict(size=(size, size), azimuth=30, elevation=20)
     seg = voxray.Layer(voxray.Volume(labels), labels=table)
     scene_layers = [voxray.Layer(voxray.Volume(a), **drawing, mask=voxray.Mask(seg, hide=[2])), seg]

@@ -240,6 +240,13 @@ def test_a_scene_masked_by_a_hidden_label_field(data, client):
                         size=SIZE, azimuth=-40, elevation=30, backend="cpu")
     assert np.array_equal(img.premultiplied, ref.premultiplied)
     assert (ref.premultiplied[..., 3] > 0).mean() > 0.1
+    # The viewer's cluster frames keep the mask and its hidden label layer.
+    from types import SimpleNamespace
+
+    from voxray.viewer.session import ViewerSession
+
+    frame = ViewerSession.render_on_cluster(SimpleNamespace(cluster=client), scene, SIZE)
+    assert np.array_equal(frame.premultiplied, ref.premultiplied)
 
 
 def test_what_the_box_path_refuses_says_why(data, client):

@@ -546,16 +546,22 @@ class ViewerSession:
         (:func:`voxray.distributed.render_on_cluster`): each store at the level whose voxel
         projects to about one pixel at ``size`` (a fast frame's smaller size picks a coarser
         one), its bricks read by the workers themselves. The scene's layers must be multiscale
-        stores on one grid, without masks, transforms or per-layer clip planes (what a
-        distributed render draws)."""
+        stores on one grid, without transforms or per-layer clip planes (what a distributed
+        render draws); masks and the hidden label layers they read are kept."""
         from .._engine import frame_camera
         from ..distributed import Chunked, render_on_cluster
+        from ..layer import Mask
         from ..outofcore import choose_level
 
         width, height = size
         # The camera Scene.render would draw with (anatomical default view included).
         camera = frame_camera(scene.layers, scene.camera, (width, height), **scene.view)
         layers, levels = [], []
+        # Hidden layers are kept where they mask another; masks name their label layer by its
+        # index in the list sent (what a distributed render's masks take).
+        masks = {n: layer.mask._resolve(scene.layers, n) for n, layer in enumerate(scene.layers) if layer.mask is not None}
+        needed = {index for index, _, _ in masks.values()}
+        kept = {n: i for i, n in enumerate(n for n, layer in enumerate(scene.layers) if layer.visible or n in needed)}
         for n, layer in enumerate(scene.layers):
             source = layer._frame_source
             if source is None:
@@ -565,10 +571,12 @@ class ViewerSession:
             for key in ("transform", "clip_planes"):
                 if options.get(key) not in (None, (), []):
                     raise ViewerError(f"volume {n} ({layer.name}): a cluster render takes no per-volume {key}")
-            if layer.mask is not None:
-                raise ViewerError(f"volume {n} ({layer.name}): a cluster render takes no masks")
-            if layer.visible:
+            if n in kept:
                 level = ms.level if ms.level is not None else choose_level(ms, camera, width, height, lod_bias=ms.lod_bias)
+                drawing = dict(drawing, visible=layer.visible)
+                if n in masks:
+                    index, ids, show_inside = masks[n]
+                    drawing["mask"] = Mask(kept[index], show=ids) if show_inside else Mask(kept[index], hide=ids)
                 layers.append(Chunked(ms, level=level, **drawing))
                 levels.append(level)
         if not layers:
