@@ -455,7 +455,7 @@ def scene_layers(scene: Any) -> List[Chunked]:
     ...                   mask=voxray.Mask(seg, hide=[1]))
     >>> [(layer.drawing.get("visible", True), layer.drawing["mask"].source if "mask" in layer.drawing else None)
     ...  for layer in scene_layers(voxray.Scene([ct, seg]))]
-    [(True, 0), (False, None)]
+    [(True, 1), (False, None)]
     """
     from .layer import DRAWING_KEYWORDS, Mask
 
