@@ -95,9 +95,7 @@ pub fn render_partial_scene(
     threads: Option<usize>,
     cancel: &Cancel,
 ) -> Result<PartialImage> {
-    on_threads(threads, || {
-        with_partial_scene_renderer(layers, settings, options, region, |r| Ok(render_tiles(r, cancel)?.rgba))
-    })
+    on_threads(threads, || with_partial_scene_renderer(layers, settings, options, region, |r| Ok(render_tiles(r, cancel)?.rgba)))
 }
 
 /// Runs `run` on rayon's global pool (`None`) or on a pool of `n` threads.

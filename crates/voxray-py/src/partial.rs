@@ -9,9 +9,7 @@ use voxray_core::render::partial::VolumeBox;
 use voxray_core::render::Cancel;
 use voxray_core::{Overlap, RenderSettings, SceneOptions};
 
-use crate::{
-    borrow_voxels, core_layers, no_panic, parse_enum, planes, run_interruptible, to_py_err, Camera, CancelToken, Layer,
-};
+use crate::{borrow_voxels, core_layers, no_panic, parse_enum, planes, run_interruptible, to_py_err, Camera, CancelToken, Layer};
 
 type Partial<'py> = (Bound<'py, PyArray3<f32>>, Option<Bound<'py, PyArray2<f32>>>);
 

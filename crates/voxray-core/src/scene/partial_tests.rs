@@ -25,7 +25,13 @@ fn blob_and_labels() -> (Vec<f32>, Vec<u8>) {
                 let value = (255.0 - 22.0 * r + ripple).clamp(0.0, 255.0) as f32;
                 v.push(value);
                 // The labels cut across the box borders and do not follow the value exactly.
-                l.push(if r < 4.5 + 0.8 * (0.5 * z).sin() { 2 } else if value > 60.0 { 1 } else { 0 });
+                l.push(if r < 4.5 + 0.8 * (0.5 * z).sin() {
+                    2
+                } else if value > 60.0 {
+                    1
+                } else {
+                    0
+                });
             }
         }
     }
@@ -238,8 +244,12 @@ fn a_mip_layer_masked_by_a_hidden_label_field_gives_the_same_bits() {
     let (data, _) = blob_and_labels();
     let volume = Volume::new(grid(), VoxelSlice::F32(&data)).expect("volume");
     let plain = crate::render::render_serial(&volume, &data_property(BlendMode::MaximumIntensity), &settings(true));
-    let (masked, _) =
-        render_case(&Case { blend: BlendMode::MaximumIntensity, labels_visible: false, interpolation: Interpolation::Nearest, low: true });
+    let (masked, _) = render_case(&Case {
+        blend: BlendMode::MaximumIntensity,
+        labels_visible: false,
+        interpolation: Interpolation::Nearest,
+        low: true,
+    });
     assert!(worst(&plain.expect("plain"), &masked) > 0.1);
 }
 
