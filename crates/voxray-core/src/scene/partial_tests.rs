@@ -160,7 +160,10 @@ struct Case {
 }
 
 /// The whole scene and the partials of every split.
-fn render_case(c: &Case) -> (Vec<[f32; 4]>, Vec<(Vec<VolumeBox>, Vec<PartialImage>)>) {
+/// The boxes of one split and their partial images.
+type Split = (Vec<VolumeBox>, Vec<PartialImage>);
+
+fn render_case(c: &Case) -> (Vec<[f32; 4]>, Vec<Split>) {
     let (data, labels) = blob_and_labels();
     let whole = scene(&data, &labels, DIMS, [(0.0, 255.0), (0.0, 2.0)], c.blend, c.labels_visible, c.interpolation);
     let ranges = [whole[0].volume.range, whole[1].volume.range];
