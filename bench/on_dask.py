@@ -40,6 +40,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Sequence
 
 # Run as a script, this file's folder comes first on sys.path, where its own name would shadow
 # the dask.distributed package.
@@ -165,8 +166,13 @@ def bench_sort_last(folder: Path, n: int, size: int, *, worker_memory: str = "au
     return results
 
 
-def bench_masked_scene(folder: Path, n: int, size: int, *, groups_per_worker: int = 2) -> dict:
-    """Frames of the volume alone and of the volume masked by, and drawn with, a label layer."""
+SCENE_CASES = ("alone", "labels", "masked")
+
+
+def bench_masked_scene(folder: Path, n: int, size: int, *, groups_per_worker: int = 2,
+                       cases: Sequence[str] = SCENE_CASES) -> dict:
+    """Frames of the volume alone (``alone``), with a label layer drawn over it (``labels``), and
+    masked by that label layer too (``masked``)."""
     import zarr
     from distributed import Client, LocalCluster
 
@@ -194,12 +200,15 @@ def bench_masked_scene(folder: Path, n: int, size: int, *, groups_per_worker: in
     for workers in (1, 2):
         with LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, dashboard_address="127.0.0.1:0") \
                 as cluster, Client(cluster) as client:
-            cases = {
-                "volume alone": [Chunked(voxray.open(stores[0]), **drawing)],
-                "volume + label layer + mask": [Chunked(voxray.open(stores[0]), **drawing, mask=voxray.Mask(1, hide=[2])),
-                                                Chunked(voxray.open(stores[1]), labels=table)],
+            every = {
+                "alone": ("volume alone", [Chunked(voxray.open(stores[0]), **drawing)]),
+                "labels": ("volume + label layer", [Chunked(voxray.open(stores[0]), **drawing),
+                                                    Chunked(voxray.open(stores[1]), labels=table)]),
+                "masked": ("volume + label layer + mask",
+                           [Chunked(voxray.open(stores[0]), **drawing, mask=voxray.Mask(1, hide=[2])),
+                            Chunked(voxray.open(stores[1]), labels=table)]),
             }
-            for name, layers in cases.items():
+            for name, layers in (every[c] for c in cases):
                 groups = groups_per_worker * workers
                 render_on_cluster(layers, client, groups=groups, **{**view, "size": (32, 32)})  # warm
                 best = None
@@ -208,7 +217,7 @@ def bench_masked_scene(folder: Path, n: int, size: int, *, groups_per_worker: in
                     if best is None or st["total"] < best["total"]:
                         best = st
                 best["rss_mib"] = max(client.run(_peak_rss_mib).values())
-                if name != "volume alone":
+                if name == "volume + label layer + mask":
                     best["vs_single"] = float(np.abs(img.premultiplied - single.premultiplied).max())
                 results[(name, workers)] = best
     return results
@@ -241,11 +250,16 @@ def main() -> None:
     ap.add_argument("--ranged", action="store_true", help="write the store with voxray convert (chunk ranges)")
     ap.add_argument("--groups-per-worker", type=int, default=2)
     ap.add_argument("--masked-scene", action="store_true", help="only part 4: a volume masked by a label layer")
+    ap.add_argument("--scene-cases", default=",".join(SCENE_CASES), help="part 4's cases: alone, labels, masked")
     args = ap.parse_args()
+    unknown = set(args.scene_cases.split(",")) - set(SCENE_CASES) - {""}
+    if unknown:
+        ap.error(f"--scene-cases: unknown {', '.join(sorted(unknown))}; choose from {', '.join(SCENE_CASES)}")
     folder = Path(tempfile.mkdtemp(prefix="voxray-dist-"))
     try:
         if args.masked_scene:
-            ms = bench_masked_scene(folder, args.n, args.size, groups_per_worker=args.groups_per_worker)
+            ms = bench_masked_scene(folder, args.n, args.size, groups_per_worker=args.groups_per_worker,
+                                    cases=[c for c in args.scene_cases.split(",") if c])
             print(f"## Masked scene: {args.n}³ uint16 + uint8 labels ({ms['bytes'] / 2**20:.0f} MiB), 64³ chunks, "
                   f"{args.size}² image, {args.groups_per_worker} groups per worker\n")
             print("| scene | workers | frame s | range pass s | reads s (sum) | render s (sum) | combine s (sum) | "
