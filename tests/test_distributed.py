@@ -249,26 +249,41 @@ def test_a_scene_masked_by_a_hidden_label_field(data, client):
     assert np.array_equal(frame.premultiplied, ref.premultiplied)
 
 
+def test_a_masked_isosurface_under_a_label_layer(data, client):
+    # Each box owns the crossings from its samples to the next (it reads the sample after its
+    # last, in its apron): every hit once; depths and shading in the box's index space.
+    iso = dict(blend="iso", iso=150, cmap="viridis", range=(0, 255), opacity=voxray.OpacityTF.constant(0.8), shade=True)
+    kw = dict(size=SIZE, azimuth=35, elevation=15)
+    layers = [Chunked(voxray.open(data["store"]), **iso, mask=voxray.Mask(1, hide=[2])),
+              Chunked(voxray.open(data["labels_store"]), labels=data["table"])]
+    img = render_on_cluster(layers, client, **kw)
+    seg = voxray.Layer(voxray.Volume(data["labels"]), labels=data["table"])
+    ref = voxray.render([voxray.Layer(voxray.Volume(data["a"]), **iso, mask=voxray.Mask(seg, hide=[2])), seg],
+                        backend="cpu", **kw)
+    assert np.abs(img.premultiplied - ref.premultiplied).max() <= 1 / 255
+    assert (ref.premultiplied[..., 3] > 0.5).mean() > 0.2  # the surfaces show
+
+
 def test_what_the_box_path_refuses_says_why(data, client):
     from voxray._engine import render_partial
 
     ms, seg = voxray.open(data["store"]), voxray.open(data["labels_store"])
-    iso = [Chunked(ms, blend="iso", iso=150, mask=voxray.Mask(1, hide=[2])), Chunked(seg, visible=False)]
-    with pytest.raises(voxray.VoxrayError, match="cannot take masks: .*an isosurface's hit lies between two samples"):
-        render_on_cluster(iso, client, size=SIZE)
+    two_mips = [Chunked(ms, blend="mip", cmap="gray", mask=voxray.Mask(1, hide=[2])), Chunked(seg, blend="mip")]
+    with pytest.raises(voxray.VoxrayError, match="cannot take masks: MIP/MinIP of several visible layers"):
+        render_on_cluster(two_mips, client, size=SIZE)
     with pytest.raises(voxray.VoxrayError, match=r"voxray.Mask\(index, show=... or hide=...\)"):
         render_on_cluster([Chunked(ms, mask=voxray.Mask(voxray.Layer(voxray.Volume(data["labels"])), hide=[1]))],
                           client, size=SIZE)
     with pytest.raises(voxray.VoxrayError, match="its mask refers to layer 3; the scene has 2 layers"):
         render_on_cluster([Chunked(ms, mask=voxray.Mask(3, hide=[1])), Chunked(seg)], client, size=SIZE)
-    # The core's refusal of an isosurface box, and of layers on different grids.
+    # The core's refusals: average, and layers on different grids.
     cam = voxray.Camera.looking_at((0, 35, 0, 39, 0, 39), aspect=1.0)
     box = dict(full_shape=(40, 40, 36), offset=(0, 0, 0), owned=((0, 40), (0, 40), (0, 36)),
                value_ranges=[(0, 255), (0, 2)], camera=cam, size=(8, 8))
     seg_layer = voxray.Layer(voxray.Volume(data["labels"]), visible=False)
-    iso_layer = voxray.Layer(voxray.Volume(data["a"]), blend="iso", iso=150, mask=voxray.Mask(1, hide=[2]))
-    with pytest.raises(voxray.VoxrayError, match="Isosurface has no partial render .an isosurface hit lies between"):
-        render_partial([iso_layer, seg_layer], **box)
+    average = voxray.Layer(voxray.Volume(data["a"]), blend="average", mask=voxray.Mask(1, hide=[2]))
+    with pytest.raises(voxray.VoxrayError, match="AverageIntensity has no partial render .a ray's mean needs its sample"):
+        render_partial([average, seg_layer], **box)
     moved = voxray.Layer(voxray.Volume(data["labels"], origin=(0.5, 0, 0)), visible=False)
     with pytest.raises(voxray.VoxrayError, match="layers.1.: is not on layer 0's grid"):
         render_partial([voxray.Layer(voxray.Volume(data["a"]), cmap="gray", mask=voxray.Mask(1, hide=[2])), moved], **box)

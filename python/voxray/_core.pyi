@@ -172,8 +172,9 @@ def render_partial(
     smooth labels) around them in the array where the grid has them; ``value_ranges`` the whole
     layers' (stored units), one per layer. Returns the premultiplied RGBA (height, width, 4) and,
     for MIP/MinIP, the extreme value per pixel (-inf/+inf where the box drew nothing), by which
-    partials combine. Isosurfaces, average, MIP/MinIP of several visible layers and layers on
-    different grids are refused (crates/voxray-core/src/scene/partial.rs says why)."""
+    partials combine. An isosurface needs one step's voxels more apron. Average, MIP/MinIP of
+    several visible layers and layers on different grids are refused
+    (crates/voxray-core/src/scene/partial.rs says why)."""
     ...
 
 def path_pass(

@@ -20,24 +20,25 @@ and gradient neighbours). A scene's layers (a data layer, a label layer, the lab
 reads) are all cut to the same box of their one grid and read by the group's worker; a mask
 reads the nearest label of the same whole-grid position from the box's array. Each group carries
 every layer's whole value range (found by a first pass over the groups, or the store's brick
-ranges), so the lookup tables are the same. Isosurfaces and MIP/MinIP scenes of several visible
-layers take the older path: full-shape arrays (zero pages outside the group's bricks) and a
-hidden ownership layer masking the samples whose nearest voxel another group owns (no masks of
-their own there).
+ranges), so the lookup tables are the same. An isosurface box owns the crossings from each of its
+samples to the next: it reads the sample after its last one (one step's voxels more apron, 3 at
+the default step). MIP/MinIP scenes of several visible layers take the older path: full-shape
+arrays (zero pages outside the group's bricks) and a hidden ownership layer masking the samples
+whose nearest voxel another group owns (no masks of their own there).
 
 What may differ, and by how much (``tests/test_distributed.py`` checks it):
 
-* composite (masked and label layers included): ``over`` of partials is the per-sample ``over``
-  regrouped (float rounding), and a ray that reaches the early-termination opacity (0.99) in a
-  front group keeps the little light of the groups behind, where the single-process ray stops and
-  fills the rest with its mean colour: at most 1/255 on the images tested, 1% of the light in
-  the worst case;
+* composite and isosurfaces (masked and label layers included): ``over`` of partials is the
+  per-sample ``over`` regrouped (float rounding; an isosurface hit's depth and shading are
+  computed in the box's index space), and a ray that reaches the early-termination opacity (0.99)
+  in a front group keeps the little light of the groups behind, where the single-process ray
+  stops and fills the rest with its mean colour: at most 1/255 on the images tested, 1% of the
+  light in the worst case;
 * MIP / MinIP (one visible layer, masked or not): the same bits (the partials carry the extreme
   scalar; on the full-shape path several layers combine by luminance, the same pixel when the
   luminance rises with the value);
-* not supported: ``average`` (a partial mean lacks its sample count), masks in scenes with an
-  isosurface or several visible MIP/MinIP layers (an isosurface hit lies between two samples
-  that may be in different boxes; the scene picks among several layers' extreme pixels), layers
+* not supported: ``average`` (a partial mean lacks its sample count), masks in scenes of several
+  visible MIP/MinIP layers (the scene picks among the layers' extreme pixels), layers
   on different grids (a box is a range of one grid's voxels), per-layer transforms and clip
   planes of a Scene, shadows and ambient occlusion, several channels at once, and the GPU
   engine's parity (partials render on the CPU engine).
@@ -46,6 +47,7 @@ What may differ, and by how much (``tests/test_distributed.py`` checks it):
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import time
 import uuid
@@ -294,14 +296,15 @@ def _group_range(layers: Sequence[Chunked], box: Box, n: int) -> List[Tuple[floa
     return out
 
 
-def _box_range(layers: Sequence[Chunked], box: Box, n: int, frame: str) -> Tuple[List[Tuple[float, float]], float]:
+def _box_range(layers: Sequence[Chunked], box: Box, n: int, frame: str,
+               apron: int = APRON) -> Tuple[List[Tuple[float, float]], float]:
     """Per layer, the (min, max) of the group's own voxels, and the seconds its reads took. Every
     layer's box is read with its apron and kept on this worker for the frame's partial (one read
     per layer and frame)."""
     t0 = time.perf_counter()
     for key in [k for k in _BOXES if k[0] != frame]:
         del _BOXES[key]
-    grown = _grow(box, layers[0].shape, APRON)
+    grown = _grow(box, layers[0].shape, apron)
     arrays = [_read_box(layer, grown, n) for layer in layers]
     _BOXES[(frame, n)] = arrays
     own = tuple(slice(lo - g0, hi - g0) for (lo, hi), (g0, _) in zip(box, grown))
@@ -357,7 +360,8 @@ def _render_group(layers: Sequence[Chunked], box: Box, n: int, ranges: Sequence[
 
 
 def _render_box(layers: Sequence[Chunked], box: Box, n: int, value_ranges: Sequence[Tuple[float, float]],
-                camera: Tuple, size: Tuple[int, int], options: Dict[str, Any], frame: str) -> Dict[str, Any]:
+                camera: Tuple, size: Tuple[int, int], options: Dict[str, Any], frame: str,
+                apron: int = APRON) -> Dict[str, Any]:
     """A group's partial image from its own voxels and apron only: the core's partial render of
     the box (the scene's sample grid, the samples in the box's half-open region), every layer
     (masks and the label fields they read included) cut to the same box."""
@@ -367,7 +371,7 @@ def _render_box(layers: Sequence[Chunked], box: Box, n: int, value_ranges: Seque
 
     t0 = time.perf_counter()
     first = layers[0]
-    grown = _grow(box, first.shape, APRON)
+    grown = _grow(box, first.shape, apron)
     arrays = _BOXES.pop((frame, n), None)
     if arrays is None:  # rendered on another worker than its range pass (one was lost, say)
         arrays = [_read_box(layer, grown, n) for layer in layers]
@@ -590,14 +594,20 @@ def render_on_cluster(
         raise VoxrayError("a distributed scene is either depth-composited or one projection mode")
     mode = modes.pop()
     # The box path (the core's partial scene render: every layer's box and apron only) draws all
-    # but isosurfaces and MIP/MinIP of several visible layers; those take the full-shape path,
-    # whose one mask per layer is the group's ownership.
-    full_shape_only = "iso" in visible_blends or (mode in ("max", "min") and len(visible_blends) > 1)
+    # but MIP/MinIP of several visible layers; those take the full-shape path, whose one mask per
+    # layer is the group's ownership.
+    full_shape_only = mode in ("max", "min") and len(visible_blends) > 1
     if full_shape_only and masked:
-        why = ("an isosurface's hit lies between two samples that may belong to different boxes"
-               if "iso" in visible_blends else "the scene picks among several layers' extreme pixels by luminance")
-        raise VoxrayError(f"this distributed scene cannot take masks: its layers render on the full-shape path ({why}), "
-                          "where each layer's one mask is its brick group's ownership")
+        raise VoxrayError("this distributed scene cannot take masks: MIP/MinIP of several visible layers render on "
+                          "the full-shape path (the scene picks among the layers' own extreme pixels by luminance, "
+                          "and a box's partial carries one extreme per pixel), where each layer's one mask is its "
+                          "brick group's ownership")
+    apron = APRON
+    if "iso" in visible_blends:
+        # An isosurface box reads the sample after its last one: one step's voxels more than the
+        # cells and gradients need (the core's render::partial::apron_for).
+        step = passthrough.get("sample_distance") or min(first.spacing)
+        apron = max(APRON, 2 + math.ceil(step * passthrough.get("preview", 1) / min(first.spacing) - 1e-9))
     width, height = _size((512, 512) if size is None else size)
     if camera is None:
         camera = Camera.looking_at(first.bounds, aspect=width / height, azimuth=azimuth, elevation=elevation, roll=roll,
@@ -626,7 +636,7 @@ def render_on_cluster(
     elif boxed:
         from distributed import wait as distributed_wait
 
-        range_futures = [client.submit(_box_range, layers, leaf.box, n, frame, pure=False)
+        range_futures = [client.submit(_box_range, layers, leaf.box, n, frame, apron, pure=False)
                          for n, leaf in enumerate(leaves)]
         # Every read ends first, then the first group's error in order is raised: an apron reads
         # its neighbours' bricks too, and a bad brick is named by its own group where it can be.
@@ -649,9 +659,8 @@ def render_on_cluster(
     look = np.asarray(camera.focal_point, float) - eye
 
     # The box path: the core renders each box from its layers' own voxels (the whole ray's samples
-    # in the box's half-open region, voxel `cut` the first of the high child's). Isosurfaces and
-    # MIP/MinIP of several visible layers take the full-shape arrays and the ownership mask
-    # (module notes).
+    # in the box's half-open region, voxel `cut` the first of the high child's). MIP/MinIP of
+    # several visible layers take the full-shape arrays and the ownership mask (module notes).
     preview = passthrough.get("preview", 1)
     box_opts = dict(passthrough, threads=threads)
 
@@ -662,7 +671,7 @@ def render_on_cluster(
                 # Where the range pass left the box, if it did (any worker will do).
                 placed = dict(workers=homes[n], allow_other_workers=True) if homes[n] else {}
                 return client.submit(_render_box, layers, node.box, n, ranges, cam, (width, height), box_opts, frame,
-                                     pure=False, **placed)
+                                     apron, pure=False, **placed)
             return client.submit(_render_group, layers, node.box, numbers[id(node)], ranges, cam, (width, height),
                                  render_opts, pure=False)
         axis_xyz = 2 - node.axis  # the box's (z, y, x) axis as a world axis

@@ -34,7 +34,7 @@
 use crate::error::{Error, Result};
 use crate::math::{self, inverse, slab, Mat4, Vec3};
 use crate::plan::{LayerPlan, ScenePlan};
-use crate::property::{BlendMode, Interpolation, Layer, RenderSettings, SceneOptions};
+use crate::property::{BlendMode, Interpolation, Layer, RenderSettings, SceneOptions, VolumeProperty};
 use crate::render::ray::{Entry, Span};
 use crate::render::samples::ceil_i64;
 use crate::render::{PixelRenderer, RayCaster};
@@ -157,8 +157,9 @@ impl VolumeBox {
 /// every pixel, rows from the top, as for a frame), and finishes the partial image.
 ///
 /// `layer.volume` is the box's array (its grid: the array's dims with the whole volume's
-/// placement); `region` places it. Composite, MIP, MinIP and additive; no mask, no lighting
-/// rays (shadows and occlusion would need the other boxes' voxels).
+/// placement); `region` places it. Composite, MIP, MinIP, additive and isosurfaces (see
+/// [`RayCaster::iso_hits`]: a box owns the crossings from each of its samples to the next); no
+/// mask, no lighting rays (shadows and occlusion would need the other boxes' voxels).
 pub fn with_partial_renderer(
     layer: &Layer<'_>,
     settings: &RenderSettings,
@@ -167,17 +168,11 @@ pub fn with_partial_renderer(
     schedule: impl FnOnce(&dyn PixelRenderer) -> Result<Vec<[f32; 4]>>,
 ) -> Result<PartialImage> {
     let property = &layer.property;
-    if !matches!(
-        property.blend,
-        BlendMode::Composite | BlendMode::MaximumIntensity | BlendMode::MinimumIntensity | BlendMode::Additive
-    ) {
+    if property.blend == BlendMode::AverageIntensity {
         return Err(Error::setting(
             "blend",
-            format!(
-                "{:?} has no partial render (average needs each box's sample count, an isosurface may cross \
-                 between boxes' samples); use composite, MIP, MinIP or additive",
-                property.blend
-            ),
+            "AverageIntensity has no partial render (a ray's mean needs its sample count over every box); use \
+             composite, MIP, MinIP, additive or iso",
         ));
     }
     if settings.lighting.uses_lighting_rays() {
@@ -186,8 +181,6 @@ pub fn with_partial_renderer(
     if layer.mask.is_some() || !layer.visible {
         return Err(Error::setting("mask", "a partial render draws one visible layer without a mask"));
     }
-    let apron = if property.interpolation == Interpolation::SmoothLabels { APRON_SMOOTH_LABELS } else { APRON };
-    region.validate(layer.volume.grid.dims, apron)?;
     // The whole volume's frame plan: the same settings, step and transforms as its own render.
     let whole = Layer {
         volume: Volume { grid: Grid { dims: region.full_dims, ..layer.volume.grid.clone() }, ..layer.volume.clone() },
@@ -198,6 +191,7 @@ pub fn with_partial_renderer(
     let scene = ScenePlan::new(std::slice::from_ref(&whole), settings, options, false)?;
     let cast_settings = &scene.settings[0];
     let whole_plan = LayerPlan::new(&whole.volume, property, cast_settings)?;
+    region.validate(layer.volume.grid.dims, apron_for(property, &whole_plan))?;
     let plan = box_plan(&whole_plan, region, layer.volume.grid.dims);
     with_voxels!(layer.volume.data, data => {
         let mut caster = RayCaster::from_plan(plan, data, property, cast_settings, layer.skip)?;
@@ -205,6 +199,22 @@ pub fn with_partial_renderer(
         let pixels = schedule(&caster)?;
         Ok(caster.finish_partial(pixels))
     })
+}
+
+/// The apron a layer's box needs: [`APRON`] ([`APRON_SMOOTH_LABELS`]), and for an isosurface
+/// one more step's voxels, rounded up: a box owns the crossings between each of its samples and
+/// the next, so it reads the sample after its last one (and shades hits before it).
+pub(crate) fn apron_for(property: &VolumeProperty, plan: &LayerPlan) -> usize {
+    let base = if property.interpolation == Interpolation::SmoothLabels { APRON_SMOOTH_LABELS } else { APRON };
+    if property.blend != BlendMode::Isosurface {
+        return base;
+    }
+    // A step's largest extent along an index axis: the step times the norm of that axis's row.
+    let m = &plan.index_from_world;
+    let voxels = (0..3).map(|a| (m[a][0] * m[a][0] + m[a][1] * m[a][1] + m[a][2] * m[a][2]).sqrt() * plan.step);
+    // A step of one voxel (the default step along the finest axis) comes out a rounding error
+    // above 1; the sampler clamps to the array's edge, so an overshoot of that size is harmless.
+    base + (voxels.fold(0.0, f64::max) - 1e-9).ceil().max(0.0) as usize
 }
 
 /// The plan of a box's array of `dims` voxels from the whole volume's: the same step, tables and

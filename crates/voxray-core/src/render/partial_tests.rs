@@ -299,7 +299,8 @@ fn bad_boxes_and_modes_are_named() {
     let outside = VolumeBox { full_dims: [10, 8, 8], offset: [5, 0, 0], owned_lo: [5, 0, 0], owned_hi: [10, 8, 8] };
     assert!(render(&layer, &outside).expect_err("outside").to_string().contains("pass the volume's 10"));
     let fine = VolumeBox { full_dims: [8, 8, 8], offset: [0; 3], owned_lo: [0; 3], owned_hi: [8; 3] };
-    let iso = Layer::new(volume, property(BlendMode::Isosurface, 0.5, false));
-    assert!(render(&iso, &fine).expect_err("iso").to_string().starts_with("blend: Isosurface has no partial render"));
+    let average = Layer::new(volume, property(BlendMode::AverageIntensity, 0.5, false));
+    let err = render(&average, &fine).expect_err("average").to_string();
+    assert!(err.starts_with("blend: AverageIntensity has no partial render (a ray's mean needs its sample count"), "{err}");
     render(&layer, &fine).expect("one box of the whole volume");
 }

@@ -57,15 +57,22 @@ impl<T: Voxel> RayCaster<'_, T> {
         mask: Option<&MaskRay<'_>>,
         mut hit: impl FnMut(f64, [f32; 3], f32) -> bool,
     ) {
-        let Span { oi, di, ta, tb, .. } = *ray;
+        let Span { oi, di, ta, tb, ends, .. } = *ray;
         let at = |t: f64| [(oi[0] + t * di[0]) as f32, (oi[1] + t * di[1]) as f32, (oi[2] + t * di[2]) as f32];
         let shade = self.property.shading.enabled;
         // The interval's ends count as samples too: a surface between the entry (or a cut, or the
-        // seam to a neighbouring volume) and the first grid sample is not lost.
-        let mut prev = (self.scalar(at(ta)), ta);
+        // seam to a neighbouring volume) and the first grid sample is not lost. A box's partial
+        // ray (render::partial) holds the whole ray's ends only where they are its own: it owns
+        // the crossings from each of its samples to the next, so it starts at its first sample
+        // (the box in front owns the crossing before it) and ends with the sample after its last.
+        let (whole_start, whole_end) = (ta == ends[0], tb == ends[1]);
+        let mut prev = whole_start.then(|| (self.scalar(at(ta)), ta));
         let mut go_on = true;
         let mut visit = |s: f32, t: f64| -> bool {
-            let (s_prev, t_prev) = prev;
+            let Some((s_prev, t_prev)) = prev else {
+                prev = Some((s, t));
+                return true;
+            };
             // The crossed iso value nearest to the previous sample along the ray.
             let crossed = if s > s_prev {
                 self.iso_values.iter().copied().find(|&v| s_prev < v && v <= s)
@@ -83,7 +90,7 @@ impl<T: Voxel> RayCaster<'_, T> {
                     go_on = hit(t_hit, color, e.alpha);
                 }
             }
-            prev = (s, t);
+            prev = Some((s, t));
             go_on
         };
         // No skipping: a crossing may lie between the last sample before a block and the first after.
@@ -92,8 +99,14 @@ impl<T: Voxel> RayCaster<'_, T> {
             open = visit(self.scalar(p), t);
             open
         });
-        if open {
+        if open && whole_end {
             visit(self.scalar(at(tb)), tb);
+        } else if open {
+            // The sample after the box's last one, as the whole ray places it (its voxels are in
+            // the box's apron, see render::partial::apron_for).
+            let grid = self.sample_grid(ray);
+            let (p, t, _, _) = grid.sample(grid.k1 + 1);
+            visit(self.scalar(p), t);
         }
     }
 }

@@ -14,13 +14,14 @@
 //! apron), so it hides the same samples. Composite partials then combine with `over` (the
 //! rounding and early termination of [`crate::render::partial`], within 1/255), additive ones by
 //! their sums, MIP and MinIP of one visible layer by its extreme value (the same bits).
+//! Isosurface layers find the crossings from each owned sample to the next (the box reads the
+//! sample after its last one, in its apron), so every crossing is found by one box; a hit's
+//! depth and shading are computed in the box's index space (float rounding, within 1/255).
 //!
 //! # What is refused, and why
 //! - Layers on different grids: ownership is a sample's position in one grid's voxels; another
 //!   grid would need its own box of the world region, apron and ownership test in its own index
 //!   space (not done).
-//! - Isosurfaces: a hit lies between two consecutive samples, which may belong to different
-//!   boxes, so neither box would see the crossing.
 //! - Average: a ray's mean needs its sample count over every box.
 //! - MIP and MinIP of several visible layers: the scene picks among the layers' own extreme
 //!   pixels by luminance; a partial carries one extreme value per pixel.
@@ -28,11 +29,9 @@
 
 use crate::error::{Error, Result};
 use crate::plan::{family, in_layer, Family, LayerPlan, ScenePlan};
-use crate::property::{BlendMode, Interpolation, Layer, RenderSettings, SceneOptions};
+use crate::property::{BlendMode, Layer, RenderSettings, SceneOptions};
 use crate::render::layer::LayerCaster;
-use crate::render::partial::{
-    box_plan, extreme_partial, with_partial_renderer, PartialImage, VolumeBox, APRON, APRON_SMOOTH_LABELS,
-};
+use crate::render::partial::{apron_for, box_plan, extreme_partial, with_partial_renderer, PartialImage, VolumeBox, APRON};
 use crate::render::{PixelRenderer, RayCaster};
 use crate::scene::SceneCaster;
 use crate::volume::{Grid, Volume};
@@ -72,17 +71,11 @@ pub fn with_partial_scene_renderer(
                  scene cuts one grid into boxes, and a sample belongs to the box whose voxels hold its position",
             ));
         }
-        let why = match layer.property.blend {
-            BlendMode::Isosurface => {
-                Some("an isosurface hit lies between two consecutive samples, which may belong to different boxes")
-            }
-            BlendMode::AverageIntensity => Some("a ray's mean needs its sample count over every box"),
-            _ => None,
-        };
-        if let (true, Some(why)) = (layer.visible, why) {
+        if layer.visible && layer.property.blend == BlendMode::AverageIntensity {
             return Err(Error::setting(
                 format!("layers[{n}].blend"),
-                format!("{:?} has no partial render ({why}); use composite, MIP, MinIP or additive", layer.property.blend),
+                "AverageIntensity has no partial render (a ray's mean needs its sample count over every box); use \
+                 composite, MIP, MinIP, additive or iso",
             ));
         }
     }
@@ -114,12 +107,14 @@ pub fn with_partial_scene_renderer(
              own extreme pixels by luminance, and a partial carries one extreme value per pixel",
         ));
     }
-    let smooth = layers.iter().any(|l| l.property.interpolation == Interpolation::SmoothLabels);
-    region.validate(first.volume.grid.dims, if smooth { APRON_SMOOTH_LABELS } else { APRON })?;
+    let whole_plans = (0..layers.len())
+        .map(|n| LayerPlan::new(&wholes[n].volume, &layers[n].property, &plan.settings[n]).map_err(|e| in_layer(n, e)))
+        .collect::<Result<Vec<_>>>()?;
+    let apron = layers.iter().zip(&whole_plans).map(|(l, p)| apron_for(&l.property, p)).max().unwrap_or(APRON);
+    region.validate(first.volume.grid.dims, apron)?;
     let mut casters: Vec<Box<dyn LayerCaster + '_>> = Vec::with_capacity(layers.len());
-    for (n, (layer, whole)) in layers.iter().zip(&wholes).enumerate() {
+    for (n, (layer, whole_plan)) in layers.iter().zip(whole_plans).enumerate() {
         let s = &plan.settings[n];
-        let whole_plan = LayerPlan::new(&whole.volume, &layer.property, s).map_err(|e| in_layer(n, e))?;
         let layer_plan = box_plan(&whole_plan, region, layer.volume.grid.dims);
         let caster: Box<dyn LayerCaster + '_> = with_voxels!(layer.volume.data, data => {
             let mut caster =

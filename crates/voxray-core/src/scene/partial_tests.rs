@@ -5,7 +5,8 @@
 
 use super::*;
 use crate::camera::Camera;
-use crate::property::{Mask, VolumeProperty};
+use crate::property::{Interpolation, Mask, VolumeProperty};
+use crate::render::partial::APRON_SMOOTH_LABELS;
 use crate::render::serial_pixels;
 use crate::scene::render_scene_serial;
 use crate::transfer::{Classifier, LabelTable, MissingLabel, Node, Piecewise};
@@ -48,7 +49,10 @@ fn data_property(blend: BlendMode) -> VolumeProperty {
         Piecewise::new("color", vec![Node::linear(0.0, [0.1, 0.2, 0.9]), Node::linear(255.0, [1.0, 0.9, 0.3])], (0.0, 1.0));
     let mut p = VolumeProperty::new(Classifier::Continuous { color: color.expect("colour"), opacity: opacity.expect("opacity") });
     p.blend = blend;
-    p.shading.enabled = blend == BlendMode::Composite;
+    p.shading.enabled = matches!(blend, BlendMode::Composite | BlendMode::Isosurface);
+    if blend == BlendMode::Isosurface {
+        p.iso_values = vec![110.0, 190.0];
+    }
     p
 }
 
@@ -169,7 +173,12 @@ fn render_case(c: &Case) -> (Vec<[f32; 4]>, Vec<Split>) {
     let ranges = [whole[0].volume.range, whole[1].volume.range];
     let s = settings(c.low);
     let image = render_scene_serial(&whole, &s, &SceneOptions::default()).expect("whole scene");
-    let apron = if c.interpolation == Interpolation::SmoothLabels { APRON_SMOOTH_LABELS } else { APRON };
+    // An isosurface reads one step further (render::partial::apron_for): 3 at this grid's step.
+    let apron = match (c.blend, c.interpolation) {
+        (BlendMode::Isosurface, _) => APRON + 1,
+        (_, Interpolation::SmoothLabels) => APRON_SMOOTH_LABELS,
+        _ => APRON,
+    };
     let splits = SPLITS
         .iter()
         .map(|&cuts| {
@@ -218,6 +227,52 @@ fn a_masked_layer_and_its_label_layer_composite_to_the_scene() {
             assert!(w <= 1.0 / 255.0, "{:?}, {} boxes: worst difference {w}", c.interpolation, bs.len());
         }
     }
+}
+
+/// Isosurfaces on the box path: each box owns the crossings from its samples to the next, so
+/// every hit is found once; alone and masked, under a composite label layer.
+#[test]
+fn isosurfaces_partials_composite_to_the_scene() {
+    for low in [true, false] {
+        let c = Case { blend: BlendMode::Isosurface, labels_visible: true, interpolation: Interpolation::Nearest, low };
+        let (whole, splits) = render_case(&c);
+        assert!(whole.iter().filter(|p| p[3] > 0.5).count() > whole.len() / 5, "the surfaces show");
+        for (bs, parts) in splits {
+            let image = over_all(&parts, &visibility_order(&bs, low));
+            let w = worst(&image, &whole);
+            // Hits' depths and shading in the box's index space (float rounding) and the
+            // early-termination fill: within 1/255.
+            assert!(w <= 1.0 / 255.0, "masked iso, low={low}, {} boxes: worst difference {w}", bs.len());
+        }
+    }
+    // One iso layer alone: the single-volume partial (render::partial), the same rule.
+    let (data, _) = blob_and_labels();
+    let p = data_property(BlendMode::Isosurface);
+    let s = settings(true);
+    let volume = Volume::new(grid(), VoxelSlice::F32(&data)).expect("volume");
+    let whole = crate::render::render_serial(&volume, &p, &s).expect("whole");
+    for cuts in SPLITS {
+        let bs = boxes(cuts, APRON + 1);
+        let parts: Vec<PartialImage> = bs
+            .iter()
+            .map(|b| {
+                let (d, dims) = cut(&data, b, APRON + 1);
+                let v = Volume::with_range(Grid { dims, ..grid() }, VoxelSlice::F32(&d), volume.range).expect("box");
+                let layers = [Layer::new(v, p.clone())];
+                with_partial_scene_renderer(&layers, &s, &SceneOptions::default(), b, |r| Ok(serial_pixels(r))).expect("iso")
+            })
+            .collect();
+        let w = worst(&over_all(&parts, &visibility_order(&bs, true)), &whole);
+        assert!(w <= 1.0 / 255.0, "iso alone, {} boxes: worst difference {w}", bs.len());
+    }
+    // A box without the step's extra voxel is named.
+    let short = boxes(SPLITS[0], APRON);
+    let (d, dims) = cut(&data, &short[1], APRON);
+    let v = Volume::with_range(Grid { dims, ..grid() }, VoxelSlice::F32(&d), volume.range).expect("box");
+    let err = with_partial_scene_renderer(&[Layer::new(v, p)], &s, &SceneOptions::default(), &short[1], |r| Ok(serial_pixels(r)))
+        .map(|_| ())
+        .expect_err("short apron");
+    assert!(err.to_string().contains("needs an apron of 3"), "{err}");
 }
 
 #[test]
@@ -286,11 +341,6 @@ fn refused_scenes_say_why() {
             .expect_err("refused")
             .to_string()
     };
-    let mut iso = scene(&data, &labels, DIMS, ranges, BlendMode::Composite, true, Interpolation::Nearest);
-    iso[0].property.blend = BlendMode::Isosurface;
-    iso[0].property.iso_values = vec![128.0];
-    let msg = render(&iso);
-    assert!(msg.starts_with("layers[0].blend: Isosurface has no partial render (an isosurface hit lies between"), "{msg}");
     let mut average = scene(&data, &labels, DIMS, ranges, BlendMode::AverageIntensity, false, Interpolation::Nearest);
     average[0].mask = None;
     average[1].visible = true;
