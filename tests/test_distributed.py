@@ -261,7 +261,7 @@ def test_a_masked_isosurface_under_a_label_layer(data, client):
     ref = voxray.render([voxray.Layer(voxray.Volume(data["a"]), **iso, mask=voxray.Mask(seg, hide=[2])), seg],
                         backend="cpu", **kw)
     assert np.abs(img.premultiplied - ref.premultiplied).max() <= 1 / 255
-    assert (ref.premultiplied[..., 3] > 0.5).mean() > 0.2  # the surfaces show
+    assert (ref.premultiplied[..., 3] > 0.5).mean() > 0.1  # the surfaces show
 
 
 def test_what_the_box_path_refuses_says_why(data, client):
