@@ -11,7 +11,9 @@ MIP, shaded) with its transfer functions and camera path (reset, azimuth 30, ele
 +36 degrees a frame), sample distance the smallest spacing, linear interpolation. Renderers:
 
 - ``voxray``: voxray's GPU ray caster (``--backend``, "gpu" by default: a hardware GPU, else
-  lavapipe); ``voxray-noskip``: the same without empty-space skipping (the same image);
+  lavapipe) in its default sampling mode; ``voxray-noskip``: the same without empty-space
+  skipping (the same image); ``voxray-exact`` and ``voxray-fast``: the sampling modes named
+  (``render(..., exact=True/False)``: trilinear samples blended by hand, or by the texture unit);
 - ``vtk``: VTK's vtkGPUVolumeRayCastMapper through EGL (tests/vtk_reference.py);
 - ``pygfx``: pygfx's volume ray casting (wgpu, offscreen, on the adapter wgpu-py picks: the same
   lavapipe here). pygfx 0.17 has MIP, MinIP and isosurface modes but no composite with an opacity
@@ -39,7 +41,9 @@ import run  # noqa: E402
 
 import voxray  # noqa: E402
 
-RENDERERS = ("voxray", "voxray-noskip", "vtk", "pygfx")
+RENDERERS = ("voxray", "voxray-noskip", "voxray-exact", "voxray-fast", "vtk", "pygfx")
+#: `render(..., exact=...)` of each voxray renderer.
+EXACT = {"voxray": None, "voxray-noskip": None, "voxray-exact": True, "voxray-fast": False}
 
 
 def load(scene, n):
@@ -49,12 +53,14 @@ def load(scene, n):
     return run.load_stored(scene["data"])
 
 
-def voxray_frames(scene, data, frames, size, backend, skipping):
+def voxray_frames(scene, data, frames, size, backend, skipping, exact=None):
     arr, spacing, origin, rescale = data
     vol = voxray.Volume(arr, spacing=spacing, origin=origin, rescale_slope=rescale[0], rescale_intercept=rescale[1])
     _, xk = run.scene_tf(scene)
     kw = dict(xk, size=(size, size), sample_distance=float(min(spacing)), blend=scene["blend"], shade=scene["shade"],
               backend=backend, empty_space_skipping=skipping)
+    if exact is not None:
+        kw["exact"] = exact
     cam = voxray.Camera.looking_at(vol.bounds, aspect=1.0, azimuth=run.AZIMUTH0, elevation=run.ELEVATION0)
     seconds = []
     for k in range(frames + 1):
@@ -154,8 +160,9 @@ def main() -> None:
                 print(f"{title} at {size}^2, ms per frame")
                 times = {}
                 for r in renderers:
-                    if r in ("voxray", "voxray-noskip"):
-                        got, who = voxray_frames(scene, data, args.frames, size, args.backend, r == "voxray")
+                    if r in EXACT:
+                        got, who = voxray_frames(scene, data, args.frames, size, args.backend, r != "voxray-noskip",
+                                                 EXACT[r])
                     elif r == "vtk":
                         got, who = vtk_frames(scene, data, args.frames, size)
                     else:

@@ -136,11 +136,13 @@ def render_scene(
     lighting_options: Optional[Dict[str, Any]] = None,
     lights: Sequence[Tuple[str, Optional[Sequence[float]], Optional[Sequence[float]], Optional[Sequence[float]],
                            Sequence[float], float, Optional[npt.NDArray[np.float32]]]] = ...,
+    sampling: str = "auto",
 ) -> Tuple[npt.NDArray[np.float32], str]:
     """Renders with one engine: "cpu", "gpu" (any adapter, hardware first), "gpu-software" or
     "gpu-hardware". A GPU engine without such an adapter raises :class:`NoAdapterError`; one
     that has it but refuses the frame (its limits, a lost device, lighting other than the
-    headlight) raises VoxrayError. ``lighting``: "headlight", "shadows", "ao" or "path" with its
+    headlight) raises VoxrayError. ``sampling`` ("auto", "exact", "fast") is how a GPU samples
+    a single volume. ``lighting``: "headlight", "shadows", "ao" or "path" with its
     options (voxray.lighting's names); ``lights``: (kind, position or direction, u, v, color,
     intensity, image) each."""
     ...

@@ -145,6 +145,7 @@ def render_layers(
     cancel: Optional["CancelToken"] = None,
     lighting: Any = "headlight",
     lights: Any = None,
+    exact: Optional[bool] = None,
 ) -> Image:
     """Renders prepared layers: the one path behind :func:`render` and :meth:`Scene.render`.
 
@@ -160,6 +161,9 @@ def render_layers(
         raise VoxrayError(f"preview={preview!r} must be a whole factor from 1 (full quality) to 16")
     if overlap not in ("mix", "over"):
         raise VoxrayError(f"overlap={overlap!r}; choose 'mix' or 'over'")
+    if exact is not None and not isinstance(exact, (bool, np.bool_)):
+        raise VoxrayError(f"exact={exact!r} must be True (the CPU's interpolation), False (hardware filtering) "
+                          "or None (fast on a hardware GPU, exact on a software one)")
     width, height = _size(size)
     camera = frame_camera(layers, camera, (width, height), azimuth=azimuth, elevation=elevation, roll=roll, zoom=zoom,
                           dolly=dolly, parallel=parallel)
@@ -213,6 +217,7 @@ def render_layers(
         lighting=light_mode,
         lighting_options=light_options,
         lights=core_lights,
+        sampling="auto" if exact is None else ("exact" if exact else "fast"),
     )
     premultiplied, used = _render_with_policy(core_layers, _ENGINES[backend], options)
     if preview > 1:

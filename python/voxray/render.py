@@ -66,6 +66,7 @@ def render(
     world_crop: Any = None,
     preview: int = 1,
     backend: str = "auto",
+    exact: Optional[bool] = None,
     cancel: Optional[CancelToken] = None,
     cluster: Any = None,
     lighting: Any = "headlight",
@@ -126,6 +127,13 @@ def render(
         else a software one (Mesa's lavapipe), else an error; ``"gpu-software"`` only a software
         adapter (tests). The GPU gives the same image within 1/255 on average. ``img.backend``
         says which one drew it.
+    exact : bool, optional
+        How a GPU takes a single volume's trilinear samples: ``True`` blends the 8 voxels by hand
+        as the CPU does (the GPU's image then agrees with the CPU's to rounding); ``False`` takes
+        them from the texture unit's hardware filtering (faster on a hardware GPU; within 0.5/255
+        of the CPU's image on average and 4/255 at the 99th percentile, see docs/gpu.md); the
+        default ``None`` is fast on a hardware GPU and exact on a software one. The CPU engine
+        and scenes of several volumes always sample exactly.
     cancel : voxray.CancelToken, optional
         Another thread's ``cancel.cancel()`` stops this render, which then raises
         :class:`voxray.RenderCancelled`. Ctrl-C stops any render without one (KeyboardInterrupt).
@@ -230,5 +238,5 @@ def render(
         parallel=parallel, size=(512, 512) if size is None else size, background=background, threads=threads,
         empty_space_skipping=empty_space_skipping, simd=simd, overlap=overlap, world_crop=world_crop,
         sample_distance=sample_distance, clip_planes=clip_planes, preview=preview, backend=backend, cancel=cancel,
-        lighting=lighting, lights=lights,
+        lighting=lighting, lights=lights, exact=exact,
     )

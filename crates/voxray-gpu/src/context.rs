@@ -2,6 +2,7 @@
 //! choice (hardware first, software only when asked); the compiled pipelines.
 
 use crate::gpu_data::SLOTS_PER_KIND;
+use crate::sampling::{self, FilteredFormat};
 use crate::shaders::{self, TexelKind};
 use std::borrow::Cow;
 use std::collections::HashMap;
@@ -111,10 +112,30 @@ pub(crate) fn gpu_error(message: impl Into<String>) -> Error {
 /// Which ray caster: a single volume of one texel kind, or a scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub(crate) enum PipelineKind {
-    Volume(TexelKind),
+    /// A single volume of one texel kind, specialised for one mode.
+    Volume(TexelKind, Specialization),
     Scene,
+    /// A single volume in the fast sampling mode, stored in a filterable format
+    /// (`shaders/voxel_filtered.wgsl`), specialised for one mode.
+    Filtered(FilteredFormat, Specialization),
     /// The path tracer (`path.rs`, `shaders/path_*.wgsl`).
     Path,
+}
+
+/// The blend mode and interpolation (`gpu_data::BLEND_*`, `INTERPOLATION_*`) a single volume's
+/// pipeline is built for (`shaders/specialize.wgsl`): one pipeline per mode, so that the compiler
+/// drops the other modes' code, which lavapipe otherwise pays for on every sample.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub(crate) struct Specialization {
+    pub blend: u32,
+    pub interpolation: u32,
+}
+
+impl Specialization {
+    /// The pipeline constants that set it.
+    fn constants(self) -> [(&'static str, f64); 2] {
+        [("PIPELINE_BLEND", f64::from(self.blend)), ("PIPELINE_INTERPOLATION", f64::from(self.interpolation))]
+    }
 }
 
 /// The binding of scene texture slot `slot` (`shaders/voxel_scene.wgsl`: 10 onwards).
@@ -126,6 +147,8 @@ pub(crate) fn scene_texture_binding(slot: usize) -> u32 {
 pub(crate) struct Pipeline {
     pub layout: wgpu::BindGroupLayout,
     pub pipeline: wgpu::ComputePipeline,
+    /// The linear sampler of the fast sampling mode (binding 9), for its pipelines only.
+    pub sampler: Option<wgpu::Sampler>,
 }
 
 /// Instance, adapter, device and queue: created once, shared by every renderer on it.
@@ -139,6 +162,8 @@ pub struct GpuContext {
     pub(crate) limits: wgpu::Limits,
     /// Which native integer formats the adapter can bind as 3D textures.
     pub(crate) integer_formats: HashMap<wgpu::TextureFormat, bool>,
+    /// The fast sampling mode's formats the device can filter (`sampling::filterable_formats`).
+    pub(crate) filterable_formats: Vec<wgpu::TextureFormat>,
     pipelines: Mutex<HashMap<PipelineKind, Arc<Pipeline>>>,
     /// Errors nobody captured (wgpu's default handler would panic): reported by the next render.
     uncaptured: Arc<Mutex<Vec<String>>>,
@@ -188,9 +213,10 @@ impl GpuContext {
         let summary = summaries[index].clone();
         let mut limits = adapter.limits();
         adjust(&mut limits);
+        let features = sampling::wanted_features(&adapter);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("voxray"),
-            required_features: wgpu::Features::empty(),
+            required_features: features,
             required_limits: limits.clone(),
             ..Default::default()
         }))
@@ -216,6 +242,7 @@ impl GpuContext {
                 (f, usages.contains(wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST))
             })
             .collect();
+        let filterable_formats = sampling::filterable_formats(&adapter, features);
         Ok(GpuContext {
             _instance: instance,
             _adapter: adapter,
@@ -224,6 +251,7 @@ impl GpuContext {
             summary,
             limits,
             integer_formats,
+            filterable_formats,
             pipelines: Mutex::new(HashMap::new()),
             uncaptured,
             lost,
@@ -248,6 +276,12 @@ impl GpuContext {
     /// The adapter this context runs on.
     pub fn adapter(&self) -> &AdapterSummary {
         &self.summary
+    }
+
+    /// Whether the device filters `format` linearly (the fast sampling mode's formats:
+    /// R8Unorm, R16Unorm, R32Float).
+    pub fn filters(&self, format: wgpu::TextureFormat) -> bool {
+        self.filterable_formats.contains(&format)
     }
 
     /// The device's limits (the adapter's best).
@@ -302,8 +336,9 @@ impl GpuContext {
     fn create_pipeline(&self, kind: PipelineKind) -> Pipeline {
         let device = &self.device;
         let (label, source, entry_point) = match kind {
-            PipelineKind::Volume(k) => (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT),
+            PipelineKind::Volume(k, _) => (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT),
             PipelineKind::Scene => ("scene", shaders::compose_scene(), shaders::SCENE_ENTRY_POINT),
+            PipelineKind::Filtered(..) => (shaders::FILTERED_PRELUDE, shaders::compose_filtered(), shaders::ENTRY_POINT),
             PipelineKind::Path => ("path", shaders::compose_path(), shaders::PATH_ENTRY_POINT),
         };
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -366,7 +401,7 @@ impl GpuContext {
             storage(8, true),
         ];
         match kind {
-            PipelineKind::Volume(k) => entries.push(texture(0, k)),
+            PipelineKind::Volume(k, _) => entries.push(texture(0, k)),
             PipelineKind::Scene => {
                 for k in TexelKind::ALL {
                     for n in 0..SLOTS_PER_KIND {
@@ -374,8 +409,31 @@ impl GpuContext {
                     }
                 }
             }
+            PipelineKind::Filtered(..) => {
+                entries.push(wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                        view_dimension: wgpu::TextureViewDimension::D3,
+                        multisampled: false,
+                    },
+                    count: None,
+                });
+                entries.push(wgpu::BindGroupLayoutEntry {
+                    binding: 9,
+                    visibility: wgpu::ShaderStages::COMPUTE,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                });
+            }
             PipelineKind::Path => entries = path_entries(),
         }
+        let constants: Vec<(&str, f64)> = match kind {
+            PipelineKind::Volume(_, s) => s.constants().to_vec(),
+            PipelineKind::Filtered(f, s) => [("TEXEL_SCALE", f.texel_scale())].into_iter().chain(s.constants()).collect(),
+            PipelineKind::Scene | PipelineKind::Path => Vec::new(),
+        };
         let layout = device
             .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("voxray ray caster"), entries: &entries });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -388,9 +446,21 @@ impl GpuContext {
             layout: Some(&pipeline_layout),
             module: &module,
             entry_point: Some(entry_point),
-            compilation_options: wgpu::PipelineCompilationOptions::default(),
+            compilation_options: wgpu::PipelineCompilationOptions { constants: &constants, ..Default::default() },
             cache: None,
         });
-        Pipeline { layout, pipeline }
+        // Clamp-to-edge as the CPU clamps sample positions to the point bounds; one level.
+        let sampler = matches!(kind, PipelineKind::Filtered(..)).then(|| {
+            device.create_sampler(&wgpu::SamplerDescriptor {
+                label: Some("voxray linear"),
+                address_mode_u: wgpu::AddressMode::ClampToEdge,
+                address_mode_v: wgpu::AddressMode::ClampToEdge,
+                address_mode_w: wgpu::AddressMode::ClampToEdge,
+                mag_filter: wgpu::FilterMode::Linear,
+                min_filter: wgpu::FilterMode::Linear,
+                ..Default::default()
+            })
+        });
+        Pipeline { layout, pipeline, sampler }
     }
 }

@@ -33,11 +33,13 @@ pub mod gpu_data;
 pub mod path;
 mod prepare;
 mod renderer;
+mod sampling;
 pub mod shaders;
 mod upload;
 
 pub use context::{adapters, AdapterChoice, AdapterSummary, GpuContext};
 pub use renderer::{FrameTimes, GpuRenderer, UploadStats, DEFAULT_CACHE_BUDGET_BYTES};
+pub use sampling::Sampling;
 
 /// A rendered image: premultiplied RGBA, `width * height` pixels, rows from the top (the layout
 /// of `voxray_cpu::Image`).

@@ -10,9 +10,10 @@ mod scene;
 mod skip;
 mod timing;
 
-use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind};
+use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind, Specialization};
 use crate::gpu_data::{self, Frame, Layer};
 use crate::prepare::prepare;
+use crate::sampling::{self, FilteredFormat, Sampling};
 use crate::upload::{self, GpuVolume, VolumeKey};
 use crate::Image;
 use skip::{skip_mode, SkipData, SkipInput};
@@ -177,6 +178,8 @@ pub struct GpuRenderer {
     /// When the frame being submitted started, and the stage times of the last frame.
     started: Instant,
     times: FrameTimes,
+    /// How single volumes are sampled (`Sampling::Auto` unless set).
+    sampling: Sampling,
 }
 
 impl std::fmt::Debug for GpuRenderer {
@@ -246,6 +249,7 @@ impl GpuRenderer {
             cache_budget_bytes: DEFAULT_CACHE_BUDGET_BYTES,
             started: Instant::now(),
             times: FrameTimes::default(),
+            sampling: Sampling::Auto,
         }
     }
 
@@ -277,6 +281,25 @@ impl GpuRenderer {
         self.smooth_key = None;
     }
 
+    /// How single volumes are sampled from the next frame on (scenes of several layers always
+    /// sample exactly). A volume cached in the other mode's format is uploaded again.
+    pub fn set_sampling(&mut self, sampling: Sampling) {
+        self.sampling = sampling;
+    }
+
+    pub fn sampling(&self) -> Sampling {
+        self.sampling
+    }
+
+    /// The fast mode's format for `volume` when this renderer's mode asks for the fast path on
+    /// its adapter and the adapter filters a format that holds the voxels; `None`: exact.
+    fn filtered_format(&self, volume: &Volume<'_>) -> Option<FilteredFormat> {
+        if !self.sampling.is_fast(self.ctx.adapter().is_software) {
+            return None;
+        }
+        sampling::filtered_format(&self.ctx.filterable_formats, &volume.data)
+    }
+
     /// How many bytes of volumes the cache may keep.
     pub fn set_cache_budget(&mut self, bytes: u64) {
         self.cache_budget_bytes = bytes;
@@ -286,7 +309,7 @@ impl GpuRenderer {
     /// frame's time is the render alone, and an upload can be timed).
     pub fn preload(&mut self, volume: &Volume<'_>) -> Result<()> {
         self.frame += 1;
-        self.volume(volume)?;
+        self.volume_as(volume, self.filtered_format(volume))?;
         let index = self.ctx.queue.submit([]);
         self.ctx
             .device
@@ -331,12 +354,21 @@ impl GpuRenderer {
 
     /// The cached volume for `volume`, uploading it first if needed.
     fn volume(&mut self, volume: &Volume<'_>) -> Result<VolumeKey> {
+        self.volume_as(volume, None)
+    }
+
+    /// [`GpuRenderer::volume`] in the fast sampling mode's format `filtered` (`None`: exact); a
+    /// volume cached in the other format is replaced.
+    fn volume_as(&mut self, volume: &Volume<'_>, filtered: Option<FilteredFormat>) -> Result<VolumeKey> {
         let key = VolumeKey::of(volume);
         if let Some(v) = self.volumes.get_mut(&key) {
-            v.last_used = self.frame;
-            return Ok(key);
+            if v.filtered == filtered {
+                v.last_used = self.frame;
+                return Ok(key);
+            }
+            self.volumes.remove(&key);
         }
-        let uploaded = upload::upload(&self.ctx, volume, self.frame)?;
+        let uploaded = upload::upload_as(&self.ctx, volume, self.frame, filtered)?;
         self.stats.volume_uploads += 1;
         self.stats.volume_bytes += uploaded.bytes;
         self.volumes.insert(key, uploaded);
@@ -529,10 +561,10 @@ impl GpuRenderer {
         self.ctx.check_health()?;
         let mut prepared = prepare(volume, property, settings)?;
         self.frame += 1;
-        let key = self.volume(volume)?;
+        let key = self.volume_as(volume, self.filtered_format(volume))?;
         self.luts(std::slice::from_ref(&prepared.lut_key), |_| None)?;
-        let (kind, view) = match self.volumes.get(&key) {
-            Some(v) => (v.kind, v.view.clone()),
+        let (kind, view, filtered) = match self.volumes.get(&key) {
+            Some(v) => (v.kind, v.view.clone(), v.filtered),
             None => return Err(gpu_error("the volume left the cache")),
         };
         let Some(lut) = &self.lut else { return Err(gpu_error("no lookup table")) };
@@ -540,7 +572,11 @@ impl GpuRenderer {
         self.smooth_labels(std::slice::from_mut(&mut prepared.layer), &[(volume, key, &prepared.lut_key)]);
         let skip = SkipInput { volume, key, cache, mode: skip_mode(property, settings) };
         self.skip_flags(std::slice::from_mut(&mut prepared.layer), &[skip]);
-        let pipeline = self.ctx.pipeline(PipelineKind::Volume(kind))?;
+        let mode = Specialization { blend: prepared.layer.blend, interpolation: prepared.layer.interpolation };
+        let pipeline = self.ctx.pipeline(match filtered {
+            Some(f) => PipelineKind::Filtered(f, mode),
+            None => PipelineKind::Volume(kind, mode),
+        })?;
         self.dispatch(
             &pipeline,
             &[(0, view)],
@@ -594,6 +630,9 @@ impl GpuRenderer {
             wgpu::BindGroupEntry { binding: 7, resource: self.smooth.buffer.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 8, resource: self.skip.buffer.buffer.as_entire_binding() },
         ]);
+        if let Some(sampler) = &pipeline.sampler {
+            entries.push(wgpu::BindGroupEntry { binding: 9, resource: wgpu::BindingResource::Sampler(sampler) });
+        }
         let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("voxray ray caster"),
             layout: &pipeline.layout,

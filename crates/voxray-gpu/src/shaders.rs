@@ -51,19 +51,22 @@ macro_rules! wgsl_files {
 
 /// Every `.wgsl` file of the crate, by file name (the shader test checks that this list matches
 /// the files in `src/shaders/`), in the order the modules join them: `frame.wgsl`, the preludes
-/// (a module takes one), the ray caster ([`caster_files`]), `scene.wgsl` (scenes only), and the
+/// (a module takes one; every module but the fast one adds `sampling_exact.wgsl`), the ray caster ([`caster_files`]), `scene.wgsl` (scenes only), and the
 /// path tracer's prelude and files ([`path_files`]).
-pub const WGSL_FILES: [(&str, &str); 25] = wgsl_files![
+pub const WGSL_FILES: [(&str, &str); 28] = wgsl_files![
     "frame.wgsl",
     "voxel_float.wgsl",
     "voxel_uint.wgsl",
     "voxel_sint.wgsl",
     "voxel_scene.wgsl",
+    "voxel_filtered.wgsl",
+    "sampling_exact.wgsl",
     "sample.wgsl",
     "sample_labels.wgsl",
     "transfer.wgsl",
     "skip.wgsl",
     "mask.wgsl",
+    "specialize.wgsl",
     "render_ray.wgsl",
     "render_samples.wgsl",
     "render_shade.wgsl",
@@ -85,6 +88,11 @@ pub const WGSL_FILES: [(&str, &str); 25] = wgsl_files![
 pub const FRAME_FILE: &str = "frame.wgsl";
 /// The scene prelude: a scene's texture slots and `fetch` by slot.
 pub const SCENE_PRELUDE: &str = "voxel_scene.wgsl";
+/// The fast sampling mode's prelude: a filterable texture, a linear sampler, `fetch` and
+/// `filtered_trilinear` (`Sampling::Fast`, single volumes only).
+pub const FILTERED_PRELUDE: &str = "voxel_filtered.wgsl";
+/// Joined after every other prelude: trilinear samples blended by hand (`FAST_SAMPLING` false).
+pub const EXACT_SAMPLING: &str = "sampling_exact.wgsl";
 /// The path tracer's prelude: its records, bindings and `fetch` from a storage buffer.
 pub const PATH_PRELUDE: &str = "path_frame.wgsl";
 /// The path tracer after its prelude and the sampling and table files it shares with the ray
@@ -97,7 +105,7 @@ pub const PATH_ENTRY_POINT: &str = "main_path";
 /// The scene integrator, after the ray caster.
 pub const SCENE_FILE: &str = "scene.wgsl";
 /// Where the ray caster's files sit in [`WGSL_FILES`]: after the preludes, before `scene.wgsl`.
-const CASTER: std::ops::Range<usize> = 5..18;
+const CASTER: std::ops::Range<usize> = 7..21;
 
 /// The ray caster after the prelude, in dependency order, up to the single-volume entry point
 /// (`render_layer.wgsl`).
@@ -123,14 +131,26 @@ pub fn source(name: &str) -> &'static str {
 
 /// The files of the module for single volumes of sample type `kind`, in the order they are joined.
 pub fn volume_files(kind: TexelKind) -> Vec<&'static str> {
-    let mut files = vec![FRAME_FILE, kind.prelude().0];
+    let mut files = vec![FRAME_FILE, kind.prelude().0, EXACT_SAMPLING];
     files.extend(caster_files());
     files
 }
 
+/// The files of the fast sampling mode's module for single volumes, in the order they are joined.
+pub fn filtered_files() -> Vec<&'static str> {
+    let mut files = vec![FRAME_FILE, FILTERED_PRELUDE];
+    files.extend(caster_files());
+    files
+}
+
+/// The fast sampling mode's module ([`filtered_files`] joined).
+pub fn compose_filtered() -> String {
+    join(&filtered_files())
+}
+
 /// The files of the scene module, in the order they are joined.
 pub fn scene_files() -> Vec<&'static str> {
-    let mut files = vec![FRAME_FILE, SCENE_PRELUDE];
+    let mut files = vec![FRAME_FILE, SCENE_PRELUDE, EXACT_SAMPLING];
     files.extend(caster_files());
     files.push(SCENE_FILE);
     files
@@ -139,7 +159,7 @@ pub fn scene_files() -> Vec<&'static str> {
 /// The files of the path tracer's module (`lighting="path"`), in the order they are joined: the
 /// records, its prelude, the sampling and table files of the ray caster, then its own.
 pub fn path_files() -> Vec<&'static str> {
-    let mut files = vec![FRAME_FILE, PATH_PRELUDE];
+    let mut files = vec![FRAME_FILE, PATH_PRELUDE, EXACT_SAMPLING];
     files.extend(PATH_SHARED);
     files.extend(PATH_TRACER);
     files
@@ -150,11 +170,19 @@ pub fn compose_path() -> String {
     join(&path_files())
 }
 
+/// Names a folder whose `.wgsl` files replace the embedded ones when a module is joined: for
+/// timing an edited shader (a piece cut out, a variant) with the built library, without a
+/// rebuild (docs/gpu.md "Speed"). A file missing there is taken from the embedded set.
+pub const WGSL_DIR_VAR: &str = "VOXRAY_WGSL_DIR";
+
 fn join(files: &[&str]) -> String {
-    let sources: Vec<&str> = files.iter().map(|f| source(f)).collect();
-    let mut joined = String::with_capacity(sources.iter().map(|s| s.len() + 1).sum());
-    for s in sources {
-        joined.push_str(s);
+    let dir = std::env::var_os(WGSL_DIR_VAR).map(std::path::PathBuf::from);
+    let mut joined = String::new();
+    for f in files {
+        match dir.as_ref().and_then(|d| std::fs::read_to_string(d.join(f)).ok()) {
+            Some(edited) => joined.push_str(&edited),
+            None => joined.push_str(source(f)),
+        }
         joined.push('\n');
     }
     joined
@@ -174,6 +202,7 @@ pub fn compose_scene() -> String {
 pub fn modules() -> Vec<(String, Vec<&'static str>, String, &'static str)> {
     let mut out: Vec<_> =
         TexelKind::ALL.iter().map(|&k| (format!("{k:?} volume"), volume_files(k), compose(k), ENTRY_POINT)).collect();
+    out.push(("filtered volume".into(), filtered_files(), compose_filtered(), ENTRY_POINT));
     out.push(("scene".into(), scene_files(), compose_scene(), SCENE_ENTRY_POINT));
     out.push(("path".into(), path_files(), compose_path(), PATH_ENTRY_POINT));
     out

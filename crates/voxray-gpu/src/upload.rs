@@ -16,6 +16,7 @@
 //! volume falls back to R32Float (converted, 2-4x the memory).
 
 use crate::context::{gpu_error, GpuContext};
+use crate::sampling::FilteredFormat;
 use crate::shaders::TexelKind;
 use voxray_core::voxel::{Voxel, VoxelSlice};
 use voxray_core::{with_voxels, Error, Result, Volume};
@@ -80,6 +81,8 @@ pub(crate) struct GpuVolume {
     _texture: wgpu::Texture,
     pub kind: TexelKind,
     pub format: wgpu::TextureFormat,
+    /// The fast sampling mode's format, or `None` for the exact mode's texture.
+    pub filtered: Option<FilteredFormat>,
     pub bytes: u64,
     /// The frame that last used it (least recently used volumes are evicted first).
     pub last_used: u64,
@@ -140,7 +143,21 @@ pub(crate) fn check_limits(ctx: &GpuContext, volume: &Volume<'_>, format: wgpu::
 
 /// Creates the texture and uploads the voxels in slabs of whole z-slices.
 pub(crate) fn upload(ctx: &GpuContext, volume: &Volume<'_>, frame: u64) -> Result<GpuVolume> {
-    let (format, kind) = texture_format(ctx, &volume.data);
+    upload_as(ctx, volume, frame, None)
+}
+
+/// [`upload`] in the fast sampling mode's format `filtered` (`None`: the exact mode's).
+pub(crate) fn upload_as(
+    ctx: &GpuContext,
+    volume: &Volume<'_>,
+    frame: u64,
+    filtered: Option<FilteredFormat>,
+) -> Result<GpuVolume> {
+    let (format, kind) = match filtered {
+        // Sampled as f32 (`texture_3d<f32>`); the pipeline is picked by `filtered`, not `kind`.
+        Some(f) => (f.texture_format(), TexelKind::Float),
+        None => texture_format(ctx, &volume.data),
+    };
     let bytes = check_limits(ctx, volume, format)?;
     let [nx, ny, nz] = volume.grid.dims;
     let bpt = (bytes / volume.grid.voxel_count() as u64) as usize;
@@ -189,5 +206,5 @@ pub(crate) fn upload(ctx: &GpuContext, volume: &Volume<'_>, frame: u64) -> Resul
         return Err(gpu_error(format!("uploading a {:?} volume as {format:?} failed: {e}", volume.grid.dims)));
     }
     let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-    Ok(GpuVolume { view, _texture: texture, kind, format, bytes, last_used: frame })
+    Ok(GpuVolume { view, _texture: texture, kind, format, filtered, bytes, last_used: frame })
 }

@@ -286,6 +286,10 @@ impl Camera {
 }
 
 /// The `engine=` names of the renderers (`render_scene`, `path_pass`): the CPU, or a GPU adapter.
+/// `render_scene`'s `sampling`: how a GPU samples a single volume (`voxray_gpu::Sampling`).
+const SAMPLINGS: &[(&str, voxray_gpu::Sampling)] =
+    &[("auto", voxray_gpu::Sampling::Auto), ("exact", voxray_gpu::Sampling::Exact), ("fast", voxray_gpu::Sampling::Fast)];
+
 pub(crate) const ENGINES: &[(&str, Option<AdapterChoice>)] = &[
     ("cpu", None),
     ("gpu", Some(AdapterChoice::Any)),
@@ -587,7 +591,7 @@ fn run_interruptible<T: Send>(py: Python<'_>, token: &Arc<Cancel>, render: impl 
 #[pyo3(signature = (
     layers, *, width, height, camera, overlap="mix", sample_distance=None, step_factor=1.0, clip_planes=Vec::new(),
     world_crop=None, threads=None, empty_space_skipping=true, simd=true, engine="cpu", cancel=None,
-    lighting="headlight", lighting_options=None, lights=Vec::new()
+    lighting="headlight", lighting_options=None, lights=Vec::new(), sampling="auto"
 ))]
 #[allow(clippy::too_many_arguments)]
 fn render_scene<'py>(
@@ -609,9 +613,11 @@ fn render_scene<'py>(
     lighting: &str,
     lighting_options: Option<Bound<'py, PyDict>>,
     lights: Vec<light::LightTuple<'py>>,
+    sampling: &str,
 ) -> PyResult<(Bound<'py, PyArray3<f32>>, String)> {
     let err = |e| to_py_err(py, e);
     let adapter = parse_enum(py, "engine", engine, ENGINES)?;
+    let sampling = parse_enum(py, "sampling", sampling, SAMPLINGS)?;
     let settings = RenderSettings {
         width,
         height,
@@ -641,7 +647,11 @@ fn render_scene<'py>(
                 return Ok(Ok((image.rgba, image.width, image.height, "cpu".to_string())));
             };
             light::gpu_draws(&settings_ref.lighting)?;
-            match with_gpu(choice, |gpu| gpu.render_scene_cancellable(layers_ref, settings_ref, options_ref, token_ref)) {
+            let render_on = |gpu: &mut voxray_gpu::GpuRenderer| {
+                gpu.set_sampling(sampling);
+                gpu.render_scene_cancellable(layers_ref, settings_ref, options_ref, token_ref)
+            };
+            match with_gpu(choice, render_on) {
                 Ok(result) => {
                     let image = result?;
                     Ok(Ok((image.rgba, image.width, image.height, format!("gpu: {}", gpu_name(choice)))))

@@ -48,7 +48,10 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
         if (e.alpha <= 0.0) {
             return vec4<f32>(0.0);
         }
-        var a = select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
+        var a = e.alpha_step;
+        if (!full) {
+            a = correct_opacity(e.alpha, seg * layers[li].inv_unit);
+        }
         let go = label_gradient_opacity(v0);
         if (go.count > 0u) {
             a *= gradient_opacity_eval(go, 0.0);
@@ -82,7 +85,11 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
     if (coverage <= 0.0) {
         return vec4<f32>(0.0);
     }
-    var alpha = coverage * select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
+    var alpha = e.alpha_step;
+    if (!full) {
+        alpha = correct_opacity(e.alpha, seg * layers[li].inv_unit);
+    }
+    alpha = coverage * alpha;
     let go = label_gradient_opacity(support.ids[b]);
     var gradient = vec3<f32>(0.0);
     // One label in the whole support: an exactly zero gradient (as the CPU), not rounding noise.
@@ -102,15 +109,19 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
     return vec4<f32>(color, alpha);
 }
 
+// The segment opacities below branch on `full` rather than `select` between the two: `select`
+// evaluates both, and the partial segment's `correct_opacity` (a `pow`) on every sample was
+// much of lavapipe's composite frame (bench/RESULTS.md, Session 18).
+
 // Mirrors `RayCaster::classify`: the shaded colour and segment opacity of the sample at `p`
 // standing for a segment `seg` long; opacity 0 when it is transparent (`None`).
 fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> {
-    if (layers[li].interpolation == INTERPOLATION_SMOOTH_LABELS) {
+    if (layer_interpolation() == INTERPOLATION_SMOOTH_LABELS) {
         return classify_smooth_labels(p, seg, full, to_eye);
     }
     let shade_on = layers[li].shade != 0u;
     let has_go = layers[li].go_count > 0u;
-    let linear = layers[li].interpolation == INTERPOLATION_LINEAR;
+    let linear = layer_interpolation() == INTERPOLATION_LINEAR;
     // Nearest sampling reads one voxel: both orders are the same (`RayCaster::composite`).
     let classify_first = linear && layers[li].classify_first != 0u;
     let needs_gradient = shade_on || has_go;
@@ -120,7 +131,20 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
     // The opacity gradient (index space) of classify-first shading, when there is one.
     var has_opacity_gradient = false;
     var opacity_gradient = vec3<f32>(0.0);
-    if (linear) {
+    // The fast sampling mode classifies one filtered sample (classify-first needs the corners).
+    let filtered = FAST_SAMPLING && linear && !classify_first;
+    if (filtered) {
+        let v = sampler_trilinear(p);
+        let e = lut_lookup_step(v);
+        if (e.w <= 0.0) {
+            return vec4<f32>(0.0);
+        }
+        alpha = e.w;
+        if (!full) {
+            alpha = correct_opacity(lut_lookup_alpha(v), seg * layers[li].inv_unit);
+        }
+        rgb = e.xyz;
+    } else if (linear) {
         cell = sampler_cell(p);
         let v0 = cell.values[0];
         var uniform_cell = true;
@@ -133,7 +157,10 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
             if (e.alpha <= 0.0) {
                 return vec4<f32>(0.0);
             }
-            alpha = select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
+            alpha = e.alpha_step;
+            if (!full) {
+                alpha = correct_opacity(e.alpha, seg * layers[li].inv_unit);
+            }
             rgb = e.rgb;
             has_opacity_gradient = shade_on;
         } else if (classify_first) {
@@ -165,7 +192,10 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
             if (e.w <= 0.0) {
                 return vec4<f32>(0.0);
             }
-            alpha = select(correct_opacity(lut_lookup_alpha(v), seg * layers[li].inv_unit), e.w, full);
+            alpha = e.w;
+            if (!full) {
+                alpha = correct_opacity(lut_lookup_alpha(v), seg * layers[li].inv_unit);
+            }
             rgb = e.xyz;
         }
     } else {
@@ -173,13 +203,18 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
         if (e.alpha <= 0.0) {
             return vec4<f32>(0.0);
         }
-        alpha = select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
+        alpha = e.alpha_step;
+        if (!full) {
+            alpha = correct_opacity(e.alpha, seg * layers[li].inv_unit);
+        }
         rgb = e.rgb;
     }
     var scalar_grad = vec3<f32>(0.0);
     if (needs_gradient) {
         var g: vec3<f32>;
-        if (linear) {
+        if (filtered) {
+            g = fast_cell_gradient(p);
+        } else if (linear) {
             g = cell_gradient(cell);
         } else {
             g = voxel_gradient(nearest_index(p));

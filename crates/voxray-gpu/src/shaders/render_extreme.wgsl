@@ -12,7 +12,7 @@ struct MaybePixel {
 fn extreme(span: Span, maximum: bool, mask: MaskRay) -> MaybePixel {
     var best = select(BIG, -BIG, maximum);
     var any_sample = false;
-    let linear = layers[li].interpolation == INTERPOLATION_LINEAR;
+    let linear = layer_interpolation() == INTERPOLATION_LINEAR;
     let g = sample_grid(span);
     let last = last_sample(g);
     for (var k = g.k0; k <= last; k++) {
@@ -27,7 +27,8 @@ fn extreme(span: Span, maximum: bool, mask: MaskRay) -> MaybePixel {
             continue;
         }
         var s: f32;
-        if (linear) {
+        // The fast sampling mode takes the filtered sample as it is (`scalar`).
+        if (linear && !FAST_SAMPLING) {
             // The interpolant lies between the cell's corner values: when none of them can
             // beat the running extreme, the blend is not needed.
             let cell = sampler_cell(p);

@@ -8,7 +8,7 @@ fn render_layer(ndc: vec2<f32>, dir: vec3<f32>) -> vec4<f32> {
         return vec4<f32>(0.0);
     }
     let to_eye = -dir;
-    switch (layers[li].blend) {
+    switch (layer_blend()) {
         case BLEND_COMPOSITE: {
             return composite(span, to_eye);
         }

@@ -87,10 +87,10 @@ fn grid_sample(g: SampleGrid, k: i32) -> Sample {
 
 // Mirrors `RayCaster::scalar`.
 fn scalar(p: vec3<f32>) -> f32 {
-    if (layers[li].interpolation == INTERPOLATION_NEAREST) {
+    if (layer_interpolation() == INTERPOLATION_NEAREST) {
         return sampler_nearest(p);
     }
-    if (layers[li].interpolation == INTERPOLATION_SMOOTH_LABELS) {
+    if (layer_interpolation() == INTERPOLATION_SMOOTH_LABELS) {
         return dominant_label(sampler_cell(p));
     }
     return sampler_trilinear(p);
@@ -110,8 +110,11 @@ fn world_gradient(g: vec3<f32>) -> vec3<f32> {
 
 // Mirrors `RayCaster::scalar_gradient` (smooth labels take the linear mode's).
 fn scalar_gradient(p: vec3<f32>) -> vec3<f32> {
-    if (layers[li].interpolation == INTERPOLATION_NEAREST) {
+    if (layer_interpolation() == INTERPOLATION_NEAREST) {
         return world_gradient(voxel_gradient(nearest_index(p)));
+    }
+    if (FAST_SAMPLING) {
+        return world_gradient(fast_cell_gradient(p));
     }
     return world_gradient(cell_gradient(sampler_cell(p)));
 }

@@ -90,8 +90,11 @@ fn sampler_nearest(p: vec3<f32>) -> f32 {
     return voxel(nearest_index(p));
 }
 
-// Mirrors `Sampler::trilinear`.
+// Mirrors `Sampler::trilinear` (in the fast sampling mode, by the texture unit).
 fn sampler_trilinear(p: vec3<f32>) -> f32 {
+    if (FAST_SAMPLING) {
+        return filtered_trilinear(clamp_index(p, layers[li].max_index));
+    }
     let c = sampler_cell(p);
     return trilinear_blend(c.values, c.frac);
 }
@@ -158,4 +161,24 @@ fn cell_gradient(cell: Cell) -> vec3<f32> {
         }
     }
     return g;
+}
+
+// `cell_gradient` of the cell at `p` in the fast sampling mode: for a cell with a voxel of margin
+// on every side it is half the difference of the trilinear samples one voxel either side along
+// each axis (the same weights blend the corners' central differences), 6 filtered samples instead
+// of 32 voxels; other cells take `cell_gradient` itself (its faces' one-sided differences).
+fn fast_cell_gradient(p: vec3<f32>) -> vec3<f32> {
+    let x = clamp_index(p, layers[li].max_index);
+    let b = min(vec3<i32>(x), max(layers[li].dims - vec3<i32>(2), vec3<i32>(0)));
+    if (all(b >= vec3<i32>(1)) && all(b + vec3<i32>(2) < layers[li].dims)) {
+        let ex = vec3<f32>(1.0, 0.0, 0.0);
+        let ey = vec3<f32>(0.0, 1.0, 0.0);
+        let ez = vec3<f32>(0.0, 0.0, 1.0);
+        return 0.5 * vec3<f32>(
+            filtered_trilinear(x + ex) - filtered_trilinear(x - ex),
+            filtered_trilinear(x + ey) - filtered_trilinear(x - ey),
+            filtered_trilinear(x + ez) - filtered_trilinear(x - ez),
+        );
+    }
+    return cell_gradient(sampler_cell(p));
 }

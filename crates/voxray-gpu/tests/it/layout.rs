@@ -208,10 +208,15 @@ fn shared_constants() -> Vec<(&'static str, Literal, In)> {
 }
 
 /// WGSL constants with no host twin, and why.
-const SHADER_ONLY: [&str; 2] = [
+const SHADER_ONLY: [&str; 4] = [
     // Stands in for f32::INFINITY inside the shader; the host never writes it.
     "BIG", // π for the phase function and the lights' solid angles (the host uses std::f64::consts::PI).
     "PI",
+    // Which sampling mode a module was joined for (sampling_exact.wgsl or voxel_filtered.wgsl): the
+    // host picks the module and writes no value.
+    "FAST_SAMPLING",
+    // The default of the pipeline constants of specialize.wgsl (the host sets them to a mode).
+    "ANY_MODE",
 ];
 
 fn parse(name: &str, source: &str) -> Module {

@@ -4,6 +4,7 @@
 //! fails (`common::skip`).
 
 mod common;
+mod fast;
 mod frames;
 mod frog;
 mod layout;
