@@ -66,8 +66,8 @@ run() {
         else
             export PYTHONPATH="$PWD/python"
         fi
-        echo "== bench/gpu.py, synthetic 256^3 and 512^3, composite, 1024^2"
-        timeout 150 python3 bench/gpu.py --n 256,512 --size 1024 --frames 8 --backend gpu --renderers voxray,pygfx || true
+        echo "== bench/gpu.py, synthetic 256^3 and 512^3, composite, 1024^2 (voxray: the fast sampling mode, the default on hardware)"
+        timeout 150 python3 bench/gpu.py --n 256,512 --size 1024 --frames 8 --backend gpu --renderers voxray,voxray-exact,pygfx || true
     } 2>&1 | tee "$out"
 }
 
