@@ -572,7 +572,9 @@ impl GpuRenderer {
         self.smooth_labels(std::slice::from_mut(&mut prepared.layer), &[(volume, key, &prepared.lut_key)]);
         let skip = SkipInput { volume, key, cache, mode: skip_mode(property, settings) };
         self.skip_flags(std::slice::from_mut(&mut prepared.layer), &[skip]);
-        let mode = Specialization { blend: prepared.layer.blend, interpolation: prepared.layer.interpolation };
+        let l = &prepared.layer;
+        let mode =
+            Specialization { blend: l.blend, interpolation: l.interpolation, shade: l.shade, classify_first: l.classify_first };
         let pipeline = self.ctx.pipeline(match filtered {
             Some(f) => PipelineKind::Filtered(f, mode),
             None => PipelineKind::Volume(kind, mode),

@@ -34,7 +34,7 @@ fn label_gradient_opacity(id: f32) -> GoFunction {
 // edge of ±1/4); the dominant visible label's colour and opacity; shaded with that label's
 // indicator gradient. (colour, opacity), opacity 0 when transparent.
 fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> {
-    let shade_on = layers[li].shade != 0u;
+    let shade_on = layer_shade();
     let cell = sampler_cell(p);
     let v0 = cell.values[0];
     var uniform_cell = true;
@@ -119,11 +119,11 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
     if (layer_interpolation() == INTERPOLATION_SMOOTH_LABELS) {
         return classify_smooth_labels(p, seg, full, to_eye);
     }
-    let shade_on = layers[li].shade != 0u;
+    let shade_on = layer_shade();
     let has_go = layers[li].go_count > 0u;
     let linear = layer_interpolation() == INTERPOLATION_LINEAR;
     // Nearest sampling reads one voxel: both orders are the same (`RayCaster::composite`).
-    let classify_first = linear && layers[li].classify_first != 0u;
+    let classify_first = linear && layer_classify_first();
     let needs_gradient = shade_on || has_go;
     var rgb: vec3<f32>;
     var alpha: f32;

@@ -97,7 +97,7 @@ fn iso_crossing(span: Span, s_prev: f32, t_prev: f32, s: f32, t: f32, to_eye: ve
     let e = lut_lookup(v);
     if (e.alpha > 0.0 && !mask_hidden(mask, t_hit)) {
         var color = e.rgb;
-        if (layers[li].shade != 0u) {
+        if (layer_shade()) {
             color = shade(e.rgb, scalar_gradient(span.oi + t_hit * span.di), to_eye);
         }
         hit = IsoHit(true, t_hit, color, e.alpha);

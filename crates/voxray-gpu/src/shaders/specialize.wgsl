@@ -1,11 +1,14 @@
-// Pipeline specialisation: the blend mode and the interpolation a single volume's pipeline is
-// built for (`context.rs`, `Specialization`), as pipeline constants, so that the shader compiler
+// Pipeline specialisation: the blend mode, the interpolation, shading and the classify order a
+// single volume's pipeline is built for (`context.rs`, `Specialization`), as pipeline constants, so that the shader compiler
 // drops every other mode's code: lavapipe pays on every sample for code the sample never runs
 // (docs/gpu.md "Speed"). ANY_MODE, the default and the scene module's, reads them from the layer
 // record instead.
 
 override PIPELINE_BLEND: u32 = 0xffffffffu;
 override PIPELINE_INTERPOLATION: u32 = 0xffffffffu;
+// 0 or 1, as `Layer::shade` and `Layer::classify_first`.
+override PIPELINE_SHADE: u32 = 0xffffffffu;
+override PIPELINE_CLASSIFY_FIRST: u32 = 0xffffffffu;
 
 // The value of a pipeline constant that leaves the choice to the layer record.
 const ANY_MODE: u32 = 0xffffffffu;
@@ -24,4 +27,20 @@ fn layer_interpolation() -> u32 {
         return PIPELINE_INTERPOLATION;
     }
     return layers[li].interpolation;
+}
+
+// Whether the current layer is shaded (`Layer::shade`).
+fn layer_shade() -> bool {
+    if (PIPELINE_SHADE != ANY_MODE) {
+        return PIPELINE_SHADE != 0u;
+    }
+    return layers[li].shade != 0u;
+}
+
+// Whether the current layer classifies before interpolating (`Layer::classify_first`).
+fn layer_classify_first() -> bool {
+    if (PIPELINE_CLASSIFY_FIRST != ANY_MODE) {
+        return PIPELINE_CLASSIFY_FIRST != 0u;
+    }
+    return layers[li].classify_first != 0u;
 }
