@@ -24,9 +24,12 @@
 //! ```
 //!
 //! Empty-space skipping runs as on the CPU, from the same min/max blocks and table visibility, and
-//! gives the same bits as marching every sample (`renderer/skip.rs`, `shaders/skip.wgsl`). Not yet
-//! on the GPU: bricking of volumes beyond the 3D texture limit (refused with an error that names
-//! the limit), hardware-filtered sampling.
+//! gives the same bits as marching every sample (`renderer/skip.rs`, `shaders/skip.wgsl`).
+//! [`Sampling`] chooses how a single volume's trilinear samples are taken: blended by hand as on
+//! the CPU (exact), or by the texture unit's hardware filtering (fast, the default on hardware
+//! adapters; `sampling.rs`, `shaders/voxel_filtered.wgsl`). Each mode of a single volume has its
+//! own pipeline (`shaders/specialize.wgsl`). Not yet on the GPU: bricking of volumes beyond the 3D
+//! texture limit (refused with an error that names the limit).
 
 mod context;
 pub mod gpu_data;
