@@ -9,8 +9,8 @@ use voxray_core::VoxelSlice;
 /// How a single volume's trilinear samples are taken (`GpuRenderer::set_sampling`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub enum Sampling {
-    /// Fast on hardware adapters, exact on software ones: lavapipe's software texture unit does
-    /// not beat the hand blend there (docs/gpu.md "Speed").
+    /// Fast on hardware adapters, exact on software ones, where the parity suite runs and
+    /// neither mode is faster in every scene (docs/gpu.md, "Sampling modes").
     #[default]
     Auto,
     /// The CPU's interpolation, bit for bit up to the shader compiler's rounding.
