@@ -130,7 +130,7 @@ def render(
     exact : bool, optional
         How a GPU takes a single volume's trilinear samples: ``True`` blends the 8 voxels by hand
         as the CPU does (the GPU's image then agrees with the CPU's to rounding); ``False`` takes
-        them from the texture unit's hardware filtering (faster on a hardware GPU; within 0.5/255
+        them from the texture unit's hardware filtering (meant for hardware GPUs; within 0.5/255
         of the CPU's image on average and 4/255 at the 99th percentile, see docs/gpu.md); the
         default ``None`` is fast on a hardware GPU and exact on a software one. The CPU engine
         and scenes of several volumes always sample exactly.
