@@ -12,6 +12,9 @@ MIP, shaded) with its transfer functions and camera path (reset, azimuth 30, ele
 
 - ``voxray``: voxray's GPU ray caster (``--backend``, "gpu" by default: a hardware GPU, else
   lavapipe); ``voxray-noskip``: the same without empty-space skipping (the same image);
+- ``voxray-bricked`` (only when named in ``--renderers``): voxray's GPU ray caster with the volume
+  bricked (a brick pool and page table, as for volumes past the 3D texture limit; the same image),
+  forced for volumes longer than ``--brick-above`` voxels;
 - ``vtk``: VTK's vtkGPUVolumeRayCastMapper through EGL (tests/vtk_reference.py);
 - ``pygfx``: pygfx's volume ray casting (wgpu, offscreen, on the adapter wgpu-py picks: the same
   lavapipe here). pygfx 0.17 has MIP, MinIP and isosurface modes but no composite with an opacity
@@ -40,6 +43,8 @@ import run  # noqa: E402
 import voxray  # noqa: E402
 
 RENDERERS = ("voxray", "voxray-noskip", "vtk", "pygfx")
+# Run only when named: the brick pool forced on a volume that fits one texture.
+BRICKED = ("voxray-bricked",)
 
 
 def load(scene, n):
@@ -64,6 +69,21 @@ def voxray_frames(scene, data, frames, size, backend, skipping):
         img = voxray.render(vol, camera=cam, **kw)
         seconds.append(time.perf_counter() - start)
     return seconds, img.backend
+
+
+def bricked_frames(scene, data, frames, size, backend, brick_above):
+    """voxray_frames with the GPU renderer bricking volumes longer than ``brick_above`` voxels
+    (a fresh device: the first frame compiles the pipeline again)."""
+    from voxray import _core
+
+    if backend not in ("gpu", "gpu-software"):
+        return None, f"bricking is a GPU engine's (--backend {backend})"
+    _core._gpu_testing(backend, brick_above=brick_above)
+    try:
+        seconds, who = voxray_frames(scene, data, frames, size, backend, True)
+    finally:
+        _core._gpu_testing(backend)
+    return seconds, f"{who}, bricked above {brick_above}"
 
 
 def vtk_frames(scene, data, frames, size):
@@ -135,12 +155,15 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=None, help="one image side (overrides --sizes)")
     parser.add_argument("--frames", type=int, default=8, help="frames after the first")
     parser.add_argument("--backend", default="gpu", choices=["gpu", "gpu-software", "auto", "cpu"])
-    parser.add_argument("--renderers", default=",".join(RENDERERS), help=f"comma-separated, of {', '.join(RENDERERS)}")
+    parser.add_argument("--renderers", default=",".join(RENDERERS),
+                        help=f"comma-separated, of {', '.join(RENDERERS + BRICKED)}")
+    parser.add_argument("--brick-above", type=int, default=64,
+                        help="voxray-bricked: brick volumes longer than this many voxels (default 64)")
     args = parser.parse_args()
     renderers = [r for r in args.renderers.split(",") if r]
-    unknown = set(renderers) - set(RENDERERS)
+    unknown = set(renderers) - set(RENDERERS + BRICKED)
     if unknown:
-        parser.error(f"unknown renderers {sorted(unknown)}; choose from {', '.join(RENDERERS)}")
+        parser.error(f"unknown renderers {sorted(unknown)}; choose from {', '.join(RENDERERS + BRICKED)}")
     sizes = [args.size] if args.size else [int(s) for s in args.sizes.split(",")]
     names = args.scenes or (["synth-composite", "synth-mip"] if args.n else list(run.SCENES))
     sides = [int(s) for s in args.n.split(",")] if args.n else [None]
@@ -156,6 +179,8 @@ def main() -> None:
                 for r in renderers:
                     if r in ("voxray", "voxray-noskip"):
                         got, who = voxray_frames(scene, data, args.frames, size, args.backend, r == "voxray")
+                    elif r == "voxray-bricked":
+                        got, who = bricked_frames(scene, data, args.frames, size, args.backend, args.brick_above)
                     elif r == "vtk":
                         got, who = vtk_frames(scene, data, args.frames, size)
                     else:

@@ -112,6 +112,8 @@ pub(crate) fn gpu_error(message: impl Into<String>) -> Error {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub(crate) enum PipelineKind {
     Volume(TexelKind),
+    /// A volume in a brick pool: the same module with `BRICKED` set (shaders/voxel_bricks.wgsl).
+    BrickedVolume(TexelKind),
     Scene,
     /// The path tracer (`path.rs`, `shaders/path_*.wgsl`).
     Path,
@@ -302,7 +304,7 @@ impl GpuContext {
     fn create_pipeline(&self, kind: PipelineKind) -> Pipeline {
         let device = &self.device;
         let (label, source, entry_point) = match kind {
-            PipelineKind::Volume(k) => (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT),
+            PipelineKind::Volume(k) | PipelineKind::BrickedVolume(k) => (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT),
             PipelineKind::Scene => ("scene", shaders::compose_scene(), shaders::SCENE_ENTRY_POINT),
             PipelineKind::Path => ("path", shaders::compose_path(), shaders::PATH_ENTRY_POINT),
         };
@@ -366,7 +368,12 @@ impl GpuContext {
             storage(8, true),
         ];
         match kind {
-            PipelineKind::Volume(k) => entries.push(texture(0, k)),
+            PipelineKind::Volume(k) | PipelineKind::BrickedVolume(k) => {
+                entries.push(texture(0, k));
+                // The page table of bricked volumes (shaders/voxel_bricks.wgsl, bricks.rs).
+                entries.push(record(9, crate::bricks::BRICK_TABLES_BYTES));
+                entries.push(storage(29, true));
+            }
             PipelineKind::Scene => {
                 for k in TexelKind::ALL {
                     for n in 0..SLOTS_PER_KIND {
@@ -388,7 +395,10 @@ impl GpuContext {
             layout: Some(&pipeline_layout),
             module: &module,
             entry_point: Some(entry_point),
-            compilation_options: wgpu::PipelineCompilationOptions::default(),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants: if matches!(kind, PipelineKind::BrickedVolume(_)) { &[("BRICKED", 1.0)] } else { &[] },
+                ..Default::default()
+            },
             cache: None,
         });
         Pipeline { layout, pipeline }

@@ -148,3 +148,28 @@ pub const SKIP_NONE: u32 = 0;
 pub const SKIP_TRANSPARENT: u32 = 1;
 pub const SKIP_MAXIMUM: u32 = 2;
 pub const SKIP_MINIMUM: u32 = 3;
+
+/// Where a bricked layer's voxels lie (`shaders/voxel_bricks.wgsl`, one record per layer, in
+/// `brick_tables`): the volume's bricks of `brick`³ voxels along each axis, the pool texture's
+/// slots along each axis (a slot holds one brick; slot `s` sits at
+/// `(s % slots.x, s / slots.x % slots.y, s / (slots.x * slots.y))` in units of `brick`, packed in
+/// the page entry as `SLOT_BITS`-bit coordinates; `brick` is a power of two), and
+/// where the layer's page entries start in `brick_pages`. All zero (`brick` 0) for a layer whose
+/// volume is one texture.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct BrickTable {
+    pub bricks: [u32; 3],
+    pub brick: u32,
+    pub slots: [u32; 3],
+    pub page_offset: u32,
+}
+
+const _: () = assert!(std::mem::size_of::<BrickTable>() == 32);
+
+/// A page entry's slot for a brick all of whose voxels hold one value: no pool slot, the entry's
+/// second word holds the value's f32 bits.
+pub const NO_SLOT: u32 = u32::MAX;
+/// Bits per coordinate of a page entry's slot (`x | y << SLOT_BITS | z << 2 * SLOT_BITS`): at most
+/// `1 << SLOT_BITS` slots along each axis of a pool.
+pub const SLOT_BITS: u32 = 10;

@@ -24,10 +24,12 @@
 //! ```
 //!
 //! Empty-space skipping runs as on the CPU, from the same min/max blocks and table visibility, and
-//! gives the same bits as marching every sample (`renderer/skip.rs`, `shaders/skip.wgsl`). Not yet
-//! on the GPU: bricking of volumes beyond the 3D texture limit (refused with an error that names
-//! the limit), hardware-filtered sampling.
+//! gives the same bits as marching every sample (`renderer/skip.rs`, `shaders/skip.wgsl`). A volume
+//! beyond the 3D texture limit is bricked: a brick pool texture and a page table, the same bits
+//! as one texture (`bricks.rs`, `shaders/voxel_bricks.wgsl`; single volumes only, scenes refuse
+//! it). Not yet on the GPU: hardware-filtered sampling.
 
+mod bricks;
 mod context;
 pub mod gpu_data;
 pub mod path;
@@ -36,6 +38,7 @@ mod renderer;
 pub mod shaders;
 mod upload;
 
+pub use bricks::{BrickedVolume, Bricking, BRICK_EDGES};
 pub use context::{adapters, AdapterChoice, AdapterSummary, GpuContext};
 pub use renderer::{FrameTimes, GpuRenderer, UploadStats, DEFAULT_CACHE_BUDGET_BYTES};
 

@@ -10,10 +10,11 @@ mod scene;
 mod skip;
 mod timing;
 
+use crate::bricks::{self, BrickedVolume, Bricking, BRICK_TABLES_BYTES};
 use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind};
 use crate::gpu_data::{self, Frame, Layer};
 use crate::prepare::prepare;
-use crate::upload::{self, GpuVolume, VolumeKey};
+use crate::upload::{GpuVolume, VolumeKey};
 use crate::Image;
 use skip::{skip_mode, SkipData, SkipInput};
 use std::collections::HashMap;
@@ -169,6 +170,12 @@ pub struct GpuRenderer {
     grids: HashMap<VolumeKey, Arc<MinMaxGrid>>,
     /// Empty-space skipping's flags on the GPU (`skip_data`).
     skip: SkipData,
+    /// When volumes are bricked, the per-layer brick tables (`brick_tables`), an empty page
+    /// table for volumes of one texture, and the page table the next single-volume dispatch binds.
+    bricking: Bricking,
+    brick_tables: wgpu::Buffer,
+    no_pages: wgpu::Buffer,
+    bound_pages: Option<wgpu::Buffer>,
     slots: [Option<OutputSlot>; 2],
     next_slot: usize,
     frame: u64,
@@ -208,6 +215,11 @@ impl GpuRenderer {
         let aux = GrowBuffer::new(device, "voxray aux", storage, 256);
         let smooth = GrowBuffer::new(device, "voxray smooth labels", storage, 16);
         let skip = SkipData::new(device);
+        let brick_buffer = |label: &'static str, size: u64| {
+            device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage: storage, mapped_at_creation: false })
+        };
+        let brick_tables = brick_buffer("voxray brick tables", BRICK_TABLES_BYTES);
+        let no_pages = brick_buffer("voxray no brick pages", 16);
         let dummy = |format: wgpu::TextureFormat| {
             device
                 .create_texture(&wgpu::TextureDescriptor {
@@ -239,6 +251,10 @@ impl GpuRenderer {
             block_flags: HashMap::new(),
             grids: HashMap::new(),
             skip,
+            bricking: Bricking::default(),
+            brick_tables,
+            no_pages,
+            bound_pages: None,
             slots: [None, None],
             next_slot: 0,
             frame: 0,
@@ -275,6 +291,20 @@ impl GpuRenderer {
         self.grids.clear();
         self.skip.forget();
         self.smooth_key = None;
+    }
+
+    /// When volumes are bricked (the default: those beyond the device's 3D texture limit). A
+    /// change drops the cached volumes, which were uploaded under the old rule.
+    pub fn set_bricking(&mut self, bricking: Bricking) {
+        if bricking != self.bricking {
+            self.bricking = bricking;
+            self.forget_volumes();
+        }
+    }
+
+    /// The cached volumes that are bricked, in no particular order.
+    pub fn bricked_volumes(&self) -> Vec<BrickedVolume> {
+        self.volumes.iter().filter_map(|(k, v)| BrickedVolume::of(k.dims(), v)).collect()
     }
 
     /// How many bytes of volumes the cache may keep.
@@ -336,7 +366,7 @@ impl GpuRenderer {
             v.last_used = self.frame;
             return Ok(key);
         }
-        let uploaded = upload::upload(&self.ctx, volume, self.frame)?;
+        let uploaded = bricks::upload_volume(&self.ctx, volume, self.frame, &self.bricking)?;
         self.stats.volume_uploads += 1;
         self.stats.volume_bytes += uploaded.bytes;
         self.volumes.insert(key, uploaded);
@@ -531,16 +561,21 @@ impl GpuRenderer {
         self.frame += 1;
         let key = self.volume(volume)?;
         self.luts(std::slice::from_ref(&prepared.lut_key), |_| None)?;
-        let (kind, view) = match self.volumes.get(&key) {
-            Some(v) => (v.kind, v.view.clone()),
+        let (kind, view, table, pages) = match self.volumes.get(&key) {
+            Some(v) => match &v.bricks {
+                Some(b) => (PipelineKind::BrickedVolume(v.kind), v.view.clone(), b.table, b.pages.clone()),
+                None => (PipelineKind::Volume(v.kind), v.view.clone(), gpu_data::BrickTable::default(), self.no_pages.clone()),
+            },
             None => return Err(gpu_error("the volume left the cache")),
         };
+        self.ctx.queue.write_buffer(&self.brick_tables, 0, bytemuck::bytes_of(&table));
+        self.bound_pages = Some(pages);
         let Some(lut) = &self.lut else { return Err(gpu_error("no lookup table")) };
         lut.placed[0].apply(&mut prepared.layer);
         self.smooth_labels(std::slice::from_mut(&mut prepared.layer), &[(volume, key, &prepared.lut_key)]);
         let skip = SkipInput { volume, key, cache, mode: skip_mode(property, settings) };
         self.skip_flags(std::slice::from_mut(&mut prepared.layer), &[skip]);
-        let pipeline = self.ctx.pipeline(PipelineKind::Volume(kind))?;
+        let pipeline = self.ctx.pipeline(kind)?;
         self.dispatch(
             &pipeline,
             &[(0, view)],
@@ -594,6 +629,12 @@ impl GpuRenderer {
             wgpu::BindGroupEntry { binding: 7, resource: self.smooth.buffer.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 8, resource: self.skip.buffer.buffer.as_entire_binding() },
         ]);
+        // A single volume's page table (context.rs binds it for volume pipelines only).
+        let pages = self.bound_pages.take();
+        if let Some(pages) = &pages {
+            entries.push(wgpu::BindGroupEntry { binding: 9, resource: self.brick_tables.as_entire_binding() });
+            entries.push(wgpu::BindGroupEntry { binding: 29, resource: pages.as_entire_binding() });
+        }
         let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("voxray ray caster"),
             layout: &pipeline.layout,

@@ -3,7 +3,8 @@
 //! The shader is split as voxray-core is: one file in `src/shaders/` per core module it ports
 //! (`sample.wgsl` ports `sample`, `render_classify.wgsl` ports `render::classify`, ...). A module
 //! is those files joined in dependency order (each file uses only what the files before it
-//! define): `frame.wgsl` (the records, bindings and shared constants), a voxel prelude that
+//! define): `frame.wgsl` (the records, bindings and shared constants), for a single volume
+//! `voxel_bricks.wgsl` (the page table of bricked volumes), a voxel prelude that
 //! binds the textures and defines `fetch(ijk) -> f32` and `mask_bit`, then the ray caster
 //! ([`caster_files`]). A single volume's module ([`compose`]) takes its texel kind's prelude and
 //! ends with `render_layer.wgsl` (the entry point `main`); a scene's ([`compose_scene`]) takes
@@ -53,8 +54,9 @@ macro_rules! wgsl_files {
 /// the files in `src/shaders/`), in the order the modules join them: `frame.wgsl`, the preludes
 /// (a module takes one), the ray caster ([`caster_files`]), `scene.wgsl` (scenes only), and the
 /// path tracer's prelude and files ([`path_files`]).
-pub const WGSL_FILES: [(&str, &str); 25] = wgsl_files![
+pub const WGSL_FILES: [(&str, &str); 26] = wgsl_files![
     "frame.wgsl",
+    "voxel_bricks.wgsl",
     "voxel_float.wgsl",
     "voxel_uint.wgsl",
     "voxel_sint.wgsl",
@@ -83,6 +85,9 @@ pub const WGSL_FILES: [(&str, &str); 25] = wgsl_files![
 
 /// The file every module starts with: the records, the bindings and the shared constants.
 pub const FRAME_FILE: &str = "frame.wgsl";
+/// The page table of bricked volumes, joined before a single volume's prelude (scenes refuse
+/// bricked volumes, so their module has none).
+pub const BRICKS_FILE: &str = "voxel_bricks.wgsl";
 /// The scene prelude: a scene's texture slots and `fetch` by slot.
 pub const SCENE_PRELUDE: &str = "voxel_scene.wgsl";
 /// The path tracer's prelude: its records, bindings and `fetch` from a storage buffer.
@@ -97,7 +102,7 @@ pub const PATH_ENTRY_POINT: &str = "main_path";
 /// The scene integrator, after the ray caster.
 pub const SCENE_FILE: &str = "scene.wgsl";
 /// Where the ray caster's files sit in [`WGSL_FILES`]: after the preludes, before `scene.wgsl`.
-const CASTER: std::ops::Range<usize> = 5..18;
+const CASTER: std::ops::Range<usize> = 6..19;
 
 /// The ray caster after the prelude, in dependency order, up to the single-volume entry point
 /// (`render_layer.wgsl`).
@@ -123,7 +128,7 @@ pub fn source(name: &str) -> &'static str {
 
 /// The files of the module for single volumes of sample type `kind`, in the order they are joined.
 pub fn volume_files(kind: TexelKind) -> Vec<&'static str> {
-    let mut files = vec![FRAME_FILE, kind.prelude().0];
+    let mut files = vec![FRAME_FILE, BRICKS_FILE, kind.prelude().0];
     files.extend(caster_files());
     files
 }

@@ -15,6 +15,7 @@
 //! unorm/snorm formats would need. Where the adapter cannot bind one of them as a 3D texture the
 //! volume falls back to R32Float (converted, 2-4x the memory).
 
+use crate::bricks::Bricked;
 use crate::context::{gpu_error, GpuContext};
 use crate::shaders::TexelKind;
 use voxray_core::voxel::{Voxel, VoxelSlice};
@@ -83,6 +84,22 @@ pub(crate) struct GpuVolume {
     pub bytes: u64,
     /// The frame that last used it (least recently used volumes are evicted first).
     pub last_used: u64,
+    /// The page table when the texture is a brick pool (bricks.rs).
+    pub bricks: Option<Bricked>,
+}
+
+impl GpuVolume {
+    pub fn new(
+        view: wgpu::TextureView,
+        texture: wgpu::Texture,
+        kind: TexelKind,
+        format: wgpu::TextureFormat,
+        bytes: u64,
+        last_used: u64,
+        bricks: Option<Bricked>,
+    ) -> Self {
+        GpuVolume { view, _texture: texture, kind, format, bytes, last_used, bricks }
+    }
 }
 
 /// The format a voxel type is stored in on this adapter, and its sample type.
@@ -102,7 +119,7 @@ pub(crate) fn texture_format(ctx: &GpuContext, data: &VoxelSlice<'_>) -> (wgpu::
 }
 
 /// The bytes of voxels `range` in the texture's format.
-fn texel_bytes(data: &VoxelSlice<'_>, format: wgpu::TextureFormat, range: std::ops::Range<usize>) -> Vec<u8> {
+pub(crate) fn texel_bytes(data: &VoxelSlice<'_>, format: wgpu::TextureFormat, range: std::ops::Range<usize>) -> Vec<u8> {
     if format == wgpu::TextureFormat::R32Float {
         if let VoxelSlice::F32(d) = data {
             return bytemuck::cast_slice(&d[range]).to_vec();
@@ -121,15 +138,15 @@ fn texel_bytes(data: &VoxelSlice<'_>, format: wgpu::TextureFormat, range: std::o
 }
 
 /// Checks the volume against the adapter's limits: the error names the limit and the size.
-/// Volumes beyond the 3D texture limit are refused rather than split into bricks (bricking is
-/// future work; `Layer::texel_origin` is where a brick's offset goes).
+/// The renderer bricks volumes beyond the 3D texture limit (bricks.rs) before they get here;
+/// masks, which are not bricked, are refused.
 pub(crate) fn check_limits(ctx: &GpuContext, volume: &Volume<'_>, format: wgpu::TextureFormat) -> Result<u64> {
     let dims = volume.grid.dims;
     let max = ctx.limits.max_texture_dimension_3d as usize;
     if let Some(axis) = (0..3).find(|&a| dims[a] > max) {
         return Err(Error::Volume(format!(
             "dims {dims:?}: axis {axis} has {} voxels, more than the GPU's max_texture_dimension_3d = {max} on {} \
-             (volumes are not split into bricks yet); render it on the CPU or downsample it",
+             (masks are not split into bricks); render it on the CPU or downsample it",
             dims[axis],
             ctx.adapter().name
         )));
@@ -189,5 +206,5 @@ pub(crate) fn upload(ctx: &GpuContext, volume: &Volume<'_>, frame: u64) -> Resul
         return Err(gpu_error(format!("uploading a {:?} volume as {format:?} failed: {e}", volume.grid.dims)));
     }
     let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-    Ok(GpuVolume { view, _texture: texture, kind, format, bytes, last_used: frame })
+    Ok(GpuVolume::new(view, texture, kind, format, bytes, frame, None))
 }

@@ -4,7 +4,7 @@ use std::sync::Mutex;
 
 use pyo3::prelude::*;
 
-use voxray_gpu::{AdapterChoice, GpuContext, GpuRenderer};
+use voxray_gpu::{AdapterChoice, Bricking, GpuContext, GpuRenderer};
 
 use crate::{no_panic, parse_enum, to_py_err};
 
@@ -62,14 +62,18 @@ pub(crate) fn with_gpu<R>(choice: AdapterChoice, f: impl FnOnce(&mut GpuRenderer
 /// GPU `engine` by one on a new device whose limits are the adapter's with `limits` applied
 /// (lower ones make it refuse what the adapter could do; higher ones make the device fail to
 /// open), or, with `lose_device`, destroys the current renderer's device as a driver reset
-/// would. No options: a new renderer with the adapter's own limits.
+/// would. No options: a new renderer with the adapter's own limits. `brick_above` and
+/// `brick_voxels` force bricking (`voxray_gpu::Bricking`): volumes with an axis longer than
+/// `brick_above` voxels are bricked, in bricks of `brick_voxels` (tests and bench/gpu.py).
 #[pyfunction]
-#[pyo3(name = "_gpu_testing", signature = (engine, *, limits=None, lose_device=false))]
+#[pyo3(name = "_gpu_testing", signature = (engine, *, limits=None, lose_device=false, brick_above=None, brick_voxels=None))]
 pub(crate) fn gpu_testing(
     py: Python<'_>,
     engine: &str,
     limits: Option<std::collections::HashMap<String, u64>>,
     lose_device: bool,
+    brick_above: Option<u32>,
+    brick_voxels: Option<u32>,
 ) -> PyResult<()> {
     let choice = parse_enum(
         py,
@@ -106,7 +110,10 @@ pub(crate) fn gpu_testing(
                     }
                 }
             });
-            let slot = open_gpu(choice, context);
+            let mut slot = open_gpu(choice, context);
+            if let Ok(renderer) = &mut slot {
+                renderer.set_bricking(Bricking { max_volume_voxels: brick_above, brick_voxels });
+            }
             gpus.retain(|(c, _)| *c != choice);
             gpus.push((choice, slot));
         })

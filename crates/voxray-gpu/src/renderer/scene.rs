@@ -115,6 +115,16 @@ impl GpuRenderer {
                 Some(&s) => s,
                 None => {
                     let v = self.volumes.get(&key).ok_or_else(|| gpu_error("the volume left the cache"))?;
+                    if let Some(b) = &v.bricks {
+                        return Err(in_layer(
+                            n,
+                            Error::Volume(format!(
+                                "dims {:?} are bricked ({}^3 voxels per brick) on the GPU, and scenes of several volumes \
+                                 do not read bricked volumes yet; render the scene on the CPU",
+                                layer.volume.grid.dims, b.table.brick
+                            )),
+                        ));
+                    }
                     let s = slots.take(v.kind, v.view.clone(), &format!("layer {n}"))?;
                     volume_slot.insert(key, s);
                     s
@@ -210,6 +220,8 @@ impl GpuRenderer {
         frame.scene_step = plan.step as f32;
         debug_assert!(records.iter().all(|r| r.mask_layer == NO_MASK || (r.mask_layer as usize) < layers.len()));
         let pipeline = self.ctx.pipeline(PipelineKind::Scene)?;
+        // The scene pipeline binds no page table.
+        self.bound_pages = None;
         self.dispatch(&pipeline, &slots.textures, &frame, &records, &aux, settings.width, settings.height, cancel)
     }
 

@@ -1,12 +1,17 @@
 // Voxel access for volumes stored as R32Float (float32 data as it is; float64, uint32 and int32
 // converted on upload with `Voxel::to_f32`, the conversion the CPU applies on every fetch, so the
-// values are bit-identical). Joined after frame.wgsl (see shaders.rs).
+// values are bit-identical). Joined after frame.wgsl and voxel_bricks.wgsl (see shaders.rs).
 
 @group(0) @binding(0) var volume_texels: texture_3d<f32>;
 
 // Mirrors `Sampler::fetch`: the voxel at integer index `ijk` as f32. Callers keep `ijk` inside
 // the grid (clamp-to-edge addressing is done by the index maths, as on the CPU).
 fn fetch(ijk: vec3<i32>) -> f32 {
+    // Through the page table when the volume is bricked (voxel_bricks.wgsl).
+    if (BRICKED) {
+        let t = brick_texel(ijk);
+        return select(textureLoad(volume_texels, t.texel, 0).x, t.value, t.constant);
+    }
     return textureLoad(volume_texels, ijk, 0).x;
 }
 

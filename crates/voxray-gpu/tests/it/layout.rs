@@ -6,7 +6,7 @@
 use naga::proc::Layouter;
 use naga::{AddressSpace, Literal, Module, TypeInner};
 use std::mem::{offset_of, size_of};
-use voxray_gpu::gpu_data::{self, Frame, Layer};
+use voxray_gpu::gpu_data::{self, BrickTable, Frame, Layer};
 use voxray_gpu::path::{self as gpu_path, PathFrame, PathLayer, PathLight};
 use voxray_gpu::shaders::modules;
 
@@ -142,6 +142,11 @@ fn rust_records() -> Vec<RustRecord> {
             }),
         },
         RustRecord {
+            name: "BrickTable",
+            size: size_of::<BrickTable>(),
+            fields: rust_fields!(BrickTable { bricks, brick, slots, page_offset }),
+        },
+        RustRecord {
             name: "PathLayer",
             size: size_of::<PathLayer>(),
             fields: rust_fields!(PathLayer { blocks, block, majorant_offset, voxel_offset, nearest, labels }),
@@ -164,6 +169,8 @@ enum In {
     Scene,
     /// The path tracer's.
     Path,
+    /// The single-volume ray caster's.
+    Volume,
 }
 
 /// The WGSL constants with the Rust constant each must equal, and the modules they must be in.
@@ -196,6 +203,9 @@ fn shared_constants() -> Vec<(&'static str, Literal, In)> {
         ("OVERLAP_MIX", u(gpu_data::OVERLAP_MIX), f),
         ("NO_MASK", u(gpu_data::NO_MASK), f),
     ];
+    // The page table of bricked volumes, in the single-volume modules only.
+    out.push(("NO_SLOT", u(gpu_data::NO_SLOT), In::Volume));
+    out.push(("SLOT_BITS", u(gpu_data::SLOT_BITS), In::Volume));
     out.extend([
         ("LIGHT_DIRECTIONAL", u(gpu_path::LIGHT_DIRECTIONAL), In::Path),
         ("LIGHT_POINT", u(gpu_path::LIGHT_POINT), In::Path),
@@ -336,7 +346,12 @@ fn every_shared_constant_equals_the_hosts() {
             seen.push(constant);
         }
         for (constant, _, wanted) in &shared {
-            if (*wanted == In::All && !path) || (*wanted == In::Scene && scene) || (*wanted == In::Path && path) {
+            let volume = !scene && !path;
+            if (*wanted == In::All && !path)
+                || (*wanted == In::Scene && scene)
+                || (*wanted == In::Path && path)
+                || (*wanted == In::Volume && volume)
+            {
                 assert!(seen.iter().any(|s| s == constant), "{name}: no WGSL constant {constant}");
             }
         }

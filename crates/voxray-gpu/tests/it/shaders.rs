@@ -2,7 +2,7 @@
 //! module are joined in dependency order.
 
 use std::collections::BTreeSet;
-use voxray_gpu::shaders::{modules, source, TexelKind, WGSL_FILES};
+use voxray_gpu::shaders::{modules, source, TexelKind, BRICKS_FILE, FRAME_FILE, WGSL_FILES};
 
 fn validate(name: &str, source: &str) -> naga::Module {
     let module = naga::front::wgsl::parse_str(source)
@@ -43,10 +43,12 @@ fn every_module_validates_and_every_file_is_in_one() {
     for (file, _) in WGSL_FILES {
         assert!(modules.iter().any(|(_, files, _, _)| files.contains(&file)), "{file} is in no validated module");
     }
-    // The single-volume preludes are complete modules on their own too.
+    // The single-volume preludes are complete modules with the records and the page table of
+    // bricked volumes before them.
     for kind in TexelKind::ALL {
-        let (name, source) = kind.prelude();
-        validate(name, source);
+        let (name, prelude) = kind.prelude();
+        let joined = [source(FRAME_FILE), source(BRICKS_FILE), prelude].join("\n");
+        validate(name, &joined);
     }
 }
 
