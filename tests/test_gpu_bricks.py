@@ -1,7 +1,8 @@
 """Volumes beyond the GPU's 3D texture limit render on the GPU as a brick pool and a page table
-(voxray-gpu's bricks.rs): the same image as the CPU engine within the parity bound, and the same
-bits as the volume in one texture. Mesa's software Vulkan here, with bricking forced (or the
-device's limit lowered) through ``_core._gpu_testing`` rather than with huge volumes."""
+(voxray-gpu's bricks.rs): the same image as the CPU engine within the parity bound (that it is
+the same bits as the volume in one texture is tested in the GPU crate, tests/it/bricks.rs).
+Mesa's software Vulkan here, with the device's limit lowered through ``_core._gpu_testing``
+rather than with a huge volume (one new device: its pipeline compiles once)."""
 
 import warnings
 
@@ -22,8 +23,8 @@ KW = dict(size=(32, 28), azimuth=30, elevation=20, cmap="viridis", range=(0, 100
 
 @pytest.fixture
 def software_gpu():
-    """Replaces the software renderer for one test (forced bricking, lowered limits), and gives
-    it the adapter's own limits after."""
+    """Replaces the software renderer for one test (lowered limits), and gives it the adapter's
+    own limits after."""
     yield lambda **options: _core._gpu_testing("gpu-software", **options)
     _core._gpu_testing("gpu-software")
 
@@ -40,18 +41,6 @@ def within_parity(cpu, gpu):
     mean, p99 = d.mean(), np.percentile(d, 99)
     assert cpu.premultiplied[..., 3].max() > 0.1
     assert mean <= 1 / 255 and p99 <= 4 / 255, (mean * 255, p99 * 255)
-
-
-def test_forced_bricks_draw_the_cpus_image_and_the_bits_of_one_texture(software_gpu):
-    # 40 x 36 x 28 in bricks of 16: 3 x 3 x 2 bricks, each voxel fetched through the page table.
-    vol = blob((28, 36, 40))
-    software_gpu(brick_above=16, brick_voxels=16)
-    bricked = voxray.render(vol, backend="gpu-software", **KW)
-    assert bricked.backend.startswith("gpu: ")
-    within_parity(voxray.render(vol, backend="cpu", **KW), bricked)
-    software_gpu()
-    whole = voxray.render(vol, backend="gpu-software", **KW)
-    np.testing.assert_array_equal(bricked.premultiplied, whole.premultiplied)
 
 
 def test_a_volume_past_the_devices_limit_renders_on_the_gpu_under_auto(software_gpu, monkeypatch):

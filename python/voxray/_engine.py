@@ -293,8 +293,9 @@ _WARNED: set = set()
 def _render_with_policy(core_layers: list, engines: Sequence[str], options: dict) -> Tuple[np.ndarray, str]:
     """The backend policy: the engines of one backend, tried in order. A missing adapter moves on
     silently (that is what ``auto`` expects on a machine without a GPU). A GPU engine that refuses
-    the frame (more layers or textures than it binds, a volume past its texture limit, an image or
-    table past its buffer limits, a device that is lost or does not open) moves on to the next
+    the frame (more layers or textures than it binds, a volume whose brick pool does not fit its
+    texture limit, an image or table past its buffer limits, a device that is lost or does not
+    open) moves on to the next
     engine, the CPU, which either draws it, with a VoxrayWarning that names why (once per reason),
     or raises its own error: a frame the CPU refuses too is the caller's mistake, not the GPU's."""
     refused = None

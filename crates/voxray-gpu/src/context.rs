@@ -304,7 +304,9 @@ impl GpuContext {
     fn create_pipeline(&self, kind: PipelineKind) -> Pipeline {
         let device = &self.device;
         let (label, source, entry_point) = match kind {
-            PipelineKind::Volume(k) | PipelineKind::BrickedVolume(k) => (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT),
+            PipelineKind::Volume(k) | PipelineKind::BrickedVolume(k) => {
+                (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT)
+            }
             PipelineKind::Scene => ("scene", shaders::compose_scene(), shaders::SCENE_ENTRY_POINT),
             PipelineKind::Path => ("path", shaders::compose_path(), shaders::PATH_ENTRY_POINT),
         };

@@ -5,18 +5,21 @@
 //! named.
 
 use crate::common::*;
-use voxray_core::{BlendMode, Classifier, ClassifyOrder, Grid, Interpolation, RenderSettings, Volume, VolumeProperty, VoxelSlice};
+use voxray_core::{
+    BlendMode, Classifier, ClassifyOrder, Grid, Interpolation, RenderSettings, Volume, VolumeProperty, VoxelSlice,
+};
 use voxray_gpu::{AdapterChoice, Bricking, GpuContext, GpuRenderer};
 
-const SIZE: usize = 40;
+const SIZE: usize = 32;
 
 /// Bricks of `brick` voxels for any volume longer than `max` along an axis.
 fn forced(max: u32, brick: Option<u32>) -> Bricking {
     Bricking { max_volume_voxels: Some(max), brick_voxels: brick }
 }
 
-/// Renders `volume` bricked (`bricking`) and as one texture: the same bits, the bricked one
-/// within the CPU parity bounds, and the volume in the pool as `bricks` bricks of `brick`³, of
+/// Renders `volume` bricked (`bricking`) and as one texture: the same bits (with `cpu_parity`,
+/// the bricked one within the CPU parity bounds too; the same bits imply it, the parity suite
+/// bounds the one-texture image), and the volume in the pool as `bricks` bricks of `brick`³, of
 /// which at least `min_constant` hold one value (no pool slot).
 fn same_bits(
     name: &str,
@@ -25,12 +28,19 @@ fn same_bits(
     settings: &RenderSettings,
     bricking: Bricking,
     expect: ([u32; 3], u32, usize),
+    cpu_parity: bool,
 ) {
     let mut whole = gpu_or_skip!();
     let mut bricked = gpu_or_skip!();
     bricked.set_bricking(bricking);
-    check_parity(name, &mut bricked, volume, property, settings);
     let in_pool = bricked.render(volume, property, settings).expect("bricked render");
+    if cpu_parity {
+        let cpu = voxray_cpu::render(volume, property, settings, None).expect("CPU render");
+        let d = diff(&cpu.rgba, &in_pool.rgba);
+        eprintln!("parity {name:<28} mean {:.4}/255  p99 {:.4}/255  max {:.4}/255", d.mean * 255.0, d.p99 * 255.0, d.max * 255.0);
+        assert!(d.drawn > cpu.rgba.len() / 10, "{name}: nearly empty ({d:?})");
+        assert!(d.mean <= MEAN_BOUND && d.p99 <= P99_BOUND && d.max <= MAX_BOUND, "{name}: {d:?}");
+    }
     let in_texture = whole.render(volume, property, settings).expect("render");
     assert!(whole.bricked_volumes().is_empty(), "{name}: the default renderer bricked a small volume");
     let info = bricked.bricked_volumes();
@@ -60,23 +70,23 @@ fn padded_field() -> (Vec<u16>, [usize; 3]) {
     (data, dims)
 }
 
-fn run(name: &str, edit: impl FnOnce(&mut VolumeProperty)) {
+fn run(name: &str, cpu_parity: bool, edit: impl FnOnce(&mut VolumeProperty)) {
     let (data, dims) = padded_field();
     let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
     let mut property = property(1000.0);
     edit(&mut property);
     // 56 x 44 x 34 in bricks of 16: 4 x 3 x 3, the last column (x 48..56) all zeros.
-    same_bits(name, &volume, &property, &settings(&volume, SIZE), forced(32, Some(16)), ([4, 3, 3], 16, 9));
+    same_bits(name, &volume, &property, &settings(&volume, SIZE), forced(32, Some(16)), ([4, 3, 3], 16, 9), cpu_parity);
 }
 
 #[test]
 fn bricked_composite_shaded() {
-    run("bricked composite shaded", |p| p.shading.enabled = true);
+    run("bricked composite shaded", true, |p| p.shading.enabled = true);
 }
 
 #[test]
 fn bricked_composite_nearest_shaded_classify_first() {
-    run("bricked nearest shaded", |p| {
+    run("bricked nearest shaded", false, |p| {
         p.interpolation = Interpolation::Nearest;
         p.classify_order = ClassifyOrder::ClassifyFirst;
         p.shading.enabled = true;
@@ -85,7 +95,7 @@ fn bricked_composite_nearest_shaded_classify_first() {
 
 #[test]
 fn bricked_maximum_intensity() {
-    run("bricked MIP", |p| p.blend = BlendMode::MaximumIntensity);
+    run("bricked MIP", false, |p| p.blend = BlendMode::MaximumIntensity);
 }
 
 #[test]
@@ -112,7 +122,7 @@ fn bricked_label_field_shaded() {
     let mut property = VolumeProperty::new(Classifier::Labels(table));
     property.shading.enabled = true;
     // Bricks of 8: 5 x 5 x 4, the corners outside the radius-12 ball all background.
-    same_bits("bricked labels", &volume, &property, &settings(&volume, SIZE), forced(16, Some(8)), ([5, 5, 4], 8, 8));
+    same_bits("bricked labels", &volume, &property, &settings(&volume, SIZE), forced(16, Some(8)), ([5, 5, 4], 8, 8), true);
 }
 
 #[test]
@@ -123,7 +133,7 @@ fn a_volume_past_the_limit_along_one_axis_takes_the_largest_brick_that_fits() {
     let data = u16_field(dims);
     let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
     let property = property(1000.0);
-    same_bits("bricked along x", &volume, &property, &settings(&volume, SIZE), forced(64, None), ([2, 1, 1], 64, 0));
+    same_bits("bricked along x", &volume, &property, &settings(&volume, SIZE), forced(64, None), ([2, 1, 1], 64, 0), false);
 }
 
 #[test]
