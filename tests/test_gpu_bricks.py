@@ -33,7 +33,8 @@ def blob(shape):
     z, y, x = (np.arange(n, dtype=np.float32) - (n - 1) / 2 for n in shape)
     z, y, x = np.meshgrid(z, y, x, indexing="ij")
     r2 = (x / shape[2]) ** 2 + (y / shape[1]) ** 2 + (z / shape[0]) ** 2
-    return voxray.Volume((1000 * np.exp(-r2 / (2 * 0.2 ** 2))).astype(np.float32))
+    # uint16, as the GPU crate's bricked cases: the same pipeline (Mesa's shader cache may hold it).
+    return voxray.Volume(np.round(1000 * np.exp(-r2 / (2 * 0.2 ** 2))).astype(np.uint16))
 
 
 def within_parity(cpu, gpu):

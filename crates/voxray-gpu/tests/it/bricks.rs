@@ -160,3 +160,15 @@ fn a_pool_past_the_device_limit_is_refused_with_the_limit_named() {
     let info = r.bricked_volumes();
     assert_eq!((info[0].bricks, info[0].brick_voxels, info[0].pool_texels), ([3, 1, 1], 4, [8, 8, 4]), "{info:?}");
 }
+
+#[test]
+fn a_scene_with_a_bricked_volume_is_refused() {
+    // Scenes bind their layers' textures without page tables: refused (`auto` draws it on the CPU).
+    let mut r = gpu_or_skip!();
+    r.set_bricking(forced(32, Some(16)));
+    let d = crate::scenes::data();
+    let layers = crate::scenes::layers(&d, |_| {}, |_| {});
+    let settings = crate::scenes::scene_settings(&layers, 30.0);
+    let e = r.render_scene(&layers, &settings, &Default::default()).expect_err("a bricked layer").to_string();
+    assert!(e.contains("bricked") && e.contains("scenes of several volumes") && e.contains("[36, 34, 30]"), "{e}");
+}
