@@ -105,20 +105,29 @@ fn pipelined_frames_arrive_one_frame_late_and_equal_the_synchronous_ones() {
 }
 
 #[test]
-fn a_volume_beyond_the_3d_texture_limit_is_refused_with_the_limit_and_the_size() {
+fn a_volume_beyond_the_3d_texture_limit_is_bricked_and_drawn_as_the_cpu_draws_it() {
     let mut r = gpu_or_skip!();
     let max = r.context().limits().max_texture_dimension_3d as usize;
-    let dims = [max + 1, 2, 2];
-    let data = vec![1u8; dims[0] * dims[1] * dims[2]];
+    let dims = [max + 1, 8, 8];
+    // Runs of 100 ones and 100 zeros along x: bricks inside a run hold one value (no pool slot),
+    // those across a run's end take one.
+    let data: Vec<u8> = (0..dims[0] * 64).map(|n| u8::from((n % dims[0]) / 100 % 2 == 0)).collect();
     let volume = Volume::new(Grid::new(dims), VoxelSlice::U8(&data)).expect("volume");
-    let mut settings = settings(&volume, 8);
-    settings.sample_distance = Some(max as f64 / 1000.0);
-    let err = r.render(&volume, &property(1.0), &settings).expect_err("too large").to_string();
-    assert!(
-        err.contains("max_texture_dimension_3d") && err.contains(&format!("{}", max + 1)) && err.contains(&max.to_string()),
-        "{err}"
-    );
-    assert_eq!(r.stats().volume_uploads, 0);
+    // The view of the far end (the last run's start, the last bricks, the face at x = max).
+    let mut camera = voxray_core::Camera::default();
+    camera.reset([max as f64 - 130.0, max as f64, 0.0, 7.0, 0.0, 7.0], 1.0).expect("reset");
+    camera.azimuth(30.0).expect("azimuth");
+    camera.elevation_orthogonal(20.0).expect("elevation");
+    let settings = RenderSettings::new(16, 16, camera);
+    let gpu = r.render(&volume, &property(1.0), &settings).expect("bricked");
+    let cpu = voxray_cpu::render(&volume, &property(1.0), &settings, None).expect("CPU render");
+    let d = diff(&cpu.rgba, &gpu.rgba);
+    // The strip of the volume covers a dozen of the 256 pixels.
+    assert!(d.drawn >= 8 && d.mean <= MEAN_BOUND && d.p99 <= P99_BOUND && d.max <= MAX_BOUND, "{d:?}");
+    let info = r.bricked_volumes();
+    assert_eq!(info.len(), 1, "{info:?}");
+    assert!(info[0].resident > 0 && info[0].constant > 0, "{info:?}");
+    assert_eq!(info[0].bricks[0] as usize, (max + 1).div_ceil(info[0].brick_voxels as usize), "{info:?}");
 }
 
 #[test]
