@@ -111,7 +111,7 @@ fn a_volume_beyond_the_3d_texture_limit_is_bricked_and_drawn_as_the_cpu_draws_it
     let dims = [max + 1, 8, 8];
     // Runs of 100 ones and 100 zeros along x: bricks inside a run hold one value (no pool slot),
     // those across a run's end take one.
-    let data: Vec<u8> = (0..dims[0] * 64).map(|n| u8::from((n % dims[0]) / 100 % 2 == 0)).collect();
+    let data: Vec<u8> = (0..dims[0] * 64).map(|n| u8::from(((n % dims[0]) / 100).is_multiple_of(2))).collect();
     let volume = Volume::new(Grid::new(dims), VoxelSlice::U8(&data)).expect("volume");
     // The view of the far end (the last run's start, the last bricks, the face at x = max).
     let mut camera = voxray_core::Camera::default();
