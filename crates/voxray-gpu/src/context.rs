@@ -114,6 +114,9 @@ pub(crate) fn gpu_error(message: impl Into<String>) -> Error {
 pub(crate) enum PipelineKind {
     /// A single volume of one texel kind, specialised for one mode.
     Volume(TexelKind, Specialization),
+    /// A volume in a brick pool: the same module with `BRICKED` set (shaders/voxel_bricks.wgsl),
+    /// sampled exactly (hardware filtering would blend across brick faces).
+    BrickedVolume(TexelKind, Specialization),
     Scene,
     /// A single volume in the fast sampling mode, stored in a filterable format
     /// (`shaders/voxel_filtered.wgsl`), specialised for one mode.
@@ -343,7 +346,9 @@ impl GpuContext {
     fn create_pipeline(&self, kind: PipelineKind) -> Pipeline {
         let device = &self.device;
         let (label, source, entry_point) = match kind {
-            PipelineKind::Volume(k, _) => (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT),
+            PipelineKind::Volume(k, _) | PipelineKind::BrickedVolume(k, _) => {
+                (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT)
+            }
             PipelineKind::Scene => ("scene", shaders::compose_scene(), shaders::SCENE_ENTRY_POINT),
             PipelineKind::Filtered(..) => (shaders::FILTERED_PRELUDE, shaders::compose_filtered(), shaders::ENTRY_POINT),
             PipelineKind::Path => ("path", shaders::compose_path(), shaders::PATH_ENTRY_POINT),
@@ -408,7 +413,12 @@ impl GpuContext {
             storage(8, true),
         ];
         match kind {
-            PipelineKind::Volume(k, _) => entries.push(texture(0, k)),
+            PipelineKind::Volume(k, _) | PipelineKind::BrickedVolume(k, _) => {
+                entries.push(texture(0, k));
+                // The page table of bricked volumes (shaders/voxel_bricks.wgsl, bricks.rs).
+                entries.push(record(9, crate::bricks::BRICK_TABLES_BYTES));
+                entries.push(storage(29, true));
+            }
             PipelineKind::Scene => {
                 for k in TexelKind::ALL {
                     for n in 0..SLOTS_PER_KIND {
@@ -438,6 +448,7 @@ impl GpuContext {
         }
         let constants: Vec<(&str, f64)> = match kind {
             PipelineKind::Volume(_, s) => s.constants().to_vec(),
+            PipelineKind::BrickedVolume(_, s) => s.constants().into_iter().chain([("BRICKED", 1.0)]).collect(),
             PipelineKind::Filtered(f, s) => [("TEXEL_SCALE", f.texel_scale())].into_iter().chain(s.constants()).collect(),
             PipelineKind::Scene | PipelineKind::Path => Vec::new(),
         };

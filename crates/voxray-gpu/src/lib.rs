@@ -28,9 +28,11 @@
 //! [`Sampling`] chooses how a single volume's trilinear samples are taken: blended by hand as on
 //! the CPU (exact), or by the texture unit's hardware filtering (fast, the default on hardware
 //! adapters; `sampling.rs`, `shaders/voxel_filtered.wgsl`). Each mode of a single volume has its
-//! own pipeline (`shaders/specialize.wgsl`). Not yet on the GPU: bricking of volumes beyond the 3D
-//! texture limit (refused with an error that names the limit).
+//! own pipeline (`shaders/specialize.wgsl`). A volume beyond the 3D texture limit is bricked: a
+//! brick pool texture and a page table, the same bits as one texture (`bricks.rs`,
+//! `shaders/voxel_bricks.wgsl`; single volumes only, sampled exactly; scenes refuse it).
 
+mod bricks;
 mod context;
 pub mod gpu_data;
 pub mod path;
@@ -40,6 +42,7 @@ mod sampling;
 pub mod shaders;
 mod upload;
 
+pub use bricks::{BrickedVolume, Bricking, BRICK_EDGES};
 pub use context::{adapters, AdapterChoice, AdapterSummary, GpuContext};
 pub use renderer::{FrameTimes, GpuRenderer, UploadStats, DEFAULT_CACHE_BUDGET_BYTES};
 pub use sampling::Sampling;

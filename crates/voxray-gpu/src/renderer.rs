@@ -10,11 +10,12 @@ mod scene;
 mod skip;
 mod timing;
 
+use crate::bricks::{self, BrickedVolume, Bricking, BRICK_TABLES_BYTES};
 use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind, Specialization};
 use crate::gpu_data::{self, Frame, Layer};
 use crate::prepare::prepare;
 use crate::sampling::{self, FilteredFormat, Sampling};
-use crate::upload::{self, GpuVolume, VolumeKey};
+use crate::upload::{GpuVolume, VolumeKey};
 use crate::Image;
 use skip::{skip_mode, SkipData, SkipInput};
 use std::collections::HashMap;
@@ -170,6 +171,12 @@ pub struct GpuRenderer {
     grids: HashMap<VolumeKey, Arc<MinMaxGrid>>,
     /// Empty-space skipping's flags on the GPU (`skip_data`).
     skip: SkipData,
+    /// When volumes are bricked, the per-layer brick tables (`brick_tables`), an empty page
+    /// table for volumes of one texture, and the page table the next single-volume dispatch binds.
+    bricking: Bricking,
+    brick_tables: wgpu::Buffer,
+    no_pages: wgpu::Buffer,
+    bound_pages: Option<wgpu::Buffer>,
     slots: [Option<OutputSlot>; 2],
     next_slot: usize,
     frame: u64,
@@ -211,6 +218,11 @@ impl GpuRenderer {
         let aux = GrowBuffer::new(device, "voxray aux", storage, 256);
         let smooth = GrowBuffer::new(device, "voxray smooth labels", storage, 16);
         let skip = SkipData::new(device);
+        let brick_buffer = |label: &'static str, size: u64| {
+            device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size, usage: storage, mapped_at_creation: false })
+        };
+        let brick_tables = brick_buffer("voxray brick tables", BRICK_TABLES_BYTES);
+        let no_pages = brick_buffer("voxray no brick pages", 16);
         let dummy = |format: wgpu::TextureFormat| {
             device
                 .create_texture(&wgpu::TextureDescriptor {
@@ -242,6 +254,10 @@ impl GpuRenderer {
             block_flags: HashMap::new(),
             grids: HashMap::new(),
             skip,
+            bricking: Bricking::default(),
+            brick_tables,
+            no_pages,
+            bound_pages: None,
             slots: [None, None],
             next_slot: 0,
             frame: 0,
@@ -281,8 +297,9 @@ impl GpuRenderer {
         self.smooth_key = None;
     }
 
-    /// How single volumes are sampled from the next frame on (scenes of several layers always
-    /// sample exactly). A volume cached in the other mode's format is uploaded again.
+    /// How single volumes are sampled from the next frame on (scenes of several layers and
+    /// bricked volumes always sample exactly). A volume cached in the other mode's format is
+    /// uploaded again.
     pub fn set_sampling(&mut self, sampling: Sampling) {
         self.sampling = sampling;
     }
@@ -292,12 +309,27 @@ impl GpuRenderer {
     }
 
     /// The fast mode's format for `volume` when this renderer's mode asks for the fast path on
-    /// its adapter and the adapter filters a format that holds the voxels; `None`: exact.
+    /// its adapter, the adapter filters a format that holds the voxels, and the volume fits one
+    /// texture (hardware filtering would blend across a brick pool's faces); `None`: exact.
     fn filtered_format(&self, volume: &Volume<'_>) -> Option<FilteredFormat> {
-        if !self.sampling.is_fast(self.ctx.adapter().is_software) {
+        if !self.sampling.is_fast(self.ctx.adapter().is_software) || bricks::is_bricked(&self.ctx, volume, &self.bricking) {
             return None;
         }
         sampling::filtered_format(&self.ctx.filterable_formats, &volume.data)
+    }
+
+    /// When volumes are bricked (the default: those beyond the device's 3D texture limit). A
+    /// change drops the cached volumes, which were uploaded under the old rule.
+    pub fn set_bricking(&mut self, bricking: Bricking) {
+        if bricking != self.bricking {
+            self.bricking = bricking;
+            self.forget_volumes();
+        }
+    }
+
+    /// The cached volumes that are bricked, in no particular order.
+    pub fn bricked_volumes(&self) -> Vec<BrickedVolume> {
+        self.volumes.iter().filter_map(|(k, v)| BrickedVolume::of(k.dims(), v)).collect()
     }
 
     /// How many bytes of volumes the cache may keep.
@@ -368,7 +400,7 @@ impl GpuRenderer {
             }
             self.volumes.remove(&key);
         }
-        let uploaded = upload::upload_as(&self.ctx, volume, self.frame, filtered)?;
+        let uploaded = bricks::upload_volume(&self.ctx, volume, self.frame, &self.bricking, filtered)?;
         self.stats.volume_uploads += 1;
         self.stats.volume_bytes += uploaded.bytes;
         self.volumes.insert(key, uploaded);
@@ -563,10 +595,20 @@ impl GpuRenderer {
         self.frame += 1;
         let key = self.volume_as(volume, self.filtered_format(volume))?;
         self.luts(std::slice::from_ref(&prepared.lut_key), |_| None)?;
-        let (kind, view, filtered) = match self.volumes.get(&key) {
-            Some(v) => (v.kind, v.view.clone(), v.filtered),
+        let (kind, view, filtered, bricked) = match self.volumes.get(&key) {
+            Some(v) => (v.kind, v.view.clone(), v.filtered, v.bricks.as_ref().map(|b| (b.table, b.pages.clone()))),
             None => return Err(gpu_error("the volume left the cache")),
         };
+        let is_bricked = bricked.is_some();
+        // The exact pipelines bind a page table (a dummy one for a single texture, context.rs);
+        // the fast pipeline binds its sampler instead.
+        if filtered.is_none() {
+            let (table, pages) = bricked.unwrap_or_else(|| (gpu_data::BrickTable::default(), self.no_pages.clone()));
+            self.ctx.queue.write_buffer(&self.brick_tables, 0, bytemuck::bytes_of(&table));
+            self.bound_pages = Some(pages);
+        } else {
+            self.bound_pages = None;
+        }
         let Some(lut) = &self.lut else { return Err(gpu_error("no lookup table")) };
         lut.placed[0].apply(&mut prepared.layer);
         self.smooth_labels(std::slice::from_mut(&mut prepared.layer), &[(volume, key, &prepared.lut_key)]);
@@ -575,9 +617,10 @@ impl GpuRenderer {
         let l = &prepared.layer;
         let mode =
             Specialization { blend: l.blend, interpolation: l.interpolation, shade: l.shade, classify_first: l.classify_first };
-        let pipeline = self.ctx.pipeline(match filtered {
-            Some(f) => PipelineKind::Filtered(f, mode),
-            None => PipelineKind::Volume(kind, mode),
+        let pipeline = self.ctx.pipeline(match (filtered, is_bricked) {
+            (Some(f), _) => PipelineKind::Filtered(f, mode),
+            (None, true) => PipelineKind::BrickedVolume(kind, mode),
+            (None, false) => PipelineKind::Volume(kind, mode),
         })?;
         self.dispatch(
             &pipeline,
@@ -634,6 +677,12 @@ impl GpuRenderer {
         ]);
         if let Some(sampler) = &pipeline.sampler {
             entries.push(wgpu::BindGroupEntry { binding: 9, resource: wgpu::BindingResource::Sampler(sampler) });
+        }
+        // A single volume's page table (context.rs binds it for the exact volume pipelines only).
+        let pages = self.bound_pages.take();
+        if let Some(pages) = &pages {
+            entries.push(wgpu::BindGroupEntry { binding: 9, resource: self.brick_tables.as_entire_binding() });
+            entries.push(wgpu::BindGroupEntry { binding: 29, resource: pages.as_entire_binding() });
         }
         let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("voxray ray caster"),

@@ -6,7 +6,7 @@
 use naga::proc::Layouter;
 use naga::{AddressSpace, Literal, Module, TypeInner};
 use std::mem::{offset_of, size_of};
-use voxray_gpu::gpu_data::{self, Frame, Layer};
+use voxray_gpu::gpu_data::{self, BrickTable, Frame, Layer};
 use voxray_gpu::path::{self as gpu_path, PathFrame, PathLayer, PathLight};
 use voxray_gpu::shaders::modules;
 
@@ -142,6 +142,11 @@ fn rust_records() -> Vec<RustRecord> {
             }),
         },
         RustRecord {
+            name: "BrickTable",
+            size: size_of::<BrickTable>(),
+            fields: rust_fields!(BrickTable { bricks, brick, slots, page_offset }),
+        },
+        RustRecord {
             name: "PathLayer",
             size: size_of::<PathLayer>(),
             fields: rust_fields!(PathLayer { blocks, block, majorant_offset, voxel_offset, nearest, labels }),
@@ -164,6 +169,11 @@ enum In {
     Scene,
     /// The path tracer's.
     Path,
+    /// The single-volume ray caster's.
+    Volume,
+    /// The modules that join the page table (`voxel_bricks.wgsl`): the exact single-volume ones
+    /// (the fast mode samples one texture only).
+    Bricks,
 }
 
 /// The WGSL constants with the Rust constant each must equal, and the modules they must be in.
@@ -196,6 +206,9 @@ fn shared_constants() -> Vec<(&'static str, Literal, In)> {
         ("OVERLAP_MIX", u(gpu_data::OVERLAP_MIX), f),
         ("NO_MASK", u(gpu_data::NO_MASK), f),
     ];
+    // The page table of bricked volumes, in the single-volume modules only.
+    out.push(("NO_SLOT", u(gpu_data::NO_SLOT), In::Bricks));
+    out.push(("SLOT_BITS", u(gpu_data::SLOT_BITS), In::Bricks));
     out.extend([
         ("LIGHT_DIRECTIONAL", u(gpu_path::LIGHT_DIRECTIONAL), In::Path),
         ("LIGHT_POINT", u(gpu_path::LIGHT_POINT), In::Path),
@@ -319,8 +332,9 @@ fn every_shared_struct_has_the_layout_of_its_rust_twin() {
 #[test]
 fn every_shared_constant_equals_the_hosts() {
     let shared = shared_constants();
-    for (name, _, source, entry) in modules() {
+    for (name, files, source, entry) in modules() {
         let module = parse(&name, &source);
+        let bricks = files.contains(&voxray_gpu::shaders::BRICKS_FILE);
         let scene = entry == voxray_gpu::shaders::SCENE_ENTRY_POINT;
         let path = entry == voxray_gpu::shaders::PATH_ENTRY_POINT;
         let mut seen = Vec::new();
@@ -341,7 +355,13 @@ fn every_shared_constant_equals_the_hosts() {
             seen.push(constant);
         }
         for (constant, _, wanted) in &shared {
-            if (*wanted == In::All && !path) || (*wanted == In::Scene && scene) || (*wanted == In::Path && path) {
+            let volume = !scene && !path;
+            if (*wanted == In::All && !path)
+                || (*wanted == In::Scene && scene)
+                || (*wanted == In::Path && path)
+                || (*wanted == In::Volume && volume)
+                || (*wanted == In::Bricks && bricks)
+            {
                 assert!(seen.iter().any(|s| s == constant), "{name}: no WGSL constant {constant}");
             }
         }
