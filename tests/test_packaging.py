@@ -118,7 +118,7 @@ def test_readme_states_the_install_size(clean_venv: Path) -> None:
     size = sum(f.stat().st_size for entry in site.iterdir() if entry.name.split("-")[0] not in tooling
                for f in ([entry] if entry.is_file() else entry.rglob("*")) if f.is_file())
     size_mb = size / 1e6
-    stated = re.search(r"`pip install voxray` takes .*?: about (\d+) MB installed", (ROOT / "README.md").read_text(),
-                       re.S)
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    stated = re.search(r"`pip install voxray` takes .*?: about (\d+) MB installed", readme, re.S)
     assert stated, "README.md: the install size sentence is gone"
     assert abs(int(stated.group(1)) - size_mb) <= 0.1 * size_mb, f"README says {stated.group(1)} MB; measured {size_mb:.0f} MB"
