@@ -51,7 +51,7 @@ import math
 import os
 import time
 import uuid
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -105,6 +105,8 @@ class Chunked:
                 raise VoxrayError(f"{ms.source} has {len(ms.channels)} channels; a distributed render draws one "
                                   "(open it with channel=...)")
             lv = ms.levels[ms._level(chosen)]
+            #: The pyramid level drawn (0 for a Dask array).
+            self.level = lv.index
             # The level's value range from its bricks' ranges where the store gives them (voxray
             # convert writes them): the frame then needs no range pass over the voxels.
             self.value_range: Optional[Tuple[float, float]] = None
@@ -128,6 +130,7 @@ class Chunked:
                 self._read = ("dask", ms.array(chosen))
         elif hasattr(source, "dask") and hasattr(source, "chunks") and getattr(source, "ndim", 0) == 3:
             self.value_range = None
+            self.level = 0
             self.shape = tuple(int(n) for n in source.shape)
             self.chunks = tuple(int(c[0]) for c in source.chunks)
             self.dtype = np.dtype(source.dtype)
@@ -445,10 +448,12 @@ def _check_mask(mask: Any, n: int, count: int) -> None:
                           "(and a layer cannot mask itself)")
 
 
-def scene_layers(scene: Any) -> List[Chunked]:
+def scene_layers(scene: Any, *, level: Optional[Callable[[Any], int]] = None) -> List[Chunked]:
     """A :class:`voxray.Scene`'s layers as distributed layers: each must be a Zarr/OME-Zarr store
     (a scene file's store path, or a layer of ``voxray.open(...).proxy()``), drawn at its pinned
-    level (else the finest), hidden layers and masks kept (a mask names its label layer by index).
+    level (else the finest; ``level``, a function of the layer's Multiscale, picks another), masks
+    kept, and the hidden layers a mask reads (a mask names its label layer by its index in the
+    list returned); other hidden layers are left out, so that no worker reads their boxes.
 
     Examples
     --------
@@ -464,6 +469,10 @@ def scene_layers(scene: Any) -> List[Chunked]:
     from .layer import DRAWING_KEYWORDS, Mask
 
     defaults = {k.name: k.default for k in DRAWING_KEYWORDS}
+    masks = {n: layer.mask._resolve(scene.layers, n) for n, layer in enumerate(scene.layers) if layer.mask is not None}
+    read = {index for index, _, _ in masks.values()}
+    # Each kept layer's index in the list returned (what the masks name).
+    kept = {n: i for i, n in enumerate(n for n, layer in enumerate(scene.layers) if layer.visible or n in read)}
     out = []
     for n, layer in enumerate(scene.layers):
         source = layer._frame_source
@@ -475,14 +484,16 @@ def scene_layers(scene: Any) -> List[Chunked]:
             if options.get(key) not in (None, (), []):
                 raise VoxrayError(f"scene layer {n} ({layer.name or 'unnamed'}): a distributed render takes no "
                                   f"per-layer {key} (one grid is partitioned; give the scene's clip planes)")
+        if n not in kept:
+            continue
         # The keywords given (a layer fills in every default).
         drawing = {k: v for k, v in drawing.items() if k not in defaults or v is not defaults[k]}
-        if not options.get("visible", True):
+        if not layer.visible:
             drawing["visible"] = False
-        if layer.mask is not None:
-            index, ids, show_inside = layer.mask._resolve(scene.layers, n)
-            drawing["mask"] = Mask(index, show=ids) if show_inside else Mask(index, hide=ids)
-        out.append(Chunked(ms, **drawing))
+        if n in masks:
+            index, ids, show_inside = masks[n]
+            drawing["mask"] = Mask(kept[index], show=ids) if show_inside else Mask(kept[index], hide=ids)
+        out.append(Chunked(ms, level=level(ms) if level is not None else None, **drawing))
     return out
 
 

@@ -336,13 +336,6 @@ def _unique_bricks(lv: Any, bricks: np.ndarray) -> Tuple[np.ndarray, np.ndarray]
     return np.stack(np.unravel_index(keys, counts), axis=1).astype(np.int64), np.asarray(back).reshape(-1)
 
 
-def _leaf_bricks(ms: Any, block: np.ndarray, level: int, view: Tuple[Any, int, int]) -> List[Brick]:
-    """The bricks of ``level`` that drawing the one level-0 block ``block`` reads
-    (:func:`_leaves_bricks` for one leaf)."""
-    _, bricks = _leaves_bricks(ms, np.asarray(block)[None], level, view)
-    return [tuple(int(i) for i in b) for b in bricks]
-
-
 def _brick_plan(ms: Any, leaves: Sequence[Tuple[np.ndarray, int]], view: Tuple[Any, int, int]) -> BrickPlan:
     """The plan of octree leaves (a level-0 block and the level drawing it) in ``view``."""
     fine = ms.levels[0]

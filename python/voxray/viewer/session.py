@@ -549,36 +549,20 @@ class ViewerSession:
         stores on one grid, without transforms or per-layer clip planes (what a distributed
         render draws); masks and the hidden label layers they read are kept."""
         from .._engine import frame_camera
-        from ..distributed import Chunked, render_on_cluster
-        from ..layer import Mask
+        from ..distributed import render_on_cluster, scene_layers
         from ..outofcore import choose_level
 
         width, height = size
         # The camera Scene.render would draw with (anatomical default view included).
         camera = frame_camera(scene.layers, scene.camera, (width, height), **scene.view)
-        layers, levels = [], []
-        # Hidden layers are kept where they mask another; masks name their label layer by its
-        # index in the list sent (what a distributed render's masks take).
-        masks = {n: layer.mask._resolve(scene.layers, n) for n, layer in enumerate(scene.layers) if layer.mask is not None}
-        needed = {index for index, _, _ in masks.values()}
-        kept = {n: i for i, n in enumerate(n for n, layer in enumerate(scene.layers) if layer.visible or n in needed)}
-        for n, layer in enumerate(scene.layers):
-            source = layer._frame_source
-            if source is None:
-                raise ViewerError(f"volume {n} ({layer.name}) is not a Zarr/OME-Zarr store: a cluster renders stores, "
-                                  "whose bricks its workers read themselves (voxray convert FILE -o OUT.ome.zarr)")
-            ms, drawing, options = source
-            for key in ("transform", "clip_planes"):
-                if options.get(key) not in (None, (), []):
-                    raise ViewerError(f"volume {n} ({layer.name}): a cluster render takes no per-volume {key}")
-            if n in kept:
-                level = ms.level if ms.level is not None else choose_level(ms, camera, width, height, lod_bias=ms.lod_bias)
-                drawing = dict(drawing, visible=layer.visible)
-                if n in masks:
-                    index, ids, show_inside = masks[n]
-                    drawing["mask"] = Mask(kept[index], show=ids) if show_inside else Mask(kept[index], hide=ids)
-                layers.append(Chunked(ms, level=level, **drawing))
-                levels.append(level)
+        # Each store at the level whose voxel is about a pixel at this size; the hidden layers a
+        # mask reads are kept, masks naming them by index (scene_layers).
+        try:
+            layers = scene_layers(scene, level=lambda ms: ms.level if ms.level is not None else choose_level(
+                ms, camera, width, height, lod_bias=ms.lod_bias))
+        except VoxrayError as exc:
+            raise ViewerError(str(exc)) from None
+        levels = [layer.level for layer in layers]
         if not layers:
             raise ViewerError("every volume is hidden; nothing to draw")
         img = render_on_cluster(layers, self.cluster, camera=camera, size=(width, height), background=scene.background,
