@@ -107,6 +107,7 @@ fn zero_threads_is_an_error() {
 
 mod cancel;
 mod dense;
+mod one_id;
 mod partial;
 mod path;
 mod scene;
