@@ -124,12 +124,8 @@ impl<T: Voxel> RayCaster<'_, T> {
     ) -> bool {
         *dense = false;
         let needs_gradient = self.property.shading.enabled || self.gradient_opacity.is_some();
-        // Classify-first without gradients: a sample whose cell has 8 equal corners is its first
-        // corner's entry, so the group test also asks which cells lie in one-id groups.
-        let one_id_test = MODE == CLASSIFY_FIRST && !needs_gradient;
-        // `lanes`: the batch's samples that may be drawn (bit l: lane l); `one_id`: those of
-        // them whose cells lie in one-id groups.
-        let (n, positions, lanes, one_id) = loop {
+        // `lanes`: the batch's samples that may be drawn (bit l: lane l).
+        let (n, positions, lanes) = loop {
             match grid.next_piece(k, to) {
                 Piece::End(end) => {
                     let (p, _, seg, full) = grid.sample(end);
@@ -139,13 +135,9 @@ impl<T: Voxel> RayCaster<'_, T> {
                     let positions = grid.positions(first, self.avx2);
                     // Without a block walk (see `drawn_range`), the samples whose cells lie in
                     // hidden groups are passed over here: they are transparent.
-                    let (mut lanes, mut one_id) = ((1u32 << n) - 1, 0);
+                    let mut lanes = (1u32 << n) - 1;
                     if let Some(groups) = drawn {
-                        (lanes, one_id) = if one_id_test {
-                            self.sampler.cells_drawn_one_id(groups, &positions, n, self.avx2)
-                        } else {
-                            (self.sampler.cells_drawn(groups, &positions, n, self.avx2), 0)
-                        };
+                        lanes = self.sampler.cells_drawn(groups, &positions, n, self.avx2);
                         if lanes == 0 {
                             if *k > to {
                                 return true;
@@ -163,21 +155,12 @@ impl<T: Voxel> RayCaster<'_, T> {
                             continue;
                         }
                     }
-                    break (n, positions, lanes, one_id);
+                    break (n, positions, lanes);
                 }
             }
         };
         if MODE == NEAREST {
             return self.composite_nearest(&positions, n, lanes, grid.step_f32, to_eye, acc, dense);
-        }
-        if one_id_test && one_id == lanes && lanes != 0 {
-            // Every drawn lane's cell lies in a one-id group (inside a label region): its sample
-            // is its first corner's entry, as the lane loop below takes it for a uniform cell,
-            // read with one gather instead of the cells' 8 corners.
-            let values = self.sampler.first_corners(&positions);
-            let Some(rgba) = self.lut.lookup_step_batch_if_visible(&values, n, self.avx2) else { return true };
-            *dense = all_visible(&rgba[3], n);
-            return composite_lanes(acc, &[rgba[0], rgba[1], rgba[2]], &rgba[3], lanes);
         }
         let cells = self.sampler.cells(&positions);
         // Interpolate-first: the blended scalar's entry. Classify-first: the first corner's,
@@ -317,9 +300,7 @@ impl<T: Voxel> RayCaster<'_, T> {
     /// (every sample visible): inside a drawn region the test finds every group drawn, and the
     /// rays of the small volumes spend most of their batches there (the skip tests' share in
     /// `bench/probes/profile.py`). The first batch past the region is then read in full and found
-    /// transparent, and the ray tests again from the next. Classify-first without gradients tests
-    /// every batch where the table has one-id groups ([`DrawnGroups::one_id`]): there the test
-    /// saves the cells' reads.
+    /// transparent, and the ray tests again from the next.
     #[inline(always)]
     pub(crate) fn composite_block<const MODE: u8>(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
         struct Ray {
@@ -337,11 +318,6 @@ impl<T: Voxel> RayCaster<'_, T> {
         let skip = self.composite_skip();
         // With skipping, these rays take no block walk: each batch tests its own cells' groups.
         let drawn = self.visible_blocks.as_deref().filter(|_| self.skipping).and_then(Visibility::built_groups);
-        // Classify-first without gradients tests dense batches too where there are one-id
-        // groups: inside a label region every batch is dense, and the test is what lets it read
-        // one corner per lane instead of 8.
-        let needs_gradient = self.property.shading.enabled || self.gradient_opacity.is_some();
-        let test_dense = MODE == CLASSIFY_FIRST && !needs_gradient && drawn.is_some_and(|g| g.one_id);
         let mut rays: Vec<Ray> = Vec::with_capacity(GROUP * GROUP);
         for gy in (y0..y1).step_by(GROUP) {
             for gx in (x0..x1).step_by(GROUP) {
@@ -374,7 +350,7 @@ impl<T: Voxel> RayCaster<'_, T> {
                     let mut i = 0;
                     while i < rays.len() {
                         let r = &mut rays[i];
-                        let groups = if r.dense && !test_dense { None } else { drawn };
+                        let groups = if r.dense { None } else { drawn };
                         let mut alive =
                             self.composite_some::<MODE>(&r.grid, &mut r.k, r.to, r.to_eye, &mut r.acc, groups, &mut r.dense);
                         if alive && r.k > r.to {

@@ -357,7 +357,7 @@ impl<T: Voxel> RayCaster<'_, T> {
             (true, BlendMode::MaximumIntensity, _) => self.extreme_block(x0, y0, x1, y1, out, true),
             (true, BlendMode::MinimumIntensity, _) => self.extreme_block(x0, y0, x1, y1, out, false),
             (true, BlendMode::Composite, INTERPOLATE_FIRST) => self.composite_block::<INTERPOLATE_FIRST>(x0, y0, x1, y1, out),
-            (true, BlendMode::Composite, CLASSIFY_FIRST) => self.classify_first_block(x0, y0, x1, y1, out),
+            (true, BlendMode::Composite, CLASSIFY_FIRST) => self.composite_block::<CLASSIFY_FIRST>(x0, y0, x1, y1, out),
             (true, BlendMode::Composite, NEAREST) => self.composite_block::<NEAREST>(x0, y0, x1, y1, out),
             _ => {
                 let width = x1 - x0;
@@ -368,29 +368,6 @@ impl<T: Voxel> RayCaster<'_, T> {
                 }
             }
         }
-    }
-
-    /// [`RayCaster::composite_block`] for classify-first, in a function of its own (x86-64-v3
-    /// where the CPU has it): the block loops of the other modes are all inlined into
-    /// `render_block_avx2`, one large function, and more code for this mode there made them
-    /// slower (bench/RESULTS.md, session 19).
-    #[inline(never)]
-    fn classify_first_block(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: `avx2` is set only when the CPU reports AVX2, FMA, BMI1/2 and LZCNT.
-            #[allow(unsafe_code)]
-            return unsafe { self.classify_first_block_avx2(x0, y0, x1, y1, out) };
-        }
-        self.composite_block::<CLASSIFY_FIRST>(x0, y0, x1, y1, out);
-    }
-
-    /// [`RayCaster::classify_first_block`] compiled for x86-64-v3.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma,bmi1,bmi2,lzcnt")]
-    #[inline(never)]
-    fn classify_first_block_avx2(&self, x0: usize, y0: usize, x1: usize, y1: usize, out: &mut [[f32; 4]]) {
-        self.composite_block::<CLASSIFY_FIRST>(x0, y0, x1, y1, out);
     }
 
     /// The pixel loop compiled for x86-64-v3 (AVX2, FMA, BMI): the same source as

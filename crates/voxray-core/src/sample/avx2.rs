@@ -131,33 +131,6 @@ pub unsafe fn nearest<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH];
     out
 }
 
-/// Corner 0 of the cells of 8 samples (`cells(..).values[0]`): the cell origins exactly as
-/// [`cells`] computes them, then one gather.
-///
-/// # Safety
-/// As for [`cells`] (this is checked: an index out of bounds panics).
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-#[target_feature(enable = "avx2")]
-#[inline]
-pub unsafe fn first_corners<T: Voxel>(data: &[T], g: &CellGeometry, p: &[[f32; BATCH]; 3]) -> [f32; BATCH] {
-    use std::arch::x86_64::*;
-    let mut origin = _mm256_setzero_si256();
-    for a in 0..3 {
-        let x = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(p[a].as_ptr()), _mm256_setzero_ps()), _mm256_set1_ps(g.max_index[a]));
-        let b = _mm256_min_epi32(_mm256_cvttps_epi32(x), _mm256_set1_epi32(g.max_base[a]));
-        origin = _mm256_add_epi32(origin, _mm256_mullo_epi32(b, _mm256_set1_epi32(g.strides[a])));
-    }
-    let outside = _mm256_or_si256(
-        _mm256_cmpgt_epi32(origin, _mm256_set1_epi32(data.len() as i32 - 1)),
-        _mm256_cmpgt_epi32(_mm256_setzero_si256(), origin),
-    );
-    assert!(_mm256_testz_si256(outside, outside) == 1, "cell index out of bounds");
-    let mut out = [0f32; BATCH];
-    _mm256_storeu_ps(out.as_mut_ptr(), gather::<T>(data.as_ptr().cast(), origin));
-    out
-}
-
 /// Whether [`gather_pair`] reads the i-neighbour corners of this geometry's cells: 1- and 2-byte
 /// voxels on an axis of more than one voxel (on a one-voxel axis both "corners" are the same).
 #[cfg(target_arch = "x86_64")]

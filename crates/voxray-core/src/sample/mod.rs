@@ -279,24 +279,6 @@ impl<'a, T: Voxel> Sampler<'a, T> {
         std::array::from_fn(|l| self.nearest([p[0][l], p[1][l], p[2][l]]))
     }
 
-    /// Corner 0 of each lane's cell (`cells(p).values[0]`, the same bits): the sample of a cell
-    /// known to have 8 equal corners, with one gather where [`Sampler::cells`] gathers 8.
-    #[inline(always)]
-    pub fn first_corners(&self, p: &[[f32; BATCH]; 3]) -> [f32; BATCH] {
-        #[cfg(target_arch = "x86_64")]
-        if self.gather {
-            // SAFETY: as in cells(): `gather` is set only with AVX2, a gathering type and at most
-            // i32::MAX voxels; the geometry is this sampler's own, and the kernel checks its
-            // indices.
-            #[allow(unsafe_code)]
-            return unsafe { avx2::first_corners(self.data, &self.geometry, p) };
-        }
-        std::array::from_fn(|l| {
-            let [i, j, k] = self.cell_base(p, l);
-            self.fetch(i, j, k)
-        })
-    }
-
     /// The base (lowest corner) of lane `l`'s cell, as [`Sampler::cells`] finds it.
     #[inline(always)]
     pub(crate) fn cell_base(&self, p: &[[f32; BATCH]; 3], l: usize) -> [usize; 3] {

@@ -1,6 +1,6 @@
 //! AVX2 kernels of the skip structures' batch queries (`Sampler::cells_beating_each`,
-//! `near_beating_each`, `cells_drawn`, `cells_drawn_one_id`, `blocks_may_beat`); the tests beside
-//! the queries compare them with the portable loops bit for bit.
+//! `near_beating_each`, `cells_drawn`, `blocks_may_beat`); the tests beside the queries compare
+//! them with the portable loops bit for bit.
 
 use crate::sample::CellGeometry;
 use crate::skip::cell_bounds::NEAR_BLOCK;
@@ -59,7 +59,7 @@ pub unsafe fn near_beating_each(
 ///
 /// # Safety
 /// The CPU has AVX2; `g` is the geometry of a sampler over a grid whose cell groups are
-/// `groups.groups`, and `groups.bits` has fewer than `i32::MAX / 16` words (this is checked:
+/// `groups.groups`, and `groups.bits` has fewer than `i32::MAX / 32` words (this is checked:
 /// an index out of bounds panics).
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
@@ -68,35 +68,11 @@ pub unsafe fn near_beating_each(
 pub unsafe fn cells_drawn(g: &CellGeometry, groups: &DrawnGroups, p: &[[f32; BATCH]; 3], n: usize) -> u32 {
     use std::arch::x86_64::*;
     const { assert!(super::cell_bounds::CELL_GROUP == 2) };
-    let idx = coarse_indices::<1>(g, groups.groups, groups.bits.len() as i32 * 16 - 1, p, "cell group");
-    let word = _mm256_i32gather_epi32::<4>(groups.bits.as_ptr().cast(), _mm256_srli_epi32::<4>(idx));
-    // Group idx's drawn bit is bit `at` of its word; moved to the sign bit, movemask reads it.
-    let at = _mm256_slli_epi32::<1>(_mm256_and_si256(idx, _mm256_set1_epi32(15)));
-    let drawn = _mm256_sllv_epi32(word, _mm256_sub_epi32(_mm256_set1_epi32(31), at));
+    let idx = coarse_indices::<1>(g, groups.groups, groups.bits.len() as i32 * 32 - 1, p, "cell group");
+    let word = _mm256_i32gather_epi32::<4>(groups.bits.as_ptr().cast(), _mm256_srli_epi32::<5>(idx));
+    let bit = _mm256_and_si256(_mm256_srlv_epi32(word, _mm256_and_si256(idx, _mm256_set1_epi32(31))), _mm256_set1_epi32(1));
+    let drawn = _mm256_cmpeq_epi32(bit, _mm256_set1_epi32(1));
     (_mm256_movemask_ps(_mm256_castsi256_ps(drawn)) as u32) & ((1u32 << n) - 1)
-}
-
-/// [`crate::sample::Sampler::cells_drawn_one_id`]: [`cells_drawn`], and which of those lanes'
-/// cells lie in one-id groups, as two bit masks, from the same gather.
-///
-/// # Safety
-/// As for [`cells_drawn`].
-#[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
-#[target_feature(enable = "avx2")]
-#[inline]
-pub unsafe fn cells_drawn_one_id(g: &CellGeometry, groups: &DrawnGroups, p: &[[f32; BATCH]; 3], n: usize) -> (u32, u32) {
-    use std::arch::x86_64::*;
-    const { assert!(super::cell_bounds::CELL_GROUP == 2) };
-    let idx = coarse_indices::<1>(g, groups.groups, groups.bits.len() as i32 * 16 - 1, p, "cell group");
-    let word = _mm256_i32gather_epi32::<4>(groups.bits.as_ptr().cast(), _mm256_srli_epi32::<4>(idx));
-    // Group idx's drawn bit is bit `at` of its word; moved to the sign bit, movemask reads it.
-    let at = _mm256_slli_epi32::<1>(_mm256_and_si256(idx, _mm256_set1_epi32(15)));
-    let drawn = _mm256_sllv_epi32(word, _mm256_sub_epi32(_mm256_set1_epi32(31), at));
-    let one_id = _mm256_sllv_epi32(word, _mm256_sub_epi32(_mm256_set1_epi32(30), at));
-    let lanes = (1u32 << n) - 1;
-    let (drawn, one_id) = (_mm256_movemask_ps(_mm256_castsi256_ps(drawn)), _mm256_movemask_ps(_mm256_castsi256_ps(one_id)));
-    (drawn as u32 & lanes, one_id as u32 & lanes)
 }
 
 /// [`crate::sample::Sampler::blocks_may_beat`]: whether the block range of any of the first `n`

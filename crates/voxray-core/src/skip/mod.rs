@@ -78,13 +78,6 @@ impl Visibility {
         self.groups.get_or_init(|| DrawnGroups::build(&self.fine, grid.finest().blocks, lut, data, dims))
     }
 
-    /// Keeps `groups` as this visibility's [`DrawnGroups`], for a caller that built them itself
-    /// (from this visibility's table and grid: a test renders with
-    /// [`DrawnGroups::without_one_id`] this way); gives them back if groups are already kept.
-    pub fn keep_drawn_groups(&self, groups: DrawnGroups) -> std::result::Result<(), DrawnGroups> {
-        self.groups.set(groups)
-    }
-
     /// The [`DrawnGroups`], if [`Visibility::drawn_groups`] has built them.
     pub fn built_groups(&self) -> Option<&DrawnGroups> {
         self.groups.get()

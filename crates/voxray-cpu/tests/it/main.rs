@@ -107,7 +107,6 @@ fn zero_threads_is_an_error() {
 
 mod cancel;
 mod dense;
-mod one_id;
 mod partial;
 mod path;
 mod scene;

@@ -436,7 +436,7 @@ pub(crate) struct Diffs {
 
 impl Diffs {
     /// Records `image` unless it is the same bits as `reference`, pixel by pixel.
-    pub(crate) fn compare(&mut self, case: &str, width: usize, reference: &[[f32; 4]], image: &[[f32; 4]]) {
+    fn compare(&mut self, case: &str, width: usize, reference: &[[f32; 4]], image: &[[f32; 4]]) {
         self.comparisons += 1;
         assert_eq!(reference.len(), image.len(), "{case}: image sizes differ");
         let bits = |p: &[f32; 4]| p.map(f32::to_bits);
