@@ -125,8 +125,8 @@ pub(crate) enum PipelineKind {
     Path,
 }
 
-/// The blend mode, interpolation (`gpu_data::BLEND_*`, `INTERPOLATION_*`), shading and classify
-/// order (0 or 1, as in `Layer`) a single volume's pipeline is built for (`shaders/specialize.wgsl`): one pipeline per mode, so that the compiler
+/// The blend mode, interpolation (`gpu_data::BLEND_*`, `INTERPOLATION_*`), shading, classify
+/// order (0 or 1, as in `Layer`) and gradient opacity a single volume's pipeline is built for (`shaders/specialize.wgsl`): one pipeline per mode, so that the compiler
 /// drops the other modes' code, which lavapipe otherwise pays for on every sample.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub(crate) struct Specialization {
@@ -134,16 +134,19 @@ pub(crate) struct Specialization {
     pub interpolation: u32,
     pub shade: u32,
     pub classify_first: u32,
+    /// 1 when the layer has a gradient-opacity function (`Layer::go_count` > 0), else 0.
+    pub gradient_opacity: u32,
 }
 
 impl Specialization {
     /// The pipeline constants that set it.
-    fn constants(self) -> [(&'static str, f64); 4] {
+    fn constants(self) -> [(&'static str, f64); 5] {
         [
             ("PIPELINE_BLEND", f64::from(self.blend)),
             ("PIPELINE_INTERPOLATION", f64::from(self.interpolation)),
             ("PIPELINE_SHADE", f64::from(self.shade)),
             ("PIPELINE_CLASSIFY_FIRST", f64::from(self.classify_first)),
+            ("PIPELINE_GRADIENT_OPACITY", f64::from(self.gradient_opacity)),
         ]
     }
 }

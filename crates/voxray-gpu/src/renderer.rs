@@ -505,8 +505,13 @@ impl GpuRenderer {
         let skip = SkipInput { volume, key, cache, mode: skip_mode(property, settings) };
         self.skip_flags(std::slice::from_mut(&mut prepared.layer), &[skip]);
         let l = &prepared.layer;
-        let mode =
-            Specialization { blend: l.blend, interpolation: l.interpolation, shade: l.shade, classify_first: l.classify_first };
+        let mode = Specialization {
+            blend: l.blend,
+            interpolation: l.interpolation,
+            shade: l.shade,
+            classify_first: l.classify_first,
+            gradient_opacity: u32::from(l.go_count > 0),
+        };
         let pipeline = self.ctx.pipeline(match (filtered, is_bricked) {
             (Some(f), _) => PipelineKind::Filtered(f, mode),
             (None, true) => PipelineKind::BrickedVolume(kind, mode),

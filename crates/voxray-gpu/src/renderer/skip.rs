@@ -31,6 +31,8 @@ impl SkipPlacement {
     const NONE: SkipPlacement = SkipPlacement { mode: gpu_data::SKIP_NONE, offset: 0, blocks: [1; 3], block: 1 };
 
     fn apply(&self, r: &mut Layer) {
+        // shaders/skip.wgsl finds a sample's block with a shift.
+        debug_assert!(self.block.is_power_of_two(), "skip block edge {} is not a power of two", self.block);
         r.skip_mode = self.mode;
         r.skip_offset = self.offset;
         r.skip_blocks = self.blocks;

@@ -120,7 +120,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
         return classify_smooth_labels(p, seg, full, to_eye);
     }
     let shade_on = layer_shade();
-    let has_go = layers[li].go_count > 0u;
+    let has_go = layer_has_gradient_opacity();
     let linear = layer_interpolation() == INTERPOLATION_LINEAR;
     // Nearest sampling reads one voxel: both orders are the same (`RayCaster::composite`).
     let classify_first = linear && layer_classify_first();

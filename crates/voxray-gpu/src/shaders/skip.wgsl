@@ -19,10 +19,14 @@ fn block_is_uniform(p: vec3<f32>) -> bool {
     return label_data[layers[li].blocks_offset + (b.z * nb.y + b.y) * nb.x + b.x].x != 0u;
 }
 
-// Mirrors `MinMaxGrid::block_of` on the current layer's skip grid.
+// Mirrors `MinMaxGrid::block_of` on the current layer's skip grid. The block edge is a power of
+// two (`skip::BLOCK`, `FINE_BLOCK`, or 1 without skipping; asserted where renderer/skip.rs sets
+// it), so the division is a shift: an integer division is a scalar divide per lane and axis on a
+// CPU (lavapipe), a large part of a MIP sample's cost (bench/RESULTS.md, Session 19).
 fn skip_block_of(p: vec3<f32>) -> vec3<u32> {
     let nb = layers[li].skip_blocks;
-    return min(vec3<u32>(max(p, vec3<f32>(0.0))) / layers[li].skip_block, nb - vec3<u32>(1u));
+    let shift = vec3<u32>(countTrailingZeros(layers[li].skip_block));
+    return min(vec3<u32>(max(p, vec3<f32>(0.0))) >> shift, nb - vec3<u32>(1u));
 }
 
 // The current layer's skip entry of block `b` (`MinMaxGrid::linear`).
