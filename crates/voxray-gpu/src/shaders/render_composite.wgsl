@@ -26,21 +26,36 @@ fn composite_step(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>, acc: pt
     return (*acc).w < frame.early_termination_alpha;
 }
 
-// Mirrors `RayCaster::composite` / `composite_with`.
+// Mirrors `RayCaster::composite` / `composite_with`. The grid's end samples (partial segments,
+// or the only sample) are taken apart from the loop over its full steps, so that the loop holds
+// no partial-segment code (lavapipe runs a branch's code whether a lane takes it or not), and
+// without the skip test: a sample in a block the table draws nothing of adds nothing, so the
+// image is the same bits.
 fn composite(span: Span, to_eye: vec3<f32>) -> vec4<f32> {
     var acc = vec4<f32>(0.0);
     let g = sample_grid(span);
-    let last = last_sample(g);
-    for (var k = g.k0; k <= last; k++) {
-        let s = grid_sample(g, k);
-        if (skip_transparent(s.p)) {
-            // This block draws nothing: on after its last sample.
-            k = skip_block_end(g, s.p, k);
-            continue;
+    let first = grid_sample(g, g.k0);
+    var going = composite_step(first.p, first.seg, first.full, to_eye, &acc);
+    let step = layers[li].step;
+    var k = g.k0 + 1;
+    if (going) {
+        for (; k < g.k1; k++) {
+            let p = g.base + f32(k) * g.dp;
+            if (skip_transparent(p)) {
+                // This block draws nothing: on after its last sample.
+                k = skip_block_end(g, p, k);
+                continue;
+            }
+            if (!composite_step(p, step, true, to_eye, &acc)) {
+                going = false;
+                break;
+            }
         }
-        if (!composite_step(s.p, s.seg, s.full, to_eye, &acc)) {
-            break;
-        }
+    }
+    // The last sample, unless it was the first or lay in a block left out.
+    if (going && k == g.k1 && g.k1 > g.k0) {
+        let s = grid_sample(g, g.k1);
+        composite_step(s.p, s.seg, s.full, to_eye, &acc);
     }
     return finish_opaque(acc);
 }

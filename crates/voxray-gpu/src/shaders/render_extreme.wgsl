@@ -12,7 +12,6 @@ struct MaybePixel {
 fn extreme(span: Span, maximum: bool, mask: MaskRay) -> MaybePixel {
     var best = select(BIG, -BIG, maximum);
     var any_sample = false;
-    let linear = layer_interpolation() == INTERPOLATION_LINEAR;
     let g = sample_grid(span);
     let last = last_sample(g);
     for (var k = g.k0; k <= last; k++) {
@@ -26,24 +25,10 @@ fn extreme(span: Span, maximum: bool, mask: MaskRay) -> MaybePixel {
             k = skip_block_end(g, p, k);
             continue;
         }
-        var s: f32;
-        // The fast sampling mode takes the filtered sample as it is (`scalar`).
-        if (linear && !FAST_SAMPLING) {
-            // The interpolant lies between the cell's corner values: when none of them can
-            // beat the running extreme, the blend is not needed.
-            let cell = sampler_cell(p);
-            var beats = false;
-            for (var c = 0u; c < 8u; c++) {
-                let v = cell.values[c];
-                beats = beats || select((v < best), (v > best), maximum);
-            }
-            if (!beats) {
-                continue;
-            }
-            s = trilinear_blend(cell.values, cell.frac);
-        } else {
-            s = scalar(p);
-        }
+        // The sample itself: a test of the cell's corners against the running extreme first
+        // (the blend is not needed when none can beat it) gives the same value but costs more
+        // than the blend on lavapipe, which runs both sides of a branch.
+        let s = scalar(p);
         best = select(min(best, s), max(best, s), maximum);
         any_sample = true;
         // Past the saturation value the classified pixel cannot change any more.
