@@ -17,6 +17,8 @@ MIP, shaded) with its transfer functions and camera path (reset, azimuth 30, ele
 - ``voxray-bricked`` (only when named in ``--renderers``): voxray's GPU ray caster with the volume
   bricked (a brick pool and page table, as for volumes past the 3D texture limit; the same image),
   forced for volumes longer than ``--brick-above`` voxels;
+- ``voxray-unpacked`` (only when named): the exact mode with one voxel a texel, not the packed
+  cells it uses on software adapters (``_core._gpu_testing(packing="never")``; the same image);
 - ``vtk``: VTK's vtkGPUVolumeRayCastMapper through EGL (tests/vtk_reference.py);
 - ``pygfx``: pygfx's volume ray casting (wgpu, offscreen, on the adapter wgpu-py picks: the same
   lavapipe here). pygfx 0.17 has MIP, MinIP and isosurface modes but no composite with an opacity
@@ -47,8 +49,9 @@ import voxray  # noqa: E402
 RENDERERS = ("voxray", "voxray-noskip", "voxray-exact", "voxray-fast", "vtk", "pygfx")
 #: `render(..., exact=...)` of each voxray renderer.
 EXACT = {"voxray": None, "voxray-noskip": None, "voxray-exact": True, "voxray-fast": False}
-# Run only when named: the brick pool forced on a volume that fits one texture.
-BRICKED = ("voxray-bricked",)
+# Run only when named: the brick pool forced on a volume that fits one texture; the exact mode
+# with one voxel a texel (no packed cells, which it uses on software adapters).
+BRICKED = ("voxray-bricked", "voxray-unpacked")
 
 
 def load(scene, n):
@@ -90,6 +93,21 @@ def bricked_frames(scene, data, frames, size, backend, brick_above):
     finally:
         _core._gpu_testing(backend)
     return seconds, f"{who}, bricked above {brick_above}"
+
+
+def unpacked_frames(scene, data, frames, size, backend):
+    """voxray_frames in the exact mode with the GPU renderer never packing cells (a fresh device:
+    the first frame compiles the pipeline again)."""
+    from voxray import _core
+
+    if backend not in ("gpu", "gpu-software"):
+        return None, f"packing is a GPU engine's (--backend {backend})"
+    _core._gpu_testing(backend, packing="never")
+    try:
+        seconds, who = voxray_frames(scene, data, frames, size, backend, True, True)
+    finally:
+        _core._gpu_testing(backend)
+    return seconds, f"{who}, unpacked"
 
 
 def vtk_frames(scene, data, frames, size):
@@ -188,6 +206,8 @@ def main() -> None:
                                                  EXACT[r])
                     elif r == "voxray-bricked":
                         got, who = bricked_frames(scene, data, args.frames, size, args.backend, args.brick_above)
+                    elif r == "voxray-unpacked":
+                        got, who = unpacked_frames(scene, data, args.frames, size, args.backend)
                     elif r == "vtk":
                         got, who = vtk_frames(scene, data, args.frames, size)
                     else:

@@ -253,8 +253,10 @@ def forget_gpu_volumes() -> None:
     """Drops the GPU renderers' copies of every volume (``Volume.modified()``)."""
     ...
 def _gpu_testing(engine: str, *, limits: Optional[Dict[str, int]] = None, lose_device: bool = False,
-                 brick_above: Optional[int] = None, brick_voxels: Optional[int] = None) -> None:
+                 brick_above: Optional[int] = None, brick_voxels: Optional[int] = None,
+                 packing: Optional[str] = None) -> None:
     """For the tests of the CPU fallback: a new renderer for a GPU engine on a device with the
     adapter's limits changed by ``limits``, or, with ``lose_device``, its device destroyed;
-    ``brick_above``/``brick_voxels`` force bricking of volumes longer than that many voxels."""
+    ``brick_above``/``brick_voxels`` force bricking of volumes longer than that many voxels;
+    ``packing`` ("auto", "never", "always") sets the exact mode's packed cells."""
     ...

@@ -169,9 +169,10 @@ pub(crate) fn upload_volume(
     frame: u64,
     bricking: &Bricking,
     filtered: Option<FilteredFormat>,
+    packed: bool,
 ) -> Result<GpuVolume> {
     match bricked_axis(ctx, volume, bricking) {
-        None => upload::upload_as(ctx, volume, frame, filtered),
+        None => upload::upload_as(ctx, volume, frame, filtered, packed),
         // A pool is sampled exactly (the renderer asks for no filtered format then).
         Some(axis) => upload_bricked(ctx, volume, frame, bricking, axis),
     }

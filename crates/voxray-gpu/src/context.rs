@@ -136,17 +136,20 @@ pub(crate) struct Specialization {
     pub classify_first: u32,
     /// 1 when the layer has a gradient-opacity function (`Layer::go_count` > 0), else 0.
     pub gradient_opacity: u32,
+    /// 1 when the volume is uploaded with packed cells (packed.rs), else 0.
+    pub packed: u32,
 }
 
 impl Specialization {
     /// The pipeline constants that set it.
-    fn constants(self) -> [(&'static str, f64); 5] {
+    fn constants(self) -> [(&'static str, f64); 6] {
         [
             ("PIPELINE_BLEND", f64::from(self.blend)),
             ("PIPELINE_INTERPOLATION", f64::from(self.interpolation)),
             ("PIPELINE_SHADE", f64::from(self.shade)),
             ("PIPELINE_CLASSIFY_FIRST", f64::from(self.classify_first)),
             ("PIPELINE_GRADIENT_OPACITY", f64::from(self.gradient_opacity)),
+            ("PACKED_CELLS", f64::from(self.packed)),
         ]
     }
 }

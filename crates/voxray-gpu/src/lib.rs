@@ -35,6 +35,7 @@
 mod bricks;
 mod context;
 pub mod gpu_data;
+mod packed;
 pub mod path;
 mod prepare;
 mod renderer;
@@ -44,6 +45,7 @@ mod upload;
 
 pub use bricks::{BrickedVolume, Bricking, BRICK_EDGES};
 pub use context::{adapters, AdapterChoice, AdapterSummary, GpuContext};
+pub use packed::{Packing, PACKED_MAX_BYTES};
 pub use renderer::{FrameTimes, GpuRenderer, UploadStats, DEFAULT_CACHE_BUDGET_BYTES};
 pub use sampling::Sampling;
 

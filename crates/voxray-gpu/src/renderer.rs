@@ -14,6 +14,7 @@ mod volumes;
 use crate::bricks::{Bricking, BRICK_TABLES_BYTES};
 use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind, Specialization};
 use crate::gpu_data::{self, Frame, Layer};
+use crate::packed::Packing;
 use crate::prepare::prepare;
 use crate::sampling::Sampling;
 use crate::upload::{GpuVolume, VolumeKey};
@@ -175,6 +176,8 @@ pub struct GpuRenderer {
     /// When volumes are bricked, the per-layer brick tables (`brick_tables`), an empty page
     /// table for volumes of one texture, and the page table the next single-volume dispatch binds.
     bricking: Bricking,
+    /// Whether the exact mode packs cells (packed.rs).
+    packing: Packing,
     brick_tables: wgpu::Buffer,
     no_pages: wgpu::Buffer,
     bound_pages: Option<wgpu::Buffer>,
@@ -256,6 +259,7 @@ impl GpuRenderer {
             grids: HashMap::new(),
             skip,
             bricking: Bricking::default(),
+            packing: Packing::default(),
             brick_tables,
             no_pages,
             bound_pages: None,
@@ -483,10 +487,11 @@ impl GpuRenderer {
         self.ctx.check_health()?;
         let mut prepared = prepare(volume, property, settings)?;
         self.frame += 1;
-        let key = self.volume_as(volume, self.filtered_format(volume))?;
+        let filtered_format = self.filtered_format(volume);
+        let key = self.volume_as(volume, filtered_format, self.packs_cells(volume, filtered_format))?;
         self.luts(std::slice::from_ref(&prepared.lut_key), |_| None)?;
-        let (kind, view, filtered, bricked) = match self.volumes.get(&key) {
-            Some(v) => (v.kind, v.view.clone(), v.filtered, v.bricks.as_ref().map(|b| (b.table, b.pages.clone()))),
+        let (kind, view, filtered, packed, bricked) = match self.volumes.get(&key) {
+            Some(v) => (v.kind, v.view.clone(), v.filtered, v.packed, v.bricks.as_ref().map(|b| (b.table, b.pages.clone()))),
             None => return Err(gpu_error("the volume left the cache")),
         };
         let is_bricked = bricked.is_some();
@@ -511,6 +516,7 @@ impl GpuRenderer {
             shade: l.shade,
             classify_first: l.classify_first,
             gradient_opacity: u32::from(l.go_count > 0),
+            packed: u32::from(packed),
         };
         let pipeline = self.ctx.pipeline(match (filtered, is_bricked) {
             (Some(f), _) => PipelineKind::Filtered(f, mode),

@@ -84,6 +84,8 @@ pub(crate) struct GpuVolume {
     pub format: wgpu::TextureFormat,
     /// The fast sampling mode's format, or `None` for the exact mode's texture.
     pub filtered: Option<FilteredFormat>,
+    /// Uploaded with packed cells (packed.rs).
+    pub packed: bool,
     pub bytes: u64,
     /// The frame that last used it (least recently used volumes are evicted first).
     pub last_used: u64,
@@ -102,7 +104,7 @@ impl GpuVolume {
         last_used: u64,
         bricks: Option<Bricked>,
     ) -> Self {
-        GpuVolume { view, _texture: texture, kind, format, filtered: None, bytes, last_used, bricks }
+        GpuVolume { view, _texture: texture, kind, format, filtered: None, packed: false, bytes, last_used, bricks }
     }
 }
 
@@ -161,21 +163,25 @@ pub(crate) fn check_limits(ctx: &GpuContext, volume: &Volume<'_>, format: wgpu::
 
 /// Creates the texture and uploads the voxels in slabs of whole z-slices.
 pub(crate) fn upload(ctx: &GpuContext, volume: &Volume<'_>, frame: u64) -> Result<GpuVolume> {
-    upload_as(ctx, volume, frame, None)
+    upload_as(ctx, volume, frame, None, false)
 }
 
-/// [`upload`] in the fast sampling mode's format `filtered` (`None`: the exact mode's).
+/// [`upload`] in the fast sampling mode's format `filtered` (`None`: the exact mode's), or with
+/// packed cells (`packed`, the exact mode only: packed.rs).
 pub(crate) fn upload_as(
     ctx: &GpuContext,
     volume: &Volume<'_>,
     frame: u64,
     filtered: Option<FilteredFormat>,
+    packed: bool,
 ) -> Result<GpuVolume> {
-    let (format, kind) = match filtered {
+    let (single, kind) = match filtered {
         // Sampled as f32 (`texture_3d<f32>`); the pipeline is picked by `filtered`, not `kind`.
         Some(f) => (f.texture_format(), TexelKind::Float),
         None => texture_format(ctx, &volume.data),
     };
+    let packed_format = if packed && filtered.is_none() { crate::packed::packed_format(single) } else { None };
+    let format = packed_format.unwrap_or(single);
     let bytes = check_limits(ctx, volume, format)?;
     let [nx, ny, nz] = volume.grid.dims;
     let bpt = (bytes / volume.grid.voxel_count() as u64) as usize;
@@ -197,7 +203,10 @@ pub(crate) fn upload_as(
     let mut z = 0;
     while z < nz {
         let depth = slab.min(nz - z);
-        let data = texel_bytes(&volume.data, format, z * slice_voxels..(z + depth) * slice_voxels);
+        let mut data = texel_bytes(&volume.data, single, z * slice_voxels..(z + depth) * slice_voxels);
+        if packed_format.is_some() {
+            data = crate::packed::pack_slices(&data, bpt / 4, nx, ny);
+        }
         ctx.queue.write_texture(
             wgpu::TexelCopyTextureInfo {
                 texture: &texture,
@@ -224,5 +233,15 @@ pub(crate) fn upload_as(
         return Err(gpu_error(format!("uploading a {:?} volume as {format:?} failed: {e}", volume.grid.dims)));
     }
     let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-    Ok(GpuVolume { view, _texture: texture, kind, format, filtered, bytes, last_used: frame, bricks: None })
+    Ok(GpuVolume {
+        view,
+        _texture: texture,
+        kind,
+        format,
+        filtered,
+        packed: packed_format.is_some(),
+        bytes,
+        last_used: frame,
+        bricks: None,
+    })
 }

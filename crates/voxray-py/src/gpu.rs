@@ -4,7 +4,7 @@ use std::sync::Mutex;
 
 use pyo3::prelude::*;
 
-use voxray_gpu::{AdapterChoice, Bricking, GpuContext, GpuRenderer};
+use voxray_gpu::{AdapterChoice, Bricking, GpuContext, GpuRenderer, Packing};
 
 use crate::{no_panic, parse_enum, to_py_err};
 
@@ -65,8 +65,9 @@ pub(crate) fn with_gpu<R>(choice: AdapterChoice, f: impl FnOnce(&mut GpuRenderer
 /// would. No options: a new renderer with the adapter's own limits. `brick_above` and
 /// `brick_voxels` force bricking (`voxray_gpu::Bricking`): volumes with an axis longer than
 /// `brick_above` voxels are bricked, in bricks of `brick_voxels` (tests and bench/gpu.py).
+/// `packing` ("auto", "never", "always": `voxray_gpu::Packing`) sets the exact mode's packed cells.
 #[pyfunction]
-#[pyo3(name = "_gpu_testing", signature = (engine, *, limits=None, lose_device=false, brick_above=None, brick_voxels=None))]
+#[pyo3(name = "_gpu_testing", signature = (engine, *, limits=None, lose_device=false, brick_above=None, brick_voxels=None, packing=None))]
 pub(crate) fn gpu_testing(
     py: Python<'_>,
     engine: &str,
@@ -74,6 +75,7 @@ pub(crate) fn gpu_testing(
     lose_device: bool,
     brick_above: Option<u32>,
     brick_voxels: Option<u32>,
+    packing: Option<&str>,
 ) -> PyResult<()> {
     let choice = parse_enum(
         py,
@@ -81,6 +83,12 @@ pub(crate) fn gpu_testing(
         engine,
         &[("gpu", AdapterChoice::Any), ("gpu-software", AdapterChoice::Software), ("gpu-hardware", AdapterChoice::Hardware)],
     )?;
+    let packing = match packing {
+        Some(p) => {
+            parse_enum(py, "packing", p, &[("auto", Packing::Auto), ("never", Packing::Never), ("always", Packing::Always)])?
+        }
+        None => Packing::Auto,
+    };
     let limits = limits.unwrap_or_default();
     for name in limits.keys() {
         if !TESTING_LIMITS.contains(&name.as_str()) {
@@ -113,6 +121,7 @@ pub(crate) fn gpu_testing(
             let mut slot = open_gpu(choice, context);
             if let Ok(renderer) = &mut slot {
                 renderer.set_bricking(Bricking { max_volume_voxels: brick_above, brick_voxels });
+                renderer.set_packing(packing);
             }
             gpus.retain(|(c, _)| *c != choice);
             gpus.push((choice, slot));

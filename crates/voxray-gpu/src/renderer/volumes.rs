@@ -6,8 +6,9 @@ use voxray_core::{Result, Volume};
 use super::GpuRenderer;
 use crate::bricks::{self, BrickedVolume, Bricking};
 use crate::context::gpu_error;
+use crate::packed::{Packing, PACKED_MAX_BYTES};
 use crate::sampling::{self, FilteredFormat, Sampling};
-use crate::upload::VolumeKey;
+use crate::upload::{self, VolumeKey};
 
 impl GpuRenderer {
     /// The volumes on the GPU: `(dims, texture format, bytes)`, in no particular order.
@@ -46,6 +47,30 @@ impl GpuRenderer {
         sampling::filtered_format(&self.ctx.filterable_formats, &volume.data)
     }
 
+    /// Whether the exact mode uploads single volumes with packed cells from the next frame on
+    /// (packed.rs; the image is the same bits either way). A volume cached the other way is
+    /// uploaded again.
+    pub fn set_packing(&mut self, packing: Packing) {
+        self.packing = packing;
+    }
+
+    /// Whether `volume`, sampled in the fast mode's format `filtered` (`None`: exact), is
+    /// uploaded with packed cells: the exact mode's single textures only, by `Packing`.
+    pub(super) fn packs_cells(&self, volume: &Volume<'_>, filtered: Option<FilteredFormat>) -> bool {
+        if filtered.is_some() || bricks::is_bricked(&self.ctx, volume, &self.bricking) {
+            return false;
+        }
+        match self.packing {
+            Packing::Never => false,
+            Packing::Always => true,
+            Packing::Auto => {
+                let (format, _) = upload::texture_format(&self.ctx, &volume.data);
+                let voxel_bytes = u64::from(format.block_copy_size(None).unwrap_or(4));
+                self.ctx.adapter().is_software && 4 * voxel_bytes * volume.grid.voxel_count() as u64 <= PACKED_MAX_BYTES
+            }
+        }
+    }
+
     /// When volumes are bricked (the default: those beyond the device's 3D texture limit). A
     /// change drops the cached volumes, which were uploaded under the old rule.
     pub fn set_bricking(&mut self, bricking: Bricking) {
@@ -69,7 +94,8 @@ impl GpuRenderer {
     /// frame's time is the render alone, and an upload can be timed).
     pub fn preload(&mut self, volume: &Volume<'_>) -> Result<()> {
         self.frame += 1;
-        self.volume_as(volume, self.filtered_format(volume))?;
+        let filtered = self.filtered_format(volume);
+        self.volume_as(volume, filtered, self.packs_cells(volume, filtered))?;
         let index = self.ctx.queue.submit([]);
         self.ctx
             .device
@@ -80,21 +106,21 @@ impl GpuRenderer {
 
     /// The cached volume for `volume`, uploading it first if needed.
     pub(super) fn volume(&mut self, volume: &Volume<'_>) -> Result<VolumeKey> {
-        self.volume_as(volume, None)
+        self.volume_as(volume, None, false)
     }
 
-    /// [`GpuRenderer::volume`] in the fast sampling mode's format `filtered` (`None`: exact); a
-    /// volume cached in the other format is replaced.
-    pub(super) fn volume_as(&mut self, volume: &Volume<'_>, filtered: Option<FilteredFormat>) -> Result<VolumeKey> {
+    /// [`GpuRenderer::volume`] in the fast sampling mode's format `filtered` (`None`: exact), with
+    /// packed cells or not (`packed`, exact only); a volume cached in another format is replaced.
+    pub(super) fn volume_as(&mut self, volume: &Volume<'_>, filtered: Option<FilteredFormat>, packed: bool) -> Result<VolumeKey> {
         let key = VolumeKey::of(volume);
         if let Some(v) = self.volumes.get_mut(&key) {
-            if v.filtered == filtered {
+            if v.filtered == filtered && v.packed == packed {
                 v.last_used = self.frame;
                 return Ok(key);
             }
             self.volumes.remove(&key);
         }
-        let uploaded = bricks::upload_volume(&self.ctx, volume, self.frame, &self.bricking, filtered)?;
+        let uploaded = bricks::upload_volume(&self.ctx, volume, self.frame, &self.bricking, filtered, packed)?;
         self.stats.volume_uploads += 1;
         self.stats.volume_bytes += uploaded.bytes;
         self.volumes.insert(key, uploaded);

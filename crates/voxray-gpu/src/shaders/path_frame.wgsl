@@ -97,3 +97,9 @@ fn fetch(ijk: vec3<i32>) -> f32 {
 fn mask_bit(slot: u32, ijk: vec3<i32>) -> bool {
     return false;
 }
+
+// Never read here (`PACKED_CELLS` is false in this module): it only keeps sample.wgsl's packed
+// branch well-typed.
+fn fetch_quad(ijk: vec3<i32>) -> vec4<f32> {
+    return vec4<f32>(0.0);
+}

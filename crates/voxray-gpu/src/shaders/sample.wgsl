@@ -2,6 +2,12 @@
 // of voxray-core's `sample` module (`Sampler`, `Cell`, the trilinear helpers). Voxels come from
 // the prelude's `fetch`.
 
+// Whether each texel of the volume holds the 2 x 2 voxels of its z-slice that a cell's near (or
+// far) face reads (`fetch_quad`; packed.rs): a cell is then 2 texel reads instead of 8, the cost
+// of most of a sample on lavapipe (bench/RESULTS.md, Session 19). Set per pipeline; the values
+// are the same voxels, so the image is the same bits.
+override PACKED_CELLS: bool = false;
+
 // Mirrors `volume::Cell`.
 struct Cell {
     values: array<f32, 8>,
@@ -35,6 +41,14 @@ fn sampler_cell(p: vec3<f32>) -> Cell {
     let b = min(vec3<i32>(x), max_base);
     cell.base = b;
     cell.frac = x - vec3<f32>(b);
+    if (PACKED_CELLS) {
+        // Corners 0-3 (z) and 4-7 (z + 1) in `corner_offset`'s order, one texel each.
+        let at = layers[li].texel_origin + b;
+        let near = fetch_quad(at);
+        let far = fetch_quad(at + corner_offset(4u));
+        cell.values = array<f32, 8>(near.x, near.y, near.z, near.w, far.x, far.y, far.z, far.w);
+        return cell;
+    }
     for (var c = 0u; c < 8u; c++) {
         cell.values[c] = voxel(b + corner_offset(c));
     }

@@ -14,6 +14,13 @@ fn fetch(ijk: vec3<i32>) -> f32 {
     return f32(textureLoad(volume_texels, ijk, 0).x);
 }
 
+// The voxels (x, y), (x + 1, y), (x, y + 1), (x + 1, y + 1) of the z-slice of `ijk` (`+ 1` clamped
+// to the last voxel), from the texel at `ijk` of a volume uploaded with packed cells
+// (`PACKED_CELLS`, packed.rs); only read then, never for a bricked volume.
+fn fetch_quad(ijk: vec3<i32>) -> vec4<f32> {
+    return vec4<f32>(textureLoad(volume_texels, ijk, 0));
+}
+
 // Single volumes have no masks (`voxel_scene.wgsl` reads the hidden bits of masked layers).
 fn mask_bit(slot: u32, ijk: vec3<i32>) -> bool {
     return false;

@@ -9,6 +9,7 @@ mod fast;
 mod frames;
 mod frog;
 mod layout;
+mod packed;
 mod parity;
 mod path;
 mod scenes;
