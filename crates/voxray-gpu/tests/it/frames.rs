@@ -2,7 +2,7 @@
 
 use crate::common::*;
 use voxray_core::{Classifier, Grid, RenderSettings, Volume, VoxelSlice};
-use voxray_gpu::{AdapterChoice, AdapterSummary, GpuRenderer};
+use voxray_gpu::{AdapterChoice, AdapterSummary, GpuRenderer, Packing};
 
 fn volume_data() -> (Vec<u16>, [usize; 3]) {
     let dims = [32, 30, 28];
@@ -12,6 +12,8 @@ fn volume_data() -> (Vec<u16>, [usize; 3]) {
 #[test]
 fn a_camera_change_uploads_no_volume_and_no_table() {
     let mut r = gpu_or_skip!();
+    // One voxel a texel, whatever the adapter (software ones pack cells: 4x the bytes).
+    r.set_packing(Packing::Never);
     let (data, dims) = volume_data();
     let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
     let mut property = property(1000.0);
@@ -59,6 +61,8 @@ fn a_camera_change_uploads_no_volume_and_no_table() {
 #[test]
 fn the_cache_budget_evicts_the_least_recently_used_volume() {
     let mut r = gpu_or_skip!();
+    // The budget below counts 2 bytes a voxel: one voxel a texel (software adapters pack cells).
+    r.set_packing(Packing::Never);
     let (data, dims) = volume_data();
     let bytes = (data.len() * 2) as u64;
     r.set_cache_budget(bytes * 2);
