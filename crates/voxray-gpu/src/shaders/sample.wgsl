@@ -148,6 +148,31 @@ fn cell_gradient(cell: Cell) -> vec3<f32> {
         // Corner pairs (near, far) along each axis, in the corner order of `sampler_cell`;
         // `PAIRS` of `interior_cell_gradient`: along axis a the far corner is near + 2^a.
         let v = cell.values;
+        // With packed cells the 24 voxels one before and one after the cell along each axis
+        // are 10 texels: per axis, the `before` and `after` voxels of its 4 pairs in pair order.
+        var befores: array<vec4<f32>, 3>;
+        var afters: array<vec4<f32>, 3>;
+        if (PACKED_CELLS) {
+            let o = layers[li].texel_origin + b;
+            let xm0 = fetch_quad(o + vec3<i32>(-1, 0, 0));
+            let xm1 = fetch_quad(o + vec3<i32>(-1, 0, 1));
+            let xp0 = fetch_quad(o + vec3<i32>(1, 0, 0));
+            let xp1 = fetch_quad(o + vec3<i32>(1, 0, 1));
+            let ym0 = fetch_quad(o + vec3<i32>(0, -1, 0));
+            let ym1 = fetch_quad(o + vec3<i32>(0, -1, 1));
+            let yp0 = fetch_quad(o + vec3<i32>(0, 1, 0));
+            let yp1 = fetch_quad(o + vec3<i32>(0, 1, 1));
+            befores = array<vec4<f32>, 3>(
+                vec4<f32>(xm0.x, xm0.z, xm1.x, xm1.z),
+                vec4<f32>(ym0.x, ym0.y, ym1.x, ym1.y),
+                fetch_quad(o + vec3<i32>(0, 0, -1)),
+            );
+            afters = array<vec4<f32>, 3>(
+                vec4<f32>(xp0.y, xp0.w, xp1.y, xp1.w),
+                vec4<f32>(yp0.z, yp0.w, yp1.z, yp1.w),
+                fetch_quad(o + vec3<i32>(0, 0, 2)),
+            );
+        }
         for (var a = 0u; a < 3u; a++) {
             var e = vec3<i32>(0);
             e[a] = 1;
@@ -157,9 +182,16 @@ fn cell_gradient(cell: Cell) -> vec3<f32> {
                 let low = pair & ((1u << a) - 1u);
                 let near = low | ((pair >> a) << (a + 1u));
                 let far = near | (1u << a);
-                let at = b + corner_offset(near);
-                let before = voxel(at - e);
-                let after = voxel(at + 2 * e);
+                var before: f32;
+                var after: f32;
+                if (PACKED_CELLS) {
+                    before = befores[a][pair];
+                    after = afters[a][pair];
+                } else {
+                    let at = b + corner_offset(near);
+                    before = voxel(at - e);
+                    after = voxel(at + 2 * e);
+                }
                 acc += w[near] * (v[far] - before) + w[far] * (after - v[near]);
             }
             g[a] = 0.5 * acc;
