@@ -2,6 +2,12 @@
 // of voxray-core's `sample` module (`Sampler`, `Cell`, the trilinear helpers). Voxels come from
 // the prelude's `fetch`.
 
+// Whether each texel of the volume holds the 2 x 2 voxels of its z-slice that a cell's near (or
+// far) face reads (`fetch_quad`; packed.rs): a cell is then 2 texel reads instead of 8, the cost
+// of most of a sample on lavapipe (bench/RESULTS.md, Session 19). Set per pipeline; the values
+// are the same voxels, so the image is the same bits.
+override PACKED_CELLS: bool = false;
+
 // Mirrors `volume::Cell`.
 struct Cell {
     values: array<f32, 8>,
@@ -35,6 +41,14 @@ fn sampler_cell(p: vec3<f32>) -> Cell {
     let b = min(vec3<i32>(x), max_base);
     cell.base = b;
     cell.frac = x - vec3<f32>(b);
+    if (PACKED_CELLS) {
+        // Corners 0-3 (z) and 4-7 (z + 1) in `corner_offset`'s order, one texel each.
+        let at = layers[li].texel_origin + b;
+        let near = fetch_quad(at);
+        let far = fetch_quad(at + corner_offset(4u));
+        cell.values = array<f32, 8>(near.x, near.y, near.z, near.w, far.x, far.y, far.z, far.w);
+        return cell;
+    }
     for (var c = 0u; c < 8u; c++) {
         cell.values[c] = voxel(b + corner_offset(c));
     }
@@ -134,6 +148,31 @@ fn cell_gradient(cell: Cell) -> vec3<f32> {
         // Corner pairs (near, far) along each axis, in the corner order of `sampler_cell`;
         // `PAIRS` of `interior_cell_gradient`: along axis a the far corner is near + 2^a.
         let v = cell.values;
+        // With packed cells the 24 voxels one before and one after the cell along each axis
+        // are 10 texels: per axis, the `before` and `after` voxels of its 4 pairs in pair order.
+        var befores: array<vec4<f32>, 3>;
+        var afters: array<vec4<f32>, 3>;
+        if (PACKED_CELLS) {
+            let o = layers[li].texel_origin + b;
+            let xm0 = fetch_quad(o + vec3<i32>(-1, 0, 0));
+            let xm1 = fetch_quad(o + vec3<i32>(-1, 0, 1));
+            let xp0 = fetch_quad(o + vec3<i32>(1, 0, 0));
+            let xp1 = fetch_quad(o + vec3<i32>(1, 0, 1));
+            let ym0 = fetch_quad(o + vec3<i32>(0, -1, 0));
+            let ym1 = fetch_quad(o + vec3<i32>(0, -1, 1));
+            let yp0 = fetch_quad(o + vec3<i32>(0, 1, 0));
+            let yp1 = fetch_quad(o + vec3<i32>(0, 1, 1));
+            befores = array<vec4<f32>, 3>(
+                vec4<f32>(xm0.x, xm0.z, xm1.x, xm1.z),
+                vec4<f32>(ym0.x, ym0.y, ym1.x, ym1.y),
+                fetch_quad(o + vec3<i32>(0, 0, -1)),
+            );
+            afters = array<vec4<f32>, 3>(
+                vec4<f32>(xp0.y, xp0.w, xp1.y, xp1.w),
+                vec4<f32>(yp0.z, yp0.w, yp1.z, yp1.w),
+                fetch_quad(o + vec3<i32>(0, 0, 2)),
+            );
+        }
         for (var a = 0u; a < 3u; a++) {
             var e = vec3<i32>(0);
             e[a] = 1;
@@ -143,9 +182,16 @@ fn cell_gradient(cell: Cell) -> vec3<f32> {
                 let low = pair & ((1u << a) - 1u);
                 let near = low | ((pair >> a) << (a + 1u));
                 let far = near | (1u << a);
-                let at = b + corner_offset(near);
-                let before = voxel(at - e);
-                let after = voxel(at + 2 * e);
+                var before: f32;
+                var after: f32;
+                if (PACKED_CELLS) {
+                    before = befores[a][pair];
+                    after = afters[a][pair];
+                } else {
+                    let at = b + corner_offset(near);
+                    before = voxel(at - e);
+                    after = voxel(at + 2 * e);
+                }
                 acc += w[near] * (v[far] - before) + w[far] * (after - v[near]);
             }
             g[a] = 0.5 * acc;
