@@ -6,9 +6,15 @@ Usage (from the repository root)::
     .venv/bin/python bench/lighting.py                    # 512x512, both data sets
     .venv/bin/python bench/lighting.py --size 256 --out /tmp/lighting   # also writes the PNGs
     .venv/bin/python bench/lighting.py --size 256 --no-vtk              # without VTK's row
+    .venv/bin/python bench/lighting.py --size 256 --no-vtk --gpu gpu-software   # and the GPU column
 
 The light is one white directional light from the upper left of the camera (elevation 45
 degrees, azimuth -45 degrees from the view direction).
+
+``--gpu BACKEND`` (``gpu-software``: Mesa's lavapipe, ``gpu``: the best adapter) adds a column:
+the same render on that GPU engine (after its own warm-up render, which compiles the pipeline
+and uploads the volume), its cost relative to the GPU's headlight, and its largest difference
+from the CPU's image (max over pixels and channels, in /255).
 
 The ``vtk-shadows`` row is VTK's vtkGPUVolumeRayCastMapper (VTK >= 9.2; here headless through
 EGL, Mesa's llvmpipe: a software OpenGL, so its time is not a GPU's) with volumetric shadows
@@ -103,24 +109,38 @@ def main() -> None:
     parser.add_argument("--out", default=None, help="folder for the PNGs")
     parser.add_argument("--images", default=None, help="folder for the side-by-side voxray/VTK PNGs")
     parser.add_argument("--no-vtk", action="store_true", help="skip VTK's volumetric-shadow row")
+    parser.add_argument("--gpu", default=None, help="also time this GPU backend (gpu-software, gpu)")
     args = parser.parse_args()
     size = (args.size, args.size)
     print(f"{args.size}x{args.size}, CPU, one render after a warm-up; cost relative to the headlight")
-    print(f"{'scene':6} {'lighting':10} {'s':>8} {'x headlight':>11}")
+    gpu_head = f" {'gpu s':>8} {'x headlight':>11} {'max diff/255':>12}" if args.gpu else ""
+    print(f"{'scene':6} {'lighting':10} {'s':>8} {'x headlight':>11}{gpu_head}")
     for name, vol, tf in scenes():
         cam = voxray.Camera.looking_at(vol.bounds, azimuth=30, elevation=20)
         kw = dict(camera=cam, size=size, backend="cpu", **{"shade": True, **tf})
         modes = [("headlight", "headlight", None), ("shadows", Shadows(), [key_light(cam)]),
                  ("ao", AmbientOcclusion(), None)]
         voxray.render(vol, **kw)
+        gpu_kw = dict(kw, backend=args.gpu)
+        if args.gpu:
+            voxray.render(vol, **gpu_kw)
         base = None
+        gpu_base = None
         shadowed = None
         for label, lighting, lights in modes:
             start = time.perf_counter()
             img = voxray.render(vol, lighting=lighting, lights=lights, **kw)
             seconds = time.perf_counter() - start
             base = base or seconds
-            print(f"{name:6} {label:10} {seconds:8.2f} {seconds / base:11.1f}", flush=True)
+            gpu_cells = ""
+            if args.gpu:
+                start = time.perf_counter()
+                gpu_img = voxray.render(vol, lighting=lighting, lights=lights, **gpu_kw)
+                gpu_seconds = time.perf_counter() - start
+                gpu_base = gpu_base or gpu_seconds
+                worst = np.abs(np.asarray(gpu_img.premultiplied, np.float64) - np.asarray(img.premultiplied, np.float64)).max()
+                gpu_cells = f" {gpu_seconds:8.2f} {gpu_seconds / gpu_base:11.1f} {worst * 255:12.2f}"
+            print(f"{name:6} {label:10} {seconds:8.2f} {seconds / base:11.1f}{gpu_cells}", flush=True)
             if label == "shadows":
                 shadowed = img
             if args.out:

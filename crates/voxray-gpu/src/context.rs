@@ -365,6 +365,9 @@ impl GpuContext {
             storage(7, true),
             storage(8, true),
         ];
+        // The lighting rays' records (shaders/lightrays.wgsl).
+        entries.push(record(30, std::mem::size_of::<crate::lightrays::LitFrame>() as u64));
+        entries.push(record(31, crate::lightrays::DIRECTIONS_BYTES));
         match kind {
             PipelineKind::Volume(k) => entries.push(texture(0, k)),
             PipelineKind::Scene => {

@@ -30,6 +30,7 @@
 
 mod context;
 pub mod gpu_data;
+pub mod lightrays;
 pub mod path;
 mod prepare;
 mod renderer;

@@ -4,7 +4,8 @@
 //! CPU does per ray, and rounded to f32 once.
 
 use crate::gpu_data::{self, Frame, Layer};
-use voxray_core::math::{self, Vec3};
+use voxray_core::lightrays::layer_diagonal;
+use voxray_core::math::{self, Mat4, Vec3};
 use voxray_core::plan::{LayerPlan, TableSpec};
 use voxray_core::render::EARLY_TERMINATION_ALPHA;
 use voxray_core::{BlendMode, ClassifyOrder, Interpolation, RenderSettings, Result, Volume, VolumeProperty};
@@ -16,6 +17,12 @@ pub(crate) struct PreparedFrame {
     pub lut_key: TableSpec,
     /// Gradient-opacity nodes, iso values and clip planes, at the offsets already set in `layer`.
     pub aux: Vec<[f32; 4]>,
+    /// For the lighting rays (`lightrays.rs`): the plan's maps, its shadow-reach diagonal
+    /// (`lightrays::layer_diagonal`) and its sample step, in f64.
+    pub world_from_index: Mat4,
+    pub index_from_world: Mat4,
+    pub diagonal: f64,
+    pub step: f64,
 }
 
 fn f3(v: Vec3) -> [f32; 3] {
@@ -123,7 +130,8 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
             Interpolation::SmoothLabels => gpu_data::INTERPOLATION_SMOOTH_LABELS,
         },
         classify_first: u32::from(property.classify_order == ClassifyOrder::ClassifyFirst),
-        shade: u32::from(property.shading.enabled),
+        // Lighting rays shade every layer (the property's coefficients), as `RayCaster::from_plan`.
+        shade: u32::from(property.shading.enabled || settings.lighting.uses_lighting_rays()),
         specular_power_int: plan.specular_power_int.unwrap_or(-1),
         ambient: property.shading.ambient,
         diffuse: property.shading.diffuse,
@@ -158,5 +166,14 @@ pub(crate) fn prepare(volume: &Volume<'_>, property: &VolumeProperty, settings: 
         skip_blocks: [1; 3],
         skip_block: 1,
     };
-    Ok(PreparedFrame { frame, layer, lut_key: plan.table, aux })
+    Ok(PreparedFrame {
+        frame,
+        layer,
+        aux,
+        world_from_index: plan.world_from_index,
+        index_from_world: plan.index_from_world,
+        diagonal: layer_diagonal(&plan),
+        step,
+        lut_key: plan.table,
+    })
 }

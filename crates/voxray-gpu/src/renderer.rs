@@ -12,6 +12,7 @@ mod timing;
 
 use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind};
 use crate::gpu_data::{self, Frame, Layer};
+use crate::lightrays::{lit_frame, LitBuffers};
 use crate::prepare::prepare;
 use crate::upload::{self, GpuVolume, VolumeKey};
 use crate::Image;
@@ -169,6 +170,8 @@ pub struct GpuRenderer {
     grids: HashMap<VolumeKey, Arc<MinMaxGrid>>,
     /// Empty-space skipping's flags on the GPU (`skip_data`).
     skip: SkipData,
+    /// The frame's lighting rays (`lit`, `lit_directions`; `lightrays.rs`).
+    lit: LitBuffers,
     slots: [Option<OutputSlot>; 2],
     next_slot: usize,
     frame: u64,
@@ -208,6 +211,7 @@ impl GpuRenderer {
         let aux = GrowBuffer::new(device, "voxray aux", storage, 256);
         let smooth = GrowBuffer::new(device, "voxray smooth labels", storage, 16);
         let skip = SkipData::new(device);
+        let lit = LitBuffers::new(device);
         let dummy = |format: wgpu::TextureFormat| {
             device
                 .create_texture(&wgpu::TextureDescriptor {
@@ -239,6 +243,7 @@ impl GpuRenderer {
             block_flags: HashMap::new(),
             grids: HashMap::new(),
             skip,
+            lit,
             slots: [None, None],
             next_slot: 0,
             frame: 0,
@@ -540,6 +545,9 @@ impl GpuRenderer {
         self.smooth_labels(std::slice::from_mut(&mut prepared.layer), &[(volume, key, &prepared.lut_key)]);
         let skip = SkipInput { volume, key, cache, mode: skip_mode(property, settings) };
         self.skip_flags(std::slice::from_mut(&mut prepared.layer), &[skip]);
+        let maps = [(0, prepared.world_from_index, prepared.index_from_world)];
+        let (lit, directions) = lit_frame(settings, &maps, &[0], prepared.diagonal, prepared.step)?;
+        self.stats.frame_bytes += self.lit.write(&self.ctx.queue, &lit, &directions);
         let pipeline = self.ctx.pipeline(PipelineKind::Volume(kind))?;
         self.dispatch(
             &pipeline,
@@ -593,6 +601,8 @@ impl GpuRenderer {
             wgpu::BindGroupEntry { binding: 6, resource: out.output.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 7, resource: self.smooth.buffer.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 8, resource: self.skip.buffer.buffer.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 30, resource: self.lit.frame.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 31, resource: self.lit.directions.as_entire_binding() },
         ]);
         let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("voxray ray caster"),

@@ -53,7 +53,7 @@ macro_rules! wgsl_files {
 /// the files in `src/shaders/`), in the order the modules join them: `frame.wgsl`, the preludes
 /// (a module takes one), the ray caster ([`caster_files`]), `scene.wgsl` (scenes only), and the
 /// path tracer's prelude and files ([`path_files`]).
-pub const WGSL_FILES: [(&str, &str); 25] = wgsl_files![
+pub const WGSL_FILES: [(&str, &str); 27] = wgsl_files![
     "frame.wgsl",
     "voxel_float.wgsl",
     "voxel_uint.wgsl",
@@ -66,7 +66,9 @@ pub const WGSL_FILES: [(&str, &str); 25] = wgsl_files![
     "mask.wgsl",
     "render_ray.wgsl",
     "render_samples.wgsl",
+    "lightrays.wgsl",
     "render_shade.wgsl",
+    "render_lit.wgsl",
     "render_classify.wgsl",
     "render_composite.wgsl",
     "render_extreme.wgsl",
@@ -97,7 +99,7 @@ pub const PATH_ENTRY_POINT: &str = "main_path";
 /// The scene integrator, after the ray caster.
 pub const SCENE_FILE: &str = "scene.wgsl";
 /// Where the ray caster's files sit in [`WGSL_FILES`]: after the preludes, before `scene.wgsl`.
-const CASTER: std::ops::Range<usize> = 5..18;
+const CASTER: std::ops::Range<usize> = 5..20;
 
 /// The ray caster after the prelude, in dependency order, up to the single-volume entry point
 /// (`render_layer.wgsl`).

@@ -109,14 +109,19 @@ pub(crate) fn lights(py: Python<'_>, lights: Vec<LightTuple<'_>>) -> PyResult<Ve
         .collect()
 }
 
-/// The GPU engines draw the headlight only so far: other lighting is refused (the backend policy
-/// then draws the frame on the CPU).
+/// What the GPU ray caster draws: the headlight and the lighting rays (`"shadows"`, `"ao"`: the
+/// port of the core's `lightrays` in voxray-gpu, with at most `MAX_LIGHTS` shadow lights, which
+/// the GPU renderer checks itself). `"path"` has its own engine (`path.rs`), not this one: it is
+/// refused here (the backend policy then draws the frame on the CPU).
 pub(crate) fn gpu_draws(lighting: &Lighting) -> voxray_core::Result<()> {
     match lighting {
-        Lighting::Headlight => Ok(()),
+        Lighting::Headlight | Lighting::Shadows(_) | Lighting::Ao(_) => Ok(()),
         other => Err(Error::setting(
             "lighting",
-            format!("{:?} is drawn by the CPU engine only (the GPU engines have the headlight)", other.name()),
+            format!(
+                "{:?} is drawn by the CPU engine or the path tracer only (the GPU ray caster draws the headlight, shadows and ao)",
+                other.name()
+            ),
         )),
     }
 }

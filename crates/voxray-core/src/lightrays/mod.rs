@@ -190,6 +190,30 @@ impl<'a> LitContext<'a> {
         self.ao_radius
     }
 
+    /// How far a shadow ray goes (world units): the reach times the scene's diagonal.
+    pub fn reach(&self) -> f64 {
+        self.reach
+    }
+
+    /// The ambient occlusion's unit directions (world), its samples along each, and its strength.
+    pub fn ao_directions(&self) -> &[Vec3] {
+        &self.ao_directions
+    }
+
+    pub fn ao_steps(&self) -> u32 {
+        self.ao_steps
+    }
+
+    pub fn ao_strength(&self) -> f32 {
+        self.ao_strength
+    }
+
+    /// The index of the last shadow sample of a ray `distance` long (at most the reach):
+    /// [`LitContext::transmittance`] takes the samples `1..=last`.
+    pub fn last_shadow_sample(&self, distance: f64) -> i64 {
+        (distance.min(self.reach) / self.shadow_step + 1e-9).floor() as i64
+    }
+
     /// The summed extinction of every layer at `q`.
     pub fn extinction(&self, q: Vec3) -> f64 {
         self.fields.iter().map(|f| f.extinction(q)).sum()
@@ -201,9 +225,8 @@ impl<'a> LitContext<'a> {
     /// shadow `p`). Runs of samples in blocks every layer leaves transparent, or past every
     /// layer, are passed over (they add nothing); the ray stops below [`MIN_TRANSMITTANCE`].
     pub fn transmittance(&self, p: Vec3, dir: Vec3, distance: f64) -> f64 {
-        let end = distance.min(self.reach);
         let step = self.shadow_step;
-        let last = (end / step + 1e-9).floor() as i64;
+        let last = self.last_shadow_sample(distance);
         let min_tau = -MIN_TRANSMITTANCE.ln();
         let mut tau = 0.0f64;
         let mut j = 1i64;
@@ -263,6 +286,19 @@ pub fn fibonacci_sphere(n: u32) -> Vec<Vec3> {
         .collect()
 }
 
+/// The world length a single layer's shadow reach is a fraction of: the diagonal of its index
+/// box mapped to world (a scene's is [`scene_diagonal`]).
+pub fn layer_diagonal(plan: &LayerPlan) -> f64 {
+    math::norm(math::transform_vector(&plan.world_from_index, plan.dims.map(|d| (d - 1) as f64)))
+}
+
+/// The world length a scene's shadow reach is a fraction of: the diagonal of the union of its
+/// visible layers' world bounds.
+pub fn scene_diagonal(layers: &[Layer<'_>], plan: &ScenePlan) -> f64 {
+    let b = union_bounds(plan.visible.iter().map(|&n| layers[n].volume.grid.world_bounds()));
+    math::norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]])
+}
+
 /// The union of world boxes `[x0, x1, y0, y1, z0, z1]`.
 pub fn union_bounds(boxes: impl IntoIterator<Item = [f64; 6]>) -> [f64; 6] {
     let mut u = [f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY];
@@ -300,7 +336,6 @@ pub fn scene_context<'a>(layers: &[Layer<'a>], settings: &RenderSettings, plan: 
         });
         fields.push(field);
     }
-    let b = union_bounds(plan.visible.iter().map(|&n| layers[n].volume.grid.world_bounds()));
-    let diagonal = math::norm([b[1] - b[0], b[3] - b[2], b[5] - b[4]]);
+    let diagonal = scene_diagonal(layers, plan);
     Ok(Some((Arc::new(LitContext::new(settings, fields, diagonal, plan.step)?), grids)))
 }

@@ -28,8 +28,8 @@ pub use cancel::Cancel;
 
 use crate::camera::RayGenerator;
 use crate::error::Result;
-use crate::lightrays::{LayerField, LitContext};
-use crate::math::{self, Mat4, Vec3};
+use crate::lightrays::{layer_diagonal, LayerField, LitContext};
+use crate::math::{Mat4, Vec3};
 use crate::plan::LayerPlan;
 use crate::property::{BlendMode, Interpolation, RenderSettings, VolumeProperty};
 use crate::sample::Sampler;
@@ -245,8 +245,7 @@ impl<'a, T: Voxel> RayCaster<'a, T> {
         let lit = match settings.lighting.uses_lighting_rays() {
             true => {
                 let field = LayerField::new(data, &plan, property, settings, lut.clone(), minmax.clone());
-                let span = math::transform_vector(&plan.world_from_index, dims.map(|d| (d - 1) as f64));
-                let ctx = LitContext::new(settings, vec![Box::new(field)], math::norm(span), plan.step)?;
+                let ctx = LitContext::new(settings, vec![Box::new(field)], layer_diagonal(&plan), plan.step)?;
                 Some(lit::LitHook { ctx: Arc::new(ctx), world_from_index: plan.world_from_index })
             }
             false => None,

@@ -7,11 +7,13 @@ use super::skip::{skip_mode, SkipInput};
 use super::{GpuRenderer, MaskKey};
 use crate::context::{gpu_error, scene_texture_binding, PipelineKind};
 use crate::gpu_data::{self, Layer, MAX_LAYERS, NO_MASK, SLOTS_PER_KIND};
+use crate::lightrays::lit_frame;
 use crate::prepare::prepare;
 use crate::shaders::TexelKind;
 use crate::upload::{self, VolumeKey};
 use crate::Image;
 use std::collections::HashMap;
+use voxray_core::lightrays::scene_diagonal;
 use voxray_core::plan::{in_layer, ScenePlan, TableSpec};
 use voxray_core::render::Cancel;
 use voxray_core::scene::{Layer as SceneLayer, Overlap, SceneOptions};
@@ -209,6 +211,11 @@ impl GpuRenderer {
         }
         frame.scene_step = plan.step as f32;
         debug_assert!(records.iter().all(|r| r.mask_layer == NO_MASK || (r.mask_layer as usize) < layers.len()));
+        // Every visible layer's extinction, the reach over the scene's diagonal, the shared step
+        // (`lightrays::scene_context`).
+        let maps: Vec<_> = prepared.iter().enumerate().map(|(n, p)| (n, p.world_from_index, p.index_from_world)).collect();
+        let (lit, directions) = lit_frame(settings, &maps, visible, scene_diagonal(layers, &plan), plan.step)?;
+        self.stats.frame_bytes += self.lit.write(&self.ctx.queue, &lit, &directions);
         let pipeline = self.ctx.pipeline(PipelineKind::Scene)?;
         self.dispatch(&pipeline, &slots.textures, &frame, &records, &aux, settings.width, settings.height, cancel)
     }

@@ -22,6 +22,7 @@
 //   8 skip_data: empty-space skipping, per block of each layer's skip grid: 1 where its table
 //     draws something (composite, additive), or the block's max (MIP) / min (MinIP) as f32 bits
 //   10-21 scene texture slots (voxel_scene.wgsl)
+//   30-31 the lighting rays' record and AO directions (lightrays.wgsl)
 //
 // Per-volume data is an array of `Layer` records, each with its own table (`lut_offset`), aux
 // entries and texture slot; every function reads the current one through `layers[li]`.

@@ -55,7 +55,7 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
         }
         var color = e.rgb;
         if (shade_on) {
-            color = shade(e.rgb, vec3<f32>(0.0), to_eye);
+            color = shade(e.rgb, vec3<f32>(0.0), to_eye, p);
         }
         return vec4<f32>(color, max(a, 0.0));
     }
@@ -97,7 +97,7 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
     }
     var color = e.rgb;
     if (shade_on) {
-        color = shade(e.rgb, gradient, to_eye);
+        color = shade(e.rgb, gradient, to_eye, p);
     }
     return vec4<f32>(color, alpha);
 }
@@ -198,7 +198,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
         if (has_opacity_gradient) {
             g = world_gradient(opacity_gradient);
         }
-        color = shade(rgb, g, to_eye);
+        color = shade(rgb, g, to_eye, p);
     }
     return vec4<f32>(color, alpha);
 }

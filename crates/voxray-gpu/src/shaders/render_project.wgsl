@@ -98,7 +98,8 @@ fn iso_crossing(span: Span, s_prev: f32, t_prev: f32, s: f32, t: f32, to_eye: ve
     if (e.alpha > 0.0 && !mask_hidden(mask, t_hit)) {
         var color = e.rgb;
         if (layers[li].shade != 0u) {
-            color = shade(e.rgb, scalar_gradient(span.oi + t_hit * span.di), to_eye);
+            let at = span.oi + t_hit * span.di;
+            color = shade(e.rgb, scalar_gradient(at), to_eye, at);
         }
         hit = IsoHit(true, t_hit, color, e.alpha);
     }

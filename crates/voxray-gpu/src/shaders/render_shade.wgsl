@@ -1,4 +1,6 @@
-// Shading: Phong with VTK's GPU default headlight. The port of voxray-core's `render::shade`.
+// Shading: Phong with VTK's GPU default headlight. The port of voxray-core's `render::shade`. The
+// hook every classification calls, `shade`, is in render_lit.wgsl (it picks the frame's lighting
+// rays or the headlight, and the lit shading needs `powi` and `headlight_terms` from here).
 
 // `f32::powi` as compiler-rt's __powisf2 computes it (square and multiply), for the integer
 // specular powers of `RayCaster::shade`.
@@ -19,8 +21,9 @@ fn powi(x: f32, n: i32) -> f32 {
     return r;
 }
 
-// Mirrors `RayCaster::shade`: Phong with VTK's GPU default headlight, two-sided, white.
-fn shade(rgb: vec3<f32>, gradient: vec3<f32>, to_eye: vec3<f32>) -> vec3<f32> {
+// Mirrors `RayCaster::headlight_terms`: the headlight's diffuse `|n·v|` and specular `cos(2θ)^p`
+// factors (0 for a zero gradient).
+fn headlight_terms(gradient: vec3<f32>, to_eye: vec3<f32>) -> vec2<f32> {
     let len = sqrt(gradient.x * gradient.x + gradient.y * gradient.y + gradient.z * gradient.z);
     var diffuse = 0.0;
     var specular = 0.0;
@@ -37,7 +40,14 @@ fn shade(rgb: vec3<f32>, gradient: vec3<f32>, to_eye: vec3<f32>) -> vec3<f32> {
         }
         diffuse = ndl;
     }
-    let k = layers[li].ambient + layers[li].diffuse * diffuse;
-    let add = layers[li].specular * specular;
+    return vec2<f32>(diffuse, specular);
+}
+
+// Mirrors `RayCaster::shade` without lighting rays: Phong with VTK's GPU default headlight,
+// two-sided, white.
+fn shade_headlight(rgb: vec3<f32>, gradient: vec3<f32>, to_eye: vec3<f32>) -> vec3<f32> {
+    let terms = headlight_terms(gradient, to_eye);
+    let k = layers[li].ambient + layers[li].diffuse * terms.x;
+    let add = layers[li].specular * terms.y;
     return clamp(k * rgb + vec3<f32>(add), vec3<f32>(0.0), vec3<f32>(1.0));
 }

@@ -7,6 +7,7 @@ use naga::proc::Layouter;
 use naga::{AddressSpace, Literal, Module, TypeInner};
 use std::mem::{offset_of, size_of};
 use voxray_gpu::gpu_data::{self, Frame, Layer};
+use voxray_gpu::lightrays::{self as lit, LitFrame, LitLayer, LitLight};
 use voxray_gpu::path::{self as gpu_path, PathFrame, PathLayer, PathLight};
 use voxray_gpu::shaders::modules;
 
@@ -108,6 +109,39 @@ fn rust_records() -> Vec<RustRecord> {
             }),
         },
         RustRecord {
+            name: "LitFrame",
+            size: size_of::<LitFrame>(),
+            fields: rust_fields!(LitFrame {
+                mode,
+                light_count,
+                field_count,
+                ambient,
+                shadow_step,
+                reach,
+                min_tau,
+                ao_step,
+                ao_count,
+                ao_steps,
+                ao_strength,
+                reach_samples,
+                eye_world,
+                _pad_0,
+                fields,
+                lights,
+                layers,
+            }),
+        },
+        RustRecord {
+            name: "LitLight",
+            size: size_of::<LitLight>(),
+            fields: rust_fields!(LitLight { vector_world, kind, color, intensity }),
+        },
+        RustRecord {
+            name: "LitLayer",
+            size: size_of::<LitLayer>(),
+            fields: rust_fields!(LitLayer { world_from_index, index_from_world }),
+        },
+        RustRecord {
             name: "PathFrame",
             size: size_of::<PathFrame>(),
             fields: rust_fields!(PathFrame {
@@ -195,6 +229,12 @@ fn shared_constants() -> Vec<(&'static str, Literal, In)> {
         ("SCENE_ADDITIVE", u(gpu_data::SCENE_ADDITIVE), f),
         ("OVERLAP_MIX", u(gpu_data::OVERLAP_MIX), f),
         ("NO_MASK", u(gpu_data::NO_MASK), f),
+        ("MAX_LIGHTS", u(u32::try_from(lit::MAX_LIGHTS).expect("MAX_LIGHTS")), t),
+        ("LIT_NONE", u(lit::LIT_NONE), t),
+        ("LIT_SHADOWS", u(lit::LIT_SHADOWS), t),
+        ("LIT_AO", u(lit::LIT_AO), t),
+        ("LIT_LIGHT_DIRECTIONAL", u(lit::LIT_LIGHT_DIRECTIONAL), t),
+        ("LIT_LIGHT_POINT", u(lit::LIT_LIGHT_POINT), t),
     ];
     out.extend([
         ("LIGHT_DIRECTIONAL", u(gpu_path::LIGHT_DIRECTIONAL), In::Path),
@@ -219,19 +259,25 @@ fn parse(name: &str, source: &str) -> Module {
         .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string_with_path(source, name)))
 }
 
-/// The structs bound as uniform or storage buffers (directly or as array elements).
+/// The structs bound as uniform or storage buffers (directly or as array elements), and the
+/// structs inside them (members, or array members, of struct type).
 fn bound_structs(module: &Module) -> Vec<naga::Handle<naga::Type>> {
     let mut out = Vec::new();
-    for (_, var) in module.global_variables.iter() {
-        if !matches!(var.space, AddressSpace::Uniform | AddressSpace::Storage { .. }) {
-            continue;
-        }
-        let mut ty = var.ty;
+    let mut pending: Vec<naga::Handle<naga::Type>> = module
+        .global_variables
+        .iter()
+        .filter(|(_, var)| matches!(var.space, AddressSpace::Uniform | AddressSpace::Storage { .. }))
+        .map(|(_, var)| var.ty)
+        .collect();
+    while let Some(mut ty) = pending.pop() {
         if let TypeInner::Array { base, .. } = module.types[ty].inner {
             ty = base;
         }
-        if matches!(module.types[ty].inner, TypeInner::Struct { .. }) && !out.contains(&ty) {
-            out.push(ty);
+        if let TypeInner::Struct { members, .. } = &module.types[ty].inner {
+            if !out.contains(&ty) {
+                out.push(ty);
+                pending.extend(members.iter().map(|m| m.ty));
+            }
         }
     }
     out

@@ -7,6 +7,7 @@ mod common;
 mod frames;
 mod frog;
 mod layout;
+mod lighting;
 mod parity;
 mod path;
 mod scenes;
