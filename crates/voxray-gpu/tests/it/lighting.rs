@@ -185,15 +185,16 @@ fn a_sphere_shadows_the_screen_by_its_chord() {
         }
     }
     let volume = Volume::new(Grid::new([n; 3]), VoxelSlice::U16(&data)).expect("volume");
-    let piecewise = |name, nodes| Piecewise::new(name, nodes, (0.0, 1.0)).expect(name);
     let mut property = VolumeProperty::new(Classifier::Continuous {
-        color: piecewise("color", vec![Node::linear(0.0, [1.0; 3]), Node::linear(1000.0, [1.0; 3])]),
-        opacity: piecewise("opacity", vec![
+        color: Piecewise::new("color", vec![Node::linear(0.0, [1.0; 3]), Node::linear(1000.0, [1.0; 3])], (0.0, 1.0))
+            .expect("color"),
+        opacity: Piecewise::new("opacity", vec![
             Node::linear(0.0, [0.0]),
             Node::linear(500.0, [a]),
             Node::linear(750.0, [1.0]),
             Node::linear(1000.0, [1.0]),
-        ]),
+        ], (0.0, 1.0))
+        .expect("opacity"),
     });
     property.blend = BlendMode::Isosurface;
     property.iso_values = vec![750.0];
