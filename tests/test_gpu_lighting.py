@@ -27,15 +27,18 @@ MEAN_BOUND, MAX_BOUND = 1 / 255, 8 / 255
 
 
 def ball() -> voxray.Volume:
+    """A soft ball, uint16 (the GPU crate's tests compile the same lit pipeline, which Mesa's shader
+    cache then keeps)."""
     z, y, x = np.mgrid[:N, :N, :N].astype(np.float32)
     c = (N - 1) / 2
-    return voxray.Volume(np.clip(8.5 - np.sqrt((x - c) ** 2 + (y - c) ** 2 + (z - c) ** 2), 0, 1).astype(np.float32))
+    r = np.sqrt((x - c) ** 2 + (y - c) ** 2 + (z - c) ** 2)
+    return voxray.Volume(np.rint(1000 * np.clip(8.5 - r, 0, 1)).astype(np.uint16))
 
 
 def draw(backend: str, **kw) -> voxray.Image:
     cam = voxray.Camera.looking_at(ball().bounds, azimuth=30, elevation=20)
-    return voxray.render(ball(), cmap="viridis", opacity=OpacityTF([(0.0, 0.0), (1.0, 0.3)]), camera=cam,
-                         size=(24, 24), backend=backend, **kw)
+    return voxray.render(ball(), cmap="viridis", opacity=OpacityTF([(0.0, 0.0), (1000.0, 0.3)]), range=(0, 1000),
+                         camera=cam, size=(24, 24), backend=backend, **kw)
 
 
 SIDE = Light.directional((1.0, 0.3, -0.2))

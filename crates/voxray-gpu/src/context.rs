@@ -113,6 +113,9 @@ pub(crate) fn gpu_error(message: impl Into<String>) -> Error {
 pub(crate) enum PipelineKind {
     Volume(TexelKind),
     Scene,
+    /// The same with the lighting rays (`shaders::LIT_FILES`), for frames with shadows or AO.
+    LitVolume(TexelKind),
+    LitScene,
     /// The path tracer (`path.rs`, `shaders/path_*.wgsl`).
     Path,
 }
@@ -304,6 +307,8 @@ impl GpuContext {
         let (label, source, entry_point) = match kind {
             PipelineKind::Volume(k) => (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT),
             PipelineKind::Scene => ("scene", shaders::compose_scene(), shaders::SCENE_ENTRY_POINT),
+            PipelineKind::LitVolume(k) => (k.prelude().0, shaders::compose_lit(k), shaders::ENTRY_POINT),
+            PipelineKind::LitScene => ("scene, lit", shaders::compose_lit_scene(), shaders::SCENE_ENTRY_POINT),
             PipelineKind::Path => ("path", shaders::compose_path(), shaders::PATH_ENTRY_POINT),
         };
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -365,12 +370,13 @@ impl GpuContext {
             storage(7, true),
             storage(8, true),
         ];
-        // The lighting rays' records (shaders/lightrays.wgsl).
+        // The lighting rays' records (shaders/lightrays.wgsl; bound for the headlight's modules too,
+        // which do not read them, so that every frame binds the same).
         entries.push(record(30, std::mem::size_of::<crate::lightrays::LitFrame>() as u64));
         entries.push(record(31, crate::lightrays::DIRECTIONS_BYTES));
         match kind {
-            PipelineKind::Volume(k) => entries.push(texture(0, k)),
-            PipelineKind::Scene => {
+            PipelineKind::Volume(k) | PipelineKind::LitVolume(k) => entries.push(texture(0, k)),
+            PipelineKind::Scene | PipelineKind::LitScene => {
                 for k in TexelKind::ALL {
                     for n in 0..SLOTS_PER_KIND {
                         entries.push(texture(scene_texture_binding(k.slot_base() * SLOTS_PER_KIND + n), k));

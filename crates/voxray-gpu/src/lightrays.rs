@@ -141,7 +141,12 @@ pub(crate) fn lit_frame(
                 Light::Directional { direction_world: d, color, intensity } => {
                     let len = voxray_core::math::norm(*d);
                     let to_light = [-d[0] / len, -d[1] / len, -d[2] / len];
-                    LitLight { vector_world: to_light.map(|v| v as f32), kind: LIT_LIGHT_DIRECTIONAL, color: *color, intensity: *intensity }
+                    LitLight {
+                        vector_world: to_light.map(|v| v as f32),
+                        kind: LIT_LIGHT_DIRECTIONAL,
+                        color: *color,
+                        intensity: *intensity,
+                    }
                 }
                 Light::Point { position_world: q, color, intensity } => {
                     LitLight { vector_world: q.map(|v| v as f32), kind: LIT_LIGHT_POINT, color: *color, intensity: *intensity }

@@ -548,7 +548,9 @@ impl GpuRenderer {
         let maps = [(0, prepared.world_from_index, prepared.index_from_world)];
         let (lit, directions) = lit_frame(settings, &maps, &[0], prepared.diagonal, prepared.step)?;
         self.stats.frame_bytes += self.lit.write(&self.ctx.queue, &lit, &directions);
-        let pipeline = self.ctx.pipeline(PipelineKind::Volume(kind))?;
+        let lit_kind =
+            if settings.lighting.uses_lighting_rays() { PipelineKind::LitVolume(kind) } else { PipelineKind::Volume(kind) };
+        let pipeline = self.ctx.pipeline(lit_kind)?;
         self.dispatch(
             &pipeline,
             &[(0, view)],

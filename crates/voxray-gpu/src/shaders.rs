@@ -53,7 +53,7 @@ macro_rules! wgsl_files {
 /// the files in `src/shaders/`), in the order the modules join them: `frame.wgsl`, the preludes
 /// (a module takes one), the ray caster ([`caster_files`]), `scene.wgsl` (scenes only), and the
 /// path tracer's prelude and files ([`path_files`]).
-pub const WGSL_FILES: [(&str, &str); 27] = wgsl_files![
+pub const WGSL_FILES: [(&str, &str); 28] = wgsl_files![
     "frame.wgsl",
     "voxel_float.wgsl",
     "voxel_uint.wgsl",
@@ -66,8 +66,9 @@ pub const WGSL_FILES: [(&str, &str); 27] = wgsl_files![
     "mask.wgsl",
     "render_ray.wgsl",
     "render_samples.wgsl",
-    "lightrays.wgsl",
     "render_shade.wgsl",
+    "render_headlight.wgsl",
+    "lightrays.wgsl",
     "render_lit.wgsl",
     "render_classify.wgsl",
     "render_composite.wgsl",
@@ -99,12 +100,23 @@ pub const PATH_ENTRY_POINT: &str = "main_path";
 /// The scene integrator, after the ray caster.
 pub const SCENE_FILE: &str = "scene.wgsl";
 /// Where the ray caster's files sit in [`WGSL_FILES`]: after the preludes, before `scene.wgsl`.
-const CASTER: std::ops::Range<usize> = 5..20;
+const CASTER: std::ops::Range<usize> = 5..21;
+
+/// The files only the lit modules hold (`lighting="shadows"`, `"ao"`: the lighting rays and
+/// their shading hook), and the headlight's hook, which they replace. Frames without lighting
+/// rays take a module without the rays' code, so that it compiles as fast as before them.
+pub const LIT_FILES: [&str; 2] = ["lightrays.wgsl", "render_lit.wgsl"];
+pub const HEADLIGHT_FILE: &str = "render_headlight.wgsl";
 
 /// The ray caster after the prelude, in dependency order, up to the single-volume entry point
-/// (`render_layer.wgsl`).
+/// (`render_layer.wgsl`): the headlight's files.
 pub fn caster_files() -> impl Iterator<Item = &'static str> {
-    WGSL_FILES[CASTER].iter().map(|(name, _)| *name)
+    WGSL_FILES[CASTER].iter().map(|(name, _)| *name).filter(|n| !LIT_FILES.contains(n))
+}
+
+/// [`caster_files`] of the lit modules: the lighting rays' files instead of the headlight's hook.
+pub fn lit_caster_files() -> impl Iterator<Item = &'static str> {
+    WGSL_FILES[CASTER].iter().map(|(name, _)| *name).filter(|n| *n != HEADLIGHT_FILE)
 }
 
 /// The entry point of the single-volume ray caster.
@@ -136,6 +148,31 @@ pub fn scene_files() -> Vec<&'static str> {
     files.extend(caster_files());
     files.push(SCENE_FILE);
     files
+}
+
+/// [`volume_files`] of the lit module.
+pub fn lit_volume_files(kind: TexelKind) -> Vec<&'static str> {
+    let mut files = vec![FRAME_FILE, kind.prelude().0];
+    files.extend(lit_caster_files());
+    files
+}
+
+/// [`scene_files`] of the lit module.
+pub fn lit_scene_files() -> Vec<&'static str> {
+    let mut files = vec![FRAME_FILE, SCENE_PRELUDE];
+    files.extend(lit_caster_files());
+    files.push(SCENE_FILE);
+    files
+}
+
+/// The lit module for single volumes of sample type `kind` ([`lit_volume_files`] joined).
+pub fn compose_lit(kind: TexelKind) -> String {
+    join(&lit_volume_files(kind))
+}
+
+/// The lit module for scenes ([`lit_scene_files`] joined).
+pub fn compose_lit_scene() -> String {
+    join(&lit_scene_files())
 }
 
 /// The files of the path tracer's module (`lighting="path"`), in the order they are joined: the
@@ -176,7 +213,9 @@ pub fn compose_scene() -> String {
 pub fn modules() -> Vec<(String, Vec<&'static str>, String, &'static str)> {
     let mut out: Vec<_> =
         TexelKind::ALL.iter().map(|&k| (format!("{k:?} volume"), volume_files(k), compose(k), ENTRY_POINT)).collect();
+    out.extend(TexelKind::ALL.iter().map(|&k| (format!("{k:?} volume, lit"), lit_volume_files(k), compose_lit(k), ENTRY_POINT)));
     out.push(("scene".into(), scene_files(), compose_scene(), SCENE_ENTRY_POINT));
+    out.push(("scene, lit".into(), lit_scene_files(), compose_lit_scene(), SCENE_ENTRY_POINT));
     out.push(("path".into(), path_files(), compose_path(), PATH_ENTRY_POINT));
     out
 }

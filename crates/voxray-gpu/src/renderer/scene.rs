@@ -216,7 +216,8 @@ impl GpuRenderer {
         let maps: Vec<_> = prepared.iter().enumerate().map(|(n, p)| (n, p.world_from_index, p.index_from_world)).collect();
         let (lit, directions) = lit_frame(settings, &maps, visible, scene_diagonal(layers, &plan), plan.step)?;
         self.stats.frame_bytes += self.lit.write(&self.ctx.queue, &lit, &directions);
-        let pipeline = self.ctx.pipeline(PipelineKind::Scene)?;
+        let kind = if settings.lighting.uses_lighting_rays() { PipelineKind::LitScene } else { PipelineKind::Scene };
+        let pipeline = self.ctx.pipeline(kind)?;
         self.dispatch(&pipeline, &slots.textures, &frame, &records, &aux, settings.width, settings.height, cancel)
     }
 

@@ -169,14 +169,23 @@ fn layer_empty_for(n: u32, q: vec3<f32>, dir: vec3<f32>) -> f32 {
     return out;
 }
 
-// Mirrors `LitContext::transmittance`: from the world point `p` towards a light along the unit
-// `dir`, at most `distance` away (BIG: a directional light), `exp(-Σ_j σ(p + j Δ dir) Δ)` over
-// `j = 1..=last`, passing over runs every layer leaves transparent, stopping below
-// MIN_TRANSMITTANCE.
-fn lit_transmittance(p: vec3<f32>, dir: vec3<f32>, distance: f32) -> f32 {
-    let step = lit.shadow_step;
+// Mirrors `LitContext::transmittance` (`ao` false) and one direction of `LitContext::occlusion`
+// (`ao` true), one march for both so that a module holds one copy of the sampling (lavapipe
+// inlines every call):
+// - a shadow ray from the world point `p` towards a light along the unit `dir`, at most
+//   `distance` away (BIG: a directional light): `exp(-Σ_j σ(p + j Δ dir) Δ)` over `j = 1..=last`,
+//   passing over runs every layer leaves transparent, 0 below MIN_TRANSMITTANCE;
+// - an AO direction: `exp(-Σ_s σ(p + (s + ½) h dir) h)` over the `steps` samples of the radius.
+fn lit_march(p: vec3<f32>, dir: vec3<f32>, ao: bool, distance: f32) -> f32 {
+    var step = lit.shadow_step;
+    var offset = 0.0;
     var last = i32(lit.reach_samples);
-    if (distance < lit.reach) {
+    if (ao) {
+        // Sample j = s + 1 sits at (j - ½) h.
+        step = lit.ao_step;
+        offset = -0.5;
+        last = i32(lit.ao_steps);
+    } else if (distance < lit.reach) {
         // `last_shadow_sample` (whose 1e-9 is below an f32's resolution here).
         last = i32(floor(distance / step));
     }
@@ -186,52 +195,32 @@ fn lit_transmittance(p: vec3<f32>, dir: vec3<f32>, distance: f32) -> f32 {
         if (j > last) {
             break;
         }
-        let t = f32(j) * step;
+        let t = (f32(j) + offset) * step;
         let q = p + t * dir;
-        var empty = BIG;
-        for (var f = 0u; f < lit.field_count; f++) {
-            empty = min(empty, layer_empty_for(lit.fields[f / 4u][f % 4u], q, dir));
-        }
-        if (empty > 0.0) {
-            if (empty >= BIG) {
-                break;
+        if (!ao) {
+            var empty = BIG;
+            for (var f = 0u; f < lit.field_count; f++) {
+                empty = min(empty, layer_empty_for(lit.fields[f / 4u][f % 4u], q, dir));
             }
-            // The next sample past the empty run.
-            j = max(i32(ceil((t + empty) / step)), j + 1);
-            continue;
+            if (empty > 0.0) {
+                if (empty >= BIG) {
+                    break;
+                }
+                // The next sample past the empty run.
+                j = max(i32(ceil((t + empty) / step)), j + 1);
+                continue;
+            }
         }
         let e = lit_extinction(q);
         if (e >= BIG) {
+            // An opaque sample: the CPU's infinite optical depth.
             return 0.0;
         }
         tau += e * step;
-        if (tau > lit.min_tau) {
+        if (!ao && tau > lit.min_tau) {
             return 0.0;
         }
         j += 1;
     }
     return exp(-tau);
-}
-
-// Mirrors `LitContext::occlusion`: the mean over the fixed directions of the transmittance over
-// the radius by the midpoint rule; returns `1 - strength (1 - V)`.
-fn lit_occlusion(p: vec3<f32>) -> f32 {
-    let h = lit.ao_step;
-    var sum = 0.0;
-    for (var d = 0u; d < lit.ao_count; d++) {
-        let dir = lit_directions[d].xyz;
-        var tau = 0.0;
-        for (var s = 0u; s < lit.ao_steps; s++) {
-            let t = (f32(s) + 0.5) * h;
-            let e = lit_extinction(p + t * dir);
-            if (e >= BIG) {
-                tau = BIG;
-                break;
-            }
-            tau += e * h;
-        }
-        sum += exp(-tau);
-    }
-    let visibility = sum / f32(lit.ao_count);
-    return 1.0 - lit.ao_strength * (1.0 - visibility);
 }

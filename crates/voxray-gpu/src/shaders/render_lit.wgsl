@@ -1,6 +1,6 @@
-// Shading under the lighting rays (`lighting="shadows"`, `"ao"`) and the shading hook every
-// classification calls. The port of voxray-core's `render::lit` (`RayCaster::shade_lit`) and of
-// the hook in `RayCaster::shade`; the estimators are lightrays.wgsl's.
+// Shading under the lighting rays (`lighting="shadows"`, `"ao"`) and the shading hook of the lit
+// modules (the headlight's modules have render_headlight.wgsl's). The port of voxray-core's
+// `render::lit` (`RayCaster::shade_lit`); the estimators are lightrays.wgsl's.
 
 // Mirrors `RayCaster::world_of`: the current layer's index-space sample in world space.
 fn lit_world_of(p: vec3<f32>) -> vec3<f32> {
@@ -11,70 +11,81 @@ fn lit_world_of(p: vec3<f32>) -> vec3<f32> {
 // Mirrors `RayCaster::shade_lit` at the index-space sample `p`:
 // - shadows: `c = Ka c_s + Σ_i T_i E_i (Kd |n·l_i| c_s + Ks spec_i)`, the ambient term unshadowed
 //   (or off), `T_i` the shadow ray's transmittance, two-sided Phong per light;
-// - AO: the headlight's Phong with its ambient and diffuse terms scaled by the occlusion.
+// - AO: the headlight's Phong with its ambient and diffuse terms scaled by the occlusion
+//   `1 - strength (1 - V)`, `V` the mean transmittance over the directions.
+// The lights' and the directions' rays go through one loop and one `lit_march` (one inlined copy).
 fn shade_lit(rgb: vec3<f32>, gradient: vec3<f32>, to_eye: vec3<f32>, p: vec3<f32>) -> vec3<f32> {
     let world = lit_world_of(p);
-    if (lit.mode == LIT_AO) {
+    let ao = lit.mode == LIT_AO;
+    var ambient = layers[li].ambient;
+    if (!ao && lit.ambient == 0u) {
+        ambient = 0.0;
+    }
+    let len = sqrt(gradient.x * gradient.x + gradient.y * gradient.y + gradient.z * gradient.z);
+    if (!ao && len <= 0.0) {
+        // No normal: as the headlight, the ambient term alone.
+        return clamp(ambient * rgb, vec3<f32>(0.0), vec3<f32>(1.0));
+    }
+    let n = gradient / select(1.0, len, len > 0.0);
+    let ndv = n.x * to_eye.x + n.y * to_eye.y + n.z * to_eye.z;
+    var out = ambient * rgb;
+    var visibility = 0.0;
+    let rays = select(lit.light_count, lit.ao_count, ao);
+    for (var i = 0u; i < rays; i++) {
+        var dir: vec3<f32>;
+        var distance = BIG;
+        var lit_term = vec3<f32>(0.0);
+        if (ao) {
+            dir = lit_directions[i].xyz;
+        } else {
+            let light = lit.lights[i];
+            dir = light.vector_world;
+            if (light.kind == LIT_LIGHT_POINT) {
+                let d = light.vector_world - world;
+                let dl = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
+                if (dl == 0.0) {
+                    continue;
+                }
+                dir = d / dl;
+                distance = dl;
+            }
+            let l = dir;
+            let ndl = n.x * l.x + n.y * l.y + n.z * l.z;
+            let ldv = l.x * to_eye.x + l.y * to_eye.y + l.z * to_eye.z;
+            // The light reflected about the normal, against the view: 2 (n·l)(n·v) - l·v, the
+            // same for either side of a two-sided normal.
+            let cos_r = 2.0 * ndl * ndv - ldv;
+            var specular = 0.0;
+            if (cos_r <= 0.0) {
+                specular = 0.0;
+            } else if (layers[li].specular_power_int >= 0) {
+                specular = powi(cos_r, layers[li].specular_power_int);
+            } else {
+                specular = pow(cos_r, layers[li].specular_power);
+            }
+            lit_term = light.intensity * light.color
+                * (layers[li].diffuse * abs(ndl) * rgb + vec3<f32>(layers[li].specular * specular));
+        }
+        let t = lit_march(world, dir, ao, distance);
+        if (ao) {
+            visibility += t;
+        } else if (t > 0.0) {
+            out += t * lit_term;
+        }
+    }
+    if (ao) {
         let terms = headlight_terms(gradient, to_eye);
-        let a = lit_occlusion(world);
+        let a = 1.0 - lit.ao_strength * (1.0 - visibility / f32(lit.ao_count));
         let k = a * (layers[li].ambient + layers[li].diffuse * terms.x);
         let add = layers[li].specular * terms.y;
         return clamp(k * rgb + vec3<f32>(add), vec3<f32>(0.0), vec3<f32>(1.0));
     }
-    var ambient = layers[li].ambient;
-    if (lit.ambient == 0u) {
-        ambient = 0.0;
-    }
-    var out = ambient * rgb;
-    let len = sqrt(gradient.x * gradient.x + gradient.y * gradient.y + gradient.z * gradient.z);
-    if (len <= 0.0) {
-        // No normal: as the headlight, the ambient term alone.
-        return clamp(out, vec3<f32>(0.0), vec3<f32>(1.0));
-    }
-    let n = gradient / len;
-    let ndv = n.x * to_eye.x + n.y * to_eye.y + n.z * to_eye.z;
-    for (var i = 0u; i < lit.light_count; i++) {
-        let light = lit.lights[i];
-        var l = light.vector_world;
-        var distance = BIG;
-        if (light.kind == LIT_LIGHT_POINT) {
-            let d = light.vector_world - world;
-            let dl = sqrt(d.x * d.x + d.y * d.y + d.z * d.z);
-            if (dl == 0.0) {
-                continue;
-            }
-            l = d / dl;
-            distance = dl;
-        }
-        let ndl = n.x * l.x + n.y * l.y + n.z * l.z;
-        let ldv = l.x * to_eye.x + l.y * to_eye.y + l.z * to_eye.z;
-        // The light reflected about the normal, against the view: 2 (n·l)(n·v) - l·v, the same
-        // for either side of a two-sided normal.
-        let cos_r = 2.0 * ndl * ndv - ldv;
-        var specular = 0.0;
-        if (cos_r <= 0.0) {
-            specular = 0.0;
-        } else if (layers[li].specular_power_int >= 0) {
-            specular = powi(cos_r, layers[li].specular_power_int);
-        } else {
-            specular = pow(cos_r, layers[li].specular_power);
-        }
-        let t = lit_transmittance(world, l, distance);
-        if (t <= 0.0) {
-            continue;
-        }
-        out += t * light.intensity * light.color
-            * (layers[li].diffuse * abs(ndl) * rgb + vec3<f32>(layers[li].specular * specular));
-    }
     return clamp(out, vec3<f32>(0.0), vec3<f32>(1.0));
 }
 
-// Mirrors `RayCaster::shade`, the shading hook: the frame's lighting rays when it has them, else
-// VTK's headlight. `gradient` is any vector along the surface normal (zero: ambient only); `p`
-// is the index-space sample the lighting rays start from.
+// Mirrors `RayCaster::shade`, the shading hook, in a lit module (whose frames have lighting rays):
+// `gradient` is any vector along the surface normal (zero: ambient only); `p` is the index-space
+// sample the lighting rays start from.
 fn shade(rgb: vec3<f32>, gradient: vec3<f32>, to_eye: vec3<f32>, p: vec3<f32>) -> vec3<f32> {
-    if (lit.mode != LIT_NONE) {
-        return shade_lit(rgb, gradient, to_eye, p);
-    }
-    return shade_headlight(rgb, gradient, to_eye);
+    return shade_lit(rgb, gradient, to_eye, p);
 }

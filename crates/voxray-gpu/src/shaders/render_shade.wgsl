@@ -1,6 +1,7 @@
 // Shading: Phong with VTK's GPU default headlight. The port of voxray-core's `render::shade`. The
-// hook every classification calls, `shade`, is in render_lit.wgsl (it picks the frame's lighting
-// rays or the headlight, and the lit shading needs `powi` and `headlight_terms` from here).
+// hook every classification calls, `shade(rgb, gradient, to_eye, p)`, comes after: in
+// render_headlight.wgsl (the headlight's modules) or render_lit.wgsl (the lit modules, whose
+// shading needs `powi` and `headlight_terms` from here).
 
 // `f32::powi` as compiler-rt's __powisf2 computes it (square and multiply), for the integer
 // specular powers of `RayCaster::shade`.

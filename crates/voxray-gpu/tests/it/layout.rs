@@ -198,6 +198,8 @@ enum In {
     Scene,
     /// The path tracer's.
     Path,
+    /// The lit ray casters' (`shaders::LIT_FILES`).
+    Lit,
 }
 
 /// The WGSL constants with the Rust constant each must equal, and the modules they must be in.
@@ -229,12 +231,12 @@ fn shared_constants() -> Vec<(&'static str, Literal, In)> {
         ("SCENE_ADDITIVE", u(gpu_data::SCENE_ADDITIVE), f),
         ("OVERLAP_MIX", u(gpu_data::OVERLAP_MIX), f),
         ("NO_MASK", u(gpu_data::NO_MASK), f),
-        ("MAX_LIGHTS", u(u32::try_from(lit::MAX_LIGHTS).expect("MAX_LIGHTS")), t),
-        ("LIT_NONE", u(lit::LIT_NONE), t),
-        ("LIT_SHADOWS", u(lit::LIT_SHADOWS), t),
-        ("LIT_AO", u(lit::LIT_AO), t),
-        ("LIT_LIGHT_DIRECTIONAL", u(lit::LIT_LIGHT_DIRECTIONAL), t),
-        ("LIT_LIGHT_POINT", u(lit::LIT_LIGHT_POINT), t),
+        ("MAX_LIGHTS", u(u32::try_from(lit::MAX_LIGHTS).expect("MAX_LIGHTS")), In::Lit),
+        ("LIT_NONE", u(lit::LIT_NONE), In::Lit),
+        ("LIT_SHADOWS", u(lit::LIT_SHADOWS), In::Lit),
+        ("LIT_AO", u(lit::LIT_AO), In::Lit),
+        ("LIT_LIGHT_DIRECTIONAL", u(lit::LIT_LIGHT_DIRECTIONAL), In::Lit),
+        ("LIT_LIGHT_POINT", u(lit::LIT_LIGHT_POINT), In::Lit),
     ];
     out.extend([
         ("LIGHT_DIRECTIONAL", u(gpu_path::LIGHT_DIRECTIONAL), In::Path),
@@ -360,8 +362,9 @@ fn every_shared_struct_has_the_layout_of_its_rust_twin() {
 #[test]
 fn every_shared_constant_equals_the_hosts() {
     let shared = shared_constants();
-    for (name, _, source, entry) in modules() {
+    for (name, files, source, entry) in modules() {
         let module = parse(&name, &source);
+        let lit = files.contains(&voxray_gpu::shaders::LIT_FILES[0]);
         let scene = entry == voxray_gpu::shaders::SCENE_ENTRY_POINT;
         let path = entry == voxray_gpu::shaders::PATH_ENTRY_POINT;
         let mut seen = Vec::new();
@@ -382,7 +385,13 @@ fn every_shared_constant_equals_the_hosts() {
             seen.push(constant);
         }
         for (constant, _, wanted) in &shared {
-            if (*wanted == In::All && !path) || (*wanted == In::Scene && scene) || (*wanted == In::Path && path) {
+            let here = match wanted {
+                In::All => !path,
+                In::Scene => scene,
+                In::Path => path,
+                In::Lit => lit,
+            };
+            if here {
                 assert!(seen.iter().any(|s| s == constant), "{name}: no WGSL constant {constant}");
             }
         }

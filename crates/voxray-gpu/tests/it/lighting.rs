@@ -98,13 +98,22 @@ fn shadows_and_ao_match_the_cpu() {
     let side = directional([1.0, 0.2, -0.3]);
     for (name, lighting, lights) in [
         ("shadows, directional", shadows(), vec![side.clone()]),
-        ("shadows, point + directional", shadows(), vec![
-            Light::Point { position_world: [-10.0, 30.0, 14.0], color: [1.0, 0.8, 0.6], intensity: 0.8 },
-            side.clone(),
-        ]),
-        ("shadows, no ambient, step 1", Lighting::Shadows(ShadowSettings { step_factor: 1.0, reach: 0.5, ambient: false }), vec![side]),
+        (
+            "shadows, point + directional",
+            shadows(),
+            vec![Light::Point { position_world: [-10.0, 30.0, 14.0], color: [1.0, 0.8, 0.6], intensity: 0.8 }, side.clone()],
+        ),
+        (
+            "shadows, no ambient, step 1",
+            Lighting::Shadows(ShadowSettings { step_factor: 1.0, reach: 0.5, ambient: false }),
+            vec![side],
+        ),
         ("ao", Lighting::Ao(AoSettings::default()), vec![]),
-        ("ao, radius 6, 6 directions", Lighting::Ao(AoSettings { radius: Some(6.0), directions: 6, steps: 3, strength: 0.8 }), vec![]),
+        (
+            "ao, radius 6, 6 directions",
+            Lighting::Ao(AoSettings { radius: Some(6.0), directions: 6, steps: 3, strength: 0.8 }),
+            vec![],
+        ),
     ] {
         s.lighting = lighting;
         s.lights = lights;
@@ -131,7 +140,8 @@ fn shadows_and_ao_match_the_cpu() {
     let mut s = settings(&volume, SIZE);
     s.camera = camera(&volume, 20.0, -60.0);
     s.lighting = shadows();
-    s.lights = vec![directional([0.3, -1.0, 0.4]), Light::Point { position_world: [0.0, 0.0, 80.0], color: [1.0; 3], intensity: 0.5 }];
+    s.lights =
+        vec![directional([0.3, -1.0, 0.4]), Light::Point { position_world: [0.0, 0.0, 80.0], color: [1.0; 3], intensity: 0.5 }];
     parity("frog crop, shadows", &mut r, &volume, &property, &s);
     s.lighting = Lighting::Ao(AoSettings::default());
     parity("frog crop, ao", &mut r, &volume, &property, &s);
@@ -180,7 +190,13 @@ fn a_sphere_shadows_the_screen_by_its_chord() {
         for j in 0..n {
             for i in 0..n {
                 let d = ((i as f64 - c).powi(2) + (j as f64 - c).powi(2) + (k as f64 - c).powi(2)).sqrt();
-                data.push(if i >= 28 { 1000u16 } else if d <= radius { 500 } else { 0 });
+                data.push(if i >= 28 {
+                    1000u16
+                } else if d <= radius {
+                    500
+                } else {
+                    0
+                });
             }
         }
     }
@@ -188,12 +204,11 @@ fn a_sphere_shadows_the_screen_by_its_chord() {
     let mut property = VolumeProperty::new(Classifier::Continuous {
         color: Piecewise::new("color", vec![Node::linear(0.0, [1.0; 3]), Node::linear(1000.0, [1.0; 3])], (0.0, 1.0))
             .expect("color"),
-        opacity: Piecewise::new("opacity", vec![
-            Node::linear(0.0, [0.0]),
-            Node::linear(500.0, [a]),
-            Node::linear(750.0, [1.0]),
-            Node::linear(1000.0, [1.0]),
-        ], (0.0, 1.0))
+        opacity: Piecewise::new(
+            "opacity",
+            vec![Node::linear(0.0, [0.0]), Node::linear(500.0, [a]), Node::linear(750.0, [1.0]), Node::linear(1000.0, [1.0])],
+            (0.0, 1.0),
+        )
         .expect("opacity"),
     });
     property.blend = BlendMode::Isosurface;
@@ -233,7 +248,12 @@ fn a_sphere_shadows_the_screen_by_its_chord() {
             if d < radius - 1.5 {
                 let chord = 2.0 * (radius * radius - d * d).sqrt();
                 let bound = sigma * (2.0 * step + 2.0);
-                assert!((t.ln() + sigma * chord).abs() <= bound, "pixel ({x}, {y}), d {d:.2}: ln T = {:.3} vs -σ chord = {:.3}", t.ln(), -sigma * chord);
+                assert!(
+                    (t.ln() + sigma * chord).abs() <= bound,
+                    "pixel ({x}, {y}), d {d:.2}: ln T = {:.3} vs -σ chord = {:.3}",
+                    t.ln(),
+                    -sigma * chord
+                );
                 inside += 1;
             } else if d > radius + 1.5 {
                 assert!((t - 1.0).abs() < 1e-4, "pixel ({x}, {y}) off the sphere (d {d:.2}): {t}");
