@@ -29,11 +29,25 @@ fn label_gradient_opacity(id: f32) -> GoFunction {
     return property_go();
 }
 
+// A sample classified but not yet shaded: its colour, opacity (0: transparent) and the vector
+// `RayCaster::shade` takes as its normal. `classify` shades it, so that a module holds one
+// inlined copy of the shading (with the lighting rays, the largest part of a lit module).
+struct Classified {
+    rgb: vec3<f32>,
+    alpha: f32,
+    gradient: vec3<f32>,
+}
+
+// A transparent sample (`None`).
+fn transparent() -> Classified {
+    return Classified(vec3<f32>(0.0), 0.0, vec3<f32>(0.0));
+}
+
 // Mirrors `RayCaster::classify_smooth_labels`: each label's indicator reconstructed with the
 // cubic B-spline; visible matter where the visible labels' summed indicator passes 1/2 (soft
-// edge of ±1/4); the dominant visible label's colour and opacity; shaded with that label's
-// indicator gradient. (colour, opacity), opacity 0 when transparent.
-fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> {
+// edge of ±1/4); the dominant visible label's colour and opacity; shaded (by `classify`) with
+// that label's indicator gradient.
+fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool) -> Classified {
     let shade_on = layers[li].shade != 0u;
     let cell = sampler_cell(p);
     let v0 = cell.values[0];
@@ -46,18 +60,14 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
     if (uniform_cell && block_is_uniform(p)) {
         let e = lut_lookup(v0);
         if (e.alpha <= 0.0) {
-            return vec4<f32>(0.0);
+            return transparent();
         }
         var a = select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
         let go = label_gradient_opacity(v0);
         if (go.count > 0u) {
             a *= gradient_opacity_eval(go, 0.0);
         }
-        var color = e.rgb;
-        if (shade_on) {
-            color = shade(e.rgb, vec3<f32>(0.0), to_eye, p);
-        }
-        return vec4<f32>(color, max(a, 0.0));
+        return Classified(e.rgb, max(a, 0.0), vec3<f32>(0.0));
     }
     let support = bspline_support(p);
     var visible_weight = 0.0;
@@ -76,11 +86,11 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
         }
     }
     if (!has_best) {
-        return vec4<f32>(0.0);
+        return transparent();
     }
     let coverage = clamp((visible_weight - 0.5) * 2.0 + 0.5, 0.0, 1.0);
     if (coverage <= 0.0) {
-        return vec4<f32>(0.0);
+        return transparent();
     }
     var alpha = coverage * select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
     let go = label_gradient_opacity(support.ids[b]);
@@ -93,21 +103,33 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
         alpha *= gradient_opacity_factor(go, gradient, layers[li].mean_spacing);
     }
     if (alpha <= 0.0) {
-        return vec4<f32>(0.0);
+        return transparent();
     }
-    var color = e.rgb;
-    if (shade_on) {
-        color = shade(e.rgb, gradient, to_eye, p);
-    }
-    return vec4<f32>(color, alpha);
+    return Classified(e.rgb, alpha, gradient);
 }
 
 // Mirrors `RayCaster::classify`: the shaded colour and segment opacity of the sample at `p`
 // standing for a segment `seg` long; opacity 0 when it is transparent (`None`).
 fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> {
+    var c: Classified;
     if (layers[li].interpolation == INTERPOLATION_SMOOTH_LABELS) {
-        return classify_smooth_labels(p, seg, full, to_eye);
+        c = classify_smooth_labels(p, seg, full);
+    } else {
+        c = classify_scalar(p, seg, full);
     }
+    if (c.alpha <= 0.0) {
+        return vec4<f32>(0.0);
+    }
+    var color = c.rgb;
+    if (layers[li].shade != 0u) {
+        color = shade(c.rgb, c.gradient, to_eye, p);
+    }
+    return vec4<f32>(color, c.alpha);
+}
+
+// `RayCaster::classify` of the scalar classifiers (continuous and label tables, nearest and
+// linear, both orders), unshaded.
+fn classify_scalar(p: vec3<f32>, seg: f32, full: bool) -> Classified {
     let shade_on = layers[li].shade != 0u;
     let has_go = layers[li].go_count > 0u;
     let linear = layers[li].interpolation == INTERPOLATION_LINEAR;
@@ -131,7 +153,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
             // All 8 corners classify alike: one lookup, and the opacity gradient is zero.
             let e = lut_lookup(v0);
             if (e.alpha <= 0.0) {
-                return vec4<f32>(0.0);
+                return transparent();
             }
             alpha = select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
             rgb = e.rgb;
@@ -149,7 +171,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
                 c_sum += wa * e.rgb;
             }
             if (a_sum <= 0.0) {
-                return vec4<f32>(0.0);
+                return transparent();
             }
             let inv = 1.0 / a_sum;
             alpha = correct_opacity(min(a_sum, 1.0), seg * layers[li].inv_unit);
@@ -163,7 +185,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
             let v = trilinear_blend(cell.values, cell.frac);
             let e = lut_lookup_step(v);
             if (e.w <= 0.0) {
-                return vec4<f32>(0.0);
+                return transparent();
             }
             alpha = select(correct_opacity(lut_lookup_alpha(v), seg * layers[li].inv_unit), e.w, full);
             rgb = e.xyz;
@@ -171,7 +193,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
     } else {
         let e = lut_lookup(sampler_nearest(p));
         if (e.alpha <= 0.0) {
-            return vec4<f32>(0.0);
+            return transparent();
         }
         alpha = select(correct_opacity(e.alpha, seg * layers[li].inv_unit), e.alpha_step, full);
         rgb = e.rgb;
@@ -190,15 +212,11 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
         alpha *= gradient_opacity_factor(property_go(), scalar_grad, layers[li].gradient_magnitude_scale);
     }
     if (alpha <= 0.0) {
-        return vec4<f32>(0.0);
+        return transparent();
     }
-    var color = rgb;
-    if (shade_on) {
-        var g = scalar_grad;
-        if (has_opacity_gradient) {
-            g = world_gradient(opacity_gradient);
-        }
-        color = shade(rgb, g, to_eye, p);
+    var g = scalar_grad;
+    if (has_opacity_gradient) {
+        g = world_gradient(opacity_gradient);
     }
-    return vec4<f32>(color, alpha);
+    return Classified(rgb, alpha, g);
 }
