@@ -135,11 +135,16 @@ def main() -> None:
             gpu_cells = ""
             if args.gpu:
                 start = time.perf_counter()
-                gpu_img = voxray.render(vol, lighting=lighting, lights=lights, **gpu_kw)
-                gpu_seconds = time.perf_counter() - start
-                gpu_base = gpu_base or gpu_seconds
-                worst = np.abs(np.asarray(gpu_img.premultiplied, np.float64) - np.asarray(img.premultiplied, np.float64)).max()
-                gpu_cells = f" {gpu_seconds:8.2f} {gpu_seconds / gpu_base:11.1f} {worst * 255:12.2f}"
+                try:
+                    gpu_img = voxray.render(vol, lighting=lighting, lights=lights, **gpu_kw)
+                except voxray.VoxrayError as e:
+                    # What the GPU still refuses (docs/lighting.md, "Engines").
+                    gpu_cells = f" refused: {e}"
+                else:
+                    gpu_seconds = time.perf_counter() - start
+                    gpu_base = gpu_base or gpu_seconds
+                    ours, cpu = (np.asarray(i.premultiplied, np.float64) for i in (gpu_img, img))
+                    gpu_cells = f" {gpu_seconds:8.2f} {gpu_seconds / gpu_base:11.1f} {np.abs(ours - cpu).max() * 255:12.2f}"
             print(f"{name:6} {label:10} {seconds:8.2f} {seconds / base:11.1f}{gpu_cells}", flush=True)
             if label == "shadows":
                 shadowed = img

@@ -12,7 +12,7 @@ use crate::gpu_data::MAX_LAYERS;
 use bytemuck::{Pod, Zeroable};
 use voxray_core::lightrays::{LitContext, MIN_TRANSMITTANCE};
 use voxray_core::math::Mat4;
-use voxray_core::{AoSettings, Error, Light, Lighting, RenderSettings, Result};
+use voxray_core::{AoSettings, Error, Interpolation, Light, Lighting, RenderSettings, Result, VolumeProperty};
 
 /// Lights [`LitFrame`] holds: more are refused (the CPU engine takes any number).
 pub const MAX_LIGHTS: usize = 8;
@@ -161,6 +161,21 @@ pub(crate) fn lit_frame(
     }
     let directions = ctx.ao_directions().iter().map(|d| [d[0] as f32, d[1] as f32, d[2] as f32, 0.0]).collect();
     Ok((frame, directions))
+}
+
+/// What the GPU ray caster does not draw with lighting rays yet: `lighting="shadows"` on a
+/// layer in the smooth label mode. On lavapipe a few rays of such frames lose their opacity
+/// (12 of 4096 pixels of the frog at 64², the rest within the parity bound), which shadow rays
+/// never change on the CPU; until that is understood the frame is refused, so that `auto` draws
+/// it on the CPU. AO in the smooth label mode agrees with the CPU and is drawn.
+pub(crate) fn lit_refuses(property: &VolumeProperty, settings: &RenderSettings) -> Result<()> {
+    if matches!(settings.lighting, Lighting::Shadows(_)) && property.interpolation == Interpolation::SmoothLabels {
+        return Err(Error::setting(
+            "interpolation",
+            "lighting='shadows' with smooth label interpolation is drawn by the CPU engine only (backend=\"cpu\")",
+        ));
+    }
+    Ok(())
 }
 
 /// The frame's lighting records on the GPU (bindings 30 and 31 of the ray caster).

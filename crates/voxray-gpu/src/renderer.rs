@@ -533,6 +533,7 @@ impl GpuRenderer {
         self.started = Instant::now();
         self.ctx.check_health()?;
         let mut prepared = prepare(volume, property, settings)?;
+        crate::lightrays::lit_refuses(property, settings)?;
         self.frame += 1;
         let key = self.volume(volume)?;
         self.luts(std::slice::from_ref(&prepared.lut_key), |_| None)?;

@@ -105,6 +105,7 @@ impl GpuRenderer {
         let mut prepared = Vec::with_capacity(layers.len());
         for (n, layer) in layers.iter().enumerate() {
             prepared.push(prepare(&layer.volume, &layer.property, &plan.settings[n]).map_err(|e| in_layer(n, e))?);
+            crate::lightrays::lit_refuses(&layer.property, settings).map_err(|e| in_layer(n, e))?;
         }
         self.frame += 1;
 

@@ -35,7 +35,7 @@ fn channel_diff(cpu: &[[f32; 4]], gpu: &[[f32; 4]]) -> [(f64, f64); 4] {
 fn check(name: &str, cpu: &[[f32; 4]], gpu: &[[f32; 4]]) {
     let d = channel_diff(cpu, gpu);
     let drawn = cpu.iter().filter(|p| p[3] > 0.0).count();
-    let text: Vec<String> = d.iter().map(|(m, x)| format!("{:.3}/{:.2}", m * 255.0, x * 255.0)).collect();
+    let text: Vec<String> = d.iter().map(|(m, x)| format!("{:.1e}/{:.1e}", m * 255.0, x * 255.0)).collect();
     eprintln!("parity {name:<34} mean/max per channel (/255): {}  drawn {drawn}/{}", text.join("  "), cpu.len());
     dump(name, SIZE, SIZE, cpu, gpu);
     assert!(drawn > cpu.len() / 10, "{name}: nearly empty ({drawn} pixels drawn)");
@@ -264,8 +264,9 @@ fn a_sphere_shadows_the_screen_by_its_chord() {
     assert!(inside > 100 && outside > 50, "{inside} shadowed and {outside} lit pixels checked");
 }
 
-/// What the GPU ray caster still refuses: a shadow rig beyond the record's lights (the CPU takes
-/// any number), named with the limit, before anything is drawn.
+/// What the GPU ray caster still refuses, before anything is drawn: a shadow rig beyond the
+/// record's lights (the CPU takes any number), named with the limit, and shadows in the smooth
+/// label mode.
 #[test]
 fn more_lights_than_the_record_holds_are_refused() {
     let mut r = gpu_or_skip!();
@@ -278,4 +279,10 @@ fn more_lights_than_the_record_holds_are_refused() {
     assert!(e.to_string().contains("lights") && e.to_string().contains("at most 8"), "{e}");
     s.lights.truncate(voxray_gpu::lightrays::MAX_LIGHTS);
     r.render(&volume, &ball_property(), &s).expect("8 lights");
+    // Shadows in the smooth label mode stay on the CPU (lightrays::lit_refuses); AO is drawn.
+    let table = LabelTable::new(vec![(1000, [1.0, 0.8, 0.6, 0.5])], MissingLabel::Hidden).expect("table");
+    let mut labels = VolumeProperty::new(Classifier::Labels(table));
+    labels.interpolation = voxray_core::Interpolation::SmoothLabels;
+    let e = r.render(&volume, &labels, &s).expect_err("smooth labels");
+    assert!(e.to_string().contains("smooth label") && e.to_string().contains("CPU"), "{e}");
 }
