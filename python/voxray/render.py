@@ -135,8 +135,7 @@ def render(
         occlusion) or ``"path"`` (path tracing); options as :class:`voxray.lighting.Shadows`,
         :class:`voxray.lighting.AmbientOcclusion` or :class:`voxray.lighting.PathTracing`, or a
         dict ``{"mode": ..., **options}``. Any model but the headlight shades every composite and
-        isosurface layer (with its ambient, diffuse and specular). ``"shadows"`` and ``"ao"``
-        run on the engine ``backend`` picks (the GPU ray caster has them too). See
+        isosurface layer (with its ambient, diffuse and specular) and draws on the CPU. See
         docs/lighting.md.
     lights : voxray.Light, dict or list of them, optional
         The scene's lights (world coordinates), for ``"shadows"`` (directional and point lights)

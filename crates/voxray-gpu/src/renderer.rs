@@ -613,8 +613,8 @@ impl GpuRenderer {
             entries: &entries,
         });
         // Without a cancel flag the frame is one dispatch. With one, it is bands of rows, one
-        // submission each, one in flight: the flag is checked between bands, so a cancelled
-        // frame stops within about a band's time.
+        // submission each, at most two in flight: the flag is checked between bands, so a
+        // cancelled frame stops within about two bands' time.
         let rows_per_band = match cancel {
             None => height.max(1),
             Some(_) => band_rows(height),
@@ -629,12 +629,6 @@ impl GpuRenderer {
                 return Err(Error::Cancelled);
             }
             let rows = rows_per_band.min(height - y0);
-            // The band before reads the frame record this band rewrites (its `row0`): wait for it
-            // first. Two bands in flight let a slow band (lighting rays on lavapipe) read the next
-            // band's row0 and draw its rows, leaving its own unfinished.
-            if let Some(p) = previous.take() {
-                wait_for(&ctx, p)?;
-            }
             frame.row0 = y0 as u32;
             ctx.queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame));
             let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("voxray frame") });
@@ -650,7 +644,10 @@ impl GpuRenderer {
             if y0 + rows >= height {
                 encoder.copy_buffer_to_buffer(&out.output, 0, &out.staging, 0, out.output.size());
             }
-            previous = Some(ctx.queue.submit([encoder.finish()]));
+            let submitted = ctx.queue.submit([encoder.finish()]);
+            if let Some(p) = previous.replace(submitted) {
+                wait_for(&ctx, p)?;
+            }
         }
         // The last band's submission, which also copies the image out.
         let Some(index) = previous else { return Err(gpu_error("an image with no rows")) };

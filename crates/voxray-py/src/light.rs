@@ -109,19 +109,17 @@ pub(crate) fn lights(py: Python<'_>, lights: Vec<LightTuple<'_>>) -> PyResult<Ve
         .collect()
 }
 
-/// What the GPU ray caster draws: the headlight and the lighting rays (`"shadows"`, `"ao"`: the
-/// port of the core's `lightrays` in voxray-gpu, with at most `MAX_LIGHTS` shadow lights, which
-/// the GPU renderer checks itself). `"path"` has its own engine (`path.rs`), not this one: it is
-/// refused here (the backend policy then draws the frame on the CPU).
+/// What the bindings let the GPU ray caster draw: the headlight. The GPU crate has the lighting
+/// rays (`"shadows"`, `"ao"`) and its parity tests pass, but on real data (the CT at 64²) lavapipe's
+/// shadowed frames lose view-ray opacity, which the lighting never changes on the CPU: until
+/// that is understood they are drawn by the CPU (`auto`) or refused (a GPU engine named). `"path"`
+/// has its own engine (`path.rs`).
 pub(crate) fn gpu_draws(lighting: &Lighting) -> voxray_core::Result<()> {
     match lighting {
-        Lighting::Headlight | Lighting::Shadows(_) | Lighting::Ao(_) => Ok(()),
+        Lighting::Headlight => Ok(()),
         other => Err(Error::setting(
             "lighting",
-            format!(
-                "{:?} is drawn by the CPU engine or the path tracer only (the GPU ray caster draws the headlight, shadows and ao)",
-                other.name()
-            ),
+            format!("{:?} is drawn by the CPU engine only (the GPU engines have the headlight)", other.name()),
         )),
     }
 }

@@ -218,12 +218,14 @@ fn a_sphere_shadows_the_screen_by_its_chord() {
     property.shading.diffuse = 1.0;
     property.shading.specular = 0.0;
     // A parallel view along +x from the light's side, through the sphere onto the screen.
-    let mut camera = Camera::default();
-    camera.position = [-40.0, c, c];
-    camera.focal_point = [c, c, c];
-    camera.view_up = [0.0, 0.0, 1.0];
-    camera.parallel_projection = true;
-    camera.parallel_scale = 13.0;
+    let camera = Camera {
+        position: [-40.0, c, c],
+        focal_point: [c, c, c],
+        view_up: [0.0, 0.0, 1.0],
+        parallel_projection: true,
+        parallel_scale: 13.0,
+        ..Camera::default()
+    };
     let mut s = RenderSettings::new(SIZE, SIZE, camera);
     s.lighting = Lighting::Shadows(ShadowSettings { ambient: false, ..ShadowSettings::default() });
     s.lights = vec![directional([1.0, 0.0, 0.0])];
