@@ -3,6 +3,7 @@
 //! with a printed reason, where there is no adapter at all, except under `CI=true`, where that
 //! fails (`common::skip`).
 
+mod capprobe;
 mod common;
 mod frames;
 mod frog;
