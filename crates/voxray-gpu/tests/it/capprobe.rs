@@ -41,6 +41,9 @@ fn cap_probe() {
             let head = voxray_cpu::render(&volume, &property, &h, None).expect("cpu");
             let dl = cpu.rgba.iter().zip(&head.rgba).map(|(a, b)| (a[0] - b[0]).abs()).fold(0.0f32, f32::max);
             eprintln!("PROBE   shadows vs headlight (cpu) max |dred| {dl:.4}");
+            let gh = r.render(&volume, &property, &h).expect("gpu headlight");
+            let dh = head.rgba.iter().zip(&gh.rgba).map(|(a, b)| (a[3] - b[3]).abs()).fold(0.0f32, f32::max);
+            eprintln!("PROBE   headlight gpu vs cpu max |dalpha| {dh:.4}");
             eprintln!("PROBE n={n} step={step}: max |dalpha| {:.4}  max |dred| {:.4}  cpu max alpha {amax:.3}", da, dc);
         }
     }
