@@ -190,8 +190,8 @@ def render_layers(
                            world_crop=world_crop, overlap=overlap, threads=threads, backend=backend, cancel=cancel)
     light_mode, light_options, core_lights = _core_lighting(lighting, lights)
     if light_mode != "headlight" and backend == "auto":
-        # The GPU engines have the headlight only so far: straight to the CPU, without the
-        # policy's refusal warning.
+        # The bindings let the GPU engines draw the headlight only so far (docs/gpu.md,
+        # "Lighting"): straight to the CPU, without the policy's refusal warning.
         backend = "cpu"
     core_layers = [layer._core_layer(layers, n) for n, layer in enumerate(layers)]
     # A preview frame: `preview` times fewer pixels per axis and `preview` times longer steps

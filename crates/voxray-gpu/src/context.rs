@@ -118,6 +118,10 @@ pub(crate) enum PipelineKind {
     /// sampled exactly (hardware filtering would blend across brick faces).
     BrickedVolume(TexelKind, Specialization),
     Scene,
+    /// A scene with the lighting rays (`shaders::LIT_FILES`), for frames with shadows or AO,
+    /// specialised for the modes its layers share ([`Specialization::common`]): the lighting
+    /// rays make the scene module the largest to compile.
+    LitScene(Specialization),
     /// A single volume in the fast sampling mode, stored in a filterable format
     /// (`shaders/voxel_filtered.wgsl`), specialised for one mode.
     Filtered(FilteredFormat, Specialization),
@@ -134,9 +138,34 @@ pub(crate) struct Specialization {
     pub interpolation: u32,
     pub shade: u32,
     pub classify_first: u32,
+    /// Whether the frame has lighting rays (`lighting="shadows"`, `"ao"`): not a constant but the
+    /// module, which then holds `shaders::LIT_FILES` in place of the headlight's hook, so that the
+    /// headlight's pipelines hold none of the rays' code to compile.
+    pub lit: bool,
 }
 
 impl Specialization {
+    /// What the layer records `layers` share, for a lit scene: each mode all of them have, or
+    /// `ANY_MODE` (shaders/specialize.wgsl: read from each layer's record) where they differ.
+    /// The scene integrator reads each layer's blend from its record, so that stays `ANY_MODE`.
+    pub(crate) fn common(layers: &[crate::gpu_data::Layer]) -> Self {
+        let shared = |f: fn(&crate::gpu_data::Layer) -> u32| {
+            let first = layers.first().map(f).unwrap_or(ANY_MODE);
+            if layers.iter().all(|l| f(l) == first) {
+                first
+            } else {
+                ANY_MODE
+            }
+        };
+        Specialization {
+            blend: ANY_MODE,
+            interpolation: shared(|l| l.interpolation),
+            shade: shared(|l| l.shade),
+            classify_first: shared(|l| l.classify_first),
+            lit: true,
+        }
+    }
+
     /// The pipeline constants that set it.
     fn constants(self) -> [(&'static str, f64); 4] {
         [
@@ -147,6 +176,10 @@ impl Specialization {
         ]
     }
 }
+
+/// The value of a pipeline constant that leaves the mode to the layer record
+/// (`ANY_MODE` in shaders/specialize.wgsl).
+pub(crate) const ANY_MODE: u32 = u32::MAX;
 
 /// The binding of scene texture slot `slot` (`shaders/voxel_scene.wgsl`: 10 onwards).
 pub(crate) fn scene_texture_binding(slot: usize) -> u32 {
@@ -346,11 +379,12 @@ impl GpuContext {
     fn create_pipeline(&self, kind: PipelineKind) -> Pipeline {
         let device = &self.device;
         let (label, source, entry_point) = match kind {
-            PipelineKind::Volume(k, _) | PipelineKind::BrickedVolume(k, _) => {
-                (k.prelude().0, shaders::compose(k), shaders::ENTRY_POINT)
+            PipelineKind::Volume(k, m) | PipelineKind::BrickedVolume(k, m) => {
+                (k.prelude().0, shaders::compose_volume(k, m.lit), shaders::ENTRY_POINT)
             }
             PipelineKind::Scene => ("scene", shaders::compose_scene(), shaders::SCENE_ENTRY_POINT),
-            PipelineKind::Filtered(..) => (shaders::FILTERED_PRELUDE, shaders::compose_filtered(), shaders::ENTRY_POINT),
+            PipelineKind::LitScene(_) => ("scene, lit", shaders::compose_lit_scene(), shaders::SCENE_ENTRY_POINT),
+            PipelineKind::Filtered(_, m) => (shaders::FILTERED_PRELUDE, shaders::compose_filtered(m.lit), shaders::ENTRY_POINT),
             PipelineKind::Path => ("path", shaders::compose_path(), shaders::PATH_ENTRY_POINT),
         };
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -412,6 +446,10 @@ impl GpuContext {
             storage(7, true),
             storage(8, true),
         ];
+        // The lighting rays' records (shaders/lightrays.wgsl; bound for the headlight's modules too,
+        // which do not read them, so that every frame binds the same).
+        entries.push(record(30, std::mem::size_of::<crate::lightrays::LitFrame>() as u64));
+        entries.push(record(31, crate::lightrays::DIRECTIONS_BYTES));
         match kind {
             PipelineKind::Volume(k, _) | PipelineKind::BrickedVolume(k, _) => {
                 entries.push(texture(0, k));
@@ -419,7 +457,7 @@ impl GpuContext {
                 entries.push(record(9, crate::bricks::BRICK_TABLES_BYTES));
                 entries.push(storage(29, true));
             }
-            PipelineKind::Scene => {
+            PipelineKind::Scene | PipelineKind::LitScene(_) => {
                 for k in TexelKind::ALL {
                     for n in 0..SLOTS_PER_KIND {
                         entries.push(texture(scene_texture_binding(k.slot_base() * SLOTS_PER_KIND + n), k));
@@ -450,6 +488,7 @@ impl GpuContext {
             PipelineKind::Volume(_, s) => s.constants().to_vec(),
             PipelineKind::BrickedVolume(_, s) => s.constants().into_iter().chain([("BRICKED", 1.0)]).collect(),
             PipelineKind::Filtered(f, s) => [("TEXEL_SCALE", f.texel_scale())].into_iter().chain(s.constants()).collect(),
+            PipelineKind::LitScene(s) => s.constants().to_vec(),
             PipelineKind::Scene | PipelineKind::Path => Vec::new(),
         };
         let layout = device

@@ -35,6 +35,7 @@
 mod bricks;
 mod context;
 pub mod gpu_data;
+pub mod lightrays;
 pub mod path;
 mod prepare;
 mod renderer;

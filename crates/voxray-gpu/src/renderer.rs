@@ -14,6 +14,7 @@ mod volumes;
 use crate::bricks::{Bricking, BRICK_TABLES_BYTES};
 use crate::context::{gpu_error, GpuContext, Pipeline, PipelineKind, Specialization};
 use crate::gpu_data::{self, Frame, Layer};
+use crate::lightrays::{lit_frame, view_passes, LitBuffers, ViewPasses};
 use crate::prepare::prepare;
 use crate::sampling::Sampling;
 use crate::upload::{GpuVolume, VolumeKey};
@@ -178,6 +179,8 @@ pub struct GpuRenderer {
     brick_tables: wgpu::Buffer,
     no_pages: wgpu::Buffer,
     bound_pages: Option<wgpu::Buffer>,
+    /// The frame's lighting rays (`lit`, `lit_directions`; `lightrays.rs`).
+    lit: LitBuffers,
     slots: [Option<OutputSlot>; 2],
     next_slot: usize,
     frame: u64,
@@ -224,6 +227,7 @@ impl GpuRenderer {
         };
         let brick_tables = brick_buffer("voxray brick tables", BRICK_TABLES_BYTES);
         let no_pages = brick_buffer("voxray no brick pages", 16);
+        let lit = LitBuffers::new(device);
         let dummy = |format: wgpu::TextureFormat| {
             device
                 .create_texture(&wgpu::TextureDescriptor {
@@ -259,6 +263,7 @@ impl GpuRenderer {
             brick_tables,
             no_pages,
             bound_pages: None,
+            lit,
             slots: [None, None],
             next_slot: 0,
             frame: 0,
@@ -482,6 +487,7 @@ impl GpuRenderer {
         self.started = Instant::now();
         self.ctx.check_health()?;
         let mut prepared = prepare(volume, property, settings)?;
+        crate::lightrays::lit_refuses(property, settings)?;
         self.frame += 1;
         let key = self.volume_as(volume, self.filtered_format(volume))?;
         self.luts(std::slice::from_ref(&prepared.lut_key), |_| None)?;
@@ -505,21 +511,41 @@ impl GpuRenderer {
         let skip = SkipInput { volume, key, cache, mode: skip_mode(property, settings) };
         self.skip_flags(std::slice::from_mut(&mut prepared.layer), &[skip]);
         let l = &prepared.layer;
-        let mode =
-            Specialization { blend: l.blend, interpolation: l.interpolation, shade: l.shade, classify_first: l.classify_first };
+        let lit = settings.lighting.uses_lighting_rays();
+        if lit && is_bricked {
+            return Err(crate::lightrays::bricked_refusal());
+        }
+        let mode = Specialization {
+            blend: l.blend,
+            interpolation: l.interpolation,
+            shade: l.shade,
+            classify_first: l.classify_first,
+            lit,
+        };
+        let maps = [(0, prepared.world_from_index, prepared.index_from_world)];
+        let (lit_record, directions) = lit_frame(settings, &maps, &[0], prepared.diagonal, prepared.step)?;
+        self.stats.frame_bytes += self.lit.write(&self.ctx.queue, &lit_record, &directions);
         let pipeline = self.ctx.pipeline(match (filtered, is_bricked) {
             (Some(f), _) => PipelineKind::Filtered(f, mode),
             (None, true) => PipelineKind::BrickedVolume(kind, mode),
             (None, false) => PipelineKind::Volume(kind, mode),
         })?;
+        // A composite ray's lighting rays on a software adapter: passes of view samples within
+        // llvmpipe's loop limiter (`lightrays::view_passes`). Other blends shade one sample a ray.
+        let passes = if l.blend == gpu_data::BLEND_COMPOSITE {
+            let max_samples = (prepared.diagonal / prepared.step).ceil() as u64 + 2;
+            view_passes(&lit_record, l.clip_count, max_samples, self.ctx.adapter().is_software)
+        } else {
+            ViewPasses::ONE
+        };
         self.dispatch(
             &pipeline,
             &[(0, view)],
             &prepared.frame,
             &[prepared.layer],
             &prepared.aux,
-            settings.width,
-            settings.height,
+            (settings.width, settings.height),
+            passes,
             cancel,
         )
     }
@@ -533,8 +559,8 @@ impl GpuRenderer {
         frame: &Frame,
         layers: &[Layer],
         aux: &[[f32; 4]],
-        width: usize,
-        height: usize,
+        (width, height): (usize, usize),
+        passes: ViewPasses,
         cancel: Option<&Cancel>,
     ) -> Result<usize> {
         self.times.prepare_ms = ms_since(self.started);
@@ -564,6 +590,8 @@ impl GpuRenderer {
             wgpu::BindGroupEntry { binding: 6, resource: out.output.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 7, resource: self.smooth.buffer.as_entire_binding() },
             wgpu::BindGroupEntry { binding: 8, resource: self.skip.buffer.buffer.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 30, resource: self.lit.frame.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 31, resource: self.lit.directions.as_entire_binding() },
         ]);
         if let Some(sampler) = &pipeline.sampler {
             entries.push(wgpu::BindGroupEntry { binding: 9, resource: wgpu::BindingResource::Sampler(sampler) });
@@ -579,41 +607,50 @@ impl GpuRenderer {
             layout: &pipeline.layout,
             entries: &entries,
         });
-        // Without a cancel flag the frame is one dispatch. With one, it is bands of rows, one
-        // submission each, at most two in flight: the flag is checked between bands, so a
-        // cancelled frame stops within about two bands' time.
+        // Without a cancel flag the frame is one dispatch per view pass (one pass but for lit
+        // frames on a software adapter, `lightrays::view_passes`). With one, each pass is bands
+        // of rows, one submission each, at most two in flight: the flag is checked between
+        // bands, so a cancelled frame stops within about two bands' time.
         let rows_per_band = match cancel {
             None => height.max(1),
             Some(_) => band_rows(height),
         };
         let mut frame = *frame;
         let mut previous: Option<wgpu::SubmissionIndex> = None;
-        for y0 in (0..height).step_by(rows_per_band) {
-            if cancel.is_some_and(Cancel::is_cancelled) {
-                if let Some(p) = previous {
+        for pass in 0..passes.count {
+            if passes.count > 1 {
+                // Queue writes land before the next submission, after the ones before it.
+                self.lit.write_pass(&ctx.queue, pass.saturating_mul(passes.samples), passes.samples);
+            }
+            let last_pass = pass + 1 == passes.count;
+            for y0 in (0..height).step_by(rows_per_band) {
+                if cancel.is_some_and(Cancel::is_cancelled) {
+                    if let Some(p) = previous {
+                        wait_for(&ctx, p)?;
+                    }
+                    return Err(Error::Cancelled);
+                }
+                let rows = rows_per_band.min(height - y0);
+                frame.row0 = y0 as u32;
+                ctx.queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame));
+                let mut encoder =
+                    ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("voxray frame") });
+                {
+                    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                        label: Some("voxray ray caster"),
+                        timestamp_writes: None,
+                    });
+                    pass.set_pipeline(&pipeline.pipeline);
+                    pass.set_bind_group(0, &bind_group, &[]);
+                    pass.dispatch_workgroups((width as u32).div_ceil(8), (rows as u32).div_ceil(8), 1);
+                }
+                if last_pass && y0 + rows >= height {
+                    encoder.copy_buffer_to_buffer(&out.output, 0, &out.staging, 0, out.output.size());
+                }
+                let submitted = ctx.queue.submit([encoder.finish()]);
+                if let Some(p) = previous.replace(submitted) {
                     wait_for(&ctx, p)?;
                 }
-                return Err(Error::Cancelled);
-            }
-            let rows = rows_per_band.min(height - y0);
-            frame.row0 = y0 as u32;
-            ctx.queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame));
-            let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("voxray frame") });
-            {
-                let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                    label: Some("voxray ray caster"),
-                    timestamp_writes: None,
-                });
-                pass.set_pipeline(&pipeline.pipeline);
-                pass.set_bind_group(0, &bind_group, &[]);
-                pass.dispatch_workgroups((width as u32).div_ceil(8), (rows as u32).div_ceil(8), 1);
-            }
-            if y0 + rows >= height {
-                encoder.copy_buffer_to_buffer(&out.output, 0, &out.staging, 0, out.output.size());
-            }
-            let submitted = ctx.queue.submit([encoder.finish()]);
-            if let Some(p) = previous.replace(submitted) {
-                wait_for(&ctx, p)?;
             }
         }
         // The last band's submission, which also copies the image out.

@@ -54,7 +54,7 @@ macro_rules! wgsl_files {
 /// the files in `src/shaders/`), in the order the modules join them: `frame.wgsl`, the preludes
 /// (a module takes one; every module but the fast one adds `sampling_exact.wgsl`), the ray caster ([`caster_files`]), `scene.wgsl` (scenes only), and the
 /// path tracer's prelude and files ([`path_files`]).
-pub const WGSL_FILES: [(&str, &str); 29] = wgsl_files![
+pub const WGSL_FILES: [(&str, &str); 32] = wgsl_files![
     "frame.wgsl",
     "voxel_bricks.wgsl",
     "voxel_float.wgsl",
@@ -72,6 +72,9 @@ pub const WGSL_FILES: [(&str, &str); 29] = wgsl_files![
     "render_ray.wgsl",
     "render_samples.wgsl",
     "render_shade.wgsl",
+    "render_headlight.wgsl",
+    "lightrays.wgsl",
+    "render_lit.wgsl",
     "render_classify.wgsl",
     "render_composite.wgsl",
     "render_extreme.wgsl",
@@ -110,12 +113,23 @@ pub const PATH_ENTRY_POINT: &str = "main_path";
 /// The scene integrator, after the ray caster.
 pub const SCENE_FILE: &str = "scene.wgsl";
 /// Where the ray caster's files sit in [`WGSL_FILES`]: after the preludes, before `scene.wgsl`.
-const CASTER: std::ops::Range<usize> = 8..22;
+const CASTER: std::ops::Range<usize> = 8..25;
+
+/// The files only the lit modules hold (`lighting="shadows"`, `"ao"`: the lighting rays and
+/// their shading hook), and the headlight's hook, which they replace. Frames without lighting
+/// rays take a module without the rays' code, so that it compiles as fast as before them.
+pub const LIT_FILES: [&str; 2] = ["lightrays.wgsl", "render_lit.wgsl"];
+pub const HEADLIGHT_FILE: &str = "render_headlight.wgsl";
 
 /// The ray caster after the prelude, in dependency order, up to the single-volume entry point
-/// (`render_layer.wgsl`).
+/// (`render_layer.wgsl`): the headlight's files.
 pub fn caster_files() -> impl Iterator<Item = &'static str> {
-    WGSL_FILES[CASTER].iter().map(|(name, _)| *name)
+    WGSL_FILES[CASTER].iter().map(|(name, _)| *name).filter(|n| !LIT_FILES.contains(n))
+}
+
+/// [`caster_files`] of the lit modules: the lighting rays' files instead of the headlight's hook.
+pub fn lit_caster_files() -> impl Iterator<Item = &'static str> {
+    WGSL_FILES[CASTER].iter().map(|(name, _)| *name).filter(|n| *n != HEADLIGHT_FILE)
 }
 
 /// The entry point of the single-volume ray caster.
@@ -134,23 +148,39 @@ pub fn source(name: &str) -> &'static str {
     }
 }
 
+/// [`caster_files`] or, with `lit`, [`lit_caster_files`].
+fn caster_files_of(lit: bool) -> Vec<&'static str> {
+    if lit {
+        lit_caster_files().collect()
+    } else {
+        caster_files().collect()
+    }
+}
+
 /// The files of the module for single volumes of sample type `kind`, in the order they are joined.
 pub fn volume_files(kind: TexelKind) -> Vec<&'static str> {
+    volume_files_of(kind, false)
+}
+
+/// [`volume_files`], or with `lit` the lit module's (the lighting rays in place of the
+/// headlight's hook).
+pub fn volume_files_of(kind: TexelKind, lit: bool) -> Vec<&'static str> {
     let mut files = vec![FRAME_FILE, BRICKS_FILE, kind.prelude().0, EXACT_SAMPLING];
-    files.extend(caster_files());
+    files.extend(caster_files_of(lit));
     files
 }
 
-/// The files of the fast sampling mode's module for single volumes, in the order they are joined.
-pub fn filtered_files() -> Vec<&'static str> {
+/// The files of the fast sampling mode's module for single volumes (with `lit`, the lit
+/// module's), in the order they are joined.
+pub fn filtered_files(lit: bool) -> Vec<&'static str> {
     let mut files = vec![FRAME_FILE, FILTERED_PRELUDE];
-    files.extend(caster_files());
+    files.extend(caster_files_of(lit));
     files
 }
 
 /// The fast sampling mode's module ([`filtered_files`] joined).
-pub fn compose_filtered() -> String {
-    join(&filtered_files())
+pub fn compose_filtered(lit: bool) -> String {
+    join(&filtered_files(lit))
 }
 
 /// The files of the scene module, in the order they are joined.
@@ -159,6 +189,24 @@ pub fn scene_files() -> Vec<&'static str> {
     files.extend(caster_files());
     files.push(SCENE_FILE);
     files
+}
+
+/// [`scene_files`] of the lit module.
+pub fn lit_scene_files() -> Vec<&'static str> {
+    let mut files = vec![FRAME_FILE, SCENE_PRELUDE, EXACT_SAMPLING];
+    files.extend(lit_caster_files());
+    files.push(SCENE_FILE);
+    files
+}
+
+/// The module for single volumes of sample type `kind`, lit or not ([`volume_files_of`] joined).
+pub fn compose_volume(kind: TexelKind, lit: bool) -> String {
+    join(&volume_files_of(kind, lit))
+}
+
+/// The lit module for scenes ([`lit_scene_files`] joined).
+pub fn compose_lit_scene() -> String {
+    join(&lit_scene_files())
 }
 
 /// The files of the path tracer's module (`lighting="path"`), in the order they are joined: the
@@ -207,8 +255,15 @@ pub fn compose_scene() -> String {
 pub fn modules() -> Vec<(String, Vec<&'static str>, String, &'static str)> {
     let mut out: Vec<_> =
         TexelKind::ALL.iter().map(|&k| (format!("{k:?} volume"), volume_files(k), compose(k), ENTRY_POINT)).collect();
-    out.push(("filtered volume".into(), filtered_files(), compose_filtered(), ENTRY_POINT));
+    out.push(("filtered volume".into(), filtered_files(false), compose_filtered(false), ENTRY_POINT));
+    out.extend(
+        TexelKind::ALL
+            .iter()
+            .map(|&k| (format!("{k:?} volume, lit"), volume_files_of(k, true), compose_volume(k, true), ENTRY_POINT)),
+    );
+    out.push(("filtered volume, lit".into(), filtered_files(true), compose_filtered(true), ENTRY_POINT));
     out.push(("scene".into(), scene_files(), compose_scene(), SCENE_ENTRY_POINT));
+    out.push(("scene, lit".into(), lit_scene_files(), compose_lit_scene(), SCENE_ENTRY_POINT));
     out.push(("path".into(), path_files(), compose_path(), PATH_ENTRY_POINT));
     out
 }

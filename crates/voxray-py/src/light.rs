@@ -109,8 +109,11 @@ pub(crate) fn lights(py: Python<'_>, lights: Vec<LightTuple<'_>>) -> PyResult<Ve
         .collect()
 }
 
-/// The GPU engines draw the headlight only so far: other lighting is refused (the backend policy
-/// then draws the frame on the CPU).
+/// What the bindings let the GPU ray caster draw: the headlight. The GPU crate has the lighting
+/// rays (`"shadows"`, `"ao"`) and its parity tests pass, but on real data (the CT at 64²) lavapipe's
+/// shadowed frames lose view-ray opacity, which the lighting never changes on the CPU: until
+/// that is understood they are drawn by the CPU (`auto`) or refused (a GPU engine named). `"path"`
+/// has its own engine (`path.rs`).
 pub(crate) fn gpu_draws(lighting: &Lighting) -> voxray_core::Result<()> {
     match lighting {
         Lighting::Headlight => Ok(()),

@@ -26,12 +26,28 @@ fn composite_step(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>, acc: pt
     return (*acc).w < frame.early_termination_alpha;
 }
 
-// Mirrors `RayCaster::composite` / `composite_with`.
-fn composite(span: Span, to_eye: vec3<f32>) -> vec4<f32> {
-    var acc = vec4<f32>(0.0);
+// Mirrors `RayCaster::composite` / `composite_with`, over the samples of this pass (`view_pass`)
+// behind `prior`, what the passes before composited (transparent for the first). The samples
+// and their order are the one-pass march's, so the passes together give its image; a ray that
+// an earlier pass ended (opaque, then `finish_opaque`) stays as it is.
+fn composite(span: Span, to_eye: vec3<f32>, prior: vec4<f32>) -> vec4<f32> {
+    var acc = prior;
+    if (acc.w >= frame.early_termination_alpha) {
+        return acc;
+    }
     let g = sample_grid(span);
-    let last = last_sample(g);
-    for (var k = g.k0; k <= last; k++) {
+    let range = view_pass();
+    var last = last_sample(g);
+    // Past the ray's last sample, the pass marches nothing.
+    let remaining = u32(last - g.k0) + 1u;
+    if (range.x >= remaining) {
+        return finish_opaque(acc);
+    }
+    let first = g.k0 + i32(range.x);
+    if (range.y < remaining - range.x) {
+        last = first + i32(range.y) - 1;
+    }
+    for (var k = first; k <= last; k++) {
         let s = grid_sample(g, k);
         if (skip_transparent(s.p)) {
             // This block draws nothing: on after its last sample.
@@ -42,5 +58,6 @@ fn composite(span: Span, to_eye: vec3<f32>) -> vec4<f32> {
             break;
         }
     }
+    // Idempotent: a pass after the ray's end leaves it as it is.
     return finish_opaque(acc);
 }
