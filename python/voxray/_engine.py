@@ -189,10 +189,6 @@ def render_layers(
                            size=(width, height), background=background, clip_planes=clip_planes,
                            world_crop=world_crop, overlap=overlap, threads=threads, backend=backend, cancel=cancel)
     light_mode, light_options, core_lights = _core_lighting(lighting, lights)
-    if light_mode != "headlight" and backend == "auto":
-        # The bindings let the GPU engines draw the headlight only so far (docs/gpu.md,
-        # "Lighting"): straight to the CPU, without the policy's refusal warning.
-        backend = "cpu"
     core_layers = [layer._core_layer(layers, n) for n, layer in enumerate(layers)]
     # A preview frame: `preview` times fewer pixels per axis and `preview` times longer steps
     # (opacity is corrected for the step, so the look is kept), upsampled afterwards. The core

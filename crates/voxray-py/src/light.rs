@@ -109,17 +109,17 @@ pub(crate) fn lights(py: Python<'_>, lights: Vec<LightTuple<'_>>) -> PyResult<Ve
         .collect()
 }
 
-/// What the bindings let the GPU ray caster draw: the headlight. The GPU crate has the lighting
-/// rays (`"shadows"`, `"ao"`) and its parity tests pass, but on real data (the CT at 64²) lavapipe's
-/// shadowed frames lose view-ray opacity, which the lighting never changes on the CPU: until
-/// that is understood they are drawn by the CPU (`auto`) or refused (a GPU engine named). `"path"`
-/// has its own engine (`path.rs`).
+/// What the bindings hand the GPU ray caster: the headlight, and `"shadows"` and `"ao"` (its
+/// lighting rays, crates/voxray-gpu/src/lightrays.rs). The GPU renderer itself refuses what it
+/// cannot draw with them (more than 8 lights, shadows in the smooth label mode, a brick pool, a
+/// scene past a software adapter's loop limit), and the backend policy then draws the frame on
+/// the CPU. `"path"` has its own engine (`path.rs`).
 pub(crate) fn gpu_draws(lighting: &Lighting) -> voxray_core::Result<()> {
     match lighting {
-        Lighting::Headlight => Ok(()),
+        Lighting::Headlight | Lighting::Shadows(_) | Lighting::Ao(_) => Ok(()),
         other => Err(Error::setting(
             "lighting",
-            format!("{:?} is drawn by the CPU engine only (the GPU engines have the headlight)", other.name()),
+            format!("{:?} is drawn by the path tracer's engine, not the GPU ray caster", other.name()),
         )),
     }
 }
