@@ -44,12 +44,14 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "tests"))  # vtk_reference.py lives there
 
 
-def scenes():
-    frog = voxray.read(os.path.join(ROOT, "examples/data/frogtissue.mhd"))
-    labels = voxray.LabelTable.from_colorfile(os.path.join(ROOT, "examples/data/colorfile.txt"), opacity=0.5)
-    yield "frog", frog, dict(labels=labels, interpolation="smooth")
-    ct = voxray.read(os.path.join(ROOT, "examples/data/CT_AVM.nii.gz"))
-    yield "ct", ct, voxray.preset("ct-bone").render_kwargs()
+def scenes(names=("frog", "ct")):
+    if "frog" in names:
+        frog = voxray.read(os.path.join(ROOT, "examples/data/frogtissue.mhd"))
+        labels = voxray.LabelTable.from_colorfile(os.path.join(ROOT, "examples/data/colorfile.txt"), opacity=0.5)
+        yield "frog", frog, dict(labels=labels, interpolation="smooth")
+    if "ct" in names:
+        ct = voxray.read(os.path.join(ROOT, "examples/data/CT_AVM.nii.gz"))
+        yield "ct", ct, voxray.preset("ct-bone").render_kwargs()
 
 
 def key_light(cam: voxray.Camera) -> voxray.Light:
@@ -110,12 +112,13 @@ def main() -> None:
     parser.add_argument("--images", default=None, help="folder for the side-by-side voxray/VTK PNGs")
     parser.add_argument("--no-vtk", action="store_true", help="skip VTK's volumetric-shadow row")
     parser.add_argument("--gpu", default=None, help="also time this GPU backend (gpu-software, gpu)")
+    parser.add_argument("--scenes", nargs="+", default=["frog", "ct"], choices=["frog", "ct"], help="which data sets")
     args = parser.parse_args()
     size = (args.size, args.size)
     print(f"{args.size}x{args.size}, CPU, one render after a warm-up; cost relative to the headlight")
     gpu_head = f" {'gpu s':>8} {'x headlight':>11} {'max diff/255':>12}" if args.gpu else ""
     print(f"{'scene':6} {'lighting':10} {'s':>8} {'x headlight':>11}{gpu_head}")
-    for name, vol, tf in scenes():
+    for name, vol, tf in scenes(args.scenes):
         cam = voxray.Camera.looking_at(vol.bounds, azimuth=30, elevation=20)
         kw = dict(camera=cam, size=size, backend="cpu", **{"shade": True, **tf})
         modes = [("headlight", "headlight", None), ("shadows", Shadows(), [key_light(cam)]),
