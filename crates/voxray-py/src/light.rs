@@ -109,14 +109,17 @@ pub(crate) fn lights(py: Python<'_>, lights: Vec<LightTuple<'_>>) -> PyResult<Ve
         .collect()
 }
 
-/// The GPU engines draw the headlight only so far: other lighting is refused (the backend policy
-/// then draws the frame on the CPU).
+/// What the bindings hand the GPU ray caster: the headlight, and `"shadows"` and `"ao"` (its
+/// lighting rays, crates/voxray-gpu/src/lightrays.rs). The GPU renderer itself refuses what it
+/// cannot draw with them (more than 8 lights, shadows in the smooth label mode, a brick pool, a
+/// scene past a software adapter's loop limit), and the backend policy then draws the frame on
+/// the CPU. `"path"` has its own engine (`path.rs`).
 pub(crate) fn gpu_draws(lighting: &Lighting) -> voxray_core::Result<()> {
     match lighting {
-        Lighting::Headlight => Ok(()),
+        Lighting::Headlight | Lighting::Shadows(_) | Lighting::Ao(_) => Ok(()),
         other => Err(Error::setting(
             "lighting",
-            format!("{:?} is drawn by the CPU engine only (the GPU engines have the headlight)", other.name()),
+            format!("{:?} is drawn by the path tracer's engine, not the GPU ray caster", other.name()),
         )),
     }
 }

@@ -7,11 +7,13 @@ use super::skip::{skip_mode, SkipInput};
 use super::{GpuRenderer, MaskKey};
 use crate::context::{gpu_error, scene_texture_binding, PipelineKind};
 use crate::gpu_data::{self, Layer, MAX_LAYERS, NO_MASK, SLOTS_PER_KIND};
+use crate::lightrays::lit_frame;
 use crate::prepare::prepare;
 use crate::shaders::TexelKind;
 use crate::upload::{self, VolumeKey};
 use crate::Image;
 use std::collections::HashMap;
+use voxray_core::lightrays::scene_diagonal;
 use voxray_core::plan::{in_layer, ScenePlan, TableSpec};
 use voxray_core::render::Cancel;
 use voxray_core::scene::{Layer as SceneLayer, Overlap, SceneOptions};
@@ -103,6 +105,7 @@ impl GpuRenderer {
         let mut prepared = Vec::with_capacity(layers.len());
         for (n, layer) in layers.iter().enumerate() {
             prepared.push(prepare(&layer.volume, &layer.property, &plan.settings[n]).map_err(|e| in_layer(n, e))?);
+            crate::lightrays::lit_refuses(&layer.property, settings).map_err(|e| in_layer(n, e))?;
         }
         self.frame += 1;
 
@@ -219,10 +222,27 @@ impl GpuRenderer {
         }
         frame.scene_step = plan.step as f32;
         debug_assert!(records.iter().all(|r| r.mask_layer == NO_MASK || (r.mask_layer as usize) < layers.len()));
-        let pipeline = self.ctx.pipeline(PipelineKind::Scene)?;
+        // Every visible layer's extinction, the reach over the scene's diagonal, the shared step
+        // (`lightrays::scene_context`).
+        let maps: Vec<_> = prepared.iter().enumerate().map(|(n, p)| (n, p.world_from_index, p.index_from_world)).collect();
+        let diagonal = scene_diagonal(layers, &plan);
+        let (lit, directions) = lit_frame(settings, &maps, visible, diagonal, plan.step)?;
+        if self.ctx.adapter().is_software {
+            let clip_planes = records.iter().map(|r| r.clip_count).max().unwrap_or(0);
+            let max_samples = (diagonal / plan.step).ceil() as u64 + 2;
+            crate::lightrays::software_scene_check(&lit, clip_planes, visible.len(), max_samples)?;
+        }
+        self.stats.frame_bytes += self.lit.write(&self.ctx.queue, &lit, &directions);
+        let kind = if settings.lighting.uses_lighting_rays() {
+            PipelineKind::LitScene(crate::context::Specialization::common(&records))
+        } else {
+            PipelineKind::Scene
+        };
+        let pipeline = self.ctx.pipeline(kind)?;
         // The scene pipeline binds no page table.
         self.bound_pages = None;
-        self.dispatch(&pipeline, &slots.textures, &frame, &records, &aux, settings.width, settings.height, cancel)
+        let size = (settings.width, settings.height);
+        self.dispatch(&pipeline, &slots.textures, &frame, &records, &aux, size, crate::lightrays::ViewPasses::ONE, cancel)
     }
 
     /// The hidden bits of a mask on the GPU (an R8Uint texture), built and uploaded once per

@@ -29,11 +29,25 @@ fn label_gradient_opacity(id: f32) -> GoFunction {
     return property_go();
 }
 
+// A sample classified but not yet shaded: its colour, opacity (0: transparent) and the vector
+// `RayCaster::shade` takes as its normal. `classify` shades it, so that a module holds one
+// inlined copy of the shading (with the lighting rays, the largest part of a lit module).
+struct Classified {
+    rgb: vec3<f32>,
+    alpha: f32,
+    gradient: vec3<f32>,
+}
+
+// A transparent sample (`None`).
+fn transparent() -> Classified {
+    return Classified(vec3<f32>(0.0), 0.0, vec3<f32>(0.0));
+}
+
 // Mirrors `RayCaster::classify_smooth_labels`: each label's indicator reconstructed with the
 // cubic B-spline; visible matter where the visible labels' summed indicator passes 1/2 (soft
-// edge of ±1/4); the dominant visible label's colour and opacity; shaded with that label's
-// indicator gradient. (colour, opacity), opacity 0 when transparent.
-fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> {
+// edge of ±1/4); the dominant visible label's colour and opacity; shaded (by `classify`) with
+// that label's indicator gradient.
+fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool) -> Classified {
     let shade_on = layer_shade();
     let cell = sampler_cell(p);
     let v0 = cell.values[0];
@@ -46,7 +60,7 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
     if (uniform_cell && block_is_uniform(p)) {
         let e = lut_lookup(v0);
         if (e.alpha <= 0.0) {
-            return vec4<f32>(0.0);
+            return transparent();
         }
         var a = e.alpha_step;
         if (!full) {
@@ -56,11 +70,7 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
         if (go.count > 0u) {
             a *= gradient_opacity_eval(go, 0.0);
         }
-        var color = e.rgb;
-        if (shade_on) {
-            color = shade(e.rgb, vec3<f32>(0.0), to_eye);
-        }
-        return vec4<f32>(color, max(a, 0.0));
+        return Classified(e.rgb, max(a, 0.0), vec3<f32>(0.0));
     }
     let support = bspline_support(p);
     var visible_weight = 0.0;
@@ -79,11 +89,11 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
         }
     }
     if (!has_best) {
-        return vec4<f32>(0.0);
+        return transparent();
     }
     let coverage = clamp((visible_weight - 0.5) * 2.0 + 0.5, 0.0, 1.0);
     if (coverage <= 0.0) {
-        return vec4<f32>(0.0);
+        return transparent();
     }
     var alpha = e.alpha_step;
     if (!full) {
@@ -100,13 +110,9 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
         alpha *= gradient_opacity_factor(go, gradient, layers[li].mean_spacing);
     }
     if (alpha <= 0.0) {
-        return vec4<f32>(0.0);
+        return transparent();
     }
-    var color = e.rgb;
-    if (shade_on) {
-        color = shade(e.rgb, gradient, to_eye);
-    }
-    return vec4<f32>(color, alpha);
+    return Classified(e.rgb, alpha, gradient);
 }
 
 // The segment opacities below branch on `full` rather than `select` between the two: `select`
@@ -116,9 +122,25 @@ fn classify_smooth_labels(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>)
 // Mirrors `RayCaster::classify`: the shaded colour and segment opacity of the sample at `p`
 // standing for a segment `seg` long; opacity 0 when it is transparent (`None`).
 fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> {
+    var c: Classified;
     if (layer_interpolation() == INTERPOLATION_SMOOTH_LABELS) {
-        return classify_smooth_labels(p, seg, full, to_eye);
+        c = classify_smooth_labels(p, seg, full);
+    } else {
+        c = classify_scalar(p, seg, full);
     }
+    if (c.alpha <= 0.0) {
+        return vec4<f32>(0.0);
+    }
+    var color = c.rgb;
+    if (layer_shade()) {
+        color = shade(c.rgb, c.gradient, to_eye, p);
+    }
+    return vec4<f32>(color, c.alpha);
+}
+
+// `RayCaster::classify` of the scalar classifiers (continuous and label tables, nearest and
+// linear, both orders), unshaded.
+fn classify_scalar(p: vec3<f32>, seg: f32, full: bool) -> Classified {
     let shade_on = layer_shade();
     let has_go = layer_has_gradient_opacity();
     let linear = layer_interpolation() == INTERPOLATION_LINEAR;
@@ -137,7 +159,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
         let v = sampler_trilinear(p);
         let e = lut_lookup_step(v);
         if (e.w <= 0.0) {
-            return vec4<f32>(0.0);
+            return transparent();
         }
         alpha = e.w;
         if (!full) {
@@ -155,7 +177,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
             // All 8 corners classify alike: one lookup, and the opacity gradient is zero.
             let e = lut_lookup(v0);
             if (e.alpha <= 0.0) {
-                return vec4<f32>(0.0);
+                return transparent();
             }
             alpha = e.alpha_step;
             if (!full) {
@@ -176,7 +198,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
                 c_sum += wa * e.rgb;
             }
             if (a_sum <= 0.0) {
-                return vec4<f32>(0.0);
+                return transparent();
             }
             let inv = 1.0 / a_sum;
             alpha = correct_opacity(min(a_sum, 1.0), seg * layers[li].inv_unit);
@@ -190,7 +212,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
             let v = trilinear_blend(cell.values, cell.frac);
             let e = lut_lookup_step(v);
             if (e.w <= 0.0) {
-                return vec4<f32>(0.0);
+                return transparent();
             }
             alpha = e.w;
             if (!full) {
@@ -201,7 +223,7 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
     } else {
         let e = lut_lookup(sampler_nearest(p));
         if (e.alpha <= 0.0) {
-            return vec4<f32>(0.0);
+            return transparent();
         }
         alpha = e.alpha_step;
         if (!full) {
@@ -225,15 +247,11 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
         alpha *= gradient_opacity_factor(property_go(), scalar_grad, layers[li].gradient_magnitude_scale);
     }
     if (alpha <= 0.0) {
-        return vec4<f32>(0.0);
+        return transparent();
     }
-    var color = rgb;
-    if (shade_on) {
-        var g = scalar_grad;
-        if (has_opacity_gradient) {
-            g = world_gradient(opacity_gradient);
-        }
-        color = shade(rgb, g, to_eye);
+    var g = scalar_grad;
+    if (has_opacity_gradient) {
+        g = world_gradient(opacity_gradient);
     }
-    return vec4<f32>(color, alpha);
+    return Classified(rgb, alpha, g);
 }

@@ -2,7 +2,8 @@
 // voxray-core's `render::layer` / `RayCaster::render_pixel`.
 
 // Mirrors `RayCaster::render_pixel` for the current layer.
-fn render_layer(ndc: vec2<f32>, dir: vec3<f32>) -> vec4<f32> {
+// `prior`: what the passes before composited (`view_pass`; composite frames only).
+fn render_layer(ndc: vec2<f32>, dir: vec3<f32>, prior: vec4<f32>) -> vec4<f32> {
     let span = clip_ray(ndc, dir);
     if (span.tb < span.ta) {
         return vec4<f32>(0.0);
@@ -10,7 +11,7 @@ fn render_layer(ndc: vec2<f32>, dir: vec3<f32>) -> vec4<f32> {
     let to_eye = -dir;
     switch (layer_blend()) {
         case BLEND_COMPOSITE: {
-            return composite(span, to_eye);
+            return composite(span, to_eye, prior);
         }
         case BLEND_MAXIMUM: {
             return extreme(span, true, no_mask()).rgba;
@@ -46,10 +47,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     );
     let dir = ray_direction(ndc);
     // One volume per image for now; a scene composites its layers here.
+    let index = px.y * frame.width + px.x;
     var color = vec4<f32>(0.0);
     if (frame.layer_count > 0u) {
         li = 0u;
-        color = render_layer(ndc, dir);
+        // A later pass resumes the ray from what the passes before left in the pixel.
+        var prior = vec4<f32>(0.0);
+        if (view_pass().x > 0u) {
+            prior = out_rgba[index];
+        }
+        color = render_layer(ndc, dir, prior);
     }
-    out_rgba[px.y * frame.width + px.x] = color;
+    out_rgba[index] = color;
 }

@@ -7,6 +7,7 @@ use naga::proc::Layouter;
 use naga::{AddressSpace, Literal, Module, TypeInner};
 use std::mem::{offset_of, size_of};
 use voxray_gpu::gpu_data::{self, BrickTable, Frame, Layer};
+use voxray_gpu::lightrays::{self as lit, LitFrame, LitLayer, LitLight};
 use voxray_gpu::path::{self as gpu_path, PathFrame, PathLayer, PathLight};
 use voxray_gpu::shaders::modules;
 
@@ -108,6 +109,42 @@ fn rust_records() -> Vec<RustRecord> {
             }),
         },
         RustRecord {
+            name: "LitFrame",
+            size: size_of::<LitFrame>(),
+            fields: rust_fields!(LitFrame {
+                mode,
+                light_count,
+                field_count,
+                ambient,
+                shadow_step,
+                reach,
+                min_tau,
+                ao_step,
+                ao_count,
+                ao_steps,
+                ao_strength,
+                reach_samples,
+                eye_world,
+                _pad_0,
+                fields,
+                lights,
+                layers,
+                pass_first,
+                pass_samples,
+                _pad_1,
+            }),
+        },
+        RustRecord {
+            name: "LitLight",
+            size: size_of::<LitLight>(),
+            fields: rust_fields!(LitLight { vector_world, kind, color, intensity }),
+        },
+        RustRecord {
+            name: "LitLayer",
+            size: size_of::<LitLayer>(),
+            fields: rust_fields!(LitLayer { world_from_index, index_from_world }),
+        },
+        RustRecord {
             name: "PathFrame",
             size: size_of::<PathFrame>(),
             fields: rust_fields!(PathFrame {
@@ -169,11 +206,11 @@ enum In {
     Scene,
     /// The path tracer's.
     Path,
-    /// The single-volume ray caster's.
-    Volume,
     /// The modules that join the page table (`voxel_bricks.wgsl`): the exact single-volume ones
     /// (the fast mode samples one texture only).
     Bricks,
+    /// The lit ray casters' (`shaders::LIT_FILES`).
+    Lit,
 }
 
 /// The WGSL constants with the Rust constant each must equal, and the modules they must be in.
@@ -205,6 +242,12 @@ fn shared_constants() -> Vec<(&'static str, Literal, In)> {
         ("SCENE_ADDITIVE", u(gpu_data::SCENE_ADDITIVE), f),
         ("OVERLAP_MIX", u(gpu_data::OVERLAP_MIX), f),
         ("NO_MASK", u(gpu_data::NO_MASK), f),
+        ("MAX_LIGHTS", u(u32::try_from(lit::MAX_LIGHTS).expect("MAX_LIGHTS")), In::Lit),
+        ("LIT_NONE", u(lit::LIT_NONE), In::Lit),
+        ("LIT_SHADOWS", u(lit::LIT_SHADOWS), In::Lit),
+        ("LIT_AO", u(lit::LIT_AO), In::Lit),
+        ("LIT_LIGHT_DIRECTIONAL", u(lit::LIT_LIGHT_DIRECTIONAL), In::Lit),
+        ("LIT_LIGHT_POINT", u(lit::LIT_LIGHT_POINT), In::Lit),
     ];
     // The page table of bricked volumes, in the single-volume modules only.
     out.push(("NO_SLOT", u(gpu_data::NO_SLOT), In::Bricks));
@@ -237,19 +280,25 @@ fn parse(name: &str, source: &str) -> Module {
         .unwrap_or_else(|e| panic!("{name} does not parse:\n{}", e.emit_to_string_with_path(source, name)))
 }
 
-/// The structs bound as uniform or storage buffers (directly or as array elements).
+/// The structs bound as uniform or storage buffers (directly or as array elements), and the
+/// structs inside them (members, or array members, of struct type).
 fn bound_structs(module: &Module) -> Vec<naga::Handle<naga::Type>> {
     let mut out = Vec::new();
-    for (_, var) in module.global_variables.iter() {
-        if !matches!(var.space, AddressSpace::Uniform | AddressSpace::Storage { .. }) {
-            continue;
-        }
-        let mut ty = var.ty;
+    let mut pending: Vec<naga::Handle<naga::Type>> = module
+        .global_variables
+        .iter()
+        .filter(|(_, var)| matches!(var.space, AddressSpace::Uniform | AddressSpace::Storage { .. }))
+        .map(|(_, var)| var.ty)
+        .collect();
+    while let Some(mut ty) = pending.pop() {
         if let TypeInner::Array { base, .. } = module.types[ty].inner {
             ty = base;
         }
-        if matches!(module.types[ty].inner, TypeInner::Struct { .. }) && !out.contains(&ty) {
-            out.push(ty);
+        if let TypeInner::Struct { members, .. } = &module.types[ty].inner {
+            if !out.contains(&ty) {
+                out.push(ty);
+                pending.extend(members.iter().map(|m| m.ty));
+            }
         }
     }
     out
@@ -335,6 +384,7 @@ fn every_shared_constant_equals_the_hosts() {
     for (name, files, source, entry) in modules() {
         let module = parse(&name, &source);
         let bricks = files.contains(&voxray_gpu::shaders::BRICKS_FILE);
+        let lit = files.contains(&voxray_gpu::shaders::LIT_FILES[0]);
         let scene = entry == voxray_gpu::shaders::SCENE_ENTRY_POINT;
         let path = entry == voxray_gpu::shaders::PATH_ENTRY_POINT;
         let mut seen = Vec::new();
@@ -355,13 +405,14 @@ fn every_shared_constant_equals_the_hosts() {
             seen.push(constant);
         }
         for (constant, _, wanted) in &shared {
-            let volume = !scene && !path;
-            if (*wanted == In::All && !path)
-                || (*wanted == In::Scene && scene)
-                || (*wanted == In::Path && path)
-                || (*wanted == In::Volume && volume)
-                || (*wanted == In::Bricks && bricks)
-            {
+            let here = match wanted {
+                In::All => !path,
+                In::Scene => scene,
+                In::Path => path,
+                In::Bricks => bricks,
+                In::Lit => lit,
+            };
+            if here {
                 assert!(seen.iter().any(|s| s == constant), "{name}: no WGSL constant {constant}");
             }
         }

@@ -9,6 +9,8 @@ mod fast;
 mod frames;
 mod frog;
 mod layout;
+mod lighting;
+mod lit_passes;
 mod packed;
 mod parity;
 mod path;
