@@ -103,9 +103,9 @@ impl ViewPasses {
 /// The loop iterations, at most, of one view sample of `frame` (its lighting rays), counting
 /// the loops whose trip count is not a constant: the lights' (or directions') loop, each ray's
 /// march and, per march step, the layers' loops and the clipping planes' (`clip_planes`, the
-/// most any layer has). The sample's own classification adds a slack of 64 (the smooth label
-/// mode's support loop, gradient opacity's nodes).
-pub(crate) fn iterations_per_view_sample(frame: &LitFrame, clip_planes: u32) -> u64 {
+/// most any layer has), and `classify` for the sample's own classification
+/// ([`classify_iterations`]).
+pub(crate) fn iterations_per_view_sample(frame: &LitFrame, clip_planes: u32, classify: u64) -> u64 {
     let fields = u64::from(frame.field_count.max(1));
     let per_step = 1 + 2 * fields + fields * u64::from(clip_planes);
     let rays = match frame.mode {
@@ -113,17 +113,23 @@ pub(crate) fn iterations_per_view_sample(frame: &LitFrame, clip_planes: u32) -> 
         LIT_AO => u64::from(frame.ao_count) * (1 + u64::from(frame.ao_steps) * per_step),
         _ => 0,
     };
-    1 + 64 + rays
+    1 + classify + rays
 }
 
 /// The passes of a frame whose rays take at most `max_view_samples` view samples each: one on
 /// hardware, or without lighting rays; on a software adapter as many as keep each pass's loop
 /// iterations within [`SOFTWARE_LOOP_BUDGET`].
-pub(crate) fn view_passes(frame: &LitFrame, clip_planes: u32, max_view_samples: u64, software: bool) -> ViewPasses {
+pub(crate) fn view_passes(
+    frame: &LitFrame,
+    clip_planes: u32,
+    classify: u64,
+    max_view_samples: u64,
+    software: bool,
+) -> ViewPasses {
     if !software || frame.mode == LIT_NONE {
         return ViewPasses::ONE;
     }
-    let per_sample = iterations_per_view_sample(frame, clip_planes);
+    let per_sample = iterations_per_view_sample(frame, clip_planes, classify);
     let samples = (SOFTWARE_LOOP_BUDGET / per_sample).max(1);
     let count = max_view_samples.div_ceil(samples).max(1);
     if count <= 1 {
@@ -223,19 +229,18 @@ pub(crate) fn lit_frame(
     Ok((frame, directions))
 }
 
-/// What the GPU ray caster does not draw with lighting rays yet: `lighting="shadows"` on a
-/// layer in the smooth label mode. On lavapipe a few rays of such frames lose their opacity
-/// (12 of 4096 pixels of the frog at 64², the rest within the parity bound), which shadow rays
-/// never change on the CPU; until that is understood the frame is refused, so that `auto` draws
-/// it on the CPU. AO in the smooth label mode agrees with the CPU and is drawn.
-pub(crate) fn lit_refuses(property: &VolumeProperty, settings: &RenderSettings) -> Result<()> {
-    if matches!(settings.lighting, Lighting::Shadows(_)) && property.interpolation == Interpolation::SmoothLabels {
-        return Err(Error::setting(
-            "interpolation",
-            "lighting='shadows' with smooth label interpolation is drawn by the CPU engine only (backend=\"cpu\")",
-        ));
+/// The loop iterations a view sample's own classification may take under `property`, for
+/// [`iterations_per_view_sample`]: gradient opacity's nodes and the like within 64, and in the
+/// smooth label mode its support search (sample_labels.wgsl, `bspline_support`): for each of the
+/// 64 voxels, a loop over the labels found so far, taken here as up to 8 labels in a support.
+/// Session 18 saw a few of the frog's rays lose their opacity under shadows in this mode: the
+/// loop limiter, which this count keeps the passes under.
+pub(crate) fn classify_iterations(property: &VolumeProperty) -> u64 {
+    if property.interpolation == Interpolation::SmoothLabels {
+        64 * 8
+    } else {
+        64
     }
-    Ok(())
 }
 
 /// The frame's lighting records on the GPU (bindings 30 and 31 of the ray caster).
@@ -292,12 +297,19 @@ pub(crate) fn bricked_refusal() -> Error {
 /// limiter ([`SOFTWARE_LOOP_LIMIT`], by the upper bound of [`iterations_per_view_sample`]) is refused: the scene integrator keeps every layer's ray
 /// state in the invocation (scene.wgsl), so it is not split into passes as a single volume's
 /// composite is, and a ray cut short would silently lose opacity.
-pub(crate) fn software_scene_check(frame: &LitFrame, clip_planes: u32, layers: usize, max_view_samples: u64) -> Result<()> {
+pub(crate) fn software_scene_check(
+    frame: &LitFrame,
+    clip_planes: u32,
+    classify: u64,
+    layers: usize,
+    max_view_samples: u64,
+) -> Result<()> {
     if frame.mode == LIT_NONE {
         return Ok(());
     }
-    let needed =
-        max_view_samples.saturating_mul(iterations_per_view_sample(frame, clip_planes)).saturating_mul(layers.max(1) as u64);
+    let needed = max_view_samples
+        .saturating_mul(iterations_per_view_sample(frame, clip_planes, classify))
+        .saturating_mul(layers.max(1) as u64);
     if needed > SOFTWARE_LOOP_LIMIT {
         return Err(Error::setting(
             "lighting",

@@ -491,7 +491,6 @@ impl GpuRenderer {
         self.started = Instant::now();
         self.ctx.check_health()?;
         let mut prepared = prepare(volume, property, settings)?;
-        crate::lightrays::lit_refuses(property, settings)?;
         self.frame += 1;
         let filtered_format = self.filtered_format(volume);
         let key = self.volume_as(volume, filtered_format, self.packs_cells(volume, filtered_format))?;
@@ -541,7 +540,13 @@ impl GpuRenderer {
         // llvmpipe's loop limiter (`lightrays::view_passes`). Other blends shade one sample a ray.
         let passes = if l.blend == gpu_data::BLEND_COMPOSITE {
             let max_samples = (prepared.diagonal / prepared.step).ceil() as u64 + 2;
-            view_passes(&lit_record, l.clip_count, max_samples, self.ctx.adapter().is_software)
+            view_passes(
+                &lit_record,
+                l.clip_count,
+                crate::lightrays::classify_iterations(property),
+                max_samples,
+                self.ctx.adapter().is_software,
+            )
         } else {
             ViewPasses::ONE
         };

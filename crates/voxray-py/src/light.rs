@@ -111,8 +111,8 @@ pub(crate) fn lights(py: Python<'_>, lights: Vec<LightTuple<'_>>) -> PyResult<Ve
 
 /// What the bindings hand the GPU ray caster: the headlight, and `"shadows"` and `"ao"` (its
 /// lighting rays, crates/voxray-gpu/src/lightrays.rs). The GPU renderer itself refuses what it
-/// cannot draw with them (more than 8 lights, shadows in the smooth label mode, a brick pool, a
-/// scene past a software adapter's loop limit), and the backend policy then draws the frame on
+/// cannot draw with them (more than 8 lights, a brick pool, a scene past a software adapter's
+/// loop limit), and the backend policy then draws the frame on
 /// the CPU. `"path"` has its own engine (`path.rs`).
 pub(crate) fn gpu_draws(lighting: &Lighting) -> voxray_core::Result<()> {
     match lighting {

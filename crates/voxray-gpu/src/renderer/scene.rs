@@ -105,7 +105,6 @@ impl GpuRenderer {
         let mut prepared = Vec::with_capacity(layers.len());
         for (n, layer) in layers.iter().enumerate() {
             prepared.push(prepare(&layer.volume, &layer.property, &plan.settings[n]).map_err(|e| in_layer(n, e))?);
-            crate::lightrays::lit_refuses(&layer.property, settings).map_err(|e| in_layer(n, e))?;
         }
         self.frame += 1;
 
@@ -230,7 +229,8 @@ impl GpuRenderer {
         if self.ctx.adapter().is_software {
             let clip_planes = records.iter().map(|r| r.clip_count).max().unwrap_or(0);
             let max_samples = (diagonal / plan.step).ceil() as u64 + 2;
-            crate::lightrays::software_scene_check(&lit, clip_planes, visible.len(), max_samples)?;
+            let classify = layers.iter().map(|l| crate::lightrays::classify_iterations(&l.property)).max().unwrap_or(64);
+            crate::lightrays::software_scene_check(&lit, clip_planes, classify, visible.len(), max_samples)?;
         }
         self.stats.frame_bytes += self.lit.write(&self.ctx.queue, &lit, &directions);
         let kind = if settings.lighting.uses_lighting_rays() {

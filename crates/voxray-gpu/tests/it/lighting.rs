@@ -145,6 +145,12 @@ fn shadows_and_ao_match_the_cpu() {
     parity("frog crop, shadows", &mut r, &volume, &property, &s);
     s.lighting = Lighting::Ao(AoSettings::default());
     parity("frog crop, ao", &mut r, &volume, &property, &s);
+    // Smooth labels under shadows, drawn since the passes count the mode's support search
+    // (`lightrays::classify_iterations`): session 18's bad pixels in this mode were the loop cap.
+    property.interpolation = voxray_core::Interpolation::SmoothLabels;
+    s.lighting = shadows();
+    s.lights = vec![directional([0.3, -1.0, 0.4])];
+    parity("frog crop, smooth, shadows", &mut r, &volume, &property, &s);
 }
 
 /// Two layers on different grids shadow each other: the scene's lighting rays sum every visible
@@ -267,8 +273,7 @@ fn a_sphere_shadows_the_screen_by_its_chord() {
 }
 
 /// What the GPU ray caster still refuses, before anything is drawn: a shadow rig beyond the
-/// record's lights (the CPU takes any number), named with the limit, and shadows in the smooth
-/// label mode.
+/// record's lights (the CPU takes any number), named with the limit.
 #[test]
 fn more_lights_than_the_record_holds_are_refused() {
     let mut r = gpu_or_skip!();
@@ -281,12 +286,6 @@ fn more_lights_than_the_record_holds_are_refused() {
     assert!(e.to_string().contains("lights") && e.to_string().contains("at most 8"), "{e}");
     s.lights.truncate(voxray_gpu::lightrays::MAX_LIGHTS);
     r.render(&volume, &ball_property(), &s).expect("8 lights");
-    // Shadows in the smooth label mode stay on the CPU (lightrays::lit_refuses); AO is drawn.
-    let table = LabelTable::new(vec![(1000, [1.0, 0.8, 0.6, 0.5])], MissingLabel::Hidden).expect("table");
-    let mut labels = VolumeProperty::new(Classifier::Labels(table));
-    labels.interpolation = voxray_core::Interpolation::SmoothLabels;
-    let e = r.render(&volume, &labels, &s).expect_err("smooth labels");
-    assert!(e.to_string().contains("smooth label") && e.to_string().contains("CPU"), "{e}");
 }
 
 /// A 40x40x30 crop of VTK's headsq CT (i16, 3.2 x 3.2 x 1.5 mm voxels: the face and skull),
