@@ -258,16 +258,7 @@ fn upload_bricked(ctx: &GpuContext, volume: &Volume<'_>, frame: u64, bricking: &
     let device = &ctx.device;
     let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let texture = device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("voxray brick pool"),
-        size: wgpu::Extent3d { width: pool[0], height: pool[1], depth_or_array_layers: pool[2] },
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D3,
-        format,
-        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        view_formats: &[],
-    });
+    let texture = upload::voxel_texture(device, "voxray brick pool", pool, format);
     let [nx, ny, _] = dims;
     let mut slot = 0usize;
     let mut bytes = Vec::new();

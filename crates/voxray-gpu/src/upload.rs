@@ -188,16 +188,7 @@ pub(crate) fn upload_as(
     let device = &ctx.device;
     let oom = device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let validation = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let texture = device.create_texture(&wgpu::TextureDescriptor {
-        label: Some("voxray volume"),
-        size: wgpu::Extent3d { width: nx as u32, height: ny as u32, depth_or_array_layers: nz as u32 },
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D3,
-        format,
-        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        view_formats: &[],
-    });
+    let texture = voxel_texture(device, "voxray volume", [nx, ny, nz].map(|n| n as u32), format);
     let slice_voxels = nx * ny;
     let slab = (SLAB_BYTES / (slice_voxels * bpt).max(1)).clamp(1, nz);
     let mut z = 0;
@@ -243,5 +234,20 @@ pub(crate) fn upload_as(
         bytes,
         last_used: frame,
         bricks: None,
+    })
+}
+
+/// A 3D texture of `size` texels in `format` that shaders sample and `write_texture` fills: a
+/// volume's (above) or a brick pool's (bricks.rs).
+pub(crate) fn voxel_texture(device: &wgpu::Device, label: &str, size: [u32; 3], format: wgpu::TextureFormat) -> wgpu::Texture {
+    device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d { width: size[0], height: size[1], depth_or_array_layers: size[2] },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D3,
+        format,
+        usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        view_formats: &[],
     })
 }

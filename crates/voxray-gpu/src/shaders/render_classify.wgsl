@@ -138,6 +138,16 @@ fn classify(p: vec3<f32>, seg: f32, full: bool, to_eye: vec3<f32>) -> vec4<f32> 
     return vec4<f32>(color, c.alpha);
 }
 
+// The opacity of a sample of value `v` looked up after interpolating, whose full step's opacity is
+// `step_alpha`: that, or for a partial segment `seg` long its own (`correct_opacity` of the
+// table's alpha: a `pow` and a second lookup, only there).
+fn segment_alpha(v: f32, step_alpha: f32, seg: f32, full: bool) -> f32 {
+    if (full) {
+        return step_alpha;
+    }
+    return correct_opacity(lut_lookup_alpha(v), seg * layers[li].inv_unit);
+}
+
 // `RayCaster::classify` of the scalar classifiers (continuous and label tables, nearest and
 // linear, both orders), unshaded.
 fn classify_scalar(p: vec3<f32>, seg: f32, full: bool) -> Classified {
@@ -161,10 +171,7 @@ fn classify_scalar(p: vec3<f32>, seg: f32, full: bool) -> Classified {
         if (e.w <= 0.0) {
             return transparent();
         }
-        alpha = e.w;
-        if (!full) {
-            alpha = correct_opacity(lut_lookup_alpha(v), seg * layers[li].inv_unit);
-        }
+        alpha = segment_alpha(v, e.w, seg, full);
         rgb = e.xyz;
     } else if (linear) {
         cell = sampler_cell(p);
@@ -214,10 +221,7 @@ fn classify_scalar(p: vec3<f32>, seg: f32, full: bool) -> Classified {
             if (e.w <= 0.0) {
                 return transparent();
             }
-            alpha = e.w;
-            if (!full) {
-                alpha = correct_opacity(lut_lookup_alpha(v), seg * layers[li].inv_unit);
-            }
+            alpha = segment_alpha(v, e.w, seg, full);
             rgb = e.xyz;
         }
     } else {

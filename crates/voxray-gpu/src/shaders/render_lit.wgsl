@@ -54,15 +54,7 @@ fn shade_lit(rgb: vec3<f32>, gradient: vec3<f32>, to_eye: vec3<f32>, p: vec3<f32
             let ldv = l.x * to_eye.x + l.y * to_eye.y + l.z * to_eye.z;
             // The light reflected about the normal, against the view: 2 (n·l)(n·v) - l·v, the
             // same for either side of a two-sided normal.
-            let cos_r = 2.0 * ndl * ndv - ldv;
-            var specular = 0.0;
-            if (cos_r <= 0.0) {
-                specular = 0.0;
-            } else if (layers[li].specular_power_int >= 0) {
-                specular = powi(cos_r, layers[li].specular_power_int);
-            } else {
-                specular = pow(cos_r, layers[li].specular_power);
-            }
+            let specular = specular_factor(2.0 * ndl * ndv - ldv);
             lit_term = light.intensity * light.color
                 * (layers[li].diffuse * abs(ndl) * rgb + vec3<f32>(layers[li].specular * specular));
         }
