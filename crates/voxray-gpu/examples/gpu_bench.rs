@@ -1,6 +1,7 @@
 //! GPU ray caster benchmark: synthetic uint16 volumes (256³ and 512³ by default) at 1024², for a
 //! real GPU. Prints the upload time, the first frame (pipeline compile and tables), ms/frame with
-//! synchronous readback and ms/frame pipelined (frame N-1 read while frame N renders).
+//! synchronous readback and ms/frame pipelined (frame N-1 read while frame N renders), and the
+//! last synchronous frame's stages, with its GPU time by timestamp queries where the device has them.
 //!
 //! ```text
 //! cargo run -p voxray-gpu --release --example gpu_bench                    # hardware GPU (Auto)
@@ -111,6 +112,8 @@ fn main() {
     let a = ctx.adapter();
     println!("adapter: {} ({}, {}, {})", a.name, a.backend, a.device_type, a.driver);
     let mut renderer = GpuRenderer::new(ctx.clone());
+    let timed = renderer.set_gpu_timing(true);
+    println!("GPU time: {}", if timed { "timestamp queries" } else { "none (the device has no timestamp queries)" });
     for &n in &args.sizes {
         let t = Instant::now();
         let data = field(n);
@@ -170,8 +173,9 @@ fn main() {
                 print!("   cpu {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
             }
             println!();
+            let gpu = st.gpu_ms.map_or(String::new(), |ms| format!(", GPU (timestamps) {ms:.2} ms"));
             println!(
-                "  {:<18} last sync frame: prepare {:.2} ms, submit {:.2} ms, wait (GPU) {:.2} ms, readback {:.2} ms",
+                "  {:<18} last sync frame: prepare {:.2} ms, submit {:.2} ms, wait {:.2} ms, readback {:.2} ms{gpu}",
                 "", st.prepare_ms, st.submit_ms, st.wait_ms, st.readback_ms
             );
         }

@@ -265,7 +265,9 @@ impl GpuContext {
         let summary = summaries[index].clone();
         let mut limits = adapter.limits();
         adjust(&mut limits);
-        let features = sampling::wanted_features(&adapter);
+        // Timestamp queries where the adapter has them: a renderer uses them only when asked to
+        // time its frames (`GpuRenderer::set_gpu_timing`).
+        let features = sampling::wanted_features(&adapter) | (adapter.features() & wgpu::Features::TIMESTAMP_QUERY);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("voxray"),
             required_features: features,

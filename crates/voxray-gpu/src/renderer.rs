@@ -24,8 +24,8 @@ use skip::{skip_mode, SkipData, SkipInput};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
-use timing::ms_since;
 pub use timing::FrameTimes;
+use timing::{ms_since, GpuClock, STAMP_BYTES};
 use voxray_core::plan::{in_layer, TableSpec};
 use voxray_core::render::Cancel;
 use voxray_core::skip::MinMaxGrid;
@@ -148,6 +148,8 @@ struct OutputSlot {
     height: usize,
     output: wgpu::Buffer,
     staging: wgpu::Buffer,
+    /// Whether `staging` holds the frame's two timestamps after the image (`timing::GpuClock`).
+    timed: bool,
     /// Set while a frame rendered into this slot waits to be read.
     pending: Option<(wgpu::SubmissionIndex, MapResult)>,
 }
@@ -192,6 +194,8 @@ pub struct GpuRenderer {
     /// When the frame being submitted started, and the stage times of the last frame.
     started: Instant,
     times: FrameTimes,
+    /// The timestamp queries of timed frames (`set_gpu_timing`).
+    clock: Option<GpuClock>,
     /// How single volumes are sampled (`Sampling::Auto` unless set).
     sampling: Sampling,
 }
@@ -275,6 +279,7 @@ impl GpuRenderer {
             cache_budget_bytes: DEFAULT_CACHE_BUDGET_BYTES,
             started: Instant::now(),
             times: FrameTimes::default(),
+            clock: None,
             sampling: Sampling::Auto,
         }
     }
@@ -447,7 +452,8 @@ impl GpuRenderer {
                 ),
             ));
         }
-        let fits = self.slots[index].as_ref().is_some_and(|s| s.width == width && s.height == height);
+        let timed = self.clock.is_some();
+        let fits = self.slots[index].as_ref().is_some_and(|s| s.width == width && s.height == height && s.timed == timed);
         if !fits {
             let device = &self.ctx.device;
             let output = device.create_buffer(&wgpu::BufferDescriptor {
@@ -458,11 +464,11 @@ impl GpuRenderer {
             });
             let staging = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("voxray image readback"),
-                size: bytes,
+                size: bytes + if timed { STAMP_BYTES } else { 0 },
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
-            self.slots[index] = Some(OutputSlot { width, height, output, staging, pending: None });
+            self.slots[index] = Some(OutputSlot { width, height, output, staging, timed, pending: None });
         }
         self.next_slot = 1 - index;
         Ok(index)
@@ -643,6 +649,7 @@ impl GpuRenderer {
                     return Err(Error::Cancelled);
                 }
                 let rows = rows_per_band.min(height - y0);
+                let last_dispatch = last_pass && y0 + rows >= height;
                 frame.row0 = y0 as u32;
                 ctx.queue.write_buffer(&self.frame_buffer, 0, bytemuck::bytes_of(&frame));
                 let mut encoder =
@@ -650,14 +657,17 @@ impl GpuRenderer {
                 {
                     let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                         label: Some("voxray ray caster"),
-                        timestamp_writes: None,
+                        timestamp_writes: self.clock.as_ref().and_then(|c| c.writes(pass == 0 && y0 == 0, last_dispatch)),
                     });
                     pass.set_pipeline(&pipeline.pipeline);
                     pass.set_bind_group(0, &bind_group, &[]);
                     pass.dispatch_workgroups((width as u32).div_ceil(8), (rows as u32).div_ceil(8), 1);
                 }
-                if last_pass && y0 + rows >= height {
+                if last_dispatch {
                     encoder.copy_buffer_to_buffer(&out.output, 0, &out.staging, 0, out.output.size());
+                    if let (Some(clock), true) = (&self.clock, out.timed) {
+                        clock.resolve(&mut encoder, &out.staging, out.output.size());
+                    }
                 }
                 let submitted = ctx.queue.submit([encoder.finish()]);
                 if let Some(p) = previous.replace(submitted) {
@@ -713,7 +723,12 @@ impl GpuRenderer {
         let rgba = {
             let view =
                 out.staging.slice(..).get_mapped_range().map_err(|e| gpu_error(format!("mapping the image failed: {e}")))?;
-            bytemuck::pod_collect_to_vec::<u8, [f32; 4]>(&view)
+            let image_bytes = out.output.size() as usize;
+            self.times.gpu_ms = match (&self.clock, out.timed) {
+                (Some(clock), true) => clock.ms(&view[image_bytes..]),
+                _ => None,
+            };
+            bytemuck::pod_collect_to_vec::<u8, [f32; 4]>(&view[..image_bytes])
         };
         out.staging.unmap();
         self.times.readback_ms = ms_since(reading);

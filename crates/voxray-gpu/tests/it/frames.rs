@@ -263,3 +263,42 @@ fn a_cancellable_frame_is_banded_into_the_same_image_and_stops_when_cancelled() 
     let again = r.render_scene(&layers, &settings, &options).expect("after a cancelled frame");
     assert_eq!(whole.rgba, again.rgba);
 }
+
+#[test]
+fn timed_frames_report_their_gpu_time_and_keep_their_image() {
+    use voxray_core::render::Cancel;
+    use voxray_core::{Layer, SceneOptions};
+    let mut r = gpu_or_skip!();
+    let (data, dims) = volume_data();
+    let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
+    let property = property(1000.0);
+    let mut settings = settings(&volume, 40);
+    settings.height = 203;
+    let untimed = r.render(&volume, &property, &settings).expect("untimed");
+    assert_eq!(r.frame_times().gpu_ms, None, "frames are not timed unless asked");
+    if !r.set_gpu_timing(true) {
+        // Every Vulkan adapter this project has met has timestamp queries (lavapipe included).
+        let name = r.context().adapter().name.clone();
+        skip(&format!("{name} has no timestamp queries"), "a device with TIMESTAMP_QUERY");
+        return;
+    }
+    let wall = std::time::Instant::now();
+    let timed = r.render(&volume, &property, &settings).expect("timed");
+    let wall_ms = wall.elapsed().as_secs_f64() * 1e3;
+    assert_eq!(untimed.rgba, timed.rgba, "the timestamps sit behind the image, not in it");
+    let gpu_ms = r.frame_times().gpu_ms.expect("a timed frame's GPU time");
+    assert!(gpu_ms > 0.0 && gpu_ms <= wall_ms, "GPU {gpu_ms} ms against {wall_ms} ms of wall clock");
+
+    // A banded frame is timed from its first band's start to its last band's end.
+    let layers = [Layer::new(volume.clone(), property.clone())];
+    let wall = std::time::Instant::now();
+    let banded = r.render_scene_cancellable(&layers, &settings, &SceneOptions::default(), &Cancel::new()).expect("bands");
+    let wall_ms = wall.elapsed().as_secs_f64() * 1e3;
+    assert_eq!(untimed.rgba, banded.rgba);
+    let gpu_ms = r.frame_times().gpu_ms.expect("a banded frame's GPU time");
+    assert!(gpu_ms > 0.0 && gpu_ms <= wall_ms, "GPU {gpu_ms} ms against {wall_ms} ms of wall clock");
+
+    assert!(!r.set_gpu_timing(false));
+    let again = r.render(&volume, &property, &settings).expect("untimed again");
+    assert_eq!((again.rgba == untimed.rgba, r.frame_times().gpu_ms), (true, None));
+}
