@@ -26,9 +26,41 @@ pub enum Packing {
     Always,
 }
 
-/// The largest packed texture `Packing::Auto` makes: 4x a volume's own bytes (512³ uint8, or
-/// 320³ float32, fit).
-pub const PACKED_MAX_BYTES: u64 = 512 << 20;
+/// The largest packed texture `Packing::Auto` makes: 4x a volume's own bytes (512³ float32, or
+/// 812³ uint8, fit). On a software adapter the texture is host memory, so Auto also keeps it
+/// within a quarter of the memory the system reports available ([`auto_packs`]).
+pub const PACKED_MAX_BYTES: u64 = 2 << 30;
+
+/// The cap where the available memory cannot be read (not Linux): the 512³ uint8 of before.
+const PACKED_MAX_BYTES_UNKNOWN_MEMORY: u64 = 512 << 20;
+
+/// Whether `Packing::Auto` packs a volume whose packed texture takes `packed_bytes` (on a
+/// software adapter; the caller checks that).
+pub(crate) fn auto_packs(packed_bytes: u64) -> bool {
+    let room = available_memory().map_or(PACKED_MAX_BYTES_UNKNOWN_MEMORY, |bytes| bytes / 4);
+    packed_bytes <= PACKED_MAX_BYTES.min(room)
+}
+
+/// The bytes this process may still allocate, by the kernel's estimate (`MemAvailable`) and its
+/// control group's limit where it has one (a container's `memory.max` below the host's memory).
+/// Read by hand: two small text files, which no crate in the tree reads already.
+fn available_memory() -> Option<u64> {
+    let meminfo = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let available = meminfo_available(&meminfo)?;
+    let read = |name: &str| std::fs::read_to_string(format!("/sys/fs/cgroup/{name}")).ok()?.trim().parse::<u64>().ok();
+    Some(match (read("memory.max"), read("memory.current")) {
+        (Some(max), Some(current)) => available.min(max.saturating_sub(current)),
+        _ => available,
+    })
+}
+
+/// `MemAvailable` of a `/proc/meminfo` text, in bytes.
+fn meminfo_available(meminfo: &str) -> Option<u64> {
+    let line = meminfo.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let mut words = line.split_whitespace().skip(1);
+    let value: u64 = words.next()?.parse().ok()?;
+    (words.next()? == "kB").then_some(value * 1024)
+}
 
 /// The 4-channel format that packs voxels of the one-voxel `format` (`upload::texture_format`).
 pub(crate) fn packed_format(format: wgpu::TextureFormat) -> Option<wgpu::TextureFormat> {
@@ -46,21 +78,35 @@ pub(crate) fn packed_format(format: wgpu::TextureFormat) -> Option<wgpu::Texture
 /// The packed texels of whole z-slices, from the same slices' one-voxel texels `single`
 /// (`bytes_per_voxel` each, `nx * ny` a slice).
 pub(crate) fn pack_slices(single: &[u8], bytes_per_voxel: usize, nx: usize, ny: usize) -> Vec<u8> {
-    let slice_bytes = nx * ny * bytes_per_voxel;
-    let mut packed = Vec::with_capacity(single.len() * 4);
-    for slice in single.chunks_exact(slice_bytes) {
+    match bytes_per_voxel {
+        1 => pack_voxels::<1>(single, nx, ny),
+        2 => pack_voxels::<2>(single, nx, ny),
+        4 => pack_voxels::<4>(single, nx, ny),
+        8 => pack_voxels::<8>(single, nx, ny),
+        n => unreachable!("no packed format has {n}-byte voxels"),
+    }
+}
+
+/// [`pack_slices`] for `N`-byte voxels, each moved as one `[u8; N]` into an output of the final
+/// size (a byte-wise copy per voxel made packing the larger part of a first frame).
+fn pack_voxels<const N: usize>(single: &[u8], nx: usize, ny: usize) -> Vec<u8> {
+    // `[u8; N]` has alignment 1: the casts cannot fail on alignment, only on a partial voxel.
+    let voxels: &[[u8; N]] = bytemuck::cast_slice(single);
+    let slice_voxels = nx * ny;
+    let mut packed = vec![[0u8; N]; voxels.len() * 4];
+    for (slice, out) in voxels.chunks_exact(slice_voxels).zip(packed.chunks_exact_mut(slice_voxels * 4)) {
         for y in 0..ny {
+            let row = &slice[y * nx..(y + 1) * nx];
             let y1 = (y + 1).min(ny - 1);
-            for x in 0..nx {
+            let next = &slice[y1 * nx..(y1 + 1) * nx];
+            let out_row = &mut out[y * nx * 4..(y + 1) * nx * 4];
+            for (x, texel) in out_row.chunks_exact_mut(4).enumerate() {
                 let x1 = (x + 1).min(nx - 1);
-                for (i, j) in [(x, y), (x1, y), (x, y1), (x1, y1)] {
-                    let at = (j * nx + i) * bytes_per_voxel;
-                    packed.extend_from_slice(&slice[at..at + bytes_per_voxel]);
-                }
+                texel.copy_from_slice(&[row[x], row[x1], next[x], next[x1]]);
             }
         }
     }
-    packed
+    bytemuck::cast_vec(packed)
 }
 
 #[cfg(test)]
@@ -82,5 +128,18 @@ mod tests {
         assert_eq!(wide, vec![1, 0, 2, 0, 1, 0, 2, 0, 2, 0, 2, 0, 2, 0, 2, 0]);
         assert_eq!(packed_format(wgpu::TextureFormat::R16Uint), Some(wgpu::TextureFormat::Rgba16Uint));
         assert_eq!(packed_format(wgpu::TextureFormat::R8Unorm), None);
+    }
+
+    #[test]
+    fn auto_packs_within_the_cap_and_the_available_memory() {
+        let meminfo = "MemTotal:       24572012 kB\nMemFree:         1000 kB\nMemAvailable:   23992508 kB\n";
+        assert_eq!(meminfo_available(meminfo), Some(23992508 * 1024));
+        assert_eq!(meminfo_available("MemTotal: 5 kB\n"), None);
+        assert_eq!(meminfo_available("MemAvailable: 5 MB\n"), None);
+        assert!(!auto_packs(PACKED_MAX_BYTES + 1), "never past the cap");
+        assert!(auto_packs(1 << 20), "a small volume always packs");
+        let room = available_memory().map_or(PACKED_MAX_BYTES_UNKNOWN_MEMORY, |b| b / 4);
+        assert!(auto_packs(room.min(PACKED_MAX_BYTES)));
+        assert!(!auto_packs(room + 1));
     }
 }

@@ -210,6 +210,15 @@ pub(crate) fn upload_as(
             wgpu::Extent3d { width: nx as u32, height: ny as u32, depth_or_array_layers: depth as u32 },
         );
         z += depth;
+        if z < nz {
+            // wgpu holds each written slab in a staging buffer until the next submission and
+            // frees it once the device is done with it: submit and wait after each slab, so the
+            // upload's peak is one slab beside the texture, not a second copy of the volume.
+            let index = ctx.queue.submit([]);
+            device
+                .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: None })
+                .map_err(|e| gpu_error(format!("uploading a {:?} volume failed: {e}", volume.grid.dims)))?;
+        }
     }
     let invalid = pollster::block_on(validation.pop());
     let out_of_memory = pollster::block_on(oom.pop());

@@ -6,7 +6,7 @@ use voxray_core::{Result, Volume};
 use super::GpuRenderer;
 use crate::bricks::{self, BrickedVolume, Bricking};
 use crate::context::gpu_error;
-use crate::packed::{Packing, PACKED_MAX_BYTES};
+use crate::packed::{self, Packing};
 use crate::sampling::{self, FilteredFormat, Sampling};
 use crate::upload::{self, VolumeKey};
 
@@ -64,9 +64,14 @@ impl GpuRenderer {
             Packing::Never => false,
             Packing::Always => true,
             Packing::Auto => {
+                // A volume cached for the exact mode keeps the form it was uploaded in: the
+                // memory the rule reads changes from frame to frame, the upload itself among it.
+                if let Some(cached) = self.volumes.get(&VolumeKey::of(volume)).filter(|v| v.filtered.is_none()) {
+                    return cached.packed;
+                }
                 let (format, _) = upload::texture_format(&self.ctx, &volume.data);
                 let voxel_bytes = u64::from(format.block_copy_size(None).unwrap_or(4));
-                self.ctx.adapter().is_software && 4 * voxel_bytes * volume.grid.voxel_count() as u64 <= PACKED_MAX_BYTES
+                self.ctx.adapter().is_software && packed::auto_packs(4 * voxel_bytes * volume.grid.voxel_count() as u64)
             }
         }
     }

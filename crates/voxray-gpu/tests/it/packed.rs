@@ -82,4 +82,14 @@ fn auto_packs_on_the_software_adapter() {
     renderer.set_packing(Packing::Never);
     renderer.render(&volume, &property(1000.0), &settings(&volume, 16)).expect("render");
     assert_eq!(renderer.cached_volumes()[0].1, wgpu::TextureFormat::R16Uint, "a change of packing uploads again");
+    // Auto keeps a cached volume in the form it has: its rule reads the available memory, which
+    // changes between frames, so it decides once per upload, not once per frame.
+    let uploads = renderer.stats().volume_uploads;
+    renderer.set_packing(Packing::Auto);
+    renderer.render(&volume, &property(1000.0), &settings(&volume, 16)).expect("render");
+    assert_eq!(renderer.cached_volumes()[0].1, wgpu::TextureFormat::R16Uint);
+    assert_eq!(renderer.stats().volume_uploads, uploads);
+    renderer.forget_volumes();
+    renderer.render(&volume, &property(1000.0), &settings(&volume, 16)).expect("render");
+    assert_eq!(renderer.cached_volumes()[0].1, wgpu::TextureFormat::Rgba16Uint, "a new upload packs again");
 }
