@@ -398,10 +398,7 @@ impl GpuContext {
             PipelineKind::Filtered(_, m) => (shaders::FILTERED_PRELUDE, shaders::compose_filtered(m.lit), shaders::ENTRY_POINT),
             PipelineKind::Path => ("path", shaders::compose_path(), shaders::PATH_ENTRY_POINT),
         };
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some(label),
-            source: wgpu::ShaderSource::Wgsl(Cow::Owned(source)),
-        });
+
         let texture = |binding: u32, kind: TexelKind| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,
@@ -502,6 +499,13 @@ impl GpuContext {
             PipelineKind::LitScene(s) => s.constants().to_vec(),
             PipelineKind::Scene | PipelineKind::Path => Vec::new(),
         };
+        // The module with its constants set and the branches they decide folded away
+        // (specialize.rs); where that fails, wgpu gets the source and reports why.
+        let (source, constants) = match crate::specialize::specialized_module(&source, entry_point, &constants) {
+            Ok(module) => (wgpu::ShaderSource::Naga(Cow::Owned(module)), Vec::new()),
+            Err(_) => (wgpu::ShaderSource::Wgsl(Cow::Owned(source)), constants),
+        };
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source });
         let layout = device
             .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some("voxray ray caster"), entries: &entries });
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {

@@ -42,6 +42,7 @@ mod prepare;
 mod renderer;
 mod sampling;
 pub mod shaders;
+mod specialize;
 mod upload;
 
 pub use bricks::{BrickedVolume, Bricking, BRICK_EDGES};
