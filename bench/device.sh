@@ -9,7 +9,8 @@
 #
 # `run` (there) unpacks the Vulkan loader, prints the adapter and driver, then runs
 #   - gpu_bench: 256^3 and 512^3 uint16 at 1024^2 (and 512^2): the upload, the first frame and
-#     ms/frame for composite+shading and MIP, with and without empty-space skipping;
+#     ms/frame for composite+shading and MIP, with and without empty-space skipping, and the last
+#     frame's GPU time by timestamp queries where the adapter has them;
 #   - bench/gpu.py (voxray GPU; pygfx too when its wheels travelled): the synthetic scene's
 #     composite orbit at 1024^2, first frame and median,
 # and writes everything to $OUT/device.txt. The real data sets (MNI, CT, frog) stay here: they
