@@ -78,15 +78,18 @@ def test_cpu_render_stops_at_the_next_tile():
 
 @needs_gpu
 @pytest.mark.xfail(reason="lavapipe (Mesa 22.3) reports each band's submission complete at once "
-                   "(device.poll(Wait) returns in 0 ms) and runs the frame's work in the last wait, "
-                   "so the flag, checked between bands, is seen only at the end; it passed while "
-                   "the per-band uniform change made lavapipe recompile at each submit (issue 26)",
+                   "(device.poll(Wait) returns in 0 ms) and runs the work inside later submissions "
+                   "instead (from the fifth band on, each vkQueueSubmit blocks for several bands' "
+                   "work: session 20's timing of the band loop), so the flag, checked between bands, "
+                   "is seen only near the end; it passed while the per-band uniform change made "
+                   "lavapipe recompile at each submit (issue 26)",
                    strict=False)
 def test_gpu_render_stops_between_bands_of_rows():
-    # Tall and narrow: eight bands of 24 rows, few pixels (the software adapter is slow), zoomed
+    # Tall and narrow: eight bands of 48 rows, few pixels (the software adapter is slow), zoomed
     # so that the volume covers every band (each band's share of the work about an eighth: the
-    # rows of a reset camera's margins cost nothing).
-    stopped, full = _cancelled_after("gpu-software", (16, 192), 0.04, zoom=2.0)
+    # rows of a reset camera's margins cost nothing). About 0.2 s on lavapipe: a frame of a few
+    # milliseconds ends before a timer thread can cancel it a tenth of the way through.
+    stopped, full = _cancelled_after("gpu-software", (48, 384), 0.01, zoom=2.0)
     # At most two bands (an eighth of the rows each) are in flight when the flag is seen.
     assert stopped < 0.6 * full, (stopped, full)
 
