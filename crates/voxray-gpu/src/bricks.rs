@@ -273,7 +273,7 @@ fn upload_bricked(ctx: &GpuContext, volume: &Volume<'_>, frame: u64, bricking: &
         for z in lo[2]..lo[2] + extent[2] {
             for y in lo[1]..lo[1] + extent[1] {
                 let row = (z * ny + y) * nx + lo[0];
-                bytes.extend(upload::texel_bytes(&volume.data, format, row..row + extent[0]));
+                bytes.extend_from_slice(&upload::texel_bytes(&volume.data, format, row..row + extent[0]));
             }
         }
         let origin = slot_at(slot).map(|s| (s * b) as u32);

@@ -77,24 +77,34 @@ pub(crate) fn packed_format(format: wgpu::TextureFormat) -> Option<wgpu::Texture
 
 /// The packed texels of whole z-slices, from the same slices' one-voxel texels `single`
 /// (`bytes_per_voxel` each, `nx * ny` a slice).
+#[cfg(test)]
 pub(crate) fn pack_slices(single: &[u8], bytes_per_voxel: usize, nx: usize, ny: usize) -> Vec<u8> {
+    let mut packed = Vec::new();
+    pack_slices_into(&mut packed, single, bytes_per_voxel, nx, ny);
+    packed
+}
+
+/// [`pack_slices`] into `packed` (its contents replaced; a buffer kept across an upload's slabs).
+pub(crate) fn pack_slices_into(packed: &mut Vec<u8>, single: &[u8], bytes_per_voxel: usize, nx: usize, ny: usize) {
+    packed.clear();
+    packed.resize(single.len() * 4, 0);
     match bytes_per_voxel {
-        1 => pack_voxels::<1>(single, nx, ny),
-        2 => pack_voxels::<2>(single, nx, ny),
-        4 => pack_voxels::<4>(single, nx, ny),
-        8 => pack_voxels::<8>(single, nx, ny),
+        1 => pack_voxels::<1>(packed, single, nx, ny),
+        2 => pack_voxels::<2>(packed, single, nx, ny),
+        4 => pack_voxels::<4>(packed, single, nx, ny),
+        8 => pack_voxels::<8>(packed, single, nx, ny),
         n => unreachable!("no packed format has {n}-byte voxels"),
     }
 }
 
-/// [`pack_slices`] for `N`-byte voxels, each moved as one `[u8; N]` into an output of the final
-/// size (a byte-wise copy per voxel made packing the larger part of a first frame).
-fn pack_voxels<const N: usize>(single: &[u8], nx: usize, ny: usize) -> Vec<u8> {
+/// Packs `N`-byte voxels, each moved as one `[u8; N]` into `packed` (of the final size; a
+/// byte-wise copy per voxel made packing the larger part of a first frame).
+fn pack_voxels<const N: usize>(packed: &mut [u8], single: &[u8], nx: usize, ny: usize) {
     // `[u8; N]` has alignment 1: the casts cannot fail on alignment, only on a partial voxel.
     let voxels: &[[u8; N]] = bytemuck::cast_slice(single);
+    let out: &mut [[u8; N]] = bytemuck::cast_slice_mut(packed);
     let slice_voxels = nx * ny;
-    let mut packed = vec![[0u8; N]; voxels.len() * 4];
-    for (slice, out) in voxels.chunks_exact(slice_voxels).zip(packed.chunks_exact_mut(slice_voxels * 4)) {
+    for (slice, out) in voxels.chunks_exact(slice_voxels).zip(out.chunks_exact_mut(slice_voxels * 4)) {
         for y in 0..ny {
             let row = &slice[y * nx..(y + 1) * nx];
             let y1 = (y + 1).min(ny - 1);
@@ -106,7 +116,6 @@ fn pack_voxels<const N: usize>(single: &[u8], nx: usize, ny: usize) -> Vec<u8> {
             }
         }
     }
-    bytemuck::cast_vec(packed)
 }
 
 #[cfg(test)]

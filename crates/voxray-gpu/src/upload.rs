@@ -19,6 +19,7 @@ use crate::bricks::Bricked;
 use crate::context::{gpu_error, GpuContext};
 use crate::sampling::FilteredFormat;
 use crate::shaders::TexelKind;
+use std::borrow::Cow;
 use voxray_core::voxel::{Voxel, VoxelSlice};
 use voxray_core::{with_voxels, Error, Result, Volume};
 
@@ -125,21 +126,27 @@ pub(crate) fn texture_format(ctx: &GpuContext, data: &VoxelSlice<'_>) -> (wgpu::
 }
 
 /// The bytes of voxels `range` in the texture's format.
-pub(crate) fn texel_bytes(data: &VoxelSlice<'_>, format: wgpu::TextureFormat, range: std::ops::Range<usize>) -> Vec<u8> {
+pub(crate) fn texel_bytes<'a>(
+    data: &VoxelSlice<'a>,
+    format: wgpu::TextureFormat,
+    range: std::ops::Range<usize>,
+) -> Cow<'a, [u8]> {
+    // The voxels' own bytes where the format stores them as they are (no copy: a fresh copy per
+    // slab was fresh pages for the kernel to fault in and zero, much of a large upload's time).
     if format == wgpu::TextureFormat::R32Float {
-        if let VoxelSlice::F32(d) = data {
-            return bytemuck::cast_slice(&d[range]).to_vec();
+        if let VoxelSlice::F32(d) = *data {
+            return Cow::Borrowed(bytemuck::cast_slice(&d[range]));
         }
-        return with_voxels!(*data, d => d[range].iter().flat_map(|v| v.to_f32().to_le_bytes()).collect());
+        return Cow::Owned(with_voxels!(*data, d => d[range].iter().flat_map(|v| v.to_f32().to_le_bytes()).collect()));
     }
     // The native integer formats, in the host's byte order (little-endian on every GPU host).
-    match data {
-        VoxelSlice::U8(d) => d[range].to_vec(),
-        VoxelSlice::I8(d) => bytemuck::cast_slice(&d[range]).to_vec(),
-        VoxelSlice::U16(d) => bytemuck::cast_slice(&d[range]).to_vec(),
-        VoxelSlice::I16(d) => bytemuck::cast_slice(&d[range]).to_vec(),
+    match *data {
+        VoxelSlice::U8(d) => Cow::Borrowed(&d[range]),
+        VoxelSlice::I8(d) => Cow::Borrowed(bytemuck::cast_slice(&d[range])),
+        VoxelSlice::U16(d) => Cow::Borrowed(bytemuck::cast_slice(&d[range])),
+        VoxelSlice::I16(d) => Cow::Borrowed(bytemuck::cast_slice(&d[range])),
         // texture_format never gives these an integer format.
-        _ => with_voxels!(*data, d => d[range].iter().flat_map(|v| v.to_f32().to_le_bytes()).collect()),
+        _ => Cow::Owned(with_voxels!(*data, d => d[range].iter().flat_map(|v| v.to_f32().to_le_bytes()).collect())),
     }
 }
 
@@ -191,13 +198,18 @@ pub(crate) fn upload_as(
     let texture = voxel_texture(device, "voxray volume", [nx, ny, nz].map(|n| n as u32), format);
     let slice_voxels = nx * ny;
     let slab = (SLAB_BYTES / (slice_voxels * bpt).max(1)).clamp(1, nz);
+    let mut packed_slab = Vec::new();
     let mut z = 0;
     while z < nz {
         let depth = slab.min(nz - z);
-        let mut data = texel_bytes(&volume.data, single, z * slice_voxels..(z + depth) * slice_voxels);
-        if packed_format.is_some() {
-            data = crate::packed::pack_slices(&data, bpt / 4, nx, ny);
-        }
+        let single_texels = texel_bytes(&volume.data, single, z * slice_voxels..(z + depth) * slice_voxels);
+        let data: &[u8] = if packed_format.is_some() {
+            // One buffer for every slab, so its pages are faulted in once.
+            crate::packed::pack_slices_into(&mut packed_slab, &single_texels, bpt / 4, nx, ny);
+            &packed_slab
+        } else {
+            &single_texels
+        };
         ctx.queue.write_texture(
             wgpu::TexelCopyTextureInfo {
                 texture: &texture,
@@ -205,7 +217,7 @@ pub(crate) fn upload_as(
                 origin: wgpu::Origin3d { x: 0, y: 0, z: z as u32 },
                 aspect: wgpu::TextureAspect::All,
             },
-            &data,
+            data,
             wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some((nx * bpt) as u32), rows_per_image: Some(ny as u32) },
             wgpu::Extent3d { width: nx as u32, height: ny as u32, depth_or_array_layers: depth as u32 },
         );
