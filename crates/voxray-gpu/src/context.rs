@@ -398,7 +398,6 @@ impl GpuContext {
             PipelineKind::Filtered(_, m) => (shaders::FILTERED_PRELUDE, shaders::compose_filtered(m.lit), shaders::ENTRY_POINT),
             PipelineKind::Path => ("path", shaders::compose_path(), shaders::PATH_ENTRY_POINT),
         };
-
         let texture = |binding: u32, kind: TexelKind| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,

@@ -111,17 +111,19 @@ struct Dropped {
 
 impl Dropped {
     fn block(&mut self, block: &Block) {
-        for statement in block.iter() {
-            match statement {
-                Statement::Call { function, result: Some(result), .. } => self.calls.push((*result, *function)),
-                Statement::Atomic { .. } => self.unsupported = Some("an atomic"),
-                Statement::WorkGroupUniformLoad { .. } => self.unsupported = Some("a workgroup uniform load"),
-                Statement::RayQuery { .. } => self.unsupported = Some("a ray query"),
-                Statement::SubgroupBallot { .. }
-                | Statement::SubgroupGather { .. }
-                | Statement::SubgroupCollectiveOperation { .. } => self.unsupported = Some("a subgroup operation"),
-                _ => for_each_block(statement, |b| self.block(b)),
-            }
+        block.iter().for_each(|s| self.statement(s));
+    }
+
+    fn statement(&mut self, statement: &Statement) {
+        match statement {
+            Statement::Call { function, result: Some(result), .. } => self.calls.push((*result, *function)),
+            Statement::Atomic { .. } => self.unsupported = Some("an atomic"),
+            Statement::WorkGroupUniformLoad { .. } => self.unsupported = Some("a workgroup uniform load"),
+            Statement::RayQuery { .. } => self.unsupported = Some("a ray query"),
+            Statement::SubgroupBallot { .. }
+            | Statement::SubgroupGather { .. }
+            | Statement::SubgroupCollectiveOperation { .. } => self.unsupported = Some("a subgroup operation"),
+            _ => for_each_block(statement, |b| self.block(b)),
         }
     }
 }
@@ -225,9 +227,8 @@ fn fold_block(
     dropped: &mut Dropped,
 ) -> Block {
     let mut out = Block::with_capacity(block.len());
-    let mut rest = block.span_into_iter();
-    let mut ending = false;
-    for (statement, span) in rest.by_ref() {
+    let mut statements = block.span_into_iter();
+    while let Some((statement, span)) = statements.next() {
         let folded = match statement {
             Statement::If { condition, accept, reject } => match values.get(&condition) {
                 Some(Literal::Bool(taken)) => {
@@ -284,13 +285,7 @@ fn fold_block(
         out.push(folded, span);
         if ends {
             // What follows a `return` never runs.
-            ending = true;
-            break;
-        }
-    }
-    if ending {
-        for (statement, _) in rest {
-            dropped.block(&Block::from_vec(vec![statement]));
+            statements.by_ref().for_each(|(s, _)| dropped.statement(&s));
         }
     }
     out

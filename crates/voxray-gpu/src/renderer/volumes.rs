@@ -48,8 +48,8 @@ impl GpuRenderer {
     }
 
     /// Whether the exact mode uploads single volumes with packed cells from the next frame on
-    /// (packed.rs; the image is the same bits either way). A volume cached the other way is
-    /// uploaded again.
+    /// (packed.rs; the image is the same bits either way). Under `Never` or `Always` a volume
+    /// cached the other way is uploaded again; `Auto` keeps a cached volume as it is.
     pub fn set_packing(&mut self, packing: Packing) {
         self.packing = packing;
     }

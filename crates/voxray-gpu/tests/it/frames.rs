@@ -238,6 +238,21 @@ fn adapters_are_listed_and_classified() {
     }
 }
 
+/// The settings of a frame drawn in bands of rows: a height that is not a multiple of the band,
+/// so that the last band is partial.
+fn banded_settings(volume: &Volume<'_>) -> RenderSettings {
+    let mut s = settings(volume, 40);
+    s.height = 203;
+    s
+}
+
+/// Checks the GPU time of the frame just drawn against the wall clock since `wall`.
+fn assert_gpu_time(r: &GpuRenderer, wall: std::time::Instant, what: &str) {
+    let wall_ms = wall.elapsed().as_secs_f64() * 1e3;
+    let gpu_ms = r.frame_times().gpu_ms.unwrap_or_else(|| panic!("{what}: no GPU time"));
+    assert!(gpu_ms > 0.0 && gpu_ms <= wall_ms, "{what}: GPU {gpu_ms} ms against {wall_ms} ms of wall clock");
+}
+
 #[test]
 fn a_cancellable_frame_is_banded_into_the_same_image_and_stops_when_cancelled() {
     use voxray_core::render::Cancel;
@@ -246,9 +261,7 @@ fn a_cancellable_frame_is_banded_into_the_same_image_and_stops_when_cancelled() 
     let (data, dims) = volume_data();
     let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
     let property = property(1000.0);
-    // A height that is not a multiple of the band: the last band is partial.
-    let mut settings = settings(&volume, 40);
-    settings.height = 203;
+    let settings = banded_settings(&volume);
     let layers = [Layer::new(volume.clone(), property.clone())];
     let options = SceneOptions::default();
     let whole = r.render_scene(&layers, &settings, &options).expect("one dispatch");
@@ -272,8 +285,7 @@ fn timed_frames_report_their_gpu_time_and_keep_their_image() {
     let (data, dims) = volume_data();
     let volume = Volume::new(Grid::new(dims), VoxelSlice::U16(&data)).expect("volume");
     let property = property(1000.0);
-    let mut settings = settings(&volume, 40);
-    settings.height = 203;
+    let settings = banded_settings(&volume);
     let untimed = r.render(&volume, &property, &settings).expect("untimed");
     assert_eq!(r.frame_times().gpu_ms, None, "frames are not timed unless asked");
     if !r.set_gpu_timing(true) {
@@ -284,19 +296,15 @@ fn timed_frames_report_their_gpu_time_and_keep_their_image() {
     }
     let wall = std::time::Instant::now();
     let timed = r.render(&volume, &property, &settings).expect("timed");
-    let wall_ms = wall.elapsed().as_secs_f64() * 1e3;
+    assert_gpu_time(&r, wall, "one dispatch");
     assert_eq!(untimed.rgba, timed.rgba, "the timestamps sit behind the image, not in it");
-    let gpu_ms = r.frame_times().gpu_ms.expect("a timed frame's GPU time");
-    assert!(gpu_ms > 0.0 && gpu_ms <= wall_ms, "GPU {gpu_ms} ms against {wall_ms} ms of wall clock");
 
     // A banded frame is timed from its first band's start to its last band's end.
     let layers = [Layer::new(volume.clone(), property.clone())];
     let wall = std::time::Instant::now();
     let banded = r.render_scene_cancellable(&layers, &settings, &SceneOptions::default(), &Cancel::new()).expect("bands");
-    let wall_ms = wall.elapsed().as_secs_f64() * 1e3;
+    assert_gpu_time(&r, wall, "a banded frame");
     assert_eq!(untimed.rgba, banded.rgba);
-    let gpu_ms = r.frame_times().gpu_ms.expect("a banded frame's GPU time");
-    assert!(gpu_ms > 0.0 && gpu_ms <= wall_ms, "GPU {gpu_ms} ms against {wall_ms} ms of wall clock");
 
     assert!(!r.set_gpu_timing(false));
     let again = r.render(&volume, &property, &settings).expect("untimed again");
